@@ -1,0 +1,248 @@
+"""Calibration files: pydantic models, loading with file:line:field errors, in-place updates.
+
+Files are TOML in millimetres and degrees (the units people write); the models expose SI
+properties for the code. Every loader goes through :func:`load_toml_model`, so a malformed file,
+a missing one, or a value out of range all give the same one-line message naming the file, the
+line and the field, and what is allowed. Updates (calibration commands) go through
+:func:`update_toml`, which keeps the operator's comments and stamps the date and the producer.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import math
+import re
+import tomllib
+from pathlib import Path
+from typing import Annotated, Any, Literal, TypeVar
+
+import numpy as np
+import tomlkit
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from stewart_cli.errors import ConfigError
+from stewart_cli.geometry import Pose
+
+PLATFORM_FILE = "platform.toml"
+DEFAULT_CALIBRATION_DIR = Path("calibration")
+
+Six = Annotated[list[float], Field(min_length=6, max_length=6)]
+SixInts = Annotated[list[int], Field(min_length=6, max_length=6)]
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class Meta(_Model):
+    created: str = Field(description="date the file was written (ISO 8601)")
+    produced_by: str = Field(description="what wrote the file")
+    notes: str = ""
+
+
+class GeometryConfig(_Model):
+    base_radius_mm: float = Field(gt=0, description="radius of the bottom anchor circle")
+    plate_radius_mm: float = Field(gt=0, description="radius of the top anchor circle")
+    anchor_offset_deg: float = Field(gt=0, lt=60, description="anchor angle from its corner")
+    plate_rotation_deg: float = Field(ge=0, le=120, description="top corners vs bottom corners")
+    base_first_corner_deg: float = 0.0
+
+
+class HomeConfig(_Model):
+    x_mm: float = 0.0
+    y_mm: float = 0.0
+    z_mm: float = Field(gt=0)
+    roll_deg: float = 0.0
+    pitch_deg: float = 0.0
+    yaw_deg: float = 0.0
+
+    def pose(self) -> Pose:
+        return Pose.from_mm_deg(**self.model_dump())
+
+
+class StrutConfig(_Model):
+    """Strut length (anchor to anchor) = length_at_zero_mm + mm_per_deg * joint angle."""
+
+    length_at_zero_mm: Six
+    mm_per_deg: Six
+
+    @model_validator(mode="after")
+    def _positive(self) -> StrutConfig:
+        for i, (l0, k) in enumerate(zip(self.length_at_zero_mm, self.mm_per_deg, strict=True)):
+            if l0 <= 0:
+                raise ValueError(f"length_at_zero_mm[{i}] must be > 0 (got {l0})")
+            if k <= 0:
+                raise ValueError(f"mm_per_deg[{i}] must be > 0 (got {k}): lengths must grow")
+        return self
+
+
+class ServoConfig(_Model):
+    ids: SixInts
+    directions: SixInts
+    zero_offset_ticks: SixInts
+    port: str = "/dev/ttyUSB0"
+    baud_rate: int = 4_000_000
+    latency_timer_ms: int = Field(default=1, ge=1, le=16)
+
+    @model_validator(mode="after")
+    def _check(self) -> ServoConfig:
+        if len(set(self.ids)) != 6 or not all(0 <= i <= 252 for i in self.ids):
+            raise ValueError(f"ids must be six distinct ids in 0..252 (got {self.ids})")
+        if any(d not in (-1, 1) for d in self.directions):
+            raise ValueError(f"directions must each be 1 or -1 (got {self.directions})")
+        return self
+
+
+class LimitsConfig(_Model):
+    joint_min_deg: float = 0.0
+    joint_max_deg: float = 270.0
+    max_speed_deg_s: float = Field(default=240.0, gt=0, le=276)
+    min_jacobian_ratio: float = Field(
+        default=0.05, gt=0, lt=1,
+        description="refuse poses whose strut-Jacobian Hadamard ratio falls below this "
+        "fraction of its value at home (a singularity has 0)",
+    )
+
+    @model_validator(mode="after")
+    def _ordered(self) -> LimitsConfig:
+        if self.joint_min_deg >= self.joint_max_deg:
+            raise ValueError(
+                f"joint_min_deg ({self.joint_min_deg}) must be below joint_max_deg "
+                f"({self.joint_max_deg})"
+            )
+        return self
+
+
+class PlatformConfig(_Model):
+    """``calibration/platform.toml``."""
+
+    schema_version: Literal[1] = 1
+    backend: Literal["sim", "hardware"] = "sim"
+    meta: Meta
+    geometry: GeometryConfig
+    home: HomeConfig
+    struts: StrutConfig
+    servos: ServoConfig
+    limits: LimitsConfig = LimitsConfig()
+
+    @property
+    def joint_min(self) -> float:
+        return math.radians(self.limits.joint_min_deg)
+
+    @property
+    def joint_max(self) -> float:
+        return math.radians(self.limits.joint_max_deg)
+
+    @property
+    def max_speed(self) -> float:
+        return math.radians(self.limits.max_speed_deg_s)
+
+    @property
+    def length_at_zero(self) -> np.ndarray:
+        return np.asarray(self.struts.length_at_zero_mm) / 1000.0
+
+    @property
+    def length_per_rad(self) -> np.ndarray:
+        """Metres of strut length per radian of joint angle."""
+        return np.asarray(self.struts.mm_per_deg) / 1000.0 * (180.0 / math.pi)
+
+
+M = TypeVar("M", bound=BaseModel)
+
+
+def load_toml_model(path: Path, model: type[M], what: str = "file") -> M:
+    """Read and validate one TOML file; every failure is a one-line :class:`ConfigError`."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: {what} not found (create it or pass --calibration DIR)") from None
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read {what}: {exc.strerror}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+    return validate_model(data, model, path, text)
+
+
+def validate_model(data: dict[str, Any], model: type[M], path: Path, text: str) -> M:
+    try:
+        return model.model_validate(data)
+    except ValidationError as exc:
+        raise ConfigError(describe_validation_error(exc, path, text)) from None
+
+
+def describe_validation_error(exc: ValidationError, path: Path, text: str) -> str:
+    """The first validation error as ``file:line: field: problem (got value)``."""
+    err = exc.errors()[0]
+    loc = tuple(err["loc"])
+    field = ".".join(str(p) for p in loc) or "(top level)"
+    line = line_of(text, loc)
+    where = f"{path}:{line}" if line else str(path)
+    message = err["msg"].removeprefix("Value error, ")
+    if err["type"] == "missing":
+        message = "required field is missing"
+    elif err["type"] == "extra_forbidden":
+        message = "unknown field (check the spelling)"
+    got = err.get("input")
+    suffix = f" (got {got!r})" if err["type"] not in ("missing", "model_type") and _short(got) else ""
+    return f"{where}: {field}: {message}{suffix}"
+
+
+def _short(value: Any) -> bool:
+    return not isinstance(value, dict) and len(repr(value)) <= 60
+
+
+_TABLE = re.compile(r"^\s*\[+\s*([^\]]+?)\s*\]+")
+
+
+def line_of(text: str, loc: tuple[Any, ...]) -> int | None:
+    """Best-effort line number of a validation location in a TOML text (1-based).
+
+    Finds the table whose dotted name is the longest matching prefix of ``loc`` and then the key
+    inside it; falls back to the table header, so a missing key still points at its table.
+    """
+    keys = [str(p) for p in loc if not isinstance(p, int)]
+    table: list[str] = []
+    header_line: int | None = None
+    for number, raw in enumerate(text.splitlines(), start=1):
+        line = raw.split("#", 1)[0]
+        if match := _TABLE.match(line):
+            table = [part.strip().strip('"') for part in match.group(1).split(".")]
+            if keys[: len(table)] == table:
+                header_line = number
+            continue
+        if len(keys) > len(table) and keys[: len(table)] == table:
+            key = keys[len(table)]
+            if re.match(rf"^\s*\"?{re.escape(key)}\"?\s*=", line):
+                return number
+    return header_line
+
+
+def load_platform_config(calibration_dir: Path) -> PlatformConfig:
+    return load_toml_model(calibration_dir / PLATFORM_FILE, PlatformConfig, "platform calibration")
+
+
+def update_toml(path: Path, updates: dict[tuple[str, ...], Any], produced_by: str) -> None:
+    """Set values in a TOML file in place, keeping comments, and stamp ``[meta]``.
+
+    ``updates`` maps a key path such as ``("servos", "zero_offset_ticks")`` to its new value.
+    The file is written to a temporary sibling and renamed, so an interrupted write never leaves
+    a half-written calibration behind.
+    """
+    document = tomlkit.parse(path.read_text(encoding="utf-8"))
+    for keys, value in {**updates, ("meta", "created"): today(),
+                        ("meta", "produced_by"): produced_by}.items():
+        table: Any = document
+        for key in keys[:-1]:
+            if key not in table:
+                table[key] = tomlkit.table()
+            table = table[key]
+        table[keys[-1]] = value
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(tomlkit.dumps(document), encoding="utf-8")
+    tmp.replace(path)
+
+
+def today() -> str:
+    return dt.date.today().isoformat()

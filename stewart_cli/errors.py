@@ -1,0 +1,53 @@
+"""The exceptions an operator can see.
+
+Every error that reaches the CLI is a :class:`StewartError` whose message is one line saying what
+went wrong, where (file and line, field, servo, joint) and what to do; the CLI prints it without a
+traceback and exits non-zero. Anything else escaping is a bug.
+"""
+
+
+class StewartError(Exception):
+    """Base of all operator-facing errors; ``str(error)`` is the one-line message."""
+
+    exit_code = 1
+
+
+class ConfigError(StewartError):
+    """A calibration or trajectory file is missing, malformed or out of range."""
+
+    exit_code = 2
+
+
+class UnreachablePoseError(StewartError):
+    """A requested pose is outside the joint limits or near a singularity; nothing moved."""
+
+    exit_code = 3
+
+
+class LimitError(StewartError):
+    """A joint command outside the calibrated limits reached the platform and was refused."""
+
+    exit_code = 3
+
+
+class EStopError(StewartError):
+    """The emergency stop is latched; motion is refused until it is reset."""
+
+    exit_code = 4
+
+
+class PlatformFault(StewartError):
+    """The hardware (or its twin) reported a fault: servo error bits, a bus failure, a buckle."""
+
+    exit_code = 5
+
+    def __init__(self, message: str, servo_id: int | None = None, fault: str | None = None):
+        super().__init__(message)
+        self.servo_id = servo_id
+        self.fault = fault
+
+
+class BackendError(StewartError):
+    """The backend could not be opened (wrong port, no device, unknown backend name)."""
+
+    exit_code = 6

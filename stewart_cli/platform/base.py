@@ -1,0 +1,189 @@
+"""The one synchronous hardware abstraction: Platform, its Clock, and the values it returns.
+
+Synchronous on purpose: a control loop is easiest to reason about when read, compute and write
+happen in order on one thread. Every backend (the real bus and camera, the digital twin)
+implements the small ``_``-prefixed hooks; the public methods here are where the safety rules
+live, so no backend can skip them: commands are checked against the calibrated joint limits
+before anything moves, and a latched emergency stop refuses every command until it is reset.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from stewart_cli.config import PlatformConfig
+from stewart_cli.errors import EStopError, LimitError
+from stewart_cli.geometry import Pose
+
+
+class Clock(Protocol):
+    """Time as the platform sees it: wall time on hardware, simulated time on the twin."""
+
+    def now(self) -> float:
+        """Seconds since the platform connected."""
+        ...
+
+    def sleep_until(self, t: float) -> None:
+        """Return at time ``t``; the simulated clock advances the physics instead of sleeping."""
+        ...
+
+
+class WallClock:
+    def __init__(self) -> None:
+        self._start = time.perf_counter()
+
+    def now(self) -> float:
+        return time.perf_counter() - self._start
+
+    def sleep_until(self, t: float) -> None:
+        delay = t - self.now()
+        if delay > 0:
+            time.sleep(delay)
+
+
+@dataclass(frozen=True, slots=True)
+class JointState:
+    """Present state of the six servos, in calibrated SI units."""
+
+    stamp: float  # s, platform clock, when the state was sampled
+    angles: np.ndarray  # rad, calibrated joint angles
+    velocities: np.ndarray  # rad/s
+    currents: np.ndarray  # A
+    temperatures: np.ndarray  # degrees Celsius
+    hardware_errors: tuple[int, ...] = (0, 0, 0, 0, 0, 0)  # Hardware Error Status bits per servo
+
+
+@dataclass(frozen=True, slots=True)
+class Observation:
+    """What the camera pipeline reports; None fields were not seen in that frame."""
+
+    stamp: float  # s, platform clock, capture time of the frame it came from
+    plate_pose: Pose | None  # plate frame U in base frame L
+    ball: np.ndarray | None = None  # (2,) m, ball centre in the plate frame (x, y)
+    ball_velocity: np.ndarray | None = None  # (2,) m/s, plate frame
+    frame: np.ndarray | None = field(default=None, repr=False)  # the image, when rendered
+
+
+class Platform(ABC):
+    """A soft Stewart platform, real or simulated. Use as a context manager."""
+
+    name: str = "platform"
+
+    def __init__(self, config: PlatformConfig, clock: Clock):
+        self.config = config
+        self.clock = clock
+        self._estop_reason: str | None = None
+        self._estop_lock = threading.Lock()
+        self._connected = False
+
+    # ------------------------------------------------------------------ lifecycle
+    def connect(self) -> None:
+        if not self._connected:
+            self._connect()
+            self._connected = True
+
+    def close(self) -> None:
+        if self._connected:
+            self._connected = False
+            self._close()
+
+    def __enter__(self) -> Platform:
+        self.connect()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    @property
+    def connected(self) -> bool:
+        return self._connected
+
+    # ------------------------------------------------------------------ commands
+    def enable_torque(self) -> None:
+        self._require_not_stopped()
+        self._set_torque(True)
+
+    def disable_torque(self) -> None:
+        self._set_torque(False)
+
+    def command_joints(self, angles: np.ndarray) -> None:
+        """Write goal joint angles (rad); refused unless every joint is within its limits."""
+        self._require_not_stopped()
+        goal = np.asarray(angles, dtype=float)
+        check_joint_limits(self.config, goal)
+        self._write_goal(goal)
+
+    def read_joints(self) -> JointState:
+        return self._read_joints()
+
+    def observe(self) -> Observation:
+        """The latest camera observation (its ``stamp`` says how fresh it is)."""
+        return self._observe()
+
+    def emergency_stop(self, reason: str = "emergency stop") -> None:
+        """Latch the stop and halt the servos; safe to call from any thread, any number of times."""
+        with self._estop_lock:
+            if self._estop_reason is None:
+                self._estop_reason = reason
+        self._halt()
+
+    def reset_emergency_stop(self) -> None:
+        with self._estop_lock:
+            self._estop_reason = None
+
+    @property
+    def estop_reason(self) -> str | None:
+        return self._estop_reason
+
+    def _require_not_stopped(self) -> None:
+        if self._estop_reason is not None:
+            raise EStopError(
+                f"emergency stop latched ({self._estop_reason}); run 'stewart estop reset' "
+                "once the platform is safe"
+            )
+
+    # ------------------------------------------------------------------ backend hooks
+    @abstractmethod
+    def _connect(self) -> None: ...
+
+    @abstractmethod
+    def _close(self) -> None: ...
+
+    @abstractmethod
+    def _set_torque(self, enabled: bool) -> None: ...
+
+    @abstractmethod
+    def _write_goal(self, angles: np.ndarray) -> None: ...
+
+    @abstractmethod
+    def _read_joints(self) -> JointState: ...
+
+    @abstractmethod
+    def _observe(self) -> Observation: ...
+
+    @abstractmethod
+    def _halt(self) -> None:
+        """Stop moving now: hold the present position (or drop torque where configured)."""
+
+
+def check_joint_limits(config: PlatformConfig, angles: np.ndarray) -> None:
+    """Raise :class:`LimitError` naming the first joint outside the calibrated range."""
+    if angles.shape != (6,):
+        raise LimitError(f"a joint command needs 6 angles (got shape {angles.shape})")
+    lo, hi = config.joint_min, config.joint_max
+    for i, q in enumerate(angles):
+        if not math.isfinite(q):
+            raise LimitError(f"joint {i + 1} command is not a finite number; nothing was sent")
+        if q < lo - 1e-9 or q > hi + 1e-9:
+            raise LimitError(
+                f"joint {i + 1} command {math.degrees(q):.1f} deg is outside "
+                f"[{config.limits.joint_min_deg:.1f}, {config.limits.joint_max_deg:.1f}] deg; "
+                "nothing was sent"
+            )

@@ -1,0 +1,82 @@
+"""Session: calibration, kinematics and the backend connection, opened once.
+
+The CLI opens a Session per command; the REPL keeps one alive across commands, so the backend
+connection (a serial port, the twin's state) and loaded models survive between lines. Everything
+is opened lazily: `stewart ik` never touches a backend, `stewart --help` loads nothing.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+from pathlib import Path
+
+from stewart_cli.config import DEFAULT_CALIBRATION_DIR, PlatformConfig, load_platform_config
+from stewart_cli.errors import BackendError
+from stewart_cli.kinematics.rigid import RigidKinematics
+from stewart_cli.platform.base import Platform
+
+BACKENDS = ("sim", "hardware")
+
+
+@dataclass(frozen=True)
+class SessionOptions:
+    calibration_dir: Path = DEFAULT_CALIBRATION_DIR
+    backend: str | None = None  # None: the calibration's `backend`
+    port: str | None = None  # None: the calibration's `servos.port`
+    seed: int = 0
+    realtime: bool = False
+
+
+class Session:
+    def __init__(self, options: SessionOptions | None = None):
+        self.options = options or SessionOptions()
+        self._platform: Platform | None = None
+
+    @cached_property
+    def config(self) -> PlatformConfig:
+        return load_platform_config(self.options.calibration_dir)
+
+    @cached_property
+    def kinematics(self) -> RigidKinematics:
+        return RigidKinematics(self.config)
+
+    @property
+    def backend_name(self) -> str:
+        return self.options.backend or self.config.backend
+
+    @property
+    def platform(self) -> Platform:
+        """The connected backend, opened on first use."""
+        if self._platform is None:
+            platform = open_platform(self.backend_name, self.config, self.options)
+            platform.connect()
+            self._platform = platform
+        return self._platform
+
+    @property
+    def has_platform(self) -> bool:
+        return self._platform is not None
+
+    def close(self) -> None:
+        if self._platform is not None:
+            platform, self._platform = self._platform, None
+            platform.close()
+
+    def __enter__(self) -> Session:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def open_platform(name: str, config: PlatformConfig, options: SessionOptions) -> Platform:
+    if name == "sim":
+        from stewart_cli.sim.platform import SimPlatform
+
+        return SimPlatform(config, seed=options.seed, realtime=options.realtime)
+    if name == "hardware":
+        from stewart_cli.platform.hardware import HardwarePlatform
+
+        return HardwarePlatform(config, port=options.port or config.servos.port)
+    raise BackendError(f"unknown backend {name!r}; choose one of {', '.join(BACKENDS)}")
