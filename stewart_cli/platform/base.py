@@ -127,6 +127,10 @@ class Platform(ABC):
         """The latest camera observation (its ``stamp`` says how fresh it is)."""
         return self._observe()
 
+    def halt(self) -> None:
+        """Stop moving and hold the present position (Ctrl-C); unlike the e-stop, not latched."""
+        self._halt()
+
     def emergency_stop(self, reason: str = "emergency stop") -> None:
         """Latch the stop and halt the servos; safe to call from any thread, any number of times."""
         with self._estop_lock:

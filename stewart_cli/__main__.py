@@ -1,0 +1,3 @@
+from stewart_cli.cli.main import main
+
+main()

@@ -1,0 +1,63 @@
+"""The command tree shared by `stewart ...` and `stewart shell`.
+
+Each command group lives in its own module and is registered here; the REPL dispatches every
+line to this same tree, so the two can never drift apart.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+
+from stewart_cli.cli import config_cmds, kinematics_cmds, motion_cmds, shell_cmd
+from stewart_cli.cli.context import CliState
+
+app = typer.Typer(
+    name="stewart",
+    help="Operate a soft Stewart platform (HSA struts, XM430 servos, AprilTag camera), "
+    "real or simulated.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+    rich_markup_mode=None,
+    context_settings={"help_option_names": ["-h", "--help"]},
+)
+
+
+@app.callback()
+def main_options(
+    ctx: typer.Context,
+    backend: Annotated[
+        Optional[str],  # noqa: UP045 - typer needs Optional at runtime on 3.11
+        typer.Option(help="Backend: sim (digital twin) or hardware. Default: the calibration's."),
+    ] = None,
+    calibration: Annotated[
+        Path, typer.Option(help="Calibration folder (platform.toml and friends).")
+    ] = Path("calibration"),
+    port: Annotated[
+        Optional[str],  # noqa: UP045
+        typer.Option(help="Serial port of the servo bus (hardware backend)."),
+    ] = None,
+    seed: Annotated[int, typer.Option(help="Random seed of the simulated platform.")] = 0,
+    realtime: Annotated[
+        bool, typer.Option(help="Run the simulated platform at wall-clock speed.")
+    ] = False,
+    runs: Annotated[Path, typer.Option(help="Folder for recordings.")] = Path("runs"),
+    record: Annotated[bool, typer.Option(help="Record runs that move the platform.")] = True,
+) -> None:
+    if ctx.obj is not None:  # inside `stewart shell`: the Session is already open
+        return
+    from stewart_cli.session import BACKENDS, SessionOptions
+
+    if backend is not None and backend not in BACKENDS:
+        raise typer.BadParameter(f"choose one of {', '.join(BACKENDS)}", param_hint="--backend")
+    ctx.obj = CliState(
+        SessionOptions(calibration, backend, port, seed, realtime), runs_dir=runs, record=record
+    )
+    ctx.call_on_close(ctx.obj.close)
+
+
+for module in (kinematics_cmds, motion_cmds, config_cmds, shell_cmd):
+    module.register(app)

@@ -1,0 +1,99 @@
+"""`stewart ik`, `stewart fk`, `stewart geometry`: the rigid model, no backend needed."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+import typer
+
+from stewart_cli.cli.context import JsonFlag, emit, state, table
+from stewart_cli.cli.pose_options import PITCH, ROLL, YAW, X, Y, Z, pose_from_flags
+
+
+def register(app: typer.Typer) -> None:
+    app.command("ik")(ik)
+    app.command("fk")(fk)
+    app.command("geometry")(geometry)
+
+
+def ik(ctx: typer.Context, x: X = 0.0, y: Y = 0.0, z: Z = None, roll: ROLL = 0.0,
+       pitch: PITCH = 0.0, yaw: YAW = 0.0, json: JsonFlag = False) -> None:
+    """Joint angles and strut lengths for a pose (rigid IK), or why it is unreachable."""
+    import math
+
+    session = state(ctx).session
+    pose = pose_from_flags(session.config.home.z_mm, x, y, z, roll, pitch, yaw)
+    solution = session.kinematics.ik(pose)
+    data: dict[str, object] = {
+        "status": solution.status,
+        "pose": pose.to_mm_deg(),
+        "joints_deg": None if solution.joints is None
+        else [round(math.degrees(q), 6) for q in solution.joints],
+        "strut_lengths_mm": None if solution.lengths is None
+        else [round(v * 1000.0, 6) for v in solution.lengths],
+    }
+    if not solution.ok:
+        data["reason"] = solution.reason
+
+    def render(out) -> None:  # noqa: ANN001
+        style = "green" if solution.ok else "red"
+        out.print(f"[{style}]{solution.status}[/]" + (f": {solution.reason}" if solution.reason
+                                                      else ""))
+        if solution.joints is not None:
+            rows = [[i + 1, data["joints_deg"][i], data["strut_lengths_mm"][i]] for i in range(6)]
+            out.print(table("rigid IK", ["joint", "angle (deg)", "strut length (mm)"], rows))
+
+    emit(json, data, render)
+    if not solution.ok:
+        raise typer.Exit(3)
+
+
+def fk(
+    ctx: typer.Context,
+    joints: Annotated[list[float], typer.Argument(help="Six joint angles J1..J6 in degrees.")],
+    json: JsonFlag = False,
+) -> None:
+    """Plate pose for six joint angles (rigid FK, Newton from home)."""
+    import math
+
+    import numpy as np
+
+    from stewart_cli.errors import StewartError
+
+    if len(joints) != 6:
+        raise StewartError(f"fk needs exactly 6 joint angles in degrees (got {len(joints)})")
+    session = state(ctx).session
+    solution = session.kinematics.fk(np.radians(joints))
+    data = {
+        "status": solution.status,
+        "pose": solution.pose.to_mm_deg(),
+        "iterations": solution.iterations,
+        "residual_mm": solution.residual_m * 1000.0 if math.isfinite(solution.residual_m)
+        else None,
+    }
+
+    def render(out) -> None:  # noqa: ANN001
+        out.print(f"{solution.status} in {solution.iterations} iterations")
+        rows = [[k, v] for k, v in solution.pose.to_mm_deg().items()]
+        out.print(table("rigid FK", ["axis", "value (mm | deg)"], rows))
+
+    emit(json, data, render)
+    if not solution.converged:
+        raise typer.Exit(3)
+
+
+def geometry(ctx: typer.Context, json: JsonFlag = False) -> None:
+    """Anchor points of the base and the plate, each in its own plate's frame (mm)."""
+    kin = state(ctx).session.kinematics
+    base = (kin.base_anchors * 1000.0).round(4).tolist()
+    plate = (kin.plate_anchors * 1000.0).round(4).tolist()
+    data = {"base_anchors_mm": base, "plate_anchors_mm": plate,
+            "home": kin.home.to_mm_deg()}
+
+    def render(out) -> None:  # noqa: ANN001
+        rows = [[i + 1, *base[i][:2], *plate[i][:2]] for i in range(6)]
+        out.print(table("anchors (z = 0 in each plate's frame)",
+                        ["strut", "base x (mm)", "base y (mm)", "plate x (mm)", "plate y (mm)"],
+                        rows))
+
+    emit(json, data, render)

@@ -1,0 +1,131 @@
+"""`stewart move`, `home`, `status`, `estop`: commands that talk to the backend."""
+
+from __future__ import annotations
+
+import contextlib
+from typing import TYPE_CHECKING, Annotated, Any
+
+import typer
+
+from stewart_cli.cli.context import CliState, JsonFlag, emit, state, table
+from stewart_cli.cli.pose_options import PITCH, ROLL, YAW, X, Y, Z, pose_from_flags
+
+if TYPE_CHECKING:
+    from stewart_cli.experiments.move import MoveResult
+    from stewart_cli.record import Recorder
+
+
+def register(app: typer.Typer) -> None:
+    app.command("move")(move)
+    app.command("home")(home)
+    app.command("status")(status)
+    app.command("estop")(estop)
+
+
+def recorder_for(cli: CliState, kind: str, **meta: Any) -> contextlib.AbstractContextManager:
+    """A Recorder for a run that moves the platform (or a null context with --no-record)."""
+    if not cli.record:
+        return contextlib.nullcontext(None)
+    from stewart_cli.record import Recorder, new_run_path
+
+    session = cli.session
+    return Recorder(
+        new_run_path(kind, cli.runs_dir),
+        kind,
+        {"backend": session.backend_name, "calibration": str(session.options.calibration_dir),
+         "seed": session.options.seed, **meta},
+    )
+
+
+def _run_move(ctx: typer.Context, kind: str, pose_target, as_json: bool) -> None:  # noqa: ANN001
+    from stewart_cli.experiments.move import move_to_pose
+
+    cli = state(ctx)
+    session = cli.session
+    solution = session.kinematics.ik(pose_target)  # refuse before the backend is even opened
+    if not solution.ok:
+        from stewart_cli.errors import UnreachablePoseError
+
+        raise UnreachablePoseError(f"pose unreachable: {solution.reason}; nothing moved")
+    with recorder_for(cli, kind, target=pose_target.to_mm_deg()) as recorder:
+        result = move_to_pose(session.platform, session.kinematics, pose_target, recorder)
+    _print_move(result, recorder, as_json)
+
+
+def _print_move(result: MoveResult, recorder: Recorder | None, as_json: bool) -> None:
+    data = {**result.summary(), "recording": str(recorder.path) if recorder else None}
+
+    def render(out) -> None:  # noqa: ANN001
+        reached = result.reached.to_mm_deg() if result.reached else {}
+        rows = [[k, v, reached.get(k), result.error.get(k)]
+                for k, v in result.target.to_mm_deg().items()]
+        out.print(table(f"move ({result.move.duration_s:.2f} s)",
+                        ["axis", "commanded (mm|deg)", "reached (mm|deg)", "error (mm|deg)"], rows))
+        if result.reached is None:
+            out.print("[yellow]the camera did not see the plate: reached pose unknown[/]")
+        if recorder:
+            out.print(f"recording: {recorder.path}")
+
+    emit(as_json, data, render)
+
+
+def move(ctx: typer.Context, x: X = 0.0, y: Y = 0.0, z: Z = None, roll: ROLL = 0.0,
+         pitch: PITCH = 0.0, yaw: YAW = 0.0, json: JsonFlag = False) -> None:
+    """Move the plate to a pose with the rigid IK; report commanded, reached and error."""
+    target = pose_from_flags(state(ctx).session.config.home.z_mm, x, y, z, roll, pitch, yaw)
+    _run_move(ctx, "move", target, json)
+
+
+def home(ctx: typer.Context, json: JsonFlag = False) -> None:
+    """Move to the calibrated home (neutral) pose."""
+    _run_move(ctx, "home", state(ctx).session.kinematics.home, json)
+
+
+def status(ctx: typer.Context, json: JsonFlag = False) -> None:
+    """Backend, e-stop, present joint state and the observed plate pose."""
+    import math
+
+    session = state(ctx).session
+    platform = session.platform
+    joints = platform.read_joints()
+    observation = platform.observe()
+    data = {
+        "backend": session.backend_name,
+        "estop": platform.estop_reason,
+        "time_s": joints.stamp,
+        "joints_deg": [round(math.degrees(q), 4) for q in joints.angles],
+        "velocities_deg_s": [round(math.degrees(v), 4) for v in joints.velocities],
+        "currents_a": [round(float(c), 4) for c in joints.currents],
+        "temperatures_c": [round(float(c), 2) for c in joints.temperatures],
+        "hardware_errors": list(joints.hardware_errors),
+        "plate_pose": observation.plate_pose.to_mm_deg() if observation.plate_pose else None,
+    }
+
+    def render(out) -> None:  # noqa: ANN001
+        out.print(f"backend {session.backend_name}; e-stop "
+                  f"{platform.estop_reason or 'clear'}; t = {joints.stamp:.3f} s")
+        rows = [[i + 1, data["joints_deg"][i], data["velocities_deg_s"][i],
+                 data["currents_a"][i], data["temperatures_c"][i], data["hardware_errors"][i]]
+                for i in range(6)]
+        out.print(table("joints", ["joint", "angle (deg)", "velocity (deg/s)", "current (A)",
+                                   "temperature (C)", "error bits"], rows))
+        pose = data["plate_pose"]
+        out.print("plate: " + (", ".join(f"{k} {v:.2f}" for k, v in pose.items()) if pose
+                               else "not seen"))
+
+    emit(json, data, render)
+
+
+def estop(
+    ctx: typer.Context,
+    reset: Annotated[bool, typer.Option("--reset", help="Clear a latched stop.")] = False,
+    json: JsonFlag = False,
+) -> None:
+    """Emergency stop: halt the servos and refuse motion until `estop --reset`."""
+    platform = state(ctx).session.platform
+    if reset:
+        platform.reset_emergency_stop()
+    else:
+        platform.emergency_stop("operator e-stop")
+    data = {"estop": platform.estop_reason}
+    emit(json, data, lambda out: out.print(f"e-stop: {platform.estop_reason or 'clear'}"))
