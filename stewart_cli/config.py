@@ -155,7 +155,9 @@ def load_toml_model(path: Path, model: type[M], what: str = "file") -> M:
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
-        raise ConfigError(f"{path}: {what} not found (create it or pass --calibration DIR)") from None
+        raise ConfigError(
+            f"{path}: {what} not found (create it or pass --calibration DIR)"
+        ) from None
     except OSError as exc:
         raise ConfigError(f"{path}: cannot read {what}: {exc.strerror}") from None
     try:
@@ -185,7 +187,8 @@ def describe_validation_error(exc: ValidationError, path: Path, text: str) -> st
     elif err["type"] == "extra_forbidden":
         message = "unknown field (check the spelling)"
     got = err.get("input")
-    suffix = f" (got {got!r})" if err["type"] not in ("missing", "model_type") and _short(got) else ""
+    shown = err["type"] not in ("missing", "model_type") and _short(got)
+    suffix = f" (got {got!r})" if shown else ""
     return f"{where}: {field}: {message}{suffix}"
 
 

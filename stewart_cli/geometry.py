@@ -94,7 +94,7 @@ class Pose:
         return transform
 
     def is_finite(self) -> bool:
-        return all(math.isfinite(v) for v in (self.x, self.y, self.z, self.roll, self.pitch, self.yaw))
+        return all(map(math.isfinite, (self.x, self.y, self.z, self.roll, self.pitch, self.yaw)))
 
 
 def rotation_matrix(roll: float, pitch: float, yaw: float) -> np.ndarray:

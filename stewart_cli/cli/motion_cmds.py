@@ -20,6 +20,7 @@ def register(app: typer.Typer) -> None:
     app.command("home")(home)
     app.command("status")(status)
     app.command("estop")(estop)
+    app.command("demo")(demo)
 
 
 def recorder_for(cli: CliState, kind: str, **meta: Any) -> contextlib.AbstractContextManager:
@@ -129,3 +130,32 @@ def estop(
         platform.emergency_stop("operator e-stop")
     data = {"estop": platform.estop_reason}
     emit(json, data, lambda out: out.print(f"e-stop: {platform.estop_reason or 'clear'}"))
+
+
+def demo(ctx: typer.Context, json: JsonFlag = False) -> None:
+    """Tour the six axes and return home (the first thing to run on a new setup)."""
+    from stewart_cli.experiments.demo import run_demo
+
+    cli = state(ctx)
+    session = cli.session
+    with recorder_for(cli, "demo") as recorder:
+        results = run_demo(session.platform, session.kinematics, recorder)
+    worst = {key: max(abs(r.error.get(key, 0.0)) for r in results)
+             for key in results[0].target.to_mm_deg()}
+    data = {"moves": [r.summary() for r in results], "worst_error": worst,
+            "recording": str(recorder.path) if recorder else None}
+
+    def render(out) -> None:  # noqa: ANN001
+        rows = []
+        for r in results:
+            target = r.target.to_mm_deg()
+            rows.append([*(round(v, 1) for v in target.values()),
+                         max(abs(r.error.get(k, 0.0)) for k in list(target)[:3]),
+                         max(abs(r.error.get(k, 0.0)) for k in list(target)[3:])])
+        out.print(table(f"demo on the {session.backend_name} backend",
+                        ["x (mm)", "y (mm)", "z (mm)", "roll (deg)", "pitch (deg)", "yaw (deg)",
+                         "max pos err (mm)", "max rot err (deg)"], rows))
+        if recorder:
+            out.print(f"recording: {recorder.path}")
+
+    emit(json, data, render)

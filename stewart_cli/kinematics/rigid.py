@@ -30,6 +30,7 @@ import numpy as np
 from stewart_cli.config import PlatformConfig
 from stewart_cli.geometry import Pose
 
+BATCH_CHUNK = 8192  # poses per chunk: keeps the working set in cache
 PAIR_A = (0, 2, 4)  # one strut of each pair: their (u_z, m_x, m_y) block is invertible
 PAIR_C = (1, 3, 5)
 
@@ -66,14 +67,21 @@ class IKBatch:
     """N poses through the IK. Rows with a non-OK code must not be commanded."""
 
     joints: np.ndarray  # rad, (N, 6); zeros where non-finite
-    lengths: np.ndarray  # m, (N, 6)
     reach: np.ndarray  # (N,) uint8 Reach codes
     worst_joint: np.ndarray  # (N,) index of the joint furthest out of its limit, -1 if none
     singularity_ratio: np.ndarray  # (N,) Hadamard ratio / ratio at home
+    length_at_zero: np.ndarray  # (6,) m, the calibrated length map
+    length_per_rad: np.ndarray  # (6,) m/rad
 
     @property
     def ok(self) -> np.ndarray:
         return self.reach == Reach.OK
+
+    @property
+    def lengths(self) -> np.ndarray:
+        """(N, 6) strut lengths in m, from the joints (computed on demand: a fresh 100k x 6
+        array costs more in page faults than the whole IK)."""
+        return self.length_at_zero + self.length_per_rad * self.joints
 
 
 @dataclass(frozen=True, slots=True)
@@ -104,8 +112,9 @@ class RigidKinematics:
         sign = np.array([-1.0, 1.0, -1.0, 1.0, -1.0, 1.0])  # alternates within a pair
         base_angles = corner + sign * offset
         plate_angles = corner + sign * (plate_rotation - offset)
-        self.base_anchors = np.c_[rb * np.cos(base_angles), rb * np.sin(base_angles), np.zeros(6)]
-        self.plate_anchors = np.c_[rp * np.cos(plate_angles), rp * np.sin(plate_angles), np.zeros(6)]
+        zeros = np.zeros(6)
+        self.base_anchors = np.c_[rb * np.cos(base_angles), rb * np.sin(base_angles), zeros]
+        self.plate_anchors = np.c_[rp * np.cos(plate_angles), rp * np.sin(plate_angles), zeros]
         self.base_radius = rb
         self.length_at_zero = config.length_at_zero
         self.length_per_rad = config.length_per_rad
@@ -121,10 +130,22 @@ class RigidKinematics:
         self._det_a_const = float(np.linalg.det(a_const))
         self._k_matrix = c_const @ np.linalg.inv(a_const)
         self._bhat = bhat
-        self._home_ratio = 1.0
-        self._home_ratio = self._hadamard_ratio_batch(self.strut_vectors_batch(
-            self.home.as_array()[None, :]))[0]
+        self._home_ratio = 1.0  # the ratio at home normalises every later one
+        self._home_ratio = _pure_ik(_PureConstants.build(self), self.home)[2]
         self._pure = _PureConstants.build(self)
+        self._home_jacobian_inverse = np.linalg.inv(self.jacobian(self.home))
+        self._home_lengths = np.array(_pure_ik(self._pure, self.home)[1])
+        self._home_rotation = self.home.rotation_matrix().tolist()
+        # (6,) rows for the outer products of the chunked batch path
+        self._px, self._py = self.plate_anchors[:, 0].copy(), self.plate_anchors[:, 1].copy()
+        self._bx, self._by = self.base_anchors[:, 0].copy(), self.base_anchors[:, 1].copy()
+        # per-strut constants pre-expanded to a chunk: a (6, 1) broadcast is 2x slower
+        def full(values: np.ndarray) -> np.ndarray:
+            return np.repeat(values[:, None], BATCH_CHUNK, axis=1)
+
+        self._bhx_full, self._bhy_full = full(bhat[:, 0]), full(bhat[:, 1])
+        self._inv_k_full = full(1.0 / self.length_per_rad)
+        self._l0_over_k_full = full(self.length_at_zero / self.length_per_rad)
 
     # ---------------------------------------------------------------- single pose, pure Python
     def ik(self, pose: Pose) -> IKSolution:
@@ -180,29 +201,83 @@ class RigidKinematics:
         return vectors
 
     def ik_batch(self, poses: np.ndarray) -> IKBatch:
-        """Joint angles and reachability for (N, 6) poses (x, y, z m; roll, pitch, yaw rad)."""
+        """Joint angles and reachability for (N, 6) poses (x, y, z m; roll, pitch, yaw rad).
+
+        Works in cache-sized chunks with struts along the first axis (6, n): numpy reductions
+        and broadcasts across that axis are several times faster than across the last.
+        """
         poses = np.atleast_2d(np.asarray(poses, dtype=float))
+        count = len(poses)
+        joints_t = np.empty((6, count))  # struts first; returned as a transposed view
+        ratio = np.empty(count)
+        for first in range(0, count, BATCH_CHUNK):
+            part = slice(first, first + BATCH_CHUNK)
+            self._ik_chunk(poses[part].T, joints_t[:, part], ratio[part])
+        joints = joints_t.T
         finite = np.isfinite(poses).all(axis=1)
-        safe = np.where(finite[:, None], poses, self.home.as_array())
-        vectors = self.strut_vectors_batch(safe)
-        lengths = np.sqrt(np.einsum("nki,nki->nk", vectors, vectors))
-        joints = (lengths - self.length_at_zero) / self.length_per_rad
-        ratio = self._hadamard_ratio_batch(vectors, lengths)
-        below = np.maximum(self.joint_min - joints, 0.0)
-        above = np.maximum(joints - self.joint_max, 0.0)
-        excess = np.maximum(below, above)
-        worst = np.argmax(excess, axis=1)
-        out = excess[np.arange(len(poses)), worst] > 0.0
-        reach = np.full(len(poses), Reach.OK, dtype=np.uint8)
+        reach = np.full(count, Reach.OK, dtype=np.uint8)
         reach[ratio < self.min_singularity_ratio] = Reach.NEAR_SINGULARITY
-        worst_below = below[np.arange(len(poses)), worst] > 0.0
-        reach[out & worst_below] = Reach.JOINT_BELOW_MIN
-        reach[out & ~worst_below] = Reach.JOINT_ABOVE_MAX
-        reach[~finite] = Reach.NON_FINITE
-        joints[~finite] = 0.0
-        lengths[~finite] = 0.0
-        ratio[~finite] = 0.0
-        return IKBatch(joints, lengths, reach, np.where(out, worst, -1), ratio)
+        worst = np.full(count, -1, dtype=np.int64)
+        out = ~((joints.min(axis=1) >= self.joint_min) & (joints.max(axis=1) <= self.joint_max))
+        out &= finite
+        if out.any():  # the worst joint only for the rows that need a reason
+            below = np.maximum(self.joint_min - joints[out], 0.0)
+            above = np.maximum(joints[out] - self.joint_max, 0.0)
+            index = np.argmax(np.maximum(below, above), axis=1)
+            worst[out] = index
+            is_below = below[np.arange(len(index)), index] > 0.0
+            reach[out] = np.where(is_below, Reach.JOINT_BELOW_MIN, Reach.JOINT_ABOVE_MAX)
+        if not finite.all():
+            reach[~finite] = Reach.NON_FINITE
+            joints[~finite] = 0.0
+            ratio[~finite] = 0.0
+        return IKBatch(joints, reach, worst, ratio, self.length_at_zero, self.length_per_rad)
+
+    def _ik_chunk(self, p: np.ndarray, joints: np.ndarray, ratio: np.ndarray) -> None:
+        """Fill (6, n) joints and the (n,) singularity ratio for (6, n) transposed poses."""
+        n = p.shape[1]
+        inv_k, l0_over_k = self._inv_k_full[:, :n], self._l0_over_k_full[:, :n]
+        bhx, bhy = self._bhx_full[:, :n], self._bhy_full[:, :n]
+        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+            x, y, z = p[0], p[1], p[2]
+            cr, sr = np.cos(p[3]), np.sin(p[3])
+            cp, sp = np.cos(p[4]), np.sin(p[4])
+            cy, sy = np.cos(p[5]), np.sin(p[5])
+            spsr = sp * sr
+            c = self._pure
+            outer = np.multiply.outer
+            vx = outer(self._px, cy * cp)
+            vx += outer(self._py, cy * spsr - sy * cr)
+            vx -= np.subtract.outer(self._bx, x)
+            vy = outer(self._px, sy * cp)
+            vy += outer(self._py, sy * spsr + cy * cr)
+            vy -= np.subtract.outer(self._by, y)
+            vz = outer(self._px, -sp)
+            vz += outer(self._py, cp * sr)
+            vz += z
+            vz_sq = vz * vz
+            length_sq = vx * vx
+            length_sq += vy * vy
+            length_sq += vz_sq
+            np.multiply(np.sqrt(length_sq), inv_k, out=joints)
+            joints -= l0_over_k
+            mz = vy * bhx
+            mz -= vx * bhy
+            norm_sq = length_sq + vz_sq
+            norm_sq += mz * mz
+            # Schur complement (module docstring): rows of B~ are struts 0, 2, 4 over their v_z.
+            inv_z = 1.0 / vz[0::2]
+            k = self._k_matrix
+            z_c = vz[1::2]
+            s_x = vx[1::2] - z_c * (k @ (vx[0::2] * inv_z))  # Schur columns, rows = struts 1, 3, 5
+            s_y = vy[1::2] - z_c * (k @ (vy[0::2] * inv_z))
+            s_m = mz[1::2] - z_c * (k @ (mz[0::2] * inv_z))
+            det = (s_x[0] * (s_y[1] * s_m[2] - s_y[2] * s_m[1])
+                   - s_y[0] * (s_x[1] * s_m[2] - s_x[2] * s_m[1])
+                   + s_m[0] * (s_x[1] * s_y[2] - s_x[2] * s_y[1]))
+            det *= vz[0] * vz[2] * vz[4]
+            np.divide(np.abs(det * c.det_scale), np.sqrt(norm_sq.prod(axis=0)), out=ratio)
+            ratio[~((vz[0] > 0) & (vz[2] > 0) & (vz[4] > 0))] = 0.0  # strut below the base
 
     def batch_reason(self, batch: IKBatch, index: int) -> str | None:
         reach = Reach(int(batch.reach[index]))
@@ -212,23 +287,6 @@ class RigidKinematics:
             reach, batch.joints[index], int(batch.worst_joint[index]),
             float(batch.singularity_ratio[index]),
         )
-
-    def _hadamard_ratio_batch(
-        self, vectors: np.ndarray, lengths: np.ndarray | None = None
-    ) -> np.ndarray:
-        """|det J| / prod |J_i| relative to home, for (N, 6, 3) strut vectors (row scale free)."""
-        vx, vy, vz = vectors[..., 0], vectors[..., 1], vectors[..., 2]
-        mz = self._bhat[:, 0] * vy - self._bhat[:, 1] * vx
-        if lengths is None:
-            lengths = np.sqrt(vx * vx + vy * vy + vz * vz)
-        row_norms = np.sqrt(lengths * lengths + vz * vz + mz * mz)
-        a, c = list(PAIR_A), list(PAIR_C)
-        # B rows (pair A) and D rows (pair C) in the columns (u_x, u_y, m_z).
-        b_block = np.stack([vx[:, a], vy[:, a], mz[:, a]], axis=2) / vz[:, a, None]
-        d_block = np.stack([vx[:, c], vy[:, c], mz[:, c]], axis=2)
-        schur = d_block - vz[:, c, None] * np.einsum("ik,nkj->nij", self._k_matrix, b_block)
-        det = self._det_a_const * np.prod(vz[:, a], axis=1) * _det3(schur)
-        return np.abs(det) / np.prod(row_norms, axis=1) / self._home_ratio
 
     # ---------------------------------------------------------------- FK and Jacobian
     def lengths_from_joints(self, joints: np.ndarray) -> np.ndarray:
@@ -249,36 +307,55 @@ class RigidKinematics:
         tolerance_m: float = 1e-12,
         max_iterations: int = 30,
     ) -> FKSolution:
-        """Plate pose for joint angles (rad): Newton on the strut lengths, updates on SO(3)."""
+        """Plate pose for joint angles (rad): Newton on the strut lengths, updates on SO(3).
+
+        Everything but the 6x6 solve runs on plain floats (numpy's per-call overhead on 6x3
+        arrays costs more than the arithmetic); the rotation is kept as a matrix and updated by
+        the exponential of the angular step, so no Euler-angle singularity slows it down.
+        """
         joints = np.asarray(joints, dtype=float)
         start = initial or self.home
         if joints.shape != (6,) or not np.isfinite(joints).all() or not start.is_finite():
             return FKSolution(start if start.is_finite() else self.home, False, 0, math.inf)
-        target = self.lengths_from_joints(joints)
-        rot = start.rotation_matrix()
-        trans = start.translation.copy()
+        c = self._pure
+        target_arr = self.length_at_zero + self.length_per_rad * joints
+        target = target_arr.tolist()
+        if initial is None:  # one linear step from home with its precomputed inverse Jacobian
+            step = (self._home_jacobian_inverse @ (target_arr - self._home_lengths)).tolist()
+            x, y, z = self.home.x + step[0], self.home.y + step[1], self.home.z + step[2]
+            rot = _rotate(step[3], step[4], step[5], self._home_rotation)
+        else:
+            rot = start.rotation_matrix().tolist()
+            x, y, z = start.x, start.y, start.z
         residual = math.inf
-        for iteration in range(1, max_iterations + 1):
-            arms = self.plate_anchors @ rot.T
-            vectors = arms + trans - self.base_anchors
-            lengths = np.sqrt(np.einsum("ki,ki->k", vectors, vectors))
-            error = lengths - target
-            residual = float(np.max(np.abs(error)))
+        for iteration in range(max_iterations + 1):
+            (r00, r01, _), (r10, r11, _), (r20, r21, _) = rot
+            rows, error = [], []
+            residual = 0.0
+            for i in range(6):
+                ax = r00 * c.px[i] + r01 * c.py[i]  # arm R p_i (p_i has z = 0)
+                ay = r10 * c.px[i] + r11 * c.py[i]
+                az = r20 * c.px[i] + r21 * c.py[i]
+                vx, vy, vz = ax + x - c.bx[i], ay + y - c.by[i], az + z
+                length = math.sqrt(vx * vx + vy * vy + vz * vz)
+                e = target[i] - length
+                residual = max(residual, abs(e))
+                error.append(e)
+                ux, uy, uz = vx / length, vy / length, vz / length
+                rows.append((ux, uy, uz, ay * uz - az * uy, az * ux - ax * uz, ax * uy - ay * ux))
             if residual < tolerance_m:
-                return FKSolution(_pose_from(rot, trans), True, iteration - 1, residual)
-            units = vectors / lengths[:, None]
-            jac = np.empty((6, 6))
-            jac[:, :3] = units
-            jac[:, 3:] = _cross_rows(arms, units)
+                return FKSolution(_pose_from(rot, (x, y, z)), True, iteration, residual)
+            if iteration == max_iterations:
+                break
             try:
-                step = np.linalg.solve(jac, -error)
+                step = np.linalg.solve(np.array(rows), np.array(error)).tolist()
             except np.linalg.LinAlgError:
                 break
-            if not np.isfinite(step).all():
+            if not all(math.isfinite(v) for v in step):
                 break
-            trans += step[:3]
-            rot = _rotvec_matrix(step[3:]) @ rot
-        return FKSolution(_pose_from(rot, trans), False, max_iterations, residual)
+            x, y, z = x + step[0], y + step[1], z + step[2]
+            rot = _rotate(step[3], step[4], step[5], rot)
+        return FKSolution(_pose_from(rot, (x, y, z)), False, max_iterations, residual)
 
 
 @dataclass(frozen=True, slots=True)
@@ -382,36 +459,25 @@ def rotation_matrices_fast(euler: np.ndarray) -> np.ndarray:
     return rot
 
 
-def _det3(m: np.ndarray) -> np.ndarray:
-    return (
-        m[:, 0, 0] * (m[:, 1, 1] * m[:, 2, 2] - m[:, 1, 2] * m[:, 2, 1])
-        - m[:, 0, 1] * (m[:, 1, 0] * m[:, 2, 2] - m[:, 1, 2] * m[:, 2, 0])
-        + m[:, 0, 2] * (m[:, 1, 0] * m[:, 2, 1] - m[:, 1, 1] * m[:, 2, 0])
+def _rotate(wx: float, wy: float, wz: float, rot: list[list[float]]) -> list[list[float]]:
+    """exp([w]x) @ rot by Rodrigues' formula, on plain floats."""
+    angle = math.sqrt(wx * wx + wy * wy + wz * wz)
+    if angle < 1e-15:
+        return rot
+    kx, ky, kz = wx / angle, wy / angle, wz / angle
+    s, c = math.sin(angle), 1.0 - math.cos(angle)
+    e = (
+        (1.0 - c * (ky * ky + kz * kz), -s * kz + c * kx * ky, s * ky + c * kx * kz),
+        (s * kz + c * kx * ky, 1.0 - c * (kx * kx + kz * kz), -s * kx + c * ky * kz),
+        (-s * ky + c * kx * kz, s * kx + c * ky * kz, 1.0 - c * (kx * kx + ky * ky)),
     )
+    return [[e[i][0] * rot[0][j] + e[i][1] * rot[1][j] + e[i][2] * rot[2][j] for j in range(3)]
+            for i in range(3)]
 
 
-def _cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise cross product; np.cross costs ~15 us on a 6x3 array."""
-    out = np.empty_like(a)
-    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
-    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
-    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
-    return out
-
-
-def _rotvec_matrix(w: np.ndarray) -> np.ndarray:
-    """Rodrigues' formula for a rotation vector."""
-    angle = math.sqrt(float(w @ w))
-    if angle < 1e-12:
-        return np.eye(3) + np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
-    k = w / angle
-    kx = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
-    return np.eye(3) + math.sin(angle) * kx + (1.0 - math.cos(angle)) * (kx @ kx)
-
-
-def _pose_from(rot: np.ndarray, trans: np.ndarray) -> Pose:
+def _pose_from(rot: list[list[float]], trans: tuple[float, float, float]) -> Pose:
     """Pose from a rotation matrix in the project's convention (closed-form Euler angles)."""
-    pitch = -math.asin(max(-1.0, min(1.0, float(rot[2, 0]))))
-    roll = math.atan2(float(rot[2, 1]), float(rot[2, 2]))
-    yaw = math.atan2(float(rot[1, 0]), float(rot[0, 0]))
-    return Pose(float(trans[0]), float(trans[1]), float(trans[2]), roll, pitch, yaw)
+    pitch = -math.asin(max(-1.0, min(1.0, rot[2][0])))
+    roll = math.atan2(rot[2][1], rot[2][2])
+    yaw = math.atan2(rot[1][0], rot[0][0])
+    return Pose(trans[0], trans[1], trans[2], roll, pitch, yaw)

@@ -1,0 +1,32 @@
+"""Shared fixtures: the shipped calibration, its kinematics, and a scratch calibration folder."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import pytest
+
+from stewart_cli.config import PlatformConfig, load_platform_config
+from stewart_cli.kinematics.rigid import RigidKinematics
+
+REPO = Path(__file__).resolve().parents[1]
+CALIBRATION = REPO / "calibration"
+
+
+@pytest.fixture(scope="session")
+def config() -> PlatformConfig:
+    return load_platform_config(CALIBRATION)
+
+
+@pytest.fixture(scope="session")
+def kinematics(config: PlatformConfig) -> RigidKinematics:
+    return RigidKinematics(config)
+
+
+@pytest.fixture
+def calibration_copy(tmp_path: Path) -> Path:
+    """A writable copy of the shipped calibration folder."""
+    target = tmp_path / "calibration"
+    shutil.copytree(CALIBRATION, target)
+    return target

@@ -1,0 +1,81 @@
+"""The command line as a script would use it: one JSON object per command, clear failures."""
+
+import json
+import math
+
+from clirun import stewart, stewart_process
+from conftest import REPO
+
+
+def one_json(result):
+    lines = result.stdout.strip().splitlines()
+    assert len(lines) == 1, result.stdout
+    return json.loads(lines[0])
+
+
+def test_ik_json_has_the_documented_keys():
+    data = one_json(stewart(["ik", "--x", "10", "--roll", "3", "--json"]))
+    assert data["status"] == "ok" and "reason" not in data
+    assert len(data["joints_deg"]) == 6 and len(data["strut_lengths_mm"]) == 6
+    assert all(0 <= q <= 270 for q in data["joints_deg"])
+
+
+def test_unreachable_ik_exits_non_zero_with_reason():
+    result = stewart(["ik", "--x", "200", "--json"])
+    data = one_json(result)
+    assert result.code == 3 and data["status"] == "unreachable" and "joint" in data["reason"]
+
+
+def test_fk_of_ik_round_trips():
+    ik = one_json(stewart(["ik", "--x", "8", "--y", "-4", "--z", "280", "--yaw", "5", "--json"]))
+    fk = one_json(stewart(["fk", *map(str, ik["joints_deg"]), "--json"]))
+    assert fk["status"] == "converged"
+    assert math.isclose(fk["pose"]["x_mm"], 8, abs_tol=1e-4)
+    assert math.isclose(fk["pose"]["yaw_deg"], 5, abs_tol=1e-4)
+
+
+def test_fk_needs_six_angles():
+    result = stewart(["fk", "1", "2", "3"])
+    assert result.code == 1 and "exactly 6 joint angles" in result.stderr
+
+
+def test_geometry_json_has_six_anchors_per_plate():
+    data = one_json(stewart(["geometry", "--json"]))
+    for key, radius in (("base_anchors_mm", 87.5), ("plate_anchors_mm", 76.0)):
+        assert len(data[key]) == 6
+        assert all(math.isclose(math.hypot(p[0], p[1]), radius, abs_tol=1e-3) for p in data[key])
+
+
+def test_move_reports_commanded_reached_and_error(tmp_path):
+    result = stewart(["--runs", str(tmp_path), "move", "--x", "10", "--pitch", "2", "--json"])
+    data = one_json(result)
+    assert result.code == 0
+    assert data["target"]["x_mm"] == 10 and data["reached"] is not None
+    assert abs(data["error"]["x_mm"]) < 2.0 and abs(data["error"]["pitch_deg"]) < 1.0
+    assert data["recording"].endswith(".rrd")
+
+
+def test_unreachable_move_moves_nothing_and_records_nothing(tmp_path):
+    result = stewart(["--runs", str(tmp_path), "move", "--z", "400"])
+    assert result.code == 3 and "nothing moved" in result.stderr
+    assert not list(tmp_path.glob("*.rrd"))
+
+
+def test_non_number_and_unknown_command_are_one_line_usage_errors():
+    for args in (["ik", "--x", "abc"], ["lift"], ["ik", "--wobble", "1"]):
+        result = stewart(args)
+        assert result.code == 2 and result.stderr.startswith("error: ")
+        assert result.stderr.count("\n") == 1 and "Traceback" not in result.stderr
+
+
+def test_status_and_estop_in_one_session():
+    data = one_json(stewart(["status", "--json"]))
+    assert data["backend"] == "sim" and data["estop"] is None and len(data["joints_deg"]) == 6
+    assert data["plate_pose"] is not None
+
+
+def test_console_script_help_is_quick_and_lists_commands():
+    result = stewart_process(["--help"], cwd=REPO)
+    assert result.code == 0
+    for command in ("ik", "fk", "move", "home", "status", "shell", "config"):
+        assert command in result.stdout

@@ -1,0 +1,75 @@
+"""The Platform contract's safety rules, on the simulated backend."""
+
+import math
+
+import numpy as np
+import pytest
+
+from stewart_cli.errors import EStopError, LimitError, UnreachablePoseError
+from stewart_cli.experiments.move import move_joints, move_to_pose
+from stewart_cli.geometry import Pose
+from stewart_cli.record import Recorder, read_entities
+from stewart_cli.sim.platform import SimPlatform
+
+
+@pytest.fixture
+def platform(config):
+    with SimPlatform(config, seed=1) as sim:
+        yield sim
+
+
+def test_out_of_limit_command_is_refused_and_nothing_moves(platform):
+    before = platform.read_joints().angles.copy()
+    goal = before.copy()
+    goal[3] = math.radians(300)
+    platform.enable_torque()
+    with pytest.raises(LimitError, match="joint 4 command 300.0 deg"):
+        platform.command_joints(goal)
+    with pytest.raises(LimitError, match="joint 2 command is not a finite number"):
+        platform.command_joints(np.array([1.0, math.nan, 1, 1, 1, 1]))
+    platform.clock.sleep_until(platform.clock.now() + 0.5)
+    assert np.allclose(platform.read_joints().angles, before)
+
+
+def test_unreachable_pose_raises_before_anything_moves(platform, kinematics):
+    before = platform.read_joints().angles.copy()
+    with pytest.raises(UnreachablePoseError, match="nothing moved"):
+        move_to_pose(platform, kinematics, Pose.from_mm_deg(z_mm=400))
+    assert np.allclose(platform.read_joints().angles, before)
+
+
+def test_estop_latches_until_reset(platform, kinematics):
+    platform.emergency_stop("test")
+    with pytest.raises(EStopError, match="emergency stop latched"):
+        move_to_pose(platform, kinematics, Pose.from_mm_deg(x_mm=5, z_mm=276.5))
+    platform.emergency_stop("second call is harmless")
+    assert platform.estop_reason == "test"
+    platform.reset_emergency_stop()
+    result = move_to_pose(platform, kinematics, Pose.from_mm_deg(x_mm=5, z_mm=276.5))
+    assert abs(result.error["x_mm"]) < 2.0
+
+
+def test_move_respects_the_speed_limit(platform, config):
+    goal = np.full(6, math.radians(200))
+    move = move_joints(platform, goal)
+    span = np.max(np.abs(goal - move.start))
+    assert move.duration_s >= span / config.max_speed
+    assert np.allclose(move.final.angles, goal, atol=math.radians(0.5))
+
+
+def test_interrupted_run_leaves_a_readable_recording(platform, kinematics, tmp_path):
+    path = tmp_path / "interrupted.rrd"
+    calls = {"n": 0}
+    original = platform.command_joints
+
+    def interrupt_after_some_steps(angles):
+        calls["n"] += 1
+        if calls["n"] == 20:
+            raise KeyboardInterrupt
+        original(angles)
+
+    platform.command_joints = interrupt_after_some_steps
+    with pytest.raises(KeyboardInterrupt), Recorder(path, "move", {"test": True}) as recorder:
+        move_to_pose(platform, kinematics, Pose.from_mm_deg(x_mm=30, z_mm=290), recorder)
+    entities = read_entities(path)
+    assert "/joints/commanded/j1" in entities and "/meta/result" in entities
