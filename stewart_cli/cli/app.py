@@ -31,14 +31,17 @@ def main_options(
     ctx: typer.Context,
     backend: Annotated[
         Optional[str],  # noqa: UP045 - typer needs Optional at runtime on 3.11
-        typer.Option(help="Backend: sim (digital twin) or hardware. Default: the calibration's."),
+        typer.Option(help="Backend: sim (digital twin) or hardware. Default: the calibration's.",
+                     envvar="STEWART_BACKEND"),
     ] = None,
     calibration: Annotated[
-        Path, typer.Option(help="Calibration folder (platform.toml and friends).")
+        Path, typer.Option(help="Calibration folder (platform.toml and friends).",
+                           envvar="STEWART_CALIBRATION")
     ] = Path("calibration"),
     port: Annotated[
         Optional[str],  # noqa: UP045
-        typer.Option(help="Serial port of the servo bus (hardware backend)."),
+        typer.Option(help="Serial port of the servo bus (hardware backend).",
+                     envvar="STEWART_PORT"),
     ] = None,
     seed: Annotated[int, typer.Option(help="Random seed of the simulated platform.")] = 0,
     realtime: Annotated[
