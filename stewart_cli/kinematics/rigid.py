@@ -332,13 +332,13 @@ class RigidKinematics:
             (r00, r01, _), (r10, r11, _), (r20, r21, _) = rot
             rows, error = [], []
             residual = 0.0
-            for i in range(6):
-                ax = r00 * c.px[i] + r01 * c.py[i]  # arm R p_i (p_i has z = 0)
-                ay = r10 * c.px[i] + r11 * c.py[i]
-                az = r20 * c.px[i] + r21 * c.py[i]
-                vx, vy, vz = ax + x - c.bx[i], ay + y - c.by[i], az + z
+            for (px, py, bx, by, *_), goal in zip(c.struts, target, strict=True):
+                ax = r00 * px + r01 * py  # arm R p_i (p_i has z = 0)
+                ay = r10 * px + r11 * py
+                az = r20 * px + r21 * py
+                vx, vy, vz = ax + x - bx, ay + y - by, az + z
                 length = math.sqrt(vx * vx + vy * vy + vz * vz)
-                e = target[i] - length
+                e = goal - length
                 residual = max(residual, abs(e))
                 error.append(e)
                 ux, uy, uz = vx / length, vy / length, vz / length
@@ -362,14 +362,7 @@ class RigidKinematics:
 class _PureConstants:
     """Plain-float copies of the geometry for the pure-Python single-pose path."""
 
-    bx: tuple[float, ...]
-    by: tuple[float, ...]
-    px: tuple[float, ...]
-    py: tuple[float, ...]
-    bhx: tuple[float, ...]
-    bhy: tuple[float, ...]
-    l0: tuple[float, ...]
-    inv_k: tuple[float, ...]
+    struts: tuple[tuple[float, ...], ...]  # (px, py, bx, by, bhx, bhy, l0, 1/k) per strut
     k_matrix: tuple[tuple[float, ...], ...]
     det_scale: float  # det(A_const) / home ratio
 
@@ -379,10 +372,10 @@ class _PureConstants:
             return tuple(float(v) for v in a)
 
         return cls(
-            t(kin.base_anchors[:, 0]), t(kin.base_anchors[:, 1]),
-            t(kin.plate_anchors[:, 0]), t(kin.plate_anchors[:, 1]),
-            t(kin._bhat[:, 0]), t(kin._bhat[:, 1]),
-            t(kin.length_at_zero), t(1.0 / kin.length_per_rad),
+            tuple(zip(t(kin.plate_anchors[:, 0]), t(kin.plate_anchors[:, 1]),
+                      t(kin.base_anchors[:, 0]), t(kin.base_anchors[:, 1]),
+                      t(kin._bhat[:, 0]), t(kin._bhat[:, 1]),
+                      t(kin.length_at_zero), t(1.0 / kin.length_per_rad), strict=True)),
             tuple(t(row) for row in kin._k_matrix),
             kin._det_a_const / kin._home_ratio,
         )
@@ -400,17 +393,16 @@ def _pure_ik(c: _PureConstants, pose: Pose) -> tuple[list[float], list[float], f
     x, y, z = pose.x, pose.y, pose.z
     joints, lengths, vxs, vys, vzs, mzs = [], [], [], [], [], []
     norm_product = 1.0
-    for i in range(6):
-        px, py = c.px[i], c.py[i]
-        vx = r00 * px + r01 * py + x - c.bx[i]
-        vy = r10 * px + r11 * py + y - c.by[i]
+    for px, py, bx, by, hx, hy, l0, inv_k in c.struts:
+        vx = r00 * px + r01 * py + x - bx
+        vy = r10 * px + r11 * py + y - by
         vz = r20 * px + r21 * py + z
         length_sq = vx * vx + vy * vy + vz * vz
         length = sqrt(length_sq)
-        mz = c.bhx[i] * vy - c.bhy[i] * vx
+        mz = hx * vy - hy * vx
         norm_product *= length_sq + vz * vz + mz * mz
         lengths.append(length)
-        joints.append((length - c.l0[i]) * c.inv_k[i])
+        joints.append((length - l0) * inv_k)
         vxs.append(vx)
         vys.append(vy)
         vzs.append(vz)
