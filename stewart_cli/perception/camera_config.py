@@ -1,0 +1,156 @@
+"""``calibration/camera.toml``: intrinsics, where the camera sits, where the tags are, the ball.
+
+The file is in pixels, millimetres and degrees (what people measure and what OpenCV's calibration
+prints); the model exposes SI arrays for the pipeline. Loading goes through
+:func:`stewart_cli.config.load_toml_model`, so a bad value reads ``file:line: field: problem``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Annotated, Literal
+
+import numpy as np
+from pydantic import Field, model_validator
+
+from stewart_cli.config import Meta, _Model, load_toml_model
+from stewart_cli.geometry import Pose
+
+CAMERA_FILE = "camera.toml"
+PlateName = Literal["base", "top"]
+
+
+class ImageConfig(_Model):
+    width_px: int = Field(gt=0)
+    height_px: int = Field(gt=0)
+    fps: float = Field(gt=0)
+
+
+class IntrinsicsConfig(_Model):
+    fx_px: float = Field(gt=0)
+    fy_px: float = Field(gt=0)
+    cx_px: float
+    cy_px: float
+    distortion: Annotated[list[float], Field(min_length=4, max_length=8)]
+    reprojection_error_px: float = Field(default=0.0, ge=0)
+
+
+class ExtrinsicsConfig(_Model):
+    """The camera frame (OpenCV: x right, y down, z forward) expressed in the base frame L."""
+
+    x_mm: float
+    y_mm: float
+    z_mm: float
+    roll_deg: float
+    pitch_deg: float
+    yaw_deg: float
+
+
+class PlatesConfig(_Model):
+    top_surface_offset_mm: float = Field(ge=0)
+    top_radius_mm: float = Field(gt=0)
+    base_radius_mm: float = Field(gt=0)
+    ball_radius_mm: float = Field(gt=0)
+    ball_area_radius_mm: float = Field(gt=0)
+
+
+class DetectorConfig(_Model):
+    quad_decimate: float = Field(default=2.0, ge=1.0)
+    quad_sigma: float = Field(default=0.8, ge=0.0)
+    decode_sharpening: float = Field(default=0.25, ge=0.0)
+    nthreads: int = Field(default=1, ge=1)
+    max_tag_error_px: float = Field(default=1.5, gt=0)
+
+
+class TagConfig(_Model):
+    id: int = Field(ge=0, le=586, description="tag36h11 id")
+    plate: PlateName
+    size_mm: float = Field(gt=0, description="edge of the black square")
+    x_mm: float
+    y_mm: float
+    z_mm: float = 0.0
+    yaw_deg: float = 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class TagPlacement:
+    """One tag in SI: its plate, black-square edge (m) and pose in the plate frame (4x4)."""
+
+    id: int
+    plate: PlateName
+    size: float
+    plate_from_tag: np.ndarray
+
+
+class CameraConfig(_Model):
+    schema_version: Literal[1] = 1
+    meta: Meta
+    image: ImageConfig
+    intrinsics: IntrinsicsConfig
+    extrinsics: ExtrinsicsConfig
+    plates: PlatesConfig
+    detector: DetectorConfig = DetectorConfig()
+    tags: list[TagConfig]
+
+    @model_validator(mode="after")
+    def _distinct_ids(self) -> CameraConfig:
+        ids = [t.id for t in self.tags]
+        duplicates = sorted({i for i in ids if ids.count(i) > 1})
+        if duplicates:
+            raise ValueError(f"tag ids must be distinct (repeated: {duplicates})")
+        for plate in ("base", "top"):
+            if not any(t.plate == plate for t in self.tags):
+                raise ValueError(f"no tag is placed on the {plate} plate")
+        return self
+
+    @property
+    def image_size(self) -> tuple[int, int]:
+        """(width, height) in pixels, the order OpenCV takes."""
+        return self.image.width_px, self.image.height_px
+
+    @property
+    def camera_matrix(self) -> np.ndarray:
+        i = self.intrinsics
+        return np.array([[i.fx_px, 0.0, i.cx_px], [0.0, i.fy_px, i.cy_px], [0.0, 0.0, 1.0]])
+
+    @property
+    def dist_coeffs(self) -> np.ndarray:
+        return np.asarray(self.intrinsics.distortion, dtype=float)
+
+    @property
+    def base_from_camera(self) -> np.ndarray:
+        """T_L_C: the calibrated camera pose in the base frame (4x4, metres)."""
+        return Pose.from_mm_deg(**self.extrinsics.model_dump()).matrix()
+
+    @property
+    def top_surface_offset(self) -> float:
+        return self.plates.top_surface_offset_mm / 1000.0
+
+    @property
+    def ball_radius(self) -> float:
+        return self.plates.ball_radius_mm / 1000.0
+
+    @property
+    def ball_area_radius(self) -> float:
+        return self.plates.ball_area_radius_mm / 1000.0
+
+    def placements(self) -> dict[int, TagPlacement]:
+        return {t.id: _placement(t) for t in self.tags}
+
+
+def _placement(tag: TagConfig) -> TagPlacement:
+    pose = Pose(tag.x_mm / 1000.0, tag.y_mm / 1000.0, tag.z_mm / 1000.0,
+                yaw=math.radians(tag.yaw_deg))
+    return TagPlacement(tag.id, tag.plate, tag.size_mm / 1000.0, pose.matrix())
+
+
+def extrinsics_fields(base_from_camera: np.ndarray) -> dict[str, float]:
+    """T_L_C as the [extrinsics] keys of the file (mm, deg), rounded to what is meaningful."""
+    values = Pose.from_matrix(base_from_camera).to_mm_deg()
+    return {key: round(value, 3) for key, value in values.items()}
+
+
+def load_camera_config(calibration_dir: Path) -> CameraConfig:
+    return load_toml_model(calibration_dir / CAMERA_FILE, CameraConfig, "camera calibration")

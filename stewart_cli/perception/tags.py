@@ -1,0 +1,115 @@
+"""AprilTags to plate poses: detect tag36h11 with pupil-apriltags, fuse each plate's tags in one PnP.
+
+One small tag gives a noisy, sometimes ambiguous pose; all the visible corners of a plate's tags
+together span the plate, so one PnP over all of them (SQPnP, then Levenberg-Marquardt on the
+lens model) is far better conditioned. A tag whose own corners then miss the fused pose by more
+than ``max_tag_error_px`` (a misdecode, a tag partly hidden, a bad corner) is dropped and the
+pose solved again, worst tag first.
+
+pupil-apriltags reports corners with pixel centres at half-integers; OpenCV (the intrinsics, the
+renderer, solvePnP) puts them at integers, so corners are shifted by half a pixel on the way in.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cache
+from typing import Any
+
+import cv2
+import numpy as np
+
+from stewart_cli.perception.camera_config import CameraConfig, PlateName, TagPlacement
+
+PUPIL_TO_OPENCV_PX = -0.5
+FAMILY = "tag36h11"
+# Corner order of pupil-apriltags in the tag's own frame (x right, y up on the printed tag).
+TAG_CORNERS = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]]) / 2.0
+
+
+@dataclass(frozen=True, slots=True)
+class TagSighting:
+    """One decoded tag: its id and corners (4, 2) in OpenCV pixel coordinates."""
+
+    id: int
+    corners: np.ndarray
+    decision_margin: float
+
+
+@dataclass(frozen=True, slots=True)
+class PlateFix:
+    """A plate's pose in the camera frame from the corners of its tags."""
+
+    plate: PlateName
+    camera_from_plate: np.ndarray  # 4x4, metres
+    tag_ids: tuple[int, ...]  # tags the pose was solved from
+    rejected_ids: tuple[int, ...]  # tags seen but dropped as outliers
+    rms_px: float  # reprojection error over the corners used
+
+
+def corner_points(tag: TagPlacement) -> np.ndarray:
+    """The four corners (4, 3) of a tag's black square in its plate's frame, in pupil's order."""
+    local = np.column_stack([TAG_CORNERS * tag.size, np.zeros(4), np.ones(4)])
+    return (local @ tag.plate_from_tag.T)[:, :3]
+
+
+class TagDetector:
+    """pupil-apriltags with the calibration's settings, restricted to the configured ids."""
+
+    def __init__(self, config: CameraConfig):
+        d = config.detector
+        self._detector = _pupil_detector(d.nthreads, d.quad_decimate, d.quad_sigma,
+                                         d.decode_sharpening)
+        self._known = frozenset(t.id for t in config.tags)
+
+    def detect(self, gray: np.ndarray, offset: tuple[int, int] = (0, 0)) -> list[TagSighting]:
+        """Tags in ``gray`` (a crop whose top-left pixel is ``offset`` = (x, y) in the frame)."""
+        shift = np.array(offset, dtype=float) + PUPIL_TO_OPENCV_PX
+        return [TagSighting(d.tag_id, np.asarray(d.corners, dtype=float) + shift,
+                            float(d.decision_margin))
+                for d in self._detector.detect(gray)
+                if d.hamming == 0 and d.tag_id in self._known]
+
+
+@cache
+def _pupil_detector(nthreads: int, quad_decimate: float, quad_sigma: float,
+                    decode_sharpening: float) -> Any:
+    """One native detector per setting for the whole process.
+
+    Creating and destroying many pupil-apriltags detectors in one process (tests, the twin's
+    rendered camera) corrupted the C heap here; sharing one also skips its set-up cost.
+    """
+    import pupil_apriltags
+
+    return pupil_apriltags.Detector(
+        families=FAMILY, nthreads=nthreads, quad_decimate=quad_decimate, quad_sigma=quad_sigma,
+        refine_edges=1, decode_sharpening=decode_sharpening)
+
+
+def fit_plate(plate: PlateName, sightings: list[TagSighting],
+              placements: dict[int, TagPlacement], camera_matrix: np.ndarray,
+              dist_coeffs: np.ndarray, max_tag_error_px: float) -> PlateFix | None:
+    """The plate's pose from all its visible tags, dropping outlier tags; None if none is left."""
+    mine = [s for s in sightings if placements[s.id].plate == plate]
+    rejected: list[int] = []
+    while mine:
+        objects = np.concatenate([corner_points(placements[s.id]) for s in mine])
+        images = np.concatenate([s.corners for s in mine])
+        ok, rvec, tvec = cv2.solvePnP(objects, images, camera_matrix, dist_coeffs,
+                                      flags=cv2.SOLVEPNP_SQPNP)
+        if not ok:
+            return None
+        rvec, tvec = cv2.solvePnPRefineLM(objects, images, camera_matrix, dist_coeffs, rvec, tvec)
+        projected, _ = cv2.projectPoints(objects, rvec, tvec, camera_matrix, dist_coeffs)
+        residual = np.sum((projected.reshape(-1, 2) - images) ** 2, axis=1)
+        per_tag = np.sqrt(residual.reshape(-1, 4).mean(axis=1))
+        worst = int(np.argmax(per_tag))
+        if per_tag[worst] > max_tag_error_px:
+            rejected.append(mine.pop(worst).id)
+            continue
+        transform = np.eye(4)
+        transform[:3, :3] = cv2.Rodrigues(rvec)[0]
+        transform[:3, 3] = tvec.ravel()
+        return PlateFix(plate, transform, tuple(s.id for s in mine), tuple(rejected),
+                        float(np.sqrt(residual.mean())))
+    return None

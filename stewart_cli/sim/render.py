@@ -1,0 +1,263 @@
+"""Synthetic camera frames: the plates, their AprilTags and the ball, seen by the calibrated camera.
+
+A ray caster rather than a rasteriser, because the lens distorts: every (supersampled) pixel
+carries its undistorted viewing ray, computed once from the calibration's intrinsics and
+distortion with OpenCV, and each planar object (plate discs, tags, a checkerboard) is intersected
+with those rays inside its projected bounding box. Supersampling (3x3 by default) followed by an
+area downscale anti-aliases the edges, so corner and circle positions are right to a small
+fraction of a pixel; that is what lets the tests hold the pipeline to sub-millimetre errors.
+Objects are painted back to front (base, its tags, top plate, its tags, ball): the camera looks
+down on the platform, so nearer objects always cover farther ones.
+
+Tags come from OpenCV's aruco tag36h11 dictionary, whose images are the official layout rotated
+by 180 degrees; they are rotated back, so pupil-apriltags decodes the id and corner order of the
+real printed tags.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from functools import cache
+
+import cv2
+import numpy as np
+
+from stewart_cli.geometry import Pose
+from stewart_cli.perception.camera_config import CameraConfig, TagPlacement
+
+SUPERSAMPLE = 3
+TAG_CELLS = 8  # tag36h11: 6x6 data cells inside a 1-cell black border
+MARGIN_CELLS = 1  # white quiet zone printed around the black border
+
+# Radiance of each material before lighting, in 8-bit grey levels.
+BACKGROUND = 110.0
+BASE_PLATE = 70.0
+TOP_PLATE = 45.0
+TAG_BLACK = 25.0
+TAG_WHITE = 235.0
+BALL = 230.0
+
+Shader = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
+
+
+@dataclass(frozen=True, slots=True)
+class Lighting:
+    """Illumination of one frame: overall gain, a linear gradient across the image, an offset."""
+
+    gain: float = 1.0
+    gradient: tuple[float, float] = (0.0, 0.0)  # relative change per image width (x) / height (y)
+    offset: float = 0.0  # grey levels
+
+    @classmethod
+    def random(cls, rng: np.random.Generator) -> Lighting:
+        return cls(gain=float(rng.uniform(0.7, 1.1)),
+                   gradient=(float(rng.uniform(-0.2, 0.2)), float(rng.uniform(-0.2, 0.2))),
+                   offset=float(rng.uniform(-10.0, 10.0)))
+
+
+@dataclass(frozen=True, slots=True)
+class Sensor:
+    """Optics and sensor: Gaussian blur (px) before Gaussian read noise (grey levels)."""
+
+    blur_sigma: float = 0.7
+    noise_std: float = 2.0
+
+
+@dataclass(frozen=True, slots=True)
+class Scene:
+    """What is in front of the camera: the plate pose, the ball (plate frame) and hidden tags."""
+
+    plate_pose: Pose
+    ball: np.ndarray | None = None  # (2,) m, ball centre in the plate frame
+    hidden_tags: frozenset[int] = field(default_factory=frozenset)
+
+
+class Renderer:
+    def __init__(self, config: CameraConfig, supersample: int = SUPERSAMPLE):
+        self.config = config
+        self.ss = supersample
+        self._K = config.camera_matrix
+        self._dist = config.dist_coeffs
+        width, height = config.image_size
+        self._rays_x, self._rays_y = _ray_map(width, height, supersample,
+                                              tuple(self._K.ravel()), tuple(self._dist))
+        self._camera_from_base = np.linalg.inv(config.base_from_camera)
+        self._placements = config.placements()
+
+    # ------------------------------------------------------------------ public
+    def render(self, scene: Scene, lighting: Lighting = Lighting(), sensor: Sensor = Sensor(),
+               rng: np.random.Generator | None = None) -> np.ndarray:
+        """One 8-bit greyscale frame (height, width) of the platform in ``scene``."""
+        plates = self.config.plates
+        canvas = self._canvas()
+        camera_from_top = self._camera_from_base @ scene.plate_pose.matrix()
+        self._disc(canvas, self._camera_from_base, plates.base_radius_mm / 1000.0, BASE_PLATE)
+        self._tags(canvas, "base", self._camera_from_base, scene.hidden_tags)
+        surface = _translate_z(camera_from_top, self.config.top_surface_offset)
+        self._disc(canvas, surface, plates.top_radius_mm / 1000.0, TOP_PLATE)
+        self._tags(canvas, "top", camera_from_top, scene.hidden_tags)
+        if scene.ball is not None:
+            r = self.config.ball_radius
+            centre = camera_from_top @ np.array([scene.ball[0], scene.ball[1],
+                                                 self.config.top_surface_offset + r, 1.0])
+            self._sphere(canvas, centre[:3], r, BALL)
+        return self._expose(canvas, lighting, sensor, rng)
+
+    def render_board(self, camera_from_board: np.ndarray, inner_corners: tuple[int, int],
+                     square: float, lighting: Lighting = Lighting(), sensor: Sensor = Sensor(),
+                     rng: np.random.Generator | None = None) -> np.ndarray:
+        """A checkerboard (``inner_corners`` = (columns, rows)) whose first inner corner is the
+        board frame's origin, squares along +x and +y, with a one-square white border."""
+        cols, rows = inner_corners
+        canvas = self._canvas()
+
+        def shade(lx: np.ndarray, ly: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            i = np.floor(lx / square).astype(int)
+            j = np.floor(ly / square).astype(int)
+            inside = (i >= -1) & (i <= cols - 1) & (j >= -1) & (j <= rows - 1)
+            border = (i == -2) | (i == cols) | (j == -2) | (j == rows)
+            black = inside & ((i + j) % 2 == 0)
+            covered = (i >= -2) & (i <= cols) & (j >= -2) & (j <= rows)
+            return np.where(black & ~border, TAG_BLACK, TAG_WHITE), covered
+
+        lo = np.array([-2 * square, -2 * square])
+        hi = np.array([(cols + 1) * square, (rows + 1) * square])
+        self._plane(canvas, camera_from_board, lo, hi, shade)
+        return self._expose(canvas, lighting, sensor, rng)
+
+    # ------------------------------------------------------------------ objects
+    def _canvas(self) -> np.ndarray:
+        return np.full(self._rays_x.shape, BACKGROUND, dtype=np.float32)
+
+    def _disc(self, canvas: np.ndarray, camera_from_plane: np.ndarray, radius: float,
+              value: float) -> None:
+        def shade(lx: np.ndarray, ly: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            return np.full(lx.shape, value, dtype=np.float32), lx * lx + ly * ly <= radius**2
+
+        self._plane(canvas, camera_from_plane, np.array([-radius] * 2), np.array([radius] * 2),
+                    shade)
+
+    def _tags(self, canvas: np.ndarray, plate: str, camera_from_plate: np.ndarray,
+              hidden: frozenset[int]) -> None:
+        for tag in self._placements.values():
+            if tag.plate == plate and tag.id not in hidden:
+                self._tag(canvas, camera_from_plate @ tag.plate_from_tag, tag)
+
+    def _tag(self, canvas: np.ndarray, camera_from_tag: np.ndarray, tag: TagPlacement) -> None:
+        texture = tag_texture(tag.id)
+        cells = texture.shape[0]
+        cell = tag.size / TAG_CELLS
+        half = cells * cell / 2.0
+
+        def shade(lx: np.ndarray, ly: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            col = np.floor(lx / cell + cells / 2.0).astype(int)
+            row = np.floor(cells / 2.0 - ly / cell).astype(int)  # image rows run along -y
+            inside = (col >= 0) & (col < cells) & (row >= 0) & (row < cells)
+            values = texture[np.clip(row, 0, cells - 1), np.clip(col, 0, cells - 1)]
+            return values, inside
+
+        self._plane(canvas, camera_from_tag, np.array([-half] * 2), np.array([half] * 2), shade)
+
+    def _plane(self, canvas: np.ndarray, camera_from_plane: np.ndarray, lo: np.ndarray,
+               hi: np.ndarray, shade: Shader) -> None:
+        """Paint the rectangle [lo, hi] of a plane's z = 0 through ``shade``."""
+        corners = np.array([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]])
+        window = self._window(camera_from_plane, np.column_stack([corners, np.zeros(4)]))
+        if window is None:
+            return
+        rows, cols = window
+        rx, ry = self._rays_x[rows, cols], self._rays_y[rows, cols]
+        rotation, origin = camera_from_plane[:3, :3], camera_from_plane[:3, 3]
+        normal = rotation[:, 2]
+        along = normal[0] * rx + normal[1] * ry + normal[2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = (normal @ origin) / along
+        px, py, pz = t * rx - origin[0], t * ry - origin[1], t - origin[2]
+        lx = rotation[0, 0] * px + rotation[1, 0] * py + rotation[2, 0] * pz
+        ly = rotation[0, 1] * px + rotation[1, 1] * py + rotation[2, 1] * pz
+        values, mask = shade(lx, ly)
+        mask &= t > 0
+        view = canvas[rows, cols]
+        view[mask] = values[mask]
+
+    def _sphere(self, canvas: np.ndarray, centre: np.ndarray, radius: float,
+                albedo: float) -> None:
+        offsets = radius * np.array([[dx, dy, 0.0] for dx in (-1, 1) for dy in (-1, 1)])
+        window = self._window(np.eye(4), centre + offsets * 1.5)
+        if window is None:
+            return
+        rows, cols = window
+        rx, ry = self._rays_x[rows, cols], self._rays_y[rows, cols]
+        norm = np.sqrt(rx * rx + ry * ry + 1.0)
+        along = (centre[0] * rx + centre[1] * ry + centre[2]) / norm  # distance to closest point
+        miss2 = centre @ centre - along * along
+        hit = miss2 <= radius * radius
+        # Matte white ball lit from the camera's side: bright centre, a limb that stays well
+        # above the dark plate, and no shading asymmetry that would shift its outline.
+        facing = np.sqrt(np.clip(1.0 - miss2 / (radius * radius), 0.0, 1.0))
+        view = canvas[rows, cols]
+        view[hit] = (albedo * (0.8 + 0.2 * facing))[hit]
+
+    def _window(self, camera_from_object: np.ndarray,
+                points: np.ndarray) -> tuple[slice, slice] | None:
+        """Supersampled pixel rows and columns covering the projection of ``points``."""
+        camera = points @ camera_from_object[:3, :3].T + camera_from_object[:3, 3]
+        if np.any(camera[:, 2] <= 0.01):
+            return None
+        image, _ = cv2.projectPoints(camera, np.zeros(3), np.zeros(3), self._K, self._dist)
+        image = image.reshape(-1, 2)
+        height, width = self._rays_x.shape
+        margin = 4
+        c0, r0 = np.floor((image.min(axis=0) + 0.5) * self.ss).astype(int) - margin
+        c1, r1 = np.ceil((image.max(axis=0) + 0.5) * self.ss).astype(int) + margin
+        c0, r0, c1, r1 = max(c0, 0), max(r0, 0), min(c1, width), min(r1, height)
+        if c0 >= c1 or r0 >= r1:
+            return None
+        return slice(r0, r1), slice(c0, c1)
+
+    # ------------------------------------------------------------------ exposure
+    def _expose(self, canvas: np.ndarray, lighting: Lighting, sensor: Sensor,
+                rng: np.random.Generator | None) -> np.ndarray:
+        width, height = self.config.image_size
+        image = cv2.resize(canvas, (width, height), interpolation=cv2.INTER_AREA)
+        gx = np.linspace(-0.5, 0.5, width, dtype=np.float32) * lighting.gradient[0]
+        gy = np.linspace(-0.5, 0.5, height, dtype=np.float32)[:, None] * lighting.gradient[1]
+        image = image * (lighting.gain * (1.0 + gx + gy)) + lighting.offset
+        if sensor.blur_sigma > 0:
+            image = cv2.GaussianBlur(image, (0, 0), sensor.blur_sigma)
+        if sensor.noise_std > 0:
+            rng = rng or np.random.default_rng()
+            image = image + rng.normal(0.0, sensor.noise_std, image.shape).astype(np.float32)
+        return np.clip(image + 0.5, 0, 255).astype(np.uint8)
+
+
+@cache
+def tag_texture(tag_id: int) -> np.ndarray:
+    """The printed tag, one texel per cell: official tag36h11 layout inside a white quiet zone."""
+    dictionary = cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_APRILTAG_36h11)
+    marker = cv2.aruco.generateImageMarker(dictionary, tag_id, TAG_CELLS, borderBits=1)
+    official = cv2.rotate(marker, cv2.ROTATE_180)  # OpenCV's image is rotated by 180 degrees
+    padded = cv2.copyMakeBorder(official, MARGIN_CELLS, MARGIN_CELLS, MARGIN_CELLS,
+                                MARGIN_CELLS, cv2.BORDER_CONSTANT, value=255)
+    return np.where(padded > 127, TAG_WHITE, TAG_BLACK).astype(np.float32)
+
+
+@cache
+def _ray_map(width: int, height: int, ss: int, k: tuple[float, ...],
+             dist: tuple[float, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """Undistorted normalised ray (x, y, 1) of every supersampled pixel, computed once."""
+    u = (np.arange(width * ss, dtype=np.float64) + 0.5) / ss - 0.5
+    v = (np.arange(height * ss, dtype=np.float64) + 0.5) / ss - 0.5
+    grid = np.stack(np.meshgrid(u, v), axis=-1).reshape(-1, 1, 2)
+    criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 20, 1e-9)
+    rays = cv2.undistortPoints(grid, np.array(k).reshape(3, 3), np.array(dist), None, None, None,
+                                   criteria).reshape(height * ss, width * ss, 2)
+    return rays[..., 0].astype(np.float32), rays[..., 1].astype(np.float32)
+
+
+def _translate_z(transform: np.ndarray, dz: float) -> np.ndarray:
+    """``transform`` moved by ``dz`` along its own z axis."""
+    moved = transform.copy()
+    moved[:3, 3] += transform[:3, 2] * dz
+    return moved
