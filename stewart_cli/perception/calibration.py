@@ -1,0 +1,68 @@
+"""Camera calibration: intrinsics from checkerboard views, the camera pose from the base tags."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from stewart_cli.errors import StewartError
+from stewart_cli.perception.camera_config import CameraConfig
+from stewart_cli.perception.tags import TagDetector, fit_plate
+
+MIN_VIEWS = 3
+
+
+@dataclass(frozen=True, slots=True)
+class Intrinsics:
+    camera_matrix: np.ndarray  # 3x3, px
+    dist_coeffs: np.ndarray  # (5,) k1, k2, p1, p2, k3
+    rms_px: float  # reprojection error over all views
+    views: tuple[str, ...]  # the images the board was found in
+
+
+def read_gray(path: Path) -> np.ndarray:
+    """An image file as 8-bit grey; an unreadable file is a one-line error naming it."""
+    if not path.is_file():
+        raise StewartError(f"{path}: no such image file")
+    image = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+    if image is None:
+        raise StewartError(f"{path}: cannot read the image (missing, or not PNG/JPEG/BMP/TIFF)")
+    return image
+
+
+def calibrate_intrinsics(images: list[Path], inner_corners: tuple[int, int],
+                         square: float) -> Intrinsics:
+    """OpenCV's calibrateCamera on the views where the whole board is found."""
+    cols, rows = inner_corners
+    board = np.zeros((cols * rows, 3), np.float32)
+    board[:, :2] = np.mgrid[0:cols, 0:rows].T.reshape(-1, 2) * square
+    found: list[np.ndarray] = []
+    names: list[str] = []
+    size: tuple[int, int] | None = None
+    for path in images:
+        gray = read_gray(path)
+        if size is not None and gray.shape[::-1] != size:
+            raise StewartError(f"{path}: {gray.shape[1]}x{gray.shape[0]} differs from the "
+                               f"first image's {size[0]}x{size[1]}")
+        size = gray.shape[::-1]
+        ok, corners = cv2.findChessboardCornersSB(gray, inner_corners,
+                                                  flags=cv2.CALIB_CB_ACCURACY)
+        if ok:
+            found.append(corners.reshape(-1, 2).astype(np.float32))
+            names.append(str(path))
+    if len(found) < MIN_VIEWS:
+        raise StewartError(f"the {cols}x{rows} board was found in {len(found)} of {len(images)} "
+                           f"images; need at least {MIN_VIEWS} (check --board and the lighting)")
+    rms, matrix, dist, _, _ = cv2.calibrateCamera([board] * len(found), found, size, None, None)
+    return Intrinsics(matrix, dist.ravel()[:5], float(rms), tuple(names))
+
+
+def base_from_camera(gray: np.ndarray, config: CameraConfig) -> np.ndarray | None:
+    """T_L_C from the base tags in one frame; None when no base tag is seen."""
+    sightings = TagDetector(config).detect(gray)
+    fix = fit_plate("base", sightings, config.placements(), config.camera_matrix,
+                    config.dist_coeffs, config.detector.max_tag_error_px)
+    return None if fix is None else np.linalg.inv(fix.camera_from_plate)

@@ -1,0 +1,41 @@
+"""The twin's camera with pixels: render each frame and run the real perception pipeline on it.
+
+Slower than the fast measurement model (a frame takes a few hundred milliseconds to draw), but
+what it reports has been through exactly the code that runs on the real camera: detection
+failures, occlusions by the ball, the moving average and the 45 Hz publication included.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from stewart_cli.perception.camera_config import CameraConfig
+from stewart_cli.perception.pipeline import Perception
+from stewart_cli.platform.base import Observation
+from stewart_cli.sim.observation import Truth
+from stewart_cli.sim.render import Lighting, Renderer, Scene, Sensor
+
+
+class RenderedObservation:
+    """An :class:`~stewart_cli.sim.observation.ObservationModel` that draws every frame."""
+
+    def __init__(self, config: CameraConfig, seed: int = 0, sensor: Sensor = Sensor(),
+                 vary_lighting: bool = True):
+        self._renderer = Renderer(config)
+        self._perception = Perception(config)
+        self._rng = np.random.default_rng(seed)
+        self._sensor = sensor
+        self._vary_lighting = vary_lighting
+        self._latest = Observation(stamp=0.0, plate_pose=None)
+
+    def update(self, truth: Truth) -> None:
+        ball = truth.ball if truth.object_kind == "ball" else None
+        lighting = Lighting.random(self._rng) if self._vary_lighting else Lighting()
+        frame = self._renderer.render(Scene(truth.plate_pose, ball), lighting, self._sensor,
+                                      self._rng)
+        self._perception.process(frame, truth.stamp)
+        if self._perception.published is not None:
+            self._latest = self._perception.published
+
+    def latest(self) -> Observation:
+        return self._latest
