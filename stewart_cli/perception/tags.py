@@ -50,7 +50,7 @@ class PlateFix:
 def corner_points(tag: TagPlacement) -> np.ndarray:
     """The four corners (4, 3) of a tag's black square in its plate's frame, in pupil's order."""
     local = np.column_stack([TAG_CORNERS * tag.size, np.zeros(4), np.ones(4)])
-    return (local @ tag.plate_from_tag.T)[:, :3]
+    return np.ascontiguousarray((local @ tag.plate_from_tag.T)[:, :3])
 
 
 class TagDetector:

@@ -1,0 +1,100 @@
+"""Camera calibration on rendered checkerboards, extrinsics from the base tags, the CLI."""
+
+import json
+import shutil
+
+import cv2
+import numpy as np
+import pytest
+
+from stewart_cli.cli.main import run
+from stewart_cli.geometry import Pose
+from stewart_cli.perception.calibration import calibrate_intrinsics
+from stewart_cli.perception.camera_config import load_camera_config
+from stewart_cli.sim.render import Renderer, Scene
+from tests.conftest import CALIBRATION
+
+BOARD = (9, 6)
+SQUARE = 0.025
+
+
+def test_calibrate_camera_recovers_focal_length_and_principal_point(camera_config, renderer,
+                                                                    tmp_path) -> None:
+    rng = np.random.default_rng(7)
+    paths = []
+    for k in range(8):
+        rotation = Pose(roll=rng.uniform(-0.5, 0.5), pitch=rng.uniform(-0.5, 0.5),
+                        yaw=rng.uniform(-0.3, 0.3)).rotation_matrix()
+        board = np.eye(4)
+        board[:3, :3] = rotation
+        centre = np.array([(BOARD[0] - 1) / 2, (BOARD[1] - 1) / 2, 0.0]) * SQUARE
+        board[:3, 3] = np.array([rng.uniform(-0.1, 0.1), rng.uniform(-0.06, 0.06),
+                                 rng.uniform(0.45, 0.6)]) - rotation @ centre
+        path = tmp_path / f"board{k}.png"
+        cv2.imwrite(str(path), renderer.render_board(board, BOARD, SQUARE, rng=rng))
+        paths.append(path)
+    result = calibrate_intrinsics(paths, BOARD, SQUARE)
+    truth = camera_config.camera_matrix
+    for (i, j) in ((0, 0), (1, 1), (0, 2), (1, 2)):
+        assert result.camera_matrix[i, j] == pytest.approx(truth[i, j], rel=0.01)
+    assert result.rms_px < 0.5
+
+
+@pytest.fixture()
+def calibration_copy(tmp_path):  # noqa: ANN201
+    folder = tmp_path / "calibration"
+    shutil.copytree(CALIBRATION, folder)
+    return folder
+
+
+def test_calibrate_extrinsics_writes_the_camera_pose(calibration_copy, renderer, tmp_path,
+                                                     capsys) -> None:
+    image = tmp_path / "frame.png"
+    cv2.imwrite(str(image), renderer.render(Scene(Pose.from_mm_deg(z_mm=276.5)),
+                                            rng=np.random.default_rng(0)))
+    text = (calibration_copy / "camera.toml").read_text()
+    (calibration_copy / "camera.toml").write_text(text.replace("y_mm = -550.0", "y_mm = -500.0"))
+    assert run(["--calibration", str(calibration_copy), "calibrate", "extrinsics", str(image),
+                "--json"]) == 0
+    written = json.loads(capsys.readouterr().out)
+    assert written["y_mm"] == pytest.approx(-550.0, abs=1.0)
+    config = load_camera_config(calibration_copy)
+    assert config.extrinsics.y_mm == pytest.approx(-550.0, abs=1.0)
+    assert config.meta.produced_by.startswith("stewart calibrate extrinsics")
+    assert "# in front of the platform" in (calibration_copy / "camera.toml").read_text()
+
+
+def test_perceive_json_and_errors(renderer, tmp_path, capsys) -> None:
+    image = tmp_path / "frame.png"
+    truth = Pose.from_mm_deg(20, -10, 290, 5, -3, 8)
+    cv2.imwrite(str(image), renderer.render(Scene(truth, np.array([0.04, -0.03])),
+                                            rng=np.random.default_rng(0)))
+    assert run(["--calibration", str(CALIBRATION), "perceive", str(image), "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["plate_pose"]["z_mm"] == pytest.approx(290.0, abs=1.0)
+    assert data["plate_pose"]["yaw_deg"] == pytest.approx(8.0, abs=0.2)
+    assert data["ball_mm"] == pytest.approx([40.0, -30.0], abs=1.0)
+
+    blank = tmp_path / "blank.png"
+    cv2.imwrite(str(blank), np.full((720, 1280), 90, np.uint8))
+    assert run(["--calibration", str(CALIBRATION), "perceive", str(blank), "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["plate_pose"] is None and data["ball_mm"] is None
+
+    broken = tmp_path / "broken.png"
+    broken.write_bytes(b"not a png")
+    assert run(["--calibration", str(CALIBRATION), "perceive", str(broken)]) != 0
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error: ") and str(broken) in err and "\n" not in err
+
+
+def test_snapshot_annotates_an_image(renderer, tmp_path, capsys) -> None:
+    image, out = tmp_path / "frame.png", tmp_path / "annotated.png"
+    cv2.imwrite(str(image), renderer.render(Scene(Pose.from_mm_deg(z_mm=276.5), np.zeros(2)),
+                                            rng=np.random.default_rng(0)))
+    assert run(["--calibration", str(CALIBRATION), "camera", "snapshot", "-o", str(out),
+                "--image", str(image), "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert len(data["tag_ids"]) == 11 and data["ball_mm"] is not None
+    annotated = cv2.imread(str(out))
+    assert annotated.shape == (720, 1280, 3) and annotated[..., 2].max() == 255  # red marks

@@ -1,0 +1,44 @@
+"""Moving average, 45 Hz publication, velocity, and the rendered observation model."""
+
+import numpy as np
+import pytest
+
+from stewart_cli.geometry import Pose
+from stewart_cli.perception.ball import BallFilter
+from stewart_cli.sim.observation import Truth
+from stewart_cli.sim.render_observation import RenderedObservation
+
+
+def test_ball_filter_averages_four_samples_and_fits_the_velocity() -> None:
+    f = BallFilter(4)
+    velocity = np.array([0.2, -0.1])
+    for k in range(6):
+        f.add(k / 90, velocity * k / 90)
+    assert f.position() == pytest.approx(velocity * 3.5 / 90)  # mean of samples 2..5
+    assert f.velocity() == pytest.approx(velocity)
+
+
+def test_ball_filter_forgets_everything_after_a_miss() -> None:
+    f = BallFilter(4)
+    f.add(0.0, np.array([0.1, 0.1]))
+    f.add(1 / 90, np.array([0.1, 0.1]))
+    f.add(2 / 90, None)
+    assert f.position() is None and f.velocity() is None
+    f.add(3 / 90, np.array([0.0, 0.0]))
+    assert f.position() == pytest.approx([0.0, 0.0]) and f.velocity() is None
+
+
+def test_rendered_observation_publishes_every_second_frame_with_its_image(camera_config) -> None:
+    model = RenderedObservation(camera_config, seed=1)
+    pose = Pose.from_mm_deg(10, 5, 280, 3, -2, 4)
+    stamps = []
+    for k in range(4):
+        ball = np.array([0.02 + 0.3 * k / 90, -0.01])  # rolling at 0.3 m/s along x
+        model.update(Truth(k / 90, pose, ball, camera_config.ball_radius, "ball"))
+        stamps.append(model.latest().stamp)
+    assert stamps == [0.0, 1 / 90, 1 / 90, 3 / 90]
+    latest = model.latest()
+    assert latest.frame is not None and latest.frame.shape == (720, 1280)
+    assert np.linalg.norm(latest.plate_pose.translation - pose.translation) < 1e-3
+    assert latest.ball == pytest.approx([0.02 + 0.3 * 1.5 / 90, -0.01], abs=1e-3)
+    assert latest.ball_velocity == pytest.approx([0.3, 0.0], abs=0.1)
