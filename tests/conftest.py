@@ -3,6 +3,7 @@ from pathlib import Path
 import pytest
 
 from stewart_cli.perception.camera_config import CameraConfig, load_camera_config
+from stewart_cli.sim.render import Renderer
 
 CALIBRATION = Path(__file__).resolve().parents[1] / "calibration"
 
@@ -13,7 +14,5 @@ def camera_config() -> CameraConfig:
 
 
 @pytest.fixture(scope="session")
-def renderer(camera_config: CameraConfig):  # noqa: ANN201
-    from stewart_cli.sim.render import Renderer
-
+def renderer(camera_config: CameraConfig) -> Renderer:
     return Renderer(camera_config)

@@ -2,6 +2,7 @@
 
 import json
 import shutil
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -11,7 +12,7 @@ from stewart_cli.cli.main import run
 from stewart_cli.geometry import Pose
 from stewart_cli.perception.calibration import calibrate_intrinsics
 from stewart_cli.perception.camera_config import load_camera_config
-from stewart_cli.sim.render import Renderer, Scene
+from stewart_cli.sim.render import Scene
 from tests.conftest import CALIBRATION
 
 BOARD = (9, 6)
@@ -41,7 +42,7 @@ def test_calibrate_camera_recovers_focal_length_and_principal_point(camera_confi
 
 
 @pytest.fixture()
-def calibration_copy(tmp_path):  # noqa: ANN201
+def calibration_copy(tmp_path: Path) -> Path:
     folder = tmp_path / "calibration"
     shutil.copytree(CALIBRATION, folder)
     return folder

@@ -35,7 +35,7 @@ def perceive(
     result = _process(read_gray(image), config)
     data = describe(result)
 
-    def render(out) -> None:  # noqa: ANN001
+    def render(out: Any) -> None:
         pose = data["plate_pose"]
         rows = [[k, v] for k, v in pose.items()] if pose else [["plate pose", "not seen"]]
         ball = data["ball_mm"]

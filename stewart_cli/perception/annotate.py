@@ -25,7 +25,7 @@ def annotate(image: np.ndarray, result: FrameResult, config: CameraConfig) -> np
             _axes(out, fix.camera_from_plate, config)
     if result.ball is not None:
         centre = tuple(np.round(result.ball.centre_px).astype(int))
-        cv2.circle(out, centre, int(round(result.ball.radius_px)), CYAN, 2)
+        cv2.circle(out, centre, round(result.ball.radius_px), CYAN, 2)
         cv2.drawMarker(out, centre, CYAN, cv2.MARKER_CROSS, 10, 1)
     lines = [f"base {'seen' if result.base else 'not seen'}",
              f"plate {'seen' if result.plate_pose else 'not seen'}",

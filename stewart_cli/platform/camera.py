@@ -13,6 +13,7 @@ import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any, Self
 
 import numpy as np
 
@@ -70,7 +71,7 @@ class FrameSource:
         if self._capture is not None:
             self._capture.release()
 
-    def __enter__(self) -> FrameSource:
+    def __enter__(self) -> Self:
         return self
 
     def __exit__(self, *exc: object) -> None:
@@ -107,7 +108,7 @@ class FrameSource:
         return frame
 
 
-def _open_capture(source: int | str | Path, width: int, height: int, fps: float):  # noqa: ANN202
+def _open_capture(source: int | str | Path, width: int, height: int, fps: float) -> Any:
     import cv2
 
     device = int(source) if isinstance(source, int) or str(source).isdigit() else str(source)

@@ -19,12 +19,12 @@ from stewart_cli.sim.render import Lighting, Renderer, Scene, Sensor
 class RenderedObservation:
     """An :class:`~stewart_cli.sim.observation.ObservationModel` that draws every frame."""
 
-    def __init__(self, config: CameraConfig, seed: int = 0, sensor: Sensor = Sensor(),
+    def __init__(self, config: CameraConfig, seed: int = 0, sensor: Sensor | None = None,
                  vary_lighting: bool = True):
         self._renderer = Renderer(config)
         self._perception = Perception(config)
         self._rng = np.random.default_rng(seed)
-        self._sensor = sensor
+        self._sensor = sensor or Sensor()
         self._vary_lighting = vary_lighting
         self._latest = Observation(stamp=0.0, plate_pose=None)
 

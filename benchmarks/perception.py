@@ -1,0 +1,106 @@
+"""Perception on rendered 1280x720 frames: time per frame, accuracy, and the twin's noise figures.
+
+Timing is the whole pipeline (both plates' tags, fused poses, the ball) on one core, along a
+smooth trajectory as the camera would see it at 90 Hz. Accuracy is over frames at random poses
+across the workspace. The noise figures (standard deviation over frames of one static scene
+with fresh sensor noise and lighting) are what the twin's fast observation model should add.
+The last line is JSON.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from stewart_cli.geometry import Pose
+from stewart_cli.perception.camera_config import load_camera_config
+from stewart_cli.perception.pipeline import Perception
+from stewart_cli.sim.render import Lighting, Renderer, Scene, Sensor
+
+CALIBRATION = Path(__file__).resolve().parents[1] / "calibration"
+TRAJECTORY_FRAMES = 90
+ACCURACY_FRAMES = 40
+NOISE_FRAMES = 30
+
+
+def main() -> None:
+    cv2.setNumThreads(1)
+    config = load_camera_config(CALIBRATION)
+    renderer = Renderer(config)
+    rng = np.random.default_rng(0)
+
+    frames = []
+    for k in range(TRAJECTORY_FRAMES):
+        t = k / config.image.fps
+        pose = Pose.from_mm_deg(40 * math.sin(2 * t), 30 * math.cos(3 * t), 276.5 + 30 * math.sin(t),
+                                10 * math.sin(4 * t), 8 * math.cos(5 * t), 12 * math.sin(2 * t))
+        ball = 0.08 * np.array([math.cos(3 * t), math.sin(3 * t)])
+        frames.append(renderer.render(Scene(pose, ball), Lighting(), Sensor(), rng))
+    perception = Perception(config)
+    times = []
+    for k, frame in enumerate(frames):
+        start = time.perf_counter()
+        perception.process(frame, k / config.image.fps)
+        times.append((time.perf_counter() - start) * 1000.0)
+    times = np.array(times[1:])  # the first frame also builds the detector
+
+    translation, rotation, ball_errors, misses = [], [], [], 0
+    for _ in range(ACCURACY_FRAMES):
+        truth = Pose.from_mm_deg(*rng.uniform(-60, 60, 2), rng.uniform(237, 316),
+                                 *rng.uniform(-15, 15, 3))
+        r, a = 0.11 * math.sqrt(rng.uniform()), rng.uniform(0, 2 * math.pi)
+        ball = r * np.array([math.cos(a), math.sin(a)])
+        frame = renderer.render(Scene(truth, ball), Lighting.random(rng),
+                                Sensor(rng.uniform(0.5, 1.0), 2.0), rng)
+        result = Perception(config).process(frame, 0.0)
+        if result.plate_pose is None:
+            misses += 1
+            continue
+        delta = np.linalg.inv(truth.matrix()) @ result.plate_pose.matrix()
+        translation.append(np.linalg.norm(delta[:3, 3]) * 1000.0)
+        rotation.append(math.degrees(np.linalg.norm(cv2.Rodrigues(delta[:3, :3])[0])))
+        if result.ball is not None:
+            ball_errors.append(np.linalg.norm(result.ball.position - ball) * 1000.0)
+
+    static = Pose.from_mm_deg(z_mm=276.5)
+    poses, balls = [], []
+    for _ in range(NOISE_FRAMES):
+        frame = renderer.render(Scene(static, np.array([0.03, -0.02])), Lighting.random(rng),
+                                Sensor(), rng)
+        result = Perception(config).process(frame, 0.0)
+        poses.append(result.plate_pose.as_array())
+        balls.append(result.ball.position)
+    pose_std = np.std(poses, axis=0) * np.array([1e3, 1e3, 1e3, *[180 / math.pi] * 3])
+    ball_std = np.std(balls, axis=0) * 1e3
+
+    print(f"pipeline per frame (1 core, {len(times)} tracked frames): median "
+          f"{np.median(times):.2f} ms, p99 {np.percentile(times, 99):.2f} ms, max {times.max():.2f}")
+    print(f"accuracy over {ACCURACY_FRAMES} random workspace poses ({misses} without a pose): "
+          f"median {np.median(translation):.3f} mm / {np.median(rotation):.4f} deg, ball "
+          f"{np.median(ball_errors):.3f} mm ({len(ball_errors)} balls seen)")
+    print("fast-model noise (1 sigma, per frame): pose x y z "
+          + " ".join(f"{v:.3f}" for v in pose_std[:3]) + " mm, roll pitch yaw "
+          + " ".join(f"{v:.4f}" for v in pose_std[3:]) + " deg; ball x y "
+          + " ".join(f"{v:.3f}" for v in ball_std) + " mm")
+    print(json.dumps({
+        "frame_median_ms": round(float(np.median(times)), 3),
+        "frame_p99_ms": round(float(np.percentile(times, 99)), 3),
+        "pose_error_mm": round(float(np.median(translation)), 4),
+        "pose_error_deg": round(float(np.median(rotation)), 5),
+        "ball_error_mm": round(float(np.median(ball_errors)), 4),
+        "pose_std_mm": [round(float(v), 4) for v in pose_std[:3]],
+        "pose_std_deg": [round(float(v), 5) for v in pose_std[3:]],
+        "ball_std_mm": [round(float(v), 4) for v in ball_std],
+    }))
+
+
+if __name__ == "__main__":
+    main()
