@@ -40,7 +40,8 @@ def main() -> None:
     frames = []
     for k in range(TRAJECTORY_FRAMES):
         t = k / config.image.fps
-        pose = Pose.from_mm_deg(40 * math.sin(2 * t), 30 * math.cos(3 * t), 276.5 + 30 * math.sin(t),
+        pose = Pose.from_mm_deg(40 * math.sin(2 * t), 30 * math.cos(3 * t),
+                                276.5 + 30 * math.sin(t),
                                 10 * math.sin(4 * t), 8 * math.cos(5 * t), 12 * math.sin(2 * t))
         ball = 0.08 * np.array([math.cos(3 * t), math.sin(3 * t)])
         frames.append(renderer.render(Scene(pose, ball), Lighting(), Sensor(), rng))
@@ -82,7 +83,8 @@ def main() -> None:
     ball_std = np.std(balls, axis=0) * 1e3
 
     print(f"pipeline per frame (1 core, {len(times)} tracked frames): median "
-          f"{np.median(times):.2f} ms, p99 {np.percentile(times, 99):.2f} ms, max {times.max():.2f}")
+          f"{np.median(times):.2f} ms, p99 {np.percentile(times, 99):.2f} ms, "
+          f"max {times.max():.2f}")
     print(f"accuracy over {ACCURACY_FRAMES} random workspace poses ({misses} without a pose): "
           f"median {np.median(translation):.3f} mm / {np.median(rotation):.4f} deg, ball "
           f"{np.median(ball_errors):.3f} mm ({len(ball_errors)} balls seen)")

@@ -1,4 +1,4 @@
-"""Shared fixtures: the shipped calibration, its kinematics, and a scratch calibration folder."""
+"""Shared fixtures: the shipped calibration, its kinematics, the camera, a scratch calibration."""
 
 from __future__ import annotations
 
@@ -9,6 +9,8 @@ import pytest
 
 from stewart_cli.config import PlatformConfig, load_platform_config
 from stewart_cli.kinematics.rigid import RigidKinematics
+from stewart_cli.perception.camera_config import CameraConfig, load_camera_config
+from stewart_cli.sim.render import Renderer
 
 REPO = Path(__file__).resolve().parents[1]
 CALIBRATION = REPO / "calibration"
@@ -30,3 +32,13 @@ def calibration_copy(tmp_path: Path) -> Path:
     target = tmp_path / "calibration"
     shutil.copytree(CALIBRATION, target)
     return target
+
+
+@pytest.fixture(scope="session")
+def camera_config() -> CameraConfig:
+    return load_camera_config(CALIBRATION)
+
+
+@pytest.fixture(scope="session")
+def renderer(camera_config: CameraConfig) -> Renderer:
+    return Renderer(camera_config)

@@ -11,7 +11,14 @@ from typing import Annotated, Optional
 
 import typer
 
-from stewart_cli.cli import config_cmds, kinematics_cmds, motion_cmds, shell_cmd
+from stewart_cli.cli import (
+    calibrate_camera_cmds,
+    config_cmds,
+    kinematics_cmds,
+    motion_cmds,
+    perception_cmds,
+    shell_cmd,
+)
 from stewart_cli.cli.context import CliState
 
 app = typer.Typer(
@@ -62,5 +69,11 @@ def main_options(
     ctx.call_on_close(ctx.obj.close)
 
 
-for module in (kinematics_cmds, motion_cmds, config_cmds, shell_cmd):
+for module in (kinematics_cmds, motion_cmds, config_cmds, perception_cmds, shell_cmd):
     module.register(app)
+
+# Until calibrate_cmds (and its `calibrate` group) lands on this branch; there, its register()
+# calls calibrate_camera_cmds.register_into(group) instead.
+_calibrate = typer.Typer(help="Calibrate the camera and the platform.", no_args_is_help=True)
+calibrate_camera_cmds.register_into(_calibrate)
+app.add_typer(_calibrate, name="calibrate")

@@ -55,7 +55,7 @@ class BallDetector:
         self._last_px: np.ndarray | None = None
 
     def detect(self, gray: np.ndarray, camera_from_top: np.ndarray) -> BallSighting | None:
-        """The ball on the plate at ``camera_from_top``; the last sighting only narrows the search."""
+        """The ball on the plate at ``camera_from_top``; the last sighting narrows the search."""
         found = None
         if self._last_px is not None:
             found = self._search(gray, camera_from_top, self._window_near(gray, camera_from_top))

@@ -13,9 +13,10 @@ Tags are searched only where they can be: in a window around the last frame's ta
 moves a few pixels between 90 Hz frames), and in the same frame again over the whole platform
 area if the window shows fewer tags than the last full search did; every ``RESCAN_EVERY``
 frames the full search runs anyway, so a tag coming back into view is picked up. The platform
-area is the part of the frame where the platform can appear at all (the base plate and the top plate anywhere in a generous
-workspace box, projected with the calibration). Sensor noise makes pupil-apriltags' segmentation
-slow in proportion to the pixels it is given, so this is what keeps a frame within budget.
+area is the part of the frame where the platform can appear at all (the base plate and the top
+plate anywhere in a generous workspace box, projected with the calibration). Sensor noise makes
+pupil-apriltags' segmentation slow in proportion to the pixels it is given, so this is what
+keeps a frame within budget.
 """
 
 from __future__ import annotations

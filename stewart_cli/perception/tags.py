@@ -1,4 +1,5 @@
-"""AprilTags to plate poses: detect tag36h11 with pupil-apriltags, fuse each plate's tags in one PnP.
+"""AprilTags to plate poses: detect tag36h11 with pupil-apriltags, fuse each plate's tags in one
+PnP.
 
 One small tag gives a noisy, sometimes ambiguous pose; all the visible corners of a plate's tags
 together span the plate, so one PnP over all of them (SQPnP, then Levenberg-Marquardt on the
