@@ -56,6 +56,8 @@ def snapshot(
         help="Camera device index or path (default: the backend's camera).")] = None,
     image: Annotated[Optional[Path], typer.Option(  # noqa: UP045
         help="Annotate this image instead of taking a frame.")] = None,
+    raw: Annotated[Optional[Path], typer.Option(  # noqa: UP045
+        help="Also save the unannotated frame here (for `stewart perceive`).")] = None,
     json: JsonFlag = False,
 ) -> None:
     """Save an annotated frame: tag outlines and ids, plate axes, ball circle."""
@@ -75,9 +77,11 @@ def snapshot(
     else:
         frame, source = _render_twin(ctx, config), "sim: rendered twin"
     result = _process(frame, config)
-    if not cv2.imwrite(str(output), annotate(frame, result, config)):
-        raise StewartError(f"{output}: cannot write the image (does the folder exist?)")
-    data = {"file": str(output), "source": source, **describe(result)}
+    for path, picture in ((output, annotate(frame, result, config)), (raw, frame)):
+        if path is not None and not cv2.imwrite(str(path), picture):
+            raise StewartError(f"{path}: cannot write the image (does the folder exist?)")
+    data = {"file": str(output), "raw": str(raw) if raw else None, "source": source,
+            **describe(result)}
     emit(json, data, lambda out: out.print(f"{output}: annotated frame from {source}"))
 
 
