@@ -83,6 +83,19 @@ class ServoConfig(_Model):
     port: str = "/dev/ttyUSB0"
     baud_rate: int = 4_000_000
     latency_timer_ms: int = Field(default=1, ge=1, le=16)
+    model_number: int = Field(default=1020, description="expected model (XM430-W350 is 1020)")
+    operating_mode: Literal[3, 4, 5] = Field(
+        default=3, description="3 position, 4 extended position, 5 current-based position")
+    profile_velocity_deg_s: float = Field(
+        default=0.0, ge=0, le=1500, description="servo-side speed profile; 0 = none (the "
+        "software trajectory limits speed)")
+    profile_acceleration_deg_s2: float = Field(
+        default=0.0, ge=0, le=700_000, description="servo-side acceleration profile; 0 = none")
+    retries: int = Field(default=2, ge=0, le=10,
+                         description="bus retries after a lost or corrupt reply, then a fault")
+    on_fault: Literal["hold", "torque_off"] = Field(
+        default="hold", description="after a bus fault or servo error: hold the present "
+        "position, or drop torque")
 
     @model_validator(mode="after")
     def _check(self) -> ServoConfig:

@@ -1,0 +1,359 @@
+"""The XM430 servo bus over dynamixel-sdk: connect, configure, one sync write and one sync read
+per control cycle, and every failure turned into an error that names the servo and the fault.
+
+Raw ticks live only here: the rest of the code sees calibrated joint angles in radians. Two SDK
+habits are handled on purpose:
+- its packet timeout uses the module constant ``port_handler.LATENCY_TIMER`` (16 ms by default,
+  34 ms per lost reply); it is set from the calibration's latency timer before the port opens;
+- it never byte-stuffs what it sends (``txPacket`` drops ``addStuffing``'s result), so any packet
+  whose bytes contain ``FF FF FD`` would be misread by the servos: such writes are refused here.
+``port.is_using`` is a flag, not a lock, so every transaction holds :attr:`DynamixelBus.lock`.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, Self
+
+import numpy as np
+
+from stewart_cli.config import ServoConfig
+from stewart_cli.errors import BackendError, ConfigError, PlatformFault
+from stewart_cli.platform.control_table import (
+    ACCELERATION_UNIT,
+    BY_NAME,
+    CURRENT_UNIT,
+    PRESENT_BLOCK_SIZE,
+    PRESENT_BLOCK_START,
+    RAD_PER_TICK,
+    VELOCITY_UNIT,
+    field_value,
+    hardware_error_names,
+)
+
+POSITION_MODE = 3
+STUFF_PATTERN = b"\xff\xff\xfd"
+_STATUS_ERRORS = {1: "result fail", 2: "instruction error", 3: "CRC error", 4: "data range error",
+                  5: "data length error", 6: "data limit error", 7: "access error"}
+_ALERT = 0x80
+
+
+@dataclass(frozen=True, slots=True)
+class ServoInfo:
+    """What a ping says about one servo."""
+
+    id: int
+    model_number: int
+    firmware: int
+    baud_rate: int  # bps the bus answered at
+
+
+@dataclass(frozen=True, slots=True)
+class PresentState:
+    """One sync read of the present block, converted to calibrated SI units."""
+
+    ticks: np.ndarray  # raw Present Position, for calibration
+    angles: np.ndarray  # rad
+    velocities: np.ndarray  # rad/s
+    currents: np.ndarray  # A
+    temperatures: np.ndarray  # C
+    hardware_errors: tuple[int, ...]
+
+
+def _comm_result(out: Any) -> int:
+    """The COMM result of an SDK call: txPacket-style calls return it alone, writes return
+    (result, error), pings and reads (value, result, error)."""
+    if isinstance(out, int):
+        return out
+    return out[1] if len(out) == 3 else out[0]
+
+
+def status_error_name(error: int) -> str:
+    return _STATUS_ERRORS.get(error & ~_ALERT, f"error {error & ~_ALERT}")
+
+
+class DynamixelBus:
+    """Six XM430 servos on one port. Use as a context manager (opens and closes the port)."""
+
+    def __init__(self, servos: ServoConfig, port: str | None = None):
+        import dynamixel_sdk
+
+        self.config = servos
+        self.port_name = port or servos.port
+        self.ids = list(servos.ids)
+        self._sdk = dynamixel_sdk
+        self._offsets = np.asarray(servos.zero_offset_ticks, dtype=float)
+        self._directions = np.asarray(servos.directions, dtype=float)
+        self.lock = threading.RLock()
+        self._port: Any = None
+        self._packets = dynamixel_sdk.PacketHandler(2.0)
+        self._goal_writer: Any = None
+        self._present_reader: Any = None
+        self._last_failure = 0  # COMM result of the last transaction that gave up
+
+    # ------------------------------------------------------------------ port
+    def open(self) -> None:
+        """Open the port at the configured baud; a missing or busy port is a BackendError."""
+        import serial
+
+        sdk = self._sdk
+        sdk.port_handler.LATENCY_TIMER = self.config.latency_timer_ms  # module constant
+        port = sdk.PortHandler(self.port_name)
+        try:
+            port.openPort()
+        except (serial.SerialException, OSError) as exc:
+            raise BackendError(f"cannot open servo bus port {self.port_name}: "
+                               f"{exc.strerror if isinstance(exc, OSError) and exc.strerror else exc}"
+                               "; check the U2D2 cable or pass --port") from None
+        if not port.setBaudRate(self.config.baud_rate):
+            port.closePort()
+            raise BackendError(f"baud rate {self.config.baud_rate} is not supported by "
+                               "dynamixel-sdk (4000000 is the highest)")
+        self._port = port
+        goal = BY_NAME["goal_position"]
+        self._goal_writer = sdk.GroupSyncWrite(port, self._packets, goal.address, goal.size)
+        self._present_reader = sdk.GroupSyncRead(port, self._packets, PRESENT_BLOCK_START,
+                                                 PRESENT_BLOCK_SIZE)
+        for servo_id in self.ids:
+            self._present_reader.addParam(servo_id)
+
+    def close(self) -> None:
+        with self.lock:
+            if self._port is not None:
+                self._port.closePort()
+                self._port = None
+
+    def __enter__(self) -> Self:
+        self.open()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # ------------------------------------------------------------------ units
+    def to_ticks(self, angles: np.ndarray) -> np.ndarray:
+        return np.rint(self._offsets + self._directions * np.asarray(angles) / RAD_PER_TICK
+                       ).astype(int)
+
+    def to_angles(self, ticks: np.ndarray) -> np.ndarray:
+        return (np.asarray(ticks, dtype=float) - self._offsets) * self._directions * RAD_PER_TICK
+
+    def joint_of(self, servo_id: int) -> int:
+        """1-based joint number of a servo id (for messages)."""
+        return self.ids.index(servo_id) + 1
+
+    def _who(self, servo_id: int) -> str:
+        if servo_id in self.ids:
+            return f"servo id {servo_id} (joint {self.joint_of(servo_id)})"
+        return f"servo id {servo_id}"
+
+    # ------------------------------------------------------------------ transactions
+    def _transact(self, what: str, servo_id: int | None, call: Callable[[], Any]) -> Any:
+        """Run one SDK call under the lock, retrying lost or corrupt replies; raise on failure.
+
+        The status error byte, when there is one, is left to the caller.
+        """
+        with self.lock:
+            if self._port is None:
+                raise BackendError("the servo bus is not open")
+            for _ in range(self.config.retries + 1):
+                out = call()
+                result = _comm_result(out)
+                if result == self._sdk.COMM_SUCCESS:
+                    return out
+            self._last_failure = result
+            raise self._comm_fault(what, servo_id, result)
+
+    def _comm_fault(self, what: str, servo_id: int | None, result: int) -> PlatformFault:
+        reason = self._packets.getTxRxResult(result).removeprefix("[TxRxResult] ")
+        fault = "no reply" if result == self._sdk.COMM_RX_TIMEOUT else "corrupt reply"
+        where = self._who(servo_id) if servo_id is not None else "the bus"
+        return PlatformFault(
+            f"{where}: {fault} to {what} on {self.port_name} after {self.config.retries + 1} "
+            f"tries ({reason.rstrip('!').lower()})", servo_id, fault)
+
+    def _check_status(self, servo_id: int, what: str, error: int) -> None:
+        if error & ~_ALERT:
+            name = status_error_name(error)
+            raise PlatformFault(f"{self._who(servo_id)} refused {what}: {name}", servo_id, name)
+
+    @staticmethod
+    def _guard_stuffing(what: str, params: bytes) -> None:
+        """Refuse a packet the SDK would send unstuffed (its stuffing bug; see the module doc)."""
+        if STUFF_PATTERN in params:
+            raise PlatformFault(f"refused to send {what}: its bytes contain FF FF FD, which "
+                                "dynamixel-sdk sends without byte stuffing and a servo would "
+                                "misread", fault="unsendable value")
+
+    # ------------------------------------------------------------------ single servo
+    def ping(self, servo_id: int) -> ServoInfo:
+        model, _, _ = self._transact(
+            "ping", servo_id, lambda: self._packets.ping(self._port, servo_id))
+        firmware = self.read(servo_id, "firmware_version")
+        return ServoInfo(servo_id, model, firmware, self.config.baud_rate)
+
+    def read(self, servo_id: int, name: str) -> int:
+        """Read one control-table field (raw units)."""
+        field = BY_NAME[name]
+        data, _, error = self._transact(
+            f"read {name}", servo_id,
+            lambda: self._packets.readTxRx(self._port, servo_id, field.address, field.size))
+        self._check_status(servo_id, f"read {name}", error)
+        return field.decode(bytes(data))
+
+    def write(self, servo_id: int, name: str, value: int) -> None:
+        """Write one control-table field (raw units); a refusal names the servo and the error."""
+        field = BY_NAME[name]
+        data = field.encode(value)
+        self._guard_stuffing(f"{name} = {value}",
+                             field.address.to_bytes(2, "little") + data)
+        _, error = self._transact(
+            f"write {name}", servo_id,
+            lambda: self._packets.writeTxRx(self._port, servo_id, field.address, field.size,
+                                            list(data)))
+        self._check_status(servo_id, f"write {name} = {value}", error)
+
+    def reboot(self, servo_id: int) -> None:
+        """Reboot one servo: clears a hardware-error shutdown; torque comes back off."""
+        _, error = self._transact(
+            "reboot", servo_id, lambda: self._packets.reboot(self._port, servo_id))
+        self._check_status(servo_id, "reboot", error)
+
+    # ------------------------------------------------------------------ the bus
+    def scan(self) -> list[ServoInfo]:
+        """Every servo that answers a broadcast ping (any id), with model and firmware."""
+        with self.lock:
+            if self._port is None:
+                raise BackendError("the servo bus is not open")
+            found, result = self._packets.broadcastPing(self._port)
+        if result not in (self._sdk.COMM_SUCCESS, self._sdk.COMM_RX_TIMEOUT):
+            raise PlatformFault(f"broadcast ping on {self.port_name} failed: "
+                                f"{self._packets.getTxRxResult(result)}", fault="bus error")
+        return [ServoInfo(i, model, firmware, self.config.baud_rate)
+                for i, (model, firmware) in sorted(found.items())]
+
+    def connect(self) -> list[ServoInfo]:
+        """Ping every configured id and check its model; name every servo that fails."""
+        infos, missing = [], []
+        for servo_id in self.ids:
+            try:
+                infos.append(self.ping(servo_id))
+            except PlatformFault:
+                missing.append(servo_id)
+        if missing:
+            names = ", ".join(self._who(i) for i in missing)
+            raise PlatformFault(
+                f"{names} did not answer on {self.port_name} at {self.config.baud_rate} bps; "
+                "check power, cabling and ids (stewart motors scan)", missing[0], "no reply")
+        for info in infos:
+            if info.model_number != self.config.model_number:
+                raise PlatformFault(
+                    f"{self._who(info.id)} is model {info.model_number}, expected "
+                    f"{self.config.model_number} (XM430-W350)", info.id, "wrong model")
+        return infos
+
+    def configure(self, joint_min: float, joint_max: float) -> None:
+        """Return Delay Time 0, operating mode and position limits (EEPROM, only written when
+        they differ, and only with torque off), then the speed and acceleration profiles."""
+        cfg = self.config
+        eeprom: dict[str, list[int]] = {
+            "return_delay_time": [0] * 6,
+            "operating_mode": [cfg.operating_mode] * 6,
+        }
+        if cfg.operating_mode == POSITION_MODE:
+            ends = self.to_ticks(np.full(6, joint_min)), self.to_ticks(np.full(6, joint_max))
+            low, high = np.minimum(*ends), np.maximum(*ends)
+            if low.min() < 0 or high.max() > 4095:
+                i = int(np.argmax((low < 0) | (high > 4095)))
+                raise ConfigError(
+                    f"joint {i + 1}: the joint range maps to ticks {low[i]}..{high[i]}, outside "
+                    "0..4095 of position mode; fix servos.zero_offset_ticks or use "
+                    "operating_mode = 4")
+            eeprom["min_position_limit"] = low.tolist()
+            eeprom["max_position_limit"] = high.tolist()
+        for index, servo_id in enumerate(self.ids):
+            differing = {name: values[index] for name, values in eeprom.items()
+                         if self.read(servo_id, name) != values[index]}
+            if differing and self.read(servo_id, "torque_enable"):
+                raise PlatformFault(
+                    f"{self._who(servo_id)}: EEPROM settings {', '.join(differing)} need "
+                    "changing but torque is on; run 'stewart motors torque off' with the "
+                    "platform supported, then retry", servo_id, "torque on")
+            for name, value in differing.items():
+                self.write(servo_id, name, value)
+            self.write(servo_id, "profile_acceleration",
+                       round(math.radians(cfg.profile_acceleration_deg_s2) / ACCELERATION_UNIT))
+            self.write(servo_id, "profile_velocity",
+                       round(math.radians(cfg.profile_velocity_deg_s) / VELOCITY_UNIT))
+
+    def set_torque(self, enabled: bool, ids: list[int] | None = None) -> None:
+        """Torque on or off, servo by servo, so a refusal (a shut-down servo) is named."""
+        for servo_id in ids or self.ids:
+            self.write(servo_id, "torque_enable", int(enabled))
+
+    def torque_off_now(self) -> None:
+        """Drop torque on every servo with one broadcast packet (no reply to wait for)."""
+        field = BY_NAME["torque_enable"]
+        self._sync_write(field.address, field.size, {i: b"\x00" for i in self.ids},
+                         "torque off")
+
+    def write_goals(self, angles: np.ndarray) -> None:
+        """One sync write of the six goal positions (rad, calibrated)."""
+        field = BY_NAME["goal_position"]
+        ticks = self.to_ticks(angles)
+        self._sync_write(field.address, field.size,
+                         {i: field.encode(t) for i, t in zip(self.ids, ticks, strict=True)},
+                         "goal positions")
+
+    def _sync_write(self, address: int, size: int, data: dict[int, bytes], what: str) -> None:
+        writer = (self._goal_writer if address == BY_NAME["goal_position"].address
+                  else self._sdk.GroupSyncWrite(self._port, self._packets, address, size))
+        with self.lock:
+            writer.clearParam()
+            for servo_id, value in data.items():
+                writer.addParam(servo_id, list(value))
+            writer.makeParam()
+            header = address.to_bytes(2, "little") + size.to_bytes(2, "little")
+            self._guard_stuffing(what, header + bytes(writer.param))
+            self._transact(f"sync write of {what}", None, writer.txPacket)
+
+    def read_present(self) -> PresentState:
+        """One sync read of the present block of all six servos."""
+        reader = self._present_reader
+        with self.lock:
+            try:
+                self._transact("sync read of the present state", None, reader.txRxPacket)
+            except PlatformFault:
+                # The SDK stops at the first servo that fails and leaves its data empty.
+                culprit = next((i for i in self.ids if not reader.data_dict.get(i)), None)
+                raise self._comm_fault("sync read of the present state", culprit,
+                                       self._last_failure) from None
+            blocks = [bytes(reader.data_dict[i]) for i in self.ids]
+        return self.decode_present(blocks)
+
+    def decode_present(self, blocks: list[bytes]) -> PresentState:
+        """Present blocks (one per servo, in id order) to calibrated SI units."""
+        def column(name: str) -> np.ndarray:
+            return np.array([field_value(b, BY_NAME[name]) for b in blocks], dtype=float)
+
+        ticks = column("present_position")
+        return PresentState(
+            ticks=ticks.astype(int),
+            angles=self.to_angles(ticks),
+            velocities=column("present_velocity") * VELOCITY_UNIT * self._directions,
+            currents=column("present_current") * CURRENT_UNIT * self._directions,
+            temperatures=column("present_temperature"),
+            hardware_errors=tuple(int(v) for v in column("hardware_error_status")),
+        )
+
+    def raise_hardware_errors(self, present: PresentState) -> None:
+        """Turn set Hardware Error Status bits into a fault naming the servo and the error."""
+        for servo_id, bits in zip(self.ids, present.hardware_errors, strict=True):
+            if bits:
+                names = hardware_error_names(bits)
+                raise PlatformFault(f"{self._who(servo_id)}: hardware error: {', '.join(names)} "
+                                    f"(reboot it with 'stewart motors reboot {servo_id}')",
+                                    servo_id, names[0])

@@ -1,0 +1,84 @@
+"""HardwarePlatform: the Platform contract over the real servo bus (the camera joins later).
+
+Faults stop motion here, inside the cycle that sees them, whatever loop is running: a bus fault
+or a servo's hardware error applies the calibration's ``on_fault`` policy at once (hold the last
+present position, or drop torque, each one broadcast packet that needs no reply), latches the
+emergency stop, and raises :class:`PlatformFault` naming the servo and the fault.
+
+Closing leaves torque as it is: each CLI command is its own process, and a platform that went
+limp after every `stewart move` would drop its payload. `stewart motors torque off` drops it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import TypeVar
+
+import numpy as np
+
+from stewart_cli.config import PlatformConfig
+from stewart_cli.errors import PlatformFault
+from stewart_cli.platform.base import JointState, Observation, Platform, WallClock
+from stewart_cli.platform.dynamixel import DynamixelBus, PresentState
+
+T = TypeVar("T")
+
+
+class HardwarePlatform(Platform):
+    name = "hardware"
+
+    def __init__(self, config: PlatformConfig, port: str | None = None):
+        super().__init__(config, WallClock())
+        self.bus = DynamixelBus(config.servos, port)
+        self._last: PresentState | None = None
+
+    def _connect(self) -> None:
+        self.bus.open()
+        try:
+            self.bus.connect()
+            self.bus.configure(self.config.joint_min, self.config.joint_max)
+        except BaseException:
+            self.bus.close()
+            raise
+
+    def _close(self) -> None:
+        self.bus.close()
+
+    def _set_torque(self, enabled: bool) -> None:
+        self._guarded(lambda: self.bus.set_torque(enabled))
+
+    def _write_goal(self, angles: np.ndarray) -> None:
+        self._guarded(lambda: self.bus.write_goals(angles))
+
+    def _read_joints(self) -> JointState:
+        stamp = self.clock.now()
+        present = self._guarded(self.bus.read_present)
+        self._last = present
+        self._guarded(lambda: self.bus.raise_hardware_errors(present))
+        return JointState(stamp, present.angles, present.velocities, present.currents,
+                          present.temperatures, present.hardware_errors)
+
+    def _observe(self) -> Observation:
+        return Observation(stamp=self.clock.now(), plate_pose=None)  # no camera yet: not seen
+
+    def _halt(self) -> None:
+        """Hold where the servos are: goals become the present positions."""
+        present = self._last if self._last is not None else self.bus.read_present()
+        self.bus.write_goals(present.angles)
+
+    def _guarded(self, action: Callable[[], T]) -> T:
+        try:
+            return action()
+        except PlatformFault as fault:
+            self._stop_on_fault(fault)
+            raise
+
+    def _stop_on_fault(self, fault: PlatformFault) -> None:
+        """Apply ``on_fault`` with packets that need no reply and latch the e-stop (which
+        holds). If the bus is too broken even for that, the fault's message says so."""
+        try:
+            if self.config.servos.on_fault == "torque_off":
+                self.bus.torque_off_now()
+            self.emergency_stop(f"fault: {fault}")
+        except PlatformFault as secondary:
+            fault.args = (f"{fault}; stopping also failed: {secondary}",)
