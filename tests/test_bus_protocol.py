@@ -9,6 +9,7 @@ from __future__ import annotations
 import os
 import select
 import tty
+from collections.abc import Iterator
 
 import dynamixel_sdk as sdk
 import pytest
@@ -55,7 +56,7 @@ def test_decoder_reads_the_e_manual_packet(name: str) -> None:
 
 
 @pytest.fixture
-def bare_pty(monkeypatch: pytest.MonkeyPatch):  # noqa: ANN201 - yields (master fd, port)
+def bare_pty(monkeypatch: pytest.MonkeyPatch) -> Iterator[tuple[int, sdk.PortHandler]]:
     """A pty nobody answers on, with the SDK's timeout at its 1 ms-latency minimum."""
     monkeypatch.setattr(sdk.port_handler, "LATENCY_TIMER", 1)
     master, slave = os.openpty()
@@ -75,7 +76,7 @@ def _sent(master: int) -> bytes:
     return data
 
 
-def test_the_sdk_sends_the_e_manual_packets(bare_pty) -> None:  # noqa: ANN001
+def test_the_sdk_sends_the_e_manual_packets(bare_pty: tuple[int, sdk.PortHandler]) -> None:
     master, port = bare_pty
     ph = sdk.PacketHandler(2.0)
     ph.ping(port, 1)
@@ -91,7 +92,7 @@ def test_the_sdk_sends_the_e_manual_packets(bare_pty) -> None:  # noqa: ANN001
     assert _sent(master) == bytes.fromhex(GOLDEN["sync_write"][0])
 
 
-def test_the_sdk_does_not_stuff_what_it_sends(bare_pty) -> None:  # noqa: ANN001
+def test_the_sdk_does_not_stuff_what_it_sends(bare_pty: tuple[int, sdk.PortHandler]) -> None:
     """The bug the driver guards against: FF FF FD goes out as is, with the unstuffed LEN."""
     master, port = bare_pty
     sdk.PacketHandler(2.0).write4ByteTxRx(port, 1, 20, 0xFFFDFFFF)  # Homing Offset -131073
