@@ -11,7 +11,16 @@ from typing import Annotated, Optional
 
 import typer
 
-from stewart_cli.cli import config_cmds, kinematics_cmds, motion_cmds, shell_cmd
+from stewart_cli.cli import (
+    calibrate_cmds,
+    config_cmds,
+    doctor_cmd,
+    kinematics_cmds,
+    motion_cmds,
+    motors_cmds,
+    shell_cmd,
+    sim_cmds,
+)
 from stewart_cli.cli.context import CliState
 
 app = typer.Typer(
@@ -59,5 +68,6 @@ def main_options(
     ctx.call_on_close(ctx.obj.close)
 
 
-for module in (kinematics_cmds, motion_cmds, config_cmds, shell_cmd):
+for module in (kinematics_cmds, motion_cmds, config_cmds, motors_cmds, calibrate_cmds, sim_cmds,
+               doctor_cmd, shell_cmd):
     module.register(app)

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 import threading
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Self
@@ -35,6 +36,7 @@ from stewart_cli.platform.control_table import (
 )
 
 POSITION_MODE = 3
+DRAIN_MARGIN_MS = 5  # after a lost reply, how much longer than the latency a late one may take
 STUFF_PATTERN = b"\xff\xff\xfd"
 _STATUS_ERRORS = {1: "result fail", 2: "instruction error", 3: "CRC error", 4: "data range error",
                   5: "data length error", 6: "data limit error", 7: "access error"}
@@ -61,6 +63,29 @@ class PresentState:
     currents: np.ndarray  # A
     temperatures: np.ndarray  # C
     hardware_errors: tuple[int, ...]
+
+
+def joint_ticks(servos: ServoConfig, angles: np.ndarray) -> np.ndarray:
+    """Raw ticks of calibrated joint angles (rad): offset + direction * angle."""
+    offsets = np.asarray(servos.zero_offset_ticks, dtype=float)
+    return np.rint(offsets + np.asarray(servos.directions) * np.asarray(angles) / RAD_PER_TICK
+                   ).astype(int)
+
+
+def position_limits(servos: ServoConfig, joint_min: float, joint_max: float
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """Min and max Position Limit ticks of the joint range; ConfigError if position mode's
+    0..4095 cannot hold it (the zero offsets put the range across the encoder's wrap)."""
+    ends = joint_ticks(servos, np.full(6, joint_min)), joint_ticks(servos, np.full(6, joint_max))
+    low, high = np.minimum(*ends), np.maximum(*ends)
+    bad = (low < 0) | (high > 4095)
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise ConfigError(
+            f"joint {i + 1}: the joint range maps to ticks {low[i]}..{high[i]} with zero offset "
+            f"{servos.zero_offset_ticks[i]}, outside 0..4095 of position mode; recalibrate the "
+            "zero or use servos.operating_mode = 4")
+    return low, high
 
 
 def _comm_result(out: Any) -> int:
@@ -93,6 +118,7 @@ class DynamixelBus:
         self._goal_writer: Any = None
         self._present_reader: Any = None
         self._last_failure = 0  # COMM result of the last transaction that gave up
+        self.retried = 0  # tries repeated after a lost or corrupt reply (diagnostics)
 
     # ------------------------------------------------------------------ port
     def open(self) -> None:
@@ -135,8 +161,7 @@ class DynamixelBus:
 
     # ------------------------------------------------------------------ units
     def to_ticks(self, angles: np.ndarray) -> np.ndarray:
-        return np.rint(self._offsets + self._directions * np.asarray(angles) / RAD_PER_TICK
-                       ).astype(int)
+        return joint_ticks(self.config, angles)
 
     def to_angles(self, ticks: np.ndarray) -> np.ndarray:
         return (np.asarray(ticks, dtype=float) - self._offsets) * self._directions * RAD_PER_TICK
@@ -159,13 +184,27 @@ class DynamixelBus:
         with self.lock:
             if self._port is None:
                 raise BackendError("the servo bus is not open")
-            for _ in range(self.config.retries + 1):
+            for attempt in range(self.config.retries + 1):
+                if attempt:
+                    self.retried += 1
+                    self._drain()
                 out = call()
                 result = _comm_result(out)
                 if result == self._sdk.COMM_SUCCESS:
                     return out
+            self._drain()
             self._last_failure = result
             raise self._comm_fault(what, servo_id, result)
+
+    def _drain(self) -> None:
+        """Wait out a reply that may still be on its way, then flush it.
+
+        The SDK matches replies by id only: a late reply read as the answer to the retry would
+        shift every later answer of that servo by one request (a read of Torque Enable getting
+        the previous read's Position Limit) with nothing to tell them apart.
+        """
+        time.sleep((2 * self.config.latency_timer_ms + DRAIN_MARGIN_MS) / 1000)
+        self._port.clearPort()
 
     def _comm_fault(self, what: str, servo_id: int | None, result: int) -> PlatformFault:
         reason = self._packets.getTxRxResult(result).removeprefix("[TxRxResult] ")
@@ -264,14 +303,7 @@ class DynamixelBus:
             "operating_mode": [cfg.operating_mode] * 6,
         }
         if cfg.operating_mode == POSITION_MODE:
-            ends = self.to_ticks(np.full(6, joint_min)), self.to_ticks(np.full(6, joint_max))
-            low, high = np.minimum(*ends), np.maximum(*ends)
-            if low.min() < 0 or high.max() > 4095:
-                i = int(np.argmax((low < 0) | (high > 4095)))
-                raise ConfigError(
-                    f"joint {i + 1}: the joint range maps to ticks {low[i]}..{high[i]}, outside "
-                    "0..4095 of position mode; fix servos.zero_offset_ticks or use "
-                    "operating_mode = 4")
+            low, high = position_limits(cfg, joint_min, joint_max)
             eeprom["min_position_limit"] = low.tolist()
             eeprom["max_position_limit"] = high.tolist()
         for index, servo_id in enumerate(self.ids):
@@ -320,8 +352,11 @@ class DynamixelBus:
             self._guard_stuffing(what, header + bytes(writer.param))
             self._transact(f"sync write of {what}", None, writer.txPacket)
 
-    def read_present(self) -> PresentState:
-        """One sync read of the present block of all six servos."""
+    def read_present(self, sequential: bool = False) -> PresentState:
+        """One sync read of the present block of all six servos (``sequential``: one read per
+        servo instead, the slow way sync read replaces; kept as the benchmark's baseline)."""
+        if sequential:
+            return self.decode_present([self._read_block(i) for i in self.ids])
         reader = self._present_reader
         with self.lock:
             try:
@@ -333,6 +368,13 @@ class DynamixelBus:
                                        self._last_failure) from None
             blocks = [bytes(reader.data_dict[i]) for i in self.ids]
         return self.decode_present(blocks)
+
+    def _read_block(self, servo_id: int) -> bytes:
+        data, _, error = self._transact(
+            "read of the present state", servo_id, lambda: self._packets.readTxRx(
+                self._port, servo_id, PRESENT_BLOCK_START, PRESENT_BLOCK_SIZE))
+        self._check_status(servo_id, "read of the present state", error)
+        return bytes(data)
 
     def decode_present(self, blocks: list[bytes]) -> PresentState:
         """Present blocks (one per servo, in id order) to calibrated SI units."""

@@ -1,0 +1,98 @@
+"""`stewart doctor`: is this machine ready to drive the platform? Each check says how to fix it.
+
+Checks run in order and stop at the first that makes the rest meaningless (no calibration, no
+port); the exit code is non-zero when any check fails.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import typer
+
+from stewart_cli.cli.context import JsonFlag, emit, state, table
+
+USB_SERIAL_SYSFS = Path("/sys/bus/usb-serial/devices")
+
+
+@dataclass(frozen=True)
+class Check:
+    name: str
+    status: str  # "ok", "fail" or "skip"
+    detail: str
+
+
+def register(app: typer.Typer) -> None:
+    app.command("doctor")(doctor)
+
+
+def latency_timer_check(port: str, wanted_ms: int, sysfs: Path = USB_SERIAL_SYSFS) -> Check:
+    """The FTDI latency timer: 16 ms by default, which makes every reply wait up to 16 ms."""
+    tty = Path(os.path.realpath(port)).name
+    path = sysfs / tty / "latency_timer"
+    if not path.exists():
+        return Check("usb latency timer", "skip", f"{port} is not a USB serial device ({path} "
+                     "not found)")
+    value = int(path.read_text().strip())
+    if value <= wanted_ms:
+        return Check("usb latency timer", "ok", f"{value} ms ({path})")
+    return Check("usb latency timer", "fail",
+                 f"{value} ms, want {wanted_ms} ms: echo {wanted_ms} | sudo tee {path} (or a "
+                 f'udev rule: ACTION=="add", SUBSYSTEM=="usb-serial", DRIVER=="ftdi_sio", '
+                 f'ATTR{{latency_timer}}="{wanted_ms}")')
+
+
+def _checks(ctx: typer.Context) -> list[Check]:
+    from stewart_cli.errors import StewartError
+
+    cli = state(ctx)
+    try:
+        config = cli.session.config
+    except StewartError as exc:
+        return [Check("calibration", "fail", str(exc))]
+    servos = config.servos
+    checks = [Check("calibration", "ok", f"{cli.options.calibration_dir}: written "
+                    f"{config.meta.created} by {config.meta.produced_by}")]
+    port = cli.options.port or servos.port
+    if not os.path.exists(port):
+        return [*checks, Check("port", "fail", f"{port} does not exist: plug in the U2D2 or "
+                               "pass --port (ls /dev/serial/by-id/)")]
+    if not os.access(port, os.R_OK | os.W_OK):
+        return [*checks, Check("port", "fail", f"{port} is not readable and writable by you: "
+                               "sudo usermod -aG dialout $USER, then log in again")]
+    checks.append(Check("port", "ok", f"{port} exists, readable and writable"))
+    checks.append(latency_timer_check(port, servos.latency_timer_ms))
+    from stewart_cli.cli.motors_cmds import servo_bus
+
+    try:
+        with servo_bus(ctx) as bus:
+            checks.append(Check("baud rate", "ok", f"{servos.baud_rate} bps opens"))
+            infos = bus.connect()
+            checks.append(Check("servos", "ok", "ids " + ", ".join(
+                f"{i.id} (model {i.model_number}, fw {i.firmware})" for i in infos)))
+            present = bus.read_present()
+            bus.raise_hardware_errors(present)
+            checks.append(Check("hardware errors", "ok", "none"))
+    except StewartError as exc:
+        checks.append(Check("servos", "fail", str(exc)))
+    return checks
+
+
+def doctor(ctx: typer.Context, json: JsonFlag = False) -> None:
+    """Check the calibration, the port, the USB latency timer, the baud rate and every servo."""
+    checks = _checks(ctx)
+    ok = all(c.status != "fail" for c in checks)
+    data = {"ok": ok, "checks": [asdict(c) for c in checks]}
+
+    def render(out: Any) -> None:
+        colour = {"ok": "green", "fail": "red", "skip": "yellow"}
+        out.print(table("stewart doctor", ["check", "status", "detail"],
+                        [[c.name, f"[{colour[c.status]}]{c.status}[/]", c.detail]
+                         for c in checks]))
+
+    emit(json, data, render)
+    if not ok:
+        raise typer.Exit(1)
