@@ -27,7 +27,8 @@ def bus() -> Iterator[EmulatedBus]:
 
 
 @pytest.fixture
-def port(bus: EmulatedBus) -> Iterator[sdk.PortHandler]:
+def port(bus: EmulatedBus, monkeypatch: pytest.MonkeyPatch) -> Iterator[sdk.PortHandler]:
+    monkeypatch.setattr(sdk.port_handler, "LATENCY_TIMER", 16)  # the SDK's default
     handler = sdk.PortHandler(bus.port)
     handler.openPort()
     handler.setBaudRate(4_000_000)

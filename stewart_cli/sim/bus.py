@@ -14,6 +14,7 @@ from __future__ import annotations
 import os
 import random
 import select
+import sys
 import threading
 import time
 import tty
@@ -38,6 +39,7 @@ from stewart_cli.sim.protocol import (
 )
 
 SRL_PING_ONLY, SRL_READ, SRL_ALL = 0, 1, 2
+SWITCH_INTERVAL_S = 1e-4
 MOVING_THRESHOLD_UNITS = 1  # |present velocity| above this (0.229 rpm units) counts as moving
 _GOAL = BY_NAME["goal_position"]
 
@@ -52,6 +54,7 @@ class FaultPlan:
     late: int = 0  # replies sent late ...
     late_s: float = 0.0  # ... by this much
     missing: set[int] = field(default_factory=set)  # ids that do not answer at all
+    target: int | None = None  # drop, corrupt and late hit only this id's replies (None: all)
     rng: random.Random = field(default_factory=lambda: random.Random(0))
 
     def take(self, attribute: str) -> bool:
@@ -91,10 +94,16 @@ class EmulatedBus:
         tty.setraw(self._slave)
         self.port = os.ttyname(self._slave)
         self._stop = threading.Event()
+        self._switch_interval = sys.getswitchinterval()
         self._thread = threading.Thread(target=self._serve, name="bus-emulator", daemon=True)
 
     # ------------------------------------------------------------------ lifecycle
     def start(self) -> Self:
+        """Serve; while serving, the interpreter switches threads every 0.1 ms, since a
+        controller in the same process busy-polls and would otherwise hold the GIL for the
+        default 5 ms at a time, longer than the SDK waits for a reply."""
+        self._switch_interval = sys.getswitchinterval()
+        sys.setswitchinterval(SWITCH_INTERVAL_S)
         self.twin.start()
         self._thread.start()
         return self
@@ -103,6 +112,7 @@ class EmulatedBus:
         self._stop.set()
         self._thread.join(timeout=2.0)
         self.twin.stop()
+        sys.setswitchinterval(self._switch_interval)
         os.close(self._master)
         os.close(self._slave)
 
@@ -180,13 +190,14 @@ class EmulatedBus:
 
     def _send(self, frame: bytes, servo: Servo) -> None:
         faults = self.faults
-        if faults.take("drop") or faults.rng.random() < faults.drop_probability:
-            return
-        if faults.take("corrupt"):
-            frame = frame[:-2] + bytes([frame[-2] ^ 0xFF, frame[-1]])
         delay = servo.memory.get("return_delay_time") * RETURN_DELAY_UNIT
-        if faults.take("late"):
-            delay += faults.late_s
+        if faults.target in (None, servo.id):
+            if faults.take("drop") or faults.rng.random() < faults.drop_probability:
+                return
+            if faults.take("corrupt"):
+                frame = frame[:-2] + bytes([frame[-2] ^ 0xFF, frame[-1]])
+            if faults.take("late"):
+                delay += faults.late_s
         if delay > 0:
             time.sleep(delay)
         os.write(self._master, frame)
