@@ -130,7 +130,8 @@ def test_bulk_write_and_bulk_read(port: sdk.PortHandler) -> None:
     assert reader.getData(2, 112, 4) == 300
 
 
-def test_reboot_clears_a_hardware_error_and_drops_torque(bus: EmulatedBus, port: sdk.PortHandler) -> None:
+def test_reboot_clears_a_hardware_error_and_drops_torque(
+        bus: EmulatedBus, port: sdk.PortHandler) -> None:
     assert PH.write1ByteTxRx(port, 5, TORQUE, 1) == (OK, 0)
     bus.inject_hardware_error(5, 0x20)
     _, result, error = PH.read1ByteTxRx(port, 5, 70)
@@ -188,13 +189,15 @@ def test_unknown_instruction_and_bad_crc_get_error_replies(bus: EmulatedBus) -> 
         os.close(master)
 
 
-def test_replies_are_stuffed_and_the_sdk_unstuffs_them(bus: EmulatedBus, port: sdk.PortHandler) -> None:
+def test_replies_are_stuffed_and_the_sdk_unstuffs_them(
+        bus: EmulatedBus, port: sdk.PortHandler) -> None:
     bus.servo(1).memory.set("homing_offset", -131073)  # bytes FF FF FD FF
     value, result, _ = PH.read4ByteTxRx(port, 1, 20)
     assert (result, value) == (OK, 0xFFFDFFFF)
 
 
-def test_an_unstuffed_request_is_lost_like_on_a_real_servo(bus: EmulatedBus, port: sdk.PortHandler) -> None:
+def test_an_unstuffed_request_is_lost_like_on_a_real_servo(
+        bus: EmulatedBus, port: sdk.PortHandler) -> None:
     """The SDK's own write of -131073 goes out unstuffed: the servo never takes it."""
     assert PH.write4ByteTxRx(port, 1, 20, 0xFFFDFFFF)[0] == sdk.COMM_RX_TIMEOUT
     assert bus.servo(1).memory.get("homing_offset") == 0
@@ -203,7 +206,8 @@ def test_an_unstuffed_request_is_lost_like_on_a_real_servo(bus: EmulatedBus, por
     assert bus.servo(1).memory.get("homing_offset") == -131073
 
 
-def test_dropped_corrupt_and_late_replies_and_a_missing_servo(bus: EmulatedBus, port: sdk.PortHandler) -> None:
+def test_dropped_corrupt_and_late_replies_and_a_missing_servo(
+        bus: EmulatedBus, port: sdk.PortHandler) -> None:
     bus.faults.drop = 1
     assert PH.ping(port, 1)[1] == sdk.COMM_RX_TIMEOUT
     assert PH.ping(port, 1)[1] == OK

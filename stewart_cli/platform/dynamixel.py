@@ -131,9 +131,8 @@ class DynamixelBus:
         try:
             port.openPort()
         except (serial.SerialException, OSError) as exc:
-            raise BackendError(f"cannot open servo bus port {self.port_name}: "
-                               f"{exc.strerror if isinstance(exc, OSError) and exc.strerror else exc}"
-                               "; check the U2D2 cable or pass --port") from None
+            raise BackendError(f"cannot open servo bus port {self.port_name}: {exc}; check the "
+                               "U2D2 cable or pass --port") from None
         if not port.setBaudRate(self.config.baud_rate):
             port.closePort()
             raise BackendError(f"baud rate {self.config.baud_rate} is not supported by "

@@ -1,0 +1,194 @@
+"""HardwarePlatform over the emulated bus: faults during motion stop safely; `stewart move` on
+the hardware backend reaches what the sim backend reaches."""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from stewart_cli.cli.main import run
+from stewart_cli.config import PlatformConfig, load_platform_config, update_toml
+from stewart_cli.errors import PlatformFault
+from stewart_cli.experiments.move import move_joints, move_to_pose
+from stewart_cli.geometry import Pose
+from stewart_cli.kinematics.rigid import RigidKinematics
+from stewart_cli.platform.control_table import HardwareError
+from stewart_cli.platform.hardware import HardwarePlatform
+from stewart_cli.record import Recorder, read_entities
+from stewart_cli.sim.bus import EmulatedBus
+from stewart_cli.sim.platform import SimPlatform
+
+ROOT = Path(__file__).parents[1]
+CONTROL_PERIOD_S = 0.01
+
+
+@pytest.fixture
+def calibration(tmp_path: Path) -> Path:
+    """The repository's calibration with the SDK's default 16 ms latency timer: the emulator
+    shares two cores (and here the GIL) with the SDK's busy-poll."""
+    folder = tmp_path / "calibration"
+    folder.mkdir()
+    shutil.copy(ROOT / "calibration" / "platform.toml", folder / "platform.toml")
+    update_toml(folder / "platform.toml", {("servos", "latency_timer_ms"): 16}, "tests")
+    return folder
+
+
+def _config(calibration: Path, on_fault: str = "hold") -> PlatformConfig:
+    config = load_platform_config(calibration)
+    return config.model_copy(update={"servos": config.servos.model_copy(
+        update={"on_fault": on_fault})})
+
+
+FAULTS: dict[str, tuple[Callable[[EmulatedBus], None], str]] = {
+    "dropped replies": (lambda bus: _every_reply(bus, "drop"), "no reply"),
+    "corrupt replies": (lambda bus: _every_reply(bus, "corrupt"), "corrupt reply"),
+    "late replies": (lambda bus: _every_reply(bus, "late"), "no reply"),
+    "missing servo": (lambda bus: bus.faults.missing.add(2), "no reply"),
+    "overload": (lambda bus: bus.inject_hardware_error(2, HardwareError.OVERLOAD), "overload"),
+    "overheating": (lambda bus: bus.inject_hardware_error(2, HardwareError.OVERHEATING),
+                    "overheating"),
+}
+
+
+def _every_reply(bus: EmulatedBus, kind: str) -> None:
+    bus.faults.target, bus.faults.late_s = 2, 0.05
+    setattr(bus.faults, kind, 10**6)
+
+
+def _inject_mid_move(bus: EmulatedBus, inject: Callable[[EmulatedBus], None],
+                     injected: list[float], cycles: int = 10) -> threading.Thread:
+    """Inject once the move has sent ``cycles`` goal cycles (six goal writes each)."""
+    def watch() -> None:
+        deadline = time.perf_counter() + 5.0
+        while len(bus.goal_writes) < 6 * cycles and time.perf_counter() < deadline:
+            time.sleep(0.001)
+        injected.append(time.perf_counter())
+        inject(bus)
+
+    thread = threading.Thread(target=watch, daemon=True)
+    thread.start()
+    return thread
+
+
+def _move_with_fault(bus: EmulatedBus, config: PlatformConfig,
+                     inject: Callable[[EmulatedBus], None], recording: Path) -> tuple[HardwarePlatform, PlatformFault, float, float]:
+    """Start a long move, inject the fault ten cycles in; return the fault and its times."""
+    platform = HardwarePlatform(config, port=bus.port)
+    platform.connect()
+    goal = platform.read_joints().angles + math.radians(60)
+    injected: list[float] = []
+    with Recorder(recording, "move", {}) as recorder:
+        watcher = _inject_mid_move(bus, inject, injected)
+        with pytest.raises(PlatformFault) as caught:
+            move_joints(platform, goal, recorder, settle_s=0.2)
+        stopped = time.perf_counter()
+    watcher.join(timeout=5.0)
+    return platform, caught.value, injected[0], stopped
+
+
+@pytest.mark.parametrize("name", FAULTS)
+def test_a_fault_during_motion_stops_and_holds(calibration: Path, tmp_path: Path,
+                                               name: str) -> None:
+    inject, kind = FAULTS[name]
+    with EmulatedBus(_config(calibration)) as bus:
+        platform, fault, injected, stopped = _move_with_fault(
+            bus, _config(calibration), inject, tmp_path / "run.rrd")
+        try:
+            assert (fault.servo_id, fault.fault) == (2, kind)
+            assert "servo id 2 (joint 2)" in str(fault) and "\n" not in str(fault)
+            assert platform.estop_reason is not None and "fault" in platform.estop_reason
+            if kind in ("overload", "overheating"):  # seen in the very next cycle
+                assert stopped - injected < 2 * CONTROL_PERIOD_S + 0.02
+            time.sleep(0.3)
+            # at most the hold itself (one sync write of six goals) reaches the servos late
+            assert len([t for t in bus.goal_writes if t > stopped]) <= 6
+            held = bus.twin.present(0).position
+            time.sleep(0.2)
+            assert abs(bus.twin.present(0).position - held) < 40  # ticks: not still moving
+            assert bus.servo(1).memory.torque_on  # hold keeps torque
+        finally:
+            platform.close()
+    entities = read_entities(tmp_path / "run.rrd")
+    assert {"/joints/commanded/j1", "/joints/measured/j1", "/meta/result"} <= entities, entities
+
+
+def test_a_fault_with_on_fault_torque_off_drops_torque(calibration: Path, tmp_path: Path) -> None:
+    config = _config(calibration, "torque_off")
+    with EmulatedBus(config) as bus:
+        platform, fault, _, _ = _move_with_fault(bus, config, FAULTS["overload"][0],
+                                                 tmp_path / "run.rrd")
+        platform.close()
+        assert fault.fault == "overload"
+        assert not any(servo.memory.torque_on for servo in bus.servos)
+
+
+def test_the_cli_reports_a_fault_in_one_line_and_keeps_the_recording(
+        calibration: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    with EmulatedBus(load_platform_config(calibration)) as bus:
+        _inject_mid_move(bus, lambda b: b.inject_hardware_error(4, HardwareError.OVERLOAD), [])
+        code = run(["--calibration", str(calibration), "--backend", "hardware", "--port",
+                    bus.port, "--runs", str(tmp_path / "runs"), "move", "--z", "300",
+                    "--roll", "8"])
+    err = capsys.readouterr().err
+    assert code == 5
+    assert err.startswith("error: servo id 4 (joint 4): hardware error: overload")
+    assert err.count("\n") == 1 and "Traceback" not in err
+    (recording,) = (tmp_path / "runs").glob("*.rrd")
+    assert "/joints/measured/j1" in read_entities(recording)
+
+
+@pytest.fixture
+def emulator_process(calibration: Path) -> Iterator[str]:
+    """`stewart sim bus` in its own process; yields its port."""
+    process = subprocess.Popen(
+        [sys.executable, "-m", "stewart_cli", "--calibration", str(calibration), "sim", "bus",
+         "--json"], stdout=subprocess.PIPE, text=True)
+    try:
+        line = process.stdout.readline() if process.stdout else ""
+        yield json.loads(line)["port"]
+    finally:
+        process.terminate()
+        process.wait(timeout=5)
+
+
+def _stewart(*args: str, timeout: float = 30) -> dict:
+    done = subprocess.run([sys.executable, "-m", "stewart_cli", *args, "--json"],
+                          capture_output=True, text=True, timeout=timeout, check=False)
+    assert done.returncode == 0, done.stderr
+    lines = done.stdout.splitlines()
+    assert len(lines) == 1
+    return json.loads(lines[0])
+
+
+def test_move_on_the_emulated_hardware_reaches_what_the_sim_reaches(
+        calibration: Path, tmp_path: Path, emulator_process: str) -> None:
+    target = {"z": 300.0, "roll": 5.0, "x": 8.0}
+    flags = [f"--{k}={v}" for k, v in target.items()]
+    hardware = ["--calibration", str(calibration), "--backend", "hardware", "--port",
+                emulator_process, "--runs", str(tmp_path / "runs")]
+    moved = _stewart(*hardware, "move", *flags)
+    assert moved["reached"] is None  # no camera on the hardware backend yet: not seen
+    read_back = np.radians(_stewart(*hardware, "status")["joints_deg"])
+
+    config = load_platform_config(calibration)
+    kinematics = RigidKinematics(config)
+    pose = Pose.from_mm_deg(target["x"], 0.0, target["z"], target["roll"], 0.0, 0.0)
+    with SimPlatform(config) as sim:
+        simulated = move_to_pose(sim, kinematics, pose).move.final.angles
+    assert np.allclose(np.radians(moved["joints_deg"]), kinematics.ik(pose).joints, atol=1e-6)
+    assert np.max(np.abs(read_back - simulated)) < math.radians(0.2)
+    hw_pose = kinematics.fk(read_back).pose.as_array()
+    sim_pose = kinematics.fk(simulated).pose.as_array()
+    assert np.all(np.abs(hw_pose[:3] - sim_pose[:3]) < 0.5e-3)  # m
+    assert np.all(np.abs(hw_pose[3:] - sim_pose[3:]) < math.radians(0.1))
+    assert np.all(np.abs(hw_pose[:3] - pose.as_array()[:3]) < 1e-3)
