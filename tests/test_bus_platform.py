@@ -81,7 +81,8 @@ def _inject_mid_move(bus: EmulatedBus, inject: Callable[[EmulatedBus], None],
 
 
 def _move_with_fault(bus: EmulatedBus, config: PlatformConfig,
-                     inject: Callable[[EmulatedBus], None], recording: Path) -> tuple[HardwarePlatform, PlatformFault, float, float]:
+                     inject: Callable[[EmulatedBus], None], recording: Path
+                     ) -> tuple[HardwarePlatform, PlatformFault, float, float]:
     """Start a long move, inject the fault ten cycles in; return the fault and its times."""
     platform = HardwarePlatform(config, port=bus.port)
     platform.connect()
