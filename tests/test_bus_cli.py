@@ -1,0 +1,181 @@
+"""`stewart motors ...`, `calibrate zero`, `doctor` and `sim bus` against the emulated servos."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+import time
+import tomllib
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+from stewart_cli.cli.doctor_cmd import latency_timer_check
+from stewart_cli.cli.main import run
+from stewart_cli.config import load_platform_config, today, update_toml
+from stewart_cli.platform.control_table import HardwareError
+from stewart_cli.platform.dynamixel import DynamixelBus
+from stewart_cli.sim.bus import EmulatedBus
+
+ROOT = Path(__file__).parents[1]
+
+
+@pytest.fixture
+def calibration(tmp_path: Path) -> Path:
+    """A copy of the calibration (commands rewrite it) with the SDK's default 16 ms latency:
+    the emulator here shares the GIL and two cores with the SDK's busy-poll."""
+    folder = tmp_path / "calibration"
+    folder.mkdir()
+    shutil.copy(ROOT / "calibration" / "platform.toml", folder / "platform.toml")
+    update_toml(folder / "platform.toml", {("servos", "latency_timer_ms"): 16}, "tests")
+    return folder
+
+
+@pytest.fixture
+def bus(calibration: Path) -> Iterator[EmulatedBus]:
+    with EmulatedBus(load_platform_config(calibration)) as emulated:
+        yield emulated
+
+
+def stewart(capsys: pytest.CaptureFixture[str], calibration: Path, bus: EmulatedBus,
+            *args: str) -> tuple[int, dict]:
+    """Run one command with --json in process; its exit code and its one JSON line."""
+    code = run(["--calibration", str(calibration), "--port", bus.port, *args, "--json"])
+    lines = capsys.readouterr().out.splitlines()
+    assert len(lines) == 1, lines
+    return code, json.loads(lines[0])
+
+
+def test_motors_scan_lists_every_servo(
+        capsys: pytest.CaptureFixture[str], calibration: Path, bus: EmulatedBus) -> None:
+    code, data = stewart(capsys, calibration, bus, "motors", "scan")
+    assert code == 0
+    assert [(s["id"], s["model_number"], s["firmware"], s["baud_rate"]) for s in data["servos"]
+            ] == [(i, 1020, 48, 57_600) for i in range(1, 7)]
+    assert data["missing"] == []
+
+
+def test_motors_scan_names_a_missing_servo(
+        capsys: pytest.CaptureFixture[str], calibration: Path, bus: EmulatedBus) -> None:
+    bus.faults.missing.add(3)
+    _, data = stewart(capsys, calibration, bus, "motors", "scan")
+    assert data["missing"] == [3]
+
+
+def test_motors_torque_status_and_reboot(
+        capsys: pytest.CaptureFixture[str], calibration: Path, bus: EmulatedBus) -> None:
+    assert stewart(capsys, calibration, bus, "motors", "torque", "on") == (
+        0, {"torque": "on", "ids": [1, 2, 3, 4, 5, 6]})
+    assert all(servo.memory.torque_on for servo in bus.servos)
+    bus.inject_hardware_error(3, HardwareError.OVERHEATING)
+    code, status = stewart(capsys, calibration, bus, "motors", "status")
+    assert code == 0
+    assert status["torque"] == [True, True, False, True, True, True]
+    assert status["hardware_errors"][2] == ["overheating"]
+    assert status["joints_deg"] == pytest.approx([134.648] * 6, abs=0.01)
+    code, rebooted = stewart(capsys, calibration, bus, "motors", "reboot", "3")
+    assert (code, rebooted["hardware_error_status"]) == (0, 0)
+    assert stewart(capsys, calibration, bus, "motors", "torque", "off")[0] == 0
+    assert not any(servo.memory.torque_on for servo in bus.servos)
+
+
+def test_motors_status_refuses_watch_with_json(
+        capsys: pytest.CaptureFixture[str], calibration: Path, bus: EmulatedBus) -> None:
+    code = run(["--calibration", str(calibration), "--port", bus.port, "motors", "status",
+                "--watch", "--json"])
+    assert code == 2
+    assert "--watch" in capsys.readouterr().err
+
+
+def _park_at(bus: EmulatedBus, calibration: Path, ticks: list[int]) -> None:
+    """Drive the servos to raw positions over the wire, as a person would set the zero."""
+    with DynamixelBus(load_platform_config(calibration).servos, bus.port) as driver:
+        driver.set_torque(True)
+        for servo_id, goal in zip(driver.ids, ticks, strict=True):
+            driver.write(servo_id, "goal_position", goal)
+        deadline = time.monotonic() + 3.0
+        while time.monotonic() < deadline and any(
+                abs(p - g) > 1 for p, g in zip(driver.read_present().ticks, ticks, strict=True)):
+            time.sleep(0.02)
+
+
+def test_calibrate_zero_saves_present_positions(
+        capsys: pytest.CaptureFixture[str], calibration: Path, bus: EmulatedBus) -> None:
+    zero = [530, 3570, 520, 3560, 540, 3575]  # near the calibrated zero, as a person sets it
+    _park_at(bus, calibration, zero)
+    code, data = stewart(capsys, calibration, bus, "calibrate", "zero")
+    assert code == 0
+    text = (calibration / "platform.toml").read_text()
+    saved = tomllib.loads(text)
+    assert saved["servos"]["zero_offset_ticks"] == data["zero_offset_ticks"]
+    assert all(abs(a - b) <= 1 for a, b in zip(data["zero_offset_ticks"], zero, strict=True))
+    assert saved["meta"] == {**saved["meta"], "created": today(),
+                             "produced_by": "stewart calibrate zero"}
+    assert "# raw Present Position at joint 0 deg" in text  # comments kept
+
+
+def test_calibrate_zero_refuses_a_zero_that_wraps_the_encoder(
+        capsys: pytest.CaptureFixture[str], calibration: Path, bus: EmulatedBus) -> None:
+    before = (calibration / "platform.toml").read_text()
+    code = run(["--calibration", str(calibration), "--port", bus.port, "calibrate", "zero"])
+    assert code == 2  # at home (mid-range), the 270 deg range would cross tick 4095
+    assert "outside 0..4095" in capsys.readouterr().err
+    assert (calibration / "platform.toml").read_text() == before
+
+
+def test_doctor_passes_on_a_healthy_bus(
+        capsys: pytest.CaptureFixture[str], calibration: Path, bus: EmulatedBus) -> None:
+    code, data = stewart(capsys, calibration, bus, "doctor")
+    assert code == 0 and data["ok"]
+    statuses = {c["name"]: c["status"] for c in data["checks"]}
+    assert statuses == {"calibration": "ok", "port": "ok", "usb latency timer": "skip",
+                        "baud rate": "ok", "servos": "ok", "hardware errors": "ok"}
+
+
+def test_doctor_names_a_missing_servo_and_fails(
+        capsys: pytest.CaptureFixture[str], calibration: Path, bus: EmulatedBus) -> None:
+    bus.faults.missing.add(6)
+    code, data = stewart(capsys, calibration, bus, "doctor")
+    assert code == 1 and not data["ok"]
+    assert "servo id 6 (joint 6) did not answer" in data["checks"][-1]["detail"]
+
+
+def test_doctor_without_a_port(capsys: pytest.CaptureFixture[str], calibration: Path) -> None:
+    code = run(["--calibration", str(calibration), "--port", "/dev/nope", "doctor", "--json"])
+    data = json.loads(capsys.readouterr().out)
+    assert code == 1
+    assert data["checks"][-1] == {"name": "port", "status": "fail", "detail":
+                                  "/dev/nope does not exist: plug in the U2D2 or pass --port "
+                                  "(ls /dev/serial/by-id/)"}
+
+
+def test_latency_timer_check_tells_how_to_set_1_ms(tmp_path: Path) -> None:
+    (tmp_path / "ttyUSB0").mkdir()
+    (tmp_path / "ttyUSB0" / "latency_timer").write_text("16\n")
+    check = latency_timer_check("/dev/ttyUSB0", 1, tmp_path)
+    assert check.status == "fail"
+    assert f"echo 1 | sudo tee {tmp_path}/ttyUSB0/latency_timer" in check.detail
+    (tmp_path / "ttyUSB0" / "latency_timer").write_text("1\n")
+    assert latency_timer_check("/dev/ttyUSB0", 1, tmp_path).status == "ok"
+
+
+def test_sim_bus_serves_another_process(calibration: Path) -> None:
+    process = subprocess.Popen(
+        [sys.executable, "-m", "stewart_cli", "--calibration", str(calibration), "sim", "bus",
+         "--json"], stdout=subprocess.PIPE, text=True)
+    try:
+        line = process.stdout.readline() if process.stdout else ""
+        port = json.loads(line)["port"]
+        done = subprocess.run(
+            [sys.executable, "-m", "stewart_cli", "--calibration", str(calibration),
+             "--backend", "hardware", "--port", port, "motors", "scan", "--json"],
+            capture_output=True, text=True, timeout=30, check=False)
+        assert done.returncode == 0, done.stderr
+        assert [s["id"] for s in json.loads(done.stdout)["servos"]] == [1, 2, 3, 4, 5, 6]
+        assert process.poll() is None  # still serving
+    finally:
+        process.terminate()
+        process.wait(timeout=5)
