@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from stewart_cli.config import load_platform_config
+from stewart_cli.errors import PlatformFault
 from stewart_cli.platform.control_table import PRESENT_BLOCK_SIZE
 from stewart_cli.platform.dynamixel import DynamixelBus
 
@@ -37,6 +38,18 @@ def start_emulator() -> tuple[subprocess.Popen, str]:
         process.kill()
         raise SystemExit("the emulator did not start")
     return process, json.loads(line)["port"]
+
+
+def wait_until_answering(bus: DynamixelBus, within_s: float = 5.0) -> None:
+    """The emulator prints its port as it starts serving; give it a moment to warm up."""
+    deadline = time.monotonic() + within_s
+    while True:
+        try:
+            bus.ping(bus.ids[0])
+            return
+        except PlatformFault:
+            if time.monotonic() > deadline:
+                raise
 
 
 def timed(call: Callable[[], object], n: int) -> np.ndarray:
@@ -56,6 +69,7 @@ def main() -> None:
     process, port = start_emulator()
     try:
         with DynamixelBus(config.servos, port) as bus:
+            wait_until_answering(bus)
             bus.connect()
             bus.configure(config.joint_min, config.joint_max)
             bus.set_torque(True)

@@ -152,6 +152,16 @@ def test_doctor_without_a_port(capsys: pytest.CaptureFixture[str], calibration: 
                                   "(ls /dev/serial/by-id/)"}
 
 
+def test_a_move_with_a_missing_servo_is_one_line_naming_it(
+        capsys: pytest.CaptureFixture[str], calibration: Path, bus: EmulatedBus) -> None:
+    bus.faults.missing.add(5)
+    code = run(["--calibration", str(calibration), "--backend", "hardware", "--port", bus.port,
+                "--no-record", "move", "--z", "290"])
+    err = capsys.readouterr().err
+    assert code == 5
+    assert err.startswith("error: servo id 5 (joint 5) did not answer on ") and err.count("\n") == 1
+
+
 def test_latency_timer_check_tells_how_to_set_1_ms(tmp_path: Path) -> None:
     (tmp_path / "ttyUSB0").mkdir()
     (tmp_path / "ttyUSB0" / "latency_timer").write_text("16\n")

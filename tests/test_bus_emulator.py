@@ -224,3 +224,6 @@ def test_dropped_corrupt_and_late_replies_and_a_missing_servo(
     assert reader.txRxPacket() == sdk.COMM_RX_TIMEOUT
     assert reader.data_dict[3] == [] and reader.data_dict[2]
     assert reader.fastSyncRead() != OK
+    bus.faults.missing.clear()
+    bus.faults.drop_probability = 1.0  # a noisy bus, at its worst
+    assert PH.ping(port, 1)[1] == sdk.COMM_RX_TIMEOUT

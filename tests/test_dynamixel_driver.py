@@ -73,6 +73,14 @@ def test_a_wrong_port_is_one_backend_error() -> None:
     assert "\n" not in str(caught.value)
 
 
+def test_connect_names_a_servo_shut_down_by_a_hardware_error(
+        emulated: EmulatedBus, driver: DynamixelBus) -> None:
+    emulated.inject_hardware_error(6, HardwareError.ELECTRICAL_SHOCK | HardwareError.OVERLOAD)
+    with pytest.raises(PlatformFault, match=r"servo id 6 \(joint 6\): hardware error: "
+                       "electrical shock, overload"):
+        driver.connect()
+
+
 def test_configure_writes_eeprom_and_profiles(emulated: EmulatedBus, driver: DynamixelBus) -> None:
     driver.configure(CONFIG.joint_min, CONFIG.joint_max)
     memory = emulated.servo(1).memory

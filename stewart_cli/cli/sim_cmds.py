@@ -19,6 +19,8 @@ def bus(
     ctx: typer.Context,
     missing: Annotated[list[int] | None, typer.Option(
         "--missing", metavar="ID", help="Servo id that does not answer (repeatable).")] = None,
+    drop_rate: Annotated[float, typer.Option(
+        min=0.0, max=1.0, help="Fraction of replies to drop at random (a noisy bus).")] = 0.0,
     json: JsonFlag = False,
 ) -> None:
     """Emulate the six servos on a pty backed by the real-time twin; print its port and serve
@@ -28,7 +30,7 @@ def bus(
     from stewart_cli.sim.bus import EmulatedBus, FaultPlan
 
     cli = state(ctx)
-    faults = FaultPlan(missing=set(missing or ()))
+    faults = FaultPlan(missing=set(missing or ()), drop_probability=drop_rate)
     with EmulatedBus(cli.session.config, seed=cli.options.seed, faults=faults) as emulated:
         emit(json, {"port": emulated.port}, lambda out: out.print(
             f"emulated servo bus on {emulated.port} (ids {cli.session.config.servos.ids}); "

@@ -51,6 +51,7 @@ class ServoInfo:
     model_number: int
     firmware: int
     baud_rate: int  # bps the bus answered at
+    alert: bool = False  # the status packet's alert bit: a hardware error is latched
 
 
 @dataclass(frozen=True, slots=True)
@@ -228,10 +229,10 @@ class DynamixelBus:
 
     # ------------------------------------------------------------------ single servo
     def ping(self, servo_id: int) -> ServoInfo:
-        model, _, _ = self._transact(
+        model, _, error = self._transact(
             "ping", servo_id, lambda: self._packets.ping(self._port, servo_id))
         firmware = self.read(servo_id, "firmware_version")
-        return ServoInfo(servo_id, model, firmware, self.config.baud_rate)
+        return ServoInfo(servo_id, model, firmware, self.config.baud_rate, bool(error & _ALERT))
 
     def read(self, servo_id: int, name: str) -> int:
         """Read one control-table field (raw units)."""
@@ -291,6 +292,8 @@ class DynamixelBus:
                 raise PlatformFault(
                     f"{self._who(info.id)} is model {info.model_number}, expected "
                     f"{self.config.model_number} (XM430-W350)", info.id, "wrong model")
+            if info.alert:
+                raise self.hardware_fault(info.id, self.read(info.id, "hardware_error_status"))
         return infos
 
     def configure(self, joint_min: float, joint_max: float) -> None:
@@ -391,10 +394,14 @@ class DynamixelBus:
         )
 
     def raise_hardware_errors(self, present: PresentState) -> None:
-        """Turn set Hardware Error Status bits into a fault naming the servo and the error."""
+        """Raise the first servo's set Hardware Error Status bits as a fault."""
         for servo_id, bits in zip(self.ids, present.hardware_errors, strict=True):
             if bits:
-                names = hardware_error_names(bits)
-                raise PlatformFault(f"{self._who(servo_id)}: hardware error: {', '.join(names)} "
-                                    f"(reboot it with 'stewart motors reboot {servo_id}')",
-                                    servo_id, names[0])
+                raise self.hardware_fault(servo_id, bits)
+
+    def hardware_fault(self, servo_id: int, bits: int) -> PlatformFault:
+        """Hardware Error Status bits as a fault naming the servo and the error."""
+        names = hardware_error_names(bits)
+        return PlatformFault(f"{self._who(servo_id)}: hardware error: {', '.join(names)} "
+                             f"(reboot it with 'stewart motors reboot {servo_id}')",
+                             servo_id, names[0])

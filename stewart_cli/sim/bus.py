@@ -172,9 +172,8 @@ class EmulatedBus:
                 and s.id not in self.faults.missing]
 
     def _listed(self, servo_id: int) -> Servo | None:
-        for servo in self._addressed(servo_id):
-            return servo
-        return None
+        """The servo a sync/bulk parameter list names, if it is there to answer."""
+        return next(iter(self._addressed(servo_id)), None)
 
     # ------------------------------------------------------------------ replies
     def _error_byte(self, servo: Servo, error: StatusError) -> int:

@@ -18,7 +18,7 @@ from stewart_cli.config import PlatformConfig
 from stewart_cli.platform.base import JointState
 from stewart_cli.platform.control_table import CURRENT_UNIT, RAD_PER_TICK, VELOCITY_UNIT
 
-STEP_S = 0.005  # how often the background thread advances the twin (the servos report at 30 Hz)
+STEP_S = 0.01  # s, how often the background thread advances the twin (servos report at 30 Hz)
 
 
 @dataclass(frozen=True, slots=True)
