@@ -5,6 +5,7 @@
 
 from __future__ import annotations
 
+import contextlib
 from typing import Any
 
 import typer
@@ -37,6 +38,11 @@ def zero(ctx: typer.Context, json: JsonFlag = False) -> None:
         position_limits(new_servos, config.joint_min, config.joint_max)  # refuse a wrap
     path = cli.options.calibration_dir / PLATFORM_FILE
     update_toml(path, {("servos", "zero_offset_ticks"): ticks}, PRODUCER)
+    # In the REPL, a platform opened with the old offsets must not drive again: close it and
+    # forget the loaded calibration, so the next command opens both afresh.
+    cli.session.close()
+    with contextlib.suppress(AttributeError):
+        del cli.session.config
     data = {"file": str(path), "previous": config.servos.zero_offset_ticks,
             "zero_offset_ticks": ticks}
 
@@ -44,5 +50,6 @@ def zero(ctx: typer.Context, json: JsonFlag = False) -> None:
         rows = [[j + 1, config.servos.ids[j], data["previous"][j], ticks[j]] for j in range(6)]
         out.print(table(f"zero offsets written to {path}",
                         ["joint", "id", "previous (tick)", "new (tick)"], rows))
+        out.print("the servos' position limits follow at the next connect (with torque off)")
 
     emit(json, data, render)

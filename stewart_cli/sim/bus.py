@@ -18,6 +18,7 @@ import sys
 import threading
 import time
 import tty
+from collections import deque
 from dataclasses import dataclass, field
 from typing import Self
 
@@ -40,6 +41,7 @@ from stewart_cli.sim.protocol import (
 
 SRL_PING_ONLY, SRL_READ, SRL_ALL = 0, 1, 2
 SWITCH_INTERVAL_S = 1e-4
+GOAL_LOG_LENGTH = 6000
 MOVING_THRESHOLD_UNITS = 1  # |present velocity| above this (0.229 rpm units) counts as moving
 _GOAL = BY_NAME["goal_position"]
 
@@ -87,7 +89,8 @@ class EmulatedBus:
                        for i, servo_id in enumerate(config.servos.ids)]
         for servo in self.servos:
             servo.memory.set("present_position", self.twin.present(servo.index).position)
-        self.goal_writes: list[float] = []  # perf_counter stamps of goal-position writes
+        # perf_counter stamps of the latest goal-position writes (bounded: `sim bus` runs for hours)
+        self.goal_writes: deque[float] = deque(maxlen=GOAL_LOG_LENGTH)
         self._lock = threading.RLock()
         self._master, self._slave = os.openpty()
         tty.setraw(self._master)
