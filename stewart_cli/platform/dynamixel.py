@@ -5,6 +5,7 @@ Raw ticks live only here: the rest of the code sees calibrated joint angles in r
 habits are handled on purpose:
 - its packet timeout uses the module constant ``port_handler.LATENCY_TIMER`` (16 ms by default,
   34 ms per lost reply); it is set from the calibration's latency timer before the port opens;
+- it busy-polls the port while it waits for a reply: reads are made to block briefly instead;
 - it never byte-stuffs what it sends (``txPacket`` drops ``addStuffing``'s result), so any packet
   whose bytes contain ``FF FF FD`` would be misread by the servos: such writes are refused here.
 ``port.is_using`` is a flag, not a lock, so every transaction holds :attr:`DynamixelBus.lock`.
@@ -36,6 +37,7 @@ from stewart_cli.platform.control_table import (
 )
 
 POSITION_MODE = 3
+READ_BLOCK_S = 0.0005  # longest a single serial read blocks inside the SDK's wait loop
 DRAIN_MARGIN_MS = 5  # after a lost reply, how much longer than the latency a late one may take
 STUFF_PATTERN = b"\xff\xff\xfd"
 _STATUS_ERRORS = {1: "result fail", 2: "instruction error", 3: "CRC error", 4: "data range error",
@@ -138,6 +140,10 @@ class DynamixelBus:
             port.closePort()
             raise BackendError(f"baud rate {self.config.baud_rate} is not supported by "
                                "dynamixel-sdk (4000000 is the highest)")
+        # pyserial's read then waits in select() for the reply instead of returning at once,
+        # so the SDK's wait loop sleeps on the port rather than spinning a core; it still
+        # returns the moment bytes arrive, and the SDK's own packet timeout still bounds it.
+        port.ser.timeout = READ_BLOCK_S
         self._port = port
         goal = BY_NAME["goal_position"]
         self._goal_writer = sdk.GroupSyncWrite(port, self._packets, goal.address, goal.size)
