@@ -185,3 +185,14 @@ def test_latency_constant_comes_from_the_calibration(driver: DynamixelBus) -> No
     import dynamixel_sdk
 
     assert dynamixel_sdk.port_handler.LATENCY_TIMER == CONFIG.servos.latency_timer_ms
+
+
+def test_waiting_for_a_reply_does_not_spin_a_core(
+        emulated: EmulatedBus, driver: DynamixelBus) -> None:
+    """The SDK polls in a loop; the driver makes each poll wait on the port instead."""
+    emulated.faults.late, emulated.faults.late_s, emulated.faults.target = 1, 0.025, 1
+    cpu, wall = time.process_time(), time.perf_counter()
+    driver.ping(1)  # answered 25 ms late, inside the 34 ms timeout
+    cpu, wall = time.process_time() - cpu, time.perf_counter() - wall
+    assert wall > 0.025
+    assert cpu < 0.3 * wall
