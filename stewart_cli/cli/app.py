@@ -12,12 +12,15 @@ from typing import Annotated, Optional
 import typer
 
 from stewart_cli.cli import (
-    calibrate_camera_cmds,
+    calibrate_cmds,
     config_cmds,
+    doctor_cmd,
     kinematics_cmds,
     motion_cmds,
+    motors_cmds,
     perception_cmds,
     shell_cmd,
+    sim_cmds,
 )
 from stewart_cli.cli.context import CliState
 
@@ -69,11 +72,6 @@ def main_options(
     ctx.call_on_close(ctx.obj.close)
 
 
-for module in (kinematics_cmds, motion_cmds, config_cmds, perception_cmds, shell_cmd):
+for module in (kinematics_cmds, motion_cmds, config_cmds, motors_cmds, calibrate_cmds,
+               perception_cmds, sim_cmds, doctor_cmd, shell_cmd):
     module.register(app)
-
-# Until calibrate_cmds (and its `calibrate` group) lands on this branch; there, its register()
-# calls calibrate_camera_cmds.register_into(group) instead.
-_calibrate = typer.Typer(help="Calibrate the camera and the platform.", no_args_is_help=True)
-calibrate_camera_cmds.register_into(_calibrate)
-app.add_typer(_calibrate, name="calibrate")
