@@ -60,7 +60,7 @@ def test_interactive_shell_on_a_terminal(tmp_path):
                             env=env, close_fds=True)
     os.close(slave)
     try:
-        read_until(master, b"stewart>")
+        read_until(master, b"stewart>", timeout=90.0)  # start-up on a loaded machine
         os.write(master, b"ik --x 4 --json\r")
         read_until(master, b'"status":"ok"')
         read_until(master, b"stewart>")
