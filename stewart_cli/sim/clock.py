@@ -28,5 +28,7 @@ class SimClock:
             delay = t - (time.perf_counter() - self._wall_start)
             if delay > 0:
                 time.sleep(delay)
-        self._advance(t)
-        self._t = t
+        try:
+            self._advance(t)
+        finally:
+            self._t = t  # a fault raised after the physics reached t leaves the clock there

@@ -20,10 +20,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import expm
 
 from stewart_cli.config import PlatformConfig
 from stewart_cli.geometry import rotation_matrix, skew
+from stewart_cli.sim.linear import DiscreteSystem
 from stewart_cli.sim.params import PlateParams, SimConfig
 from stewart_cli.sim.strut import StrutProperties, StrutSet, StrutState
 
@@ -72,10 +72,10 @@ class Plant:
         return (p.mass_kg * p.com_height_m + self.payload_kg * p.payload_com_height_m) / self.mass
 
     def wrench(
-        self, poses: np.ndarray, joints: np.ndarray, hysteresis: np.ndarray | None = None
+        self, poses: np.ndarray, joints: np.ndarray, hysteresis_offset: np.ndarray | None = None
     ) -> tuple[np.ndarray, StrutState]:
         """(N, 6) net wrench on the plate (struts plus gravity) and the strut state."""
-        state = self.struts.evaluate(poses, joints, self.wear_hours, hysteresis)
+        state = self.struts.evaluate(poses, joints, self.wear_hours, hysteresis_offset)
         weight = self.mass * GRAVITY
         total = state.wrench.copy()
         total[:, 2] -= weight
@@ -128,20 +128,19 @@ def equilibrium(
     joints: np.ndarray,
     plant: Plant,
     initial: np.ndarray | None = None,
-    hysteresis: np.ndarray | None = None,
+    hysteresis_offset: np.ndarray | None = None,
     tolerance_n: float = 1e-7,
     max_iterations: int = 60,
 ) -> EquilibriumResult:
     """Static equilibrium poses for (N, 6) joint angles (rad): damped batched Newton.
 
     ``tolerance_n`` bounds the weighted residual (forces in N, moments in N m times 10).
-    ``hysteresis`` is the Bouc-Wen state per strut (N, 6); None loads each strut monotonically
-    from rest. Rows that converge stop iterating, so the cost follows the hard cases.
+    ``hysteresis_offset`` is the Bouc-Wen state minus the strain per strut (N, 6); None loads
+    each strut monotonically from rest. Rows that converge stop iterating, so the cost follows the hard cases.
     """
     joints = np.atleast_2d(np.asarray(joints, dtype=float))
-    n = len(joints)
     poses = plant.initial_guess(joints) if initial is None else np.array(initial, dtype=float)
-    hyst_all = None if hysteresis is None else np.atleast_2d(hysteresis)
+    hyst_all = None if hysteresis_offset is None else np.atleast_2d(hysteresis_offset)
     residual, _ = plant.wrench(poses, joints, hyst_all)
     merit = np.max(np.abs(residual) * RESIDUAL_WEIGHTS, axis=1)
     active = merit > tolerance_n
@@ -154,7 +153,7 @@ def equilibrium(
         h = None if hyst_all is None else hyst_all[idx]
         m = len(idx)
         probes = (x[:, None, :] + eye[None, :, :]).reshape(-1, 6)
-        rep = lambda a: None if a is None else np.repeat(a, 6, axis=0)  # noqa: E731
+        rep = lambda a: None if a is None else np.repeat(a, 6, axis=0)
         perturbed, _ = plant.wrench(probes, np.repeat(q, 6, axis=0), rep(h))
         jac = (perturbed.reshape(m, 6, 6) - r0[:, None, :]) / FD_STEP  # [row, column j, wrench]
         jac = np.swapaxes(jac, 1, 2)
@@ -182,3 +181,129 @@ def equilibrium(
         active = merit > tolerance_n
     _, state = plant.wrench(poses, joints, hyst_all)
     return EquilibriumResult(poses, ~active, state.buckled, merit, iterations, state.tension)
+
+
+@dataclass(frozen=True, slots=True)
+class Trajectory:
+    """Plate motion over one chunk of physics steps (row k: after step k + 1)."""
+
+    poses: np.ndarray  # (n, 6)
+    rates: np.ndarray  # (n, 6) pose-coordinate rates
+    accelerations: np.ndarray  # (n, 6) pose-coordinate accelerations
+
+
+class PlateDynamics:
+    """Rigid plate on the strut wrenches: exact discretisation around a moving linearisation.
+
+    The state is the pose, its rate and the struts' Bouc-Wen states; within a chunk each strut
+    responds with its small-motion stiffness and the chunk's Bouc-Wen update carries the
+    history (the offset of the state from the strain) into the next chunk. ``advance`` takes
+    the joint angles of each 1 ms step and returns the plate trajectory in two matrix products.
+    The model is re-linearised (a full nonlinear strut evaluation) whenever the pose, the joints
+    or the hysteresis leave the trust region, when a strut's estimated load crosses its
+    critical load, and when the payload or wear changes, so the nonlinear statics decide the
+    resting pose and the buckling flags. Within the trust region the neglected second-order
+    terms stay near 1 N (of ~10 N weight) during fast motion, and vanish at rest.
+    """
+
+    TRUST = np.array([5e-3, 5e-3, 5e-3, 0.05, 0.05, 0.05])  # m, rad
+    TRUST_JOINT = 0.25  # rad
+    TRUST_HYSTERESIS = 2e-3  # strain
+    MAX_CHUNK = 20
+
+    def __init__(self, plant: Plant, joints: np.ndarray, dt: float):
+        self.plant = plant
+        self.dt = dt
+        eq = equilibrium(joints[None, :], plant)
+        self.pose = eq.poses[0].copy()
+        self.rate = np.zeros(6)
+        state = plant.struts.evaluate(eq.poses, joints[None, :], plant.wear_hours)
+        self.strain = state.strain[0]
+        self.hysteresis = plant.struts.monotonic_hysteresis(self.strain)
+        self._linearised_for: tuple[float, float] | None = None
+        self.linearise(joints)
+
+    # ------------------------------------------------------------------ linearisation
+    def linearise(self, joints: np.ndarray) -> None:
+        plant, x0 = self.plant, self.pose.copy()
+        offset = self.hysteresis - self.strain  # held fixed by the linear model
+        q0 = np.asarray(joints, dtype=float).copy()
+        eye = np.eye(6) * FD_STEP
+        poses = np.vstack([x0, x0 + eye, np.tile(x0, (12, 1))])
+        qs = np.vstack([np.tile(q0, (7, 1)), q0 + eye, np.tile(q0, (6, 1))])
+        zs = np.vstack([np.tile(offset, (13, 1)), offset + eye])
+        wrench, state = plant.wrench(poses, qs, zs)
+        w0 = wrench[0]
+        jac = (wrench[1:] - w0).T / FD_STEP  # (6, 18): d wrench / d (pose, joints, offset)
+        mass = plant.mass_matrix(x0)
+        inv_mass = np.linalg.inv(mass)
+        stiffness = -jac[:, :6]
+        damping = _modal_damping(mass, stiffness, plant.sim.strut.damping_ratio)
+        # s = (pose - x0, rate); u = (joints - q0, offset - offset0, wrench at (x0, q0, offset0)).
+        cont_a = np.zeros((12, 12))
+        cont_a[:6, 6:] = np.eye(6)
+        cont_a[6:, :6] = -inv_mass @ stiffness
+        cont_a[6:, 6:] = -inv_mass @ damping
+        cont_b = np.zeros((12, 18))
+        cont_b[6:, :12] = inv_mass @ jac[:, 6:]
+        cont_b[6:, 12:] = inv_mass
+        self._system = DiscreteSystem(cont_a, cont_b, self.dt, self.MAX_CHUNK)
+        self._accel_state = cont_a[6:]
+        self._accel_input = cont_b[6:]
+        self._x0, self._q0, self._offset0, self._w0 = x0, q0, offset, w0
+        self.strain = self._strain0 = state.strain[0]
+        self._strain_jac = (state.strain[1:13] - state.strain[0]).T / FD_STEP  # (6, 12)
+        self._tension_jac = (state.tension[1:] - state.tension[0]).T / FD_STEP  # (6, 18)
+        self.tension = state.tension[0]
+        self.critical_load = state.critical_load[0]
+        self.servo_torque = state.servo_torque[0]
+        self.buckled = state.buckled[0]
+        self._modes = inv_mass @ stiffness
+        self._linearised_for = (plant.payload_kg, plant.wear_hours)
+
+    @property
+    def frequencies_hz(self) -> np.ndarray:
+        """Undamped natural frequencies at the linearisation point, ascending."""
+        return np.sort(np.sqrt(np.abs(np.linalg.eigvals(self._modes))) / (2 * np.pi))
+
+    # ------------------------------------------------------------------ simulation
+    def advance(self, joints: np.ndarray) -> Trajectory:
+        """Integrate over (n, 6) joint angles (one row per step, n <= MAX_CHUNK)."""
+        n = len(joints)
+        if self._linearised_for != (self.plant.payload_kg, self.plant.wear_hours):
+            self.linearise(joints[0])
+        inputs = np.empty((n, 18))
+        inputs[:, :6] = joints - self._q0
+        inputs[:, 6:12] = self.hysteresis - self.strain - self._offset0
+        inputs[:, 12:] = self._w0
+        s0 = np.concatenate([self.pose - self._x0, self.rate])
+        states = self._system.run(s0, inputs)
+        accelerations = states @ self._accel_state.T + inputs @ self._accel_input.T
+        poses = states[:, :6] + self._x0
+        deviation = np.concatenate([poses[-1] - self._x0, inputs[-1, :12]])
+        self._update_hysteresis(self._strain0 + self._strain_jac @ deviation[:12])
+        self.pose, self.rate = poses[-1].copy(), states[-1, 6:].copy()
+        load = -(self.tension + self._tension_jac @ deviation)
+        if (np.any(np.abs(deviation[:6]) > self.TRUST)
+                or np.any(np.abs(deviation[6:12]) > self.TRUST_JOINT)
+                or np.any(np.abs(deviation[12:]) > self.TRUST_HYSTERESIS)
+                or np.any((load > self.critical_load) != self.buckled)):
+            self.linearise(joints[-1])
+        return Trajectory(poses, states[:, 6:], accelerations)
+
+    def _update_hysteresis(self, strain: np.ndarray) -> None:
+        """Bouc-Wen over the chunk's strain increment, in a few sub-steps (rate independent)."""
+        increment = (strain - self.strain) / 4.0
+        z = self.hysteresis
+        for _ in range(4):
+            z = z + self.plant.struts.hysteresis_rate(z, increment)
+        self.hysteresis = z
+        self.strain = strain
+
+
+def _modal_damping(mass: np.ndarray, stiffness: np.ndarray, ratio: float) -> np.ndarray:
+    """Damping matrix giving every mode of (mass, stiffness) the same damping ratio."""
+    values, vectors = np.linalg.eig(np.linalg.solve(mass, stiffness))
+    omega = np.sqrt(np.abs(values.real))
+    modal = vectors @ np.diag(2.0 * ratio * omega) @ np.linalg.inv(vectors)
+    return (mass @ modal).real

@@ -1,92 +1,263 @@
-"""SimPlatform: the Platform contract on a simulated plant.
+"""SimPlatform: the Platform contract on the digital twin.
 
-First version (foundation): servos with latency, a rate limit and a first-order lag; the plate
-pose is the rigid FK of the strut lengths. The digital-twin work replaces the plant with soft
-struts, plate dynamics and ball physics behind this same class.
+One simulated clock drives everything on a 1 ms grid: goal commands pass a latency and a
+100 Hz rate limit into the servo bank, the servos' angles drive the plate on its soft struts,
+the plate carries the ball or puck, the camera model sees a frame every 1/90 s and the servo
+state is sampled at 30 Hz and delivered after the measurement latency. Physics runs in chunks
+of up to 20 steps between events (a goal taking effect), each chunk a few matrix products.
+
+Twin-only API (tests, benchmarks, the emulated servo bus, experiments): ``true_pose``,
+``set_servo_torque``, ``place_object``/``remove_object``/``apply_impulse``/``object_state``,
+``payload_kg``, ``wear_hours``, ``buckled`` and ``faults``. A strut that buckles during motion
+raises :class:`~stewart_cli.errors.PlatformFault` from the clock's advance (and, if that was
+not seen, from the next ``read_joints``).
 """
 
 from __future__ import annotations
 
+import math
 from collections import deque
 
 import numpy as np
 
 from stewart_cli.config import PlatformConfig
+from stewart_cli.errors import PlatformFault
 from stewart_cli.geometry import Pose
 from stewart_cli.kinematics.rigid import RigidKinematics
 from stewart_cli.platform.base import JointState, Observation, Platform
+from stewart_cli.sim.ball import ObjectKind, ObjectState, PlateObject, plate_frame_kinematics
 from stewart_cli.sim.clock import SimClock
+from stewart_cli.sim.fast_observation import FastObservation
+from stewart_cli.sim.observation import ObservationModel, Truth
+from stewart_cli.sim.params import SimConfig
+from stewart_cli.sim.plant import Plant, PlateDynamics
+from stewart_cli.sim.servo import MAX_CHUNK, ServoBank
 
-PHYSICS_DT = 1e-3  # s
-SERVO_LATENCY = 4e-3  # s, half of the paper's ~8 ms command + measurement delay
-SERVO_TIME_CONSTANT = 0.02  # s
+VELOCITY_UNIT = 0.229 * 2.0 * math.pi / 60.0  # rad/s per Present Velocity unit (0.229 rpm)
+CURRENT_UNIT = 0.00269  # A per Present Current unit
+OVERHEAT_C = 80.0  # XM430 default Temperature Limit
+OVERHEAT_BIT = 1 << 2
 
 
 class SimPlatform(Platform):
     name = "sim"
 
-    def __init__(self, config: PlatformConfig, seed: int = 0, realtime: bool = False):
+    def __init__(
+        self,
+        config: PlatformConfig,
+        sim_config: SimConfig | None = None,
+        seed: int = 0,
+        realtime: bool = False,
+        observation: ObservationModel | None = None,
+    ):
         super().__init__(config, SimClock(self._advance_to, realtime=realtime))
+        self.sim_config = sim = sim_config or SimConfig()
         self.seed = seed
-        self._kinematics = RigidKinematics(config)
-        home_joints = self._kinematics.ik(self._kinematics.home).joints
-        self._angles = home_joints.copy()
-        self._velocities = np.zeros(6)
-        self._goal = home_joints.copy()
-        self._pending: deque[tuple[float, np.ndarray]] = deque()
-        self._torque = False
-        self._pose = self._kinematics.home
-        self._pose_stamp = 0.0
+        self.plant = Plant(config, sim, seed)
+        kinematics = RigidKinematics(config)
+        home = kinematics.ik(kinematics.home).joints
+        self._dt = sim.plate.physics_dt_s
+        self._servos = ServoBank(sim.servo, home, config.max_speed, self._dt)
+        self._servos.set_goal(home)
+        self._dynamics = PlateDynamics(self.plant, self._servos.angles, self._dt)
+        self._observation = observation or FastObservation(sim.camera, seed)
+        self._object: PlateObject | None = None
+        self._step = 0
+        self._pending: deque[tuple[int, np.ndarray]] = deque()
+        self._last_slot = -(10**9)
+        self._samples: deque[tuple[float, JointState]] = deque()
+        self._joint_state = self._sample(0.0, self._servos.angles, np.zeros(6))
+        self._sample_index = 1
+        self._next_sample_step = self._step_at(1.0 / sim.servo.state_rate_hz)
+        self._frame_index = 0
+        self._emit_frame(self._dynamics.pose, None)
+        self._next_frame_step = self._step_at(1.0 / sim.camera.frame_rate_hz)
+        self._buckled = self._dynamics.buckled.copy()
+        self._faults: list[str] = []
+        self._unreported: PlatformFault | None = None
 
+    # ------------------------------------------------------------------ Platform hooks
     def _connect(self) -> None:
         pass
 
     def _close(self) -> None:
-        self._torque = False
+        self._set_torque(False)
 
     def _set_torque(self, enabled: bool) -> None:
-        self._torque = enabled
+        for index in range(6):
+            self._servos.set_torque(index, enabled)
 
     def _write_goal(self, angles: np.ndarray) -> None:
-        self._pending.append((self.clock.now() + SERVO_LATENCY, angles.copy()))
+        """Latency, then at most one goal per 1/max_command_rate; a newer command replaces a
+        queued one that has not taken effect yet (the goal register holds the latest)."""
+        servo = self.sim_config.servo
+        earliest = self._step_at(self.clock.now() + servo.command_latency_s)
+        if self._pending and self._pending[-1][0] >= earliest:
+            self._pending[-1] = (self._pending[-1][0], angles.copy())
+            return
+        period = self._step_at(1.0 / servo.max_command_rate_hz)
+        slot = max(earliest, self._last_slot + period, self._step + 1)
+        self._last_slot = slot
+        self._pending.append((slot, angles.copy()))
 
     def _read_joints(self) -> JointState:
-        return JointState(
-            stamp=self.clock.now(),
-            angles=self._angles.copy(),
-            velocities=self._velocities.copy(),
-            currents=np.zeros(6),
-            temperatures=np.full(6, 30.0),
-        )
+        self._raise_unreported()
+        now = self.clock.now()
+        while self._samples and self._samples[0][0] <= now + 1e-12:
+            self._joint_state = self._samples.popleft()[1]
+        return self._joint_state
 
     def _observe(self) -> Observation:
-        return Observation(stamp=self._pose_stamp, plate_pose=self._pose)
+        return self._observation.latest()
 
     def _halt(self) -> None:
         self._pending.clear()
-        self._goal = self._angles.copy()
+        self._servos.hold()
 
+    # ------------------------------------------------------------------ twin-only API
     @property
     def true_pose(self) -> Pose:
         """Ground truth, for tests and benchmarks (the real platform has no such thing)."""
-        return self._pose
+        return Pose.from_array(self._dynamics.pose)
+
+    def set_servo_torque(self, index: int, enabled: bool) -> None:
+        """Torque of one servo (the emulated Dynamixel bus writes Torque Enable per id)."""
+        if enabled:
+            self._require_not_stopped()
+        self._servos.set_torque(index, enabled)
+
+    def place_object(self, kind: ObjectKind, xy: np.ndarray | tuple[float, float]) -> None:
+        """Put a ball or a puck at rest at ``xy`` (m, plate frame); replaces any object."""
+        self._object = PlateObject(kind, np.asarray(xy, dtype=float), self.sim_config.objects)
+
+    def remove_object(self) -> None:
+        self._object = None
+
+    def apply_impulse(self, impulse_xy: np.ndarray | tuple[float, float]) -> None:
+        """Hit the object horizontally (N s, plate frame): the disturbance experiments."""
+        if self._object is None:
+            raise ValueError("no object on the plate: place_object() first")
+        self._object.apply_impulse(np.asarray(impulse_xy, dtype=float))
+
+    @property
+    def object_state(self) -> ObjectState | None:
+        return None if self._object is None else self._object.state
+
+    @property
+    def payload_kg(self) -> float:
+        return self.plant.payload_kg
+
+    @payload_kg.setter
+    def payload_kg(self, value: float) -> None:
+        if not value >= 0.0:
+            raise ValueError(f"payload must be >= 0 kg (got {value})")
+        self.plant.payload_kg = float(value)
+
+    @property
+    def wear_hours(self) -> float:
+        return self.plant.wear_hours
+
+    @wear_hours.setter
+    def wear_hours(self, value: float) -> None:
+        if not value >= 0.0:
+            raise ValueError(f"wear must be >= 0 h (got {value})")
+        self.plant.wear_hours = float(value)
+
+    @property
+    def buckled(self) -> tuple[bool, ...]:
+        return tuple(bool(b) for b in self._buckled)
+
+    @property
+    def faults(self) -> list[str]:
+        """Every fault raised so far, oldest first."""
+        return list(self._faults)
+
+    # ------------------------------------------------------------------ simulation
+    def _step_at(self, t: float) -> int:
+        return math.ceil(t / self._dt - 1e-9)
 
     def _advance_to(self, t: float) -> None:
-        now = self.clock.now()
-        max_step = self.config.max_speed * PHYSICS_DT
-        while now < t - 1e-12:
-            dt = min(PHYSICS_DT, t - now)
-            now += dt
-            while self._pending and self._pending[0][0] <= now:
-                self._goal = self._pending.popleft()[1]
-            if self._torque:
-                step = (self._goal - self._angles) * min(1.0, dt / SERVO_TIME_CONSTANT)
-                step = np.clip(step, -max_step, max_step)
-                self._angles = self._angles + step
-                self._velocities = step / dt
-            else:
-                self._velocities = np.zeros(6)
-        fk = self._kinematics.fk(self._angles, initial=self._pose)
-        if fk.converged:
-            self._pose = fk.pose
-        self._pose_stamp = t
+        target = math.floor(t / self._dt + 1e-9)
+        while self._step < target:
+            while self._pending and self._pending[0][0] <= self._step:
+                self._servos.set_goal(self._pending.popleft()[1])
+            n = min(MAX_CHUNK, target - self._step)
+            switch = None
+            if self._pending and self._pending[0][0] < self._step + n:
+                # One goal change may fall inside a chunk; a second one ends the chunk.
+                if len(self._pending) > 1:
+                    n = min(n, self._pending[1][0] - self._step)
+                switch_step, goal = self._pending.popleft()
+                switch = (switch_step - self._step, goal)
+            self._chunk(n, switch)
+        self._raise_unreported()
+
+    def _chunk(self, n: int, switch: tuple[int, np.ndarray] | None) -> None:
+        start = self._step
+        before = self._servos.angles.copy()
+        joints = self._servos.advance(n, self._dynamics.servo_torque, switch)
+        trajectory = self._dynamics.advance(joints)
+        positions = None
+        if self._object is not None:
+            kinematics = plate_frame_kinematics(trajectory).tolist()
+            positions = self._object.step(kinematics, self._dt)
+        self._step = start + n
+        self._check_buckling()
+        frame_period = 1.0 / self.sim_config.camera.frame_rate_hz
+        while self._next_frame_step <= self._step:
+            row = max(self._next_frame_step - start - 1, 0)
+            self._emit_frame(trajectory.poses[row], positions[row] if positions else None)
+            self._next_frame_step = self._step_at(self._frame_index * frame_period)
+        servo = self.sim_config.servo
+        while self._next_sample_step <= self._step:
+            row = max(self._next_sample_step - start - 1, 0)
+            previous = joints[row - 1] if row else before
+            stamp = self._sample_index / servo.state_rate_hz
+            self._samples.append((stamp + servo.measurement_latency_s,
+                                  self._sample(stamp, joints[row], (joints[row] - previous)
+                                               / self._dt)))
+            self._sample_index += 1
+            self._next_sample_step = self._step_at(self._sample_index / servo.state_rate_hz)
+
+    def _emit_frame(self, pose: np.ndarray, ball: tuple[float, float] | None) -> None:
+        """Feed the camera model one frame's true state."""
+        period = 1.0 / self.sim_config.camera.frame_rate_hz
+        self._observation.update(Truth(
+            stamp=self._frame_index * period,
+            plate_pose=Pose.from_array(pose),
+            ball=None if ball is None else np.array(ball),
+            ball_radius=self.sim_config.objects.ball_radius_m,
+            object_kind=None if self._object is None else self._object.kind,
+        ))
+        self._frame_index += 1
+
+    def _sample(self, stamp: float, angles: np.ndarray, velocities: np.ndarray) -> JointState:
+        """One Present-state read: quantised like the XM430's registers."""
+        servos = self._servos
+        temperature = np.round(servos.temperature)
+        errors = tuple(OVERHEAT_BIT if c >= OVERHEAT_C else 0 for c in temperature)
+        return JointState(
+            stamp=stamp,
+            angles=servos.quantise(angles),
+            velocities=np.round(velocities / VELOCITY_UNIT) * VELOCITY_UNIT,
+            currents=np.round(servos.currents() / CURRENT_UNIT) * CURRENT_UNIT,
+            temperatures=temperature,
+            hardware_errors=errors,
+        )
+
+    def _check_buckling(self) -> None:
+        buckled = self._dynamics.buckled
+        new = np.flatnonzero(buckled & ~self._buckled)
+        self._buckled = buckled.copy()
+        if len(new):
+            load = -self._dynamics.tension
+            names = ", ".join(f"strut {i + 1} ({load[i]:.0f} N)" for i in new)
+            message = (f"{names} buckled: compressive load past the critical load; "
+                       "reduce the payload or move out of this part of the workspace")
+            self._faults.append(message)
+            self._unreported = PlatformFault(message, fault="buckled")
+
+    def _raise_unreported(self) -> None:
+        if self._unreported is not None:
+            fault, self._unreported = self._unreported, None
+            raise fault

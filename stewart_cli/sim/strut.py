@@ -42,6 +42,7 @@ class StrutState:
     rest_length: np.ndarray  # (N, 6) m
     strain: np.ndarray  # (N, 6) axial strain (L - L0) / L0
     buckled: np.ndarray  # (N, 6) bool, compressive load past the critical load
+    critical_load: np.ndarray  # (N, 6) N, the critical compressive load at this twist
     servo_torque: np.ndarray  # (N, 6) N m the servo supplies to hold its twist
     units: np.ndarray  # (N, 6, 3) chord directions
     arms: np.ndarray  # (N, 6, 3) plate anchors relative to the plate origin, base frame
@@ -118,12 +119,14 @@ class StrutSet:
         poses: np.ndarray,
         joints: np.ndarray,
         wear_hours: float,
-        hysteresis: np.ndarray | None = None,
+        hysteresis_offset: np.ndarray | None = None,
     ) -> StrutState:
         """Strut wrenches for (N, 6) poses and (N, 6) calibrated joint angles (rad).
 
-        ``hysteresis`` is the Bouc-Wen state per strut; None means the state reached by loading
-        monotonically from rest (the statics' definition of equilibrium).
+        ``hysteresis_offset`` is the Bouc-Wen state minus the strain, per strut: held fixed, the
+        strut is as stiff as for small motions (z follows the strain), and the offset carries the
+        history. None means the state reached by loading monotonically from rest (the statics'
+        definition of equilibrium).
         """
         p, props = self.params, self.properties
         poses = np.asarray(poses, dtype=float)
@@ -147,7 +150,10 @@ class StrutSet:
         k_axial = p.axial_stiffness_n_per_m * (1.0 + p.axial_stiffness_gain_per_rad
                                                * np.maximum(twist, 0.0)) * softness
         strain = (length - rest) / rest
-        z = self.monotonic_hysteresis(strain) if hysteresis is None else hysteresis
+        if hysteresis_offset is None:
+            z = self.monotonic_hysteresis(strain)
+        else:
+            z = strain + hysteresis_offset
         alpha = p.hysteresis_alpha
         elastic = k_axial * rest * (alpha * strain + (1.0 - alpha) * z)
 
@@ -181,7 +187,8 @@ class StrutSet:
         grad_w = (_cross(arms, grad_t) + _cross(top_axes, _cross(m_t, u))
                   + grad_psi[..., None] * top_axes)
         wrench = -np.concatenate([grad_t.sum(axis=1), grad_w.sum(axis=1)], axis=1)
-        return StrutState(wrench, tension, length, rest, strain, buckled, servo_torque, u, arms)
+        return StrutState(wrench, tension, length, rest, strain, buckled, critical, servo_torque,
+                          u, arms)
 
 
 def _quaternions(euler: np.ndarray) -> np.ndarray:
