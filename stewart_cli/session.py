@@ -72,9 +72,12 @@ class Session:
 
 def open_platform(name: str, config: PlatformConfig, options: SessionOptions) -> Platform:
     if name == "sim":
+        from stewart_cli.sim.params import SIM_FILE, load_sim_config
         from stewart_cli.sim.platform import SimPlatform
 
-        return SimPlatform(config, seed=options.seed, realtime=options.realtime)
+        sim_path = options.calibration_dir / SIM_FILE
+        sim_config = load_sim_config(sim_path) if sim_path.exists() else None
+        return SimPlatform(config, sim_config, seed=options.seed, realtime=options.realtime)
     if name == "hardware":
         from stewart_cli.platform.hardware import HardwarePlatform
 
