@@ -1,0 +1,225 @@
+"""SimPlatform as the digital twin: the Platform contract, servos, camera, faults, determinism."""
+
+from __future__ import annotations
+
+import math
+import shutil
+
+import numpy as np
+import pytest
+from twin_support import CALIBRATION, platform_config, symmetric_sim_config
+
+from stewart_cli.errors import EStopError, LimitError, PlatformFault
+from stewart_cli.geometry import Pose
+from stewart_cli.kinematics.rigid import RigidKinematics
+from stewart_cli.platform.base import Observation
+from stewart_cli.session import SessionOptions, open_platform
+from stewart_cli.sim.fast_observation import FastObservation
+from stewart_cli.sim.observation import Truth
+from stewart_cli.sim.params import SIM_FILE, CameraParams, ServoParams, SimConfig
+from stewart_cli.sim.platform import SimPlatform
+from stewart_cli.sim.servo import ServoBank
+
+TICK = 2.0 * math.pi / 4096
+
+
+@pytest.fixture
+def sim() -> SimPlatform:
+    with SimPlatform(platform_config(), seed=1) as platform:
+        platform.enable_torque()
+        yield platform
+
+
+def run_trace(seed: int) -> tuple[np.ndarray, list[Observation], np.ndarray]:
+    """A short disturbance run: tilt, ball, impulse; everything the run observed."""
+    config = platform_config()
+    kinematics = RigidKinematics(config)
+    observations, joints = [], []
+    with SimPlatform(config, seed=seed) as platform:
+        platform.enable_torque()
+        platform.place_object("ball", (0.02, -0.01))
+        for k in range(60):
+            roll = math.radians(2.0) * math.sin(2 * math.pi * 1.5 * k / 100)
+            platform.command_joints(kinematics.ik(Pose(z=kinematics.home.z, roll=roll)).joints)
+            if k == 30:
+                platform.apply_impulse((0.002, 0.0))
+            platform.clock.sleep_until((k + 1) / 100)
+            observations.append(platform.observe())
+            joints.append(platform.read_joints().angles)
+        return platform.true_pose.as_array(), observations, np.array(joints)
+
+
+def test_limits_are_refused_by_the_base_class_and_nothing_moves(sim: SimPlatform):
+    sim.clock.sleep_until(3.0)  # settle on the servos' holding torque
+    before = sim.true_pose
+    with pytest.raises(LimitError, match="joint 3 command"):
+        sim.command_joints(np.array([1.0, 1.0, math.radians(290), 1.0, 1.0, 1.0]))
+    sim.clock.sleep_until(4.0)
+    assert sim.true_pose.as_array() == pytest.approx(before.as_array(), abs=1e-6)
+
+
+def test_estop_latches_halts_and_refuses_until_reset(sim: SimPlatform):
+    goal = np.full(6, math.radians(200))
+    sim.command_joints(goal)
+    sim.clock.sleep_until(0.1)
+    sim.emergency_stop("test")  # at ~158 deg on the way from 135 to 200 deg
+    sim.clock.sleep_until(1.0)
+    stopped = sim.read_joints().angles
+    sim.clock.sleep_until(1.5)
+    assert np.array_equal(sim.read_joints().angles, stopped)
+    assert np.all(stopped < math.radians(165))
+    with pytest.raises(EStopError):
+        sim.command_joints(goal)
+    with pytest.raises(EStopError):
+        sim.set_servo_torque(0, True)
+    sim.reset_emergency_stop()
+    sim.command_joints(goal)
+    sim.clock.sleep_until(2.0)
+    assert np.allclose(sim.read_joints().angles, goal, atol=math.radians(1.0))
+
+
+def test_same_seed_reproduces_a_run_bit_for_bit_and_another_seed_does_not():
+    pose_a, obs_a, joints_a = run_trace(5)
+    pose_b, obs_b, joints_b = run_trace(5)
+    pose_c, obs_c, _ = run_trace(6)
+    assert np.array_equal(pose_a, pose_b) and np.array_equal(joints_a, joints_b)
+    assert all(a.stamp == b.stamp and np.array_equal(a.ball, b.ball)
+               and a.plate_pose == b.plate_pose for a, b in zip(obs_a, obs_b, strict=True))
+    assert not np.array_equal(pose_a, pose_c)
+    assert not np.array_equal(obs_a[-1].ball, obs_c[-1].ball)
+
+
+def test_servo_state_is_sampled_at_30_hz_quantised_and_late(sim: SimPlatform):
+    sim.command_joints(np.full(6, math.radians(150)))
+    stamps = set()
+    for k in range(1, 101):
+        sim.clock.sleep_until(k * 0.005)
+        state = sim.read_joints()
+        assert state.stamp <= sim.clock.now() - ServoParams().measurement_latency_s + 1e-9
+        stamps.add(round(state.stamp * 30))
+        ticks = state.angles / TICK
+        assert np.allclose(ticks, np.round(ticks))
+    assert len(stamps) == 15  # 0.5 s at 30 Hz
+
+
+def test_goal_takes_effect_after_the_command_latency(sim: SimPlatform):
+    sim.clock.sleep_until(3.0)
+    start = sim.true_pose.z
+    sim.command_joints(np.full(6, math.radians(150)))
+    sim.clock.sleep_until(3.0 + ServoParams().command_latency_s - 0.001)
+    assert sim.true_pose.z == pytest.approx(start, abs=1e-7)
+    sim.clock.sleep_until(3.2)
+    assert sim.true_pose.z > start + 1e-3
+
+
+def test_per_servo_torque_off_leaves_that_servo_where_it_is(sim: SimPlatform):
+    before = sim.read_joints().angles.copy()
+    sim.set_servo_torque(2, False)
+    sim.command_joints(np.full(6, math.radians(160)))
+    sim.clock.sleep_until(1.0)
+    after = sim.read_joints()
+    assert after.angles[2] == pytest.approx(before[2])
+    assert after.currents[2] == 0.0
+    assert np.allclose(np.delete(after.angles, 2), math.radians(160), atol=math.radians(1))
+
+
+def test_current_follows_load_and_temperature_rises_with_it_and_falls_at_rest():
+    params = ServoParams(thermal_time_constant_s=20.0)  # a fast housing keeps the test short
+    bank = ServoBank(params, np.full(6, 2.0), 4.0, 1e-3)
+    for i in range(6):
+        bank.set_torque(i, True)
+    loads = np.array([0.0, 0.5, 1.0, 1.5, 2.0, 2.5])
+    for _ in range(200):
+        bank.advance(20, loads)
+    current = bank.currents()
+    assert np.all(np.diff(np.abs(current)) > 0)
+    assert current[-1] == pytest.approx(2.5 / params.torque_per_amp_nm, rel=0.05)
+    for _ in range(1000):
+        bank.advance(20, loads)  # 20 s, one time constant
+    hot = bank.temperature.copy()
+    assert np.all(np.diff(hot) > 0) and hot[-1] > params.ambient_c + 10
+    for _ in range(1000):
+        bank.advance(20, np.zeros(6))
+    ambient = params.ambient_c
+    loaded = loads > 0  # the unloaded servo only ever saw its standby current
+    assert np.all((bank.temperature - ambient)[loaded] < 0.8 * (hot - ambient)[loaded])
+
+
+def test_fast_observation_publishes_averaged_ball_at_45_hz_with_latency():
+    params = CameraParams()
+    model = FastObservation(params, seed=0)
+    published = []
+    for frame in range(90):
+        stamp = frame / params.frame_rate_hz
+        model.update(Truth(stamp, Pose(z=0.27), np.array([0.1 * stamp, 0.0]), 0.019, "ball"))
+        latest = model.latest()
+        if not published or latest.stamp != published[-1].stamp:
+            published.append(latest)
+        lag_frames = round((stamp - latest.stamp) * params.frame_rate_hz)
+        if frame >= params.latency_frames:
+            assert params.latency_frames <= lag_frames <= params.latency_frames + 1
+    assert 44 <= len(published) <= 46
+    last = published[-1]
+    # 4-sample average of a ramp lags its newest sample by 1.5 frames.
+    expected = 0.1 * (last.stamp - 1.5 / params.frame_rate_hz)
+    assert last.ball[0] == pytest.approx(expected, abs=4 * params.ball_noise_m)
+    assert last.ball_velocity[0] == pytest.approx(0.1, abs=0.5)
+
+
+def test_twin_accepts_any_observation_model_and_calls_it_at_90_hz():
+    class Counting:
+        def __init__(self) -> None:
+            self.truths: list[Truth] = []
+
+        def update(self, truth: Truth) -> None:
+            self.truths.append(truth)
+
+        def latest(self) -> Observation:
+            return Observation(stamp=self.truths[-1].stamp, plate_pose=self.truths[-1].plate_pose)
+
+    model = Counting()
+    with SimPlatform(platform_config(), observation=model) as platform:
+        platform.place_object("puck", (0.01, 0.02))
+        platform.clock.sleep_until(1.0)
+        assert platform.observe().stamp == model.truths[-1].stamp
+    stamps = np.array([t.stamp for t in model.truths])
+    assert len(stamps) == 91 and np.allclose(np.diff(stamps), 1 / 90)
+    assert model.truths[-1].object_kind == "puck"
+    assert np.allclose(model.truths[-1].ball, [0.01, 0.02], atol=1e-4)
+
+
+def test_a_strut_buckling_during_motion_raises_a_fault_naming_it():
+    config = platform_config()
+    weak = symmetric_sim_config(buckling_load_n=6.0, buckling_load_drop_per_rad=0.0)
+    with SimPlatform(config, weak, seed=0) as platform:
+        platform.enable_torque()
+        platform.payload_kg = 4.0
+        with pytest.raises(PlatformFault, match=r"strut \d \(\d+ N\)") as fault:
+            platform.clock.sleep_until(0.5)
+        assert fault.value.fault == "buckled"
+        assert any(platform.buckled)
+        assert platform.faults and "buckled" in platform.faults[0]
+        assert platform.clock.now() == 0.5
+        platform.clock.sleep_until(1.0)  # reported once, not on every step
+        platform.read_joints()
+
+
+def test_payload_sags_the_plate_in_the_dynamics_too(sim: SimPlatform):
+    sim.clock.sleep_until(0.5)
+    unloaded = sim.true_pose.z
+    sim.payload_kg = 2.0
+    sim.clock.sleep_until(2.0)
+    assert 0.3e-3 < unloaded - sim.true_pose.z < 3e-3
+
+
+def test_open_platform_reads_the_calibration_sim_toml(tmp_path):
+    target = tmp_path / "calibration"
+    shutil.copytree(CALIBRATION, target)
+    text = (target / SIM_FILE).read_text().replace("mass_kg = 1.0 ", "mass_kg = 1.7 ")
+    (target / SIM_FILE).write_text(text)
+    platform = open_platform("sim", platform_config(), SessionOptions(calibration_dir=target))
+    assert isinstance(platform, SimPlatform)
+    assert platform.sim_config.plate.mass_kg == 1.7
+    (target / SIM_FILE).unlink()
+    default = open_platform("sim", platform_config(), SessionOptions(calibration_dir=target))
+    assert default.sim_config == SimConfig()
