@@ -18,11 +18,11 @@ from stewart_cli.sim.platform import SimPlatform
 DT = 1e-3
 
 
-def tilted_plate(pitch: float, steps: int) -> list[list[float]]:
+def tilted_plate(pitch: float, steps: int) -> list[tuple[float, ...]]:
     """Plate-frame kinematics of a plate held still at a pitch angle."""
     poses = np.tile([0.0, 0.0, 0.27, 0.0, pitch, 0.0], (steps, 1))
     zeros = np.zeros((steps, 6))
-    return plate_frame_kinematics(Trajectory(poses, zeros, zeros)).tolist()
+    return plate_frame_kinematics(Trajectory(poses, zeros, zeros))
 
 
 def roll_for(obj: PlateObject, pitch: float, seconds: float) -> float:

@@ -12,8 +12,8 @@ stays below the static limit and slides with kinetic friction otherwise; a slidi
 velocity would reverse within a step sticks (stick-slip).
 
 The fence is the plate's edge (a regular polygon, or a circle), with a restitution coefficient.
-The inner loop runs on Python floats: per step it is a few dozen multiplications, cheaper than
-numpy's per-call overhead; the plate-frame kinematics for a whole chunk are computed in numpy.
+The inner loops run on Python floats: per step they are a few dozen multiplications, cheaper
+than numpy's per-call overhead on arrays this small.
 """
 
 from __future__ import annotations
@@ -24,7 +24,6 @@ from typing import Literal
 
 import numpy as np
 
-from stewart_cli.kinematics.rigid import rotation_matrices_fast
 from stewart_cli.sim.params import ObjectParams
 from stewart_cli.sim.plant import GRAVITY, Trajectory
 
@@ -41,24 +40,35 @@ class ObjectState:
     velocity: np.ndarray  # (2,) m/s
 
 
-def plate_frame_kinematics(trajectory: Trajectory) -> np.ndarray:
-    """(n, 12) per step: gravity, origin acceleration, angular velocity and acceleration,
-    each expressed in the plate frame (the angular-rate map's derivative is neglected)."""
-    euler = trajectory.poses[:, 3:]
-    rot = rotation_matrices_fast(euler)
-    roll_rate, pitch_rate, yaw_rate = trajectory.rates[:, 3:].T
-    pitch, yaw = euler[:, 1], euler[:, 2]
-    cy, sy, cp, sp = np.cos(yaw), np.sin(yaw), np.cos(pitch), np.sin(pitch)
-
-    def angular(rates: np.ndarray) -> np.ndarray:
-        r, p, y = rates.T
-        return np.stack([cy * cp * r - sy * p, sy * cp * r + cy * p, -sp * r + y], axis=1)
-
-    omega = angular(np.stack([roll_rate, pitch_rate, yaw_rate], axis=1))
-    alpha = angular(trajectory.accelerations[:, 3:])
-    base = np.stack([np.broadcast_to([0.0, 0.0, -GRAVITY], omega.shape),
-                     trajectory.accelerations[:, :3], omega, alpha], axis=1)  # (n, 4, 3)
-    return np.einsum("nji,nkj->nki", rot, base).reshape(-1, 12)
+def plate_frame_kinematics(
+    trajectory: Trajectory, rows: list[int] | None = None
+) -> list[tuple[float, ...]]:
+    """Per step (or per selected row): gravity, origin acceleration, angular velocity and
+    angular acceleration, all in the plate frame (12 floats). Body rates of R = Rz Ry Rx; the
+    derivative of the rate map is neglected in the angular acceleration. Pure floats: cheaper
+    than numpy at n <= 20."""
+    out = []
+    poses, rates, accelerations = trajectory.poses, trajectory.rates, trajectory.accelerations
+    if rows is not None:
+        poses, rates, accelerations = poses[rows], rates[rows], accelerations[rows]
+    rows_iter = zip(poses.tolist(), rates.tolist(), accelerations.tolist(), strict=True)
+    cos, sin = math.cos, math.sin
+    for (_, _, _, roll, pitch, yaw), rate, accel in rows_iter:
+        cr, sr, cp, sp, cy, sy = cos(roll), sin(roll), cos(pitch), sin(pitch), cos(yaw), sin(yaw)
+        r00, r01, r02 = cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr
+        r10, r11, r12 = sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr
+        r20, r21, r22 = -sp, cp * sr, cp * cr
+        ax, ay, az = accel[0], accel[1], accel[2]
+        dr, dp, dy = rate[3], rate[4], rate[5]
+        er, ep, ey = accel[3], accel[4], accel[5]
+        out.append((
+            GRAVITY * sp, -GRAVITY * r21, -GRAVITY * r22,
+            r00 * ax + r10 * ay + r20 * az, r01 * ax + r11 * ay + r21 * az,
+            r02 * ax + r12 * ay + r22 * az,
+            dr - sp * dy, cr * dp + sr * cp * dy, -sr * dp + cr * cp * dy,
+            er - sp * ey, cr * ep + sr * cp * ey, -sr * ep + cr * cp * ey,
+        ))
+    return out
 
 
 class PlateObject:
@@ -90,7 +100,7 @@ class PlateObject:
         self.vx += share * float(impulse[0]) / self.mass
         self.vy += share * float(impulse[1]) / self.mass
 
-    def step(self, kinematics: list[list[float]], dt: float) -> list[tuple[float, float]]:
+    def step(self, kinematics: list[tuple[float, ...]], dt: float) -> list[tuple[float, float]]:
         """Advance through rows of ``plate_frame_kinematics``; returns positions after each."""
         h = self.radius
         p = self.params

@@ -28,7 +28,9 @@ class FastObservation:
         self.params = params
         self._rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(2)[1])
         self._frames = 0
-        self._window: deque[np.ndarray] = deque(maxlen=params.moving_average)
+        self._window: deque[tuple[float, float]] = deque(maxlen=params.moving_average)
+        self._noise_scale = np.array([params.pose_noise_m] * 3 + [params.pose_noise_rad] * 3
+                                     + [params.ball_noise_m] * 2)
         self._in_flight: deque[tuple[int, Observation]] = deque()
         self._last_ball: tuple[float, np.ndarray] | None = None
         self._latest = Observation(stamp=0.0, plate_pose=None)
@@ -37,14 +39,15 @@ class FastObservation:
         p = self.params
         frame = self._frames
         self._frames += 1
-        pose_noise = self._rng.standard_normal(6) * np.repeat([p.pose_noise_m, p.pose_noise_rad],
-                                                              3)
-        measured = Pose.from_array(truth.plate_pose.as_array() + pose_noise)
+        noise = (self._rng.standard_normal(8) * self._noise_scale).tolist()
+        pose = truth.plate_pose
+        measured = Pose(pose.x + noise[0], pose.y + noise[1], pose.z + noise[2],
+                        pose.roll + noise[3], pose.pitch + noise[4], pose.yaw + noise[5])
         if truth.ball is None:
             self._window.clear()
             self._last_ball = None
         else:
-            self._window.append(truth.ball + p.ball_noise_m * self._rng.standard_normal(2))
+            self._window.append((float(truth.ball[0]) + noise[6], float(truth.ball[1]) + noise[7]))
         if frame % p.publish_every == 0:
             self._in_flight.append((frame + p.latency_frames,
                                     self._publish(truth.stamp, measured)))
@@ -54,7 +57,9 @@ class FastObservation:
     def _publish(self, stamp: float, pose: Pose) -> Observation:
         if not self._window:
             return Observation(stamp=stamp, plate_pose=pose)
-        ball = np.mean(self._window, axis=0)
+        count = len(self._window)
+        ball = np.array([sum(b[0] for b in self._window) / count,
+                         sum(b[1] for b in self._window) / count])
         velocity = None
         if self._last_ball is not None and stamp > self._last_ball[0]:
             velocity = (ball - self._last_ball[1]) / (stamp - self._last_ball[0])

@@ -32,6 +32,7 @@ FD_STEP = 1e-6  # m and rad: forward-difference step of the Newton and linearisa
 # Residual weights: a moment of 1 N m counts like a force of 10 N (lever arms of ~0.1 m).
 RESIDUAL_WEIGHTS = np.array([1.0, 1.0, 1.0, 10.0, 10.0, 10.0])
 MAX_STEP = np.array([0.01, 0.01, 0.01, 0.1, 0.1, 0.1])  # m and rad per Newton iteration
+HYSTERESIS_STEP = 5e-4  # strain per explicit Bouc-Wen update
 
 
 @dataclass(frozen=True, slots=True)
@@ -206,9 +207,8 @@ class PlateDynamics:
     terms stay near 1 N (of ~10 N weight) during fast motion, and vanish at rest.
     """
 
-    TRUST = np.array([5e-3, 5e-3, 5e-3, 0.05, 0.05, 0.05])  # m, rad
-    TRUST_JOINT = 0.25  # rad
-    TRUST_HYSTERESIS = 2e-3  # strain
+    # Trust region: pose (m, rad), joints (rad) and hysteresis offset (strain).
+    TRUST = np.array([5e-3] * 3 + [0.05] * 3 + [0.25] * 6 + [2e-3] * 6)
     MAX_CHUNK = 20
 
     def __init__(self, plant: Plant, joints: np.ndarray, dt: float):
@@ -284,18 +284,19 @@ class PlateDynamics:
         self._update_hysteresis(self._strain0 + self._strain_jac @ deviation[:12])
         self.pose, self.rate = poses[-1].copy(), states[-1, 6:].copy()
         load = -(self.tension + self._tension_jac @ deviation)
-        if (np.any(np.abs(deviation[:6]) > self.TRUST)
-                or np.any(np.abs(deviation[6:12]) > self.TRUST_JOINT)
-                or np.any(np.abs(deviation[12:]) > self.TRUST_HYSTERESIS)
+        if (float(np.abs(deviation / self.TRUST).max()) > 1.0
                 or np.any((load > self.critical_load) != self.buckled)):
             self.linearise(joints[-1])
         return Trajectory(poses, states[:, 6:], accelerations)
 
     def _update_hysteresis(self, strain: np.ndarray) -> None:
-        """Bouc-Wen over the chunk's strain increment, in a few sub-steps (rate independent)."""
-        increment = (strain - self.strain) / 4.0
+        """Bouc-Wen over the chunk's strain increment (rate independent), in sub-steps small
+        enough for the explicit update (beta * increment well below 1)."""
+        total = strain - self.strain
+        substeps = 1 + int(float(np.abs(total).max()) / HYSTERESIS_STEP)
+        increment = total / substeps
         z = self.hysteresis
-        for _ in range(4):
+        for _ in range(substeps):
             z = z + self.plant.struts.hysteresis_rate(z, increment)
         self.hysteresis = z
         self.strain = strain

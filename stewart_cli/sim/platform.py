@@ -30,7 +30,7 @@ from stewart_cli.sim.clock import SimClock
 from stewart_cli.sim.fast_observation import FastObservation
 from stewart_cli.sim.observation import ObservationModel, Truth
 from stewart_cli.sim.params import SimConfig
-from stewart_cli.sim.plant import Plant, PlateDynamics
+from stewart_cli.sim.plant import Plant, PlateDynamics, Trajectory
 from stewart_cli.sim.servo import MAX_CHUNK, ServoBank
 
 VELOCITY_UNIT = 0.229 * 2.0 * math.pi / 60.0  # rad/s per Present Velocity unit (0.229 rpm)
@@ -57,6 +57,7 @@ class SimPlatform(Platform):
         kinematics = RigidKinematics(config)
         home = kinematics.ik(kinematics.home).joints
         self._dt = sim.plate.physics_dt_s
+        self._object_stride = max(1, round(sim.objects.object_dt_s / self._dt))
         self._servos = ServoBank(sim.servo, home, config.max_speed, self._dt)
         self._servos.set_goal(home)
         self._dynamics = PlateDynamics(self.plant, self._servos.angles, self._dt)
@@ -197,10 +198,7 @@ class SimPlatform(Platform):
         before = self._servos.angles.copy()
         joints = self._servos.advance(n, self._dynamics.servo_torque, switch)
         trajectory = self._dynamics.advance(joints)
-        positions = None
-        if self._object is not None:
-            kinematics = plate_frame_kinematics(trajectory).tolist()
-            positions = self._object.step(kinematics, self._dt)
+        positions = self._step_object(start, trajectory)
         self._step = start + n
         self._check_buckling()
         frame_period = 1.0 / self.sim_config.camera.frame_rate_hz
@@ -218,6 +216,24 @@ class SimPlatform(Platform):
                                                / self._dt)))
             self._sample_index += 1
             self._next_sample_step = self._step_at(self._sample_index / servo.state_rate_hz)
+
+    def _step_object(self, start: int, trajectory: Trajectory) -> list[tuple[float, float]]:
+        """Move the object every ``object_dt_s`` on the global step grid; its position at
+        every row of the chunk (held between its own steps)."""
+        if self._object is None:
+            return []
+        n = len(trajectory.poses)
+        rows = [r for r in range(n) if (start + r + 1) % self._object_stride == 0]
+        held = [(self._object.x, self._object.y)]
+        if rows:
+            held += self._object.step(plate_frame_kinematics(trajectory, rows),
+                                      self._object_stride * self._dt)
+        positions, done = [], 0
+        for r in range(n):
+            if done < len(rows) and rows[done] == r:
+                done += 1
+            positions.append(held[done])
+        return positions
 
     def _emit_frame(self, pose: np.ndarray, ball: tuple[float, float] | None) -> None:
         """Feed the camera model one frame's true state."""

@@ -41,6 +41,7 @@ class ServoBank:
         self.kp = params.output_inertia_kg_m2 * omega**2
         self.kd = 2.0 * params.position_damping_ratio * omega * params.output_inertia_kg_m2
         self._build_discrete(omega)
+        self._reach = max_speed * dt * np.arange(1, MAX_CHUNK + 1)[:, None]
 
     def _build_discrete(self, omega: float) -> None:
         """(angle, velocity) driven by (reference, load torque), the same for all six."""
@@ -79,42 +80,49 @@ class ServoBank:
 
         ``switch`` = (k, goal): the goal register takes ``goal`` at the start of step k.
         """
+        track = np.empty((steps + 1, 6))  # profile reference: row k during step k
+        track[0] = self.reference
         if switch is None or switch[0] >= steps:
-            reference = self._profile(self.reference, self.goal, steps)
+            track[1:] = self._profile(self.reference, self.goal, steps)
         else:
             k, goal = switch
-            first = self._profile(self.reference, self.goal, k)
+            track[1 : k + 1] = self._profile(self.reference, self.goal, k)
             self.set_goal(goal)
-            second = self._profile(first[-1] if k else self.reference, self.goal, steps - k)
-            reference = np.vstack([first, second])
-        held = np.vstack([self.reference, reference[:-1]])  # reference during each step
-        angles, velocities = self._linear(held, load_torque)
-        before_a = np.vstack([self.angles, angles[:-1]])
-        before_v = np.vstack([self.velocities, velocities[:-1]])
-        effort = self.kp * (held - before_a) - self.kd * before_v
-        if np.any(np.abs(effort) > self._available(before_v, effort)):
-            angles, velocities, effort = self._explicit(held, load_torque)
-        off = ~self.torque_on
-        angles[:, off] = self.angles[off]
-        velocities[:, off] = 0.0
-        effort[:, off] = 0.0
-        self.angles, self.velocities = angles[-1].copy(), velocities[-1].copy()
-        self.reference = np.where(self.torque_on, reference[-1], self.angles)
+            track[k + 1 :] = self._profile(track[k], self.goal, steps - k)
+        held = track[:-1]
+        inputs = np.empty((steps, 2, 6))
+        inputs[:, 0] = held
+        inputs[:, 1] = load_torque
+        states = np.empty((steps + 1, 2, 6))
+        states[0] = self.angles, self.velocities
+        states[1:] = self._system.run(states[0], inputs)
+        before = states[:-1]
+        effort = self.kp * (held - before[:, 0]) - self.kd * before[:, 1]
+        if self._may_saturate(effort, before[:, 1]) and np.any(
+                np.abs(effort) > self._available(before[:, 1], effort)):
+            states[1:, 0], states[1:, 1], effort = self._explicit(held, load_torque)
+        angles = states[1:, 0]
+        if not self.torque_on.all():
+            off = ~self.torque_on
+            angles[:, off] = self.angles[off]
+            states[1:, 1][:, off] = 0.0
+            effort[:, off] = 0.0
+        self.angles, self.velocities = angles[-1].copy(), states[-1, 1].copy()
+        self.reference = np.where(self.torque_on, track[-1], self.angles)
         self.motor_torque = effort[-1]
         self._heat(steps * self.dt, effort)
         return angles
 
     def _profile(self, start: np.ndarray, goal: np.ndarray, steps: int) -> np.ndarray:
         """Velocity-limited profile from ``start`` toward ``goal``: (steps, 6) after each step."""
-        reach = self.max_speed * self.dt * np.arange(1, steps + 1)[:, None]
-        return start + np.clip(goal - start, -reach, reach)
+        reach = self._reach[:steps]
+        return start + np.minimum(np.maximum(goal - start, -reach), reach)
 
-    def _linear(self, held: np.ndarray, load: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        inputs = np.empty((len(held), 2, 6))
-        inputs[:, 0] = held
-        inputs[:, 1] = load
-        states = self._system.run(np.vstack([self.angles, self.velocities]), inputs)
-        return states[:, 0], states[:, 1]
+    def _may_saturate(self, effort: np.ndarray, velocity: np.ndarray) -> bool:
+        """Cheap pre-check: the motor curve can only bind at high effort or high speed."""
+        p = self.params
+        return (float(np.abs(effort).max()) > 0.5 * p.stall_torque_nm
+                or float(np.abs(velocity).max()) > 0.5 * p.no_load_speed_rad_s)
 
     def _explicit(
         self, held: np.ndarray, load: np.ndarray
@@ -141,7 +149,8 @@ class ServoBank:
 
     def _heat(self, duration: float, effort: np.ndarray) -> None:
         p = self.params
-        current_sq = np.mean((effort / p.torque_per_amp_nm) ** 2, axis=0) + p.idle_current_a**2
+        current_sq = np.einsum("ij,ij->j", effort, effort) / (
+            len(effort) * p.torque_per_amp_nm**2) + p.idle_current_a**2
         rise = p.thermal_resistance_k_per_w * current_sq * p.winding_resistance_ohm
         decay = math.exp(-duration / p.thermal_time_constant_s)
         self.temperature = p.ambient_c + rise + (self.temperature - p.ambient_c - rise) * decay

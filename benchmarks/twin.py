@@ -1,0 +1,231 @@
+"""Digital-twin figures beside the paper's (Ketchum et al., Force and Speed in a Soft Stewart
+Platform). Every number is measured on the twin as it ships (calibration/sim.toml, seed 0).
+
+    .venv/bin/python benchmarks/twin.py
+
+The last line is JSON: workspace_bounds (m and deg, [min, max] over the 4096-pose raster),
+raster_s, rigid_ik_error_mm / _deg (mean per-axis |error| of commanding 100 reached poses through
+the rigid IK), roll_bandwidth_hz (-3 dB of commanded roll, from a short sweep on the twin),
+sag_mm_2kg and realtime_factor (sim s per wall s of a 100 Hz ball-balancing loop).
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+from stewart_cli.config import load_platform_config
+from stewart_cli.geometry import Pose
+from stewart_cli.kinematics.rigid import RigidKinematics
+from stewart_cli.sim.params import SimConfig, load_sim_config
+from stewart_cli.sim.plant import Plant, PlateDynamics, equilibrium
+from stewart_cli.sim.platform import SimPlatform
+
+CALIBRATION = Path(__file__).resolve().parents[1] / "calibration"
+AXES = ("x", "y", "z", "roll", "pitch", "yaw")
+PAPER_BOUNDS = {"x": (-0.06, 0.06), "y": (-0.056, 0.061), "z": (0.237, 0.316),
+                "roll": (-15.5, 18.6), "pitch": (-18.2, 16.0), "yaw": (-14.8, 14.4)}
+PAPER_IK_ERROR = (13.0, 15.0, 17.0, 3.58, 2.86, 2.55)  # mm, mm, mm, deg, deg, deg
+PAPER_ROLL_BANDWIDTH_HZ = 16.0
+SWEEP_HZ = (0.5, 2.0, 4.0, 6.0, 8.0, 10.0, 12.0, 14.0, 16.0, 18.0, 20.0, 24.0, 28.0)
+
+
+def to_display(poses: np.ndarray) -> np.ndarray:
+    out = poses.copy()
+    out[:, 3:] = np.degrees(out[:, 3:])
+    return out
+
+
+def raster(plant: Plant) -> tuple[dict[str, list[float]], float, dict[float, float]]:
+    joints = np.radians(np.array(list(itertools.product([0, 90, 180, 270], repeat=6)), float))
+    start = time.perf_counter()
+    result = equilibrium(joints, plant)
+    elapsed = time.perf_counter() - start
+    assert result.converged.all(), "raster: some equilibria did not converge"
+    shown = to_display(result.poses)
+    bounds = {axis: [round(float(shown[:, i].min()), 4), round(float(shown[:, i].max()), 4)]
+              for i, axis in enumerate(AXES)}
+    buckled = {}
+    for payload in (0.0, 2.0, 3.5, 5.0):
+        plant.payload_kg = payload
+        buckled[payload] = float(equilibrium(joints, plant).buckled.any(axis=1).mean())
+    plant.payload_kg = 0.0
+    return bounds, elapsed, buckled
+
+
+def rigid_ik_error(plant: Plant, kinematics: RigidKinematics) -> np.ndarray:
+    """The paper's test: poses the platform reaches from random servo commands, commanded back
+    through the rigid IK (joints clipped to their limits, as the controller would)."""
+    rng = np.random.default_rng(2024)
+    commands = rng.uniform(kinematics.joint_min, kinematics.joint_max, (100, 6))
+    targets = equilibrium(commands, plant).poses
+    joints = np.clip(kinematics.ik_batch(targets).joints, kinematics.joint_min,
+                     kinematics.joint_max)
+    reached = equilibrium(joints, plant).poses
+    return np.abs(to_display(reached) - to_display(targets)) * np.array([1e3] * 3 + [1] * 3)
+
+
+def sweep_pose(kinematics: RigidKinematics) -> Pose:
+    """The paper's sweep: 20 % of the z range above home."""
+    z_range = PAPER_BOUNDS["z"][1] - PAPER_BOUNDS["z"][0]
+    return Pose(z=kinematics.home.z + 0.2 * z_range)
+
+
+def roll_sweep(config, kinematics: RigidKinematics) -> tuple[list[float], float]:
+    """Commanded roll sinusoids at 100 Hz through the rigid IK; gain of the true roll,
+    normalised to the slowest frequency. Small amplitude so the servo speed limit stays out."""
+    amplitude = math.radians(0.25)
+    centre = sweep_pose(kinematics)
+    gains = []
+    for frequency in SWEEP_HZ:
+        with SimPlatform(config, seed=0) as sim:
+            sim.enable_torque()
+            base = kinematics.ik(centre).joints
+            sim.command_joints(base)
+            sim.clock.sleep_until(2.0)
+            rest = sim.true_pose.roll
+            cycles = max(3, round(frequency * 1.5))
+            duration = cycles / frequency
+            t0 = 2.0
+            times, rolls = [], []
+            tick = 0
+            while sim.clock.now() < t0 + 1.0 + duration:
+                t = t0 + tick * 0.01
+                command = Pose(z=centre.z, roll=amplitude * math.sin(2 * math.pi * frequency
+                                                                      * (t - t0)))
+                sim.command_joints(kinematics.ik(command).joints)
+                for sub in range(10):  # sample the true roll at 1 kHz
+                    sim.clock.sleep_until(t + (sub + 1) * 0.001)
+                    if sim.clock.now() >= t0 + 1.0:
+                        times.append(sim.clock.now())
+                        rolls.append(sim.true_pose.roll - rest)
+                tick += 1
+            phase = 2 * math.pi * frequency * np.array(times)
+            design = np.c_[np.sin(phase), np.cos(phase), np.ones_like(phase)]
+            coef = np.linalg.lstsq(design, np.array(rolls), rcond=None)[0]
+            gains.append(math.hypot(coef[0], coef[1]) / amplitude)
+    gains_db = 20 * np.log10(np.array(gains) / gains[0])
+    return [round(float(g), 2) for g in gains_db], crossing(np.array(SWEEP_HZ), gains_db)
+
+
+def crossing(frequencies: np.ndarray, gains_db: np.ndarray) -> float:
+    """First frequency where the gain falls below -3 dB and stays below (log interpolation)."""
+    above = np.flatnonzero(gains_db >= -3.0)
+    last = above.max()
+    if last == len(gains_db) - 1:
+        return float(frequencies[-1])
+    f0, f1 = np.log(frequencies[last]), np.log(frequencies[last + 1])
+    g0, g1 = gains_db[last], gains_db[last + 1]
+    return float(np.exp(f0 + (f1 - f0) * (-3.0 - g0) / (g1 - g0)))
+
+
+def modes(config, sim: SimConfig, kinematics: RigidKinematics) -> np.ndarray:
+    joints = kinematics.ik(sweep_pose(kinematics)).joints
+    return PlateDynamics(Plant(config, sim, seed=0), joints, sim.plate.physics_dt_s).frequencies_hz
+
+
+def sag_2kg(plant: Plant, kinematics: RigidKinematics) -> float:
+    joints = kinematics.ik(kinematics.home).joints[None, :]
+    plant.payload_kg = 0.0
+    unloaded = equilibrium(joints, plant).poses[0, 2]
+    plant.payload_kg = 2.0
+    loaded = equilibrium(joints, plant).poses[0, 2]
+    plant.payload_kg = 0.0
+    return (unloaded - loaded) * 1e3
+
+
+def ball_loop(config, kinematics: RigidKinematics, seconds: float = 30.0
+              ) -> tuple[float, float, float]:
+    """Cascade PD ball balancing at 100 Hz on the fast camera model, with a push at 5 s.
+    Returns (realtime factor of the twin's share: observe, command, advance; realtime factor
+    of the whole loop including the controller and its rigid IK; final ball distance, m)."""
+    with SimPlatform(config, seed=0) as sim:
+        sim.enable_torque()
+        sim.place_object("ball", (0.04, -0.03))
+        z = kinematics.home.z
+        velocity = np.zeros(2)
+        twin_wall = 0.0
+        start = time.perf_counter()
+        for tick in range(round(seconds * 100)):
+            t0 = time.perf_counter()
+            obs = sim.observe()
+            t1 = time.perf_counter()
+            roll = pitch = 0.0
+            if obs.ball is not None:
+                if obs.ball_velocity is not None:
+                    velocity += 0.3 * (obs.ball_velocity - velocity)  # the paper filters too
+                wanted = -1.2 * obs.ball - 1.2 * velocity  # m/s^2 toward the centre
+                pitch = float(np.clip(wanted[0] / 7.0, -0.12, 0.12))
+                roll = float(np.clip(-wanted[1] / 7.0, -0.12, 0.12))
+            joints = kinematics.ik(Pose(z=z, roll=roll, pitch=pitch)).joints
+            t2 = time.perf_counter()
+            sim.command_joints(joints)
+            if tick == 500:
+                sim.apply_impulse((0.004, 0.003))
+            sim.clock.sleep_until((tick + 1) / 100)
+            twin_wall += (t1 - t0) + (time.perf_counter() - t2)
+        wall = time.perf_counter() - start
+        return seconds / twin_wall, seconds / wall, float(np.linalg.norm(sim.object_state.position))
+
+
+def main() -> None:
+    config = load_platform_config(CALIBRATION)
+    sim = load_sim_config(CALIBRATION / "sim.toml")
+    kinematics = RigidKinematics(config)
+    plant = Plant(config, sim, seed=0)
+
+    bounds, raster_s, buckled = raster(plant)
+    print(f"raster: 4096 equilibria in {raster_s:.2f} s")
+    print(f"{'axis':6} {'twin min':>9} {'twin max':>9} {'paper min':>10} {'paper max':>10}  within 25%")
+    hits = {}
+    for axis in AXES:
+        (tmin, tmax), (pmin, pmax) = bounds[axis], PAPER_BOUNDS[axis]
+        ok = abs(tmin - pmin) <= 0.25 * abs(pmin) and abs(tmax - pmax) <= 0.25 * abs(pmax)
+        hits[axis] = ok
+        print(f"{axis:6} {tmin:9.3f} {tmax:9.3f} {pmin:10.3f} {pmax:10.3f}  {'yes' if ok else 'NO'}")
+    print("raster combinations with a buckled strut: "
+          + ", ".join(f"{p:g} kg payload {f:.1%}" for p, f in buckled.items())
+          + " (paper: full control space at 2 kg, half at 3.5 kg)")
+
+    errors = rigid_ik_error(plant, kinematics)
+    per_axis = errors.mean(axis=0)
+    print("rigid-IK error, mean |reached - target| per axis (100 reached poses):")
+    for axis, twin, paper in zip(AXES, per_axis, PAPER_IK_ERROR, strict=True):
+        unit = "mm" if axis in ("x", "y", "z") else "deg"
+        print(f"  {axis:6} twin {twin:6.2f} {unit:3}  paper {paper:5.2f} {unit}")
+    ik_mm, ik_deg = float(per_axis[:3].mean()), float(per_axis[3:].mean())
+    print(f"  mean   twin {ik_mm:.1f} mm / {ik_deg:.2f} deg   paper 14.8 mm / 3.00 deg")
+
+    natural = modes(config, sim, kinematics)
+    print("plate modes at the sweep pose (Hz): " + ", ".join(f"{f:.1f}" for f in natural)
+          + "   (paper Bode peaks: 4, 6, 9, 20 Hz)")
+    gains_db, bandwidth = roll_sweep(config, kinematics)
+    print("roll sweep gain (dB): " + ", ".join(f"{f:g} Hz {g:+.1f}" for f, g in
+                                              zip(SWEEP_HZ, gains_db, strict=True)))
+    print(f"roll bandwidth (-3 dB): twin {bandwidth:.1f} Hz, paper {PAPER_ROLL_BANDWIDTH_HZ} Hz")
+
+    sag = sag_2kg(plant, kinematics)
+    print(f"sag at home with the 2 kg working payload: {sag:.2f} mm")
+    realtime, whole, final = ball_loop(config, kinematics)
+    print(f"ball loop at 100 Hz (plate dynamics, servos, ball, fast camera): twin {realtime:.0f}x "
+          f"real time, {whole:.0f}x with the controller's rigid IK; ball {final * 1e3:.1f} mm "
+          "from centre after 30 s")
+
+    print(json.dumps({
+        "workspace_bounds": bounds,
+        "raster_s": round(raster_s, 3),
+        "rigid_ik_error_mm": round(ik_mm, 2),
+        "rigid_ik_error_deg": round(ik_deg, 2),
+        "roll_bandwidth_hz": round(bandwidth, 2),
+        "sag_mm_2kg": round(sag, 3),
+        "realtime_factor": round(realtime, 1),
+    }))
+
+
+if __name__ == "__main__":
+    main()
