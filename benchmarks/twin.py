@@ -76,14 +76,15 @@ def sweep_pose(kinematics: RigidKinematics) -> Pose:
     return Pose(z=kinematics.home.z + 0.2 * z_range)
 
 
-def roll_sweep(config, kinematics: RigidKinematics) -> tuple[list[float], float]:
+def roll_sweep(config, sim_config: SimConfig, kinematics: RigidKinematics
+               ) -> tuple[list[float], float]:
     """Commanded roll sinusoids at 100 Hz through the rigid IK; gain of the true roll,
     normalised to the slowest frequency. Small amplitude so the servo speed limit stays out."""
     amplitude = math.radians(0.25)
     centre = sweep_pose(kinematics)
     gains = []
     for frequency in SWEEP_HZ:
-        with SimPlatform(config, seed=0) as sim:
+        with SimPlatform(config, sim_config, seed=0) as sim:
             sim.enable_torque()
             base = kinematics.ik(centre).joints
             sim.command_joints(base)
@@ -139,16 +140,17 @@ def sag_2kg(plant: Plant, kinematics: RigidKinematics) -> float:
     return (unloaded - loaded) * 1e3
 
 
-def ball_loop(config, kinematics: RigidKinematics, seconds: float = 30.0
+def ball_loop(config, sim_config: SimConfig, kinematics: RigidKinematics, seconds: float = 30.0
               ) -> tuple[float, float, float]:
-    """Cascade PD ball balancing at 100 Hz on the fast camera model, with a push at 5 s.
+    """PID ball balancing at 100 Hz on the fast camera model, with a push at 5 s.
     Returns (realtime factor of the twin's share: observe, command, advance; realtime factor
     of the whole loop including the controller and its rigid IK; final ball distance, m)."""
-    with SimPlatform(config, seed=0) as sim:
+    with SimPlatform(config, sim_config, seed=0) as sim:
         sim.enable_torque()
         sim.place_object("ball", (0.04, -0.03))
         z = kinematics.home.z
         velocity = np.zeros(2)
+        integral = np.zeros(2)
         twin_wall = 0.0
         start = time.perf_counter()
         for tick in range(round(seconds * 100)):
@@ -159,7 +161,8 @@ def ball_loop(config, kinematics: RigidKinematics, seconds: float = 30.0
             if obs.ball is not None:
                 if obs.ball_velocity is not None:
                     velocity += 0.3 * (obs.ball_velocity - velocity)  # the paper filters too
-                wanted = -1.2 * obs.ball - 1.2 * velocity  # m/s^2 toward the centre
+                integral += 0.01 * obs.ball  # the twin's plate is not level: scatter
+                wanted = -1.2 * obs.ball - 1.2 * velocity - 0.4 * integral  # m/s^2, to centre
                 pitch = float(np.clip(wanted[0] / 7.0, -0.12, 0.12))
                 roll = float(np.clip(-wanted[1] / 7.0, -0.12, 0.12))
             joints = kinematics.ik(Pose(z=z, roll=roll, pitch=pitch)).joints
@@ -204,14 +207,14 @@ def main() -> None:
     natural = modes(config, sim, kinematics)
     print("plate modes at the sweep pose (Hz): " + ", ".join(f"{f:.1f}" for f in natural)
           + "   (paper Bode peaks: 4, 6, 9, 20 Hz)")
-    gains_db, bandwidth = roll_sweep(config, kinematics)
+    gains_db, bandwidth = roll_sweep(config, sim, kinematics)
     print("roll sweep gain (dB): " + ", ".join(f"{f:g} Hz {g:+.1f}" for f, g in
                                               zip(SWEEP_HZ, gains_db, strict=True)))
     print(f"roll bandwidth (-3 dB): twin {bandwidth:.1f} Hz, paper {PAPER_ROLL_BANDWIDTH_HZ} Hz")
 
     sag = sag_2kg(plant, kinematics)
     print(f"sag at home with the 2 kg working payload: {sag:.2f} mm")
-    realtime, whole, final = ball_loop(config, kinematics)
+    realtime, whole, final = ball_loop(config, sim, kinematics)
     print(f"ball loop at 100 Hz (plate dynamics, servos, ball, fast camera): twin {realtime:.0f}x "
           f"real time, {whole:.0f}x with the controller's rigid IK; ball {final * 1e3:.1f} mm "
           "from centre after 30 s")

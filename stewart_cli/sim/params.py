@@ -40,7 +40,7 @@ class StrutParams(_Section):
     hysteresis_alpha: float = Field(0.6, gt=0, le=1)
     hysteresis_beta: float = Field(30.0, ge=0)
     hysteresis_gamma: float = Field(1.0, ge=0)
-    buckling_load_n: float = Field(345.0, gt=0)
+    buckling_load_n: float = Field(341.0, gt=0)
     buckling_load_drop_per_rad: float = Field(0.1, ge=0, lt=0.2)
     post_buckling_stiffness_fraction: float = Field(0.05, gt=0, le=1)
     buckling_smoothing_n: float = Field(2.0, gt=0)
@@ -50,7 +50,7 @@ class StrutParams(_Section):
     wear_time_constant_h: float = Field(40.0, gt=0)
     wear_lengthening_m: float = Field(0.002, ge=0)
     wear_softening_fraction: float = Field(0.15, ge=0, lt=1)
-    damping_ratio: float = Field(0.08, gt=0, lt=1)
+    damping_ratio: float = Field(0.25, gt=0, lt=1)
 
 
 class PlateParams(_Section):
@@ -66,7 +66,7 @@ class PlateParams(_Section):
 
 
 class ServoParams(_Section):
-    position_bandwidth_hz: float = Field(22.0, gt=0)
+    position_bandwidth_hz: float = Field(18.0, gt=0)
     position_damping_ratio: float = Field(0.75, gt=0)
     output_inertia_kg_m2: float = Field(0.006, gt=0)
     stall_torque_nm: float = Field(4.1, gt=0)
