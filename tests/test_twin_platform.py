@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import shutil
+import time
 
 import numpy as np
 import pytest
@@ -202,6 +203,15 @@ def test_a_strut_buckling_during_motion_raises_a_fault_naming_it():
         assert platform.clock.now() == 0.5
         platform.clock.sleep_until(1.0)  # reported once, not on every step
         platform.read_joints()
+
+
+def test_simulated_time_runs_free_unless_tied_to_the_wall_clock():
+    for realtime in (False, True):
+        with SimPlatform(platform_config(), realtime=realtime) as platform:
+            start = time.perf_counter()
+            platform.clock.sleep_until(0.3)
+            wall = time.perf_counter() - start
+        assert (wall >= 0.29) if realtime else (wall < 0.15)
 
 
 def test_payload_sags_the_plate_in_the_dynamics_too(sim: SimPlatform):

@@ -68,7 +68,7 @@ class PlateParams(_Section):
 class ServoParams(_Section):
     position_bandwidth_hz: float = Field(18.0, gt=0)
     position_damping_ratio: float = Field(0.75, gt=0)
-    output_inertia_kg_m2: float = Field(0.006, gt=0)
+    output_inertia_kg_m2: float = Field(0.008, gt=0)
     stall_torque_nm: float = Field(4.1, gt=0)
     no_load_speed_rad_s: float = Field(4.82, gt=0)
     torque_per_amp_nm: float = Field(1.78, gt=0)

@@ -4,7 +4,8 @@ One simulated clock drives everything on a 1 ms grid: goal commands pass a laten
 100 Hz rate limit into the servo bank, the servos' angles drive the plate on its soft struts,
 the plate carries the ball or puck, the camera model sees a frame every 1/90 s and the servo
 state is sampled at 30 Hz and delivered after the measurement latency. Physics runs in chunks
-of up to 20 steps between events (a goal taking effect), each chunk a few matrix products.
+of up to 20 steps (one goal change may fall inside a chunk), each chunk a few matrix products;
+the ball or puck moves every ``object_dt_s`` on the same grid.
 
 Twin-only API (tests, benchmarks, the emulated servo bus, experiments): ``true_pose``,
 ``set_servo_torque``, ``place_object``/``remove_object``/``apply_impulse``/``object_state``,

@@ -15,9 +15,9 @@ The strut is modelled as a quasi-static elastic element with four parts:
 - servo torque: what the servo must supply to hold its twist (intrinsic twisting stiffness plus
   the axial load through the extension law), from which the servo model draws current.
 
-Moments are about the plate origin, in the base frame. The wrench is the exact gradient of the
-elastic energy for the elastic parts (hysteresis and the buckling plateau are not conservative),
-so Newton on it converges the way it does on an energy minimum.
+Moments are about the plate origin, in the base frame. The wrench is the gradient of the elastic
+energy (leaving out the slow twist dependence of the stiffnesses; hysteresis and the buckling
+plateau are not conservative anyway), so Newton on it behaves as on an energy minimum.
 """
 
 from __future__ import annotations
