@@ -5,8 +5,9 @@ Platform). Every number is measured on the twin as it ships (calibration/sim.tom
 
 The last line is JSON: workspace_bounds (m and deg, [min, max] over the 4096-pose raster),
 raster_s, rigid_ik_error_mm / _deg (mean per-axis |error| of commanding 100 reached poses through
-the rigid IK), roll_bandwidth_hz (-3 dB of commanded roll, from a short sweep on the twin),
-sag_mm_2kg and realtime_factor (sim s per wall s of a 100 Hz ball-balancing loop).
+the rigid IK, the paper's protocol run on the twin), roll_bandwidth_hz (the frequency above which
+the commanded-roll gain stays below -3 dB, from a short sweep on the twin), sag_mm_2kg and
+realtime_factor (sim s per wall s of the twin's share of a 100 Hz ball-balancing loop).
 """
 
 from __future__ import annotations
@@ -58,16 +59,51 @@ def raster(plant: Plant) -> tuple[dict[str, list[float]], float, dict[float, flo
     return bounds, elapsed, buckled
 
 
-def rigid_ik_error(plant: Plant, kinematics: RigidKinematics) -> np.ndarray:
-    """The paper's test: poses the platform reaches from random servo commands, commanded back
-    through the rigid IK (joints clipped to their limits, as the controller would)."""
-    rng = np.random.default_rng(2024)
-    commands = rng.uniform(kinematics.joint_min, kinematics.joint_max, (100, 6))
-    targets = equilibrium(commands, plant).poses
+def random_commands(kinematics: RigidKinematics) -> np.ndarray:
+    return np.random.default_rng(2024).uniform(kinematics.joint_min, kinematics.joint_max,
+                                               (100, 6))
+
+
+def rigid_ik_error_static(plant: Plant, kinematics: RigidKinematics) -> np.ndarray:
+    """Reached poses of random servo commands, commanded back through the rigid IK (joints
+    clipped to their limits): static equilibria, struts loaded monotonically from rest."""
+    targets = equilibrium(random_commands(kinematics), plant).poses
     joints = np.clip(kinematics.ik_batch(targets).joints, kinematics.joint_min,
                      kinematics.joint_max)
     reached = equilibrium(joints, plant).poses
     return np.abs(to_display(reached) - to_display(targets)) * np.array([1e3] * 3 + [1] * 3)
+
+
+def rigid_ik_error_dynamic(config, sim_config: SimConfig, kinematics: RigidKinematics
+                           ) -> np.ndarray:
+    """The paper's protocol on the running twin: from neutral, a random servo command held 3 s
+    and its pose measured by the camera model (last 0.5 s averaged); back to neutral; that pose
+    commanded through the rigid IK, held and measured the same way. Hysteresis, servo holding
+    error and camera noise all take part."""
+    neutral = kinematics.ik(kinematics.home).joints
+    errors = []
+    with SimPlatform(config, sim_config, seed=0) as sim:
+        sim.enable_torque()
+
+        def hold(joints: np.ndarray, seconds: float) -> np.ndarray:
+            sim.command_joints(joints)
+            end = sim.clock.now() + seconds
+            sim.clock.sleep_until(end - 0.5)
+            seen = []
+            while sim.clock.now() < end - 1e-9:
+                sim.clock.sleep_until(sim.clock.now() + 1 / 45)
+                seen.append(sim.observe().plate_pose.as_array())
+            return np.mean(seen, axis=0)
+
+        for command in random_commands(kinematics):
+            hold(neutral, 1.5)
+            target = hold(command, 3.0)
+            hold(neutral, 1.5)
+            joints = np.clip(kinematics.ik_batch(target[None, :]).joints[0],
+                             kinematics.joint_min, kinematics.joint_max)
+            reached = hold(joints, 3.0)
+            errors.append(np.abs(to_display((reached - target)[None, :])[0]))
+    return np.array(errors) * np.array([1e3] * 3 + [1] * 3)
 
 
 def sweep_pose(kinematics: RigidKinematics) -> Pose:
@@ -195,14 +231,16 @@ def main() -> None:
           + ", ".join(f"{p:g} kg payload {f:.1%}" for p, f in buckled.items())
           + " (paper: full control space at 2 kg, half at 3.5 kg)")
 
-    errors = rigid_ik_error(plant, kinematics)
-    per_axis = errors.mean(axis=0)
-    print("rigid-IK error, mean |reached - target| per axis (100 reached poses):")
-    for axis, twin, paper in zip(AXES, per_axis, PAPER_IK_ERROR, strict=True):
+    static = rigid_ik_error_static(plant, kinematics).mean(axis=0)
+    per_axis = rigid_ik_error_dynamic(config, sim, kinematics).mean(axis=0)
+    print("rigid-IK error, mean |reached - target| per axis over 100 reached poses "
+          "(paper's protocol on the running twin; static equilibria in brackets):")
+    for axis, twin, still, paper in zip(AXES, per_axis, static, PAPER_IK_ERROR, strict=True):
         unit = "mm" if axis in ("x", "y", "z") else "deg"
-        print(f"  {axis:6} twin {twin:6.2f} {unit:3}  paper {paper:5.2f} {unit}")
+        print(f"  {axis:6} twin {twin:6.2f} {unit:3} ({still:5.2f})  paper {paper:5.2f} {unit}")
     ik_mm, ik_deg = float(per_axis[:3].mean()), float(per_axis[3:].mean())
-    print(f"  mean   twin {ik_mm:.1f} mm / {ik_deg:.2f} deg   paper 14.8 mm / 3.00 deg")
+    print(f"  mean   twin {ik_mm:.1f} mm / {ik_deg:.2f} deg ({static[:3].mean():.1f} mm / "
+          f"{static[3:].mean():.2f} deg)   paper 14.8 mm / 3.00 deg")
 
     natural = modes(config, sim, kinematics)
     print("plate modes at the sweep pose (Hz): " + ", ".join(f"{f:.1f}" for f in natural)
