@@ -41,7 +41,7 @@ class ObjectState:
 
 
 def plate_frame_kinematics(
-    trajectory: Trajectory, rows: list[int] | None = None
+    trajectory: Trajectory, rows: range | None = None
 ) -> list[tuple[float, ...]]:
     """Per step (or per selected row): gravity, origin acceleration, angular velocity and
     angular acceleration, all in the plate frame (12 floats). Body rates of R = Rz Ry Rx; the
@@ -50,7 +50,8 @@ def plate_frame_kinematics(
     out = []
     poses, rates, accelerations = trajectory.poses, trajectory.rates, trajectory.accelerations
     if rows is not None:
-        poses, rates, accelerations = poses[rows], rates[rows], accelerations[rows]
+        picked = slice(rows.start, rows.stop, rows.step)
+        poses, rates, accelerations = poses[picked], rates[picked], accelerations[picked]
     rows_iter = zip(poses.tolist(), rates.tolist(), accelerations.tolist(), strict=True)
     cos, sin = math.cos, math.sin
     for (_, _, _, roll, pitch, yaw), rate, accel in rows_iter:

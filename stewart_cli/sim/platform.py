@@ -223,12 +223,12 @@ class SimPlatform(Platform):
         every row of the chunk (held between its own steps)."""
         if self._object is None:
             return []
-        n = len(trajectory.poses)
-        rows = [r for r in range(n) if (start + r + 1) % self._object_stride == 0]
+        n, stride = len(trajectory.poses), self._object_stride
+        rows = range((stride - (start + 1) % stride) % stride, n, stride)
         held = [(self._object.x, self._object.y)]
         if rows:
             held += self._object.step(plate_frame_kinematics(trajectory, rows),
-                                      self._object_stride * self._dt)
+                                      stride * self._dt)
         positions, done = [], 0
         for r in range(n):
             if done < len(rows) and rows[done] == r:
@@ -264,6 +264,8 @@ class SimPlatform(Platform):
 
     def _check_buckling(self) -> None:
         buckled = self._dynamics.buckled
+        if not (buckled != self._buckled).any():
+            return
         new = np.flatnonzero(buckled & ~self._buckled)
         self._buckled = buckled.copy()
         if len(new):

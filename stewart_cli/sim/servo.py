@@ -36,7 +36,9 @@ class ServoBank:
         self.goal = self.angles.copy()
         self.torque_on = np.zeros(6, dtype=bool)
         self.motor_torque = np.zeros(6)
-        self.temperature = np.full(6, params.ambient_c)
+        self._temperature = np.full(6, params.ambient_c)
+        self._heat_time = 0.0  # s of effort accumulated since the temperature was updated
+        self._heat_effort_sq = np.zeros(6)  # sum of effort^2 over those steps
         omega = 2.0 * math.pi * params.position_bandwidth_hz
         self.kp = params.output_inertia_kg_m2 * omega**2
         self.kd = 2.0 * params.position_damping_ratio * omega * params.output_inertia_kg_m2
@@ -148,12 +150,25 @@ class ServoBank:
         return p.stall_torque_nm * np.where(driving, fade, 1.0)
 
     def _heat(self, duration: float, effort: np.ndarray) -> None:
+        """Accumulate the copper losses; the thermal state is updated when it is read."""
+        self._heat_time += duration
+        self._heat_effort_sq += np.einsum("ij,ij->j", effort, effort)
+
+    @property
+    def temperature(self) -> np.ndarray:
+        """Winding temperature (C): first order, heated by the mean I^2 R since the last read."""
         p = self.params
-        current_sq = np.einsum("ij,ij->j", effort, effort) / (
-            len(effort) * p.torque_per_amp_nm**2) + p.idle_current_a**2
-        rise = p.thermal_resistance_k_per_w * current_sq * p.winding_resistance_ohm
-        decay = math.exp(-duration / p.thermal_time_constant_s)
-        self.temperature = p.ambient_c + rise + (self.temperature - p.ambient_c - rise) * decay
+        if self._heat_time > 0.0:
+            steps = self._heat_time / self.dt
+            current_sq = self._heat_effort_sq / (steps * p.torque_per_amp_nm**2) + (
+                p.idle_current_a**2)
+            rise = p.thermal_resistance_k_per_w * current_sq * p.winding_resistance_ohm
+            decay = math.exp(-self._heat_time / p.thermal_time_constant_s)
+            self._temperature = p.ambient_c + rise + (self._temperature - p.ambient_c - rise) * (
+                decay)
+            self._heat_time = 0.0
+            self._heat_effort_sq = np.zeros(6)
+        return self._temperature
 
     def currents(self) -> np.ndarray:
         """Present current (A), signed like the XM430's, standby current included."""
