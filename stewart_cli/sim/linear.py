@@ -17,6 +17,7 @@ import numpy as np
 
 TAYLOR_ORDER = 12
 STACK_AFTER = 4  # chunks run step by step before the stacked matrices are built
+MAX_CHUNK = 20  # physics steps per chunk: the twin's systems are stacked over this many
 
 
 def expm(a: np.ndarray) -> np.ndarray:

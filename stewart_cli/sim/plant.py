@@ -23,7 +23,7 @@ import numpy as np
 
 from stewart_cli.config import PlatformConfig
 from stewart_cli.geometry import rotation_matrix, skew
-from stewart_cli.sim.linear import DiscreteSystem
+from stewart_cli.sim.linear import MAX_CHUNK, DiscreteSystem
 from stewart_cli.sim.params import PlateParams, SimConfig
 from stewart_cli.sim.strut import StrutProperties, StrutSet, StrutState
 
@@ -199,7 +199,8 @@ class PlateDynamics:
     The state is the pose, its rate and the struts' Bouc-Wen states; within a chunk each strut
     responds with its small-motion stiffness and the chunk's Bouc-Wen update carries the
     history (the offset of the state from the strain) into the next chunk. ``advance`` takes
-    the joint angles of each 1 ms step and returns the plate trajectory in two matrix products.
+    the joint angles of each 1 ms step and returns the plate trajectory (a few matrix products,
+    see :class:`~stewart_cli.sim.linear.DiscreteSystem`).
     The model is re-linearised (a full nonlinear strut evaluation) whenever the pose, the joints
     or the hysteresis leave the trust region, when a strut's estimated load crosses its
     critical load, and when the payload or wear changes, so the nonlinear statics decide the
@@ -209,7 +210,6 @@ class PlateDynamics:
 
     # Trust region: pose (m, rad), joints (rad) and hysteresis offset (strain).
     TRUST = np.array([5e-3] * 3 + [0.05] * 3 + [0.25] * 6 + [2e-3] * 6)
-    MAX_CHUNK = 20
 
     def __init__(self, plant: Plant, joints: np.ndarray, dt: float):
         self.plant = plant
@@ -247,7 +247,7 @@ class PlateDynamics:
         cont_b = np.zeros((12, 18))
         cont_b[6:, :12] = inv_mass @ jac[:, 6:]
         cont_b[6:, 12:] = inv_mass
-        self._system = DiscreteSystem(cont_a, cont_b, self.dt, self.MAX_CHUNK)
+        self._system = DiscreteSystem(cont_a, cont_b, self.dt, MAX_CHUNK)
         self._accel_state = cont_a[6:]
         self._accel_input = cont_b[6:]
         self._x0, self._q0, self._offset0, self._w0 = x0, q0, offset, w0

@@ -29,10 +29,11 @@ from stewart_cli.platform.base import JointState, Observation, Platform
 from stewart_cli.sim.ball import ObjectKind, ObjectState, PlateObject, plate_frame_kinematics
 from stewart_cli.sim.clock import SimClock
 from stewart_cli.sim.fast_observation import FastObservation
+from stewart_cli.sim.linear import MAX_CHUNK
 from stewart_cli.sim.observation import ObservationModel, Truth
 from stewart_cli.sim.params import SimConfig
 from stewart_cli.sim.plant import Plant, PlateDynamics, Trajectory
-from stewart_cli.sim.servo import MAX_CHUNK, ServoBank
+from stewart_cli.sim.servo import ServoBank
 
 VELOCITY_UNIT = 0.229 * 2.0 * math.pi / 60.0  # rad/s per Present Velocity unit (0.229 rpm)
 CURRENT_UNIT = 0.00269  # A per Present Current unit

@@ -19,10 +19,8 @@ import math
 
 import numpy as np
 
-from stewart_cli.sim.linear import DiscreteSystem
+from stewart_cli.sim.linear import MAX_CHUNK, DiscreteSystem
 from stewart_cli.sim.params import ServoParams
-
-MAX_CHUNK = 20  # steps per advance call: the stacked matrices cover this many
 
 
 class ServoBank:
