@@ -184,7 +184,8 @@ def test_twin_accepts_any_observation_model_and_calls_it_at_90_hz():
         platform.clock.sleep_until(1.0)
         assert platform.observe().stamp == model.truths[-1].stamp
     stamps = np.array([t.stamp for t in model.truths])
-    assert len(stamps) == 91 and np.allclose(np.diff(stamps), 1 / 90)
+    assert stamps[0] < 0.0 < stamps[-1]  # the camera ran before the platform connected
+    assert np.count_nonzero(stamps > 0) == 90 and np.allclose(np.diff(stamps), 1 / 90)
     assert model.truths[-1].object_kind == "puck"
     assert np.allclose(model.truths[-1].ball, [0.01, 0.02], atol=1e-4)
 
@@ -203,6 +204,13 @@ def test_a_strut_buckling_during_motion_raises_a_fault_naming_it():
         assert platform.clock.now() == 0.5
         platform.clock.sleep_until(1.0)  # reported once, not on every step
         platform.read_joints()
+
+
+def test_a_fresh_twin_already_has_a_published_observation():
+    with SimPlatform(platform_config()) as platform:
+        observation = platform.observe()
+        assert observation.plate_pose is not None and observation.stamp <= 0.0
+        assert observation.plate_pose.z == pytest.approx(platform.true_pose.z, abs=3e-3)
 
 
 def test_simulated_time_runs_free_unless_tied_to_the_wall_clock():

@@ -39,6 +39,7 @@ VELOCITY_UNIT = 0.229 * 2.0 * math.pi / 60.0  # rad/s per Present Velocity unit 
 CURRENT_UNIT = 0.00269  # A per Present Current unit
 OVERHEAT_C = 80.0  # XM430 default Temperature Limit
 OVERHEAT_BIT = 1 << 2
+CAMERA_PREROLL_FRAMES = 8  # frames before t = 0 (latency, averaging and publication rate)
 
 
 class SimPlatform(Platform):
@@ -72,8 +73,11 @@ class SimPlatform(Platform):
         self._joint_state = self._sample(0.0, self._servos.angles, np.zeros(6))
         self._sample_index = 1
         self._next_sample_step = self._step_at(1.0 / sim.servo.state_rate_hz)
-        self._frame_index = 0
-        self._emit_frame(self._dynamics.pose, None)
+        # The platform stood at rest with its camera running before it connected: the camera
+        # model has seen the rest pose, so observe() has a published pose from the start.
+        self._frame_index = -CAMERA_PREROLL_FRAMES
+        while self._frame_index <= 0:
+            self._emit_frame(self._dynamics.pose, None)
         self._next_frame_step = self._step_at(1.0 / sim.camera.frame_rate_hz)
         self._buckled = self._dynamics.buckled.copy()
         self._faults: list[str] = []
