@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from twin_support import platform_config, symmetric_sim_config
+from test_twin_support import platform_config, symmetric_sim_config
 
 from stewart_cli.geometry import Pose
 from stewart_cli.kinematics.rigid import RigidKinematics

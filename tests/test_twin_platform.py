@@ -8,7 +8,7 @@ import time
 
 import numpy as np
 import pytest
-from twin_support import CALIBRATION, platform_config, symmetric_sim_config
+from test_twin_support import CALIBRATION, platform_config, symmetric_sim_config
 
 from stewart_cli.errors import EStopError, LimitError, PlatformFault
 from stewart_cli.geometry import Pose

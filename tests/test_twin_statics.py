@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from twin_support import CALIBRATION, platform_config, symmetric_sim_config
+from test_twin_support import CALIBRATION, platform_config, symmetric_sim_config
 
 from stewart_cli.errors import ConfigError
 from stewart_cli.sim.params import SimConfig, load_sim_config

@@ -1,4 +1,4 @@
-"""Shared builders for the digital-twin tests: the shipped calibration and tweaked twins."""
+"""Shared builders for the digital-twin tests (no tests here): the calibration, tweaked twins."""
 
 from __future__ import annotations
 
