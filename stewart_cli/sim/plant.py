@@ -1,0 +1,310 @@
+"""The plate on its six soft struts: statics (batched equilibrium) and linearised dynamics.
+
+Statics: the equilibrium pose for given servo twists, payload and wear is the zero of the 6-DoF
+wrench residual (struts plus gravity). It is found by a damped Newton iteration with a
+finite-difference Jacobian, batched over poses, so the paper's 4096-pose raster is a few dozen
+array operations per iteration. Because the struts bend and compress instead of having to meet
+a rigid length, an equilibrium exists for every servo combination, including the many that
+have no rigid forward kinematics.
+
+Dynamics: the plate is a rigid body (1 kg with its fence, plus payload) on the strut wrenches.
+Around a linearisation point the equations are linear, so they are discretised exactly
+(zero-order hold on the joint angles) and a whole step of the simulation is one matrix
+product; the point is refreshed whenever the state leaves a small trust region, so the
+nonlinear statics still decide where the plate settles and which struts buckle. Damping is
+modal (the same ratio for every mode); the resonances come out of the stiffness and inertia.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from stewart_cli.config import PlatformConfig
+from stewart_cli.geometry import rotation_matrix, skew
+from stewart_cli.sim.linear import MAX_CHUNK, DiscreteSystem
+from stewart_cli.sim.params import PlateParams, SimConfig
+from stewart_cli.sim.strut import StrutProperties, StrutSet, StrutState
+
+GRAVITY = 9.81  # m/s^2
+FD_STEP = 1e-6  # m and rad: forward-difference step of the Newton and linearisation Jacobians
+# Residual weights: a moment of 1 N m counts like a force of 10 N (lever arms of ~0.1 m).
+RESIDUAL_WEIGHTS = np.array([1.0, 1.0, 1.0, 10.0, 10.0, 10.0])
+MAX_STEP = np.array([0.01, 0.01, 0.01, 0.1, 0.1, 0.1])  # m and rad per Newton iteration
+HYSTERESIS_STEP = 5e-4  # strain per explicit Bouc-Wen update
+
+
+@dataclass(frozen=True, slots=True)
+class EquilibriumResult:
+    """Static equilibria of a batch of servo commands."""
+
+    poses: np.ndarray  # (N, 6) x, y, z (m), roll, pitch, yaw (rad)
+    converged: np.ndarray  # (N,) bool
+    buckled: np.ndarray  # (N, 6) bool, per strut
+    residual: np.ndarray  # (N,) max weighted |wrench| (N) at the returned pose
+    iterations: int
+    tension: np.ndarray  # (N, 6) N, strut axial forces at equilibrium
+
+
+class Plant:
+    """Struts, plate mass and payload: the wrench on the plate for any pose and joint angles."""
+
+    def __init__(self, config: PlatformConfig, sim: SimConfig, seed: int = 0):
+        rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(1)[0])
+        self.config = config
+        self.sim = sim
+        self.struts = StrutSet(config, sim.strut, StrutProperties.sample(sim.strut, rng))
+        self.payload_kg = sim.plate.payload_kg
+        self.wear_hours = sim.plate.wear_hours
+
+    @property
+    def plate(self) -> PlateParams:
+        return self.sim.plate
+
+    @property
+    def mass(self) -> float:
+        return self.plate.mass_kg + self.payload_kg
+
+    @property
+    def com_height(self) -> float:
+        """Centre of mass above the plate frame origin, along the plate normal (m)."""
+        p = self.plate
+        return (p.mass_kg * p.com_height_m + self.payload_kg * p.payload_com_height_m) / self.mass
+
+    def wrench(
+        self, poses: np.ndarray, joints: np.ndarray, hysteresis_offset: np.ndarray | None = None
+    ) -> tuple[np.ndarray, StrutState]:
+        """(N, 6) net wrench on the plate (struts plus gravity) and the strut state."""
+        state = self.struts.evaluate(poses, joints, self.wear_hours, hysteresis_offset)
+        weight = self.mass * GRAVITY
+        total = state.wrench.copy()
+        total[:, 2] -= weight
+        # Gravity moment: r_com x (0, 0, -W) with r_com = R e_z h, i.e. h * (-W R21, W R20, 0).
+        roll, pitch = poses[:, 3], poses[:, 4]
+        h = self.com_height
+        r20 = np.cos(poses[:, 5]) * np.sin(pitch) * np.cos(roll) + np.sin(poses[:, 5]) * np.sin(
+            roll)
+        r21 = np.sin(poses[:, 5]) * np.sin(pitch) * np.cos(roll) - np.cos(poses[:, 5]) * np.sin(
+            roll)
+        total[:, 3] -= h * weight * r21
+        total[:, 4] += h * weight * r20
+        return total, state
+
+    def mass_matrix(self, pose: np.ndarray) -> np.ndarray:
+        """6x6 inertia in pose coordinates (x, y, z, roll, pitch, yaw rates) at ``pose``.
+
+        The rotational block maps Euler-angle accelerations to moments through the angular
+        velocity map of the project's convention; the off-diagonal blocks carry the offset of
+        the centre of mass above the plate frame.
+        """
+        p = self.plate
+        roll, pitch, yaw = pose[3:]
+        rot = rotation_matrix(roll, pitch, yaw)
+        inertia_body = np.diag([p.inertia_xx_kg_m2, p.inertia_yy_kg_m2, p.inertia_zz_kg_m2])
+        r_com = rot @ np.array([0.0, 0.0, self.com_height])
+        inertia = rot @ inertia_body @ rot.T + self.mass * (r_com @ r_com * np.eye(3)
+                                                            - np.outer(r_com, r_com))
+        # omega = E @ (roll_dot, pitch_dot, yaw_dot) for R = Rz(yaw) Ry(pitch) Rx(roll).
+        cy, sy, cp, sp = np.cos(yaw), np.sin(yaw), np.cos(pitch), np.sin(pitch)
+        rate_map = np.array([[cy * cp, -sy, 0.0], [sy * cp, cy, 0.0], [-sp, 0.0, 1.0]])
+        mass = np.zeros((6, 6))
+        mass[:3, :3] = self.mass * np.eye(3)
+        mass[:3, 3:] = -self.mass * skew(r_com) @ rate_map
+        mass[3:, :3] = self.mass * skew(r_com)
+        mass[3:, 3:] = inertia @ rate_map
+        return mass
+
+    def initial_guess(self, joints: np.ndarray) -> np.ndarray:
+        """Level plate at the height the mean rest length would give a straight strut."""
+        rest, _ = self.struts.rest_length(joints, self.wear_hours)
+        home = self.struts.plate_anchors - self.struts.base_anchors
+        horizontal_sq = float(np.mean(np.sum(home[:, :2] ** 2, axis=1)))
+        poses = np.zeros((len(joints), 6))
+        poses[:, 2] = np.sqrt(np.maximum(rest.mean(axis=1) ** 2 - horizontal_sq, 1e-4))
+        return poses
+
+
+def equilibrium(
+    joints: np.ndarray,
+    plant: Plant,
+    initial: np.ndarray | None = None,
+    hysteresis_offset: np.ndarray | None = None,
+    tolerance_n: float = 1e-7,
+    max_iterations: int = 60,
+) -> EquilibriumResult:
+    """Static equilibrium poses for (N, 6) joint angles (rad): damped batched Newton.
+
+    ``tolerance_n`` bounds the weighted residual (forces in N, moments in N m times 10).
+    ``hysteresis_offset`` is the Bouc-Wen state minus the strain per strut (N, 6); None loads
+    each strut monotonically from rest. Rows that converge stop iterating, so the cost follows the hard cases.
+    """
+    joints = np.atleast_2d(np.asarray(joints, dtype=float))
+    poses = plant.initial_guess(joints) if initial is None else np.array(initial, dtype=float)
+    hyst_all = None if hysteresis_offset is None else np.atleast_2d(hysteresis_offset)
+    residual, _ = plant.wrench(poses, joints, hyst_all)
+    merit = np.max(np.abs(residual) * RESIDUAL_WEIGHTS, axis=1)
+    active = merit > tolerance_n
+    iterations = 0
+    eye = np.eye(6) * FD_STEP
+    while active.any() and iterations < max_iterations:
+        iterations += 1
+        idx = np.flatnonzero(active)
+        x, q, r0 = poses[idx], joints[idx], residual[idx]
+        h = None if hyst_all is None else hyst_all[idx]
+        m = len(idx)
+        probes = (x[:, None, :] + eye[None, :, :]).reshape(-1, 6)
+        rep = lambda a: None if a is None else np.repeat(a, 6, axis=0)
+        perturbed, _ = plant.wrench(probes, np.repeat(q, 6, axis=0), rep(h))
+        jac = (perturbed.reshape(m, 6, 6) - r0[:, None, :]) / FD_STEP  # [row, column j, wrench]
+        jac = np.swapaxes(jac, 1, 2)
+        try:
+            step = np.linalg.solve(jac, -r0[..., None])[..., 0]
+        except np.linalg.LinAlgError:
+            step = np.linalg.lstsq(jac.reshape(-1, 6), -r0.reshape(-1), rcond=None)[0]
+        step = np.nan_to_num(step)
+        step *= np.min(MAX_STEP / np.maximum(np.abs(step), 1e-30), axis=1, keepdims=True).clip(
+            max=1.0)
+        # Backtracking: halve the step where the weighted residual grew.
+        alpha = np.ones(m)
+        old_merit = merit[idx]
+        for _ in range(5):
+            trial = x + alpha[:, None] * step
+            r_trial, _ = plant.wrench(trial, q, h)
+            new_merit = np.max(np.abs(r_trial) * RESIDUAL_WEIGHTS, axis=1)
+            worse = new_merit > old_merit
+            if not worse.any():
+                break
+            alpha = np.where(worse, alpha * 0.5, alpha)
+        poses[idx] = trial
+        residual[idx] = r_trial
+        merit[idx] = new_merit
+        active = merit > tolerance_n
+    _, state = plant.wrench(poses, joints, hyst_all)
+    return EquilibriumResult(poses, ~active, state.buckled, merit, iterations, state.tension)
+
+
+@dataclass(frozen=True, slots=True)
+class Trajectory:
+    """Plate motion over one chunk of physics steps (row k: after step k + 1)."""
+
+    poses: np.ndarray  # (n, 6)
+    rates: np.ndarray  # (n, 6) pose-coordinate rates
+    accelerations: np.ndarray  # (n, 6) pose-coordinate accelerations
+
+
+class PlateDynamics:
+    """Rigid plate on the strut wrenches: exact discretisation around a moving linearisation.
+
+    The state is the pose, its rate and the struts' Bouc-Wen states; within a chunk each strut
+    responds with its small-motion stiffness and the chunk's Bouc-Wen update carries the
+    history (the offset of the state from the strain) into the next chunk. ``advance`` takes
+    the joint angles of each 1 ms step and returns the plate trajectory (a few matrix products,
+    see :class:`~stewart_cli.sim.linear.DiscreteSystem`).
+    The model is re-linearised (a full nonlinear strut evaluation) whenever the pose, the joints
+    or the hysteresis leave the trust region, when a strut's estimated load crosses its
+    critical load, and when the payload or wear changes, so the nonlinear statics decide the
+    resting pose and the buckling flags. Within the trust region the neglected second-order
+    terms stay near 1 N (of ~10 N weight) during fast motion, and vanish at rest.
+    """
+
+    # Trust region: pose (m, rad), joints (rad) and hysteresis offset (strain).
+    TRUST = np.array([5e-3] * 3 + [0.05] * 3 + [0.25] * 6 + [2e-3] * 6)
+
+    def __init__(self, plant: Plant, joints: np.ndarray, dt: float):
+        self.plant = plant
+        self.dt = dt
+        eq = equilibrium(joints[None, :], plant)
+        self.pose = eq.poses[0].copy()
+        self.rate = np.zeros(6)
+        state = plant.struts.evaluate(eq.poses, joints[None, :], plant.wear_hours)
+        self.strain = state.strain[0]
+        self.hysteresis = plant.struts.monotonic_hysteresis(self.strain)
+        self._linearised_for: tuple[float, float] | None = None
+        self.linearise(joints)
+
+    # ------------------------------------------------------------------ linearisation
+    def linearise(self, joints: np.ndarray) -> None:
+        plant, x0 = self.plant, self.pose.copy()
+        offset = self.hysteresis - self.strain  # held fixed by the linear model
+        q0 = np.asarray(joints, dtype=float).copy()
+        eye = np.eye(6) * FD_STEP
+        poses = np.vstack([x0, x0 + eye, np.tile(x0, (12, 1))])
+        qs = np.vstack([np.tile(q0, (7, 1)), q0 + eye, np.tile(q0, (6, 1))])
+        zs = np.vstack([np.tile(offset, (13, 1)), offset + eye])
+        wrench, state = plant.wrench(poses, qs, zs)
+        w0 = wrench[0]
+        jac = (wrench[1:] - w0).T / FD_STEP  # (6, 18): d wrench / d (pose, joints, offset)
+        mass = plant.mass_matrix(x0)
+        inv_mass = np.linalg.inv(mass)
+        stiffness = -jac[:, :6]
+        damping = _modal_damping(mass, stiffness, plant.sim.strut.damping_ratio)
+        # s = (pose - x0, rate); u = (joints - q0, offset - offset0, wrench at (x0, q0, offset0)).
+        cont_a = np.zeros((12, 12))
+        cont_a[:6, 6:] = np.eye(6)
+        cont_a[6:, :6] = -inv_mass @ stiffness
+        cont_a[6:, 6:] = -inv_mass @ damping
+        cont_b = np.zeros((12, 18))
+        cont_b[6:, :12] = inv_mass @ jac[:, 6:]
+        cont_b[6:, 12:] = inv_mass
+        self._system = DiscreteSystem(cont_a, cont_b, self.dt, MAX_CHUNK)
+        self._accel_state = cont_a[6:]
+        self._accel_input = cont_b[6:]
+        self._x0, self._q0, self._offset0, self._w0 = x0, q0, offset, w0
+        self.strain = self._strain0 = state.strain[0]
+        self._strain_jac = (state.strain[1:13] - state.strain[0]).T / FD_STEP  # (6, 12)
+        self._tension_jac = (state.tension[1:] - state.tension[0]).T / FD_STEP  # (6, 18)
+        self.tension = state.tension[0]
+        self.critical_load = state.critical_load[0]
+        self.servo_torque = state.servo_torque[0]
+        self.buckled = state.buckled[0]
+        self._modes = inv_mass @ stiffness
+        self._linearised_for = (plant.payload_kg, plant.wear_hours)
+
+    @property
+    def frequencies_hz(self) -> np.ndarray:
+        """Undamped natural frequencies at the linearisation point, ascending."""
+        return np.sort(np.sqrt(np.abs(np.linalg.eigvals(self._modes))) / (2 * np.pi))
+
+    # ------------------------------------------------------------------ simulation
+    def advance(self, joints: np.ndarray) -> Trajectory:
+        """Integrate over (n, 6) joint angles (one row per step, n <= MAX_CHUNK)."""
+        n = len(joints)
+        if self._linearised_for != (self.plant.payload_kg, self.plant.wear_hours):
+            self.linearise(joints[0])
+        inputs = np.empty((n, 18))
+        inputs[:, :6] = joints - self._q0
+        inputs[:, 6:12] = self.hysteresis - self.strain - self._offset0
+        inputs[:, 12:] = self._w0
+        s0 = np.concatenate([self.pose - self._x0, self.rate])
+        states = self._system.run(s0, inputs)
+        accelerations = states @ self._accel_state.T + inputs @ self._accel_input.T
+        poses = states[:, :6] + self._x0
+        deviation = np.concatenate([poses[-1] - self._x0, inputs[-1, :12]])
+        self._update_hysteresis(self._strain0 + self._strain_jac @ deviation[:12])
+        self.pose, self.rate = poses[-1].copy(), states[-1, 6:].copy()
+        load = -(self.tension + self._tension_jac @ deviation)
+        if (float(np.abs(deviation / self.TRUST).max()) > 1.0
+                or np.any((load > self.critical_load) != self.buckled)):
+            self.linearise(joints[-1])
+        return Trajectory(poses, states[:, 6:], accelerations)
+
+    def _update_hysteresis(self, strain: np.ndarray) -> None:
+        """Bouc-Wen over the chunk's strain increment (rate independent), in sub-steps small
+        enough for the explicit update (beta * increment well below 1)."""
+        total = strain - self.strain
+        substeps = 1 + int(float(np.abs(total).max()) / HYSTERESIS_STEP)
+        increment = total / substeps
+        z = self.hysteresis
+        for _ in range(substeps):
+            z = z + self.plant.struts.hysteresis_rate(z, increment)
+        self.hysteresis = z
+        self.strain = strain
+
+
+def _modal_damping(mass: np.ndarray, stiffness: np.ndarray, ratio: float) -> np.ndarray:
+    """Damping matrix giving every mode of (mass, stiffness) the same damping ratio."""
+    values, vectors = np.linalg.eig(np.linalg.solve(mass, stiffness))
+    omega = np.sqrt(np.abs(values.real))
+    modal = vectors @ np.diag(2.0 * ratio * omega) @ np.linalg.inv(vectors)
+    return (mass @ modal).real
