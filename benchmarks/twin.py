@@ -220,13 +220,15 @@ def main() -> None:
 
     bounds, raster_s, buckled = raster(plant)
     print(f"raster: 4096 equilibria in {raster_s:.2f} s")
-    print(f"{'axis':6} {'twin min':>9} {'twin max':>9} {'paper min':>10} {'paper max':>10}  within 25%")
+    print(f"{'axis':6} {'twin min':>9} {'twin max':>9} {'paper min':>10} {'paper max':>10}"
+          "  within 25%")
     hits = {}
     for axis in AXES:
         (tmin, tmax), (pmin, pmax) = bounds[axis], PAPER_BOUNDS[axis]
         ok = abs(tmin - pmin) <= 0.25 * abs(pmin) and abs(tmax - pmax) <= 0.25 * abs(pmax)
         hits[axis] = ok
-        print(f"{axis:6} {tmin:9.3f} {tmax:9.3f} {pmin:10.3f} {pmax:10.3f}  {'yes' if ok else 'NO'}")
+        verdict = "yes" if ok else "NO"
+        print(f"{axis:6} {tmin:9.3f} {tmax:9.3f} {pmin:10.3f} {pmax:10.3f}  {verdict}")
     print("raster combinations with a buckled strut: "
           + ", ".join(f"{p:g} kg payload {f:.1%}" for p, f in buckled.items())
           + " (paper: full control space at 2 kg, half at 3.5 kg)")

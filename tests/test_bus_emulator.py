@@ -102,7 +102,8 @@ def test_goal_positions_move_the_twin_and_present_follows(port: sdk.PortHandler)
         reader.addParam(servo_id)
     assert reader.txRxPacket() == OK
     present = [reader.getData(i, PRESENT, 4) for i in CONFIG.servos.ids]
-    assert all(abs(p - g) <= 2 for p, g in zip(present, goals, strict=True)), present
+    # an XM430's proportional position loop settles a few ticks short under the HSA's load
+    assert all(abs(p - g) <= 8 for p, g in zip(present, goals, strict=True)), present
 
 
 def test_sync_read_and_fast_sync_read_agree(port: sdk.PortHandler) -> None:

@@ -47,11 +47,16 @@ def test_geometry_json_has_six_anchors_per_plate():
 
 
 def test_move_reports_commanded_reached_and_error(tmp_path):
-    result = stewart(["--runs", str(tmp_path), "move", "--x", "10", "--pitch", "2", "--json"])
+    home = one_json(stewart(["--no-record", "move", "--json"]))["reached"]
+    result = stewart(["--runs", str(tmp_path), "move", "--x", "10", "--pitch", "4", "--json"])
     data = one_json(result)
-    assert result.code == 0
-    assert data["target"]["x_mm"] == 10 and data["reached"] is not None
-    assert abs(data["error"]["x_mm"]) < 2.0 and abs(data["error"]["pitch_deg"]) < 1.0
+    assert result.code == 0 and data["target"]["x_mm"] == 10
+    reached, error = data["reached"], data["error"]
+    for key, target in data["target"].items():  # error is reached - commanded, per axis
+        assert math.isclose(error[key], reached[key] - target, abs_tol=1e-3)
+    # the soft twin moves the commanded way, with the rigid model's error (paper: ~15 mm, 3 deg)
+    assert reached["x_mm"] > home["x_mm"] + 2 and reached["pitch_deg"] > home["pitch_deg"] + 1
+    assert abs(error["x_mm"]) < 25 and abs(error["pitch_deg"]) < 5
     assert data["recording"].endswith(".rrd")
 
 

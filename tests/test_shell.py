@@ -13,14 +13,14 @@ from conftest import REPO
 
 
 def test_script_runs_lines_in_one_session_and_prints_json_lines(tmp_path):
-    script = "# a comment\nmove --x 5 --json\nstatus --json\n\nik --y 3 --json\n"
+    script = "# a comment\nmove --pitch 4 --json\nstatus --json\n\nik --y 3 --json\n"
     result = stewart_process(["--runs", str(tmp_path), "shell"], cwd=REPO, stdin=script)
     assert result.code == 0, result.stderr
     lines = [json.loads(line) for line in result.stdout.splitlines()]
     assert len(lines) == 3
     # the status after the move sees the moved platform: the session stayed open
-    assert abs(lines[1]["plate_pose"]["x_mm"] - 5.0) < 1.0
-    assert "stewart> move --x 5 --json" in result.stderr
+    assert lines[1]["plate_pose"]["pitch_deg"] > 2.0
+    assert "stewart> move --pitch 4 --json" in result.stderr
 
 
 def test_script_stops_at_the_first_failing_command(tmp_path):

@@ -137,7 +137,8 @@ def equilibrium(
 
     ``tolerance_n`` bounds the weighted residual (forces in N, moments in N m times 10).
     ``hysteresis_offset`` is the Bouc-Wen state minus the strain per strut (N, 6); None loads
-    each strut monotonically from rest. Rows that converge stop iterating, so the cost follows the hard cases.
+    each strut monotonically from rest. Rows that converge stop iterating, so the cost follows the
+    hard cases.
     """
     joints = np.atleast_2d(np.asarray(joints, dtype=float))
     poses = plant.initial_guess(joints) if initial is None else np.array(initial, dtype=float)
@@ -154,7 +155,8 @@ def equilibrium(
         h = None if hyst_all is None else hyst_all[idx]
         m = len(idx)
         probes = (x[:, None, :] + eye[None, :, :]).reshape(-1, 6)
-        rep = lambda a: None if a is None else np.repeat(a, 6, axis=0)
+        def rep(a):
+            return None if a is None else np.repeat(a, 6, axis=0)
         perturbed, _ = plant.wrench(probes, np.repeat(q, 6, axis=0), rep(h))
         jac = (perturbed.reshape(m, 6, 6) - r0[:, None, :]) / FD_STEP  # [row, column j, wrench]
         jac = np.swapaxes(jac, 1, 2)
