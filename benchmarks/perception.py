@@ -3,7 +3,8 @@
 Timing is the whole pipeline (both plates' tags, fused poses, the ball) on one core, along a
 smooth trajectory as the camera would see it at 90 Hz. Accuracy is over frames at random poses
 across the workspace. The noise figures (standard deviation over frames of one static scene
-with fresh sensor noise and lighting) are what the twin's fast observation model should add.
+with fresh sensor noise and lighting, through the WEBCAM sensor model: MJPG q80) are what the
+twin's fast observation model adds (calibration/sim.toml [camera]).
 The last line is JSON.
 """
 
@@ -23,12 +24,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from stewart_cli.geometry import Pose
 from stewart_cli.perception.camera_config import load_camera_config
 from stewart_cli.perception.pipeline import Perception
-from stewart_cli.sim.render import Lighting, Renderer, Scene, Sensor
+from stewart_cli.sim.render import WEBCAM, Lighting, Renderer, Scene, Sensor
 
 CALIBRATION = Path(__file__).resolve().parents[1] / "calibration"
 TRAJECTORY_FRAMES = 90
 ACCURACY_FRAMES = 40
-NOISE_FRAMES = 30
+NOISE_FRAMES = 60
 
 
 def main() -> None:
@@ -75,7 +76,7 @@ def main() -> None:
     poses, balls = [], []
     for _ in range(NOISE_FRAMES):
         frame = renderer.render(Scene(static, np.array([0.03, -0.02])), Lighting.random(rng),
-                                Sensor(), rng)
+                                WEBCAM, rng)
         result = Perception(config).process(frame, 0.0)
         poses.append(result.plate_pose.as_array())
         balls.append(result.ball.position)
@@ -88,7 +89,8 @@ def main() -> None:
     print(f"accuracy over {ACCURACY_FRAMES} random workspace poses ({misses} without a pose): "
           f"median {np.median(translation):.3f} mm / {np.median(rotation):.4f} deg, ball "
           f"{np.median(ball_errors):.3f} mm ({len(ball_errors)} balls seen)")
-    print("fast-model noise (1 sigma, per frame): pose x y z "
+    print("fast-model noise (1 sigma per frame, WEBCAM sensor: MJPG q80, 4 grey levels): "
+          "pose x y z "
           + " ".join(f"{v:.3f}" for v in pose_std[:3]) + " mm, roll pitch yaw "
           + " ".join(f"{v:.4f}" for v in pose_std[3:]) + " deg; ball x y "
           + " ".join(f"{v:.3f}" for v in ball_std) + " mm")

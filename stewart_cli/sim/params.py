@@ -102,9 +102,9 @@ class CameraParams(_Section):
     publish_every: int = Field(2, ge=1)
     moving_average: int = Field(4, ge=1)
     latency_frames: int = Field(2, ge=0)
-    pose_noise_m: float = Field(0.0005, ge=0)
-    pose_noise_rad: float = Field(0.001, ge=0)
-    ball_noise_m: float = Field(0.0015, ge=0)
+    pose_noise_m: float = Field(0.0001, ge=0)
+    pose_noise_rad: float = Field(0.00037, ge=0)
+    ball_noise_m: float = Field(0.00004, ge=0)
 
 
 class SimConfig(_Section):

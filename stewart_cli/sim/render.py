@@ -58,10 +58,17 @@ class Lighting:
 
 @dataclass(frozen=True, slots=True)
 class Sensor:
-    """Optics and sensor: Gaussian blur (px) before Gaussian read noise (grey levels)."""
+    """Optics and sensor: Gaussian blur (px) before Gaussian read noise (grey levels), then the
+    camera's MJPG compression (JPEG quality, None for a raw frame)."""
 
     blur_sigma: float = 0.7
     noise_std: float = 2.0
+    jpeg_quality: int | None = None
+
+
+# A Logitech Brio streaming MJPG 1280x720 at 90 Hz (the paper's camera): the short exposure of
+# 90 Hz raises the read noise, the MJPG stream adds block artefacts at edges and corners.
+WEBCAM = Sensor(blur_sigma=0.9, noise_std=4.0, jpeg_quality=80)
 
 
 @dataclass(frozen=True, slots=True)
@@ -229,7 +236,12 @@ class Renderer:
         if sensor.noise_std > 0:
             rng = rng or np.random.default_rng()
             image = image + rng.normal(0.0, sensor.noise_std, image.shape).astype(np.float32)
-        return np.clip(image + 0.5, 0, 255).astype(np.uint8)
+        frame = np.clip(image + 0.5, 0, 255).astype(np.uint8)
+        if sensor.jpeg_quality is not None:
+            quality = [cv2.IMWRITE_JPEG_QUALITY, sensor.jpeg_quality]
+            _, encoded = cv2.imencode(".jpg", frame, quality)
+            frame = cv2.imdecode(encoded, cv2.IMREAD_UNCHANGED)
+        return frame
 
 
 @cache
