@@ -17,6 +17,7 @@ from stewart_cli.kinematics.rigid import RigidKinematics
 from stewart_cli.platform.base import Platform
 
 BACKENDS = ("sim", "hardware")
+SIM_CAMERAS = ("fast", "render")
 
 
 @dataclass(frozen=True)
@@ -26,6 +27,7 @@ class SessionOptions:
     port: str | None = None  # None: the calibration's `servos.port`
     seed: int = 0
     realtime: bool = False
+    sim_camera: str = "fast"  # "fast": measurement model; "render": frames through the pipeline
 
 
 class Session:
@@ -77,9 +79,23 @@ def open_platform(name: str, config: PlatformConfig, options: SessionOptions) ->
 
         sim_path = options.calibration_dir / SIM_FILE
         sim_config = load_sim_config(sim_path) if sim_path.exists() else None
-        return SimPlatform(config, sim_config, seed=options.seed, realtime=options.realtime)
+        return SimPlatform(config, sim_config, seed=options.seed, realtime=options.realtime,
+                           observation=_sim_camera(options))
     if name == "hardware":
         from stewart_cli.platform.hardware import HardwarePlatform
 
         return HardwarePlatform(config, port=options.port or config.servos.port)
     raise BackendError(f"unknown backend {name!r}; choose one of {', '.join(BACKENDS)}")
+
+
+def _sim_camera(options: SessionOptions):  # noqa: ANN202 - an ObservationModel, imported lazily
+    """None (the twin's fast model) or the rendered camera through the real pipeline."""
+    if options.sim_camera == "fast":
+        return None
+    if options.sim_camera == "render":
+        from stewart_cli.perception.camera_config import load_camera_config
+        from stewart_cli.sim.render_observation import RenderedObservation
+
+        return RenderedObservation(load_camera_config(options.calibration_dir), options.seed)
+    raise BackendError(f"unknown sim camera {options.sim_camera!r}; choose one of "
+                       f"{', '.join(SIM_CAMERAS)}")

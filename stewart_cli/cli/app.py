@@ -57,17 +57,25 @@ def main_options(
     realtime: Annotated[
         bool, typer.Option(help="Run the simulated platform at wall-clock speed.")
     ] = False,
+    sim_camera: Annotated[
+        str, typer.Option(help="Simulated camera: fast (measurement model) or render (draw "
+                          "1280x720 frames and run the real AprilTag and ball pipeline; slow).")
+    ] = "fast",
     runs: Annotated[Path, typer.Option(help="Folder for recordings.")] = Path("runs"),
     record: Annotated[bool, typer.Option(help="Record runs that move the platform.")] = True,
 ) -> None:
     if ctx.obj is not None:  # inside `stewart shell`: the Session is already open
         return
-    from stewart_cli.session import BACKENDS, SessionOptions
+    from stewart_cli.session import BACKENDS, SIM_CAMERAS, SessionOptions
 
     if backend is not None and backend not in BACKENDS:
         raise typer.BadParameter(f"choose one of {', '.join(BACKENDS)}", param_hint="--backend")
+    if sim_camera not in SIM_CAMERAS:
+        raise typer.BadParameter(f"choose one of {', '.join(SIM_CAMERAS)}",
+                                 param_hint="--sim-camera")
     ctx.obj = CliState(
-        SessionOptions(calibration, backend, port, seed, realtime), runs_dir=runs, record=record
+        SessionOptions(calibration, backend, port, seed, realtime, sim_camera), runs_dir=runs,
+        record=record,
     )
     ctx.call_on_close(ctx.obj.close)
 

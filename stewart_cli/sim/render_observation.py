@@ -13,7 +13,7 @@ from stewart_cli.perception.camera_config import CameraConfig
 from stewart_cli.perception.pipeline import Perception
 from stewart_cli.platform.base import Observation
 from stewart_cli.sim.observation import Truth
-from stewart_cli.sim.render import Lighting, Renderer, Scene, Sensor
+from stewart_cli.sim.render import WEBCAM, Lighting, Renderer, Scene, Sensor
 
 
 class RenderedObservation:
@@ -24,7 +24,7 @@ class RenderedObservation:
         self._renderer = Renderer(config)
         self._perception = Perception(config)
         self._rng = np.random.default_rng(seed)
-        self._sensor = sensor or Sensor()
+        self._sensor = sensor or WEBCAM
         self._vary_lighting = vary_lighting
         self._latest = Observation(stamp=0.0, plate_pose=None)
 
