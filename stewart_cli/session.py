@@ -28,6 +28,7 @@ class SessionOptions:
     seed: int = 0
     realtime: bool = False
     sim_camera: str = "fast"  # "fast": measurement model; "render": frames through the pipeline
+    camera: str | None = None  # hardware: camera device index or path, a video or frame folder
 
 
 class Session:
@@ -84,7 +85,13 @@ def open_platform(name: str, config: PlatformConfig, options: SessionOptions) ->
     if name == "hardware":
         from stewart_cli.platform.hardware import HardwarePlatform
 
-        return HardwarePlatform(config, port=options.port or config.servos.port)
+        camera_config = None
+        if options.camera is not None:
+            from stewart_cli.perception.camera_config import load_camera_config
+
+            camera_config = load_camera_config(options.calibration_dir)
+        return HardwarePlatform(config, port=options.port or config.servos.port,
+                                camera_source=options.camera, camera_config=camera_config)
     raise BackendError(f"unknown backend {name!r}; choose one of {', '.join(BACKENDS)}")
 
 

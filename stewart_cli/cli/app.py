@@ -57,6 +57,12 @@ def main_options(
     realtime: Annotated[
         bool, typer.Option(help="Run the simulated platform at wall-clock speed.")
     ] = False,
+    camera: Annotated[
+        Optional[str],  # noqa: UP045
+        typer.Option(help="Hardware backend: camera device index or path, or recorded footage "
+                     "(a video file or a folder of frames). Default: no camera.",
+                     envvar="STEWART_CAMERA"),
+    ] = None,
     sim_camera: Annotated[
         str, typer.Option(help="Simulated camera: fast (measurement model) or render (draw "
                           "1280x720 frames and run the real AprilTag and ball pipeline; slow).")
@@ -74,8 +80,8 @@ def main_options(
         raise typer.BadParameter(f"choose one of {', '.join(SIM_CAMERAS)}",
                                  param_hint="--sim-camera")
     ctx.obj = CliState(
-        SessionOptions(calibration, backend, port, seed, realtime, sim_camera), runs_dir=runs,
-        record=record,
+        SessionOptions(calibration, backend, port, seed, realtime, sim_camera, camera),
+        runs_dir=runs, record=record,
     )
     ctx.call_on_close(ctx.obj.close)
 

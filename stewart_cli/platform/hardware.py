@@ -1,9 +1,13 @@
-"""HardwarePlatform: the Platform contract over the real servo bus (the camera joins later).
+"""HardwarePlatform: the Platform contract over the real servo bus and, if given, the camera.
 
 Faults stop motion here, inside the cycle that sees them, whatever loop is running: a bus fault
 or a servo's hardware error applies the calibration's ``on_fault`` policy at once (hold the last
 present position, or drop torque, each one broadcast packet that needs no reply), latches the
 emergency stop, and raises :class:`PlatformFault` naming the servo and the fault.
+
+The camera (a device, or recorded footage standing in for one) runs on its own thread through
+:class:`~stewart_cli.platform.camera_stream.CameraStream`; without one, observations report the
+plate as not seen. A camera that stops delivering frames stops the run with its one-line error.
 
 Closing leaves torque as it is: each CLI command is its own process, and a platform that went
 limp after every `stewart move` would drop its payload. `stewart motors torque off` drops it.
@@ -12,7 +16,7 @@ limp after every `stewart move` would drop its payload. `stewart motors torque o
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import TypeVar
+from typing import TYPE_CHECKING, TypeVar
 
 import numpy as np
 
@@ -21,27 +25,41 @@ from stewart_cli.errors import PlatformFault
 from stewart_cli.platform.base import JointState, Observation, Platform, WallClock
 from stewart_cli.platform.dynamixel import DynamixelBus, PresentState
 
+if TYPE_CHECKING:
+    from stewart_cli.perception.camera_config import CameraConfig
+
 T = TypeVar("T")
 
 
 class HardwarePlatform(Platform):
     name = "hardware"
 
-    def __init__(self, config: PlatformConfig, port: str | None = None):
+    def __init__(self, config: PlatformConfig, port: str | None = None,
+                 camera_source: int | str | None = None,
+                 camera_config: CameraConfig | None = None):
         super().__init__(config, WallClock())
         self.bus = DynamixelBus(config.servos, port)
         self._last: PresentState | None = None
+        self.camera = None
+        if camera_source is not None and camera_config is not None:
+            from stewart_cli.platform.camera_stream import CameraStream
+
+            self.camera = CameraStream(camera_source, camera_config, self.clock)
 
     def _connect(self) -> None:
         self.bus.open()
         try:
             self.bus.connect()
             self.bus.configure(self.config.joint_min, self.config.joint_max)
+            if self.camera is not None:
+                self.camera.start()
         except BaseException:
             self.bus.close()
             raise
 
     def _close(self) -> None:
+        if self.camera is not None:
+            self.camera.stop()
         self.bus.close()
 
     def _set_torque(self, enabled: bool) -> None:
@@ -59,7 +77,11 @@ class HardwarePlatform(Platform):
                           present.temperatures, present.hardware_errors)
 
     def _observe(self) -> Observation:
-        return Observation(stamp=self.clock.now(), plate_pose=None)  # no camera yet: not seen
+        if self.camera is None:
+            return Observation(stamp=self.clock.now(), plate_pose=None)  # no camera: not seen
+        if self.camera.error is not None:
+            raise self.camera.error
+        return self.camera.latest()
 
     def _halt(self) -> None:
         """Hold where the servos are: goals become the present positions."""
