@@ -1,11 +1,13 @@
 """`stewart shell`: one Session across lines; scripts from stdin; a real terminal session."""
 
+import fcntl
 import json
 import os
 import pty
 import select
 import subprocess
 import sys
+import termios
 import time
 
 from clirun import stewart_process
@@ -37,41 +39,70 @@ def test_script_unknown_command_stops_with_usage_error():
     assert result.code == 2 and "No such command" in result.stderr
 
 
-def read_until(fd: int, needle: bytes, timeout: float = 20.0) -> bytes:
-    buffer = b""
-    deadline = time.monotonic() + timeout
-    while needle not in buffer:
-        remaining = deadline - time.monotonic()
-        assert remaining > 0, f"timed out waiting for {needle!r}; got {buffer[-400:]!r}"
-        ready, _, _ = select.select([fd], [], [], remaining)
-        if ready:
-            try:
-                buffer += os.read(fd, 4096)
-            except OSError:
-                break
-    return buffer
+class Terminal:
+    """Reads a pty like a person watching it: ``expect`` consumes output up to and including a
+    needle and keeps what came after it for the next ``expect``."""
+
+    def __init__(self, fd: int):
+        self.fd = fd
+        self.pending = b""
+
+    def expect(self, needle: bytes, timeout: float = 20.0) -> bytes:
+        deadline = time.monotonic() + timeout
+        while needle not in self.pending:
+            remaining = deadline - time.monotonic()
+            assert remaining > 0, f"timed out waiting for {needle!r}; got {self.pending[-400:]!r}"
+            ready, _, _ = select.select([self.fd], [], [], remaining)
+            if ready:
+                try:
+                    self.pending += os.read(self.fd, 4096)
+                except OSError:
+                    break
+        head, _, self.pending = self.pending.partition(needle)
+        return head + needle
+
+    def send(self, keys: bytes) -> None:
+        os.write(self.fd, keys)
+
+
+def _controlling_terminal() -> None:
+    """Make the pty the child's controlling terminal, as a terminal emulator does, so that
+    Ctrl-C typed into it becomes SIGINT."""
+    os.setsid()
+    fcntl.ioctl(0, termios.TIOCSCTTY, 0)
 
 
 def test_interactive_shell_on_a_terminal(tmp_path):
     master, slave = pty.openpty()
     env = {**os.environ, "PROMPT_TOOLKIT_NO_CPR": "1", "HOME": str(tmp_path), "TERM": "xterm"}
-    proc = subprocess.Popen([sys.executable, "-m", "stewart_cli", "--runs", str(tmp_path),
-                             "shell"], stdin=slave, stdout=slave, stderr=slave, cwd=REPO,
-                            env=env, close_fds=True)
+    # --realtime: the twin runs at wall-clock speed, so a demo lasts long enough to interrupt
+    proc = subprocess.Popen([sys.executable, "-m", "stewart_cli", "--realtime", "--runs",
+                             str(tmp_path), "shell"], stdin=slave, stdout=slave,
+                            stderr=slave, cwd=REPO, env=env, close_fds=True,
+                            preexec_fn=_controlling_terminal)
     os.close(slave)
+    term = Terminal(master)
     try:
-        read_until(master, b"stewart>", timeout=90.0)  # start-up on a loaded machine
-        os.write(master, b"ik --x 4 --json\r")
-        read_until(master, b'"status":"ok"')
-        read_until(master, b"stewart>")
-        os.write(master, b"geo\t")  # completion of a command name
-        read_until(master, b"geometry")
-        os.write(master, b"\x03")  # Ctrl-C drops the line and keeps the shell
-        read_until(master, b"stewart>")
-        os.write(master, b"bogus\r")
-        read_until(master, b"No such command")
-        read_until(master, b"stewart>")
-        os.write(master, b"\x04")  # Ctrl-D leaves
+        term.expect(b"stewart>", timeout=90.0)  # start-up on a loaded machine
+        term.send(b"ik --x 4 --json\r")
+        term.expect(b'"status":"ok"')
+        term.expect(b"stewart>")
+        term.send(b"geo\t")  # completion of a command name
+        term.expect(b"geometry")
+        term.send(b"\x03")  # Ctrl-C drops the line and keeps the shell
+        term.expect(b"stewart>")
+        term.send(b"bogus\r")
+        term.expect(b"No such command")
+        term.expect(b"stewart>")
+        term.send(b"demo\r")  # a long run: Ctrl-C cancels it and the shell stays
+        time.sleep(1.5)
+        term.send(b"\x03")
+        term.expect(b"interrupted; the platform was halted", timeout=60.0)
+        term.expect(b"stewart>")
+        term.send(b"status --json\r")  # the same session still answers
+        term.expect(b'"estop":null')
+        term.expect(b"stewart>")
+        term.send(b"\x04")  # Ctrl-D leaves
         assert proc.wait(timeout=20) == 0
     finally:
         if proc.poll() is None:

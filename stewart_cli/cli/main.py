@@ -19,6 +19,7 @@ from stewart_cli.errors import StewartError
 
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
+INTERRUPTED = "interrupted; the platform was halted"
 
 
 def run(args: list[str], cli: CliState | None = None) -> int:
@@ -30,6 +31,8 @@ def run(args: list[str], cli: CliState | None = None) -> int:
     command = get_command(app)
     try:
         code = command.main(args, prog_name="stewart", standalone_mode=False, obj=cli)
+        if code == EXIT_INTERRUPTED:  # typer turns KeyboardInterrupt into a silent Exit(130)
+            return _fail(args, INTERRUPTED, EXIT_INTERRUPTED)
         return code if isinstance(code, int) else 0
     except NoArgsIsHelpError as exc:
         typer.echo(exc.ctx.get_help() if exc.ctx else str(exc))
@@ -44,7 +47,7 @@ def run(args: list[str], cli: CliState | None = None) -> int:
     except typer.Abort:
         return _fail(args, "aborted", EXIT_INTERRUPTED)
     except KeyboardInterrupt:
-        return _fail(args, "interrupted; the platform was halted", EXIT_INTERRUPTED)
+        return _fail(args, INTERRUPTED, EXIT_INTERRUPTED)
 
 
 def _fail(args: list[str], message: str, code: int) -> int:
