@@ -182,7 +182,7 @@ def check_joint_limits(config: PlatformConfig, angles: np.ndarray) -> None:
     if angles.shape != (6,):
         raise LimitError(f"a joint command needs 6 angles (got shape {angles.shape})")
     lo, hi = config.joint_min, config.joint_max
-    for i, q in enumerate(angles):
+    for i, q in enumerate(angles.tolist()):  # Python floats: a tenth of numpy scalars' cost
         if not math.isfinite(q):
             raise LimitError(f"joint {i + 1} command is not a finite number; nothing was sent")
         if q < lo - 1e-9 or q > hi + 1e-9:

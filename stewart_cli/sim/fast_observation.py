@@ -20,6 +20,8 @@ from stewart_cli.platform.base import Observation
 from stewart_cli.sim.observation import Truth
 from stewart_cli.sim.params import CameraParams
 
+NOISE_BLOCK = 64  # frames of measurement noise drawn per generator call
+
 
 class FastObservation:
     """:class:`~stewart_cli.sim.observation.ObservationModel` with noise, averaging, latency."""
@@ -34,12 +36,21 @@ class FastObservation:
         self._in_flight: deque[tuple[int, Observation]] = deque()
         self._last_ball: tuple[float, np.ndarray] | None = None
         self._latest = Observation(stamp=0.0, plate_pose=None)
+        self._noise: list[list[float]] = []
+
+    def _next_noise(self) -> list[float]:
+        """One frame's 8 noise samples. Drawn NOISE_BLOCK frames at a time: the generator gives
+        the same stream in blocks as frame by frame, at a fraction of the per-call cost."""
+        if not self._noise:
+            block = self._rng.standard_normal((NOISE_BLOCK, 8)) * self._noise_scale
+            self._noise = block.tolist()[::-1]
+        return self._noise.pop()
 
     def update(self, truth: Truth) -> None:
         p = self.params
         frame = self._frames
         self._frames += 1
-        noise = (self._rng.standard_normal(8) * self._noise_scale).tolist()
+        noise = self._next_noise()
         pose = truth.plate_pose
         measured = Pose(pose.x + noise[0], pose.y + noise[1], pose.z + noise[2],
                         pose.roll + noise[3], pose.pitch + noise[4], pose.yaw + noise[5])

@@ -94,7 +94,7 @@ class ObjectParams(_Section):
     fence_circumradius_m: float = Field(0.203, gt=0)
     fence_sides: int = Field(6, ge=0)
     fence_restitution: float = Field(0.5, ge=0, le=1)
-    object_dt_s: float = Field(0.002, gt=0, le=0.002)
+    object_dt_s: float = Field(0.005, gt=0, le=0.005)
 
 
 class CameraParams(_Section):

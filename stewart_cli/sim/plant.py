@@ -23,7 +23,7 @@ import numpy as np
 
 from stewart_cli.config import PlatformConfig
 from stewart_cli.geometry import rotation_matrix, skew
-from stewart_cli.sim.linear import MAX_CHUNK, DiscreteSystem
+from stewart_cli.sim.linear import MAX_CHUNK, DiscreteSystem, zero_order_hold
 from stewart_cli.sim.params import PlateParams, SimConfig
 from stewart_cli.sim.strut import StrutProperties, StrutSet, StrutState
 
@@ -32,7 +32,6 @@ FD_STEP = 1e-6  # m and rad: forward-difference step of the Newton and linearisa
 # Residual weights: a moment of 1 N m counts like a force of 10 N (lever arms of ~0.1 m).
 RESIDUAL_WEIGHTS = np.array([1.0, 1.0, 1.0, 10.0, 10.0, 10.0])
 MAX_STEP = np.array([0.01, 0.01, 0.01, 0.1, 0.1, 0.1])  # m and rad per Newton iteration
-HYSTERESIS_STEP = 5e-4  # strain per explicit Bouc-Wen update
 
 
 @dataclass(frozen=True, slots=True)
@@ -212,6 +211,7 @@ class PlateDynamics:
 
     # Trust region: pose (m, rad), joints (rad) and hysteresis offset (strain).
     TRUST = np.array([5e-3] * 3 + [0.05] * 3 + [0.25] * 6 + [2e-3] * 6)
+    inverse_trust = 1.0 / TRUST
 
     def __init__(self, plant: Plant, joints: np.ndarray, dt: float):
         self.plant = plant
@@ -222,7 +222,6 @@ class PlateDynamics:
         state = plant.struts.evaluate(eq.poses, joints[None, :], plant.wear_hours)
         self.strain = state.strain[0]
         self.hysteresis = plant.struts.monotonic_hysteresis(self.strain)
-        self._linearised_for: tuple[float, float] | None = None
         self.linearise(joints)
 
     # ------------------------------------------------------------------ linearisation
@@ -249,14 +248,22 @@ class PlateDynamics:
         cont_b = np.zeros((12, 18))
         cont_b[6:, :12] = inv_mass @ jac[:, 6:]
         cont_b[6:, 12:] = inv_mass
-        self._system = DiscreteSystem(cont_a, cont_b, self.dt, MAX_CHUNK)
-        self._accel_state = cont_a[6:]
-        self._accel_input = cont_b[6:]
-        self._x0, self._q0, self._offset0, self._w0 = x0, q0, offset, w0
-        self.strain = self._strain0 = state.strain[0]
-        self._strain_jac = (state.strain[1:13] - state.strain[0]).T / FD_STEP  # (6, 12)
-        self._tension_jac = (state.tension[1:] - state.tension[0]).T / FD_STEP  # (6, 18)
+        # Observed per step: the state after it and the plate's acceleration during it.
+        outputs = (np.vstack([np.eye(12), cont_a[6:]]), np.zeros((18, 12)),
+                   np.vstack([np.zeros((12, 18)), cont_b[6:]]))
+        self.discrete = zero_order_hold(cont_a, cont_b, self.dt)
+        self.acceleration_map = cont_a[6:], cont_b[6:]
+        self.system = DiscreteSystem(*self.discrete, MAX_CHUNK, outputs, n_const=12)
+        # The linearisation point (the coupled servo-plate system reads it too).
+        self.x0, self.q0, self.offset0, self.w0 = x0, q0, offset, w0
+        self._held = np.concatenate([np.zeros(6), w0])  # inputs held over a chunk
+        self.strain = state.strain[0]
         self.tension = state.tension[0]
+        # Strain and compressive load, linear in (pose, joints, offset) deviations: one product.
+        self.response = np.zeros((12, 18))
+        self.response[:6, :12] = (state.strain[1:13] - state.strain[0]).T / FD_STEP
+        self.response[6:] = -(state.tension[1:] - state.tension[0]).T / FD_STEP
+        self.response0 = np.concatenate([self.strain, -self.tension])
         self.critical_load = state.critical_load[0]
         self.servo_torque = state.servo_torque[0]
         self.buckled = state.buckled[0]
@@ -269,38 +276,46 @@ class PlateDynamics:
         return np.sort(np.sqrt(np.abs(np.linalg.eigvals(self._modes))) / (2 * np.pi))
 
     # ------------------------------------------------------------------ simulation
+    def held_inputs(self) -> np.ndarray:
+        """The inputs held over the next chunk: hysteresis offset deviation (the history the
+        last chunk's Bouc-Wen update left) and the wrench at the linearisation point."""
+        self._held[:6] = self.hysteresis - self.strain - self.offset0
+        return self._held
+
     def advance(self, joints: np.ndarray) -> Trajectory:
         """Integrate over (n, 6) joint angles (one row per step, n <= MAX_CHUNK)."""
-        n = len(joints)
-        if self._linearised_for != (self.plant.payload_kg, self.plant.wear_hours):
+        if not self.is_current():
             self.linearise(joints[0])
-        inputs = np.empty((n, 18))
-        inputs[:, :6] = joints - self._q0
-        inputs[:, 6:12] = self.hysteresis - self.strain - self._offset0
-        inputs[:, 12:] = self._w0
-        s0 = np.concatenate([self.pose - self._x0, self.rate])
-        states = self._system.run(s0, inputs)
-        accelerations = states @ self._accel_state.T + inputs @ self._accel_input.T
-        poses = states[:, :6] + self._x0
-        deviation = np.concatenate([poses[-1] - self._x0, inputs[-1, :12]])
-        self._update_hysteresis(self._strain0 + self._strain_jac @ deviation[:12])
-        self.pose, self.rate = poses[-1].copy(), states[-1, 6:].copy()
-        load = -(self.tension + self._tension_jac @ deviation)
-        if (float(np.abs(deviation / self.TRUST).max()) > 1.0
-                or np.any((load > self.critical_load) != self.buckled)):
-            self.linearise(joints[-1])
-        return Trajectory(poses, states[:, 6:], accelerations)
+        held = self.held_inputs()
+        varying = joints - self.q0
+        state = np.concatenate([self.pose - self.x0, self.rate])
+        out = self.system.run(state, held, varying)[0]
+        poses = out[:, :6] + self.x0
+        deviation = np.concatenate([out[-1, :6], varying[-1], held[:6]])
+        response = self.response @ deviation + self.response0
+        left = (np.abs(deviation * self.inverse_trust).max() > 1.0
+                or ((response[6:] > self.critical_load) != self.buckled).any())
+        self.settle(poses[-1], out[-1, 6:12], response[:6], bool(left), joints[-1])
+        return Trajectory(poses, out[:, 6:12], out[:, 12:])
+
+    def is_current(self) -> bool:
+        """Whether the linearisation was made for the present payload and wear."""
+        payload, wear = self._linearised_for
+        return payload == self.plant.payload_kg and wear == self.plant.wear_hours
+
+    def settle(self, pose: np.ndarray, rate: np.ndarray, strain: np.ndarray, left: bool,
+               joints: np.ndarray) -> None:
+        """Take the state at the end of a chunk: pose, rate and strut strain; update the
+        hysteresis; re-linearise at ``joints`` if the chunk ``left`` the trust region or a
+        strut crossed its critical load."""
+        self.pose, self.rate = pose, rate
+        self._update_hysteresis(strain)
+        if left:
+            self.linearise(joints)
 
     def _update_hysteresis(self, strain: np.ndarray) -> None:
-        """Bouc-Wen over the chunk's strain increment (rate independent), in sub-steps small
-        enough for the explicit update (beta * increment well below 1)."""
-        total = strain - self.strain
-        substeps = 1 + int(float(np.abs(total).max()) / HYSTERESIS_STEP)
-        increment = total / substeps
-        z = self.hysteresis
-        for _ in range(substeps):
-            z = z + self.plant.struts.hysteresis_rate(z, increment)
-        self.hysteresis = z
+        """Bouc-Wen over the chunk's strain increment (rate independent)."""
+        self.hysteresis = self.plant.struts.hysteresis_step(self.hysteresis, strain - self.strain)
         self.strain = strain
 
 

@@ -28,6 +28,7 @@ from stewart_cli.kinematics.rigid import RigidKinematics
 from stewart_cli.platform.base import JointState, Observation, Platform
 from stewart_cli.sim.ball import ObjectKind, ObjectState, PlateObject, plate_frame_kinematics
 from stewart_cli.sim.clock import SimClock
+from stewart_cli.sim.coupled import ServoPlate
 from stewart_cli.sim.fast_observation import FastObservation
 from stewart_cli.sim.linear import MAX_CHUNK
 from stewart_cli.sim.observation import ObservationModel, Truth
@@ -64,6 +65,7 @@ class SimPlatform(Platform):
         self._servos = ServoBank(sim.servo, home, config.max_speed, self._dt)
         self._servos.set_goal(home)
         self._dynamics = PlateDynamics(self.plant, self._servos.angles, self._dt)
+        self._servo_plate = ServoPlate(self._servos, self._dynamics)
         self._observation = observation or FastObservation(sim.camera, seed)
         self._object: PlateObject | None = None
         self._step = 0
@@ -80,6 +82,7 @@ class SimPlatform(Platform):
             self._emit_frame(self._dynamics.pose, None)
         self._next_frame_step = self._step_at(1.0 / sim.camera.frame_rate_hz)
         self._buckled = self._dynamics.buckled.copy()
+        self._buckled_seen = self._dynamics.buckled
         self._faults: list[str] = []
         self._unreported: PlatformFault | None = None
 
@@ -201,16 +204,16 @@ class SimPlatform(Platform):
 
     def _chunk(self, n: int, switch: tuple[int, np.ndarray] | None) -> None:
         start = self._step
-        before = self._servos.angles.copy()
-        joints = self._servos.advance(n, self._dynamics.servo_torque, switch)
-        trajectory = self._dynamics.advance(joints)
+        before = self._servos.angles  # replaced, never written in place, by the chunk
+        joints, trajectory = self._servo_plate.advance(n, switch)
         positions = self._step_object(start, trajectory)
         self._step = start + n
         self._check_buckling()
         frame_period = 1.0 / self.sim_config.camera.frame_rate_hz
         while self._next_frame_step <= self._step:
             row = max(self._next_frame_step - start - 1, 0)
-            self._emit_frame(trajectory.poses[row], positions[row] if positions else None)
+            ball = positions[self._object_entry(start, row)] if positions else None
+            self._emit_frame(trajectory.poses[row], ball)
             self._next_frame_step = self._step_at(self._frame_index * frame_period)
         servo = self.sim_config.servo
         while self._next_sample_step <= self._step:
@@ -224,29 +227,33 @@ class SimPlatform(Platform):
             self._next_sample_step = self._step_at(self._sample_index / servo.state_rate_hz)
 
     def _step_object(self, start: int, trajectory: Trajectory) -> list[tuple[float, float]]:
-        """Move the object every ``object_dt_s`` on the global step grid; its position at
-        every row of the chunk (held between its own steps)."""
+        """Move the object every ``object_dt_s`` on the global step grid. Returns its position
+        before the chunk followed by its position after each of its own steps; row r of the
+        chunk sees entry ``_object_entry(start, r)`` (held between its steps)."""
         if self._object is None:
             return []
-        n, stride = len(trajectory.poses), self._object_stride
-        rows = range((stride - (start + 1) % stride) % stride, n, stride)
+        stride = self._object_stride
+        rows = range(self._first_object_row(start), len(trajectory.poses), stride)
         held = [(self._object.x, self._object.y)]
         if rows:
             held += self._object.step(plate_frame_kinematics(trajectory, rows),
                                       stride * self._dt)
-        positions, done = [], 0
-        for r in range(n):
-            if done < len(rows) and rows[done] == r:
-                done += 1
-            positions.append(held[done])
-        return positions
+        return held
+
+    def _first_object_row(self, start: int) -> int:
+        stride = self._object_stride
+        return (stride - (start + 1) % stride) % stride
+
+    def _object_entry(self, start: int, row: int) -> int:
+        first = self._first_object_row(start)
+        return 0 if row < first else (row - first) // self._object_stride + 1
 
     def _emit_frame(self, pose: np.ndarray, ball: tuple[float, float] | None) -> None:
         """Feed the camera model one frame's true state."""
         period = 1.0 / self.sim_config.camera.frame_rate_hz
         self._observation.update(Truth(
             stamp=self._frame_index * period,
-            plate_pose=Pose.from_array(pose),
+            plate_pose=Pose(*pose.tolist()),
             ball=None if ball is None else np.array(ball),
             ball_radius=self.sim_config.objects.ball_radius_m,
             object_kind=None if self._object is None else self._object.kind,
@@ -256,19 +263,22 @@ class SimPlatform(Platform):
     def _sample(self, stamp: float, angles: np.ndarray, velocities: np.ndarray) -> JointState:
         """One Present-state read: quantised like the XM430's registers."""
         servos = self._servos
-        temperature = np.round(servos.temperature)
-        errors = tuple(OVERHEAT_BIT if c >= OVERHEAT_C else 0 for c in temperature)
+        temperature = np.rint(servos.temperature)
+        errors = tuple(OVERHEAT_BIT if c >= OVERHEAT_C else 0 for c in temperature.tolist())
         return JointState(
             stamp=stamp,
             angles=servos.quantise(angles),
-            velocities=np.round(velocities / VELOCITY_UNIT) * VELOCITY_UNIT,
-            currents=np.round(servos.currents() / CURRENT_UNIT) * CURRENT_UNIT,
+            velocities=np.rint(velocities / VELOCITY_UNIT) * VELOCITY_UNIT,
+            currents=np.rint(servos.currents() / CURRENT_UNIT) * CURRENT_UNIT,
             temperatures=temperature,
             hardware_errors=errors,
         )
 
     def _check_buckling(self) -> None:
         buckled = self._dynamics.buckled
+        if buckled is self._buckled_seen:  # only a re-linearisation changes the flags
+            return
+        self._buckled_seen = buckled
         if not (buckled != self._buckled).any():
             return
         new = np.flatnonzero(buckled & ~self._buckled)

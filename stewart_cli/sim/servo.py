@@ -19,7 +19,7 @@ import math
 
 import numpy as np
 
-from stewart_cli.sim.linear import MAX_CHUNK, DiscreteSystem
+from stewart_cli.sim.linear import MAX_CHUNK, DiscreteSystem, zero_order_hold
 from stewart_cli.sim.params import ServoParams
 
 
@@ -27,6 +27,7 @@ class ServoBank:
     def __init__(self, params: ServoParams, angles: np.ndarray, max_speed: float, dt: float):
         self.params = params
         self.dt = dt
+        self._ticks_per_rad = params.ticks_per_rev / (2.0 * math.pi)
         self.max_speed = max_speed  # rad/s, the profile velocity
         self.angles = np.array(angles, dtype=float)
         self.velocities = np.zeros(6)
@@ -42,18 +43,29 @@ class ServoBank:
         self.kd = 2.0 * params.position_damping_ratio * omega * params.output_inertia_kg_m2
         self._build_discrete(omega)
         self._reach = max_speed * dt * np.arange(1, MAX_CHUNK + 1)[:, None]
+        self._reach_back = -self._reach
+        self._saturation_check = 0.5 * np.repeat([params.stall_torque_nm,
+                                                  params.no_load_speed_rad_s], 6)
+        self.all_on = False
 
     def _build_discrete(self, omega: float) -> None:
-        """(angle, velocity) driven by (reference, load torque), the same for all six."""
-        cont_a = np.array([[0.0, 1.0], [-(omega**2), -2.0 * self.params.position_damping_ratio
-                                        * omega]])
-        cont_b = np.array([[0.0, 0.0], [omega**2, -1.0 / self.params.output_inertia_kg_m2]])
-        self._system = DiscreteSystem(cont_a, cont_b, self.dt, MAX_CHUNK)
+        """(angle, velocity) driven by (reference, load torque), the same for all six.
+
+        Observed per step: angle and velocity after it, the loop's effort during it and the
+        velocity before it (what the motor curve is checked against)."""
+        zeta, inertia = self.params.position_damping_ratio, self.params.output_inertia_kg_m2
+        cont_a = np.array([[0.0, 1.0], [-(omega**2), -2.0 * zeta * omega]])
+        cont_b = np.array([[0.0, 0.0], [omega**2, -1.0 / inertia]])
+        c_after = np.array([[1.0, 0.0], [0.0, 1.0], [0.0, 0.0], [0.0, 0.0]])
+        c_before = np.array([[0.0, 0.0], [0.0, 0.0], [-self.kp, -self.kd], [0.0, 1.0]])
+        d = np.array([[0.0, 0.0], [0.0, 0.0], [self.kp, 0.0], [0.0, 0.0]])
+        self.discrete = zero_order_hold(cont_a, cont_b, self.dt)
+        self._system = DiscreteSystem(*self.discrete, MAX_CHUNK, (c_after, c_before, d),
+                                      n_const=1)
 
     # ------------------------------------------------------------------ commands
     def quantise(self, angles: np.ndarray) -> np.ndarray:
-        step = 2.0 * math.pi / self.params.ticks_per_rev
-        return np.round(np.asarray(angles, dtype=float) / step) * step
+        return np.rint(np.asarray(angles, dtype=float) * self._ticks_per_rad) / self._ticks_per_rad
 
     def set_goal(self, goal: np.ndarray) -> None:
         self.goal = self.quantise(goal)
@@ -64,6 +76,7 @@ class ServoBank:
             self.goal[index] = self.quantise(self.angles[index : index + 1])[0]
             self.reference[index] = self.angles[index]
         self.torque_on[index] = enabled
+        self.all_on = bool(self.torque_on.all())
         if not enabled:
             self.velocities[index] = 0.0
 
@@ -80,49 +93,68 @@ class ServoBank:
 
         ``switch`` = (k, goal): the goal register takes ``goal`` at the start of step k.
         """
-        track = np.empty((steps + 1, 6))  # profile reference: row k during step k
-        track[0] = self.reference
-        if switch is None or switch[0] >= steps:
-            track[1:] = self._profile(self.reference, self.goal, steps)
-        else:
-            k, goal = switch
-            track[1 : k + 1] = self._profile(self.reference, self.goal, k)
-            self.set_goal(goal)
-            track[k + 1 :] = self._profile(track[k], self.goal, steps - k)
+        track = self.track(steps, switch)
         held = track[:-1]
-        inputs = np.empty((steps, 2, 6))
-        inputs[:, 0] = held
-        inputs[:, 1] = load_torque
-        states = np.empty((steps + 1, 2, 6))
-        states[0] = self.angles, self.velocities
-        states[1:] = self._system.run(states[0], inputs)
-        before = states[:-1]
-        effort = self.kp * (held - before[:, 0]) - self.kd * before[:, 1]
-        if self._may_saturate(effort, before[:, 1]) and np.any(
-                np.abs(effort) > self._available(before[:, 1], effort)):
-            states[1:, 0], states[1:, 1], effort = self._explicit(held, load_torque)
-        angles = states[1:, 0]
-        if not self.torque_on.all():
+        out, _ = self._system.run(np.array((self.angles, self.velocities)), load_torque[None],
+                                  held[:, None])
+        angles, velocities, effort = out[:, 0], out[:, 1], out[:, 2]
+        if self.saturates(out[:, 2:].reshape(steps, 12)):
+            angles, velocities, effort = self._explicit(held, load_torque)
+        if not self.all_on:
             off = ~self.torque_on
             angles[:, off] = self.angles[off]
-            states[1:, 1][:, off] = 0.0
+            velocities[:, off] = 0.0
             effort[:, off] = 0.0
-        self.angles, self.velocities = angles[-1].copy(), states[-1, 1].copy()
-        self.reference = np.where(self.torque_on, track[-1], self.angles)
-        self.motor_torque = effort[-1]
-        self._heat(steps * self.dt, effort)
+        self.finish(track, angles, velocities[-1], effort)
         return angles
 
-    def _profile(self, start: np.ndarray, goal: np.ndarray, steps: int) -> np.ndarray:
-        """Velocity-limited profile from ``start`` toward ``goal``: (steps, 6) after each step."""
-        reach = self._reach[:steps]
-        return start + np.minimum(np.maximum(goal - start, -reach), reach)
+    def track(self, steps: int, switch: tuple[int, np.ndarray] | None) -> np.ndarray:
+        """Profile reference for a chunk, row k during step k (row ``steps``: after it); takes
+        the switched goal."""
+        track = np.empty((steps + 1, 6))
+        track[0] = self.reference
+        if switch is None or switch[0] >= steps:
+            self._profile(track, 0, steps)
+        else:
+            k, goal = switch
+            if k:
+                self._profile(track, 0, k)
+            self.set_goal(goal)
+            self._profile(track, k, steps)
+        return track
 
-    def _may_saturate(self, effort: np.ndarray, velocity: np.ndarray) -> bool:
-        """Cheap pre-check: the motor curve can only bind at high effort or high speed."""
-        p = self.params
-        return (float(np.abs(effort).max()) > 0.5 * p.stall_torque_nm
-                or float(np.abs(velocity).max()) > 0.5 * p.no_load_speed_rad_s)
+    def run_explicit(self, track: np.ndarray, load_torque: np.ndarray) -> np.ndarray:
+        """A chunk with the torque clipped to the motor curve at every step (all torque on)."""
+        angles, velocities, effort = self._explicit(track[:-1], load_torque)
+        self.finish(track, angles, velocities[-1], effort)
+        return angles
+
+    def saturates(self, effort_and_velocity: np.ndarray) -> bool:
+        """Whether the linear loop's effort exceeds the motor curve anywhere in a chunk, from
+        (steps, 12) effort and velocity before each step. A cheap pre-check first: the curve
+        can only bind at high effort or high speed."""
+        if not (np.abs(effort_and_velocity) > self._saturation_check).any():
+            return False
+        effort, velocity = effort_and_velocity[:, :6], effort_and_velocity[:, 6:]
+        return bool(np.any(np.abs(effort) > self._available(velocity, effort)))
+
+    def finish(self, track: np.ndarray, angles: np.ndarray, velocity: np.ndarray,
+               effort: np.ndarray) -> None:
+        """Take the state at the end of a chunk and account for its copper losses."""
+        self.reference = track[-1] if self.all_on else np.where(self.torque_on, track[-1],
+                                                                angles[-1])
+        self.angles, self.velocities = angles[-1].copy(), velocity.copy()
+        self.motor_torque = effort[-1]
+        self._heat(len(angles) * self.dt, effort)
+
+    def _profile(self, track: np.ndarray, start: int, stop: int) -> None:
+        """Velocity-limited profile toward the goal from row ``start`` of ``track``: fills rows
+        start + 1 .. stop in place."""
+        origin, rows, n = track[start], track[start + 1 : stop + 1], stop - start
+        np.subtract(self.goal, origin, out=rows)
+        np.maximum(rows, self._reach_back[:n], out=rows)
+        np.minimum(rows, self._reach[:n], out=rows)
+        rows += origin
 
     def _explicit(
         self, held: np.ndarray, load: np.ndarray
@@ -150,7 +182,7 @@ class ServoBank:
     def _heat(self, duration: float, effort: np.ndarray) -> None:
         """Accumulate the copper losses; the thermal state is updated when it is read."""
         self._heat_time += duration
-        self._heat_effort_sq += np.einsum("ij,ij->j", effort, effort)
+        self._heat_effort_sq += (effort * effort).sum(axis=0)
 
     @property
     def temperature(self) -> np.ndarray:

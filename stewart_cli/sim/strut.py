@@ -31,6 +31,8 @@ from stewart_cli.config import PlatformConfig
 from stewart_cli.kinematics.rigid import RigidKinematics, rotation_matrices_fast
 from stewart_cli.sim.params import StrutParams
 
+HYSTERESIS_STEP = 5e-4  # strain per explicit Bouc-Wen sub-step
+
 
 @dataclass(frozen=True, slots=True)
 class StrutState:
@@ -107,11 +109,19 @@ class StrutSet:
             return strain
         return np.sign(strain) * -np.expm1(-total * np.abs(strain)) / total
 
-    def hysteresis_rate(self, z: np.ndarray, strain_rate: np.ndarray) -> np.ndarray:
-        """Bouc-Wen dz/dt for n = 1: A = 1, beta and gamma from sim.toml."""
+    def hysteresis_step(self, z: np.ndarray, total: np.ndarray) -> np.ndarray:
+        """Bouc-Wen (n = 1, A = 1) over a strain increment ``total``, in explicit sub-steps
+        small enough for the update (beta * sub-step well below 1):
+        dz = de - beta |de| z - gamma de |z| per sub-step (rate independent)."""
         p = self.params
-        return strain_rate * (1.0 - (p.hysteresis_beta * np.sign(strain_rate * z)
-                                     + p.hysteresis_gamma) * np.abs(z))
+        size = np.abs(total)
+        substeps = 1 + int(size.max() / HYSTERESIS_STEP)
+        increment = total / substeps if substeps > 1 else total
+        decay = 1.0 - (p.hysteresis_beta / substeps) * size
+        spread = p.hysteresis_gamma * increment
+        for _ in range(substeps):
+            z = decay * z + increment - spread * np.abs(z)
+        return z
 
     # ------------------------------------------------------------------ evaluation
     def evaluate(
