@@ -48,20 +48,16 @@ def plate_frame_kinematics(
     derivative of the rate map is neglected in the angular acceleration. Pure floats: cheaper
     than numpy at n <= 20."""
     out = []
-    poses, rates, accelerations = trajectory.poses, trajectory.rates, trajectory.accelerations
-    if rows is not None:
-        picked = slice(rows.start, rows.stop, rows.step)
-        poses, rates, accelerations = poses[picked], rates[picked], accelerations[picked]
-    rows_iter = zip(poses.tolist(), rates.tolist(), accelerations.tolist(), strict=True)
+    picked = slice(None) if rows is None else slice(rows.start, rows.stop, rows.step)
     cos, sin = math.cos, math.sin
-    for (_, _, _, roll, pitch, yaw), rate, accel in rows_iter:
+    for row in trajectory.rows(picked):
+        roll, pitch, yaw = row[3:6]
+        dr, dp, dy = row[9:12]
+        ax, ay, az, er, ep, ey = row[12:]
         cr, sr, cp, sp, cy, sy = cos(roll), sin(roll), cos(pitch), sin(pitch), cos(yaw), sin(yaw)
         r00, r01, r02 = cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr
         r10, r11, r12 = sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr
         r20, r21, r22 = -sp, cp * sr, cp * cr
-        ax, ay, az = accel[0], accel[1], accel[2]
-        dr, dp, dy = rate[3], rate[4], rate[5]
-        er, ep, ey = accel[3], accel[4], accel[5]
         out.append((
             GRAVITY * sp, -GRAVITY * r21, -GRAVITY * r22,
             r00 * ax + r10 * ay + r20 * az, r01 * ax + r11 * ay + r21 * az,

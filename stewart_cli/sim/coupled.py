@@ -26,6 +26,7 @@ from stewart_cli.sim.servo import ServoBank
 # Per-step outputs: joints, effort, velocity before the step, pose, rate, acceleration.
 JOINTS, EFFORT_AND_VELOCITY, POSE, RATE, ACCEL = (
     slice(0, 6), slice(6, 18), slice(18, 24), slice(24, 30), slice(30, 36))
+MOTION = slice(18, 36)
 # Final outputs: servo velocity, strut strain, then the trust-region and buckling tests (> 0).
 VELOCITY, STRAIN, TESTS = slice(0, 6), slice(6, 12), slice(12, None)
 # Inputs held over a chunk: Bouc-Wen state, strain (their difference is the hysteresis offset
@@ -61,18 +62,18 @@ class ServoPlate:
         servos.finish(track, joints, final[VELOCITY], out[:, EFFORT_AND_VELOCITY][:, :6])
         dynamics.settle(out[-1, POSE], out[-1, RATE], final[STRAIN],
                         bool((final[TESTS] > 0.0).any()), joints[-1])
-        return joints, Trajectory(out[:, POSE], out[:, RATE], out[:, ACCEL])
+        return joints, Trajectory(out[:, POSE], out[:, RATE], out[:, ACCEL], out[:, MOTION])
 
     def _current(self) -> DiscreteSystem | None:
         """The fused system for the plate's present linearisation, once that has lived long
         enough to be worth building; None before."""
         dynamics = self.dynamics
-        if not dynamics.is_current():
-            return None
+        if dynamics.system is self._for_system and self._fused is not None:
+            return self._fused if dynamics.is_current() else None
         if dynamics.system is not self._for_system:
             self._for_system, self._chunks, self._fused = dynamics.system, 0, None
         self._chunks += 1
-        if self._fused is None and self._chunks > STACK_AFTER:
+        if self._chunks > STACK_AFTER and dynamics.is_current():
             self._fused = self._build()
         return self._fused
 

@@ -69,8 +69,9 @@ class DiscreteSystem:
         self.max_steps = max_steps
         self._runs = 0
         self._stack_after = stack_after
-        self._before: np.ndarray | None = None
-        self._rows: np.ndarray | None = None
+        # Built by _stack: Markov parameters, A^k, S_k and the x0 and u_const rows per step.
+        self._markov: np.ndarray | None = None
+        self._power = self._partial = self._free = self._held = np.zeros(0)
         self._by_steps: dict[int, np.ndarray] = {}
 
     def run(self, initial: np.ndarray, const: np.ndarray, varying: np.ndarray
@@ -78,10 +79,10 @@ class DiscreteSystem:
         """Outputs of each of the n = len(varying) <= max_steps steps, (n, n_out[, m]), and
         the final outputs after the last step, (n_final[, m])."""
         self._runs += 1
-        if self._rows is None and self._runs > self._stack_after:
+        if self._markov is None and self._runs > self._stack_after:
             self._stack()
         n = len(varying)
-        if self._rows is None:
+        if self._markov is None:
             return self._step_by_step(initial, const, varying)
         trailing = varying.shape[2:]
         return self.apply(np.concatenate([initial, const,
@@ -90,7 +91,7 @@ class DiscreteSystem:
     def apply(self, vector: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
         """``run`` on the stacked columns (x0, u_const, u_0 .. u_{n-1}) as one vector (or one
         (columns, m) array): for callers that assemble it in one concatenation."""
-        if self._rows is None:
+        if self._markov is None:
             self._stack()
         matrix = self._by_steps.get(n)
         if matrix is None:
@@ -112,31 +113,42 @@ class DiscreteSystem:
         return out, f_state @ state + f_const @ const
 
     def _stack(self) -> None:
-        """Columns (x0, u_const, u_0 .. u_{K-1}); rows (y_0 .. y_{K-1}). Row k only sees
-        inputs up to step k, so the first n rows and their columns are the n-step map."""
-        steps, ns, nv, nc = self.max_steps, self.states, self.n_var, self.n_const
-        width = ns + nc + steps * nv
-        # before[k]: x[k] as a map of the columns; k = 0 .. steps.
-        before = np.zeros((steps + 1, ns, width))
-        before[0, :, :ns] = np.eye(ns)
+        """The pieces of every n-step map, from the powers of A: y_k = (C_a A + C_b) A^k x0
+        + (C_a S_{k+1} + C_b S_k) B_c u_c + D_c u_c + sum_{j<=k} G_{k-j} u_j, with
+        S_k = A^0 + .. + A^{k-1} and the Markov parameters G_0 = C_a B_v + D_v,
+        G_m = (C_a A + C_b) A^{m-1} B_v."""
+        steps, nv = self.max_steps, self.n_var
+        powers = [np.eye(self.states)]
+        for _ in range(steps):
+            powers.append(self.a @ powers[-1])
+        power = np.array(powers)  # A^0 .. A^K
+        partial = np.zeros_like(power)  # S_0 .. S_K
+        np.cumsum(power[:-1], axis=0, out=partial[1:])
         b_var, b_const = self.b[:, :nv], self.b[:, nv:]
-        d_var, d_const = self.d[:, :nv], self.d[:, nv:]
-        rows = np.zeros((steps, self.n_out, width))
-        for k in range(steps):
-            var = slice(ns + nc + k * nv, ns + nc + (k + 1) * nv)
-            after = self.a @ before[k]
-            after[:, ns : ns + nc] += b_const
-            after[:, var] += b_var
-            before[k + 1] = after
-            rows[k] = self.c_after @ after + self.c_before @ before[k]
-            rows[k, :, ns : ns + nc] += d_const
-            rows[k, :, var] += d_var
-        self._before, self._rows = before, rows.reshape(steps * self.n_out, width)
+        c_a, c_b = self.c_after, self.c_before
+        lead = c_a @ self.a + c_b
+        self._free = lead @ power[:-1]
+        self._held = (c_a @ partial[1:] + c_b @ partial[:-1]) @ b_const + self.d[:, nv:]
+        markov = np.empty((steps, self.n_out, nv))
+        markov[0] = c_a @ b_var + self.d[:, :nv]
+        markov[1:] = lead @ power[: steps - 1] @ b_var
+        self._markov, self._power, self._partial = markov, power, partial
 
     def _matrix(self, n: int) -> np.ndarray:
-        """The n-step map: n steps' outputs, then the final outputs of x[n]."""
-        cols = self.states + self.n_const + n * self.n_var
+        """The n-step map: n steps' outputs (block-Toeplitz in the per-step inputs), then the
+        final outputs of x[n] = A^n x0 + S_n B_c u_c + sum_j A^(n-1-j) B_v u_j."""
+        ns, nv, nc, no = self.states, self.n_var, self.n_const, self.n_out
+        matrix = np.zeros((n * no + len(self.final[0]), ns + nc + n * nv))
+        steps = matrix[: n * no].reshape(n, no, -1)
+        steps[:, :, :ns], steps[:, :, ns : ns + nc] = self._free[:n], self._held[:n]
+        per_step = steps[:, :, ns + nc :].reshape(n, no, n, nv)
+        rows = np.arange(n)
+        for lag in range(n):  # block (k, k - lag) = G_lag
+            per_step[rows[lag:], :, rows[: n - lag], :] = self._markov[lag]
         f_state, f_const = self.final
-        final = f_state @ self._before[n][:, :cols]
-        final[:, self.states : self.states + self.n_const] += f_const
-        return np.ascontiguousarray(np.vstack([self._rows[: n * self.n_out, :cols], final]))
+        final = matrix[n * no :]
+        final[:, :ns] = f_state @ self._power[n]
+        final[:, ns : ns + nc] = f_state @ self._partial[n] @ self.b[:, nv:] + f_const
+        final[:, ns + nc :] = np.concatenate(
+            list(f_state @ self._power[n - 1 :: -1] @ self.b[:, :nv]), axis=1)
+        return matrix

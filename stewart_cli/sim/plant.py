@@ -192,6 +192,16 @@ class Trajectory:
     poses: np.ndarray  # (n, 6)
     rates: np.ndarray  # (n, 6) pose-coordinate rates
     accelerations: np.ndarray  # (n, 6) pose-coordinate accelerations
+    # (n, 18) the three side by side, when the integrator produced them so (one slice for the
+    # ball's rows instead of three).
+    motion: np.ndarray | None = None
+
+    def rows(self, picked: slice) -> list[list[float]]:
+        """Pose, rate and acceleration of the picked rows, 18 Python floats per row."""
+        motion = self.motion
+        if motion is None:
+            motion = np.hstack([self.poses, self.rates, self.accelerations])
+        return motion[picked].tolist()
 
 
 class PlateDynamics:

@@ -102,13 +102,14 @@ class SimPlatform(Platform):
         queued one that has not taken effect yet (the goal register holds the latest)."""
         servo = self.sim_config.servo
         earliest = self._step_at(self.clock.now() + servo.command_latency_s)
+        register = self._servos.quantise(angles)  # what the Goal Position register holds
         if self._pending and self._pending[-1][0] >= earliest:
-            self._pending[-1] = (self._pending[-1][0], angles.copy())
+            self._pending[-1] = (self._pending[-1][0], register)
             return
         period = self._step_at(1.0 / servo.max_command_rate_hz)
         slot = max(earliest, self._last_slot + period, self._step + 1)
         self._last_slot = slot
-        self._pending.append((slot, angles.copy()))
+        self._pending.append((slot, register))
 
     def _read_joints(self) -> JointState:
         self._raise_unreported()

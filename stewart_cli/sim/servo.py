@@ -37,7 +37,7 @@ class ServoBank:
         self.motor_torque = np.zeros(6)
         self._temperature = np.full(6, params.ambient_c)
         self._heat_time = 0.0  # s of effort accumulated since the temperature was updated
-        self._heat_effort_sq = np.zeros(6)  # sum of effort^2 over those steps
+        self._efforts: list[np.ndarray] = []  # (steps, 6) loop effort of each chunk since then
         omega = 2.0 * math.pi * params.position_bandwidth_hz
         self.kp = params.output_inertia_kg_m2 * omega**2
         self.kd = 2.0 * params.position_damping_ratio * omega * params.output_inertia_kg_m2
@@ -91,7 +91,8 @@ class ServoBank:
     ) -> np.ndarray:
         """Run ``steps`` (<= MAX_CHUNK) steps; (steps, 6) angles after each step.
 
-        ``switch`` = (k, goal): the goal register takes ``goal`` at the start of step k.
+        ``switch`` = (k, goal): the goal register takes ``goal`` (quantised) at the start of
+        step k.
         """
         track = self.track(steps, switch)
         held = track[:-1]
@@ -110,7 +111,7 @@ class ServoBank:
 
     def track(self, steps: int, switch: tuple[int, np.ndarray] | None) -> np.ndarray:
         """Profile reference for a chunk, row k during step k (row ``steps``: after it); takes
-        the switched goal."""
+        the switched goal, a register value (quantised)."""
         track = np.empty((steps + 1, 6))
         track[0] = self.reference
         if switch is None or switch[0] >= steps:
@@ -119,7 +120,7 @@ class ServoBank:
             k, goal = switch
             if k:
                 self._profile(track, 0, k)
-            self.set_goal(goal)
+            self.goal = goal
             self._profile(track, k, steps)
         return track
 
@@ -143,7 +144,7 @@ class ServoBank:
         """Take the state at the end of a chunk and account for its copper losses."""
         self.reference = track[-1] if self.all_on else np.where(self.torque_on, track[-1],
                                                                 angles[-1])
-        self.angles, self.velocities = angles[-1].copy(), velocity.copy()
+        self.angles, self.velocities = angles[-1], velocity  # views of this chunk's outputs
         self.motor_torque = effort[-1]
         self._heat(len(angles) * self.dt, effort)
 
@@ -180,24 +181,25 @@ class ServoBank:
         return p.stall_torque_nm * np.where(driving, fade, 1.0)
 
     def _heat(self, duration: float, effort: np.ndarray) -> None:
-        """Accumulate the copper losses; the thermal state is updated when it is read."""
+        """Keep the chunk's effort: the copper losses are summed, and the thermal state
+        updated, when the temperature is read (30 Hz), not every chunk."""
         self._heat_time += duration
-        self._heat_effort_sq += (effort * effort).sum(axis=0)
+        self._efforts.append(effort)
 
     @property
     def temperature(self) -> np.ndarray:
         """Winding temperature (C): first order, heated by the mean I^2 R since the last read."""
         p = self.params
         if self._heat_time > 0.0:
-            steps = self._heat_time / self.dt
-            current_sq = self._heat_effort_sq / (steps * p.torque_per_amp_nm**2) + (
+            effort = np.concatenate(self._efforts)
+            current_sq = (effort * effort).sum(axis=0) / (len(effort) * p.torque_per_amp_nm**2) + (
                 p.idle_current_a**2)
             rise = p.thermal_resistance_k_per_w * current_sq * p.winding_resistance_ohm
             decay = math.exp(-self._heat_time / p.thermal_time_constant_s)
             self._temperature = p.ambient_c + rise + (self._temperature - p.ambient_c - rise) * (
                 decay)
             self._heat_time = 0.0
-            self._heat_effort_sq = np.zeros(6)
+            self._efforts = []
         return self._temperature
 
     def currents(self) -> np.ndarray:
