@@ -25,16 +25,16 @@ class StrutParams(_Section):
     """One HSA strut: extension law, stiffnesses, hysteresis, buckling, scatter, wear."""
 
     rest_length_at_zero_m: float = Field(0.2408, gt=0)
-    extension_per_rad_m: float = Field(0.004, gt=0)
-    extension_convexity_m_per_rad2: float = Field(0.00387, ge=0)
-    extension_saturation_m: float = Field(0.100, gt=0)
+    extension_per_rad_m: float = Field(0.0005, gt=0)
+    extension_convexity_m_per_rad2: float = Field(0.00375, ge=0)
+    extension_saturation_m: float = Field(0.150, gt=0)
     axial_stiffness_n_per_m: float = Field(2600.0, gt=0)
     axial_stiffness_gain_per_rad: float = Field(0.24, ge=0)
-    bending_stiffness_nm2: float = Field(3.8, gt=0)
+    bending_stiffness_nm2: float = Field(5.5, gt=0)
     bending_residual_fraction: float = Field(0.3, gt=0, le=1)
     bending_decay_rad: float = Field(2.0, gt=0)
-    shear_flexibility: float = Field(1.0, ge=0)
-    torsion_stiffness_nm_per_rad: float = Field(3.5, ge=0)
+    shear_flexibility: float = Field(6.0, ge=0)
+    torsion_stiffness_nm_per_rad: float = Field(5.5, ge=0)
     yaw_twist_coupling: float = Field(0.5, ge=0, le=1)
     twist_torque_nm_per_rad: float = Field(0.15, ge=0)
     hysteresis_alpha: float = Field(0.6, gt=0, le=1)
@@ -50,7 +50,7 @@ class StrutParams(_Section):
     wear_time_constant_h: float = Field(40.0, gt=0)
     wear_lengthening_m: float = Field(0.002, ge=0)
     wear_softening_fraction: float = Field(0.15, ge=0, lt=1)
-    damping_ratio: float = Field(0.25, gt=0, lt=1)
+    damping_ratio: float = Field(0.40, gt=0, lt=1)
 
 
 class PlateParams(_Section):
