@@ -98,6 +98,21 @@ def test_buckling_is_reported_past_the_critical_load_and_not_below():
     assert above.poses[0, 2] - deeper > 5 * (below.poses[0, 2] - shallow)
 
 
+def test_a_payload_held_too_high_tips_the_plate_and_its_equilibrium_is_flagged_unstable():
+    """An inverted pendulum: 5 kg whose centre of mass sits 3 m above the plate outweighs the
+    struts' tilt stiffness; the same 5 kg carried low is held."""
+    joints = HOME[None, :]
+    for height, stable in ((0.03, True), (3.0, False)):
+        sim = SimConfig()
+        sim = sim.model_copy(update={"plate": sim.plate.model_copy(
+            update={"payload_com_height_m": height})})
+        plant = Plant(platform_config(), sim, seed=0)
+        plant.payload_kg = 5.0
+        result = equilibrium(joints, plant)
+        assert result.converged.all()
+        assert bool(result.stable[0]) is stable
+
+
 def test_same_seed_same_struts_other_seed_other_struts():
     joints = np.radians([[30, 200, 90, 250, 10, 135]])
     a = equilibrium(joints, Plant(platform_config(), SimConfig(), seed=7)).poses

@@ -40,7 +40,7 @@ class StrutParams(_Section):
     hysteresis_alpha: float = Field(0.6, gt=0, le=1)
     hysteresis_beta: float = Field(30.0, ge=0)
     hysteresis_gamma: float = Field(1.0, ge=0)
-    buckling_load_n: float = Field(341.0, gt=0)
+    buckling_load_n: float = Field(340.0, gt=0)
     buckling_load_drop_per_rad: float = Field(0.1, ge=0, lt=0.2)
     post_buckling_stiffness_fraction: float = Field(0.05, gt=0, le=1)
     buckling_smoothing_n: float = Field(2.0, gt=0)

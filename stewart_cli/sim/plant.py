@@ -44,6 +44,11 @@ class EquilibriumResult:
     residual: np.ndarray  # (N,) max weighted |wrench| (N) at the returned pose
     iterations: int
     tension: np.ndarray  # (N, 6) N, strut axial forces at equilibrium
+    # (N,) bool: the tangent stiffness there is positive definite, so the equilibrium is an
+    # energy minimum the plate returns to (Lagrange-Dirichlet). It includes the geometric
+    # stiffness of compressed struts and the payload's weight above the plate (an inverted
+    # pendulum): an unstable equilibrium is one the platform cannot hold, it tips away.
+    stable: np.ndarray
 
 
 class Plant:
@@ -146,19 +151,13 @@ def equilibrium(
     merit = np.max(np.abs(residual) * RESIDUAL_WEIGHTS, axis=1)
     active = merit > tolerance_n
     iterations = 0
-    eye = np.eye(6) * FD_STEP
     while active.any() and iterations < max_iterations:
         iterations += 1
         idx = np.flatnonzero(active)
         x, q, r0 = poses[idx], joints[idx], residual[idx]
         h = None if hyst_all is None else hyst_all[idx]
         m = len(idx)
-        probes = (x[:, None, :] + eye[None, :, :]).reshape(-1, 6)
-        def rep(a):
-            return None if a is None else np.repeat(a, 6, axis=0)
-        perturbed, _ = plant.wrench(probes, np.repeat(q, 6, axis=0), rep(h))
-        jac = (perturbed.reshape(m, 6, 6) - r0[:, None, :]) / FD_STEP  # [row, column j, wrench]
-        jac = np.swapaxes(jac, 1, 2)
+        jac = _jacobian(plant, x, q, h, r0)
         try:
             step = np.linalg.solve(jac, -r0[..., None])[..., 0]
         except np.linalg.LinAlgError:
@@ -181,8 +180,22 @@ def equilibrium(
         residual[idx] = r_trial
         merit[idx] = new_merit
         active = merit > tolerance_n
-    _, state = plant.wrench(poses, joints, hyst_all)
-    return EquilibriumResult(poses, ~active, state.buckled, merit, iterations, state.tension)
+    final, state = plant.wrench(poses, joints, hyst_all)
+    stiffness = -_jacobian(plant, poses, joints, hyst_all, final)
+    lowest = np.linalg.eigvalsh(0.5 * (stiffness + np.swapaxes(stiffness, 1, 2)))[:, 0]
+    return EquilibriumResult(poses, ~active, state.buckled, merit, iterations, state.tension,
+                             lowest > 0.0)
+
+
+def _jacobian(plant: Plant, poses: np.ndarray, joints: np.ndarray,
+              hysteresis_offset: np.ndarray | None, wrench: np.ndarray) -> np.ndarray:
+    """(N, 6, 6) d wrench / d pose by forward differences, batched over rows."""
+    m = len(poses)
+    probes = (poses[:, None, :] + np.eye(6)[None, :, :] * FD_STEP).reshape(-1, 6)
+    offset = None if hysteresis_offset is None else np.repeat(hysteresis_offset, 6, axis=0)
+    perturbed, _ = plant.wrench(probes, np.repeat(joints, 6, axis=0), offset)
+    jac = (perturbed.reshape(m, 6, 6) - wrench[:, None, :]) / FD_STEP  # [row, column j, wrench]
+    return np.swapaxes(jac, 1, 2)
 
 
 @dataclass(frozen=True, slots=True)
