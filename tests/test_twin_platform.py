@@ -15,9 +15,11 @@ from stewart_cli.geometry import Pose
 from stewart_cli.kinematics.rigid import RigidKinematics
 from stewart_cli.platform.base import Observation
 from stewart_cli.session import SessionOptions, open_platform
+from stewart_cli.sim.coupled import ServoPlate
 from stewart_cli.sim.fast_observation import FastObservation
 from stewart_cli.sim.observation import Truth
 from stewart_cli.sim.params import SIM_FILE, CameraParams, ServoParams, SimConfig
+from stewart_cli.sim.plant import Plant, PlateDynamics
 from stewart_cli.sim.platform import SimPlatform
 from stewart_cli.sim.servo import ServoBank
 
@@ -241,3 +243,28 @@ def test_open_platform_reads_the_calibration_sim_toml(tmp_path):
     (target / SIM_FILE).unlink()
     default = open_platform("sim", platform_config(), SessionOptions(calibration_dir=target))
     assert default.sim_config == SimConfig()
+
+
+def test_servos_and_plate_fused_into_one_map_integrate_as_they_do_one_after_the_other():
+    config, sim = platform_config(), SimConfig()
+    home = RigidKinematics(config).ik(RigidKinematics(config).home).joints
+
+    def build() -> tuple[ServoBank, PlateDynamics]:
+        servos = ServoBank(sim.servo, home, config.max_speed, sim.plate.physics_dt_s)
+        for index in range(6):
+            servos.set_torque(index, True)
+        return servos, PlateDynamics(Plant(config, sim, seed=0), servos.angles, 1e-3)
+
+    fused_servos, fused_plate = build()
+    servos, plate = build()
+    coupled = ServoPlate(fused_servos, fused_plate)
+    for tick in range(40):  # a slow roll: the fused map takes over after a few chunks
+        goal = servos.quantise(home + 0.02 * math.sin(tick / 6.0) * np.array([1, -1] * 3))
+        joints, trajectory = coupled.advance(10, (4, goal))
+        expected = servos.advance(10, plate.servo_torque, (4, goal))
+        alone = plate.advance(expected)
+        assert np.allclose(joints, expected, atol=1e-10)
+        assert np.allclose(trajectory.poses, alone.poses, atol=1e-10)
+        assert np.allclose(trajectory.accelerations, alone.accelerations, atol=1e-6)
+    assert coupled._fused is not None  # the fused map did run
+    assert np.allclose(fused_plate.hysteresis, plate.hysteresis, atol=1e-12)

@@ -112,7 +112,7 @@ class ServoPlate:
         d[ACCEL, 6:] = acc_u[:, 6:12] @ offset
         d[ACCEL, -1] += acc_u[:, 12:] @ dyn.w0 - acc_s[:, :6] @ dyn.x0 - acc_joint @ dyn.q0
         return DiscreteSystem(a, b, MAX_CHUNK, (c_after, c_before, d), n_const=N_CONST,
-                              final=self._final_outputs(offset), stack_after=0)
+                              final=self._final_outputs(offset))
 
     def _offset_map(self) -> np.ndarray:
         """(6, 13): held inputs -> hysteresis offset deviation, Bouc-Wen - strain - offset0."""

@@ -59,8 +59,7 @@ class DiscreteSystem:
 
     def __init__(self, a: np.ndarray, b: np.ndarray, max_steps: int,
                  outputs: tuple[np.ndarray, np.ndarray, np.ndarray], n_const: int,
-                 final: tuple[np.ndarray, np.ndarray] | None = None,
-                 stack_after: int = STACK_AFTER):
+                 final: tuple[np.ndarray, np.ndarray] | None = None):
         self.a, self.b = a, b
         self.c_after, self.c_before, self.d = outputs
         self.states, self.n_var, self.n_const = len(a), b.shape[1] - n_const, n_const
@@ -68,7 +67,6 @@ class DiscreteSystem:
         self.final = final or (np.zeros((0, len(a))), np.zeros((0, n_const)))
         self.max_steps = max_steps
         self._runs = 0
-        self._stack_after = stack_after
         # Built by _stack: Markov parameters, A^k, S_k and the x0 and u_const rows per step.
         self._markov: np.ndarray | None = None
         self._power = self._partial = self._free = self._held = np.zeros(0)
@@ -79,7 +77,7 @@ class DiscreteSystem:
         """Outputs of each of the n = len(varying) <= max_steps steps, (n, n_out[, m]), and
         the final outputs after the last step, (n_final[, m])."""
         self._runs += 1
-        if self._markov is None and self._runs > self._stack_after:
+        if self._markov is None and self._runs > STACK_AFTER:
             self._stack()
         n = len(varying)
         if self._markov is None:
