@@ -13,7 +13,8 @@ from stewart_cli.geometry import Pose
 from stewart_cli.perception.calibration import calibrate_intrinsics
 from stewart_cli.perception.camera_config import load_camera_config
 from stewart_cli.sim.render import Scene
-from tests.conftest import CALIBRATION
+
+from conftest import CALIBRATION
 
 BOARD = (9, 6)
 SQUARE = 0.025
