@@ -111,28 +111,6 @@ def rotation_matrix(roll: float, pitch: float, yaw: float) -> np.ndarray:
     )
 
 
-def rotation_matrices(euler: np.ndarray) -> np.ndarray:
-    """Batch of rotation matrices (N, 3, 3) from (N, 3) roll, pitch, yaw in radians."""
-    return Rotation.from_euler(EULER_SEQUENCE, np.asarray(euler, dtype=float)).as_matrix()
-
-
-def euler_from_matrices(rotations: np.ndarray) -> np.ndarray:
-    """Inverse of :func:`rotation_matrices`: (N, 3, 3) -> (N, 3) roll, pitch, yaw."""
-    return Rotation.from_matrix(rotations).as_euler(EULER_SEQUENCE)
-
-
 def skew(v: np.ndarray) -> np.ndarray:
     """Cross-product matrix: ``skew(a) @ b == cross(a, b)``."""
     return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
-
-
-def apply_twist(pose: Pose, twist: np.ndarray) -> Pose:
-    """Move a pose by a small spatial twist [dx, dy, dz, wx, wy, wz] (rotation in the base frame).
-
-    Used by the Newton FK so that its update lives on SO(3) instead of in Euler angles, which
-    keeps the iteration well conditioned near any yaw.
-    """
-    rotation = Rotation.from_rotvec(twist[3:]).as_matrix() @ pose.rotation_matrix()
-    roll, pitch, yaw = Rotation.from_matrix(rotation).as_euler(EULER_SEQUENCE)
-    t = pose.translation + twist[:3]
-    return Pose(float(t[0]), float(t[1]), float(t[2]), float(roll), float(pitch), float(yaw))

@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from stewart_cli.geometry import POSE_FIELDS_MM_DEG, Pose
+from stewart_cli.geometry import Pose
 
 DEFAULT_RUNS_DIR = Path("runs")
 
@@ -78,12 +78,6 @@ class Recorder:
         for key, value in pose.to_mm_deg().items():
             self._rec.log(f"plate/{name}/{key}", rr.Scalars(value))
 
-    def log_scalar(self, entity: str, value: float) -> None:
-        self._rec.log(entity, self._rr.Scalars(float(value)))
-
-    def log_text(self, entity: str, text: str) -> None:
-        self._rec.log(entity, self._rr.TextLog(text))
-
     def set_result(self, **metrics: Any) -> None:
         self._result.update(metrics)
 
@@ -130,6 +124,3 @@ def read_entities(path: Path) -> set[str]:
     from rerun.chunk import RrdReader
 
     return {str(chunk.entity_path) for chunk in RrdReader(str(path)).stream()}
-
-
-POSE_KEYS = POSE_FIELDS_MM_DEG

@@ -289,9 +289,6 @@ class RigidKinematics:
         )
 
     # ---------------------------------------------------------------- FK and Jacobian
-    def lengths_from_joints(self, joints: np.ndarray) -> np.ndarray:
-        return self.length_at_zero + self.length_per_rad * np.asarray(joints, dtype=float)
-
     def jacobian(self, pose: Pose) -> np.ndarray:
         """6x6 map from the plate twist [v; w] (base frame) to strut length rates."""
         rot = pose.rotation_matrix()
