@@ -50,6 +50,7 @@ class MoveResult:
             "reached": self.reached.to_mm_deg() if self.reached else None,
             "error": self.error or None,
             "duration_s": round(self.move.duration_s, 3),
+            "loop_overruns": self.move.loop.overruns,  # control ticks that missed their deadline
         }
 
 

@@ -115,7 +115,6 @@ class RigidKinematics:
         zeros = np.zeros(6)
         self.base_anchors = np.c_[rb * np.cos(base_angles), rb * np.sin(base_angles), zeros]
         self.plate_anchors = np.c_[rp * np.cos(plate_angles), rp * np.sin(plate_angles), zeros]
-        self.base_radius = rb
         self.length_at_zero = config.length_at_zero
         self.length_per_rad = config.length_per_rad
         self.joint_min = config.joint_min

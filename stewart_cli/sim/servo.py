@@ -207,6 +207,3 @@ class ServoBank:
         p = self.params
         return self.motor_torque / p.torque_per_amp_nm + np.sign(self.motor_torque) * (
             p.idle_current_a)
-
-    def present_angles(self) -> np.ndarray:
-        return self.quantise(self.angles)
