@@ -71,3 +71,17 @@ def test_update_keeps_comments_and_stamps_meta(calibration_copy):
     assert "# HSA handedness alternates within a pair" in text
     config = load_platform_config(calibration_copy)
     assert config.servos.zero_offset_ticks[0] == 500 and config.meta.produced_by == "test suite"
+
+
+def test_config_check_validates_every_calibration_file(calibration_copy):
+    ok = stewart(["--calibration", str(calibration_copy), "config", "check", "--json"])
+    assert ok.code == 0 and '"files":["platform.toml","camera.toml","sim.toml"]' in ok.stdout
+    for name, old, new in (("camera.toml", "[image]", "[image]\nwidth = -1"),
+                           ("sim.toml", "[servo]", "[servo]\nbogus = 1")):
+        path = calibration_copy / name
+        original = path.read_text()
+        edit(path, old, new)
+        result = stewart(["--calibration", str(calibration_copy), "config", "check"])
+        assert result.code == 2 and f"{name}:" in result.stderr, result.stderr
+        assert result.stderr.count("\n") == 1
+        path.write_text(original)

@@ -29,18 +29,27 @@ def show(ctx: typer.Context, json: JsonFlag = False) -> None:
 
 
 def check(ctx: typer.Context, json: JsonFlag = False) -> None:
-    """Validate the calibration files; exits non-zero with the first problem."""
+    """Validate every calibration file present; exits non-zero with the first problem."""
+    from stewart_cli.errors import ConfigError
+    from stewart_cli.perception.camera_config import CAMERA_FILE, load_camera_config
+    from stewart_cli.sim.params import SIM_FILE, load_sim_config
+
     cli = state(ctx)
+    folder = cli.options.calibration_dir
     config = cli.session.config  # raises ConfigError with file:line: field: problem
     kin = cli.session.kinematics
     home = kin.ik(kin.home)
     if not home.ok:
-        from stewart_cli.errors import ConfigError
-
-        raise ConfigError(f"{cli.options.calibration_dir / 'platform.toml'}: [home] is not "
-                          f"reachable: {home.reason}")
-    data = {"ok": True, "calibration": str(cli.options.calibration_dir),
+        raise ConfigError(f"{folder / 'platform.toml'}: [home] is not reachable: {home.reason}")
+    checked = ["platform.toml"]
+    if (folder / CAMERA_FILE).exists():
+        load_camera_config(folder)
+        checked.append(CAMERA_FILE)
+    if (folder / SIM_FILE).exists():
+        load_sim_config(folder / SIM_FILE)
+        checked.append(SIM_FILE)
+    data = {"ok": True, "calibration": str(folder), "files": checked,
             "created": config.meta.created, "produced_by": config.meta.produced_by}
     emit(json, data, lambda out: out.print(
-        f"[green]ok[/]: {cli.options.calibration_dir} (written {config.meta.created} by "
-        f"{config.meta.produced_by})"))
+        f"[green]ok[/]: {folder}: {', '.join(checked)} (platform.toml written "
+        f"{config.meta.created} by {config.meta.produced_by})"))
