@@ -57,6 +57,9 @@ def test_move_reports_commanded_reached_and_error(tmp_path):
     # the soft twin moves the commanded way, with the rigid model's error (paper: ~15 mm, 3 deg)
     assert reached["x_mm"] > home["x_mm"] + 2 and reached["pitch_deg"] > home["pitch_deg"] + 1
     assert abs(error["x_mm"]) < 25 and abs(error["pitch_deg"]) < 5
+    # the servos' own measurement: each joint settles close to its goal
+    assert all(abs(a - b) < 1.0 for a, b in zip(data["joints_reached_deg"], data["joints_deg"],
+                                                strict=True))
     assert data["recording"].endswith(".rrd")
 
 

@@ -62,6 +62,9 @@ def _print_move(result: MoveResult, recorder: Recorder | None, as_json: bool) ->
                 for k, v in result.target.to_mm_deg().items()]
         out.print(table(f"move ({result.move.duration_s:.2f} s)",
                         ["axis", "commanded (mm|deg)", "reached (mm|deg)", "error (mm|deg)"], rows))
+        reached_joints = data["joints_reached_deg"]
+        worst = max(abs(a - b) for a, b in zip(reached_joints, data["joints_deg"], strict=True))
+        out.print(f"joints reached within {worst:.2f} deg of their goals")
         if result.reached is None:
             out.print("[yellow]the camera did not see the plate: reached pose unknown[/]")
         if recorder:

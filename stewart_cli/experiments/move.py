@@ -47,6 +47,7 @@ class MoveResult:
         return {
             "target": self.target.to_mm_deg(),
             "joints_deg": [round(math.degrees(q), 4) for q in self.joints],
+            "joints_reached_deg": [round(math.degrees(q), 4) for q in self.move.final.angles],
             "reached": self.reached.to_mm_deg() if self.reached else None,
             "error": self.error or None,
             "duration_s": round(self.move.duration_s, 3),
