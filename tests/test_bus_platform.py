@@ -193,3 +193,20 @@ def test_move_on_the_emulated_hardware_reaches_what_the_sim_reaches(
     assert np.all(np.abs(hw_pose[:3] - sim_pose[:3]) < 0.5e-3)  # m
     assert np.all(np.abs(hw_pose[3:] - sim_pose[3:]) < math.radians(0.1))
     assert np.all(np.abs(hw_pose[:3] - pose.as_array()[:3]) < 1e-3)
+
+
+def test_estop_from_another_process_drops_torque_on_every_servo(calibration: Path) -> None:
+    """A second terminal's `stewart estop` must stop a platform another process is driving."""
+    with EmulatedBus(load_platform_config(calibration)) as bus:
+        def stewart(*args: str) -> subprocess.CompletedProcess[str]:
+            return subprocess.run(
+                [sys.executable, "-m", "stewart_cli", "--calibration", str(calibration),
+                 "--backend", "hardware", "--port", bus.port, *args],
+                capture_output=True, text=True, timeout=60)
+
+        assert stewart("motors", "torque", "on").returncode == 0
+        assert all(servo.memory.torque_on for servo in bus.servos)
+        result = stewart("estop", "--json")
+        assert result.returncode == 0, result.stderr
+        assert json.loads(result.stdout) == {"estop": "operator e-stop", "torque": "off"}
+        assert not any(servo.memory.torque_on for servo in bus.servos)

@@ -125,14 +125,27 @@ def estop(
     reset: Annotated[bool, typer.Option("--reset", help="Clear a latched stop.")] = False,
     json: JsonFlag = False,
 ) -> None:
-    """Emergency stop: halt the servos and refuse motion until `estop --reset`."""
-    platform = state(ctx).session.platform
-    if reset:
-        platform.reset_emergency_stop()
+    """Emergency stop: latch, halt and drop torque on every servo; refuse motion until
+    `estop --reset`. Dropping torque is what stops the platform even while another process
+    (another terminal's `stewart move`) is driving it: goals cannot move a servo without
+    torque. The plate settles onto its struts."""
+    session = state(ctx).session
+    if not reset and not session.has_platform and session.backend_name == "hardware":
+        from stewart_cli.platform.hardware import drop_torque_on_port
+
+        drop_torque_on_port(session.config, session.options.port)  # works in any bus state
+        reason: str | None = "operator e-stop"
     else:
-        platform.emergency_stop("operator e-stop")
-    data = {"estop": platform.estop_reason}
-    emit(json, data, lambda out: out.print(f"e-stop: {platform.estop_reason or 'clear'}"))
+        platform = session.platform
+        if reset:
+            platform.reset_emergency_stop()
+        else:
+            platform.emergency_stop("operator e-stop")
+            platform.disable_torque()
+        reason = platform.estop_reason
+    data = {"estop": reason, "torque": "unchanged" if reset else "off"}
+    emit(json, data, lambda out: out.print(
+        f"e-stop: {reason or 'clear'}" + ("" if reset else "; torque off")))
 
 
 def demo(ctx: typer.Context, json: JsonFlag = False) -> None:

@@ -104,3 +104,23 @@ class HardwarePlatform(Platform):
             self.emergency_stop(f"fault: {fault}")
         except PlatformFault as secondary:
             fault.args = (f"{fault}; stopping also failed: {secondary}",)
+
+
+E_STOP_REPEATS = 3  # another process may be talking on the port: repeat the idempotent packet
+
+
+def drop_torque_on_port(config: PlatformConfig, port: str | None = None) -> None:
+    """The emergency stop from outside a running process: torque off on every servo.
+
+    Needs nothing but the port: no ping, no model check, no configuration (which refuses to
+    run when EEPROM settings differ while torque is on), so it works whatever state the bus is
+    in. The broadcast needs no reply; it is sent a few times because another process (the one
+    driving the platform) may garble one packet on the shared line.
+    """
+    import time
+
+    with DynamixelBus(config.servos, port) as bus:
+        for _ in range(E_STOP_REPEATS):
+            bus.torque_off_now()
+            time.sleep(0.002)
+
