@@ -34,6 +34,13 @@ def test_fk_of_ik_round_trips():
     assert math.isclose(fk["pose"]["yaw_deg"], 5, abs_tol=1e-4)
 
 
+def test_fk_of_lengths_no_platform_meets_reports_no_pose():
+    result = stewart(["fk", "0", "0", "0", "270", "270", "270", "--json"])
+    data = one_json(result)
+    assert result.code == 3 and data["status"] == "did_not_converge" and data["pose"] is None
+    assert "no rigid pose has these strut lengths" in data["reason"]
+
+
 def test_fk_needs_six_angles():
     result = stewart(["fk", "1", "2", "3"])
     assert result.code == 1 and "exactly 6 joint angles" in result.stderr

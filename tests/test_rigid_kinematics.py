@@ -126,6 +126,9 @@ def test_fk_reports_non_convergence_instead_of_nan(kinematics):
     assert not bad.converged and bad.status == "did_not_converge" and bad.pose.is_finite()
     impossible = kinematics.fk(np.full(6, -40.0))  # struts of about -0.42 m
     assert impossible.pose.is_finite()
+    # lengths no rigid platform meets: the closest iterate, not a far-flung one
+    unmet = kinematics.fk(np.radians([0, 0, 0, 270, 270, 270]))
+    assert not unmet.converged and np.all(np.abs(unmet.pose.translation) < 1.0)
 
 
 finite_or_not = st.one_of(

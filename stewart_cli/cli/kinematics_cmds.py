@@ -64,15 +64,22 @@ def fk(
         raise StewartError(f"fk needs exactly 6 joint angles in degrees (got {len(joints)})")
     session = state(ctx).session
     solution = session.kinematics.fk(np.radians(joints))
-    data = {
+    residual_mm = solution.residual_m * 1000.0 if math.isfinite(solution.residual_m) else None
+    data: dict[str, object] = {
         "status": solution.status,
-        "pose": solution.pose.to_mm_deg(),
+        "pose": solution.pose.to_mm_deg() if solution.converged else None,
         "iterations": solution.iterations,
-        "residual_mm": solution.residual_m * 1000.0 if math.isfinite(solution.residual_m)
-        else None,
+        "residual_mm": residual_mm,
     }
+    if not solution.converged:
+        data["reason"] = (
+            "no rigid pose has these strut lengths" if residual_mm is None
+            else f"no rigid pose has these strut lengths (closest misses by {residual_mm:.1f} mm)")
 
     def render(out) -> None:  # noqa: ANN001
+        if not solution.converged:
+            out.print(f"[red]{solution.status}[/]: {data['reason']}")
+            return
         out.print(f"{solution.status} in {solution.iterations} iterations")
         rows = [[k, v] for k, v in solution.pose.to_mm_deg().items()]
         out.print(table("rigid FK", ["axis", "value (mm | deg)"], rows))

@@ -30,6 +30,8 @@ import numpy as np
 from stewart_cli.config import PlatformConfig
 from stewart_cli.geometry import Pose
 
+FK_MAX_STEP_M = 0.05  # Newton steps larger than this (or FK_MAX_STEP_RAD) are scaled down
+FK_MAX_STEP_RAD = 0.5
 BATCH_CHUNK = 8192  # poses per chunk: keeps the working set in cache
 PAIR_A = (0, 2, 4)  # one strut of each pair: their (u_z, m_x, m_y) block is invertible
 PAIR_C = (1, 3, 5)
@@ -86,6 +88,8 @@ class IKBatch:
 
 @dataclass(frozen=True, slots=True)
 class FKSolution:
+    """``pose`` is the solution when converged, else the closest iterate (never far-flung)."""
+
     pose: Pose
     converged: bool
     iterations: int
@@ -324,6 +328,7 @@ class RigidKinematics:
             rot = start.rotation_matrix().tolist()
             x, y, z = start.x, start.y, start.z
         residual = math.inf
+        best = (math.inf, rot, (x, y, z))  # the closest iterate, returned if Newton fails
         for iteration in range(max_iterations + 1):
             (r00, r01, _), (r10, r11, _), (r20, r21, _) = rot
             rows, error = [], []
@@ -341,6 +346,8 @@ class RigidKinematics:
                 rows.append((ux, uy, uz, ay * uz - az * uy, az * ux - ax * uz, ax * uy - ay * ux))
             if residual < tolerance_m:
                 return FKSolution(_pose_from(rot, (x, y, z)), True, iteration, residual)
+            if residual < best[0]:
+                best = (residual, rot, (x, y, z))
             if iteration == max_iterations:
                 break
             try:
@@ -349,9 +356,17 @@ class RigidKinematics:
                 break
             if not all(math.isfinite(v) for v in step):
                 break
-            x, y, z = x + step[0], y + step[1], z + step[2]
-            rot = _rotate(step[3], step[4], step[5], rot)
-        return FKSolution(_pose_from(rot, (x, y, z)), False, max_iterations, residual)
+            dx, dy, dz, wx, wy, wz = step
+            move_sq, turn_sq = dx * dx + dy * dy + dz * dz, wx * wx + wy * wy + wz * wz
+            if move_sq > FK_MAX_STEP_M**2 or turn_sq > FK_MAX_STEP_RAD**2:
+                # trust region: lengths no platform can meet must not fling the iterate away
+                scale = min(FK_MAX_STEP_M / math.sqrt(move_sq) if move_sq else 1.0,
+                            FK_MAX_STEP_RAD / math.sqrt(turn_sq) if turn_sq else 1.0)
+                dx, dy, dz, wx, wy, wz = (scale * v for v in step)
+            x, y, z = x + dx, y + dy, z + dz
+            rot = _rotate(wx, wy, wz, rot)
+        residual, rot, translation = best
+        return FKSolution(_pose_from(rot, translation), False, max_iterations, residual)
 
 
 @dataclass(frozen=True, slots=True)
