@@ -109,3 +109,15 @@ def test_interactive_shell_on_a_terminal(tmp_path):
             proc.kill()
         os.close(master)
     assert (tmp_path / ".stewart_history").read_text().count("ik --x 4 --json") == 1
+
+
+def test_the_estop_hint_is_a_command_that_clears_it(tmp_path):
+    """Follow the error's own advice: it must name a command that works."""
+    script = "estop\nmove --x 5\n"
+    stopped = stewart_process(["--no-record", "shell"], cwd=REPO, stdin=script)
+    assert stopped.code == 4
+    hint = stopped.stderr.split("run '")[1].split("'")[0]
+    assert hint == "stewart estop --reset"
+    script = f"estop\n{hint.removeprefix('stewart ')}\nmove --x 5 --json\n"
+    cleared = stewart_process(["--no-record", "shell"], cwd=REPO, stdin=script)
+    assert cleared.code == 0, cleared.stderr

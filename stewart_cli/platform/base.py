@@ -149,7 +149,7 @@ class Platform(ABC):
     def _require_not_stopped(self) -> None:
         if self._estop_reason is not None:
             raise EStopError(
-                f"emergency stop latched ({self._estop_reason}); run 'stewart estop reset' "
+                f"emergency stop latched ({self._estop_reason}); run 'stewart estop --reset' "
                 "once the platform is safe"
             )
 
