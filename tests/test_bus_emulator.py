@@ -166,10 +166,13 @@ def test_status_return_level_and_return_delay(port: sdk.PortHandler) -> None:
     assert PH.write1ByteTxRx(port, 4, 9, 254) == (OK, 0)  # 508 us
 
     def ping_time(servo_id: int) -> float:
-        start = time.perf_counter()
-        for _ in range(10):
+        """The fastest of 20 round trips: load only ever adds time, the delay is always there."""
+        times = []
+        for _ in range(20):
+            start = time.perf_counter()
             assert PH.ping(port, servo_id)[1] == OK
-        return (time.perf_counter() - start) / 10
+            times.append(time.perf_counter() - start)
+        return min(times)
 
     assert ping_time(4) - ping_time(3) > 0.0004
 
