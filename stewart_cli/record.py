@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from stewart_cli.geometry import Pose
+from stewart_cli.jsonable import json_default
 
 DEFAULT_RUNS_DIR = Path("runs")
 
@@ -54,7 +55,7 @@ class Recorder:
         self._rec.save(str(path))
         self._rec.log(
             "meta/run",
-            rr.TextDocument(json.dumps({"kind": kind, **meta}, default=_jsonable)),
+            rr.TextDocument(json.dumps({"kind": kind, **meta}, default=json_default)),
             static=True,
         )
         self._closed = False
@@ -87,7 +88,7 @@ class Recorder:
         self._closed = True
         self._rec.log(
             "meta/result",
-            self._rr.TextDocument(json.dumps(self._result, default=_jsonable)),
+            self._rr.TextDocument(json.dumps(self._result, default=json_default)),
             static=True,
         )
         self._rec.flush()
@@ -107,16 +108,6 @@ def _quaternion_xyzw(pose: Pose) -> list[float]:
     from scipy.spatial.transform import Rotation
 
     return Rotation.from_matrix(pose.rotation_matrix()).as_quat().tolist()
-
-
-def _jsonable(value: Any) -> Any:
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, Path):
-        return str(value)
-    return str(value)
 
 
 def read_entities(path: Path) -> set[str]:

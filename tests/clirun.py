@@ -22,13 +22,9 @@ class Result:
 
 def stewart(args: list[str], stdin: str | None = None) -> Result:
     """In-process, through the same dispatcher as the console script."""
-    runner = CliRunner()
-    from stewart_cli.cli import main as main_module
-
-    with runner.isolation(input=stdin) as (out, err, *_):
+    with CliRunner().isolation(input=stdin) as (out, err, *_):
         code = run(args)
         return Result(code, out.getvalue().decode(), err.getvalue().decode())
-    del main_module
 
 
 def stewart_process(args: list[str], cwd: Path, stdin: str | None = None,

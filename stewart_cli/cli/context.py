@@ -15,6 +15,8 @@ from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
+from stewart_cli.jsonable import json_default
+
 if TYPE_CHECKING:
     from rich.console import Console
 
@@ -59,15 +61,9 @@ def console() -> Console:
 def emit(as_json: bool, data: dict[str, Any], render: Callable[[Console], None]) -> None:
     """Print a command's result: one JSON line, or the human rendering."""
     if as_json:
-        typer.echo(json.dumps(data, separators=(",", ":"), default=_default))
+        typer.echo(json.dumps(data, separators=(",", ":"), default=json_default))
     else:
         render(console())
-
-
-def _default(value: Any) -> Any:
-    if hasattr(value, "tolist"):
-        return value.tolist()
-    return str(value)
 
 
 def table(title: str, columns: list[str], rows: list[list[Any]]) -> Any:

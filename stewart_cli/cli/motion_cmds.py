@@ -39,15 +39,11 @@ def recorder_for(cli: CliState, kind: str, **meta: Any) -> contextlib.AbstractCo
 
 
 def _run_move(ctx: typer.Context, kind: str, pose_target, as_json: bool) -> None:  # noqa: ANN001
-    from stewart_cli.experiments.move import move_to_pose
+    from stewart_cli.experiments.move import move_to_pose, reachable_joints
 
     cli = state(ctx)
     session = cli.session
-    solution = session.kinematics.ik(pose_target)  # refuse before the backend is even opened
-    if not solution.ok:
-        from stewart_cli.errors import UnreachablePoseError
-
-        raise UnreachablePoseError(f"pose unreachable: {solution.reason}; nothing moved")
+    reachable_joints(session.kinematics, pose_target)  # refuse before the backend is opened
     with recorder_for(cli, kind, target=pose_target.to_mm_deg()) as recorder:
         result = move_to_pose(session.platform, session.kinematics, pose_target, recorder)
     _print_move(result, recorder, as_json)

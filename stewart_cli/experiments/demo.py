@@ -6,7 +6,7 @@ as `stewart move`, so it also shows that the backend, the calibration and the IK
 
 from __future__ import annotations
 
-from stewart_cli.experiments.move import MoveResult, move_to_pose
+from stewart_cli.experiments.move import MoveResult, move_to_pose, reachable_joints
 from stewart_cli.geometry import Pose
 from stewart_cli.kinematics.rigid import RigidKinematics
 from stewart_cli.platform.base import Platform
@@ -36,9 +36,5 @@ def run_demo(
 ) -> list[MoveResult]:
     poses = tour_poses(kinematics.home)
     for pose in poses:  # check the whole tour before the first move
-        solution = kinematics.ik(pose)
-        if not solution.ok:
-            from stewart_cli.errors import UnreachablePoseError
-
-            raise UnreachablePoseError(f"demo pose unreachable: {solution.reason}; nothing moved")
+        reachable_joints(kinematics, pose)
     return [move_to_pose(platform, kinematics, pose, recorder) for pose in poses]

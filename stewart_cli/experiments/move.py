@@ -63,20 +63,26 @@ def move_to_pose(
     settle_s: float = SETTLE_S,
 ) -> MoveResult:
     """Move with the rigid IK; raises UnreachablePoseError (nothing moves) if it cannot."""
-    solution = kinematics.ik(target)
-    if not solution.ok or solution.joints is None:
-        raise UnreachablePoseError(f"pose unreachable: {solution.reason}; nothing moved")
+    joints = reachable_joints(kinematics, target)
     if recorder is not None:
         recorder.set_time(platform.clock.now())
         recorder.log_pose("commanded", target)
     observed: list[Pose] = []
-    move = move_joints(platform, solution.joints, recorder, settle_s, observed)
+    move = move_joints(platform, joints, recorder, settle_s, observed)
     reached = mean_pose(observed) if observed else None
     error = pose_error(reached, target) if reached else {}
     if recorder is not None:
         recorder.set_result(target=target.to_mm_deg(), reached=reached.to_mm_deg() if reached
                             else None, error=error)
-    return MoveResult(target, solution.joints, reached, move, error)
+    return MoveResult(target, joints, reached, move, error)
+
+
+def reachable_joints(kinematics: RigidKinematics, target: Pose) -> np.ndarray:
+    """The rigid IK's joints for ``target``, or UnreachablePoseError saying why (nothing moved)."""
+    solution = kinematics.ik(target)
+    if not solution.ok or solution.joints is None:
+        raise UnreachablePoseError(f"pose unreachable: {solution.reason}; nothing moved")
+    return solution.joints
 
 
 def move_joints(
@@ -105,17 +111,15 @@ def move_joints(
         platform.command_joints(command)
         state = platform.read_joints()
         state_box[:] = [state]
-        if observed is not None and t - t0 >= total - AVERAGE_LAST_S:
-            observation = platform.observe()
-            if observation.plate_pose is not None:
-                observed.append(observation.plate_pose)
+        pose = platform.observe().plate_pose
+        if observed is not None and pose is not None and t - t0 >= total - AVERAGE_LAST_S:
+            observed.append(pose)
         if recorder is not None:
             recorder.set_time(t, tick)
             recorder.log_joints("commanded", command)
             recorder.log_joints("measured", state.angles)
-            observation = platform.observe()
-            if observation.plate_pose is not None:
-                recorder.log_pose("measured", observation.plate_pose)
+            if pose is not None:
+                recorder.log_pose("measured", pose)
         return t - t0 < total
 
     try:
