@@ -61,6 +61,23 @@ class Session:
     def has_platform(self) -> bool:
         return self._platform is not None
 
+    def emergency_stop(self) -> str:
+        """Stop and drop torque on every servo; returns the latched reason.
+
+        On hardware with no platform open in this process (another terminal's `stewart move`
+        may be driving it), a torque-off broadcast that needs nothing but the port is the one
+        action that stops it. Otherwise the open platform latches, halts and drops torque.
+        """
+        reason = "operator e-stop"
+        if self._platform is None and self.backend_name == "hardware":
+            from stewart_cli.platform.hardware import drop_torque_on_port
+
+            drop_torque_on_port(self.config, self.options.port)
+            return reason
+        self.platform.emergency_stop(reason)
+        self.platform.disable_torque()
+        return self.platform.estop_reason or reason
+
     def close(self) -> None:
         if self._platform is not None:
             platform, self._platform = self._platform, None

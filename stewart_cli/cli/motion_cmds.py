@@ -126,19 +126,11 @@ def estop(
     (another terminal's `stewart move`) is driving it: goals cannot move a servo without
     torque. The plate settles onto its struts."""
     session = state(ctx).session
-    if not reset and not session.has_platform and session.backend_name == "hardware":
-        from stewart_cli.platform.hardware import drop_torque_on_port
-
-        drop_torque_on_port(session.config, session.options.port)  # works in any bus state
-        reason: str | None = "operator e-stop"
+    if reset:
+        session.platform.reset_emergency_stop()
+        reason = session.platform.estop_reason
     else:
-        platform = session.platform
-        if reset:
-            platform.reset_emergency_stop()
-        else:
-            platform.emergency_stop("operator e-stop")
-            platform.disable_torque()
-        reason = platform.estop_reason
+        reason = session.emergency_stop()
     data = {"estop": reason, "torque": "unchanged" if reset else "off"}
     emit(json, data, lambda out: out.print(
         f"e-stop: {reason or 'clear'}" + ("" if reset else "; torque off")))
