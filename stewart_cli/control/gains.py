@@ -1,0 +1,59 @@
+"""The closed-loop ball and puck controller's gains and limits, as values in SI units.
+
+``calibration/control.toml`` holds them (mm, deg, s, one table per object, each value
+commented); :mod:`stewart_cli.control.control_file` reads and writes that file. The controllers
+take these values only, so a script can build them by hand, and the REPL's ``gains set`` makes a
+changed copy (``dataclasses.replace``) for the next run of the session.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+ObjectKind = Literal["ball", "puck"]
+OBJECTS: tuple[ObjectKind, ...] = ("ball", "puck")
+
+
+@dataclass(frozen=True, slots=True)
+class PidGains:
+    """One PID loop: ``u = kp e + ki integral(e) - kd d(measurement)/dt`` (derivative on the
+    measurement, low-passed with time constant ``derivative_filter_s``), clamped to
+    ``+-output_limit``; the integral stops growing while the output saturates (anti-windup) and
+    errors within ``deadband`` count as zero. Units are the loop's: outer m -> m/s, inner
+    m/s -> rad."""
+
+    kp: float
+    ki: float = 0.0
+    kd: float = 0.0
+    derivative_filter_s: float = 0.02  # s, first-order filter on the derivative term
+    output_limit: float = float("inf")  # in the output's unit
+    deadband: float = 0.0  # in the error's unit
+
+
+@dataclass(frozen=True, slots=True)
+class ObjectControl:
+    """The cascade for one object (the same gains on x and y) and its limits."""
+
+    outer: PidGains  # position error (m) -> desired velocity (m/s)
+    inner: PidGains  # velocity error (m/s) -> desired tilt (rad)
+    max_tilt: float  # rad, limit on the commanded roll and pitch
+    hold_lost_s: float  # s: a stale or missing measurement holds the last tilt this long ...
+    lost_s: float  # s: ... then the plate levels; lost this long and the run stops (exit 5)
+    reached_tolerance: float  # m: `--advance reached` waypoint radius
+    reached_hold_s: float  # s: time within reached_tolerance before the next waypoint
+    settle_tolerance: float  # m: a trial starts once the object rests this close to its start
+    settle_hold_s: float  # s: ... for this long
+
+
+@dataclass(frozen=True, slots=True)
+class ControlConfig:
+    """Everything in ``control.toml``."""
+
+    ball: ObjectControl
+    puck: ObjectControl
+    rate_hz: float  # Hz, control rate (the XM430 bus takes commands at up to 100 Hz)
+    usable_radius: float  # m: waypoints and set points must lie within this of the plate centre
+
+    def for_object(self, kind: ObjectKind) -> ObjectControl:
+        return self.ball if kind == "ball" else self.puck
