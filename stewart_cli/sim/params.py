@@ -50,13 +50,15 @@ class StrutParams(_Section):
     wear_time_constant_h: float = Field(40.0, gt=0)
     wear_lengthening_m: float = Field(0.002, ge=0)
     wear_softening_fraction: float = Field(0.15, ge=0, lt=1)
-    damping_ratio: float = Field(0.40, gt=0, lt=1)
+    axial_damping_ratio: float = Field(0.65, gt=0, lt=1)
+    bending_damping_ratio: float = Field(0.05, gt=0, lt=1)
+    torsion_damping_ratio: float = Field(0.35, gt=0, lt=1)
 
 
 class PlateParams(_Section):
     mass_kg: float = Field(1.0, gt=0)
     inertia_xx_kg_m2: float = Field(0.011, gt=0)
-    inertia_yy_kg_m2: float = Field(0.011, gt=0)
+    inertia_yy_kg_m2: float = Field(0.019, gt=0)
     inertia_zz_kg_m2: float = Field(0.020, gt=0)
     com_height_m: float = 0.01
     payload_com_height_m: float = 0.03

@@ -12,7 +12,8 @@ Around a linearisation point the equations are linear, so they are discretised e
 (zero-order hold on the joint angles) and a whole step of the simulation is one matrix
 product; the point is refreshed whenever the state leaves a small trust region, so the
 nonlinear statics still decide where the plate settles and which struts buckle. Damping is
-modal (the same ratio for every mode); the resonances come out of the stiffness and inertia.
+modal, each mode damped like the strut deformation it is made of (axial, bending, torsion);
+the resonances come out of the stiffness and inertia.
 """
 
 from __future__ import annotations
@@ -262,7 +263,11 @@ class PlateDynamics:
         mass = plant.mass_matrix(x0)
         inv_mass = np.linalg.inv(mass)
         stiffness = -jac[:, :6]
-        damping = _modal_damping(mass, stiffness, plant.sim.strut.damping_ratio)
+        strut = plant.sim.strut
+        shares = (-(state.axial_wrench[1:7] - state.axial_wrench[0]).T / FD_STEP,
+                  -(state.torsion_wrench[1:7] - state.torsion_wrench[0]).T / FD_STEP)
+        damping = _modal_damping(mass, stiffness, shares, (
+            strut.axial_damping_ratio, strut.bending_damping_ratio, strut.torsion_damping_ratio))
         # s = (pose - x0, rate); u = (joints - q0, offset - offset0, wrench at (x0, q0, offset0)).
         cont_a = np.zeros((12, 12))
         cont_a[:6, 6:] = np.eye(6)
@@ -342,9 +347,30 @@ class PlateDynamics:
         self.strain = strain
 
 
-def _modal_damping(mass: np.ndarray, stiffness: np.ndarray, ratio: float) -> np.ndarray:
-    """Damping matrix giving every mode of (mass, stiffness) the same damping ratio."""
+def _modal_damping(mass: np.ndarray, stiffness: np.ndarray,
+                   parts: tuple[np.ndarray, np.ndarray], ratios: tuple[float, float, float]
+                   ) -> np.ndarray:
+    """Damping matrix giving each mode of (mass, stiffness) the damping of what it deforms.
+
+    The modal strain energy method (Johnson and Kienholz 1982): a mode's damping ratio is the
+    mean of the struts' axial, bending and torsional damping ratios weighted by that mode's
+    strain energy in each. ``parts`` are the axial and the torsional stiffness (bending is the
+    rest); ``ratios`` the axial, bending and torsional damping ratios. So the sway modes, which
+    bend the struts, ring longer than heave, which only stretches them.
+    """
     values, vectors = np.linalg.eig(np.linalg.solve(mass, stiffness))
     omega = np.sqrt(np.abs(values.real))
-    modal = vectors @ np.diag(2.0 * ratio * omega) @ np.linalg.inv(vectors)
+    axial, torsion = parts
+
+    def energy(matrix: np.ndarray) -> np.ndarray:
+        return np.einsum("ji,jk,ki->i", vectors.conj(), matrix, vectors).real
+
+    total = np.maximum(energy(stiffness), 1e-12)
+    share_axial = np.clip(energy(axial) / total, 0.0, 1.0)
+    share_torsion = np.clip(energy(torsion) / total, 0.0, 1.0 - share_axial)
+    share_bending = 1.0 - share_axial - share_torsion
+    ratio_axial, ratio_bending, ratio_torsion = ratios
+    zeta = (ratio_axial * share_axial + ratio_bending * share_bending
+            + ratio_torsion * share_torsion)
+    modal = vectors @ np.diag(2.0 * zeta * omega) @ np.linalg.inv(vectors)
     return (mass @ modal).real
