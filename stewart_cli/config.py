@@ -13,6 +13,7 @@ import datetime as dt
 import math
 import re
 import tomllib
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Any, Literal, TypeVar
@@ -242,8 +243,17 @@ class PlatformConfig(_Model):
 M = TypeVar("M", bound=BaseModel)
 
 
-def load_toml_model(path: Path, model: type[M], what: str = "file") -> M:
-    """Read and validate one TOML file; every failure is a one-line :class:`ConfigError`."""
+Describe = Callable[[ValidationError, Path, str], str]
+
+
+def load_toml_model(path: Path, model: type[M], what: str = "file",
+                    missing: str = "create it or pass --calibration DIR",
+                    describe: Describe | None = None) -> M:
+    """Read and validate one TOML file; every failure is a one-line :class:`ConfigError`.
+
+    ``missing`` is the hint when the file does not exist; ``describe`` turns a validation
+    error into the one line (default :func:`describe_validation_error`), for files whose
+    layout needs its own locator (arrays of tables)."""
     try:
         text = path.read_text(encoding="utf-8")
     except UnicodeDecodeError as exc:
@@ -256,7 +266,7 @@ def load_toml_model(path: Path, model: type[M], what: str = "file") -> M:
             raise ConfigError(f"{folder}: no calibration folder; run '{init}' to write the "
                               "defaults, or pass --calibration DIR") from None
         raise ConfigError(
-            f"{path}: {what} not found (create it or pass --calibration DIR)"
+            f"{path}: {what} not found ({missing})"
         ) from None
     except OSError as exc:
         raise ConfigError(f"{path}: cannot read {what}: {exc.strerror}") from None
@@ -264,14 +274,15 @@ def load_toml_model(path: Path, model: type[M], what: str = "file") -> M:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML: {exc}") from None
-    return validate_model(data, model, path, text)
+    return validate_model(data, model, path, text, describe)
 
 
-def validate_model(data: dict[str, Any], model: type[M], path: Path, text: str) -> M:
+def validate_model(data: dict[str, Any], model: type[M], path: Path, text: str,
+                   describe: Describe | None = None) -> M:
     try:
         return model.model_validate(data)
     except ValidationError as exc:
-        raise ConfigError(describe_validation_error(exc, path, text)) from None
+        raise ConfigError((describe or describe_validation_error)(exc, path, text)) from None
 
 
 def describe_validation_error(exc: ValidationError, path: Path, text: str) -> str:
@@ -281,6 +292,12 @@ def describe_validation_error(exc: ValidationError, path: Path, text: str) -> st
     field = ".".join(str(p) for p in loc)
     line = line_of(text, loc)
     where = f"{path}:{line}" if line else str(path)
+    return f"{where}: {field + ': ' if field else ''}{validation_problem(err)}"
+
+
+def validation_problem(err: Any) -> str:
+    """What is wrong in one pydantic error (``ValidationError.errors()`` item), with the value
+    given when it is short enough to read: the part after ``field:`` of a one-line error."""
     message = err["msg"].removeprefix("Value error, ")
     if err["type"] == "missing":
         message = "required field is missing"
@@ -288,8 +305,7 @@ def describe_validation_error(exc: ValidationError, path: Path, text: str) -> st
         message = "unknown field (check the spelling)"
     got = err.get("input")
     shown = err["type"] not in ("missing", "model_type") and _short(got)
-    suffix = f" (got {got!r})" if shown else ""
-    return f"{where}: {field + ': ' if field else ''}{message}{suffix}"
+    return message + (f" (got {got!r})" if shown else "")
 
 
 def _short(value: Any) -> bool:

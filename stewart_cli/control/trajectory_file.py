@@ -1,0 +1,211 @@
+"""Trajectory files (``trajectories/*.toml``, documented in ``trajectories/README.md``).
+
+Read into :class:`~stewart_cli.control.trajectory.Trajectory` values in SI units. Every problem
+is one line ``file:line: field: problem``; a bad waypoint names its segment and its place in the
+segment (1-based, as an operator counts), because a letter has 40 of them and "segments.2.
+waypoints.17" points nowhere useful. The commands check reachability (:func:`check_reachable`)
+before they open the platform, so a waypoint off the plate never moves anything.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import tomllib
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import numpy as np
+from pydantic import AfterValidator, Field, ValidationError, field_validator
+
+from stewart_cli.config import _TABLE, _Model, line_of, load_toml_model, validation_problem
+from stewart_cli.control.trajectory import Segment, Trajectory
+from stewart_cli.errors import ConfigError, UnreachablePoseError
+
+SCHEMA_VERSION = 1
+UNITS_TO_M = {"mm": 1e-3, "cm": 1e-2, "m": 1.0}
+USABLE_RADIUS_SOURCE = "control.toml usable_radius_mm"
+
+
+def _waypoint(value: Any) -> tuple[float, float]:
+    """``[x, y]``: two numbers. Checked here rather than by a tuple type so the message says
+    what a waypoint is, and a boolean (``true`` is not 1) or a string is refused."""
+    if not (isinstance(value, list) and len(value) == 2
+            and all(isinstance(c, int | float) and not isinstance(c, bool) for c in value)):
+        raise ValueError("must be [x, y]: two numbers")
+    if not all(math.isfinite(c) for c in value):
+        raise ValueError("must be [x, y]: two finite numbers")
+    return float(value[0]), float(value[1])
+
+
+Waypoint = Annotated[Any, AfterValidator(_waypoint)]
+
+
+class SegmentFile(_Model):
+    name: str = Field(min_length=1, description="what the segment is called, e.g. a letter")
+    waypoints: list[Waypoint] = Field(min_length=1, description="[x, y] in the file's units")
+    dwell_s: float | None = Field(default=None, gt=0, description="the file's dwell_s if unset")
+
+
+class TrajectoryFile(_Model):
+    schema_version: int
+    name: str = Field(min_length=1)
+    object: Literal["ball", "puck"]
+    units: Literal["mm", "cm", "m"]
+    frame: Literal["plate"]
+    dwell_s: float = Field(gt=0, description="s at each waypoint before the next")
+    segments: list[SegmentFile] = Field(min_length=1)
+
+    @field_validator("schema_version")
+    @classmethod
+    def _known_version(cls, version: int) -> int:
+        if version > SCHEMA_VERSION:
+            raise ValueError(f"this file was written for a newer stewart-cli (this one reads "
+                             f"schema_version {SCHEMA_VERSION}); upgrade stewart-cli")
+        if version != SCHEMA_VERSION:
+            raise ValueError(f"must be {SCHEMA_VERSION}")
+        return version
+
+    def trajectory(self, source: Path | None) -> Trajectory:
+        scale = UNITS_TO_M[self.units]
+        segments = tuple(Segment(s.name, np.asarray(s.waypoints, dtype=float) * scale,
+                                 s.dwell_s if s.dwell_s is not None else self.dwell_s)
+                         for s in self.segments)
+        return Trajectory(self.name, self.object, segments, source)
+
+
+def load_trajectory(path: Path) -> Trajectory:
+    """Read and validate a trajectory file; ConfigError (exit 2) with one line on any problem."""
+    model = load_toml_model(path, TrajectoryFile, "trajectory file",
+                            missing="check the path; trajectories/ holds the shipped ones",
+                            describe=_describe)
+    return model.trajectory(path)
+
+
+def select_segments(trajectory: Trajectory, names: list[str]) -> Trajectory:
+    """The segments called one of ``names``, in file order (a name may repeat in the file:
+    HELLO WORLD has three L). No names: all of them. A name the file lacks is a ConfigError
+    naming the file and the names it has."""
+    if not names:
+        return trajectory
+    available = list(dict.fromkeys(s.name for s in trajectory.segments))
+    for name in names:
+        if name not in available:
+            raise ConfigError(f"{_where(trajectory)}: no segment named {name!r}; it has "
+                              f"{', '.join(available)}")
+    kept = tuple(s for s in trajectory.segments if s.name in names)
+    return Trajectory(trajectory.name, trajectory.object, kept, trajectory.source)
+
+
+def check_reachable(trajectory: Trajectory, usable_radius_m: float) -> None:
+    """UnreachablePoseError (exit 3) for the first waypoint farther than ``usable_radius_m``
+    from the plate centre; called before the platform is opened, so nothing has moved."""
+    for s_index, segment in enumerate(trajectory.segments):
+        radii = np.linalg.norm(segment.waypoints, axis=1)
+        beyond = np.flatnonzero(radii > usable_radius_m)
+        if not len(beyond):
+            continue
+        w_index = int(beyond[0])
+        x, y = segment.waypoints[w_index] * 1000.0
+        line = _waypoint_line(trajectory.source, s_index, w_index)
+        raise UnreachablePoseError(
+            f"{_where(trajectory, line)}: segment {s_index + 1} ({segment.name!r}) waypoint "
+            f"{w_index + 1} at ({x:.1f}, {y:.1f}) mm is {radii[w_index] * 1000.0:.1f} mm from "
+            f"the plate centre, beyond the usable radius of {usable_radius_m * 1000.0:.1f} mm "
+            f"({USABLE_RADIUS_SOURCE}); nothing moved")
+
+
+def _where(trajectory: Trajectory, line: int | None = None) -> str:
+    source = str(trajectory.source) if trajectory.source else f"trajectory {trajectory.name!r}"
+    return f"{source}:{line}" if line else source
+
+
+def _waypoint_line(source: Path | None, segment: int, waypoint: int) -> int | None:
+    try:
+        text = source.read_text(encoding="utf-8") if source else ""
+    except (OSError, UnicodeDecodeError):
+        return None  # the message still names segment and waypoint
+    return segment_line(text, segment, "waypoints", waypoint)
+
+
+def _describe(exc: ValidationError, path: Path, text: str) -> str:
+    err = exc.errors()[0]
+    loc = tuple(err["loc"])
+    if len(loc) >= 2 and loc[0] == "segments" and isinstance(loc[1], int):
+        index, rest = loc[1], loc[2:]
+        key = str(rest[0]) if rest else None
+        item = rest[1] if len(rest) > 1 and isinstance(rest[1], int) else None
+        line = segment_line(text, index, key, item) or line_of(text, loc)
+        field = f"segment {index + 1}{_segment_name(text, index)}"
+        if key == "waypoints" and item is not None:
+            field += f" waypoint {item + 1}"
+        elif rest:
+            field += " " + ".".join(str(p) for p in rest)
+    else:
+        line = line_of(text, loc)
+        field = ".".join(str(p) for p in loc)
+    where = f"{path}:{line}" if line else str(path)
+    return f"{where}: {field + ': ' if field else ''}{validation_problem(err)}"
+
+
+def _segment_name(text: str, index: int) -> str:
+    """`` ('H')`` when the failing segment has a readable name (the text parsed already)."""
+    segments = tomllib.loads(text).get("segments")
+    segment = segments[index] if isinstance(segments, list) else None
+    name = segment.get("name") if isinstance(segment, dict) else None
+    return f" ({name!r})" if isinstance(name, str) else ""
+
+
+_SEGMENT_HEADER = re.compile(r"^\s*\[\[\s*segments\s*\]\]")
+
+
+def segment_line(text: str, index: int, key: str | None = None,
+                 item: int | None = None) -> int | None:
+    """Line (1-based) of the ``index``-th ``[[segments]]`` table (0-based), of its ``key``, and
+    of that key's ``item``-th array element (a waypoint may sit on any line of the array)."""
+    lines = text.splitlines()
+    headers = [n for n, raw in enumerate(lines) if _SEGMENT_HEADER.match(raw)]
+    if index >= len(headers):
+        return None
+    start = headers[index]
+    if key is None:
+        return start + 1
+    for number in range(start + 1, len(lines)):
+        code = lines[number].split("#", 1)[0]
+        if _TABLE.match(code):
+            break  # the next table: the key is not in this segment
+        if re.match(rf'^\s*"?{re.escape(key)}"?\s*=', code):
+            found = _item_line(lines, number, item) if item is not None else None
+            return (found or number) + 1
+    return start + 1
+
+
+def _item_line(lines: list[str], first: int, item: int) -> int | None:
+    """0-based line where element ``item`` of the array value starting on line ``first``
+    begins: counts the elements at the array's top level, skipping strings and comments."""
+    depth, expecting, count = 0, False, -1
+    for number in range(first, len(lines)):
+        text = lines[number] if number > first else lines[number].split("=", 1)[1]
+        in_string = False
+        for char in text:
+            if in_string:
+                in_string = char != '"'
+                continue
+            if char == "#":
+                break
+            if depth == 1 and expecting and char not in " \t,]":
+                count, expecting = count + 1, False
+                if count == item:
+                    return number
+            if char == '"':
+                in_string = True
+            elif char == "[":
+                depth += 1
+                expecting = expecting or depth == 1
+            elif char == "]":
+                depth -= 1
+                if depth == 0:
+                    return None
+            elif char == "," and depth == 1:
+                expecting = True
+    return None
