@@ -26,6 +26,7 @@ from stewart_cli.platform.base import Platform
 from stewart_cli.platform.shared_state import EStopLatch
 
 if TYPE_CHECKING:
+    from stewart_cli.control.gains import ControlConfig
     from stewart_cli.dynamixel.driver import DynamixelBus
     from stewart_cli.kinematics.rigid import RigidKinematics
     from stewart_cli.platform.shared_state import FileLatch
@@ -51,6 +52,8 @@ class Session:
     def __init__(self, options: SessionOptions | None = None):
         self.options = options or SessionOptions()
         self._platform: Platform | None = None
+        self._control: ControlConfig | None = None
+        self._control_overridden = False
 
     @property
     def config(self) -> PlatformConfig:
@@ -84,11 +87,41 @@ class Session:
             raise ConfigError(f"{path}: [home] is not reachable: {home.reason}")
         return rigid
 
+    @property
+    def control(self) -> ControlConfig:
+        """The controllers' gains and limits: ``control.toml``, read on first use, unless the
+        session set its own (``gains set`` in the shell, for the session's next runs)."""
+        if self._control is None:
+            from stewart_cli.control.control_file import load_control_config
+
+            self._control = load_control_config(self.options.calibration_dir)
+        return self._control
+
+    @control.setter
+    def control(self, config: ControlConfig) -> None:
+        self._control = config
+        self._control_overridden = True
+
+    @property
+    def control_overridden(self) -> bool:
+        """True once the session set its own gains (they may still equal the file's)."""
+        return self._control_overridden
+
+    def reload_control(self) -> None:
+        """Drop the session's gains, overrides included: the next use reads control.toml
+        (after ``gains save`` wrote it, or to discard what ``gains set`` changed)."""
+        self._control = None
+        self._control_overridden = False
+
     def reload_calibration(self) -> None:
         """Forget the loaded calibration and its models: the next use reads the files again
-        (after a calibration command rewrote them)."""
+        (after a calibration command rewrote them). Gains the session set survive: a camera or
+        strut calibration in the middle of tuning must not silently undo ``gains set``; gains
+        not overridden are read from control.toml again."""
         for name in ("rigid", "kinematics"):
             self.__dict__.pop(name, None)
+        if not self._control_overridden:
+            self._control = None
 
     @property
     def backend_name(self) -> str:

@@ -20,7 +20,7 @@ def test_init_writes_exactly_the_repository_calibration(tmp_path):
     result = stewart(["init", str(folder), "--json"])
     assert result.code == 0, result.stderr
     assert json.loads(result.stdout) == {"status": "ok", "folder": str(folder),
-                                         "files": list(CALIBRATION_FILES)}
+                                         "files": list(CALIBRATION_FILES), "kept": []}
     assert sorted(p.name for p in folder.iterdir()) == sorted(
         p.name for p in (*CALIBRATION.glob("*.toml"), *CALIBRATION.glob("*.npz")))
     for name in CALIBRATION_FILES:
@@ -38,6 +38,20 @@ def test_init_refuses_to_overwrite_without_force(tmp_path):
     assert (folder / "platform.toml").read_text() == "# calibrated by hand\n"
     assert stewart(["init", str(folder), "--force"]).code == 0
     assert (folder / "platform.toml").read_bytes() == (CALIBRATION / "platform.toml").read_bytes()
+
+
+def test_init_adds_only_the_missing_files_to_a_calibrated_folder(tmp_path):
+    """A folder from before control.toml existed gains it; its calibrated files stay."""
+    folder = tmp_path / "cal"
+    assert stewart(["init", str(folder)]).code == 0
+    (folder / "platform.toml").write_text("# calibrated by hand\n")
+    (folder / "control.toml").unlink()
+    result = stewart(["init", str(folder), "--json"])
+    assert result.code == 0, result.stderr
+    data = json.loads(result.stdout)
+    assert data["files"] == ["control.toml"] and "platform.toml" in data["kept"]
+    assert (folder / "platform.toml").read_text() == "# calibrated by hand\n"
+    assert (folder / "control.toml").read_bytes() == (CALIBRATION / "control.toml").read_bytes()
 
 
 def test_init_writes_into_the_calibration_option_by_default(tmp_path):

@@ -23,15 +23,19 @@ def init(
     force: Annotated[bool, typer.Option("--force", help="Overwrite existing files.")] = False,
     json: JsonFlag = False,
 ) -> None:
-    """Write the default calibration (platform.toml, camera.toml, sim.toml, with comments)
-    into DIR; refuses to overwrite existing files without --force."""
+    """Write the default calibration (platform.toml, camera.toml, sim.toml, control.toml, with
+    comments) into DIR; without --force it keeps the files already there and writes only the
+    missing ones."""
     from stewart_cli.config import DEFAULT_CALIBRATION_DIR
-    from stewart_cli.data import write_default_calibration
+    from stewart_cli.data import CALIBRATION_FILES, write_default_calibration
 
     folder = folder or state(ctx).options.calibration_dir
     written = write_default_calibration(folder, force)
-    data = {"status": "ok", "folder": str(folder), "files": [p.name for p in written]}
+    names = [p.name for p in written]
+    kept = [name for name in CALIBRATION_FILES if name not in names]
+    data = {"status": "ok", "folder": str(folder), "files": names, "kept": kept}
     option = "" if folder == DEFAULT_CALIBRATION_DIR else f" --calibration {folder}"
     emit(json, data, lambda out: out.print(
-        f"wrote {', '.join(data['files'])} in {folder}; try 'stewart{option} demo', then run "
-        "the calibrate commands on a real platform"))
+        f"wrote {', '.join(names)} in {folder}"
+        + (f" (kept {', '.join(kept)})" if kept else "")
+        + f"; try 'stewart{option} demo', then run the calibrate commands on a real platform"))

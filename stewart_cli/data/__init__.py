@@ -11,8 +11,8 @@ from pathlib import Path
 
 from stewart_cli.errors import ConfigError
 
-CALIBRATION_FILES = ("platform.toml", "camera.toml", "sim.toml", "learned_ik.npz",
-                     "residual_ik.npz")
+CALIBRATION_FILES = ("platform.toml", "camera.toml", "sim.toml", "control.toml",
+                     "learned_ik.npz", "residual_ik.npz")
 
 
 def default_calibration() -> dict[str, bytes]:
@@ -22,13 +22,17 @@ def default_calibration() -> dict[str, bytes]:
 
 
 def write_default_calibration(folder: Path, force: bool = False) -> list[Path]:
-    """Write the default calibration into ``folder`` (created if needed). Refuses, with a
-    one-line ConfigError and nothing written, to overwrite existing files unless ``force``."""
+    """Write the default calibration into ``folder`` (created if needed). Without ``force``
+    it never overwrites: a folder holding some of the files gets only the missing ones (a
+    calibrated folder from an older stewart-cli gains control.toml), and one holding all of
+    them is a one-line ConfigError with nothing written."""
     if folder.exists() and not folder.is_dir():
         raise ConfigError(f"{folder}: is a file, not a folder; choose another DIR")
     files = default_calibration()
     existing = [name for name in files if (folder / name).exists()]
-    if existing and not force:
+    if not force:
+        files = {name: data for name, data in files.items() if name not in existing}
+    if not files:
         raise ConfigError(f"{folder}: already holds {', '.join(existing)}; nothing was "
                           "written (pass --force to overwrite them with the defaults: "
                           "calibrated values would be lost)")
