@@ -17,6 +17,7 @@ from stewart_cli.cli import (
     collect_cmds,
     config_cmds,
     doctor_cmd,
+    gains_cmds,
     init_cmd,
     kinematics_cmds,
     load_cmds,
@@ -145,5 +146,5 @@ def main_options(
 
 for module in (kinematics_cmds, motion_cmds, collect_cmds, config_cmds, motors_cmds,
                calibrate_cmds, perception_cmds, analysis_cmds, sim_cmds, doctor_cmd, init_cmd,
-               shell_cmd, sweep_cmd, load_cmds, replay_cmds):
+               shell_cmd, sweep_cmd, load_cmds, replay_cmds, gains_cmds):
     module.register(app)
