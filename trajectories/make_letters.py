@@ -1,7 +1,8 @@
 """Write the letter trajectory files: hello_world.toml, more_letters.toml and square.toml.
 
-Run ``python trajectories/make_letters.py`` after changing a stroke; tests/test_letters.py checks
-that the files are exactly what this script writes and that every letter keeps the rules below.
+Run ``python trajectories/make_letters.py`` after changing a stroke; tests/test_trajectory_file.py
+checks that the files are exactly what this script writes and that every letter keeps the rules
+below.
 
 Each letter is one continuous path (a puck cannot lift off the plate the way a pen does: where
 a pen would lift, the path goes back over a stroke it has drawn, e.g. E's bars), drawn in a box

@@ -1,10 +1,17 @@
-"""`stewart config show|check`: the calibration as loaded, and its validation."""
+"""`stewart config show|check`: the calibration as loaded, and its validation (with a
+trajectory file checked against it, before anything moves)."""
 
 from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING, Annotated, Any, Optional
 
 import typer
 
 from stewart_cli.cli.context import JsonFlag, emit, state
+
+if TYPE_CHECKING:
+    from stewart_cli.control.gains import ControlConfig
 
 
 def register(app: typer.Typer) -> None:
@@ -28,16 +35,29 @@ def show(ctx: typer.Context, json: JsonFlag = False) -> None:
     emit(json, data, render)
 
 
-def check(ctx: typer.Context, json: JsonFlag = False) -> None:
+def check(
+    ctx: typer.Context,
+    trajectory: Annotated[Optional[Path], typer.Option(  # noqa: UP045 - typer needs Optional
+        "--trajectory", metavar="FILE", help="Also check a trajectory file: its schema, and "
+        "every waypoint within control.toml's usable_radius_mm; prints a summary.")] = None,
+    segments: Annotated[Optional[list[str]], typer.Option(  # noqa: UP045
+        "--segment", metavar="NAME", help="With --trajectory: only the segments of this name "
+        "(repeatable).")] = None,
+    json: JsonFlag = False,
+) -> None:
     """Validate every calibration file present, as it is on disk now (in the shell too: an
-    edit made during the session is checked); exits 2 with the first problem."""
+    edit made during the session is checked); exits 2 with the first problem (3 for a
+    trajectory waypoint beyond the usable radius)."""
     from stewart_cli.config import PLATFORM_FILE
+    from stewart_cli.control.control_file import CONTROL_FILE, load_control_config
     from stewart_cli.perception.camera_config import CAMERA_FILE, load_camera_config
     from stewart_cli.session import Session
     from stewart_cli.sim.params import SIM_FILE, load_sim_config
 
     options = state(ctx).options
     folder = options.calibration_dir
+    if segments and trajectory is None:
+        raise typer.BadParameter("needs --trajectory FILE", param_hint="--segment")
     # not the shell's Session: it loaded the files when it opened
     config = Session(options).config  # ConfigError: file:line: field: problem, or home
     checked = [PLATFORM_FILE]
@@ -47,8 +67,44 @@ def check(ctx: typer.Context, json: JsonFlag = False) -> None:
     if (folder / SIM_FILE).exists():
         load_sim_config(folder / SIM_FILE)
         checked.append(SIM_FILE)
+    if (folder / CONTROL_FILE).exists() or trajectory is not None:
+        control = load_control_config(folder)
+        checked.append(CONTROL_FILE)
     data = {"ok": True, "calibration": str(folder), "files": checked,
             "created": config.meta.created, "produced_by": config.meta.produced_by}
-    emit(json, data, lambda out: out.print(
-        f"[green]ok[/]: {folder}: {', '.join(checked)} (platform.toml written "
-        f"{config.meta.created} by {config.meta.produced_by})"))
+    lines = [f"[green]ok[/]: {folder}: {', '.join(checked)} (platform.toml written "
+             f"{config.meta.created} by {config.meta.produced_by})"]
+    if trajectory is not None:
+        data["trajectory"] = _check_trajectory(trajectory, segments or [], control)
+        lines.append(_trajectory_lines(data["trajectory"]))
+    emit(json, data, lambda out: out.print("\n".join(lines)))
+
+
+def _check_trajectory(path: Path, names: list[str], control: ControlConfig) -> dict[str, Any]:
+    """Load, select and check a trajectory against the usable radius; its summary in mm, s."""
+    from stewart_cli.control.trajectory_file import (
+        check_reachable,
+        load_trajectory,
+        select_segments,
+        summarize,
+    )
+
+    loaded = select_segments(load_trajectory(path), names)
+    check_reachable(loaded, control.usable_radius)
+    rows = summarize(loaded)
+    return {"file": str(path), "name": loaded.name, "object": loaded.object,
+            "segments": [{"name": r.name, "waypoints": r.waypoints, "dwell_s": r.dwell_s,
+                          "max_radius_mm": r.max_radius * 1000.0, "duration_s": r.duration_s}
+                         for r in rows],
+            "waypoints": sum(r.waypoints for r in rows),
+            "max_radius_mm": max(r.max_radius for r in rows) * 1000.0,
+            "usable_radius_mm": control.usable_radius * 1000.0,
+            "duration_s": sum(r.duration_s for r in rows)}
+
+
+def _trajectory_lines(summary: dict[str, Any]) -> str:
+    letters = ", ".join(f"{s['name']} {s['waypoints']}" for s in summary["segments"])
+    return (f"[green]ok[/]: {summary['file']}: {summary['name']!r} for the {summary['object']}, "
+            f"{len(summary['segments'])} segments ({letters} waypoints), farthest waypoint "
+            f"{summary['max_radius_mm']:.1f} mm of {summary['usable_radius_mm']:.0f} mm usable, "
+            f"one trial {summary['duration_s'] / 60.0:.1f} min at its dwell")

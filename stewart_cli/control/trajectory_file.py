@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 import re
 import tomllib
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -113,6 +114,23 @@ def check_reachable(trajectory: Trajectory, usable_radius_m: float) -> None:
             f"{w_index + 1} at ({x:.1f}, {y:.1f}) mm is {radii[w_index] * 1000.0:.1f} mm from "
             f"the plate centre, beyond the usable radius of {usable_radius_m * 1000.0:.1f} mm "
             f"({USABLE_RADIUS_SOURCE}); nothing moved")
+
+
+@dataclass(frozen=True)
+class SegmentSummary:
+    """What an operator checks before tracing a segment."""
+
+    name: str
+    waypoints: int
+    dwell_s: float
+    max_radius: float  # m, farthest waypoint from the plate centre
+    duration_s: float  # one trial with --advance time: every waypoint held for its dwell
+
+
+def summarize(trajectory: Trajectory) -> list[SegmentSummary]:
+    return [SegmentSummary(s.name, len(s.waypoints), s.dwell_s,
+                           float(np.linalg.norm(s.waypoints, axis=1).max()),
+                           len(s.waypoints) * s.dwell_s) for s in trajectory.segments]
 
 
 def _where(trajectory: Trajectory, line: int | None = None) -> str:
