@@ -1,0 +1,117 @@
+"""`stewart gains show|set|save`: a shell session tuning and saving, and the refusals."""
+
+import json
+
+import pytest
+from typer.testing import CliRunner
+
+from stewart_cli.cli.context import CliState
+from stewart_cli.cli.shell_cmd import run_line
+from stewart_cli.control.control_file import CONTROL_FILE, UNITS
+from stewart_cli.session import SessionOptions
+
+from clirun import assert_contract, stewart, stewart_process
+from conftest import REPO
+
+
+def test_a_shell_session_sets_shows_and_saves_keeping_the_comments(calibration_copy):
+    path = calibration_copy / CONTROL_FILE
+    before = path.read_text()
+    script = ("gains set ball.inner.kp 0.8 --json\ngains show --json\n"
+              "gains show --object ball\ngains save --yes --json\ngains show --json\n")
+    result = stewart_process(["--calibration", str(calibration_copy), "shell"], cwd=REPO,
+                             stdin=script)
+    assert result.code == 0, result.stderr
+    set_, shown, saved, after = (json.loads(line) for line in result.stdout.splitlines()
+                                 if line.startswith("{"))
+    assert set_ == {"status": "ok", "path": "ball.inner.kp", "value": 0.8, "previous": 0.05,
+                    "unit": "deg/(mm/s)", "saved": False}
+    assert shown["values"]["ball.inner.kp"] == 0.8 and shown["values"]["puck.inner.kp"] == 0.05
+    assert shown["unsaved"] == {"ball.inner.kp": {"file": 0.05, "session": 0.8}}
+    assert shown["units"] == UNITS and list(shown["values"]) == list(UNITS)
+    assert "0.8*" in result.stdout and "not saved" in result.stdout  # the table marks it
+    assert saved["saved"] is True
+    assert saved["changes"] == {"ball.inner.kp": {"old": 0.05, "new": 0.8}}
+    assert after["unsaved"] == {} and after["values"]["ball.inner.kp"] == 0.8
+    text = path.read_text()
+    assert "kp = 0.8  # deg/(mm/s): proportional gain" in text
+    assert 'produced_by = "stewart gains save"' in text
+    kept = [line for line in before.splitlines() if line.lstrip().startswith("#")]
+    assert kept and all(line in text.splitlines() for line in kept)  # every comment line kept
+    assert len(text.splitlines()) == len(before.splitlines())
+
+
+def test_gains_set_applies_to_the_sessions_next_run_only(calibration_copy):
+    cli = CliState(SessionOptions(calibration_dir=calibration_copy))
+    with CliRunner().isolation() as (out, err, *_):
+        assert run_line(cli, "gains set puck.max_tilt_deg 6") == 0
+        assert cli.session.control.puck.max_tilt == pytest.approx(0.10472, rel=1e-4)
+        assert run_line(cli, "gains set puck.max_tilt_deg 99") == 2
+        assert "puck.max_tilt_deg = 99.0: Input should be less than or equal to 15" in (
+            err.getvalue().decode())
+        assert cli.session.control.puck.max_tilt == pytest.approx(0.10472, rel=1e-4)
+        assert run_line(cli, "gains save") == 2  # no terminal to ask on, no --yes
+        assert "run it on a terminal to confirm, or pass --yes" in err.getvalue().decode()
+    cli.close()
+    assert "max_tilt_deg = 4.0" in (calibration_copy / CONTROL_FILE).read_text()
+
+
+def test_outside_the_shell_set_needs_save(calibration_copy):
+    path = calibration_copy / CONTROL_FILE
+    before = path.read_text()
+    args = ["--calibration", str(calibration_copy), "gains", "set", "ball.inner.kp", "0.8",
+            "--json"]
+    refused = stewart(args)
+    assert_contract(refused, args)
+    assert refused.code == 2 and refused.stderr == (
+        "error: gains set changes the session's gains, and this command's session ends with "
+        f"it: run it in 'stewart shell', or add --save to write {path} (try 'stewart gains set "
+        "--help')\n")
+    assert path.read_text() == before
+    args = [*args, "--save", "--yes"]
+    written = stewart(args)
+    data = assert_contract(written, args)
+    assert written.code == 0 and data["saved"] is True and data["value"] == 0.8
+    assert "kp = 0.8  # deg/(mm/s)" in path.read_text()
+    nothing = stewart(["--calibration", str(calibration_copy), "gains", "save", "--json"])
+    assert nothing.code == 0 and json.loads(nothing.stdout)["saved"] is False
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["gains", "set", "ball.inner.kq", "1"], "error: ball.inner.kq: no such gain or limit; "
+     "the names are {ball|puck}.{outer|inner}.{kp|"),
+    (["gains", "set", "ball.inner.kp", "nan", "--save"],
+     "error: ball.inner.kp = nan: Input should be a finite number (got nan)"),
+    (["gains", "set", "ball.inner.kp", "--save", "--", "-1"],
+     "error: ball.inner.kp = -1.0: Input should be greater than 0 (got -1.0)"),
+    (["gains", "set", "ball.inner.kp", "fast"], "error: Invalid value for 'VALUE': Input should "
+     "be a valid number"),
+    (["gains", "show", "--object", "cube"], "error: Invalid value for '--object': choose one of "
+     "ball, puck (got 'cube')"),
+])
+def test_bad_paths_and_values_are_one_line_usage_errors(calibration_copy, args, message):
+    full = ["--calibration", str(calibration_copy), *args[:2], "--json", *args[2:]]
+    result = stewart(full)
+    assert_contract(result, full)
+    assert result.code == 2 and result.stderr.startswith(message), result.stderr
+
+
+def test_show_one_object_and_a_folder_without_control_toml(calibration_copy):
+    args = ["--calibration", str(calibration_copy), "gains", "show", "--object", "puck", "--json"]
+    data = assert_contract(stewart(args), args)
+    assert all(not p.startswith("ball.") for p in data["values"])
+    assert {"rate_hz", "puck.inner.kp"} <= set(data["values"])
+    (calibration_copy / CONTROL_FILE).unlink()
+    result = stewart(args)
+    assert_contract(result, args)
+    assert result.code == 2 and f"run 'stewart init {calibration_copy}'" in result.stderr
+
+
+def test_config_check_validates_control_toml(calibration_copy):
+    path = calibration_copy / CONTROL_FILE
+    path.write_text(path.read_text().replace("rate_hz = 100.0", "rate_hz = -100.0"))
+    args = ["--calibration", str(calibration_copy), "config", "check", "--json"]
+    result = stewart(args)
+    assert_contract(result, args)
+    assert result.code == 2 and result.stderr.startswith(f"error: {path}:14: rate_hz: Input "
+                                                         "should be greater than 0")
