@@ -102,9 +102,11 @@ def test_update_keeps_comments_and_stamps_meta(calibration_copy):
 
 def test_config_check_validates_every_calibration_file(calibration_copy):
     ok = stewart(["--calibration", str(calibration_copy), "config", "check", "--json"])
-    assert ok.code == 0 and '"files":["platform.toml","camera.toml","sim.toml"]' in ok.stdout
+    assert ok.code == 0 and ('"files":["platform.toml","camera.toml","sim.toml",'
+                             '"control.toml"]') in ok.stdout
     for name, old, new in (("camera.toml", "[image]", "[image]\nwidth = -1"),
-                           ("sim.toml", "[servo]", "[servo]\nbogus = 1")):
+                           ("sim.toml", "[servo]", "[servo]\nbogus = 1"),
+                           ("control.toml", "[ball.inner]", "[ball.inner]\nbogus = 1")):
         path = calibration_copy / name
         original = path.read_text()
         edit(path, old, new)
