@@ -8,6 +8,7 @@ are the file's (mm, deg, s), as ``gains show`` prints them.
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any, Optional
 
 import typer
@@ -133,7 +134,7 @@ def _save(cli: CliState, yes: bool, as_json: bool, extra: dict[str, Any]) -> Non
         f"wrote {', '.join(changes)} to {path} (comments kept, [meta] stamped)"))
 
 
-def _path(cli: CliState) -> Any:
+def _path(cli: CliState) -> Path:
     from stewart_cli.control.control_file import CONTROL_FILE
 
     return cli.options.calibration_dir / CONTROL_FILE
