@@ -15,14 +15,10 @@ from stewart_cli.analysis.motion import peak_rate
 from stewart_cli.config import load_platform_config
 from stewart_cli.control.runner import run
 from stewart_cli.control.sequence import Sequence
+from stewart_cli.datasets.sampling import RASTER_DEG, raster_joints
 from stewart_cli.errors import ConfigError, PlatformFault
 from stewart_cli.experiments.load import TwinPayload
-from stewart_cli.experiments.raster import (
-    RASTER_DEG,
-    RasterScan,
-    raster_joints,
-    wilson_interval,
-)
+from stewart_cli.experiments.raster import RasterScan, wilson_interval
 from stewart_cli.experiments.speed import SpeedParts
 from stewart_cli.recording import Recorder, read_recording
 from stewart_cli.sim.params import load_sim_config

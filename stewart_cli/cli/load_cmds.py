@@ -77,7 +77,7 @@ def load_test(
     buckled, no servo error. One recording per payload. On hardware the operator puts each
     payload on when asked. The whole raster takes about 5 s per combination and payload on
     the real platform (hours): --poses samples it."""
-    from stewart_cli.experiments.raster import raster_joints
+    from stewart_cli.datasets.sampling import raster_joints
 
     cli = state(ctx)
     order = _order(_payloads(payloads))

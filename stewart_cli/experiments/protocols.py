@@ -56,6 +56,10 @@ class Measurement:
     pose_count: int  # observations averaged
     time_s: float  # platform clock at the end of the window
     unix_time_s: float
+    drift: np.ndarray | None = None  # (6,) SI, window's second half minus its first (None: <4)
+    hardware_errors: int = 0  # Hardware Error Status bits seen during the visit, ORed
+    goal_miss: str | None = None  # servos held farther than the goal tolerance: which, how far
+    fault: str | None = None  # a platform fault the driver tolerated during the visit (buckle)
 
 
 R = TypeVar("R")

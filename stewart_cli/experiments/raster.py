@@ -2,10 +2,11 @@
 
 Paper, Workspace Analysis: 4096 combinations in a shuffled order (so slow drift, wear or heating
 does not line up with one joint's value), each held 3 s before its state is recorded, the
-platform returning to neutral after each. One visit is a controller (:class:`RasterVisit`:
-ramp under the speed limit, hold, measure the camera's pose over the end of the hold, back to
-neutral) and a scan is a sequence of them (:class:`RasterScan`), so every experiment that visits
-the raster (the load test's usable fraction, the workspace scan) shares this loop.
+platform returning to neutral after each. The visits are the one visit loop's
+(:class:`~stewart_cli.experiments.visits.VisitRunner`: ramp under the speed limit, one sleep
+through the hold, the camera over the end of it, back to neutral), and :class:`RasterScan`
+judges each measurement, so the load test's usable fraction and the workspace scan visit the
+raster the same way.
 
 A visit says whether the platform *holds* the combination: it stood still at the end of the
 hold (a stable equilibrium: drift below :data:`STEADY_MM` / :data:`STEADY_DEG` over the measured
@@ -20,7 +21,6 @@ hardware a fault latches the e-stop, and the runner stops there anyway.
 
 from __future__ import annotations
 
-import itertools
 import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -28,17 +28,15 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from stewart_cli.control.runner import Command, Tick
-from stewart_cli.control.sequence import Sequence
-from stewart_cli.errors import ConfigError, PlatformFault
-from stewart_cli.experiments.move import Move, MoveResult
-from stewart_cli.experiments.watch import Watch, Watched
+from stewart_cli.datasets.sampling import RASTER_DEG
+from stewart_cli.errors import PlatformFault
+from stewart_cli.experiments.protocols import Measurement, Visit, collection
+from stewart_cli.experiments.visits import VisitRunner, VisitTiming
 from stewart_cli.geometry import Pose
 
 if TYPE_CHECKING:
-    from stewart_cli.config import PlatformConfig
     from stewart_cli.platform.base import Platform
 
-RASTER_DEG = (0.0, 90.0, 180.0, 270.0)
 RASTER_SIZE = len(RASTER_DEG) ** 6
 HOLD_S = 3.0  # paper: each pose held 3 s before recording
 MEASURE_S = 1.0  # the end of the hold the pose and its drift are taken over (at most a third)
@@ -49,16 +47,11 @@ BUCKLED = "buckled"  # PlatformFault.fault of a strut past its critical load
 VERDICTS = ("usable", "buckled", "servo_error", "unseen", "unsteady")
 
 
-def raster_joints(config: PlatformConfig, seed: int = 0) -> np.ndarray:
-    """(4096, 6) rad, every raster combination once, in the seed's shuffled order."""
-    levels = np.radians(RASTER_DEG)
-    if levels.min() < config.joint_min - 1e-9 or levels.max() > config.joint_max + 1e-9:
-        raise ConfigError(
-            f"the raster needs joints {RASTER_DEG[0]:g} to {RASTER_DEG[-1]:g} deg; the limits "
-            f"allow {config.limits.joint_min_deg:g} to {config.limits.joint_max_deg:g} deg "
-            "(limits in platform.toml)")
-    grid = np.array(list(itertools.product(levels, repeat=6)))
-    return grid[np.random.default_rng(seed).permutation(len(grid))]
+def raster_timing(hold_s: float = HOLD_S) -> VisitTiming:
+    """The scan's visit: ``hold_s`` at the combination, its last third (at most
+    :data:`MEASURE_S`) measured, :data:`RETURN_SETTLE_S` at neutral."""
+    return VisitTiming(hold_s=hold_s, window_s=min(MEASURE_S, hold_s / 3.0),
+                       neutral_s=RETURN_SETTLE_S)
 
 
 @dataclass(frozen=True)
@@ -70,7 +63,16 @@ class VisitResult:
     drift: np.ndarray | None  # (6,) SI, mean of the window's second half minus its first's
     fault: str | None  # the tolerated fault during the visit (a buckle), if any
     failure: str | None  # a servo that ended off its goal (informative), if any
-    hardware_errors: int  # Hardware Error Status bits seen during the hold
+    hardware_errors: int  # Hardware Error Status bits seen during the visit
+
+    @classmethod
+    def of(cls, measurement: Measurement) -> VisitResult:
+        """A visit loop's measurement; its pose only when it saw enough frames to tell the
+        drift."""
+        seen = measurement.drift is not None
+        return cls(measurement.commanded, measurement.pose if seen else None,
+                   measurement.drift, measurement.fault, measurement.goal_miss,
+                   measurement.hardware_errors)
 
     @property
     def verdict(self) -> str:
@@ -96,53 +98,6 @@ class VisitResult:
         return {"joints_deg": [round(math.degrees(q), 4) for q in self.joints], "pose": pose,
                 "drift": drift, "verdict": self.verdict, "fault": self.fault,
                 "failure": self.failure}
-
-
-class RasterVisit:
-    """To one combination, hold and measure, back to neutral. Its result: a VisitResult."""
-
-    def __init__(self, joints: np.ndarray, neutral: np.ndarray, hold_s: float = HOLD_S):
-        self.joints = np.asarray(joints, dtype=float)
-        self._hold = Watch(Move(self.joints, settle_s=hold_s, fail_on_miss=False))
-        self._window_s = min(MEASURE_S, hold_s / 3.0)
-        self._sequence = Sequence([self._hold, Move(neutral, settle_s=RETURN_SETTLE_S,
-                                                    fail_on_miss=False)])
-        self._fault: str | None = None
-        self._result: VisitResult | None = None
-
-    @property
-    def result(self) -> VisitResult | None:
-        return self._result
-
-    def note_fault(self, fault: PlatformFault) -> None:
-        if self._fault is None:
-            self._fault = str(fault)
-
-    def start(self, platform: Platform, t: float) -> None:
-        self._sequence.start(platform, t)
-
-    def step(self, tick: Tick) -> Command:
-        command = self._sequence.step(tick)
-        if command.done:
-            watched = self._hold.result
-            assert isinstance(watched, Watched) and isinstance(watched.inner, MoveResult)
-            pose, drift = _steadiness(watched, self._window_s)
-            self._result = VisitResult(self.joints, pose, drift, self._fault,
-                                       watched.inner.failure, watched.hardware_errors)
-        return command
-
-
-def _steadiness(watched: Watched, seconds: float
-                ) -> tuple[np.ndarray | None, np.ndarray | None]:
-    """Mean pose over the last ``seconds`` and its drift (second half minus first half)."""
-    t, poses = watched.window(seconds)
-    if len(t) < 4:
-        return None, None
-    middle = t[0] + 0.5 * (t[-1] - t[0])
-    first, second = poses[t <= middle], poses[t > middle]
-    if not (len(first) and len(second)):
-        return None, None
-    return poses.mean(axis=0), second.mean(axis=0) - first.mean(axis=0)
 
 
 @dataclass(frozen=True)
@@ -184,33 +139,34 @@ def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, flo
 
 
 class RasterScan:
-    """Visit ``joints`` (rows, rad) one after the other, back to ``neutral`` after each."""
+    """Visit ``joints`` (rows, rad) one after the other, from ``neutral`` and back to it, each
+    measurement judged as it comes (:class:`VisitResult`)."""
 
     def __init__(self, joints: np.ndarray, neutral: np.ndarray, hold_s: float = HOLD_S):
-        self._visits = [RasterVisit(row, neutral, hold_s) for row in np.atleast_2d(joints)]
-        self._sequence = Sequence(self._visits)
+        rows = np.atleast_2d(np.asarray(joints, dtype=float))
+        self._planned = len(rows)
+        self._visits: list[VisitResult] = []
+        self._runner = VisitRunner(collection(rows, "raster"), neutral, raster_timing(hold_s),
+                                   self._judge, tolerate=(BUCKLED,))
 
     @property
     def result(self) -> ScanResult:
-        done = tuple(v.result for v in self._visits if v.result is not None)
-        return ScanResult(done, len(self._visits))
+        return ScanResult(tuple(self._visits), self._planned)
 
     @property
     def visited(self) -> int:
-        return sum(v.result is not None for v in self._visits)
+        return len(self._visits)
 
     def note_fault(self, fault: PlatformFault) -> bool:
         """The runner's ``tolerate``: a buckle marks the current visit and the scan goes on;
         any other fault stops it."""
-        current = self._sequence.current
-        if fault.fault != BUCKLED or not isinstance(current, RasterVisit):
-            return False
-        current.note_fault(fault)
-        return True
+        return self._runner.note_fault(fault)
 
     def start(self, platform: Platform, t: float) -> None:
-        self._sequence.start(platform, t)
+        self._runner.start(platform, t)
 
     def step(self, tick: Tick) -> Command:
-        return self._sequence.step(tick)
+        return self._runner.step(tick)
 
+    def _judge(self, visit: Visit, measurement: Measurement) -> None:
+        self._visits.append(VisitResult.of(measurement))

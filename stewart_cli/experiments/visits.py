@@ -1,6 +1,8 @@
 """Run a protocol (:mod:`~stewart_cli.experiments.protocols`) on the platform, as one run.
 
-:class:`VisitRunner` is the runner's Controller for every learned-IK experiment. For each visit
+:class:`VisitRunner` is the runner's Controller for every experiment that visits joint
+combinations: the scan and random collections, the learned-IK evaluation and closed loop, and
+the raster visits of the load test (:mod:`~stewart_cli.experiments.raster`). For each visit
 the protocol yields it ramps the joints there (minimum jerk under the calibrated speed limit,
 as `move` does), holds them, averages the camera over the end of the hold (the settle window),
 sends the measurement back to the protocol (with the joints the servos actually hold: under load
@@ -11,6 +13,14 @@ struts' hysteresis) is preceded by a ramp back to neutral and a dwell there; a c
 corrections start where the last one ended. The still parts of a hold are one ``wake_at`` each:
 a 3 s hold costs one sleep of the platform's clock, not 300 idle ticks, and the twin skips ahead
 instead of ticking.
+
+What a visit measured also says whether the platform held it: the drift of the pose over the
+settle window (second half minus first), the servos' Hardware Error Status bits seen during the
+visit, the servos that ended beyond the goal tolerance (informative: the visit goes on, the
+data keep the measured joints) and, for a run that expects some platform faults (the load
+test's buckles: ``tolerate``, given to the runner as ``tolerate=runner.note_fault``), the
+fault, marking the visit in progress: from the return to neutral that precedes it to its
+measurement. Any other fault ends the run.
 """
 
 from __future__ import annotations
@@ -24,7 +34,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from stewart_cli.control.runner import Command, Tick
-from stewart_cli.experiments.move import MIN_DURATION_S, MIN_JERK_PEAK
+from stewart_cli.errors import PlatformFault
+from stewart_cli.experiments.move import MIN_DURATION_S, MIN_JERK_PEAK, goal_miss_message
 from stewart_cli.experiments.protocols import Measurement, Visit
 from stewart_cli.platform.base import check_joint_limits
 
@@ -34,6 +45,7 @@ if TYPE_CHECKING:
 
 OnMeasurement = Callable[[Visit, Measurement], None]
 TO_DISPLAY = np.array([1000.0] * 3 + [180.0 / math.pi] * 3)
+MIN_DRIFT_FRAMES = 4  # frames in the settle window needed to tell its drift
 
 
 @dataclass(frozen=True)
@@ -54,11 +66,13 @@ class VisitsResult:
     outcome: Any  # the protocol's result once it has finished, else None
     goal_misses: int = 0  # visits whose servos held farther than limits.goal_tolerance_deg
     worst_miss_deg: float = 0.0  # the largest |measured - commanded| joint at a sample
+    faults_tolerated: int = 0  # platform faults the run expected and went on after
 
     def summary(self) -> dict[str, Any]:
         summary = getattr(self.outcome, "summary", None)
         return {"visits": self.visits, "goal_misses": self.goal_misses,
                 "worst_miss_deg": round(self.worst_miss_deg, 3),
+                "faults_tolerated": self.faults_tolerated,
                 "result": summary() if summary else None}
 
 
@@ -82,16 +96,18 @@ class _Ramp:
 class VisitRunner:
     """The Controller that runs a protocol's visits (module docstring); ``on_measurement`` sees
     each measurement as it is taken (progress, the dataset on disk). ``neutral_at_end``: ramp
-    back to neutral when the protocol is done (a collection) or stay (a closed-loop move)."""
+    back to neutral when the protocol is done (a collection) or stay (a closed-loop move).
+    ``tolerate``: the kinds of platform fault (``PlatformFault.fault``) the run expects."""
 
     def __init__(self, protocol: Generator[Visit, Measurement, Any], neutral: np.ndarray,
                  timing: VisitTiming = VisitTiming(), on_measurement: OnMeasurement | None = None,
-                 neutral_at_end: bool = True):
+                 neutral_at_end: bool = True, tolerate: tuple[str, ...] = ()):
         self.protocol = protocol
         self.neutral = np.asarray(neutral, dtype=float)
         self.timing = timing
         self.on_measurement = on_measurement
         self.neutral_at_end = neutral_at_end
+        self.tolerate = tolerate
         self._config: PlatformConfig | None = None
         self._visit: Visit | None = None  # None once the protocol is done
         # "back" (ramp to neutral) -> "dwell" -> "out" (ramp to the visit) -> "hold" -> "window"
@@ -105,11 +121,24 @@ class VisitRunner:
         self._outcome: Any = None
         self._misses = 0  # visits whose servos ended beyond the goal tolerance
         self._worst_miss = 0.0  # rad
+        self._errors = 0  # Hardware Error Status bits seen during the present visit
+        self._fault: str | None = None  # the tolerated fault of the present visit
+        self._tolerated = 0
 
     @property
     def result(self) -> VisitsResult:
         return VisitsResult(self._visits, self._outcome, self._misses,
-                            math.degrees(self._worst_miss))
+                            math.degrees(self._worst_miss), self._tolerated)
+
+    def note_fault(self, fault: PlatformFault) -> bool:
+        """The runner's ``tolerate``: an expected fault marks the visit in progress (none after
+        the last one: the final return) and the run goes on; any other ends it."""
+        if fault.fault not in self.tolerate:
+            return False
+        self._tolerated += 1
+        if self._visit is not None and self._fault is None:
+            self._fault = str(fault)
+        return True
 
     def start(self, platform: Platform, t: float) -> None:
         check_joint_limits(platform.config, self.neutral)
@@ -128,6 +157,8 @@ class VisitRunner:
         assert config is not None, "start() comes before step()"
         if self._phase == "done":
             return Command(done=True)
+        for bits in tick.joints.hardware_errors:
+            self._errors |= int(bits)
         if self._phase in ("back", "out"):
             if self._ramp is None:
                 goal = self.neutral if self._phase == "back" else self._visit_joints()
@@ -173,6 +204,7 @@ class VisitRunner:
         assert self._config is not None
         check_joint_limits(self._config, visit.joints)
         self._visit, self._ramp = visit, None
+        self._errors, self._fault = 0, None
         self._phase = "back" if visit.from_neutral and not self._at_neutral else "out"
 
     def _visit_joints(self) -> np.ndarray:
@@ -183,22 +215,42 @@ class VisitRunner:
     def _measure(self, tick: Tick, config: PlatformConfig) -> dict[str, Any]:
         visit = self._visit
         assert visit is not None
-        miss = float(np.max(np.abs(tick.joints.angles - visit.joints)))
-        self._worst_miss = max(self._worst_miss, miss)
-        self._misses += miss > config.goal_tolerance
-        poses = np.array(list(self._seen.values())) if self._seen else None
+        misses = np.abs(tick.joints.angles - visit.joints)
+        missed = [int(j) for j in np.flatnonzero(misses > config.goal_tolerance)]
+        self._worst_miss = max(self._worst_miss, float(misses.max()))
+        self._misses += bool(missed)
+        stamps = sorted(self._seen)
+        poses = np.array([self._seen[stamp] for stamp in stamps]) if stamps else None
         measurement = Measurement(
             commanded=visit.joints, measured_joints=np.array(tick.joints.angles),
             pose=None if poses is None else poses.mean(axis=0),
             pose_std=np.zeros(6) if poses is None else poses.std(axis=0),
             pose_count=0 if poses is None else len(poses), time_s=tick.t,
-            unix_time_s=time.time())
+            unix_time_s=time.time(), drift=_drift(np.array(stamps), poses),
+            hardware_errors=self._errors,
+            goal_miss=goal_miss_message(missed, misses, config) if missed else None,
+            fault=self._fault)
         self._visits += 1
         if self.on_measurement is not None:
             self.on_measurement(visit, measurement)
         self._pending = measurement
         shown = None if measurement.pose is None else [
             round(v, 4) for v in (measurement.pose * TO_DISPLAY).tolist()]
-        return {"event": "sample", "source": visit.source, "pose_mm_deg": shown,
-                "joints_deg": [round(math.degrees(q), 4) for q in visit.joints],
-                "observations": measurement.pose_count}
+        event = {"event": "sample", "source": visit.source, "pose_mm_deg": shown,
+                 "joints_deg": [round(math.degrees(q), 4) for q in visit.joints],
+                 "observations": measurement.pose_count}
+        flags = {"fault": measurement.fault, "goal_miss": measurement.goal_miss,
+                 "hardware_errors": measurement.hardware_errors}
+        return {**event, **{key: value for key, value in flags.items() if value}}
+
+
+def _drift(stamps: np.ndarray, poses: np.ndarray | None) -> np.ndarray | None:
+    """The settle window's mean pose over its second half minus over its first (by capture
+    time): how far the plate still moved; None with too few frames to tell."""
+    if poses is None or len(stamps) < MIN_DRIFT_FRAMES:
+        return None
+    middle = stamps[0] + 0.5 * (stamps[-1] - stamps[0])
+    first, second = poses[stamps <= middle], poses[stamps > middle]
+    if not (len(first) and len(second)):
+        return None
+    return second.mean(axis=0) - first.mean(axis=0)
