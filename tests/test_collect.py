@@ -124,3 +124,13 @@ def test_collection_is_recorded_with_a_sample_event_per_pose(tmp_path):
     assert recording.result["loop"]["slept"] > 200  # the holds are slept, not ticked
     config = load_platform_config(CALIBRATION)
     assert config.joint_min <= recording.joint_commands().values.min()
+
+
+def test_the_datasets_wear_is_the_global_wear_hours(tmp_path):
+    out = tmp_path / "worn.parquet"
+    result = stewart(["--no-record", "--wear-hours", "120", "collect", "--random", "2",
+                      "--hold", "0.5", "--out", str(out), "--json"])
+    assert result.code == 0, result.stderr
+    np.testing.assert_array_equal(read_dataset(out).wear_hours, 120.0)
+    local = stewart(["--no-record", "scan", "--limit", "1", "--wear-hours", "120", "--json"])
+    assert local.code == 2 and "--wear-hours" in local.stderr  # the global option only

@@ -31,10 +31,6 @@ PAYLOAD = Annotated[Optional[float], number_option(  # noqa: UP045
     "--payload-kg", low=0.0, high=10.0, unit="kg",
     help="Payload on the plate, recorded with every sample (the twin carries it). Default: the "
     "twin's own; 0 on hardware.")]
-WEAR = Annotated[Optional[float], number_option(  # noqa: UP045
-    "--wear-hours", low=0.0, high=100_000.0, unit="h",
-    help="Operating hours of the struts, recorded with every sample. Default: the twin's own; "
-    "0 on hardware.")]
 
 
 def register(app: typer.Typer) -> None:
@@ -53,7 +49,6 @@ def scan(
     resume: RESUME = None,
     out: OUT = None,
     payload_kg: PAYLOAD = None,
-    wear_hours: WEAR = None,
     json: JsonFlag = False,
 ) -> None:
     """The paper's workspace scan: every combination of 0, 90, 180 and 270 deg over the six
@@ -68,7 +63,7 @@ def scan(
 
     cli = state(ctx)
     result = _collect(cli, raster_plan(cli.session.config, seed, limit), hold, resume, out,
-                      payload_kg, wear_hours, "stewart scan", f"stewart scan --seed {seed}",
+                      payload_kg, "stewart scan", f"stewart scan --seed {seed}",
                       json)
     dataset = result.dataset
     poses = dataset.pose[dataset.seen]
@@ -110,7 +105,6 @@ def collect(
     resume: RESUME = None,
     out: OUT = None,
     payload_kg: PAYLOAD = None,
-    wear_hours: WEAR = None,
     json: JsonFlag = False,
 ) -> None:
     """Random samples of the control space (the paper's 5904 beside the raster): each random
@@ -119,14 +113,14 @@ def collect(
 
     cli = state(ctx)
     result = _collect(cli, random_plan(cli.session.config, random, seed), hold, resume, out,
-                      payload_kg, wear_hours, "stewart collect",
+                      payload_kg, "stewart collect",
                       f"stewart collect --random {random} --seed {seed}", json)
     emit(json, _summary(result), lambda out: _render_summary(out, result))
 
 
 def _collect(cli: CliState, plan: CollectionPlan, hold: float, resume: Path | None,
-             out: Path | None, payload_kg: float | None, wear_hours: float | None,
-             producer: str, again: str, as_json: bool) -> CollectionResult:
+             out: Path | None, payload_kg: float | None, producer: str, again: str,
+             as_json: bool) -> CollectionResult:
     """Check everything, then run the collection with a progress bar."""
     from stewart_cli.datasets.dataset import DatasetMeta, now_iso, read_dataset
     from stewart_cli.experiments.collect import collect, resume_check
@@ -156,7 +150,7 @@ def _collect(cli: CliState, plan: CollectionPlan, hold: float, resume: Path | No
                            twin_hash=identity.twin_hash, created=now_iso(), produced_by=producer,
                            hold_s=hold, settle_window_s=timing.window_s, details=plan.details)
     platform = session.platform
-    payload, wear = _platform_state(platform, payload_kg, wear_hours)
+    payload, wear = _platform_state(platform, payload_kg)
     typer.echo(f"dataset: {path} (if interrupted: {again} --resume {path})", err=True)
     done = 0 if earlier is None else len(earlier)
     with recorder_for(cli, "scan" if plan.kind == "raster" else "collect",
@@ -167,17 +161,15 @@ def _collect(cli: CliState, plan: CollectionPlan, hold: float, resume: Path | No
                        lambda count, total: update(completed=count))
 
 
-def _platform_state(platform: Any, payload_kg: float | None, wear_hours: float | None
-                    ) -> tuple[float, float]:
-    """The payload and wear to record: the twin's own (set from the options when given), or
-    the options' on hardware (0 when not given)."""
+def _platform_state(platform: Any, payload_kg: float | None) -> tuple[float, float]:
+    """The payload and wear to record: the twin's own (its payload set from --payload-kg when
+    given, its wear from the global --wear-hours), or on hardware --payload-kg (0 when not
+    given) and no wear (real struts' hours are not tracked)."""
     if hasattr(platform, "payload_kg") and hasattr(platform, "wear_hours"):  # the twin
         if payload_kg is not None:
             platform.payload_kg = payload_kg
-        if wear_hours is not None:
-            platform.wear_hours = wear_hours
         return platform.payload_kg, platform.wear_hours
-    return payload_kg or 0.0, wear_hours or 0.0
+    return payload_kg or 0.0, 0.0
 
 
 def _summary(result: CollectionResult) -> dict[str, Any]:
