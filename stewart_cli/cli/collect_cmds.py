@@ -154,7 +154,7 @@ def _collect(cli: CliState, plan: CollectionPlan, hold: float, resume: Path | No
     typer.echo(f"dataset: {path} (if interrupted: {again} --resume {path})", err=True)
     done = 0 if earlier is None else len(earlier)
     with recorder_for(cli, "scan" if plan.kind == "raster" else "collect",
-                      dataset=str(path)) as recorder, \
+                      dataset=str(path.absolute())) as recorder, \
             progress_bar(f"{plan.kind} samples", len(plan.samples), as_json) as update:
         update(completed=done)
         return collect(platform, plan, path, meta, timing, earlier, payload, wear, recorder,

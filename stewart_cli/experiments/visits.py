@@ -67,12 +67,13 @@ class VisitsResult:
     goal_misses: int = 0  # visits whose servos held farther than limits.goal_tolerance_deg
     worst_miss_deg: float = 0.0  # the largest |measured - commanded| joint at a sample
     faults_tolerated: int = 0  # platform faults the run expected and went on after
+    seen: int = 0  # visits whose measurement has a pose (the camera saw the plate)
 
     def summary(self) -> dict[str, Any]:
         summary = getattr(self.outcome, "summary", None)
         return {"visits": self.visits, "goal_misses": self.goal_misses,
                 "worst_miss_deg": round(self.worst_miss_deg, 3),
-                "faults_tolerated": self.faults_tolerated,
+                "faults_tolerated": self.faults_tolerated, "seen": self.seen,
                 "result": summary() if summary else None}
 
 
@@ -124,11 +125,13 @@ class VisitRunner:
         self._errors = 0  # Hardware Error Status bits seen during the present visit
         self._fault: str | None = None  # the tolerated fault of the present visit
         self._tolerated = 0
+        self._seen_visits = 0
 
     @property
     def result(self) -> VisitsResult:
         return VisitsResult(self._visits, self._outcome, self._misses,
-                            math.degrees(self._worst_miss), self._tolerated)
+                            math.degrees(self._worst_miss), self._tolerated,
+                            self._seen_visits)
 
     def note_fault(self, fault: PlatformFault) -> bool:
         """The runner's ``tolerate``: an expected fault marks the visit in progress (none after
@@ -231,6 +234,7 @@ class VisitRunner:
             goal_miss=goal_miss_message(missed, misses, config) if missed else None,
             fault=self._fault)
         self._visits += 1
+        self._seen_visits += measurement.pose is not None
         if self.on_measurement is not None:
             self.on_measurement(visit, measurement)
         self._pending = measurement

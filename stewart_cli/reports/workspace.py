@@ -1,0 +1,148 @@
+"""scan: the paper's workspace analysis of a raster scan (`stewart scan`), reported as its
+point clouds of the reached poses (position and orientation), the bounds per axis beside the
+paper's Table "Workspace Limits", and the correlation between the axes (Table "Workspace
+Correlation"), computed by :mod:`stewart_cli.analysis.workspace` as `stewart scan` prints them.
+
+The poses are the scan's dataset (named in ``meta/run`` → ``dataset``) when that file is there:
+it holds every sample, those of earlier runs a ``--resume`` continued included; otherwise the
+recording's own ``sample`` events (this run's samples, to 0.1 um and 0.1 mdeg). The headline,
+from the result alone, counts the poses.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from stewart_cli.errors import ConfigError
+from stewart_cli.geometry import POSE_FIELDS_MM_DEG
+from stewart_cli.recording import Recording, schema
+from stewart_cli.reports import markdown
+from stewart_cli.reports.registry import Headline, KindReport, Section
+
+FROM_DISPLAY = np.array([1e-3] * 3 + [math.pi / 180.0] * 3)
+MIN_CLOUD = 5  # poses for a point cloud (its hull needs four that are not coplanar)
+MIN_CORRELATION = 3
+# The paper's Table "Workspace Limits", in mm and degrees: axis -> (minimum, maximum).
+PAPER_LIMITS = {"x_mm": (-60.0, 60.0), "y_mm": (-56.0, 61.0), "z_mm": (237.0, 316.0),
+                "roll_deg": (-15.5, 18.6), "pitch_deg": (-18.2, 16.0),
+                "yaw_deg": (-14.8, 14.4)}
+
+
+def headline(meta: Mapping[str, Any], result: Mapping[str, Any] | None) -> Headline | None:
+    visits = (result or {}).get("result")
+    if not isinstance(visits, dict) or "visits" not in visits:
+        return None
+    return {"poses": visits["visits"], "seen": visits.get("seen"),
+            "goal_misses": visits.get("goal_misses"), "dataset": meta.get("dataset")}
+
+
+def describe(figures: Headline) -> str:
+    text = f"{figures['poses']} raster poses"
+    if figures["seen"] is not None:
+        text += f", {figures['seen']} seen"
+    if figures["goal_misses"]:
+        text += f", {figures['goal_misses']} off their goals"
+    return text
+
+
+def scan_poses(recording: Recording) -> tuple[np.ndarray, str]:
+    """(N, 6) SI poses the camera measured, and where they come from (the dataset file, or
+    the recording's events)."""
+    dataset = recording.meta.get("dataset")
+    if dataset and Path(dataset).is_file():
+        from stewart_cli.datasets.dataset import read_dataset
+
+        try:
+            data = read_dataset(Path(dataset))
+        except ConfigError:
+            pass  # unreadable now: the recording's own samples
+        else:
+            return data.pose[data.seen], f"dataset {dataset}"
+    rows = [event.data["pose_mm_deg"] for event in recording.events()
+            if event.data.get("event") == "sample" and event.data.get("pose_mm_deg")]
+    poses = np.array(rows, dtype=float).reshape(-1, 6) * FROM_DISPLAY
+    return poses, "the recording's sample events"
+
+
+def metrics(recording: Recording) -> dict[str, Any]:
+    from stewart_cli.analysis.workspace import axis_correlation, workspace_bounds
+
+    poses, source = scan_poses(recording)
+    return {"headline": headline(recording.meta, recording.result), "poses": len(poses),
+            "source": source,
+            "workspace_bounds": workspace_bounds(poses) if len(poses) else None,
+            "correlation": (axis_correlation(poses) if len(poses) >= MIN_CORRELATION
+                            else None)}
+
+
+def table(figures: dict[str, Any]) -> tuple[str, list[str], list[list[Any]]] | None:
+    bounds = figures.get("workspace_bounds")
+    if not bounds:
+        return None
+    return (f"workspace limits over {figures['poses']} poses", *_bounds_table(bounds))
+
+
+def _bounds_table(bounds: Mapping[str, Mapping[str, float]]
+                  ) -> tuple[list[str], list[list[Any]]]:
+    columns = ["axis", "minimum", "maximum", "total", "paper minimum", "paper maximum",
+               "paper total"]
+    rows = []
+    for axis in POSE_FIELDS_MM_DEG:
+        low, high = PAPER_LIMITS[axis]
+        b = bounds[axis]
+        rows.append([axis, b["min"], b["max"], b["total"], low, high, high - low])
+    return columns, rows
+
+
+def section(recordings: Sequence[Recording], out: Path) -> Section:
+    from stewart_cli.analysis.workspace import (
+        axis_correlation,
+        plot_point_clouds,
+        workspace_bounds,
+    )
+
+    blocks = ["The poses the camera measured at the end of each raster visit: the point clouds "
+              "of position and orientation, the range per axis (mm and degrees) beside the "
+              "paper's Table \"Workspace Limits\" (its scan of all 4096 combinations on "
+              "broken-in struts), and the correlation between the axes (the paper: x with "
+              "pitch 0.78, y with roll -0.70, the rest within 0.2)."]
+    figures = []
+    for recording in recordings:
+        poses, source = scan_poses(recording)
+        name = recording.path.name
+        if not len(poses):
+            blocks.append(f"**{name}**: no pose was measured ({markdown.NOT_MEASURED}).")
+            continue
+        blocks.append(f"**{name}**: {len(poses)} poses, from {source}.")
+        columns, rows = _bounds_table(workspace_bounds(poses))
+        blocks.append(markdown.table(columns, rows, 1))
+        if len(poses) >= MIN_CORRELATION:
+            correlation = axis_correlation(poses)
+            axes = list(correlation)
+            blocks.append("Correlation between the axes:\n\n" + markdown.table(
+                ["", *axes], [[row, *(correlation[row][col] for col in axes)]
+                              for row in axes]))
+        if len(poses) >= MIN_CLOUD:
+            figure = f"{recording.path.stem}_workspace.png"
+            plot_point_clouds(poses, out / figure, title=recording.path.stem)
+            figures.append(out / figure)
+            blocks.append(markdown.figure(figure, f"{name}: the reached positions (mm) and "
+                                          "orientations (deg), with their convex hulls"))
+    return Section(REPORT.title, "\n\n".join(blocks), tuple(figures))
+
+
+REPORT = KindReport(
+    kinds=("scan",),
+    title="Workspace (raster scan)",
+    headline=headline,
+    describe=describe,
+    metrics=metrics,
+    section=section,
+    entities=(schema.EVENTS,),
+    table=table,
+)
