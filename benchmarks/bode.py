@@ -28,6 +28,7 @@ import time
 import numpy as np
 
 from stewart_cli.analysis.bode import BodeResult, bode
+from stewart_cli.analysis.synthetic import PAPER_FREQUENCIES_HZ as FREQUENCIES
 from stewart_cli.analysis.synthetic import (
     Response,
     Sampling,
@@ -38,7 +39,6 @@ from stewart_cli.analysis.synthetic import (
     second_order,
 )
 
-FREQUENCIES = np.geomspace(0.1, 30.0, 30)
 SAMPLING = Sampling(rate=100.0, jitter=0.002, noise=0.01, latency=0.008, min_periods=3.0,
                     min_duration=5.0)
 SEEDS = range(20)

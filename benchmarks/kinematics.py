@@ -19,6 +19,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from targets import print_targets, timed
 
 from stewart_cli.config import load_platform_config
 from stewart_cli.geometry import Pose
@@ -52,7 +53,7 @@ def main() -> None:
 
     batch = np.vstack([workspace_poses(kin, 25_000, seed=s) for s in range(4)])[:100_000]
     kin.ik_batch(batch)  # warm
-    best = min(_timed(lambda: kin.ik_batch(batch)) for _ in range(7))
+    best = min(timed(lambda: kin.ik_batch(batch)) for _ in range(7))
     batch_rate = len(batch) / best
 
     joints = [kin.ik(p).joints for p in poses[:300]]
@@ -61,25 +62,16 @@ def main() -> None:
     fk_err = max(float(np.max(np.abs(kin.fk(q).pose.as_array() - p.as_array())))
                  for q, p in zip(joints, poses, strict=False))
 
-    help_s = statistics.median(_timed(lambda: subprocess.run(
+    help_s = statistics.median(timed(lambda: subprocess.run(
         [sys.executable, "-m", "stewart_cli", "--help"], capture_output=True, check=True))
         for _ in range(5))
 
     figures = {"ik_single_us": round(ik_us, 2), "ik_batch_poses_per_s": round(batch_rate, -3),
                "fk_single_us": round(fk_us, 1), "help_startup_s": round(help_s, 3)}
-    print(f"{'figure':24s}{'value':>14s}   target")
-    for key, value in figures.items():
-        op, bound = TARGETS[key]
-        met = value <= bound if op == "<=" else value >= bound
-        print(f"{key:24s}{value:>14,.6g}   {op} {bound:g}  {'ok' if met else 'MISSED'}")
+    print_targets(figures, TARGETS)
     print(f"FK worst pose error over {len(joints)} poses: {fk_err:.2e} (m and rad)")
     print(json.dumps(figures))
 
-
-def _timed(call) -> float:  # noqa: ANN001
-    start = time.perf_counter()
-    call()
-    return time.perf_counter() - start
 
 
 if __name__ == "__main__":

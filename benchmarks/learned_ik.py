@@ -33,6 +33,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from targets import print_targets, timed
 
 from stewart_cli.config import load_platform_config
 from stewart_cli.datasets.dataset import read_dataset, read_datasets
@@ -96,7 +97,7 @@ def inference(kinematics: LearnedKinematics, poses: np.ndarray) -> tuple[float, 
     single_us = min(statistics.median(per_call_us(p) for p in single) for _ in range(3))
     batch = np.resize(poses, (100_000, 6))
     kinematics.ik_batch(batch)
-    best = min(_timed(lambda: kinematics.ik_batch(batch)) for _ in range(7))
+    best = min(timed(lambda: kinematics.ik_batch(batch)) for _ in range(7))
     return single_us, len(batch) / best
 
 
@@ -162,19 +163,10 @@ def main() -> None:
         "calibrated_home_error_mm": None,
         "poses": table.poses, "refused": result.refused,
     }
-    print(f"{'figure':24s}{'value':>14s}   target")
-    for key, (op, bound) in TARGETS.items():
-        value = figures[key]
-        met = value <= bound if op == "<=" else value >= bound
-        print(f"{key:24s}{value:>14,.6g}   {op} {bound:g}  {'ok' if met else 'MISSED'}")
+    print_targets(figures, TARGETS)
     print("calibrated_home_error_mm: not measured (calibrate rigid needs the twin's fit)")
     print(json.dumps(figures))
 
-
-def _timed(call) -> float:  # noqa: ANN001
-    start = time.perf_counter()
-    call()
-    return time.perf_counter() - start
 
 
 if __name__ == "__main__":

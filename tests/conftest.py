@@ -17,6 +17,17 @@ REPO = Path(__file__).resolve().parents[1]
 CALIBRATION = REPO / "calibration"
 
 
+
+def sdk_latency_calibration(tmp_path: Path) -> Path:
+    """A calibration folder with the shipped platform.toml and the SDK's default 16 ms latency
+    timer: the emulated bus shares two cores (and in-process the GIL) with the SDK's busy-poll."""
+    from stewart_cli.config import update_toml
+
+    folder = tmp_path / "calibration"
+    folder.mkdir()
+    shutil.copy(CALIBRATION / "platform.toml", folder / "platform.toml")
+    update_toml(folder / "platform.toml", {("servos", "latency_timer_ms"): 16}, "tests")
+    return folder
 @pytest.fixture(autouse=True)
 def state_dir(tmp_path_factory: pytest.TempPathFactory, monkeypatch: pytest.MonkeyPatch) -> Path:
     """Each test its own e-stop latches and port locks (subprocesses inherit the variable)."""

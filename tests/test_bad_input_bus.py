@@ -3,27 +3,22 @@
 from __future__ import annotations
 
 import json
-import shutil
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 
-from stewart_cli.config import load_platform_config, update_toml
+from stewart_cli.config import load_platform_config
 from stewart_cli.dynamixel.emulator import EmulatedBus
 
 from clirun import assert_contract, stewart
-from conftest import CALIBRATION
+from conftest import sdk_latency_calibration
 
 
 @pytest.fixture
 def calibration(tmp_path: Path) -> Path:
     """The calibration with the SDK's default 16 ms latency (the emulator shares the GIL)."""
-    folder = tmp_path / "calibration"
-    folder.mkdir()
-    shutil.copy(CALIBRATION / "platform.toml", folder / "platform.toml")
-    update_toml(folder / "platform.toml", {("servos", "latency_timer_ms"): 16}, "tests")
-    return folder
+    return sdk_latency_calibration(tmp_path)
 
 
 @pytest.fixture

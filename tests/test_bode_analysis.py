@@ -13,6 +13,7 @@ from stewart_cli.analysis.crossings import bandwidth, phase_crossing, unwrap_pha
 from stewart_cli.analysis.figures import plot_bode
 from stewart_cli.analysis.sweep import Sweep, SweepBlock
 from stewart_cli.analysis.sweep_csv import load_sweep_csv, write_sweep_csv
+from stewart_cli.analysis.synthetic import PAPER_FREQUENCIES_HZ as FREQUENCIES
 from stewart_cli.analysis.synthetic import (
     Sampling,
     analytic_bode,
@@ -22,7 +23,6 @@ from stewart_cli.analysis.synthetic import (
     second_order,
 )
 
-FREQUENCIES = np.geomspace(0.1, 30.0, 30)  # the paper's sweep
 LATENCY = 0.008
 PAPER_RANGE = FREQUENCIES <= 15.0
 TWO_MODES = modes([(0.6, 4.0, 0.15), (0.4, 20.0, 0.1)], dead_time=0.005)

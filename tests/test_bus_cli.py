@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import shutil
 import subprocess
 import sys
 import time
@@ -15,23 +14,19 @@ import pytest
 
 from stewart_cli.cli.doctor_cmd import latency_timer_check
 from stewart_cli.cli.main import run
-from stewart_cli.config import load_platform_config, today, update_toml
+from stewart_cli.config import load_platform_config, today
 from stewart_cli.dynamixel.control_table import HardwareError
 from stewart_cli.dynamixel.driver import DynamixelBus
 from stewart_cli.dynamixel.emulator import EmulatedBus
 
-ROOT = Path(__file__).parents[1]
+from conftest import sdk_latency_calibration
 
 
 @pytest.fixture
 def calibration(tmp_path: Path) -> Path:
     """A copy of the calibration (commands rewrite it) with the SDK's default 16 ms latency:
     the emulator here shares the GIL and two cores with the SDK's busy-poll."""
-    folder = tmp_path / "calibration"
-    folder.mkdir()
-    shutil.copy(ROOT / "calibration" / "platform.toml", folder / "platform.toml")
-    update_toml(folder / "platform.toml", {("servos", "latency_timer_ms"): 16}, "tests")
-    return folder
+    return sdk_latency_calibration(tmp_path)
 
 
 @pytest.fixture

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import math
-import shutil
 import subprocess
 import sys
 import threading
@@ -17,7 +16,7 @@ import numpy as np
 import pytest
 
 from stewart_cli.cli.main import run
-from stewart_cli.config import PlatformConfig, load_platform_config, update_toml
+from stewart_cli.config import PlatformConfig, load_platform_config
 from stewart_cli.dynamixel.control_table import HardwareError
 from stewart_cli.dynamixel.emulator import EmulatedBus
 from stewart_cli.errors import PlatformFault
@@ -28,18 +27,14 @@ from stewart_cli.platform.hardware import HardwarePlatform
 from stewart_cli.recording import Recorder, read_recording
 from stewart_cli.sim.platform import SimPlatform
 
-ROOT = Path(__file__).parents[1]
+from conftest import sdk_latency_calibration
 
 
 @pytest.fixture
 def calibration(tmp_path: Path) -> Path:
     """The repository's calibration with the SDK's default 16 ms latency timer: the emulator
     shares two cores (and here the GIL) with the SDK's busy-poll."""
-    folder = tmp_path / "calibration"
-    folder.mkdir()
-    shutil.copy(ROOT / "calibration" / "platform.toml", folder / "platform.toml")
-    update_toml(folder / "platform.toml", {("servos", "latency_timer_ms"): 16}, "tests")
-    return folder
+    return sdk_latency_calibration(tmp_path)
 
 
 def _config(calibration: Path, on_fault: str = "hold") -> PlatformConfig:

@@ -19,6 +19,7 @@ from stewart_cli.analysis.crossings import bandwidth, phase_crossing
 from stewart_cli.analysis.sweep import Sweep, SweepBlock
 
 Response = Callable[[np.ndarray], np.ndarray]
+PAPER_FREQUENCIES_HZ = np.geomspace(0.1, 30.0, 30)  # the paper's sweep, what the references use
 
 
 def delay(seconds: float) -> Response:
