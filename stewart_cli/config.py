@@ -10,6 +10,7 @@ line and the field, and what is allowed. Updates (calibration commands) go throu
 from __future__ import annotations
 
 import datetime as dt
+import json
 import math
 import re
 import tomllib
@@ -272,6 +273,26 @@ def validate_model(data: dict[str, Any], model: type[M], path: Path, text: str) 
         return model.model_validate(data)
     except ValidationError as exc:
         raise ConfigError(describe_validation_error(exc, path, text)) from None
+
+
+def validate_json_meta(raw: bytes, model: type[M], path: Path, what: str, schema_version: int,
+                       not_json: str) -> M:
+    """A file's JSON metadata document (a dataset's, a model's) as ``model``: one-line errors
+    naming the file for text that is not JSON (``not_json`` says what), another ``what``
+    schema version, or the first field that does not validate."""
+    try:
+        data = json.loads(raw)
+    except (ValueError, UnicodeDecodeError):
+        raise ConfigError(f"{path}: {not_json}") from None
+    if isinstance(data, dict) and data.get("schema_version", schema_version) != schema_version:
+        raise ConfigError(f"{path}: {what} schema {data['schema_version']!r}; this version "
+                          f"reads schema {schema_version}")
+    try:
+        return model.model_validate(data)
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        where = ".".join(str(p) for p in err["loc"]) or "(top level)"
+        raise ConfigError(f"{path}: metadata {where}: {err['msg']}") from None
 
 
 def describe_validation_error(exc: ValidationError, path: Path, text: str) -> str:

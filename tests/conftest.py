@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
 import shutil
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -36,6 +38,13 @@ def state_dir(tmp_path_factory: pytest.TempPathFactory, monkeypatch: pytest.Monk
     return folder
 
 
+
+@contextlib.contextmanager
+def module_state_dir(factory: pytest.TempPathFactory) -> Iterator[None]:
+    """What ``state_dir`` gives each test, for a module-scoped fixture's runs."""
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv(STATE_DIR_ENV, str(factory.mktemp("state")))
+        yield
 @pytest.fixture(scope="session")
 def config() -> PlatformConfig:
     return load_platform_config(CALIBRATION)

@@ -22,7 +22,7 @@ from stewart_cli.recording import Recorder, read_recording
 from stewart_cli.recording.schema import SCHEMA_VERSION
 
 from clirun import assert_contract, stewart, stewart_process
-from conftest import CALIBRATION
+from conftest import CALIBRATION, module_state_dir
 
 SERVO_TICK_DEG = 360.0 / 4096
 
@@ -47,8 +47,7 @@ def runs(tmp_path_factory: pytest.TempPathFactory) -> dict:
     """One run of each kind on main (move, home, demo; the demo with seed 7 and struts worn
     120 h), in one folder."""
     folder = tmp_path_factory.mktemp("runs")
-    with pytest.MonkeyPatch.context() as patch:
-        patch.setenv("STEWART_STATE_DIR", str(tmp_path_factory.mktemp("state")))
+    with module_state_dir(tmp_path_factory):
         made = {"move": ok(["--runs", str(folder), "move", "--x", "10", "--roll", "3",
                             "--json"]),
                 "home": ok(["--runs", str(folder), "home", "--json"]),
@@ -406,8 +405,7 @@ def characterisation(tmp_path_factory: pytest.TempPathFactory) -> dict:
     """Quick runs of the characterisation kinds on main: a sweep, a speed test, a load test."""
     folder = tmp_path_factory.mktemp("characterise")
     runs = ["--runs", str(folder)]
-    with pytest.MonkeyPatch.context() as patch:
-        patch.setenv("STEWART_STATE_DIR", str(tmp_path_factory.mktemp("state")))
+    with module_state_dir(tmp_path_factory):
         printed = {
             "sweep": ok([*runs, "sweep", "roll", "--freqs", "1:4:3", "--seconds", "2", "--gap",
                          "0.5", "--json"]),

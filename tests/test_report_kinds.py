@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from clirun import assert_contract, stewart
+from conftest import module_state_dir
 
 
 def ok(args: list[str]) -> dict:
@@ -23,8 +24,7 @@ def ok(args: list[str]) -> dict:
 def runs(tmp_path_factory: pytest.TempPathFactory) -> dict:
     folder = tmp_path_factory.mktemp("runs")
     options = ["--runs", str(folder)]
-    with pytest.MonkeyPatch.context() as patch:
-        patch.setenv("STEWART_STATE_DIR", str(tmp_path_factory.mktemp("state")))
+    with module_state_dir(tmp_path_factory):
         scan = ok([*options, "scan", "--limit", "16", "--hold", "0.5", "--out",
                    str(folder / "scan.parquet"), "--json"])
         evaluation = ok([*options, "ik", "eval", "--poses", "5", "--hold", "0.5", "--json"])

@@ -3,13 +3,13 @@ poses (the paper's "appropriately calibrated" rigid model)."""
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Annotated, Any
 
 import typer
 
 from stewart_cli.cli.confirm import DECLINED, YesFlag, confirm_write
 from stewart_cli.cli.context import JsonFlag, UnitsCommand, console, emit, state, table
+from stewart_cli.cli.dataset_args import DATASETS, read_session_datasets
 from stewart_cli.cli.units import SEED_MAX, number_option
 
 PRODUCER = "stewart calibrate rigid (linear strut map, soft-L1 least squares per strut)"
@@ -23,9 +23,7 @@ def register_into(group: typer.Typer) -> None:
 
 def rigid(
     ctx: typer.Context,
-    datasets: Annotated[list[Path], typer.Argument(
-        metavar="DATASET", show_default=False,
-        help="Pose datasets (.parquet) of the current calibration (stewart scan, collect).")],
+    datasets: DATASETS,
     seed: Annotated[int, number_option("--seed", low=0, high=SEED_MAX,
                                        help="Seed of the held-out split.")] = 0,
     yes: YesFlag = False,
@@ -38,15 +36,13 @@ def rigid(
     import numpy as np
 
     from stewart_cli.config import PLATFORM_FILE
-    from stewart_cli.datasets.dataset import read_datasets
     from stewart_cli.errors import ConfigError
-    from stewart_cli.identity import calibration_hash
     from stewart_cli.kinematics.fit import fit_strut_map, measured_lengths
 
     cli = state(ctx)
     config = cli.session.config
     folder = cli.options.calibration_dir
-    collection = read_datasets(datasets, calibration_hash(folder, config), MIN_SAMPLES)
+    collection, _ = read_session_datasets(cli, datasets, MIN_SAMPLES)
     data = collection.data
     order = np.random.default_rng(seed).permutation(len(data))
     held = order[:max(1, round(HELD_OUT * len(data)))]

@@ -9,6 +9,7 @@ import typer
 
 from stewart_cli.cli.closed_loop_options import ITERATIONS, TOLERANCE_DEG, TOLERANCE_MM
 from stewart_cli.cli.context import JsonFlag, UnitsCommand, emit, state, table
+from stewart_cli.cli.dataset_args import DATASETS, read_session_datasets
 from stewart_cli.cli.motion_cmds import recorder_for
 from stewart_cli.cli.progress import progress_bar
 from stewart_cli.cli.units import SEED_MAX, number_option
@@ -32,9 +33,7 @@ def register_into(group: typer.Typer) -> None:
 
 def train(
     ctx: typer.Context,
-    datasets: Annotated[list[Path], typer.Argument(
-        metavar="DATASET", show_default=False,
-        help="Pose datasets (.parquet) from stewart scan or stewart collect.")],
+    datasets: DATASETS,
     kind: KIND = "learned",
     seed: SEED = 0,
     epochs: Annotated[int, number_option(
@@ -48,8 +47,6 @@ def train(
 ) -> None:
     """Train the learned IK (three 128-unit ReLU layers, pose as Euler angles to six joint
     angles) on pose datasets of the current calibration; saves a numpy-loadable model file."""
-    from stewart_cli.datasets.dataset import read_datasets
-    from stewart_cli.identity import calibration_hash
     from stewart_cli.kinematics.model_file import KINDS, MIN_TRAIN_SAMPLES, save_model
     from stewart_cli.kinematics.registry import model_path
     from stewart_cli.kinematics.train import TrainingOptions
@@ -61,8 +58,7 @@ def train(
     cli = state(ctx)
     config = cli.session.config
     calibration_dir = cli.options.calibration_dir
-    digest = calibration_hash(calibration_dir, config)
-    collection = read_datasets(datasets, digest, MIN_TRAIN_SAMPLES)
+    collection, digest = read_session_datasets(cli, datasets, MIN_TRAIN_SAMPLES)
     path = out or model_path(kind, calibration_dir)
     options = TrainingOptions(kind=kind, seed=seed, max_epochs=epochs)
     stages = {"ik": f"training the {kind} IK", "check": "training the forward check"}

@@ -15,7 +15,6 @@ calibration's hash, too few samples are each one-line :class:`ConfigError` namin
 from __future__ import annotations
 
 import datetime as dt
-import json
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, fields, replace
@@ -23,8 +22,9 @@ from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, ValidationError
+from pydantic import BaseModel, ConfigDict
 
+from stewart_cli.config import validate_json_meta
 from stewart_cli.errors import ConfigError
 from stewart_cli.geometry import POSE_FIELDS_MM_DEG
 from stewart_cli.identity import PlatformIdentity, file_hash
@@ -199,19 +199,9 @@ def _meta(path: Path, metadata: dict[bytes, bytes]) -> DatasetMeta:
     if METADATA_KEY not in metadata:
         raise ConfigError(f"{path}: not a stewart pose dataset (its Parquet schema has no "
                           f"{METADATA_KEY.decode()!r} metadata)")
-    try:
-        data = json.loads(metadata[METADATA_KEY])
-    except (ValueError, UnicodeDecodeError):
-        raise ConfigError(f"{path}: its {METADATA_KEY.decode()!r} metadata is not JSON") from None
-    if isinstance(data, dict) and data.get("schema_version", SCHEMA_VERSION) != SCHEMA_VERSION:
-        raise ConfigError(f"{path}: dataset schema {data['schema_version']!r}; this version "
-                          f"reads schema {SCHEMA_VERSION}")
-    try:
-        return DatasetMeta.model_validate(data)
-    except ValidationError as exc:
-        err = exc.errors()[0]
-        where = ".".join(str(p) for p in err["loc"]) or "(top level)"
-        raise ConfigError(f"{path}: metadata {where}: {err['msg']}") from None
+    return validate_json_meta(metadata[METADATA_KEY], DatasetMeta, path, "dataset",
+                              SCHEMA_VERSION, f"its {METADATA_KEY.decode()!r} metadata is not "
+                              "JSON")
 
 
 def _check_rows(path: Path, dataset: PoseDataset, hashes: list[str | None]) -> None:

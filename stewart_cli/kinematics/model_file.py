@@ -16,15 +16,15 @@ without a time), so one seed trains one file.
 
 from __future__ import annotations
 
-import json
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, ValidationError
+from pydantic import BaseModel, ConfigDict
 
+from stewart_cli.config import validate_json_meta
 from stewart_cli.errors import ConfigError
 from stewart_cli.kinematics.domain import PoseDomain
 from stewart_cli.kinematics.network import MlpWeights
@@ -178,19 +178,8 @@ def _read_arrays(path: Path) -> dict[str, np.ndarray]:
 def _meta(path: Path, raw: np.ndarray | None) -> ModelMeta:
     if raw is None or raw.dtype != np.uint8 or raw.ndim != 1:
         raise ConfigError(f"{path}: not a learned IK model file (no metadata)")
-    try:
-        data = json.loads(raw.tobytes())
-    except (ValueError, UnicodeDecodeError):
-        raise ConfigError(f"{path}: its metadata is not JSON (corrupt file)") from None
-    if isinstance(data, dict) and data.get("schema_version", SCHEMA_VERSION) != SCHEMA_VERSION:
-        raise ConfigError(f"{path}: model schema {data['schema_version']!r}; this version reads "
-                          f"schema {SCHEMA_VERSION}")
-    try:
-        return ModelMeta.model_validate(data)
-    except ValidationError as exc:
-        err = exc.errors()[0]
-        where = ".".join(str(p) for p in err["loc"]) or "(top level)"
-        raise ConfigError(f"{path}: metadata {where}: {err['msg']}") from None
+    return validate_json_meta(raw.tobytes(), ModelMeta, path, "model", SCHEMA_VERSION,
+                              "its metadata is not JSON (corrupt file)")
 
 
 def _array(path: Path, arrays: dict[str, np.ndarray], name: str, shape: tuple[int, ...]
