@@ -310,3 +310,24 @@ def test_a_buckle_outside_the_raster_ends_the_test_naming_the_payload(weak_calib
     assert recording.result["stopped_by"] == "fault"
     assert json.dumps(recording.result).count("buckled") >= 1
     assert math.isfinite(recording.result["ended_s"]) and data["status"] == "error"
+
+
+def test_raster_visits_sleep_through_their_holds_and_record_a_sample_each(config, kinematics,
+                                                                         tmp_path):
+    """The scan runs on the one visit loop: a hold is one sleep of the twin's clock, not a
+    hundred ticks a second, and each visit is a `sample` event with what the camera saw."""
+    neutral = kinematics.ik(kinematics.home).joints
+    path = tmp_path / "scan.rrd"
+    with SimPlatform(config, load_sim_config(CALIBRATION / "sim.toml")) as sim:
+        scan = RasterScan(raster_joints(config)[:4], neutral, hold_s=1.0)
+        run(sim, scan, recorder=Recorder(path, "test"), tolerate=scan.note_fault)
+    recording = read_recording(path)
+    samples = [e.data for e in recording.events() if e.data["event"] == "sample"]
+    visits = scan.result.visits
+    assert len(samples) == len(visits) == 4 and {s["source"] for s in samples} == {"raster"}
+    # per visit: 2/3 of the 1 s hold and the 0.3 s at neutral slept, about 95 ticks
+    assert recording.result["loop"]["slept"] > 4 * 80
+    assert scan.result.counts()["usable"] == 4  # unloaded, the twin stands at every one
+    for sample, visit in zip(samples, visits, strict=True):
+        np.testing.assert_allclose(sample["pose_mm_deg"][:3], visit.pose[:3] * 1e3, atol=1e-3)
+        assert ("goal_miss" in sample) == (visit.failure is not None)
