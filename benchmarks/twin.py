@@ -35,8 +35,9 @@ from stewart_cli.analysis.crossings import bandwidth
 from stewart_cli.analysis.peaks import resonant_peaks
 from stewart_cli.analysis.sources import read_sweeps
 from stewart_cli.config import load_platform_config
+from stewart_cli.datasets.sampling import raster_joints
 from stewart_cli.errors import PlatformFault
-from stewart_cli.experiments.raster import HOLD_S, raster_joints
+from stewart_cli.experiments.raster import HOLD_S
 from stewart_cli.experiments.sweep import RECORDING_KIND, plan_sweep, run_sweep
 from stewart_cli.geometry import Pose
 from stewart_cli.kinematics.rigid import RigidKinematics
