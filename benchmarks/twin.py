@@ -5,7 +5,9 @@ Platform). Every number is measured on the twin as it ships (calibration/sim.tom
 
 The last line is JSON: workspace_bounds (m and deg, [min, max] over the 4096-pose raster),
 raster_s, rigid_ik_error_mm / _deg (mean per-axis |error| of commanding 100 reached poses through
-the rigid IK, the paper's protocol run on the twin); from the sweep command's library on the twin
+the rigid IK, the paper's protocol run on the twin), home_error_mm / _deg (largest component of
+the camera's pose at the shipped rigid model's home joints minus its home) and the same after
+`stewart calibrate rigid` on the twin (calibrated_home_error_*); from the sweep command's library
 (the paper's 30 frequencies, 20 s each, recorded, then the Bode analysis of the camera's view):
 resonances_hz (peaks at least 1 dB above the trend beside them in the small-amplitude roll and
 pitch sweeps and the 10 % yaw sweep), roll_bandwidth_hz and pitch_bandwidth_hz (-3 dB, gain
@@ -38,6 +40,11 @@ from stewart_cli.config import load_platform_config
 from stewart_cli.datasets.sampling import raster_joints
 from stewart_cli.errors import PlatformFault
 from stewart_cli.experiments.raster import HOLD_S
+from stewart_cli.experiments.rigid_calibration import (
+    RigidCalibration,
+    calibrate_rigid,
+    calibration_targets,
+)
 from stewart_cli.experiments.sweep import RECORDING_KIND, plan_sweep, run_sweep
 from stewart_cli.geometry import Pose
 from stewart_cli.kinematics.rigid import RigidKinematics
@@ -266,6 +273,21 @@ def _rounded(value: float | None) -> float | None:
     return None if value is None else round(value, 2)
 
 
+def home_error(config, sim_config: SimConfig) -> tuple[np.ndarray, RigidCalibration]:
+    """Where the twin's plate sits at the shipped rigid model's home joints (the camera's pose
+    after 3 s, minus the model's home), and the result of `stewart calibrate rigid` (the
+    IK-consistent protocol, 60 targets, 3 rounds) on the twin, not written anywhere."""
+    kinematics = RigidKinematics(config)
+    with SimPlatform(config, sim_config, seed=0) as sim:
+        sim.enable_torque()
+        sim.command_joints(kinematics.ik(kinematics.home).joints)
+        sim.clock.sleep_until(HOLD_S)
+        shipped = sim.observe().plate_pose.as_array() - kinematics.home.as_array()
+    with SimPlatform(config, sim_config, seed=0) as sim:
+        calibrated = calibrate_rigid(sim, calibration_targets(kinematics.home))
+    return shipped, calibrated
+
+
 def main() -> None:
     config = load_platform_config(CALIBRATION)
     sim = load_sim_config(CALIBRATION / "sim.toml")
@@ -297,6 +319,14 @@ def main() -> None:
     ik_mm, ik_deg = float(per_axis[:3].mean()), float(per_axis[3:].mean())
     print(f"  mean   twin {ik_mm:.1f} mm / {ik_deg:.2f} deg ({static[:3].mean():.1f} mm / "
           f"{static[3:].mean():.2f} deg)   paper 14.8 mm / 3.00 deg")
+
+    shipped_home, calibrated = home_error(config, sim)
+    home_mm = float(np.abs(shipped_home[:3]).max() * 1e3)
+    home_deg = float(np.degrees(np.abs(shipped_home[3:]).max()))
+    fitted_mm, fitted_deg = calibrated.home_error_mm_deg()
+    print(f"home error (largest component) of the shipped rigid model: {home_mm:.1f} mm / "
+          f"{home_deg:.2f} deg; after `stewart calibrate rigid` on the twin (not shipped): "
+          f"{fitted_mm:.1f} mm / {fitted_deg:.2f} deg (issue 12: <= 2 mm and 0.3 deg)")
 
     natural = modes(config, sim, kinematics)
     print("plate modes at the sweep pose (Hz): " + ", ".join(f"{f:.1f}" for f in natural)
@@ -350,6 +380,10 @@ def main() -> None:
         "raster_s": round(raster_s, 3),
         "rigid_ik_error_mm": round(ik_mm, 2),
         "rigid_ik_error_deg": round(ik_deg, 2),
+        "home_error_mm": round(home_mm, 2),
+        "home_error_deg": round(home_deg, 3),
+        "calibrated_home_error_mm": round(fitted_mm, 2),
+        "calibrated_home_error_deg": round(fitted_deg, 3),
         "resonances_hz": resonances,
         "roll_bandwidth_hz": _rounded(roll_bw),
         "roll_bandwidth_10pct_hz": _rounded(roll_10),
