@@ -106,11 +106,6 @@ def test_camera_toml(tmp_path_factory: pytest.TempPathFactory, content: bytes) -
     check_then_run(folder, None)  # the pipeline that reads it is the perception's
 
 
-@pytest.mark.xfail(run=False, reason="twin helper: values sim.toml accepts can stall or break "
-                   "the twin once it moves: plate.mass_kg = 1e6 never returns (strut."
-                   "hysteresis_step takes ~1e9 substeps), camera.frame_rate_hz = 1e308, "
-                   "servo.state_rate_hz = 1e308 and plate.physics_dt_s = 1e-300 never return, "
-                   "strut.axial_stiffness_n_per_m = 1e300 raises ValueError (NaN) mid-move")
 @FUZZ
 @given(mutations("sim.toml"))
 def test_sim_toml_then_move(tmp_path_factory: pytest.TempPathFactory, content: bytes) -> None:
