@@ -54,6 +54,14 @@ class PlatformFault(StewartError):
         self.fault = fault
 
 
+class ObjectLostError(PlatformFault):
+    """The camera lost the ball (or puck) for longer than the controller may wait: the plate
+    was levelled first; the message says where it was last seen."""
+
+    def __init__(self, message: str):
+        super().__init__(message, fault="object lost")
+
+
 class BackendError(StewartError):
     """The backend could not be opened (wrong port, no device, unknown backend name)."""
 

@@ -1,0 +1,112 @@
+"""The paper's cascade, one per plate axis x and y: position error -> desired velocity (outer
+loop), velocity error -> desired slope of the plate along that axis (inner loop), and the two
+slopes -> the plate's roll and pitch.
+
+Signs. The plate pose is ``R = Rz(yaw) Ry(pitch) Rx(roll)``; gravity in the plate frame is
+``g (sin(pitch), -cos(pitch) sin(roll), -cos(pitch) cos(roll))`` whatever the yaw, so a ball
+rolls toward +x under a positive pitch and toward +y under a negative roll. The inner loop's
+output along an axis is the slope that accelerates the object that way (a rolling ball at
+``5/7 g sin(slope)``, a sliding puck at ``g (sin(slope) - mu cos(slope))``), and
+:func:`tilt_for_slopes` turns the two slopes into the roll and pitch that give exactly those
+gravity components in the plate frame.
+
+The inner loop's output limit is at most ``max_tilt``, so its anti-windup sees the same clamp
+the plate does.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from stewart_cli.control.gains import ObjectControl
+from stewart_cli.control.pid import ZERO_TERMS, Pid, PidTerms
+
+AXES = ("x", "y")
+
+
+def tilt_for_slopes(slope_x: float, slope_y: float, max_tilt: float) -> tuple[float, float]:
+    """(roll, pitch) in rad whose plate-frame gravity is ``g sin(slope)`` along x and y, each
+    limited to ``+-max_tilt``."""
+    pitch = min(max(slope_x, -max_tilt), max_tilt)
+    s = math.sin(slope_y) / math.cos(pitch)
+    roll = -math.asin(min(max(s, -1.0), 1.0))
+    return min(max(roll, -max_tilt), max_tilt), pitch
+
+
+@dataclass(frozen=True, slots=True)
+class AxisTerms:
+    setpoint: float  # m
+    position: float  # m, measured
+    velocity_setpoint: float  # m/s, the outer loop's output
+    outer: PidTerms  # m -> m/s
+    inner: PidTerms  # m/s -> rad
+
+
+@dataclass(frozen=True, slots=True)
+class CascadeOutput:
+    roll: float  # rad
+    pitch: float  # rad
+    axes: tuple[AxisTerms, AxisTerms]  # x, y
+
+    def terms(self) -> dict[str, float]:
+        """What the recording holds per tick (``controller/<name>``), in mm, mm/s and deg."""
+        out = {"roll_deg": math.degrees(self.roll), "pitch_deg": math.degrees(self.pitch)}
+        for name, axis in zip(AXES, self.axes, strict=True):
+            out.update({
+                f"{name}_setpoint_mm": axis.setpoint * 1e3,
+                f"{name}_error_mm": (axis.setpoint - axis.position) * 1e3,
+                f"{name}_velocity_setpoint_mm_s": axis.velocity_setpoint * 1e3,
+                f"{name}_outer_p_mm_s": axis.outer.p * 1e3,
+                f"{name}_outer_i_mm_s": axis.outer.i * 1e3,
+                f"{name}_outer_d_mm_s": axis.outer.d * 1e3,
+                f"{name}_inner_p_deg": math.degrees(axis.inner.p),
+                f"{name}_inner_i_deg": math.degrees(axis.inner.i),
+                f"{name}_inner_d_deg": math.degrees(axis.inner.d),
+            })
+        return out
+
+
+class AxisCascade:
+    def __init__(self, control: ObjectControl):
+        limit = min(control.inner.output_limit, control.max_tilt)
+        self.outer = Pid(control.outer)
+        self.inner = Pid(replace(control.inner, output_limit=limit))
+
+    def reset(self) -> None:
+        self.outer.reset()
+        self.inner.reset()
+
+    def update(self, setpoint: float, position: float, velocity: float, t: float) -> AxisTerms:
+        outer = self.outer.update(setpoint, position, t)
+        inner = self.inner.update(outer.output, velocity, t)
+        return AxisTerms(setpoint, position, outer.output, outer, inner)
+
+
+class Cascade:
+    """Both axes: ``update`` with a measurement (plate frame, m and m/s) taken at ``t``."""
+
+    def __init__(self, control: ObjectControl):
+        self.control = control
+        self.axes = (AxisCascade(control), AxisCascade(control))
+
+    def reset(self) -> None:
+        for axis in self.axes:
+            axis.reset()
+
+    def update(self, setpoint: np.ndarray, position: np.ndarray, velocity: np.ndarray,
+               t: float) -> CascadeOutput:
+        terms = tuple(axis.update(float(setpoint[i]), float(position[i]), float(velocity[i]), t)
+                      for i, axis in enumerate(self.axes))
+        roll, pitch = tilt_for_slopes(terms[0].inner.output, terms[1].inner.output,
+                                      self.control.max_tilt)
+        return CascadeOutput(roll, pitch, terms)  # type: ignore[arg-type]
+
+
+def level_output(setpoint: np.ndarray, position: np.ndarray) -> CascadeOutput:
+    """The terms of a level plate (a lost ball): no loop output."""
+    axes = tuple(AxisTerms(float(setpoint[i]), float(position[i]), 0.0, ZERO_TERMS, ZERO_TERMS)
+                 for i in range(2))
+    return CascadeOutput(0.0, 0.0, axes)  # type: ignore[arg-type]

@@ -1,0 +1,315 @@
+"""The closed-loop ball and puck controller on the runner: a Task says where the object should
+be, the cascade (:mod:`stewart_cli.control.cascade`) says how to tilt the plate to get it there.
+
+Every tick (100 Hz) :class:`BallControl` reads the tick's observation. A fresh one (the ball
+seen, with its velocity, captured at most :data:`STALE_S` ago) updates the cascade at the
+frame's own stamp, so the 45 Hz measurements are each used once; the plate pose is the home
+pose with the cascade's roll and pitch, through ``session.kinematics`` (rigid by default,
+``--ik`` chooses) to joint goals. A stale or missing measurement holds the last tilt for
+``hold_lost_s`` (a dropped frame or two), then levels the plate and forgets the loops' state;
+lost for ``lost_s`` the run stops with :class:`~stewart_cli.errors.ObjectLostError` (exit 5),
+the plate already level.
+
+Tasks (the tracing trial, the balance, the disturbance trial) share :class:`Settle`: a trial
+starts once the object has rested within ``settle_tolerance`` of its start for
+``settle_hold_s``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import itertools
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, Protocol
+
+import numpy as np
+
+from stewart_cli.control.cascade import Cascade, CascadeOutput, level_output
+from stewart_cli.control.gains import ObjectControl, ObjectKind
+from stewart_cli.control.runner import (
+    DEFAULT_RATE_HZ,
+    Command,
+    Controller,
+    Result,
+    RunOutcome,
+    Tick,
+    run,
+)
+from stewart_cli.control.sequence import Sequence
+from stewart_cli.errors import ObjectLostError, StewartError, UnreachablePoseError
+from stewart_cli.experiments.move import Move, reachable_joints
+from stewart_cli.geometry import Pose
+from stewart_cli.kinematics.base import Kinematics
+
+if TYPE_CHECKING:
+    from stewart_cli.platform.base import Platform
+    from stewart_cli.recording.writer import Recorder
+
+STALE_S = 0.1  # s: an observation captured longer ago than this (4.5 frames at 45 Hz) is stale
+SETTLE_TIMEOUT_S = 60.0  # s: a trial that has not settled by then starts anyway, and says so
+
+
+@dataclass(frozen=True, slots=True)
+class Measurement:
+    """The object as the camera saw it (plate frame)."""
+
+    stamp: float  # s, capture time
+    position: np.ndarray  # (2,) m
+    velocity: np.ndarray  # (2,) m/s
+
+
+@dataclass(frozen=True)
+class TaskStep:
+    setpoint: np.ndarray  # (2,) m, plate frame
+    done: bool = False
+    events: tuple[Mapping[str, Any], ...] = ()
+    terms: Mapping[str, float] = field(default_factory=dict)  # recorded with the cascade's
+
+
+class Task(Protocol):
+    """What the object should do; :class:`BallControl` runs it."""
+
+    def begin(self, platform: Platform, t: float) -> None: ...
+
+    def update(self, t: float, measurement: Measurement | None, new: bool,
+               tilt: tuple[float, float]) -> TaskStep:
+        """Tick at ``t``: the latest fresh measurement (None while stale), whether it is new
+        since the last tick, and the plate's commanded (roll, pitch) so far (rad)."""
+        ...
+
+    @property
+    def result(self) -> Result | None: ...
+
+
+def tilted_pose(home: Pose, roll: float, pitch: float) -> Pose:
+    return Pose(home.x, home.y, home.z, roll, pitch, home.yaw)
+
+
+def check_tilt_reachable(kinematics: Kinematics, max_tilt: float) -> None:
+    """Refuse a max_tilt the IK cannot command at home (every corner of the tilt square)."""
+    for roll, pitch in itertools.product((-max_tilt, max_tilt), repeat=2):
+        solution = kinematics.ik(tilted_pose(kinematics.home, roll, pitch))
+        if not solution.ok:
+            raise UnreachablePoseError(
+                f"control.toml max_tilt_deg {math.degrees(max_tilt):.1f}: the home pose tilted "
+                f"that far is unreachable ({solution.reason}); nothing moved")
+
+
+class BallControl:
+    """The Controller: ``task`` says the set point; the cascade tilts the plate."""
+
+    def __init__(self, task: Task, kinematics: Kinematics, control: ObjectControl):
+        self.task = task
+        self.kinematics = kinematics
+        self.control = control
+        self.cascade = Cascade(control)
+        self._tilt = (0.0, 0.0)
+        self._last: Measurement | None = None
+        self._since = 0.0  # s: when the last fresh measurement was captured (or the start)
+        self._levelled = False
+
+    @property
+    def result(self) -> Result | None:
+        return self.task.result
+
+    def start(self, platform: Platform, t: float) -> None:
+        check_tilt_reachable(self.kinematics, self.control.max_tilt)
+        platform.ensure_torque()
+        self._since = t
+        self.task.begin(platform, t)
+
+    def step(self, tick: Tick) -> Command:
+        obs = tick.observation
+        fresh = (obs.ball is not None and obs.ball_velocity is not None
+                 and tick.t - obs.stamp <= STALE_S)
+        new = fresh and (self._last is None or obs.stamp > self._last.stamp)
+        if new:
+            self._last = Measurement(obs.stamp, np.asarray(obs.ball, dtype=float),
+                                     np.asarray(obs.ball_velocity, dtype=float))
+            self._since = obs.stamp
+            self._levelled = False
+        measurement = self._last if fresh else None
+        step = self.task.update(tick.t, measurement, new, self._tilt)
+        output = self._output(tick.t, step, measurement, new)
+        pose = tilted_pose(self.kinematics.home, *self._tilt)
+        solution = self.kinematics.ik(pose)
+        if not solution.ok or solution.joints is None:
+            raise UnreachablePoseError(f"tilt roll {math.degrees(pose.roll):.1f} deg, pitch "
+                                       f"{math.degrees(pose.pitch):.1f} deg unreachable: "
+                                       f"{solution.reason}")
+        terms = {**output.terms(), "seen": 1.0 if fresh else 0.0, **step.terms} \
+            if output is not None else dict(step.terms)
+        return Command(joints=solution.joints, pose=pose, terms=terms, events=step.events,
+                       done=step.done)
+
+    def _output(self, t: float, step: TaskStep, measurement: Measurement | None,
+                new: bool) -> CascadeOutput | None:
+        """The cascade's output on a new measurement; holding, levelling or giving up without
+        one. None: nothing new to record this tick."""
+        if measurement is not None:
+            if not new:
+                return None
+            output = self.cascade.update(step.setpoint, measurement.position,
+                                         measurement.velocity, measurement.stamp)
+            self._tilt = (output.roll, output.pitch)
+            return output
+        lost_for = t - self._since
+        where = self._last.position if self._last is not None else None
+        if lost_for > self.control.lost_s:
+            seen = (f"at ({where[0] * 1e3:.0f}, {where[1] * 1e3:.0f}) mm" if where is not None
+                    else "before it was ever seen")
+            raise ObjectLostError(f"ball lost {seen}: not seen for {lost_for:.1f} s "
+                                  f"(control.toml lost_s {self.control.lost_s:g}); the plate "
+                                  "was levelled")
+        if lost_for > self.control.hold_lost_s and not self._levelled:
+            self._levelled = True
+            self._tilt = (0.0, 0.0)
+            self.cascade.reset()
+            return level_output(step.setpoint, where if where is not None else step.setpoint)
+        return None
+
+
+class Settle:
+    """Has the object rested within ``tolerance`` of ``target`` for ``hold_s``?"""
+
+    def __init__(self, tolerance: float, hold_s: float, timeout_s: float = SETTLE_TIMEOUT_S):
+        self.tolerance = tolerance
+        self.hold_s = hold_s
+        self.timeout_s = timeout_s
+        self._t0: float | None = None
+        self._within_since: float | None = None
+
+    def update(self, t: float, target: np.ndarray, measurement: Measurement | None) -> bool:
+        """True once settled (or timed out: see :attr:`timed_out`)."""
+        if self._t0 is None:
+            self._t0 = t
+        close = (measurement is not None
+                 and float(np.linalg.norm(measurement.position - target)) <= self.tolerance)
+        if not close:
+            self._within_since = None
+        elif self._within_since is None:
+            self._within_since = t
+        settled = self._within_since is not None and t - self._within_since >= self.hold_s
+        return settled or self.timed_out(t)
+
+    def timed_out(self, t: float) -> bool:
+        return self._t0 is not None and t - self._t0 >= self.timeout_s
+
+
+@dataclass(frozen=True)
+class Path:
+    """The object's measured (and on the twin, true) positions over part of a run, for the
+    figures; not part of any JSON summary."""
+
+    t: np.ndarray  # (N,) s
+    measured: np.ndarray  # (N, 2) m
+    true: np.ndarray | None = None  # (N, 2) m
+
+
+class PathLog:
+    """Positions appended per new measurement (and the twin's truth at the same tick)."""
+
+    def __init__(self) -> None:
+        self.t: list[float] = []
+        self.measured: list[tuple[float, float]] = []
+        self.true: list[tuple[float, float]] = []
+
+    def add(self, t: float, measured: np.ndarray, true: np.ndarray | None) -> None:
+        self.t.append(t)
+        self.measured.append((float(measured[0]), float(measured[1])))
+        if true is not None:
+            self.true.append((float(true[0]), float(true[1])))
+
+    def path(self) -> Path:
+        true = np.array(self.true).reshape(-1, 2) if self.true else None
+        return Path(np.array(self.t), np.array(self.measured).reshape(-1, 2), true)
+
+
+class TwinTruth:
+    """The twin's true object position (its twin-only API), or nothing on hardware."""
+
+    def __init__(self, platform: Platform):
+        from stewart_cli.sim.platform import SimPlatform
+
+        self._twin = platform if isinstance(platform, SimPlatform) else None
+
+    @property
+    def available(self) -> bool:
+        return self._twin is not None
+
+    def position(self) -> np.ndarray | None:
+        state = self._twin.object_state if self._twin is not None else None
+        return None if state is None else state.position
+
+
+def object_mass_kg(platform: Platform, kind: ObjectKind) -> float | None:
+    """The twin's object mass (for a push's impulse); None on hardware."""
+    from stewart_cli.sim.platform import SimPlatform
+
+    if not isinstance(platform, SimPlatform):
+        return None
+    objects = platform.sim_config.objects
+    return objects.ball_mass_kg if kind == "ball" else objects.puck_mass_kg
+
+
+def place_on_twin(platform: Platform, kind: ObjectKind) -> bool:
+    """Put the object at rest at the plate centre on the twin (True); on hardware the operator
+    has put it on the plate (False)."""
+    from stewart_cli.sim.platform import SimPlatform
+
+    if not isinstance(platform, SimPlatform):
+        return False
+    platform.place_object(kind, (0.0, 0.0))
+    return True
+
+
+Watch = Callable[[float, Sequence, bool], None]  # (tick time, the sequence, done): progress
+
+
+class Watched:
+    """A Sequence whose every tick is shown to ``watch`` after it stepped (progress bars)."""
+
+    def __init__(self, sequence: Sequence, watch: Watch):
+        self.sequence = sequence
+        self.watch = watch
+
+    @property
+    def result(self) -> Result:
+        return self.sequence.result
+
+    def start(self, platform: Platform, t: float) -> None:
+        self.sequence.start(platform, t)
+
+    def step(self, tick: Tick) -> Command:
+        command = self.sequence.step(tick)
+        self.watch(tick.t, self.sequence, command.done)
+        return command
+
+
+def run_levelled(platform: Platform, kinematics: Kinematics, parts: list[Controller],
+                 recorder: Recorder | None = None, rate_hz: float = DEFAULT_RATE_HZ,
+                 watch: Watch | None = None) -> RunOutcome:
+    """Run ``parts`` then level the plate at home, as one recorded run. Interrupted (Ctrl-C),
+    the runner halts the plate where it is; it is levelled here (unrecorded: the recording is
+    closed) before the interruption goes on up."""
+    home = kinematics.home
+    level = Move(reachable_joints(kinematics, home), home)
+    sequence = Sequence([*parts, level])
+    controller: Controller = sequence if watch is None else Watched(sequence, watch)
+    try:
+        return run(platform, controller, rate_hz=rate_hz, recorder=recorder)
+    except KeyboardInterrupt:
+        level_plate(platform, kinematics)
+        raise
+
+
+def level_plate(platform: Platform, kinematics: Kinematics) -> None:
+    """Back to the level home pose after an interruption (best effort: a second Ctrl-C or a
+    latched e-stop leaves the plate where it is)."""
+    if platform.estop_reason is not None:
+        return
+    home = kinematics.home
+    with contextlib.suppress(KeyboardInterrupt, StewartError):
+        run(platform, Move(reachable_joints(kinematics, home), home))
