@@ -13,6 +13,7 @@ import typer
 
 from stewart_cli.cli import (
     analysis_cmds,
+    ball_cmds,
     calibrate_cmds,
     collect_cmds,
     config_cmds,
@@ -145,5 +146,5 @@ def main_options(
 
 for module in (kinematics_cmds, motion_cmds, collect_cmds, config_cmds, motors_cmds,
                calibrate_cmds, perception_cmds, analysis_cmds, sim_cmds, doctor_cmd, init_cmd,
-               shell_cmd, sweep_cmd, load_cmds, replay_cmds):
+               shell_cmd, sweep_cmd, load_cmds, replay_cmds, ball_cmds):
     module.register(app)

@@ -9,23 +9,29 @@ follows the reference for ``duration_s``; the RMS is over that time, from the me
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from stewart_cli.control.gains import ObjectControl
+from stewart_cli.control.gains import ObjectControl, ObjectKind
 from stewart_cli.experiments.ball_control import (
+    BallControl,
     Measurement,
     Path,
     PathLog,
     Settle,
     TaskStep,
     TwinTruth,
+    place_on_twin,
+    run_levelled,
 )
+from stewart_cli.kinematics.base import Kinematics
 
 if TYPE_CHECKING:
     from stewart_cli.platform.base import Platform
+    from stewart_cli.recording.writer import Recorder
 
 
 @dataclass(frozen=True)
@@ -84,6 +90,10 @@ class Balance:
     def result(self) -> BalanceResult | None:
         return self._result if self._result is not None else self._partial()
 
+    def progress_s(self, t: float) -> float:
+        """Seconds of the duration behind it."""
+        return 0.0 if self._t0 is None else min(t - self._t0, self.duration_s)
+
     def begin(self, platform: Platform, t: float) -> None:
         self._truth = TwinTruth(platform)
 
@@ -114,3 +124,18 @@ class Balance:
         return BalanceResult(self.reference, duration, self._settled,
                              rms_mm(path, self.reference, self._t0),
                              rms_mm(path, self.reference, self._t0, true=True), path)
+
+
+def run_balance(platform: Platform, kinematics: Kinematics, control: ObjectControl,
+                kind: ObjectKind, reference: Reference, duration_s: float,
+                recorder: Recorder | None = None,
+                progress: Callable[[float], None] | None = None,
+                rate_hz: float = 100.0) -> BalanceResult | None:
+    """Settle, follow ``reference`` for ``duration_s``, level the plate; on the twin the object
+    is placed at the plate centre first. None if it never settled (an interrupted run)."""
+    task = Balance(reference, duration_s, control)
+    place_on_twin(platform, kind)
+    watch = None if progress is None else (lambda t, sequence, done: progress(task.progress_s(t)))
+    run_levelled(platform, kinematics, [BallControl(task, kinematics, control)], recorder,
+                 rate_hz, watch)
+    return task.result

@@ -109,6 +109,7 @@ class BallControl:
         self._last: Measurement | None = None
         self._since = 0.0  # s: when the last fresh measurement was captured (or the start)
         self._levelled = False
+        self._first = True  # the first tick commands the plate whatever it sees
 
     @property
     def result(self) -> Result | None:
@@ -133,14 +134,17 @@ class BallControl:
         measurement = self._last if fresh else None
         step = self.task.update(tick.t, measurement, new, self._tilt)
         output = self._output(tick.t, step, measurement, new)
+        if output is None and not self._first:  # the goal register holds the last command
+            return Command(events=step.events, done=step.done)
+        self._first = False
         pose = tilted_pose(self.kinematics.home, *self._tilt)
         solution = self.kinematics.ik(pose)
         if not solution.ok or solution.joints is None:
             raise UnreachablePoseError(f"tilt roll {math.degrees(pose.roll):.1f} deg, pitch "
                                        f"{math.degrees(pose.pitch):.1f} deg unreachable: "
                                        f"{solution.reason}")
-        terms = {**output.terms(), "seen": 1.0 if fresh else 0.0, **step.terms} \
-            if output is not None else dict(step.terms)
+        terms = {**(output.terms() if output is not None else {}),
+                 "seen": 1.0 if fresh else 0.0, **step.terms}
         return Command(joints=solution.joints, pose=pose, terms=terms, events=step.events,
                        done=step.done)
 
@@ -242,16 +246,6 @@ class TwinTruth:
     def position(self) -> np.ndarray | None:
         state = self._twin.object_state if self._twin is not None else None
         return None if state is None else state.position
-
-
-def object_mass_kg(platform: Platform, kind: ObjectKind) -> float | None:
-    """The twin's object mass (for a push's impulse); None on hardware."""
-    from stewart_cli.sim.platform import SimPlatform
-
-    if not isinstance(platform, SimPlatform):
-        return None
-    objects = platform.sim_config.objects
-    return objects.ball_mass_kg if kind == "ball" else objects.puck_mass_kg
 
 
 def place_on_twin(platform: Platform, kind: ObjectKind) -> bool:

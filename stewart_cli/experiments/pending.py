@@ -4,9 +4,15 @@ check_reachable from stewart_cli.control.trajectory_file; this module is deleted
 from __future__ import annotations
 
 import math
+import tomllib
+from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
+
 from stewart_cli.control.gains import ControlConfig, ObjectControl, PidGains
+from stewart_cli.control.trajectory import Segment, Trajectory
+from stewart_cli.errors import ConfigError, UnreachablePoseError
 
 
 def default_control() -> ControlConfig:
@@ -25,3 +31,37 @@ def default_control() -> ControlConfig:
 
 def load_control_config(calibration_dir: Path) -> ControlConfig:
     return default_control()
+
+
+def load_trajectory(path: Path) -> Trajectory:
+    """A minimal reader of the schema (the trajfile branch's loader replaces it)."""
+    try:
+        data = tomllib.loads(path.read_text())
+        scale = {"mm": 1e-3, "cm": 1e-2, "m": 1.0}[data["units"]]
+        segments = tuple(Segment(s["name"], np.asarray(s["waypoints"], dtype=float) * scale,
+                                 float(s.get("dwell_s", data["dwell_s"])))
+                         for s in data["segments"])
+        return Trajectory(data["name"], data["object"], segments, path)
+    except (OSError, tomllib.TOMLDecodeError, KeyError, TypeError, ValueError) as exc:
+        raise ConfigError(f"{path}: not a trajectory file ({exc})") from None
+
+
+def select_segments(trajectory: Trajectory, names: list[str]) -> Trajectory:
+    if not names:
+        return trajectory
+    known = [s.name for s in trajectory.segments]
+    for name in names:
+        if name not in known:
+            raise ConfigError(f"{trajectory.source}: no segment {name!r}")
+    return replace(trajectory, segments=tuple(s for s in trajectory.segments
+                                              if s.name in names))
+
+
+def check_reachable(trajectory: Trajectory, usable_radius_m: float) -> None:
+    for segment in trajectory.segments:
+        for i, (x, y) in enumerate(segment.waypoints):
+            if math.hypot(x, y) > usable_radius_m:
+                raise UnreachablePoseError(
+                    f"{trajectory.source}: segment {segment.name!r} waypoint {i + 1} "
+                    f"({x * 1e3:.1f}, {y * 1e3:.1f}) mm is outside the usable "
+                    f"{usable_radius_m * 1e3:.0f} mm radius; nothing moved")

@@ -296,11 +296,10 @@ class Tracing:
 
     def result(self, duration_s: float, kind: ObjectKind) -> TraceResult:
         by_segment: dict[int, list[TrialResult]] = {}
-        for task in self.tasks:
+        for n, task in enumerate(self.tasks):
             result = task.result
             if result is not None:
-                index = self.trajectory.segments.index(task.segment)
-                by_segment.setdefault(index, []).append(result)
+                by_segment.setdefault(n // self.trials, []).append(result)
         segments = tuple(SegmentResult(self.trajectory.segments[i], tuple(trials))
                          for i, trials in sorted(by_segment.items()))
         return TraceResult(self.trajectory, kind, self.advance, self.trials, segments,

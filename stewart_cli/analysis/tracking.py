@@ -1,0 +1,196 @@
+"""The tracing and disturbance figures (paper: the HELLO WORLD letters, every trial overlaid on
+its waypoints; the disturbance rows: path in the plane with the push, x and y against time,
+commanded roll and pitch against time), from a command's result or from its recording.
+
+The figure data (:class:`Letter`, :class:`PushTrace`) is built either way, so `stewart trace`
+and `stewart report` draw the same figure: :func:`letters_of` / :func:`pushes_of` take a
+result in memory, :func:`letters_in` / :func:`pushes_in` read a recording's events (the trial
+boundaries) and its ball positions and controller terms. matplotlib is imported when a figure
+is drawn (an Agg canvas, no display).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from stewart_cli.recording import schema
+
+if TYPE_CHECKING:
+    from stewart_cli.experiments.disturb import DisturbResult
+    from stewart_cli.experiments.trace import TraceResult
+    from stewart_cli.recording import Recording
+
+TRACE_ENTITIES = (schema.EVENTS, schema.BALL_POSITION_MM)
+DISTURB_ENTITIES = (schema.EVENTS, schema.BALL_POSITION_MM, "controller/roll_deg",
+                    "controller/pitch_deg")
+
+
+@dataclass(frozen=True)
+class Letter:
+    name: str
+    waypoints: np.ndarray  # (N, 2) m
+    trials: tuple[np.ndarray, ...]  # (M, 2) m each, the object while tracing
+    mse_cm2: float | None
+
+
+@dataclass(frozen=True)
+class PushTrace:
+    direction_deg: float
+    trial: int
+    t: np.ndarray  # (M,) s since the push
+    position: np.ndarray  # (M, 2) m
+    tilt_t: np.ndarray  # (K,) s since the push
+    tilt: np.ndarray  # (K, 2) rad, commanded (roll, pitch)
+    t95_s: float | None
+
+
+def letters_of(result: TraceResult) -> list[Letter]:
+    return [Letter(s.segment.name, s.segment.waypoints,
+                   tuple(t.path.measured for t in s.trials), s.mse_cm2)
+            for s in result.segments]
+
+
+def pushes_of(result: DisturbResult) -> list[PushTrace]:
+    return [PushTrace(t.direction_deg, t.trial, t.path.t - t.push_t, t.path.measured,
+                      t.tilt_t - t.push_t, t.tilt, t.t95_s)
+            for t in result.trials if t.push_t is not None]
+
+
+def _windows(recording: Recording, start_event: str) -> list[tuple[dict[str, Any], float,
+                                                                   float, dict[str, Any]]]:
+    """(start event, its time, the end time, the part's result) per trial: from a trial's
+    ``start_event`` to its part_done (or the recording's end)."""
+    events = recording.events()
+    end_of_run = events[-1].t if events else np.inf
+    out = []
+    for i, event in enumerate(events):
+        if event.data.get("event") != start_event:
+            continue
+        done = next((e for e in events[i + 1:] if e.data.get("event") == "part_done"), None)
+        end = done.t if done is not None else end_of_run
+        result = (done.data.get("result") or {}) if done is not None else {}
+        out.append((event.data, event.t, end, result))
+    return out
+
+
+def _ball(recording: Recording) -> tuple[np.ndarray, np.ndarray]:
+    ball = recording.series(schema.BALL_POSITION_MM)
+    if not len(ball):
+        return np.zeros(0), np.zeros((0, 2))
+    return ball.t, ball.values / 1000.0
+
+
+def letters_in(recording: Recording) -> list[Letter]:
+    """A trace recording's letters: the waypoints from its ``waypoint`` events, each trial's
+    ball positions between its ``trace_started`` and its end."""
+    t, ball = _ball(recording)
+    waypoints: dict[str, dict[int, tuple[float, float]]] = {}
+    for event in recording.events():
+        data = event.data
+        if data.get("event") == "waypoint":
+            waypoints.setdefault(data["segment"], {})[int(data["index"])] = (
+                data["x_mm"] / 1000.0, data["y_mm"] / 1000.0)
+    trials: dict[str, list[tuple[np.ndarray, float | None]]] = {}
+    for start, t0, t1, result in _windows(recording, "trace_started"):
+        inside = (t >= t0) & (t <= t1) & np.all(np.isfinite(ball), axis=1)
+        trials.setdefault(start["segment"], []).append((ball[inside], result.get("mse_cm2")))
+    letters = []
+    for name, points in waypoints.items():
+        runs = trials.get(name, [])
+        scores = [m for _, m in runs if m is not None]
+        letters.append(Letter(name, np.array([points[k] for k in sorted(points)]),
+                              tuple(p for p, _ in runs),
+                              float(np.mean(scores)) if scores else None))
+    return letters
+
+
+def pushes_in(recording: Recording) -> list[PushTrace]:
+    """A disturb recording's pushes: ball positions and commanded tilt from each ``pushed``
+    event to its trial's end."""
+    t, ball = _ball(recording)
+    terms = recording.terms()
+    roll, pitch = terms.get("roll_deg"), terms.get("pitch_deg")
+    out = []
+    for start, _, t1, result in _windows(recording, "pushed"):
+        push_t = float(start["t_s"])
+        inside = (t >= push_t) & (t <= t1) & np.all(np.isfinite(ball), axis=1)
+        if roll is not None and pitch is not None and len(roll):
+            window = (roll.t >= push_t) & (roll.t <= t1)
+            tilt_t = roll.t[window] - push_t
+            tilt = np.radians(np.column_stack([roll.values[window, 0],
+                                               pitch.values[window, 0]]))
+        else:
+            tilt_t, tilt = np.zeros(0), np.zeros((0, 2))
+        out.append(PushTrace(float(start["direction_deg"]), int(start["trial"]),
+                             t[inside] - push_t, ball[inside], tilt_t, tilt,
+                             result.get("t95_s")))
+    return out
+
+
+def new_figure(width_in: float, height_in: float) -> Any:
+    from stewart_cli.reports.plots import new_figure as figure
+
+    return figure(width_in, height_in)
+
+
+def plot_trace(letters: list[Letter], path: Path, title: str = "") -> Path:
+    """The letters in a row, each trial overlaid (one colour per trial) on its waypoints."""
+    count = max(len(letters), 1)
+    figure = new_figure(min(2.2 * count, 24.0), 3.0)
+    axes = np.atleast_1d(figure.subplots(1, count, sharex=True, sharey=True))
+    for ax, letter in zip(axes, letters, strict=False):
+        mm = letter.waypoints * 1e3
+        for n, trial in enumerate(letter.trials):
+            ax.plot(trial[:, 0] * 1e3, trial[:, 1] * 1e3, lw=0.8, color=f"C{n}", alpha=0.8)
+        ax.plot(mm[:, 0], mm[:, 1], "k.", ms=3)
+        score = "" if letter.mse_cm2 is None else f"\n{letter.mse_cm2:.3f} cm²"
+        ax.set_title(f"{letter.name}{score}", fontsize=9)
+        ax.set_aspect("equal")
+        ax.tick_params(labelsize=7)
+    axes[0].set_ylabel("y (mm)")
+    for ax in axes:
+        ax.set_xlabel("x (mm)", fontsize=8)
+    if title:
+        figure.suptitle(title, fontsize=10)
+    figure.savefig(path, dpi=120)
+    return path
+
+
+def plot_disturb(pushes: list[PushTrace], path: Path, title: str = "") -> Path:
+    """One row per push: the path in the plane with the push direction (red arrow), x and y
+    against time, the commanded roll and pitch against time."""
+    rows = max(len(pushes), 1)
+    figure = new_figure(11.0, 2.4 * rows)
+    grid = np.atleast_2d(figure.subplots(rows, 3, squeeze=False))
+    for (plane, position, control), push in zip(grid, pushes, strict=False):
+        mm = push.position * 1e3
+        plane.plot(mm[:, 0], mm[:, 1], lw=0.8)
+        plane.plot([0.0], [0.0], "k+")
+        angle = np.radians(push.direction_deg)
+        plane.annotate("", xy=(40 * np.cos(angle), 40 * np.sin(angle)), xytext=(0, 0),
+                       arrowprops={"color": "red", "arrowstyle": "->", "lw": 1.5})
+        plane.set_aspect("equal")
+        plane.set_xlabel("x (mm)")
+        plane.set_ylabel("y (mm)")
+        plane.set_title(f"push {push.direction_deg:g} deg, trial {push.trial}", fontsize=9)
+        position.plot(push.t, mm[:, 0], label="x")
+        position.plot(push.t, mm[:, 1], label="y")
+        if push.t95_s is not None:
+            position.axvline(push.t95_s, color="grey", ls="--", lw=0.8, label="t95")
+        position.set_xlabel("time since the push (s)")
+        position.set_ylabel("position (mm)")
+        position.legend(fontsize=7)
+        degrees = np.degrees(push.tilt)
+        control.plot(push.tilt_t, degrees[:, 0], lw=0.7, label="roll")
+        control.plot(push.tilt_t, degrees[:, 1], lw=0.7, label="pitch")
+        control.set_xlabel("time since the push (s)")
+        control.set_ylabel("commanded tilt (deg)")
+        control.legend(fontsize=7)
+    if title:
+        figure.suptitle(title, fontsize=10)
+    figure.savefig(path, dpi=110)
+    return path

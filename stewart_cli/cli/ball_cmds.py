@@ -1,0 +1,373 @@
+"""`stewart trace`, `balance` and `disturb`: the closed-loop ball and puck experiments (paper,
+PID Control). The experiments are :mod:`stewart_cli.experiments.trace`, ``.balance`` and
+``.disturb``; this module parses, checks what it can before the backend opens, and prints.
+
+On the twin the object is placed at the plate centre at the start of the run (and, for
+disturb, pushed by an impulse); on hardware the operator puts it on the plate when asked
+(refused without a terminal unless ``--yes``) and pushes it by hand. Ctrl-C levels the plate
+and prints the result so far before the usual one-line error (exit 130).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+from typing import TYPE_CHECKING, Annotated, Any, Optional
+
+import typer
+
+from stewart_cli.cli.confirm import YesFlag
+from stewart_cli.cli.context import CliState, JsonFlag, emit, state, table
+from stewart_cli.cli.motion_cmds import recorder_for
+from stewart_cli.cli.progress import progress_bar
+from stewart_cli.cli.units import number_option
+
+if TYPE_CHECKING:
+    from stewart_cli.control.gains import ControlConfig, ObjectControl
+    from stewart_cli.experiments.disturb import DisturbResult
+    from stewart_cli.experiments.trace import TraceResult
+
+OBJECTS = ("ball", "puck")  # control.gains.OBJECTS, without importing it for --help
+ADVANCES = ("time", "reached")
+PAPER_TRACE = "paper: MSE 0.085 cm2 over 50 trials (HELLO WORLD, five trials per letter, puck)"
+PAPER_DISTURB = "paper: 95 % of each push rejected within 20 s on average (ball)"
+
+ObjectFlag = Annotated[Optional[str], typer.Option(  # noqa: UP045 - typer needs Optional
+    "--object", metavar="ball|puck",
+    help="The object on the plate: a ball, or a puck (a ring over the ball: static friction). "
+         "Default: the file's (trace), ball (balance, disturb).")]
+
+
+def register(app: typer.Typer) -> None:
+    app.command("trace")(trace)
+    app.command("balance")(balance)
+    app.command("disturb")(disturb)
+
+
+def _object(value: str | None, default: str) -> str:
+    kind = value or default
+    if kind not in OBJECTS:
+        raise typer.BadParameter(f"the platform (and its twin) has a ball and a puck: choose "
+                                 f"one of {', '.join(OBJECTS)} (got {kind!r})",
+                                 param_hint="--object")
+    return kind
+
+
+def _control(cli: CliState) -> ControlConfig:
+    from stewart_cli.experiments.pending import load_control_config
+
+    return load_control_config(cli.options.calibration_dir)
+
+
+def _operator_places(cli: CliState, kind: str, yes: bool, what: str) -> None:
+    """On hardware: the operator puts the object on the plate (asked on a terminal)."""
+    if cli.session.backend_name == "sim" or yes:
+        return
+    if not sys.stdin.isatty():
+        raise typer.BadParameter(f"the operator puts the {kind} on the plate when asked: run it "
+                                 "on a terminal, or pass --yes (it is on the plate already)",
+                                 param_hint="--yes")
+    typer.confirm(f"put the {kind} on the plate near the centre{what}; ready?", default=True,
+                  abort=True, err=True)
+
+
+def _figure_path(plot: Path | None, recording: Path | None, suffix: str) -> Path | None:
+    if plot is not None:
+        return plot
+    if recording is None:
+        return None
+    return recording.with_name(f"{recording.name.removesuffix('.rrd')}_{suffix}.png")
+
+
+def trace(
+    ctx: typer.Context,
+    file: Annotated[Path, typer.Argument(metavar="FILE", show_default=False,
+                                         help="Trajectory file (trajectories/*.toml).")],
+    segment: Annotated[Optional[list[str]], typer.Option(  # noqa: UP045
+        "--segment", metavar="NAME", help="Trace only this segment (repeat for more; in the "
+        "file's order). Default: every segment.")] = None,
+    trials: Annotated[int, number_option("--trials", low=1, high=100, metavar="N",
+                                         help="Trials per segment (paper: 5).")] = 1,
+    object_: ObjectFlag = None,
+    dwell: Annotated[Optional[float], number_option(  # noqa: UP045
+        "--dwell", low=0.1, high=600.0, unit="s",
+        help="Time at each waypoint (with --advance reached: at most). Default: the file's "
+             "(paper: 8 s).")] = None,
+    advance: Annotated[str, typer.Option(
+        "--advance", metavar="time|reached",
+        help="Next waypoint after the dwell (time, the paper's), or once the object has stayed "
+             "within control.toml's reached tolerance for its hold time (reached).")] = "time",
+    plot: Annotated[Optional[Path], typer.Option(  # noqa: UP045
+        "--plot", metavar="PNG", help="Write the figure here. Default: beside the recording.")
+    ] = None,
+    yes: YesFlag = False,
+    json: JsonFlag = False,
+) -> None:
+    """Trace a trajectory file's segments with the ball or puck (the paper's HELLO WORLD): each
+    trial starts with the object settled at the segment's first waypoint; reports the MSE per
+    segment and trial (the last quarter of each waypoint's dwell, cm2) and draws the letters
+    with every trial overlaid. Every waypoint is checked against the plate's usable area
+    before anything moves."""
+    from stewart_cli.experiments.pending import check_reachable, load_trajectory, select_segments
+
+    if advance not in ADVANCES:
+        raise typer.BadParameter(f"choose one of {', '.join(ADVANCES)} (got {advance!r})",
+                                 param_hint="--advance")
+    cli = state(ctx)
+    trajectory = select_segments(load_trajectory(file), segment or [])
+    kind = _object(object_, trajectory.object)
+    config = _control(cli)
+    check_reachable(trajectory, config.usable_radius)  # nothing opened or moved yet
+    control = config.for_object(kind)  # type: ignore[arg-type]
+    _check_tilt(cli, control)
+    _operator_places(cli, kind, yes, "")
+    from stewart_cli.experiments.trace import run_trace
+
+    partial: list[TraceResult] = []
+    meta = {"trajectory": {"name": trajectory.name, "file": str(file),
+                           "segments": [s.name for s in trajectory.segments]},
+            "object": kind, "trials": trials, "advance": advance, "dwell_s": dwell}
+    session = cli.session
+    with recorder_for(cli, "trace", **meta) as recorder:
+        planned = _planned(trajectory, trials, dwell)
+        try:
+            with progress_bar(f"tracing {trajectory.name}", planned, json) as update:
+                result = run_trace(
+                    session.platform, session.kinematics, trajectory, control, kind,  # type: ignore[arg-type]
+                    trials, advance, dwell, recorder,  # type: ignore[arg-type]
+                    lambda done, total, what: update(completed=done, total=total,
+                                                     description=what),
+                    config.rate_hz, partial)
+        except KeyboardInterrupt:
+            if partial:
+                _print_trace(partial[0], recorder.path if recorder else None, None, json,
+                             "interrupted")
+            raise
+    recording = recorder.path if recorder else None
+    figure = _figure_path(plot, recording, "trace")
+    if figure is not None:
+        from stewart_cli.analysis.tracking import letters_of, plot_trace
+
+        plot_trace(letters_of(result), figure, f"{trajectory.name} ({kind})")
+    _print_trace(result, recording, figure, json, "ok")
+
+
+def _planned(trajectory: Any, trials: int, dwell: float | None) -> float:
+    from stewart_cli.experiments.trace import ESTIMATED_SETTLE_S
+
+    return trials * sum(ESTIMATED_SETTLE_S + (dwell or s.dwell_s) * len(s.waypoints)
+                        for s in trajectory.segments)
+
+
+def _check_tilt(cli: CliState, control: ObjectControl) -> None:
+    from stewart_cli.experiments.ball_control import check_tilt_reachable
+
+    check_tilt_reachable(cli.session.kinematics, control.max_tilt)
+
+
+def trace_json(result: TraceResult, recording: Path | None, figure: Path | None,
+               status: str) -> dict[str, Any]:
+    """The issue's --json shape (plus the twin's true-position figures)."""
+    return {"status": status,
+            "segments": [{"name": s.segment.name, "waypoints": len(s.segment.waypoints),
+                          "mse_cm2": s.mse_cm2, "true_mse_cm2": s.true_mse_cm2,
+                          "trials": [{"mse_cm2": t.mse_cm2, "true_mse_cm2": t.true_mse_cm2,
+                                      "duration_s": t.duration_s, "settle_s": t.settle_s}
+                                     for t in s.trials]}
+                         for s in result.segments],
+            "mse_cm2": result.mse_cm2, "true_mse_cm2": result.true_mse_cm2,
+            "object": result.object, "advance": result.advance,
+            "duration_s": result.duration_s,
+            "figure": str(figure) if figure else None,
+            "recording": str(recording) if recording else None}
+
+
+def _print_trace(result: TraceResult, recording: Path | None, figure: Path | None,
+                 as_json: bool, status: str) -> None:
+    data = trace_json(result, recording, figure, status)
+
+    def render(out: Any) -> None:
+        rows = [[s["name"], s["waypoints"], len(s["trials"]), s["mse_cm2"], s["true_mse_cm2"],
+                 sum(t["duration_s"] for t in s["trials"])] for s in data["segments"]]
+        out.print(table(f"{result.trajectory.name}: {result.object}, advance {result.advance}"
+                        + (" (interrupted)" if status != "ok" else ""),
+                        ["segment", "waypoints", "trials", "MSE (cm2)", "true MSE (cm2)",
+                         "tracing (s)"], rows))
+        shown = "-" if data["mse_cm2"] is None else f"{data['mse_cm2']:.4f}"
+        out.print(f"MSE over all trials {shown} cm2 ({PAPER_TRACE})")
+        if figure:
+            out.print(f"figure: {figure}")
+        if recording:
+            out.print(f"recording: {recording}")
+
+    emit(as_json, data, render)
+
+
+def balance(
+    ctx: typer.Context,
+    object_: ObjectFlag = None,
+    at: Annotated[tuple[float, float], number_option(
+        "--at", low=-200.0, high=200.0, unit="mm", metavar="X Y",
+        help="The point to hold (or the circle's centre), plate frame.")] = (0.0, 0.0),
+    circle: Annotated[float, number_option(
+        "--circle", low=0.0, high=200.0, unit="mm", metavar="R_MM",
+        help="Follow a circle of this radius about --at (0: hold the point).")] = 0.0,
+    period: Annotated[float, number_option(
+        "--period", low=1.0, high=600.0, unit="s", help="Time per turn of the circle.")
+    ] = 20.0,
+    duration: Annotated[float, number_option(
+        "--duration", low=0.1, high=3600.0, unit="s",
+        help="Time to hold or follow, after the object has settled at its start.")] = 30.0,
+    yes: YesFlag = False,
+    json: JsonFlag = False,
+) -> None:
+    """Hold the ball (or puck) at a point, or lead it round a circle; reports the RMS distance
+    from the set point (on the twin from the true position too)."""
+    import numpy as np
+
+    from stewart_cli.experiments.balance import Reference, run_balance
+
+    cli = state(ctx)
+    kind = _object(object_, "ball")
+    config = _control(cli)
+    centre = np.array(at) / 1000.0
+    reach = math.hypot(*centre) + circle / 1000.0
+    if reach > config.usable_radius:
+        from stewart_cli.errors import UnreachablePoseError
+
+        raise UnreachablePoseError(
+            f"--at {at[0]:g} {at[1]:g} --circle {circle:g}: reaches {reach * 1e3:.0f} mm from the "
+            f"plate centre, outside control.toml's usable_radius_mm "
+            f"{config.usable_radius * 1e3:.0f}; nothing moved")
+    control = config.for_object(kind)  # type: ignore[arg-type]
+    _check_tilt(cli, control)
+    _operator_places(cli, kind, yes, "")
+    reference = Reference(centre, circle / 1000.0, period)
+    session = cli.session
+    with recorder_for(cli, "balance", object=kind, reference=reference.summary(),
+                      duration_s=duration) as recorder, \
+            progress_bar("balancing", duration, json) as update:
+        result = run_balance(session.platform, session.kinematics, control, kind,  # type: ignore[arg-type]
+                             reference, duration, recorder,
+                             lambda done: update(completed=done), config.rate_hz)
+    data = {"status": "ok", "object": kind, **(result.summary() if result else {}),
+            "recording": str(recorder.path) if recorder else None}
+
+    def render(out: Any) -> None:
+        what = (f"circle of {circle:g} mm about ({at[0]:g}, {at[1]:g}) mm, {period:g} s a turn"
+                if circle else f"hold at ({at[0]:g}, {at[1]:g}) mm")
+        rms = data.get("rms_mm")
+        true = data.get("true_rms_mm")
+        out.print(f"{kind}: {what}, {duration:g} s: RMS error "
+                  f"{'-' if rms is None else f'{rms:.2f}'} mm"
+                  + ("" if true is None else f" (true position: {true:.2f} mm)"))
+        if data["recording"]:
+            out.print(f"recording: {data['recording']}")
+
+    emit(json, data, render)
+
+
+def _directions(value: str) -> list[float]:
+    directions = []
+    for item in value.split(","):
+        try:
+            degrees = float(item)
+        except ValueError:
+            raise typer.BadParameter(f"expected degrees separated by commas, e.g. 0,120,240 "
+                                     f"(got {item.strip()!r})") from None
+        if not (math.isfinite(degrees) and -360.0 <= degrees <= 360.0):
+            raise typer.BadParameter(f"each direction must be a finite number of degrees in "
+                                     f"-360..360 (got {item.strip()})")
+        directions.append(degrees)
+    return directions
+
+
+def disturb(
+    ctx: typer.Context,
+    directions: Annotated[str, typer.Option(
+        "--directions", metavar="DEG,DEG,...",
+        help="Push directions in the plate frame (0: +x, 90: +y).")] = "0,120,240",
+    trials: Annotated[int, number_option("--trials", low=1, high=100, metavar="N",
+                                         help="Pushes per direction (paper: 3).")] = 3,
+    push_speed: Annotated[float, number_option(
+        "--push-speed", low=0.01, high=2.0, unit="m/s",
+        help="The twin's push: an impulse of the ball's mass times this speed.")] = 0.4,
+    settle: Annotated[float, number_option(
+        "--settle", low=0.0, high=600.0, unit="s",
+        help="Rest at the centre before each push (paper: at least 10 s).")] = 10.0,
+    duration: Annotated[float, number_option(
+        "--duration", low=1.0, high=600.0, unit="s", help="Recorded after each push.")] = 20.0,
+    plot: Annotated[Optional[Path], typer.Option(  # noqa: UP045
+        "--plot", metavar="PNG", help="Write the figure here. Default: beside the recording.")
+    ] = None,
+    yes: YesFlag = False,
+    json: JsonFlag = False,
+) -> None:
+    """Disturbance rejection (the paper's, with the ball): settle at the centre, push, bring it
+    back; per trial the peak distance, the time to reject 95 % of it (t95) and the final
+    offset. On the twin the push is an impulse; on hardware push the ball when asked (the
+    push is detected from its speed)."""
+    cli = state(ctx)
+    angles = _directions(directions)
+    config = _control(cli)
+    control = config.ball
+    _check_tilt(cli, control)
+    _operator_places(cli, "ball", yes, " and push it when asked")
+    from stewart_cli.experiments.disturb import run_disturb
+
+    partial: list[DisturbResult] = []
+    session = cli.session
+    planned = len(angles) * trials * (settle + duration)
+    with recorder_for(cli, "disturb", object="ball", directions_deg=angles, trials=trials,
+                      push_speed_m_s=push_speed, settle_s=settle,
+                      duration_s=duration) as recorder:
+        try:
+            with progress_bar("disturbance rejection", planned, json) as update:
+                result = run_disturb(
+                    session.platform, session.kinematics, control, "ball", angles, trials,
+                    push_speed, settle, duration, recorder,
+                    lambda done, total, what: update(completed=done, total=total,
+                                                     description=what),
+                    config.rate_hz, partial)
+        except KeyboardInterrupt:
+            if partial:
+                _print_disturb(partial[0], recorder.path if recorder else None, None, json,
+                               "interrupted")
+            raise
+    recording = recorder.path if recorder else None
+    figure = _figure_path(plot, recording, "disturb")
+    if figure is not None:
+        from stewart_cli.analysis.tracking import plot_disturb, pushes_of
+
+        plot_disturb(pushes_of(result), figure, "disturbance rejection (ball)")
+    _print_disturb(result, recording, figure, json, "ok")
+
+
+def _print_disturb(result: DisturbResult, recording: Path | None, figure: Path | None,
+                   as_json: bool, status: str) -> None:
+    summary = result.summary()
+    data = {"status": status, "trials": summary["trials"], "t95_mean_s": summary["t95_mean_s"],
+            "t95_max_s": summary["t95_max_s"], "push_speed_m_s": result.push_speed,
+            "figure": str(figure) if figure else None,
+            "recording": str(recording) if recording else None}
+
+    def render(out: Any) -> None:
+        rows = [[t["direction_deg"], t["trial"], t["peak_mm"], t["t95_s"], t["final_offset_mm"]]
+                for t in data["trials"]]
+        out.print(table("disturbance rejection (ball)" + (" (interrupted)"
+                                                          if status != "ok" else ""),
+                        ["direction (deg)", "trial", "peak (mm)", "t95 (s)",
+                         "final offset (mm)"], rows))
+        mean, worst = data["t95_mean_s"], data["t95_max_s"]
+        if mean is not None:
+            out.print(f"t95 mean {mean:.2f} s, max {worst:.2f} s ({PAPER_DISTURB})")
+        else:
+            out.print(f"[yellow]some pushes were not rejected within the trial[/] "
+                      f"({PAPER_DISTURB})")
+        if figure:
+            out.print(f"figure: {figure}")
+        if recording:
+            out.print(f"recording: {recording}")
+
+    emit(as_json, data, render)
