@@ -1,0 +1,212 @@
+"""Ball and puck control end to end on the twin: trace, balance and disturb, their JSON, figures
+and recordings, and every bad input (a malformed file, an unreachable waypoint, an object the
+twin does not have, a lost ball, an e-stop and Ctrl-C mid-letter)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from stewart_cli.control.trajectory import Segment, Trajectory
+from stewart_cli.errors import EStopError, ObjectLostError
+from stewart_cli.experiments.balance import Balance, Reference
+from stewart_cli.experiments.ball_control import BallControl, run_levelled
+from stewart_cli.experiments.pending import default_control
+from stewart_cli.experiments.trace import TraceResult, run_trace
+from stewart_cli.recording import Recorder, read_recording
+from stewart_cli.session import Session, SessionOptions
+
+from clirun import assert_contract, stewart
+
+REPO = Path(__file__).resolve().parents[1]
+CALIBRATION = REPO / "calibration"
+
+SHORT = """schema_version = 1
+name = "SHORT"
+object = "ball"
+units = "mm"
+frame = "plate"
+dwell_s = 1.0
+
+[[segments]]
+name = "I"
+waypoints = [[0.0, 0.0], [0.0, 15.0], [0.0, 30.0]]
+
+[[segments]]
+name = "J"
+waypoints = [[20.0, 0.0], [20.0, -15.0]]
+"""
+
+
+@pytest.fixture
+def short_file(tmp_path: Path) -> Path:
+    path = tmp_path / "short.toml"
+    path.write_text(SHORT)
+    return path
+
+
+def cli(tmp_path: Path, *args: str) -> tuple[int, dict | None, str]:
+    argv = ["--backend", "sim", "--calibration", str(CALIBRATION), "--runs",
+            str(tmp_path / "runs"), *args]
+    result = stewart(argv)
+    return result.code, assert_contract(result, argv), result.stderr
+
+
+def runs(tmp_path: Path) -> list[Path]:
+    return sorted((tmp_path / "runs").glob("*.rrd")) if (tmp_path / "runs").exists() else []
+
+
+def test_trace_prints_the_issue_json_and_writes_the_figure_and_the_recording(tmp_path,
+                                                                            short_file):
+    code, data, _ = cli(tmp_path, "trace", str(short_file), "--trials", "2", "--json")
+    assert code == 0
+    assert [s["name"] for s in data["segments"]] == ["I", "J"]
+    first = data["segments"][0]
+    assert first["waypoints"] == 3 and len(first["trials"]) == 2
+    assert first["trials"][0]["duration_s"] == pytest.approx(3.0, abs=0.02)
+    assert 0.0 <= first["mse_cm2"] < 1.0 and data["true_mse_cm2"] is not None
+    assert data["mse_cm2"] == pytest.approx(np.mean(
+        [t["mse_cm2"] for s in data["segments"] for t in s["trials"]]), rel=1e-4)
+    assert Path(data["figure"]).stat().st_size > 10_000
+    recording = read_recording(data["recording"])
+    assert recording.meta["kind"] == "trace" and recording.result["stopped_by"] == "done"
+    events = [e.data for e in recording.events()]
+    started = [e for e in events if e["event"] == "trace_started"]
+    assert [(e["segment"], e["trial"]) for e in started] == [("I", 1), ("I", 2), ("J", 1),
+                                                              ("J", 2)]
+    waypoints = [e for e in events if e["event"] == "waypoint" and e["segment"] == "J"]
+    assert (waypoints[1]["x_mm"], waypoints[1]["y_mm"]) == pytest.approx((20.0, -15.0))
+    terms = recording.terms()
+    assert {"x_setpoint_mm", "y_setpoint_mm", "roll_deg", "pitch_deg", "waypoint",
+            "x_inner_i_deg"} <= set(terms)
+
+
+def test_trace_with_advance_reached_moves_on_sooner(tmp_path, short_file):
+    code, data, _ = cli(tmp_path, "--no-record", "trace", str(short_file), "--segment", "I",
+                        "--dwell", "6", "--advance", "reached", "--json")
+    assert code == 0 and data["figure"] is None and data["recording"] is None
+    assert data["segments"][0]["trials"][0]["duration_s"] < 3 * 6.0 - 3.0
+
+
+def test_unreachable_waypoint_is_refused_before_anything_moves(tmp_path):
+    path = tmp_path / "far.toml"
+    path.write_text(SHORT.replace("[20.0, -15.0]", "[20.0, -150.0]"))
+    code, _, stderr = cli(tmp_path, "trace", str(path))
+    assert code == 3
+    assert "'J'" in stderr and "2" in stderr and "nothing moved" in stderr
+    assert runs(tmp_path) == []
+
+
+def test_an_object_the_twin_does_not_have_is_a_usage_error(tmp_path, short_file):
+    code, _, stderr = cli(tmp_path, "trace", str(short_file), "--object", "cube")
+    assert code == 2 and "ball, puck" in stderr and runs(tmp_path) == []
+
+
+def test_a_malformed_trajectory_file_is_one_line_before_anything_moves(tmp_path):
+    path = tmp_path / "bad.toml"
+    path.write_text(SHORT.replace('units = "mm"', 'units = "mm'))
+    code, _, stderr = cli(tmp_path, "trace", str(path))
+    assert code == 2 and str(path) in stderr and runs(tmp_path) == []
+
+
+def test_balance_holds_the_ball_and_reports_rms(tmp_path):
+    code, data, _ = cli(tmp_path, "balance", "--at", "30", "-20", "--duration", "5", "--json")
+    assert code == 0 and data["rms_mm"] < 2.0 and data["true_rms_mm"] < 2.0
+    assert data["at_mm"] == [30.0, -20.0]
+
+
+def test_disturb_reports_peak_t95_and_final_offset_and_draws_the_rows(tmp_path):
+    code, data, _ = cli(tmp_path, "disturb", "--directions", "90", "--trials", "1",
+                        "--settle", "2", "--duration", "8", "--json")
+    assert code == 0
+    (trial,) = data["trials"]
+    assert trial["direction_deg"] == 90 and trial["peak_mm"] > 20.0
+    assert 0.0 < trial["t95_s"] < 8.0 and trial["final_offset_mm"] < 0.05 * trial["peak_mm"]
+    assert data["t95_max_s"] == trial["t95_s"]
+    assert Path(data["figure"]).exists()
+    events = [e.data["event"] for e in read_recording(data["recording"]).events()]
+    assert "pushed" in events
+
+
+# ---------------------------------------------------------------------- library-level stops
+@pytest.fixture
+def twin():
+    session = Session(SessionOptions(calibration_dir=CALIBRATION, backend="sim"))
+    yield session
+    session.close()
+
+
+def letter(n: int = 4) -> Trajectory:
+    waypoints = np.array([[0.0, 0.01 * k] for k in range(n)])
+    return Trajectory("T", "ball", (Segment("I", waypoints, 2.0),))
+
+
+def tilt_deg(session: Session) -> float:
+    pose, home = session.platform.true_pose, session.kinematics.home
+    return math.degrees(max(abs(pose.roll - home.roll), abs(pose.pitch - home.pitch)))
+
+
+def test_a_lost_ball_levels_the_plate_then_stops_with_exit_5(twin, tmp_path):
+    control = default_control().ball
+    platform = twin.platform
+    platform.place_object("ball", (0.0, 0.0))
+    task = Balance(Reference(np.array([0.04, 0.0])), 30.0, control)
+    removed = []
+
+    def watch(t, sequence, done):  # noqa: ANN001
+        if t > 4.0 and not removed:
+            removed.append(platform.object_state.position)
+            platform.remove_object()
+
+    recorder = Recorder(tmp_path / "lost.rrd", "balance")
+    with pytest.raises(ObjectLostError) as caught:
+        run_levelled(platform, twin.kinematics, [BallControl(task, twin.kinematics, control)],
+                     recorder, watch=watch)
+    assert caught.value.exit_code == 5
+    x, y = removed[0] * 1000
+    assert f"ball lost at ({x:.0f}, {y:.0f}) mm" in str(caught.value)
+    assert platform.clock.now() == pytest.approx(4.0 + control.lost_s, abs=0.2)
+    assert tilt_deg(twin) < 0.5  # levelled before it gave up
+    result = read_recording(tmp_path / "lost.rrd").result
+    assert result["stopped_by"] == "fault" and "ball lost" in result["stop_reason"]
+
+
+def test_an_estop_mid_letter_stops_the_trace_and_the_recording_says_so(twin, tmp_path):
+    platform = twin.platform
+    partial: list[TraceResult] = []
+
+    def progress(done, total, what):  # noqa: ANN001
+        if "waypoint 2" in what:
+            platform.emergency_stop("test e-stop")
+
+    with pytest.raises(EStopError) as caught:
+        run_trace(platform, twin.kinematics, letter(), default_control().ball, "ball",
+                  recorder=Recorder(tmp_path / "estop.rrd", "trace"), progress=progress,
+                  partial=partial)
+    assert caught.value.exit_code == 4
+    result = read_recording(tmp_path / "estop.rrd").result
+    assert result["stopped_by"] == "estop"
+    assert partial[0].trials[0].visited in (1, 2)
+    platform.latch.clear()
+
+
+def test_ctrl_c_mid_letter_levels_the_plate_and_keeps_what_was_done(twin, tmp_path):
+    platform = twin.platform
+    partial: list[TraceResult] = []
+
+    def progress(done, total, what):  # noqa: ANN001
+        if "waypoint 3" in what:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_trace(platform, twin.kinematics, letter(), default_control().ball, "ball",
+                  recorder=Recorder(tmp_path / "stop.rrd", "trace"), progress=progress,
+                  partial=partial)
+    platform.clock.sleep_until(platform.clock.now() + 1.0)
+    assert tilt_deg(twin) < 0.5
+    assert read_recording(tmp_path / "stop.rrd").result["stopped_by"] == "interrupted"
+    (trial,) = partial[0].trials
+    assert trial.visited == 2 and trial.mse_cm2 is not None

@@ -1,0 +1,157 @@
+"""The PID loop and the cascade: step responses, windup, the derivative's filter and kick, the
+deadband, variable dt, and the tilt signs against the twin's ball physics."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from stewart_cli.control.cascade import Cascade, tilt_for_slopes
+from stewart_cli.control.gains import ObjectControl, PidGains
+from stewart_cli.control.pid import Pid, apply_deadband
+from stewart_cli.sim.ball import PlateObject, plate_frame_kinematics
+from stewart_cli.sim.params import ObjectParams
+from stewart_cli.sim.plant import GRAVITY, Trajectory
+
+
+def simulate_first_order(pid: Pid, setpoint: float, seconds: float, dt: float = 0.01,
+                         gain: float = 1.0) -> list[float]:
+    """An integrator plant dy/dt = gain * u under the loop."""
+    y, out = 0.0, []
+    for k in range(round(seconds / dt)):
+        u = pid.update(setpoint, y, k * dt).output
+        y += gain * u * dt
+        out.append(y)
+    return out
+
+
+def test_proportional_loop_on_an_integrator_reaches_the_setpoint_exponentially():
+    response = simulate_first_order(Pid(PidGains(kp=2.0)), 1.0, 3.0)
+    assert response[49] == pytest.approx(1 - math.exp(-1.0), abs=0.02)  # one time constant
+    assert response[-1] == pytest.approx(1.0, abs=0.01)
+
+
+def test_integral_removes_a_constant_disturbance():
+    pid = Pid(PidGains(kp=2.0, ki=2.0))
+    y, dt = 0.0, 0.01
+    for k in range(1000):
+        y += (pid.update(1.0, y, k * dt).output - 0.5) * dt  # a constant drain of 0.5
+    assert y == pytest.approx(1.0, abs=1e-3)
+    assert pid.integral == pytest.approx(0.5, abs=1e-2)
+
+
+def test_output_is_clamped_and_the_integral_does_not_wind_up_while_saturated():
+    gains = PidGains(kp=1.0, ki=5.0, output_limit=0.2)
+    pid = Pid(gains)
+    for k in range(500):  # the plant never responds: a long saturation
+        terms = pid.update(10.0, 0.0, k * 0.01)
+        assert abs(terms.output) <= 0.2
+    assert pid.integral == pytest.approx(0.0)  # saturated from the first step: no growth
+    unlimited = Pid(PidGains(kp=1.0, ki=5.0))
+    for k in range(500):
+        unlimited.update(10.0, 0.0, k * 0.01)
+    assert unlimited.integral > 200.0
+
+
+def test_integral_still_unwinds_while_saturated():
+    pid = Pid(PidGains(kp=0.0, ki=1.0, output_limit=1.0))
+    pid.integral = 1.0
+    pid.update(0.0, 0.0, 0.0)
+    pid.update(-5.0, 0.0, 1.0)  # error pulls the output back from the upper limit
+    assert pid.integral < 1.0
+
+
+def test_derivative_acts_on_the_measurement_so_a_setpoint_step_gives_no_kick():
+    pid = Pid(PidGains(kp=0.0, kd=1.0, derivative_filter_s=0.0))
+    pid.update(0.0, 0.0, 0.0)
+    assert pid.update(100.0, 0.0, 0.01).d == 0.0
+    assert pid.update(100.0, 0.1, 0.02).d == pytest.approx(-10.0)  # -kd d(measurement)/dt
+
+
+def test_derivative_filter_smooths_noise():
+    rng = np.random.default_rng(0)
+    noise = rng.normal(0.0, 1e-3, 400)
+    raw, filtered = Pid(PidGains(kp=0.0, kd=1.0, derivative_filter_s=0.0)), \
+        Pid(PidGains(kp=0.0, kd=1.0, derivative_filter_s=0.1))
+    d_raw = [raw.update(0.0, n, k * 0.01).d for k, n in enumerate(noise)]
+    d_filtered = [filtered.update(0.0, n, k * 0.01).d for k, n in enumerate(noise)]
+    assert np.std(d_filtered[50:]) < 0.2 * np.std(d_raw[50:])
+
+
+def test_deadband_zeroes_small_errors_and_is_continuous_outside():
+    assert apply_deadband(0.0009, 0.001) == 0.0
+    assert apply_deadband(-0.001, 0.001) == 0.0
+    assert apply_deadband(0.003, 0.001) == pytest.approx(0.002)
+    assert apply_deadband(-0.003, 0.001) == pytest.approx(-0.002)
+    pid = Pid(PidGains(kp=1.0, ki=1.0, deadband=0.001))
+    for k in range(100):
+        terms = pid.update(0.0005, 0.0, k * 0.01)
+    assert terms.output == 0.0 and pid.integral == 0.0
+
+
+def test_variable_dt_and_repeated_stamps():
+    pid = Pid(PidGains(kp=0.0, ki=1.0))
+    pid.update(1.0, 0.0, 0.0)
+    pid.update(1.0, 0.0, 0.02)
+    pid.update(1.0, 0.0, 0.07)  # a late frame: a longer step
+    assert pid.integral == pytest.approx(0.07)
+    again = pid.update(1.0, 0.0, 0.07)  # the same measurement again: nothing changes
+    assert pid.integral == pytest.approx(0.07) and again is pid.terms
+
+
+BALL = ObjectControl(outer=PidGains(kp=1.0), inner=PidGains(kp=0.5, ki=0.5),
+                     max_tilt=math.radians(8), hold_lost_s=0.3, lost_s=2.0,
+                     reached_tolerance=0.003, reached_hold_s=1.0, settle_tolerance=0.003,
+                     settle_hold_s=1.0)
+
+
+def gravity_in_plate(roll: float, pitch: float) -> tuple[float, float]:
+    """The twin's own plate-frame gravity (sim.ball) for a plate held at this tilt."""
+    poses = np.array([[0.0, 0.0, 0.27, roll, pitch, 0.4]])  # yaw does not matter
+    zeros = np.zeros((1, 6))
+    gx, gy = plate_frame_kinematics(Trajectory(poses, zeros, zeros))[0][:2]
+    return gx, gy
+
+
+@pytest.mark.parametrize(("slope_x", "slope_y"), [(0.05, 0.0), (0.0, 0.05), (-0.04, 0.07),
+                                                  (0.1, -0.1)])
+def test_slopes_give_exactly_that_gravity_along_each_plate_axis(slope_x, slope_y):
+    roll, pitch = tilt_for_slopes(slope_x, slope_y, max_tilt=1.0)
+    gx, gy = gravity_in_plate(roll, pitch)
+    assert gx == pytest.approx(GRAVITY * math.sin(slope_x), rel=1e-9)
+    assert gy == pytest.approx(GRAVITY * math.sin(slope_y), rel=1e-9)
+
+
+def test_tilt_is_limited_to_max_tilt():
+    roll, pitch = tilt_for_slopes(0.5, -0.5, max_tilt=0.1)
+    assert pitch == 0.1 and roll == pytest.approx(0.1)
+
+
+@pytest.mark.parametrize("target", [(0.03, 0.0), (0.0, -0.03), (-0.02, 0.025)])
+def test_cascade_tilts_the_plate_so_the_twin_ball_rolls_toward_the_setpoint(target):
+    """Closed loop on the twin's ball physics alone (a plate that takes the tilt at once)."""
+    ball = PlateObject("ball", np.zeros(2), ObjectParams())
+    cascade = Cascade(BALL)
+    setpoint = np.array(target)
+    dt = 0.02
+    first = None
+    for k in range(500):
+        out = cascade.update(setpoint, ball.state.position, ball.state.velocity, k * dt)
+        poses = np.tile([0.0, 0.0, 0.27, out.roll, out.pitch, 0.0], (20, 1))
+        zeros = np.zeros((20, 6))
+        ball.step(plate_frame_kinematics(Trajectory(poses, zeros, zeros)), dt / 20)
+        if first is None:
+            first = ball.state.velocity.copy()
+    assert float(np.dot(first, setpoint)) > 0.0  # the first push is toward the set point
+    assert np.linalg.norm(ball.state.position - setpoint) < 1e-3  # rolling resistance: ki
+
+
+def test_cascade_terms_are_labelled_in_mm_and_degrees():
+    out = Cascade(BALL).update(np.array([0.01, 0.0]), np.zeros(2), np.zeros(2), 0.0)
+    terms = out.terms()
+    assert terms["x_error_mm"] == pytest.approx(10.0)
+    assert terms["x_velocity_setpoint_mm_s"] == pytest.approx(10.0)  # kp 1 /s
+    assert terms["pitch_deg"] == pytest.approx(math.degrees(0.005), rel=1e-3)
+    assert terms["roll_deg"] == 0.0
