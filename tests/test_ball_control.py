@@ -210,3 +210,26 @@ def test_ctrl_c_mid_letter_levels_the_plate_and_keeps_what_was_done(twin, tmp_pa
     assert read_recording(tmp_path / "stop.rrd").result["stopped_by"] == "interrupted"
     (trial,) = partial[0].trials
     assert trial.visited == 2 and trial.mse_cm2 is not None
+
+
+class _Stream:
+    """Collects what the viewer scene logs (entity paths)."""
+
+    def __init__(self) -> None:
+        self.entities: set[str] = set()
+
+    def log(self, entity: str, *args: object, **kwargs: object) -> None:
+        self.entities.add(entity)
+
+    def send_columns(self, entity: str, *args: object, **kwargs: object) -> None:
+        self.entities.add(entity)
+
+
+def test_the_viewer_scene_shows_the_set_point(tmp_path, short_file):
+    from stewart_cli.replay import view
+
+    code, data, _ = cli(tmp_path, "trace", str(short_file), "--segment", "J", "--json")
+    assert code == 0
+    stream = _Stream()
+    view._log_scene(stream, read_recording(data["recording"]))
+    assert {view.SETPOINT, view.BALL} <= stream.entities

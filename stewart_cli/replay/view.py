@@ -5,7 +5,8 @@ waypoints in 3D; the joints commanded against the joints measured; the tracking 
 controller's terms; the plate pose commanded against measured), and ``<run>.view.rrd``, what
 the layout draws that the recording does not hold as such: the plates' outlines (from the
 calibration the run recorded), the ball on the plate, the waypoints (every commanded pose),
-the tracking errors (measured minus the latest command) and the series' names. It carries the
+the ball controller's set point (its current waypoint), the tracking errors (measured minus the
+latest command) and the series' names. It carries the
 recording's own application and recording ids, so the viewer shows both files as one
 recording. Nothing is written into the recording itself.
 
@@ -38,6 +39,7 @@ POSE_ERROR = "derived/pose_error_mm_deg"  # measured - latest commanded pose, pe
 BASE_OUTLINE = "base/outline"
 WAYPOINTS = "waypoints"
 BALL = "plate/measured/ball"
+SETPOINT = "plate/measured/setpoint"  # the ball controller's set point (its current waypoint)
 POSE_LABELS = ("x (mm)", "y (mm)", "z (mm)", "roll (deg)", "pitch (deg)", "yaw (deg)")
 
 
@@ -149,6 +151,7 @@ def _log_scene(stream: Any, recording: Recording) -> None:
             positions=positions).partition(seen.astype(int).tolist()))
         stream.log(BALL, rr.Points3D.from_fields(radii=[ball_radius],
                                                  colors=[[230, 40, 40]]), static=True)
+    _log_setpoint(stream, recording, ball_radius)
     _log_errors(stream, recording)
     joints = schema.JOINT_NAMES
     names = {schema.JOINTS_COMMANDED_DEG: [f"{j} cmd" for j in joints],
@@ -159,6 +162,23 @@ def _log_scene(stream: Any, recording: Recording) -> None:
              POSE_ERROR: [f"{label} error" for label in POSE_LABELS]}
     for entity, labels in names.items():
         stream.log(entity, rr.SeriesLines(names=labels), static=True)
+
+
+def _log_setpoint(stream: Any, recording: Recording, ball_radius: float) -> None:
+    """The ball controller's set point (terms x_setpoint_mm, y_setpoint_mm) in the plate frame,
+    where the run has one."""
+    import rerun as rr
+
+    x = recording.series(schema.controller_entity("x_setpoint_mm"))
+    y = recording.series(schema.controller_entity("y_setpoint_mm"))
+    if not len(x) or len(x) != len(y):
+        return
+    positions = np.column_stack([x.values[:, 0] / 1000.0, y.values[:, 0] / 1000.0,
+                                 np.full(len(x), ball_radius)])
+    stream.send_columns(SETPOINT, indexes=[_time(x.t)],
+                        columns=rr.Points3D.columns(positions=positions))
+    stream.log(SETPOINT, rr.Points3D.from_fields(radii=[0.004], colors=[[40, 90, 230]]),
+               static=True)
 
 
 def _log_errors(stream: Any, recording: Recording) -> None:
