@@ -233,3 +233,25 @@ def test_the_viewer_scene_shows_the_set_point(tmp_path, short_file):
     stream = _Stream()
     view._log_scene(stream, read_recording(data["recording"]))
     assert {view.SETPOINT, view.BALL} <= stream.entities
+
+
+def test_runs_and_report_show_the_trace_and_the_disturbance(tmp_path, short_file):
+    assert cli(tmp_path, "trace", str(short_file), "--segment", "J", "--trials", "2",
+               "--json")[0] == 0
+    assert cli(tmp_path, "disturb", "--directions", "0", "--trials", "1", "--settle", "2",
+               "--duration", "6", "--json")[0] == 0
+    code, listing, _ = cli(tmp_path, "runs", "--json")
+    texts = {row["command"].split()[0] if row.get("command") else row["id"]: row["headline_text"]
+             for row in listing["runs"]}
+    assert any("MSE" in (text or "") and "2 trials" in text for text in texts.values()), texts
+    assert any("t95 mean" in (text or "") for text in texts.values()), texts
+    ids = [row["id"] for row in listing["runs"]]
+    code, report, _ = cli(tmp_path, "report", *ids, "--out", str(tmp_path / "report"), "--json")
+    assert code == 0
+    assert set(report["sections"]) == {"Waypoint tracing: MSE per segment and trial",
+                                       "Disturbance rejection: t95 per push"}
+    names = {Path(f).name for f in report["figures"]}
+    assert any(n.endswith("_letters.png") for n in names)
+    assert any(n.endswith("_pushes.png") for n in names)
+    text = (tmp_path / "report" / "report.md").read_text()
+    assert "| J | 1 | 2 |" in text and "| 0.00 | 1 |" in text

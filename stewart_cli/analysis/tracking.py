@@ -25,8 +25,8 @@ if TYPE_CHECKING:
     from stewart_cli.recording import Recording
 
 TRACE_ENTITIES = (schema.EVENTS, schema.BALL_POSITION_MM)
-DISTURB_ENTITIES = (schema.EVENTS, schema.BALL_POSITION_MM, "controller/roll_deg",
-                    "controller/pitch_deg")
+ROLL, PITCH = schema.controller_entity("roll_deg"), schema.controller_entity("pitch_deg")
+DISTURB_ENTITIES = (schema.EVENTS, schema.BALL_POSITION_MM, ROLL, PITCH)
 
 
 @dataclass(frozen=True)
@@ -112,13 +112,12 @@ def pushes_in(recording: Recording) -> list[PushTrace]:
     """A disturb recording's pushes: ball positions and commanded tilt from each ``pushed``
     event to its trial's end."""
     t, ball = _ball(recording)
-    terms = recording.terms()
-    roll, pitch = terms.get("roll_deg"), terms.get("pitch_deg")
+    roll, pitch = recording.series(ROLL), recording.series(PITCH)
     out = []
     for start, _, t1, result in _windows(recording, "pushed"):
         push_t = float(start["t_s"])
         inside = (t >= push_t) & (t <= t1) & np.all(np.isfinite(ball), axis=1)
-        if roll is not None and pitch is not None and len(roll):
+        if len(roll) and len(roll) == len(pitch):
             window = (roll.t >= push_t) & (roll.t <= t1)
             tilt_t = roll.t[window] - push_t
             tilt = np.radians(np.column_stack([roll.values[window, 0],

@@ -23,6 +23,8 @@ MODULES = (
     "stewart_cli.reports.sweeps",
     "stewart_cli.reports.loads",
     "stewart_cli.reports.replays",
+    "stewart_cli.reports.traces",
+    "stewart_cli.reports.disturbs",
 )
 
 Headline = dict[str, Any]  # a kind's figures of merit, named with units (JSON-able)

@@ -1,0 +1,97 @@
+"""disturb: disturbance rejection (the paper's pushed ball), judged by t95 per push.
+
+A disturb's result is its sequence's: one part per push (direction, trial, ``peak_mm``,
+``t95_s``, ``final_offset_mm``) and the levelling move last; a run cut short has the finished
+pushes in its ``part_done`` events. The figure (one row per push: the path with the push's
+direction, x and y against time, the commanded roll and pitch) is drawn from the recording's
+``pushed`` events, ball positions and tilt terms, the same one `stewart disturb` wrote.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from stewart_cli.analysis.tracking import DISTURB_ENTITIES, plot_disturb, pushes_in
+from stewart_cli.recording import Recording
+from stewart_cli.reports import markdown
+from stewart_cli.reports.parts import parts_in, parts_of
+from stewart_cli.reports.registry import Headline, KindReport, Section
+
+PAPER = "the paper: 95 % of each push rejected within 20 s on average"
+KEYS = ("direction_deg", "trial", "pushed", "peak_mm", "t95_s", "final_offset_mm")
+
+
+def _is_push(part: Mapping[str, Any]) -> bool:
+    return "direction_deg" in part and "t95_s" in part
+
+
+def _figures(pushes: Sequence[Mapping[str, Any]]) -> Headline:
+    t95 = [p["t95_s"] for p in pushes]
+    done = [v for v in t95 if v is not None]
+    return {"pushes": len(pushes), "rejected": len(done),
+            "t95_mean_s": float(np.mean(done)) if done else None,
+            "t95_max_s": float(max(done)) if done and len(done) == len(t95) else None}
+
+
+def headline(meta: Mapping[str, Any], result: Mapping[str, Any] | None) -> Headline | None:
+    pushes = [p for p in parts_of(result) if _is_push(p)]
+    return _figures(pushes) if pushes else None
+
+
+def describe(figures: Headline) -> str:
+    if figures["t95_mean_s"] is None:
+        return f"{figures['pushes']} pushes, none rejected"
+    worst = (f"max {figures['t95_max_s']:.1f} s" if figures["t95_max_s"] is not None
+             else f"{figures['pushes'] - figures['rejected']} not rejected")
+    return f"t95 mean {figures['t95_mean_s']:.1f} s, {worst} ({figures['pushes']} pushes)"
+
+
+def metrics(recording: Recording) -> dict[str, Any]:
+    pushes = [p for p in parts_in(recording) if _is_push(p)]
+    return {"headline": _figures(pushes) if pushes else None,
+            "pushes": [{k: p.get(k) for k in KEYS} for p in pushes]}
+
+
+def table(figures: dict[str, Any]) -> tuple[str, list[str], list[list[Any]]] | None:
+    rows = [[p["direction_deg"], p["trial"], p["peak_mm"], p["t95_s"], p["final_offset_mm"]]
+            for p in figures["pushes"]]
+    if not rows:
+        return None
+    return ("pushes", ["direction (deg)", "trial", "peak (mm)", "t95 (s)", "final offset (mm)"],
+            rows)
+
+
+def section(recordings: Sequence[Recording], out: Path) -> Section:
+    blocks, figures = [], []
+    for recording in recordings:
+        run = recording.path.stem
+        rows = table(metrics(recording))
+        if rows is not None:
+            _, columns, cells = rows
+            blocks.append(f"{recording.path.name} ({PAPER}): t95 is the time from the push "
+                          "until the distance from the set point stays below 5 % of its peak."
+                          "\n\n" + markdown.table(columns, cells))
+        pushes = pushes_in(recording)
+        if pushes:
+            name = f"{run}_pushes.png"
+            plot_disturb(pushes, out / name, run)
+            figures.append(out / name)
+            blocks.append(markdown.figure(name, f"{recording.path.name}: path with the push, x "
+                                          "and y, commanded roll and pitch"))
+    return Section(REPORT.title, "\n\n".join(blocks), tuple(figures))
+
+
+REPORT = KindReport(
+    kinds=("disturb",),
+    title="Disturbance rejection: t95 per push",
+    headline=headline,
+    describe=describe,
+    metrics=metrics,
+    section=section,
+    entities=DISTURB_ENTITIES,
+    table=table,
+)

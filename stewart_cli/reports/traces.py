@@ -1,0 +1,105 @@
+"""trace: waypoint tracing (the paper's HELLO WORLD), judged by the MSE per segment and trial.
+
+A trace's result (``meta/result`` → ``result``) is its sequence's: one part per trial (segment,
+trial, ``mse_cm2``, ``true_mse_cm2`` on the twin, per-waypoint MSE) and the levelling move last.
+A run cut short has the finished trials in its ``part_done`` events, which the metrics and the
+report use. The figure (letters in a row, every trial on its waypoints) is drawn from the
+recording's events and ball positions, the same one `stewart trace` wrote.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from stewart_cli.analysis.tracking import TRACE_ENTITIES, letters_in, plot_trace
+from stewart_cli.recording import Recording
+from stewart_cli.reports import markdown
+from stewart_cli.reports.parts import parts_in, parts_of
+from stewart_cli.reports.registry import Headline, KindReport, Section
+
+PAPER = "the paper: MSE 0.085 cm2 over its 50 trials (HELLO WORLD, puck)"
+
+
+def _is_trial(part: Mapping[str, Any]) -> bool:
+    return "segment" in part and "mse_cm2" in part
+
+
+def _figures(trials: Sequence[Mapping[str, Any]]) -> Headline:
+    scores = [t["mse_cm2"] for t in trials if t.get("mse_cm2") is not None]
+    by_segment: dict[str, list[float]] = {}
+    for t in trials:
+        if t.get("mse_cm2") is not None:
+            by_segment.setdefault(t["segment"], []).append(float(t["mse_cm2"]))
+    worst = max(by_segment.items(), key=lambda item: np.mean(item[1]), default=None)
+    return {"trials": len(trials), "segments": len({t["segment"] for t in trials}),
+            "mse_cm2": float(np.mean(scores)) if scores else None,
+            "worst_segment": worst[0] if worst else None,
+            "worst_segment_mse_cm2": float(np.mean(worst[1])) if worst else None}
+
+
+def headline(meta: Mapping[str, Any], result: Mapping[str, Any] | None) -> Headline | None:
+    trials = [p for p in parts_of(result) if _is_trial(p)]
+    return _figures(trials) if trials else None
+
+
+def describe(figures: Headline) -> str:
+    if figures["mse_cm2"] is None:
+        return f"{figures['trials']} trials, not measured"
+    return (f"MSE {figures['mse_cm2']:.3f} cm2 over {figures['trials']} trials (worst "
+            f"{figures['worst_segment']} {figures['worst_segment_mse_cm2']:.3f})")
+
+
+def metrics(recording: Recording) -> dict[str, Any]:
+    trials = [p for p in parts_in(recording) if _is_trial(p)]
+    keys = ("segment", "trial", "waypoints", "visited", "mse_cm2", "true_mse_cm2",
+            "duration_s", "settle_s")
+    return {"headline": _figures(trials) if trials else None,
+            "trials": [{k: t.get(k) for k in keys} for t in trials]}
+
+
+def table(figures: dict[str, Any]) -> tuple[str, list[str], list[list[Any]]] | None:
+    rows = [[t["segment"], t["trial"], t["visited"], t["mse_cm2"], t["true_mse_cm2"],
+             t["duration_s"]] for t in figures["trials"]]
+    if not rows:
+        return None
+    return ("trials", ["segment", "trial", "waypoints", "MSE (cm2)", "true MSE (cm2)",
+                       "tracing (s)"], rows)
+
+
+def section(recordings: Sequence[Recording], out: Path) -> Section:
+    blocks, figures = [], []
+    for recording in recordings:
+        run = recording.path.stem
+        rows = table(metrics(recording))
+        if rows is not None:
+            title, columns, cells = rows
+            head = _figures([p for p in parts_in(recording) if _is_trial(p)])
+            mse = markdown.cell(head["mse_cm2"], 4)
+            blocks.append(f"{recording.path.name}: MSE over its trials {mse} cm2 ({PAPER}); "
+                          "per trial, the mean over its waypoints of the mean squared distance "
+                          "over the last quarter of each dwell.\n\n"
+                          + markdown.table(columns, cells, decimals=4))
+        letters = letters_in(recording)
+        if letters:
+            name = f"{run}_letters.png"
+            plot_trace(letters, out / name, run)
+            figures.append(out / name)
+            blocks.append(markdown.figure(name, f"{recording.path.name}: every trial on its "
+                                          "waypoints"))
+    return Section(REPORT.title, "\n\n".join(blocks), tuple(figures))
+
+
+REPORT = KindReport(
+    kinds=("trace",),
+    title="Waypoint tracing: MSE per segment and trial",
+    headline=headline,
+    describe=describe,
+    metrics=metrics,
+    section=section,
+    entities=TRACE_ENTITIES,
+    table=table,
+)
