@@ -48,6 +48,7 @@ if TYPE_CHECKING:
     from stewart_cli.recording.writer import Recorder
 
 STALE_S = 0.1  # s: an observation captured longer ago than this (4.5 frames at 45 Hz) is stale
+WAKE_FRACTION = 0.5  # of the interval between measurements: asleep after a new one
 SETTLE_TIMEOUT_S = 60.0  # s: a trial that has not settled by then starts anyway, and says so
 
 
@@ -110,6 +111,7 @@ class BallControl:
         self._since = 0.0  # s: when the last fresh measurement was captured (or the start)
         self._levelled = False
         self._first = True  # the first tick commands the plate whatever it sees
+        self._arrived: float | None = None  # tick time the last new measurement was seen
 
     @property
     def result(self) -> Result | None:
@@ -146,7 +148,16 @@ class BallControl:
         terms = {**(output.terms() if output is not None else {}),
                  "seen": 1.0 if fresh else 0.0, **step.terms}
         return Command(joints=solution.joints, pose=pose, terms=terms, events=step.events,
-                       done=step.done)
+                       done=step.done, wake_at=self._wake_at(tick.t) if new else None)
+
+    def _wake_at(self, t: float) -> float | None:
+        """After a new measurement the next one is at least half the camera's interval away
+        (45 Hz: 22 ms): nothing to do until then (the runner sleeps, the twin runs longer
+        chunks). The interval is the one seen between the last two arrivals."""
+        previous, self._arrived = self._arrived, t
+        if previous is None or t - previous > STALE_S:
+            return None
+        return t + WAKE_FRACTION * (t - previous)
 
     def _output(self, t: float, step: TaskStep, measurement: Measurement | None,
                 new: bool) -> CascadeOutput | None:

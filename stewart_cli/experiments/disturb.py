@@ -116,6 +116,10 @@ class DisturbTrial:
         return self.settle_s + min(self._t_now - self._push_t, self.duration_s)
 
     @property
+    def done(self) -> bool:
+        return self._done
+
+    @property
     def waiting_for_push(self) -> bool:
         return self._ready_t is not None and self._push_t is None
 
@@ -232,7 +236,7 @@ class Disturbing:
         if self._progress is None or (t < self._next_report and not done):
             return
         self._next_report = t + 1.0
-        finished = sequence.result.completed
+        finished = sum(task.done for task in self.tasks)
         if finished >= len(self.tasks):
             self._progress(self.planned_s, self.planned_s, "levelling")
             return

@@ -146,6 +146,10 @@ class TraceTrial:
                 + min(self._t_now - at, self.dwell_s))
 
     @property
+    def done(self) -> bool:
+        return self._done
+
+    @property
     def waypoint_index(self) -> int:
         return self._index
 
@@ -280,10 +284,11 @@ class Tracing:
         self._next_report = -np.inf
 
     def report(self, t: float, sequence: Sequence, done: bool = False) -> None:
+        """Progress, at most every PROGRESS_EVERY_S of platform time (and at the end)."""
         if self._progress is None or (t < self._next_report and not done):
             return
         self._next_report = t + PROGRESS_EVERY_S
-        finished = sequence.result.completed
+        finished = sum(task.done for task in self.tasks)
         current = self.tasks[finished] if finished < len(self.tasks) else None
         behind = sum(task.planned_s for task in self.tasks[:finished])
         if current is None:

@@ -1,0 +1,133 @@
+"""Ball and puck control on the twin against the issue's targets (the paper's PID Control).
+
+On the twin with its fast camera model (the measured noise), the gains in calibration/:
+
+- ``hello_world_mse_cm2``: HELLO WORLD (trajectories/hello_world.toml), the paper's protocol:
+  five trials of every letter with the puck, 8 s dwell (target <= 0.04, half the paper's 0.085);
+  ``worst_letter_mse_cm2`` (<= 0.08); ``hello_world_true_mse_cm2`` from the true position;
+- ``more_letters_mse_cm2``: the same gains on letters HELLO WORLD does not contain
+  (trajectories/more_letters.toml, one trial each): robustness, not a fit to HELLO WORLD;
+- ``disturb_t95_max_s`` / ``disturb_t95_mean_s``: 3 directions x 3 trials, ball, 0.4 m/s push
+  (target max <= 5 s; the paper's mean is 20 s);
+- ``reached_speedup``: HELLO WORLD's tracing time with ``--advance time`` over ``--advance
+  reached`` (one trial per letter; target >= 3), with both MSEs (the accuracy it keeps);
+- ``trace_realtime_factor``: simulated over wall seconds of the HELLO WORLD tracing (>= 100);
+- ``render_letter_mse_cm2``: one letter (the first of the file) with ``--sim-camera render``,
+  the real detector on rendered frames in the loop (target <= 2x the fast figure of the same
+  letter, ``render_reference_mse_cm2``).
+
+Prints a table and one JSON line (last). Several minutes at the defaults; ``--quick`` runs one
+trial per letter and a shorter render letter for a look.
+
+    .venv/bin/python benchmarks/control.py [--quick] [--trajectories DIR]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+from stewart_cli.control.trajectory import Trajectory
+from stewart_cli.experiments.disturb import run_disturb
+from stewart_cli.experiments.pending import load_control_config, load_trajectory
+from stewart_cli.experiments.trace import TraceResult, run_trace
+from stewart_cli.session import Session, SessionOptions
+
+ROOT = Path(__file__).resolve().parents[1]
+CALIBRATION = ROOT / "calibration"
+TARGETS = {"hello_world_mse_cm2": ("<=", 0.04), "worst_letter_mse_cm2": ("<=", 0.08),
+           "disturb_t95_max_s": ("<=", 5.0), "reached_speedup": (">=", 3.0),
+           "trace_realtime_factor": (">=", 100.0)}
+
+
+def session(sim_camera: str = "fast") -> Session:
+    return Session(SessionOptions(calibration_dir=CALIBRATION, backend="sim",
+                                  sim_camera=sim_camera))
+
+
+def trace(trajectory: Trajectory, trials: int, advance: str = "time",
+          sim_camera: str = "fast") -> tuple[TraceResult, float]:
+    """The trace and its wall seconds (on a fresh twin)."""
+    control = load_control_config(CALIBRATION)
+    with session(sim_camera) as s:
+        kind = trajectory.object
+        started = time.perf_counter()
+        result = run_trace(s.platform, s.kinematics, trajectory, control.for_object(kind), kind,
+                           trials, advance, rate_hz=control.rate_hz)  # type: ignore[arg-type]
+        return result, time.perf_counter() - started
+
+
+def tracing_s(result: TraceResult) -> float:
+    return sum(t.duration_s for t in result.trials)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="one trial per letter")
+    parser.add_argument("--trajectories", type=Path, default=ROOT / "trajectories")
+    args = parser.parse_args()
+    trials = 1 if args.quick else 5
+    hello = load_trajectory(args.trajectories / "hello_world.toml")
+    more = load_trajectory(args.trajectories / "more_letters.toml")
+    figures: dict[str, Any] = {"trials_per_letter": trials, "load_1min": os.getloadavg()[0]}
+
+    result, wall = trace(hello, trials)
+    figures["hello_world_mse_cm2"] = result.mse_cm2
+    figures["hello_world_true_mse_cm2"] = result.true_mse_cm2
+    letters = {f"{s.segment.name}{i}": s.mse_cm2 for i, s in enumerate(result.segments)}
+    figures["worst_letter_mse_cm2"] = max(v for v in letters.values() if v is not None)
+    figures["letters_mse_cm2"] = letters
+    figures["trace_realtime_factor"] = result.duration_s / wall
+    figures["hello_world_wall_s"] = wall
+
+    timed = result if trials == 1 else trace(hello, 1)[0]
+    reached, _ = trace(hello, 1, "reached")
+    figures["reached_speedup"] = tracing_s(timed) / tracing_s(reached)
+    figures["time_mse_cm2"] = timed.mse_cm2
+    figures["reached_mse_cm2"] = reached.mse_cm2
+
+    more_result, _ = trace(more, 1)
+    figures["more_letters_mse_cm2"] = more_result.mse_cm2
+    figures["more_letters_worst_mse_cm2"] = max(
+        s.mse_cm2 for s in more_result.segments if s.mse_cm2 is not None)
+
+    control = load_control_config(CALIBRATION)
+    with session() as s:
+        disturb = run_disturb(s.platform, s.kinematics, control.ball, "ball", [0, 120, 240], 3,
+                              0.4, 10.0, 20.0, rate_hz=control.rate_hz)
+    figures["disturb_t95_max_s"] = disturb.t95_max_s
+    figures["disturb_t95_mean_s"] = disturb.t95_mean_s
+
+    first = replace(hello, segments=hello.segments[:1])
+    if args.quick:
+        first = replace(first, segments=(replace(first.segments[0], dwell_s=4.0),))
+    render, render_wall = trace(first, 1, sim_camera="render")
+    reference, _ = trace(first, 1)
+    figures["render_letter"] = first.segments[0].name
+    figures["render_letter_mse_cm2"] = render.mse_cm2
+    figures["render_reference_mse_cm2"] = reference.mse_cm2
+    figures["render_ratio"] = (render.mse_cm2 / reference.mse_cm2
+                               if render.mse_cm2 is not None and reference.mse_cm2 else None)
+    figures["render_wall_s"] = render_wall
+
+    print(f"{'figure':32} {'value':>12}  target")
+    for key, value in figures.items():
+        if isinstance(value, dict):
+            continue
+        target = TARGETS.get(key)
+        if key == "render_ratio":
+            target = ("<=", 2.0)
+        shown = f"{value:12.4f}" if isinstance(value, float) else f"{value!s:>12}"
+        print(f"{key:32} {shown}  {' '.join(map(str, target)) if target else ''}")
+    print("letters (MSE cm2): " + ", ".join(f"{k} {v:.4f}" for k, v in letters.items()
+                                            if v is not None))
+    print(json.dumps(figures))
+
+
+if __name__ == "__main__":
+    main()
