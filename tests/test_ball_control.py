@@ -5,6 +5,7 @@ twin does not have, a lost ball, an e-stop and Ctrl-C mid-letter)."""
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -255,3 +256,75 @@ def test_runs_and_report_show_the_trace_and_the_disturbance(tmp_path, short_file
     assert any(n.endswith("_pushes.png") for n in names)
     text = (tmp_path / "report" / "report.md").read_text()
     assert "| J | 1 | 2 |" in text and "| 0.00 | 1 |" in text
+
+
+def test_on_hardware_the_push_is_detected_from_the_ball_speed():
+    """No twin to push: the trial waits after the settle and takes the first measurement
+    faster than DETECT_SPEED as the push."""
+    from stewart_cli.experiments.ball_control import Measurement
+    from stewart_cli.experiments.disturb import DETECT_SPEED, DisturbTrial
+
+    control = default_control().ball
+    trial = DisturbTrial(90.0, 1, control, settle_s=1.0, duration_s=2.0, push=None)
+
+    class Hardware:  # not a SimPlatform: no truth, no impulse
+        pass
+
+    trial.begin(Hardware(), 0.0)  # type: ignore[arg-type]
+    still = np.zeros(2)
+    events = []
+    for k in range(1, 400):
+        t = k * 0.01
+        moving = t >= 2.0
+        velocity = np.array([0.0, 2 * DETECT_SPEED]) if moving else still
+        position = np.array([0.0, 0.2 * (t - 2.0)]) if moving else still
+        step = trial.update(t, Measurement(t, position, velocity), True, (0.0, 0.0))
+        events += [e["event"] for e in step.events]
+        if step.done:
+            break
+    assert events == ["push_wanted", "pushed"]
+    result = trial.result
+    assert result.pushed and result.push_t == pytest.approx(2.0)
+    assert result.peak_mm == pytest.approx(0.2 * 2.0 * 1000, rel=0.02)
+    assert result.t95_s is None  # it never came back: not rejected
+
+
+def test_a_waypoint_is_scored_over_the_last_quarter_of_its_dwell():
+    from stewart_cli.experiments.ball_control import Measurement
+    from stewart_cli.experiments.trace import TraceTrial
+
+    segment = Segment("I", np.array([[0.0, 0.0], [0.01, 0.0]]), 4.0)
+    control = replace(default_control().ball, settle_hold_s=0.0)
+    trial = TraceTrial(segment, 1, control)
+
+    class Hardware:
+        pass
+
+    trial.begin(Hardware(), 0.0)  # type: ignore[arg-type]
+    started = None
+    for k in range(0, 1000):
+        t = k * 0.01
+        index = trial.waypoint_index
+        if index >= 0 and started is None:
+            started = t
+        target = segment.waypoints[max(index, 0)]
+        late = started is not None and t - started - 4.0 * index >= 2.9  # the last 1.1 s
+        offset = np.array([0.0, 0.002 if late or started is None else 0.01])  # 2 mm, else 10
+        step = trial.update(t, Measurement(t, target + offset, np.zeros(2)), True, (0.0, 0.0))
+        if step.done:
+            break
+    result = trial.result
+    assert result.visited == 2
+    assert result.waypoint_mse_cm2 == pytest.approx((0.04, 0.04), rel=0.05)  # (0.2 cm)^2
+    assert result.mse_cm2 == pytest.approx(0.04, rel=0.05)
+
+
+def test_rejection_metrics():
+    from stewart_cli.experiments.disturb import rejection_metrics
+
+    t = np.linspace(10.0, 20.0, 1001)
+    distance = 80.0 * np.exp(-(t - 10.0))  # mm: 5 % of the peak at ln(20) = 3.0 s
+    peak, t95, final = rejection_metrics(t, distance, push_t=10.0)
+    assert peak == pytest.approx(80.0)
+    assert t95 == pytest.approx(np.log(20.0), abs=0.02)
+    assert final == pytest.approx(np.mean(distance[t >= 19.0]))

@@ -22,10 +22,10 @@ def default_control() -> ControlConfig:
         max_tilt=math.radians(8), hold_lost_s=0.3, lost_s=2.0, reached_tolerance=0.003,
         reached_hold_s=1.0, settle_tolerance=0.003, settle_hold_s=1.0)
     puck = ObjectControl(
-        outer=PidGains(kp=1.5, ki=0.0, kd=0.0, output_limit=0.1, deadband=0.001),
-        inner=PidGains(kp=3.0, ki=3.0, kd=0.0, output_limit=math.radians(12)),
-        max_tilt=math.radians(12), hold_lost_s=0.3, lost_s=2.0, reached_tolerance=0.003,
-        reached_hold_s=1.0, settle_tolerance=0.003, settle_hold_s=1.0)
+        outer=PidGains(kp=6.0, ki=0.0, kd=0.0, output_limit=0.03, deadband=0.001),
+        inner=PidGains(kp=0.5, ki=8.0, kd=0.03, output_limit=math.radians(18)),
+        max_tilt=math.radians(18), hold_lost_s=0.3, lost_s=2.0, reached_tolerance=0.002,
+        reached_hold_s=0.5, settle_tolerance=0.003, settle_hold_s=1.0)
     return ControlConfig(ball=ball, puck=puck, rate_hz=100.0, usable_radius=0.14)
 
 
