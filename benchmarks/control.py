@@ -32,9 +32,10 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+from stewart_cli.control.control_file import load_control_config
 from stewart_cli.control.trajectory import Trajectory
+from stewart_cli.control.trajectory_file import load_trajectory
 from stewart_cli.experiments.disturb import run_disturb
-from stewart_cli.experiments.pending import load_control_config, load_trajectory
 from stewart_cli.experiments.trace import TraceResult, run_trace
 from stewart_cli.session import Session, SessionOptions
 

@@ -11,11 +11,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from stewart_cli.control.control_file import load_control_config
 from stewart_cli.control.trajectory import Segment, Trajectory
 from stewart_cli.errors import EStopError, ObjectLostError
 from stewart_cli.experiments.balance import Balance, Reference
 from stewart_cli.experiments.ball_control import BallControl, run_levelled
-from stewart_cli.experiments.pending import default_control
 from stewart_cli.experiments.trace import TraceResult, run_trace
 from stewart_cli.recording import Recorder, read_recording
 from stewart_cli.session import Session, SessionOptions
@@ -24,6 +24,7 @@ from clirun import assert_contract, stewart
 
 REPO = Path(__file__).resolve().parents[1]
 CALIBRATION = REPO / "calibration"
+CONTROL = load_control_config(CALIBRATION)
 
 SHORT = """schema_version = 1
 name = "SHORT"
@@ -151,7 +152,7 @@ def tilt_deg(session: Session) -> float:
 
 
 def test_a_lost_ball_levels_the_plate_then_stops_with_exit_5(twin, tmp_path):
-    control = default_control().ball
+    control = CONTROL.ball
     platform = twin.platform
     platform.place_object("ball", (0.0, 0.0))
     task = Balance(Reference(np.array([0.04, 0.0])), 30.0, control)
@@ -184,7 +185,7 @@ def test_an_estop_mid_letter_stops_the_trace_and_the_recording_says_so(twin, tmp
             platform.emergency_stop("test e-stop")
 
     with pytest.raises(EStopError) as caught:
-        run_trace(platform, twin.kinematics, letter(), default_control().ball, "ball",
+        run_trace(platform, twin.kinematics, letter(), CONTROL.ball, "ball",
                   recorder=Recorder(tmp_path / "estop.rrd", "trace"), progress=progress,
                   partial=partial)
     assert caught.value.exit_code == 4
@@ -203,7 +204,7 @@ def test_ctrl_c_mid_letter_levels_the_plate_and_keeps_what_was_done(twin, tmp_pa
             raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        run_trace(platform, twin.kinematics, letter(), default_control().ball, "ball",
+        run_trace(platform, twin.kinematics, letter(), CONTROL.ball, "ball",
                   recorder=Recorder(tmp_path / "stop.rrd", "trace"), progress=progress,
                   partial=partial)
     platform.clock.sleep_until(platform.clock.now() + 1.0)
@@ -264,7 +265,7 @@ def test_on_hardware_the_push_is_detected_from_the_ball_speed():
     from stewart_cli.experiments.ball_control import Measurement
     from stewart_cli.experiments.disturb import DETECT_SPEED, DisturbTrial
 
-    control = default_control().ball
+    control = CONTROL.ball
     trial = DisturbTrial(90.0, 1, control, settle_s=1.0, duration_s=2.0, push=None)
 
     class Hardware:  # not a SimPlatform: no truth, no impulse
@@ -294,7 +295,7 @@ def test_a_waypoint_is_scored_over_the_last_quarter_of_its_dwell():
     from stewart_cli.experiments.trace import TraceTrial
 
     segment = Segment("I", np.array([[0.0, 0.0], [0.01, 0.0]]), 4.0)
-    control = replace(default_control().ball, settle_hold_s=0.0)
+    control = replace(CONTROL.ball, settle_hold_s=0.0)
     trial = TraceTrial(segment, 1, control)
 
     class Hardware:

@@ -30,12 +30,12 @@ def test_the_shipped_file_in_si():
     config = load_control_config(CALIBRATION)
     assert config.rate_hz == 100.0 and config.usable_radius == pytest.approx(0.135)
     ball = config.for_object("ball")
-    assert ball.outer.kp == 1.0  # 1/s either way
+    assert ball.outer.kp == 1.5  # 1/s either way
     assert ball.outer.output_limit == pytest.approx(0.150)  # 150 mm/s
-    assert ball.inner.kp == pytest.approx(0.05 * DEG * 1000.0)  # deg/(mm/s) -> rad/(m/s)
-    assert ball.inner.output_limit == pytest.approx(4.0 * DEG)
-    assert ball.max_tilt == pytest.approx(4.0 * DEG)
-    assert ball.reached_tolerance == pytest.approx(0.005) and ball.lost_s > ball.hold_lost_s
+    assert ball.inner.kp == pytest.approx(0.0286 * DEG * 1000.0)  # deg/(mm/s) -> rad/(m/s)
+    assert ball.inner.output_limit == pytest.approx(8.0 * DEG)
+    assert ball.max_tilt == pytest.approx(8.0 * DEG)
+    assert ball.reached_tolerance == pytest.approx(0.003) and ball.lost_s > ball.hold_lost_s
     assert config.for_object("puck") is config.puck
 
 
@@ -60,9 +60,9 @@ def replaced(tmp_path, old, new):
 
 
 BAD = [  # (old, new, field, problem)
-    ("kp = 0.05  # deg/(mm/s)", "kp = -0.05  # deg/(mm/s)", "ball.inner.kp",
+    ("kp = 0.0286  # deg/(mm/s)", "kp = -0.05  # deg/(mm/s)", "ball.inner.kp",
      "Input should be greater than 0 (got -0.05)"),
-    ("kp = 1.0  # 1/s", "kp = nan  # 1/s", "ball.outer.kp", "Input should be a finite number"),
+    ("kp = 1.5  # 1/s", "kp = nan  # 1/s", "ball.outer.kp", "Input should be a finite number"),
     ("output_limit = 150.0", "output_limit = 0.0", "ball.outer.output_limit",
      "Input should be greater than 0 (got 0.0)"),
     ("deadband = 0.0  # mm:", "deadband = -1.0  # mm:", "ball.outer.deadband",
@@ -71,7 +71,7 @@ BAD = [  # (old, new, field, problem)
      "Input should be a valid number (got True)"),
     ("ki = 0.0  # 1/s^2", "ki = 0.0\nkj = 1.0  # 1/s^2", "ball.outer.kj",
      "unknown field (check the spelling) (got 1.0)"),
-    ("max_tilt_deg = 4.0", "max_tilt_deg = 30.0", "ball.max_tilt_deg",
+    ("max_tilt_deg = 8.0", "max_tilt_deg = 30.0", "ball.max_tilt_deg",
      "Input should be less than or equal to 15 (got 30.0)"),
     ("usable_radius_mm = 135.0", "usable_radius_mm = 150.0", "usable_radius_mm",
      "Input should be less than or equal to 140 (got 150.0)"),
@@ -162,7 +162,7 @@ def test_describe_lists_every_value_in_file_units_and_order():
     assert [r.path for r in rows] == list(UNITS)
     assert (rows[0].path, rows[0].value, rows[0].unit) == ("rate_hz", 100.0, "Hz")
     inner_kp = next(r for r in rows if r.path == "ball.inner.kp")
-    assert (inner_kp.value, inner_kp.unit) == (0.05, "deg/(mm/s)")
+    assert (inner_kp.value, inner_kp.unit) == (0.0286, "deg/(mm/s)")
 
 
 def test_session_gains_overrides_survive_a_calibration_reload(calibration_copy):
@@ -177,5 +177,5 @@ def test_session_gains_overrides_survive_a_calibration_reload(calibration_copy):
     session.reload_calibration()  # e.g. after `calibrate camera` rewrote camera.toml
     assert file_values(session.control)["ball.inner.kp"] == 0.8 and session.control_overridden
     session.reload_control()
-    assert file_values(session.control)["ball.inner.kp"] == 0.05
+    assert file_values(session.control)["ball.inner.kp"] == 0.0286
     assert not session.control_overridden

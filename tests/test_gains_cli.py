@@ -24,14 +24,14 @@ def test_a_shell_session_sets_shows_and_saves_keeping_the_comments(calibration_c
     assert result.code == 0, result.stderr
     set_, shown, saved, after = (json.loads(line) for line in result.stdout.splitlines()
                                  if line.startswith("{"))
-    assert set_ == {"status": "ok", "path": "ball.inner.kp", "value": 0.8, "previous": 0.05,
+    assert set_ == {"status": "ok", "path": "ball.inner.kp", "value": 0.8, "previous": 0.0286,
                     "unit": "deg/(mm/s)", "saved": False}
-    assert shown["values"]["ball.inner.kp"] == 0.8 and shown["values"]["puck.inner.kp"] == 0.05
-    assert shown["unsaved"] == {"ball.inner.kp": {"file": 0.05, "session": 0.8}}
+    assert shown["values"]["ball.inner.kp"] == 0.8 and shown["values"]["puck.inner.kp"] == 0.0286
+    assert shown["unsaved"] == {"ball.inner.kp": {"file": 0.0286, "session": 0.8}}
     assert shown["units"] == UNITS and list(shown["values"]) == list(UNITS)
     assert "0.8*" in result.stdout and "not saved" in result.stdout  # the table marks it
     assert saved["saved"] is True
-    assert saved["changes"] == {"ball.inner.kp": {"old": 0.05, "new": 0.8}}
+    assert saved["changes"] == {"ball.inner.kp": {"old": 0.0286, "new": 0.8}}
     assert after["unsaved"] == {} and after["values"]["ball.inner.kp"] == 0.8
     text = path.read_text()
     assert "kp = 0.8  # deg/(mm/s): proportional gain" in text
@@ -53,7 +53,7 @@ def test_gains_set_applies_to_the_sessions_next_run_only(calibration_copy):
         assert run_line(cli, "gains save") == 2  # no terminal to ask on, no --yes
         assert "run it on a terminal to confirm, or pass --yes" in err.getvalue().decode()
     cli.close()
-    assert "max_tilt_deg = 4.0" in (calibration_copy / CONTROL_FILE).read_text()
+    assert "max_tilt_deg = 15.0" in (calibration_copy / CONTROL_FILE).read_text()
 
 
 def test_outside_the_shell_set_needs_save(calibration_copy):

@@ -55,9 +55,8 @@ def _object(value: str | None, default: str) -> str:
 
 
 def _control(cli: CliState) -> ControlConfig:
-    from stewart_cli.experiments.pending import load_control_config
-
-    return load_control_config(cli.options.calibration_dir)
+    """The session's gains: control.toml, or what `gains set` changed in the REPL."""
+    return cli.session.control
 
 
 def _operator_places(cli: CliState, kind: str, yes: bool, what: str) -> None:
@@ -109,7 +108,11 @@ def trace(
     segment and trial (the last quarter of each waypoint's dwell, cm2) and draws the letters
     with every trial overlaid. Every waypoint is checked against the plate's usable area
     before anything moves."""
-    from stewart_cli.experiments.pending import check_reachable, load_trajectory, select_segments
+    from stewart_cli.control.trajectory_file import (
+        check_reachable,
+        load_trajectory,
+        select_segments,
+    )
 
     if advance not in ADVANCES:
         raise typer.BadParameter(f"choose one of {', '.join(ADVANCES)} (got {advance!r})",
