@@ -148,7 +148,7 @@ def trace(
                              "interrupted")
             raise
     recording = recorder.path if recorder else None
-    figure = _figure_path(plot, recording, "trace")
+    figure = _figure_path(plot, recording, "letters")
     if figure is not None:
         from stewart_cli.analysis.tracking import letters_of, plot_trace
 
@@ -339,7 +339,7 @@ def disturb(
                                "interrupted")
             raise
     recording = recorder.path if recorder else None
-    figure = _figure_path(plot, recording, "disturb")
+    figure = _figure_path(plot, recording, "pushes")
     if figure is not None:
         from stewart_cli.analysis.tracking import plot_disturb, pushes_of
 
