@@ -12,22 +12,26 @@ from __future__ import annotations
 
 import math
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any, Optional
 
 import typer
 
-from stewart_cli.cli.confirm import YesFlag
-from stewart_cli.cli.context import CliState, JsonFlag, emit, state, table
+from stewart_cli.cli.context import CliState, JsonFlag, UnitsCommand, emit, state, table
 from stewart_cli.cli.motion_cmds import recorder_for
 from stewart_cli.cli.progress import progress_bar
-from stewart_cli.cli.units import number_option
+from stewart_cli.cli.units import number_list, number_option
 
 if TYPE_CHECKING:
     from stewart_cli.control.gains import ControlConfig, ObjectControl
     from stewart_cli.experiments.disturb import DisturbResult
     from stewart_cli.experiments.trace import TraceResult
 
+YesFlag = Annotated[bool, typer.Option(
+    "--yes", "-y", help="Hardware: the object is on the plate already; do not ask (scripts).")]
+PlotFlag = Annotated[Optional[Path], typer.Option(  # noqa: UP045 - typer needs Optional
+    "--plot", metavar="PNG", help="Write the figure here. Default: beside the recording.")]
 OBJECTS = ("ball", "puck")  # control.gains.OBJECTS, without importing it for --help
 ADVANCES = ("time", "reached")
 PAPER_TRACE = "paper: MSE 0.085 cm2 over 50 trials (HELLO WORLD, five trials per letter, puck)"
@@ -40,7 +44,7 @@ ObjectFlag = Annotated[Optional[str], typer.Option(  # noqa: UP045 - typer needs
 
 
 def register(app: typer.Typer) -> None:
-    app.command("trace")(trace)
+    app.command("trace", cls=UnitsCommand)(trace)
     app.command("balance")(balance)
     app.command("disturb")(disturb)
 
@@ -97,9 +101,7 @@ def trace(
         "--advance", metavar="time|reached",
         help="Next waypoint after the dwell (time, the paper's), or once the object has stayed "
              "within control.toml's reached tolerance for its hold time (reached).")] = "time",
-    plot: Annotated[Optional[Path], typer.Option(  # noqa: UP045
-        "--plot", metavar="PNG", help="Write the figure here. Default: beside the recording.")
-    ] = None,
+    plot: PlotFlag = None,
     yes: YesFlag = False,
     json: JsonFlag = False,
 ) -> None:
@@ -127,33 +129,48 @@ def trace(
     _operator_places(cli, kind, yes, "")
     from stewart_cli.experiments.trace import run_trace
 
-    partial: list[TraceResult] = []
     meta = {"trajectory": {"name": trajectory.name, "file": str(file),
                            "segments": [s.name for s in trajectory.segments]},
             "object": kind, "trials": trials, "advance": advance, "dwell_s": dwell}
     session = cli.session
-    with recorder_for(cli, "trace", **meta) as recorder:
-        planned = _planned(trajectory, trials, dwell)
+    _recorded_run(
+        cli, "trace", meta, f"tracing {trajectory.name}", _planned(trajectory, trials, dwell),
+        json, lambda recorder, progress, partial: run_trace(
+            session.platform, session.kinematics, trajectory, control, kind,  # type: ignore[arg-type]
+            trials, advance, dwell, recorder, progress, config.rate_hz, partial),  # type: ignore[arg-type]
+        _print_trace, plot, "letters", lambda result, figure: _draw_letters(
+            result, figure, f"{trajectory.name} ({kind})"))
+
+
+def _draw_letters(result: TraceResult, figure: Path, title: str) -> None:
+    from stewart_cli.analysis.tracking import letters_of, plot_trace
+
+    plot_trace(letters_of(result), figure, title)
+
+
+def _recorded_run(cli: CliState, kind: str, meta: dict[str, Any], label: str, planned: float,
+                  as_json: bool, run: Callable[[Any, Any, list[Any]], Any],
+                  show: Callable[[Any, Path | None, Path | None, bool, str], None],
+                  plot: Path | None, suffix: str, draw: Callable[[Any, Path], None]) -> None:
+    """One recorded run with progress: ``run(recorder, progress, partial)``; Ctrl-C shows the
+    result so far (``partial``) before the interruption goes on up; then the figure (beside the
+    recording unless ``plot``) and ``show``."""
+    partial: list[Any] = []
+    with recorder_for(cli, kind, **meta) as recorder:
         try:
-            with progress_bar(f"tracing {trajectory.name}", planned, json) as update:
-                result = run_trace(
-                    session.platform, session.kinematics, trajectory, control, kind,  # type: ignore[arg-type]
-                    trials, advance, dwell, recorder,  # type: ignore[arg-type]
-                    lambda done, total, what: update(completed=done, total=total,
-                                                     description=what),
-                    config.rate_hz, partial)
+            with progress_bar(label, planned, as_json) as update:
+                result = run(recorder, lambda done, total, what: update(
+                    completed=done, total=total, description=what), partial)
         except KeyboardInterrupt:
             if partial:
-                _print_trace(partial[0], recorder.path if recorder else None, None, json,
-                             "interrupted")
+                show(partial[0], recorder.path if recorder else None, None, as_json,
+                     "interrupted")
             raise
     recording = recorder.path if recorder else None
-    figure = _figure_path(plot, recording, "letters")
+    figure = _figure_path(plot, recording, suffix)
     if figure is not None:
-        from stewart_cli.analysis.tracking import letters_of, plot_trace
-
-        plot_trace(letters_of(result), figure, f"{trajectory.name} ({kind})")
-    _print_trace(result, recording, figure, json, "ok")
+        draw(result, figure)
+    show(result, recording, figure, as_json, "ok")
 
 
 def _planned(trajectory: Any, trials: int, dwell: float | None) -> float:
@@ -272,18 +289,7 @@ def balance(
 
 
 def _directions(value: str) -> list[float]:
-    directions = []
-    for item in value.split(","):
-        try:
-            degrees = float(item)
-        except ValueError:
-            raise typer.BadParameter(f"expected degrees separated by commas, e.g. 0,120,240 "
-                                     f"(got {item.strip()!r})") from None
-        if not (math.isfinite(degrees) and -360.0 <= degrees <= 360.0):
-            raise typer.BadParameter(f"each direction must be a finite number of degrees in "
-                                     f"-360..360 (got {item.strip()})")
-        directions.append(degrees)
-    return directions
+    return number_list(value, "direction", "degrees", -360.0, 360.0, "0,120,240")
 
 
 def disturb(
@@ -301,9 +307,7 @@ def disturb(
         help="Rest at the centre before each push (paper: at least 10 s).")] = 10.0,
     duration: Annotated[float, number_option(
         "--duration", low=1.0, high=600.0, unit="s", help="Recorded after each push.")] = 20.0,
-    plot: Annotated[Optional[Path], typer.Option(  # noqa: UP045
-        "--plot", metavar="PNG", help="Write the figure here. Default: beside the recording.")
-    ] = None,
+    plot: PlotFlag = None,
     yes: YesFlag = False,
     json: JsonFlag = False,
 ) -> None:
@@ -319,32 +323,22 @@ def disturb(
     _operator_places(cli, "ball", yes, " and push it when asked")
     from stewart_cli.experiments.disturb import run_disturb
 
-    partial: list[DisturbResult] = []
     session = cli.session
-    planned = len(angles) * trials * (settle + duration)
-    with recorder_for(cli, "disturb", object="ball", directions_deg=angles, trials=trials,
-                      push_speed_m_s=push_speed, settle_s=settle,
-                      duration_s=duration) as recorder:
-        try:
-            with progress_bar("disturbance rejection", planned, json) as update:
-                result = run_disturb(
-                    session.platform, session.kinematics, control, "ball", angles, trials,
-                    push_speed, settle, duration, recorder,
-                    lambda done, total, what: update(completed=done, total=total,
-                                                     description=what),
-                    config.rate_hz, partial)
-        except KeyboardInterrupt:
-            if partial:
-                _print_disturb(partial[0], recorder.path if recorder else None, None, json,
-                               "interrupted")
-            raise
-    recording = recorder.path if recorder else None
-    figure = _figure_path(plot, recording, "pushes")
-    if figure is not None:
-        from stewart_cli.analysis.tracking import plot_disturb, pushes_of
+    meta = {"object": "ball", "directions_deg": angles, "trials": trials,
+            "push_speed_m_s": push_speed, "settle_s": settle, "duration_s": duration}
+    _recorded_run(
+        cli, "disturb", meta, "disturbance rejection",
+        len(angles) * trials * (settle + duration), json,
+        lambda recorder, progress, partial: run_disturb(
+            session.platform, session.kinematics, control, "ball", angles, trials, push_speed,
+            settle, duration, recorder, progress, config.rate_hz, partial),
+        _print_disturb, plot, "pushes", _draw_pushes)
 
-        plot_disturb(pushes_of(result), figure, "disturbance rejection (ball)")
-    _print_disturb(result, recording, figure, json, "ok")
+
+def _draw_pushes(result: DisturbResult, figure: Path) -> None:
+    from stewart_cli.analysis.tracking import plot_disturb, pushes_of
+
+    plot_disturb(pushes_of(result), figure, "disturbance rejection (ball)")
 
 
 def _print_disturb(result: DisturbResult, recording: Path | None, figure: Path | None,

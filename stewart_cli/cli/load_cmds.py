@@ -19,7 +19,7 @@ from stewart_cli.cli.confirm import YesFlag
 from stewart_cli.cli.context import CliState, JsonFlag, emit, state, table
 from stewart_cli.cli.motion_cmds import recorder_for
 from stewart_cli.cli.progress import progress_bar
-from stewart_cli.cli.units import number_option
+from stewart_cli.cli.units import number_list, number_option
 
 if TYPE_CHECKING:
     from stewart_cli.experiments.load import LoadTestResult, TwinPayload
@@ -37,18 +37,8 @@ def register(app: typer.Typer) -> None:
 
 def _payloads(value: str) -> list[float]:
     """A comma-separated list of payloads in kg, as a usage error if it is not one."""
-    import math
-
-    payloads = []
-    for item in value.split(","):
-        try:
-            kg = float(item)
-        except ValueError:
-            raise typer.BadParameter(f"expected kg values separated by commas, e.g. "
-                                     f"0,1,2,3.5,5 (got {item.strip()!r})") from None
-        if not (math.isfinite(kg) and 0.0 <= kg <= MAX_PAYLOAD_KG):
-            raise typer.BadParameter(f"each payload must be a finite number of kg in "
-                                     f"0..{MAX_PAYLOAD_KG:g} (got {item.strip()})")
+    payloads: list[float] = []
+    for kg in number_list(value, "payload", "kg", 0.0, MAX_PAYLOAD_KG, "0,1,2,3.5,5"):
         if kg in payloads:
             raise typer.BadParameter(f"{kg:g} kg is given twice")
         payloads.append(kg)

@@ -64,3 +64,21 @@ def number_argument(help: str, low: float, high: float, unit: str, metavar: str,
     """A ``typer.Argument`` for numbers in [low, high] of ``unit``."""
     return typer.Argument(help=_help(help, low, high, unit), metavar=metavar,
                           callback=in_range(low, high, unit), **kwargs)
+
+
+def number_list(value: str, what: str, unit: str, low: float, high: float,
+                example: str) -> list[float]:
+    """A comma-separated list of finite numbers of ``unit`` in [low, high], as a usage error
+    (naming ``what`` each item is, and an ``example``) if it is not one."""
+    numbers = []
+    for item in value.split(","):
+        try:
+            number = float(item)
+        except ValueError:
+            raise typer.BadParameter(f"expected {unit} values separated by commas, e.g. "
+                                     f"{example} (got {item.strip()!r})") from None
+        if not _within(number, low, high):
+            raise typer.BadParameter(f"each {what} must be a finite number of {unit} in "
+                                     f"{_span(low, high)} (got {item.strip()})")
+        numbers.append(number)
+    return numbers

@@ -216,10 +216,10 @@ class TraceTrial:
         return TaskStep(target, events=(*events, event), terms={"waypoint": float(self._index)})
 
 
-@dataclass(frozen=True)
-class SegmentResult:
-    segment: Segment
-    trials: tuple[TrialResult, ...]
+class _MeanOfTrials:
+    """The MSE of a set of trials: the mean of theirs (measured, and the twin's truth)."""
+
+    trials: Any
 
     @property
     def mse_cm2(self) -> float | None:
@@ -231,7 +231,13 @@ class SegmentResult:
 
 
 @dataclass(frozen=True)
-class TraceResult:
+class SegmentResult(_MeanOfTrials):
+    segment: Segment
+    trials: tuple[TrialResult, ...]
+
+
+@dataclass(frozen=True)
+class TraceResult(_MeanOfTrials):
     trajectory: Trajectory
     object: ObjectKind
     advance: Advance
@@ -240,16 +246,8 @@ class TraceResult:
     duration_s: float  # s, the whole run
 
     @property
-    def trials(self) -> list[TrialResult]:
+    def trials(self) -> list[TrialResult]:  # type: ignore[override]
         return [t for s in self.segments for t in s.trials]
-
-    @property
-    def mse_cm2(self) -> float | None:
-        return _mean([t.mse_cm2 for t in self.trials])
-
-    @property
-    def true_mse_cm2(self) -> float | None:
-        return _mean([t.true_mse_cm2 for t in self.trials])
 
     def summary(self) -> dict[str, Any]:
         return {"name": self.trajectory.name, "object": self.object, "advance": self.advance,

@@ -17,8 +17,7 @@ import numpy as np
 
 from stewart_cli.analysis.tracking import DISTURB_ENTITIES, plot_disturb, pushes_in
 from stewart_cli.recording import Recording
-from stewart_cli.reports import markdown
-from stewart_cli.reports.parts import parts_in, parts_of
+from stewart_cli.reports.parts import parts_in, parts_of, run_blocks
 from stewart_cli.reports.registry import Headline, KindReport, Section
 
 PAPER = "the paper: 95 % of each push rejected within 20 s on average"
@@ -65,23 +64,22 @@ def table(figures: dict[str, Any]) -> tuple[str, list[str], list[list[Any]]] | N
             rows)
 
 
+def _intro(recording: Recording) -> str:
+    return (f"{recording.path.name} ({PAPER}): t95 is the time from the push until the "
+            "distance from the set point stays below 5 % of its peak.")
+
+
+def _draw(recording: Recording, path: Path) -> bool:
+    pushes = pushes_in(recording)
+    if pushes:
+        plot_disturb(pushes, path, recording.path.stem)
+    return bool(pushes)
+
+
 def section(recordings: Sequence[Recording], out: Path) -> Section:
-    blocks, figures = [], []
-    for recording in recordings:
-        run = recording.path.stem
-        rows = table(metrics(recording))
-        if rows is not None:
-            _, columns, cells = rows
-            blocks.append(f"{recording.path.name} ({PAPER}): t95 is the time from the push "
-                          "until the distance from the set point stays below 5 % of its peak."
-                          "\n\n" + markdown.table(columns, cells))
-        pushes = pushes_in(recording)
-        if pushes:
-            name = f"{run}_pushes.png"
-            plot_disturb(pushes, out / name, run)
-            figures.append(out / name)
-            blocks.append(markdown.figure(name, f"{recording.path.name}: path with the push, x "
-                                          "and y, commanded roll and pitch"))
+    blocks, figures = run_blocks(recordings, out, lambda r: table(metrics(r)), _intro,
+                                 "_pushes.png", _draw,
+                                 "path with the push, x and y, commanded roll and pitch")
     return Section(REPORT.title, "\n\n".join(blocks), tuple(figures))
 
 

@@ -3,10 +3,14 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
 from typing import Any
 
 from stewart_cli.recording import Recording
+from stewart_cli.reports import markdown
+
+Rows = tuple[str, list[str], list[list[Any]]] | None  # a KindReport's table: title, columns, rows
 
 
 def parts_of(result: Mapping[str, Any] | None) -> list[dict[str, Any]]:
@@ -23,3 +27,23 @@ def parts_in(recording: Recording) -> list[dict[str, Any]]:
     return [event.data["result"] for event in recording.events()
             if event.data.get("event") == "part_done" and isinstance(event.data.get("result"),
                                                                        dict)]
+
+
+def run_blocks(recordings: Sequence[Recording], out: Path, rows: Callable[[Recording], Rows],
+               intro: Callable[[Recording], str], suffix: str,
+               draw: Callable[[Recording, Path], bool], caption: str, decimals: int = 2
+               ) -> tuple[list[str], list[Path]]:
+    """Per recording: its table (``intro`` before it) and its figure ``<run><suffix>``
+    (``draw`` returns False when the run has nothing to draw). Markdown blocks and figures."""
+    blocks: list[str] = []
+    figures: list[Path] = []
+    for recording in recordings:
+        table = rows(recording)
+        if table is not None:
+            _, columns, cells = table
+            blocks.append(intro(recording) + "\n\n" + markdown.table(columns, cells, decimals))
+        name = f"{recording.path.stem}{suffix}"
+        if draw(recording, out / name):
+            figures.append(out / name)
+            blocks.append(markdown.figure(name, f"{recording.path.name}: {caption}"))
+    return blocks, figures

@@ -18,7 +18,7 @@ import numpy as np
 from stewart_cli.analysis.tracking import TRACE_ENTITIES, letters_in, plot_trace
 from stewart_cli.recording import Recording
 from stewart_cli.reports import markdown
-from stewart_cli.reports.parts import parts_in, parts_of
+from stewart_cli.reports.parts import parts_in, parts_of, run_blocks
 from stewart_cli.reports.registry import Headline, KindReport, Section
 
 PAPER = "the paper: MSE 0.085 cm2 over its 50 trials (HELLO WORLD, puck)"
@@ -70,26 +70,24 @@ def table(figures: dict[str, Any]) -> tuple[str, list[str], list[list[Any]]] | N
                        "tracing (s)"], rows)
 
 
+def _intro(recording: Recording) -> str:
+    head = _figures([p for p in parts_in(recording) if _is_trial(p)])
+    return (f"{recording.path.name}: MSE over its trials {markdown.cell(head['mse_cm2'], 4)} cm2 "
+            f"({PAPER}); per trial, the mean over its waypoints of the mean squared distance "
+            "over the last quarter of each dwell.")
+
+
+def _draw(recording: Recording, path: Path) -> bool:
+    letters = letters_in(recording)
+    if letters:
+        plot_trace(letters, path, recording.path.stem)
+    return bool(letters)
+
+
 def section(recordings: Sequence[Recording], out: Path) -> Section:
-    blocks, figures = [], []
-    for recording in recordings:
-        run = recording.path.stem
-        rows = table(metrics(recording))
-        if rows is not None:
-            title, columns, cells = rows
-            head = _figures([p for p in parts_in(recording) if _is_trial(p)])
-            mse = markdown.cell(head["mse_cm2"], 4)
-            blocks.append(f"{recording.path.name}: MSE over its trials {mse} cm2 ({PAPER}); "
-                          "per trial, the mean over its waypoints of the mean squared distance "
-                          "over the last quarter of each dwell.\n\n"
-                          + markdown.table(columns, cells, decimals=4))
-        letters = letters_in(recording)
-        if letters:
-            name = f"{run}_letters.png"
-            plot_trace(letters, out / name, run)
-            figures.append(out / name)
-            blocks.append(markdown.figure(name, f"{recording.path.name}: every trial on its "
-                                          "waypoints"))
+    blocks, figures = run_blocks(recordings, out, lambda r: table(metrics(r)), _intro,
+                                 "_letters.png", _draw, "every trial on its waypoints",
+                                 decimals=4)
     return Section(REPORT.title, "\n\n".join(blocks), tuple(figures))
 
 
