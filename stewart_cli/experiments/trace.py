@@ -265,8 +265,8 @@ PROGRESS_EVERY_S = 1.0  # platform seconds between progress reports
 
 
 class Tracing:
-    """The whole trace as one Controller: every segment's trials in order (a Sequence of
-    :class:`BallControl` parts, each one trial), reporting progress as it goes."""
+    """The whole trace: every segment's trials in order, as :class:`BallControl` parts of one
+    sequence (each one trial), and their progress."""
 
     def __init__(self, trajectory: Trajectory, trials: int, kinematics: Kinematics,
                  control: ObjectControl, advance: Advance = "time",
