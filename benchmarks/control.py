@@ -12,9 +12,10 @@ On the twin with its fast camera model (the measured noise), the gains in calibr
 - ``reached_speedup``: HELLO WORLD's tracing time with ``--advance time`` over ``--advance
   reached`` (one trial per letter; target >= 3), with both MSEs (the accuracy it keeps);
 - ``trace_realtime_factor``: simulated over wall seconds of the HELLO WORLD tracing (>= 100);
-- ``render_letter_mse_cm2``: one letter (the first of the file) with ``--sim-camera render``,
-  the real detector on rendered frames in the loop (target <= 2x the fast figure of the same
-  letter, ``render_reference_mse_cm2``).
+- ``render_letter_mse_cm2``: the first ``--render-waypoints`` waypoints of the first letter (4
+  s each) with ``--sim-camera render``, the real detector on rendered frames in the loop
+  (target <= 2x the fast camera's figure on the same waypoints, ``render_reference_mse_cm2``);
+  rendering costs about 20 s of wall time per simulated second, so not a whole letter.
 
 Prints a table and one JSON line (last). Several minutes at the defaults; ``--quick`` runs one
 trial per letter and a shorter render letter for a look.
@@ -27,6 +28,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -40,6 +42,7 @@ from stewart_cli.experiments.trace import TraceResult, run_trace
 from stewart_cli.session import Session, SessionOptions
 
 ROOT = Path(__file__).resolve().parents[1]
+RENDER_DWELL_S = 4.0  # s per waypoint with the rendered camera (its cost: see --render-waypoints)
 CALIBRATION = ROOT / "calibration"
 TARGETS = {"hello_world_mse_cm2": ("<=", 0.04), "worst_letter_mse_cm2": ("<=", 0.08),
            "disturb_t95_max_s": ("<=", 5.0), "reached_speedup": (">=", 3.0),
@@ -63,6 +66,11 @@ def trace(trajectory: Trajectory, trials: int, advance: str = "time",
         return result, time.perf_counter() - started
 
 
+def note(what: str) -> None:
+    """A step done (stderr: the table and the JSON line stay the output)."""
+    print(f"[{time.strftime('%H:%M:%S')}] {what}", file=sys.stderr, flush=True)
+
+
 def tracing_s(result: TraceResult) -> float:
     return sum(t.duration_s for t in result.trials)
 
@@ -71,6 +79,10 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="one trial per letter")
     parser.add_argument("--trajectories", type=Path, default=ROOT / "trajectories")
+    parser.add_argument("--render-waypoints", type=int, default=4, metavar="N",
+                        help="waypoints of the first letter traced with the rendered camera "
+                        "(about 20 s of wall time per simulated second: a whole letter is an "
+                        "hour)")
     args = parser.parse_args()
     trials = 1 if args.quick else 5
     hello = load_trajectory(args.trajectories / "hello_world.toml")
@@ -85,28 +97,32 @@ def main() -> None:
     figures["letters_mse_cm2"] = letters
     figures["trace_realtime_factor"] = result.duration_s / wall
     figures["hello_world_wall_s"] = wall
+    note(f"HELLO WORLD x{trials}: MSE {result.mse_cm2:.4f} cm2, {wall:.0f} s")
 
     timed = result if trials == 1 else trace(hello, 1)[0]
     reached, _ = trace(hello, 1, "reached")
     figures["reached_speedup"] = tracing_s(timed) / tracing_s(reached)
     figures["time_mse_cm2"] = timed.mse_cm2
     figures["reached_mse_cm2"] = reached.mse_cm2
+    note(f"advance reached: {figures['reached_speedup']:.2f}x")
 
     more_result, _ = trace(more, 1)
     figures["more_letters_mse_cm2"] = more_result.mse_cm2
     figures["more_letters_worst_mse_cm2"] = max(
         s.mse_cm2 for s in more_result.segments if s.mse_cm2 is not None)
 
+    note(f"more letters: MSE {more_result.mse_cm2:.4f} cm2")
     control = load_control_config(CALIBRATION)
     with session() as s:
         disturb = run_disturb(s.platform, s.kinematics, control.ball, "ball", [0, 120, 240], 3,
                               0.4, 10.0, 20.0, rate_hz=control.rate_hz)
     figures["disturb_t95_max_s"] = disturb.t95_max_s
     figures["disturb_t95_mean_s"] = disturb.t95_mean_s
+    note(f"disturb: t95 max {disturb.t95_max_s} s")
 
-    first = replace(hello, segments=hello.segments[:1])
-    if args.quick:
-        first = replace(first, segments=(replace(first.segments[0], dwell_s=4.0),))
+    letter = hello.segments[0]
+    first = replace(hello, segments=(replace(letter, waypoints=letter.waypoints[
+        :args.render_waypoints], dwell_s=RENDER_DWELL_S),))
     render, render_wall = trace(first, 1, sim_camera="render")
     reference, _ = trace(first, 1)
     figures["render_letter"] = first.segments[0].name
@@ -115,6 +131,7 @@ def main() -> None:
     figures["render_ratio"] = (render.mse_cm2 / reference.mse_cm2
                                if render.mse_cm2 is not None and reference.mse_cm2 else None)
     figures["render_wall_s"] = render_wall
+    figures["render_waypoints"] = len(first.segments[0].waypoints)
 
     print(f"{'figure':32} {'value':>12}  target")
     for key, value in figures.items():
