@@ -25,6 +25,8 @@ MODULES = (
     "stewart_cli.reports.replays",
     "stewart_cli.reports.workspace",
     "stewart_cli.reports.learned_ik",
+    "stewart_cli.reports.traces",
+    "stewart_cli.reports.disturbs",
 )
 
 Headline = dict[str, Any]  # a kind's figures of merit, named with units (JSON-able)
