@@ -75,14 +75,15 @@ def test_a_binary_calibration_file_is_one_line(calibration_copy):
 # ---------------------------------------------------------------- 4. tracebacks found
 def test_absurd_twin_parameters_are_a_config_error_naming_the_files(calibration_copy):
     path = calibration_copy / "sim.toml"
-    for old, new in (("mass_kg = 1.0", "mass_kg = 1e300"),
-                     ("axial_stiffness_n_per_m = 2600.0", "axial_stiffness_n_per_m = 1e300")):
+    for old, new, field in (("mass_kg = 1.0", "mass_kg = 1e300", "plate.mass_kg"),
+                            ("axial_stiffness_n_per_m = 2600.0", "axial_stiffness_n_per_m = 1e300",
+                             "strut.axial_stiffness_n_per_m")):
         text = path.read_text()
         path.write_text(text.replace(old, new))
         result = run_checked(["--calibration", str(calibration_copy), "status"])
-        # 5.: one line; no RuntimeWarning (numpy's overflow) before it
-        assert result.code == 2 and "sim.toml and " in result.stderr, result.stderr
-        assert "statics failed numerically" in result.stderr and "check [plate]" in result.stderr
+        # refused as the file is read (before the statics could overflow): one line, no warning
+        assert result.code == 2 and result.stderr.count("\n") == 1, result.stderr
+        assert "sim.toml:" in result.stderr and f": {field}: " in result.stderr, result.stderr
         path.write_text(text)
 
 
