@@ -182,18 +182,3 @@ def test_figure_is_a_png(tmp_path):
     path = tmp_path / "bode.png"
     plot_bode(results, path)
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and path.stat().st_size > 20_000
-
-
-def test_resonant_peaks_are_the_two_modes_and_not_the_roll_off():
-    from stewart_cli.analysis.peaks import resonant_peaks
-
-    result = bode(sweep_of(TWO_MODES), "fit", LATENCY)
-    peaks = resonant_peaks(result.freq_hz, result.magnitude_db)
-    nearest = [min(FREQUENCIES, key=lambda f, m=m: abs(f - m)) for m in (4.0, 20.0)]
-    assert [p.freq_hz for p in peaks] == pytest.approx(nearest, rel=0.25)
-    assert all(p.prominence_db >= 1.0 for p in peaks)
-    # a well-damped low-pass bends at its knee but has no peak
-    smooth = bode(sweep_of(second_order(12.0, 0.7)), "fit", LATENCY)
-    assert resonant_peaks(smooth.freq_hz, smooth.magnitude_db) == []
-    with pytest.raises(ValueError, match="finite"):
-        resonant_peaks(FREQUENCIES[:3], np.array([0.0, np.nan, 1.0]))

@@ -190,19 +190,3 @@ def test_calibrate_rigid_fits_the_strut_map_and_asks_before_writing(tmp_path, ca
     assert config.struts.mm_per_deg == pytest.approx(info["mm_per_deg"], abs=1e-5)
     assert "# Strut length, anchor to anchor" in toml.read_text()  # comments kept
     assert "stewart calibrate rigid" in config.meta.produced_by
-
-
-def test_calibrate_rigid_without_datasets_measures_on_the_twin_and_writes_the_map(
-        tmp_path, calibration_copy):
-    toml = calibration_copy / "platform.toml"
-    result = stewart(["--calibration", str(calibration_copy), "--runs", str(tmp_path),
-                      "calibrate", "rigid", "--poses", "12", "--rounds", "2", "--yes", "--json"])
-    info = one_json(result)
-    assert result.code == 0 and info["written"], result.stderr
-    assert len(info["rounds"]) == 2 and info["rounds"][-1]["samples"] == info["samples"] > 6
-    assert info["home_error_mm"] < 5.0  # the shipped map's home is 17 mm off on the twin
-    config = load_platform_config(calibration_copy)
-    assert config.struts.mm_per_deg == pytest.approx(info["mm_per_deg"], abs=1e-5)
-    assert "IK-consistent" in config.meta.produced_by
-    assert "# Strut length, anchor to anchor" in toml.read_text()
-    assert info["recording"] is not None

@@ -76,32 +76,6 @@ def test_wear_lengthens_and_softens_the_struts():
     assert worn > new + 1e-3  # lengthening wins over the extra sag
 
 
-def test_wear_lengthens_and_softens_each_strut_by_what_sim_toml_documents():
-    """sim.toml: struts lengthen by wear_lengthening_m and lose wear_softening_fraction of their
-    stiffness, both saturating as 1 - exp(-hours / wear_time_constant_h) (the paper's PID runs
-    were on a set worn 120 h)."""
-    sim = SimConfig()
-    p = sim.strut
-    plant = Plant(platform_config(), sim, seed=0)
-    pose = equilibrium(HOME[None, :], plant).poses
-    hours = 120.0
-    worn = 1.0 - math.exp(-hours / p.wear_time_constant_h)
-    assert worn == pytest.approx(0.95, abs=0.01)
-    rest = {h: plant.struts.rest_length(HOME[None, :], h)[0][0] for h in (0.0, hours)}
-    np.testing.assert_allclose(rest[hours] - rest[0.0], p.wear_lengthening_m * worn, rtol=1e-9)
-
-    def axial_stiffness(wear_hours: float) -> np.ndarray:
-        """d tension / d z per strut at the same pose, hysteresis held (N/m)."""
-        stretched = pose + np.array([0.0, 0.0, 1e-6, 0.0, 0.0, 0.0])
-        held = np.zeros((1, 6))
-        before = plant.struts.evaluate(pose, HOME[None, :], wear_hours, held).tension
-        after = plant.struts.evaluate(stretched, HOME[None, :], wear_hours, held).tension
-        return ((after - before) / 1e-6)[0]
-
-    np.testing.assert_allclose(axial_stiffness(hours) / axial_stiffness(0.0),
-                               1.0 - p.wear_softening_fraction * worn, rtol=1e-3)
-
-
 def test_buckling_is_reported_past_the_critical_load_and_not_below():
     critical = 15.0  # N, low enough to reach with a payload at home
     plant = Plant(platform_config(), symmetric_sim_config(

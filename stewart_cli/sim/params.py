@@ -54,15 +54,13 @@ class StrutParams(_Section):
     wear_time_constant_h: float = Field(40.0, ge=0.01, le=1e5)
     wear_lengthening_m: float = Field(0.002, ge=0, le=0.05)
     wear_softening_fraction: float = Field(0.15, ge=0, lt=1)
-    axial_damping_ratio: float = Field(0.65, ge=0.001, lt=1)
-    bending_damping_ratio: float = Field(0.05, ge=0.001, lt=1)
-    torsion_damping_ratio: float = Field(0.35, ge=0.001, lt=1)
+    damping_ratio: float = Field(0.40, ge=0.001, lt=1)
 
 
 class PlateParams(_Section):
     mass_kg: float = Field(1.0, ge=0.05, le=20.0)
     inertia_xx_kg_m2: float = Field(0.011, ge=1e-5, le=1.0)
-    inertia_yy_kg_m2: float = Field(0.019, ge=1e-5, le=1.0)
+    inertia_yy_kg_m2: float = Field(0.011, ge=1e-5, le=1.0)
     inertia_zz_kg_m2: float = Field(0.020, ge=1e-5, le=1.0)
     com_height_m: float = Field(0.01, ge=-0.5, le=0.5)
     payload_com_height_m: float = Field(0.03, ge=-0.5, le=0.5)

@@ -12,8 +12,7 @@ Around a linearisation point the equations are linear, so they are discretised e
 (zero-order hold on the joint angles) and a whole step of the simulation is one matrix
 product; the point is refreshed whenever the state leaves a small trust region, so the
 nonlinear statics still decide where the plate settles and which struts buckle. Damping is
-modal, each mode damped like the strut deformation it is made of (axial, bending, torsion);
-the resonances come out of the stiffness and inertia.
+modal (the same ratio for every mode); the resonances come out of the stiffness and inertia.
 """
 
 from __future__ import annotations
@@ -33,7 +32,6 @@ FD_STEP = 1e-6  # m and rad: forward-difference step of the Newton and linearisa
 # Residual weights: a moment of 1 N m counts like a force of 10 N (lever arms of ~0.1 m).
 RESIDUAL_WEIGHTS = np.array([1.0, 1.0, 1.0, 10.0, 10.0, 10.0])
 MAX_STEP = np.array([0.01, 0.01, 0.01, 0.1, 0.1, 0.1])  # m and rad per Newton iteration
-PROBES = np.eye(18) * FD_STEP  # the linearisation's perturbations of (pose, joints, offset)
 
 
 @dataclass(frozen=True, slots=True)
@@ -254,20 +252,17 @@ class PlateDynamics:
         plant, x0 = self.plant, self.pose.copy()
         offset = self.hysteresis - self.strain  # held fixed by the linear model
         q0 = np.asarray(joints, dtype=float).copy()
-        # Row 0 the point, rows 1-6, 7-12, 13-18 one pose, joint, offset coordinate perturbed.
-        probes = np.tile(np.concatenate([x0, q0, offset]), (19, 1))
-        probes[1:] += PROBES
-        wrench, state = plant.wrench(probes[:, :6], probes[:, 6:12], probes[:, 12:])
+        eye = np.eye(6) * FD_STEP
+        poses = np.vstack([x0, x0 + eye, np.tile(x0, (12, 1))])
+        qs = np.vstack([np.tile(q0, (7, 1)), q0 + eye, np.tile(q0, (6, 1))])
+        zs = np.vstack([np.tile(offset, (13, 1)), offset + eye])
+        wrench, state = plant.wrench(poses, qs, zs)
         w0 = wrench[0]
         jac = (wrench[1:] - w0).T / FD_STEP  # (6, 18): d wrench / d (pose, joints, offset)
         mass = plant.mass_matrix(x0)
         inv_mass = np.linalg.inv(mass)
         stiffness = -jac[:, :6]
-        strut = plant.sim.strut
-        shares = (-(state.axial_wrench[1:7] - state.axial_wrench[0]).T / FD_STEP,
-                  -(state.torsion_wrench[1:7] - state.torsion_wrench[0]).T / FD_STEP)
-        damping = _modal_damping(mass, stiffness, shares, (
-            strut.axial_damping_ratio, strut.bending_damping_ratio, strut.torsion_damping_ratio))
+        damping = _modal_damping(mass, stiffness, plant.sim.strut.damping_ratio)
         # s = (pose - x0, rate); u = (joints - q0, offset - offset0, wrench at (x0, q0, offset0)).
         cont_a = np.zeros((12, 12))
         cont_a[:6, 6:] = np.eye(6)
@@ -347,30 +342,9 @@ class PlateDynamics:
         self.strain = strain
 
 
-def _modal_damping(mass: np.ndarray, stiffness: np.ndarray,
-                   parts: tuple[np.ndarray, np.ndarray], ratios: tuple[float, float, float]
-                   ) -> np.ndarray:
-    """Damping matrix giving each mode of (mass, stiffness) the damping of what it deforms.
-
-    The modal strain energy method (Johnson and Kienholz 1982): a mode's damping ratio is the
-    mean of the struts' axial, bending and torsional damping ratios weighted by that mode's
-    strain energy in each. ``parts`` are the axial and the torsional stiffness (bending is the
-    rest); ``ratios`` the axial, bending and torsional damping ratios. So the sway modes, which
-    bend the struts, ring longer than heave, which only stretches them.
-    """
+def _modal_damping(mass: np.ndarray, stiffness: np.ndarray, ratio: float) -> np.ndarray:
+    """Damping matrix giving every mode of (mass, stiffness) the same damping ratio."""
     values, vectors = np.linalg.eig(np.linalg.solve(mass, stiffness))
     omega = np.sqrt(np.abs(values.real))
-    axial, torsion = parts
-
-    def energy(matrix: np.ndarray) -> np.ndarray:
-        return np.einsum("ji,jk,ki->i", vectors.conj(), matrix, vectors).real
-
-    total = np.maximum(energy(stiffness), 1e-12)
-    share_axial = np.clip(energy(axial) / total, 0.0, 1.0)
-    share_torsion = np.clip(energy(torsion) / total, 0.0, 1.0 - share_axial)
-    share_bending = 1.0 - share_axial - share_torsion
-    ratio_axial, ratio_bending, ratio_torsion = ratios
-    zeta = (ratio_axial * share_axial + ratio_bending * share_bending
-            + ratio_torsion * share_torsion)
-    modal = vectors @ np.diag(2.0 * zeta * omega) @ np.linalg.inv(vectors)
+    modal = vectors @ np.diag(2.0 * ratio * omega) @ np.linalg.inv(vectors)
     return (mass @ modal).real

@@ -48,10 +48,6 @@ class StrutState:
     servo_torque: np.ndarray  # (N, 6) N m the servo supplies to hold its twist
     units: np.ndarray  # (N, 6, 3) chord directions
     arms: np.ndarray  # (N, 6, 3) plate anchors relative to the plate origin, base frame
-    # (N, 6) the parts of ``wrench`` from the struts' axial forces and from their torsion
-    # (bending is the rest): the plate's damping weighs each mode by its strain energy in each.
-    axial_wrench: np.ndarray
-    torsion_wrench: np.ndarray
 
 
 @dataclass(frozen=True, slots=True)
@@ -196,19 +192,12 @@ class StrutSet:
 
         torsion_torque = p.twist_torque_nm_per_rad * twist
         servo_torque = torsion_torque - tension * drest
-        torsion = p.torsion_stiffness_nm_per_rad * top_twist + coupling * torsion_torque
-        grad_psi = torsion - coupling * tension * drest
+        grad_psi = p.torsion_stiffness_nm_per_rad * top_twist + coupling * servo_torque
         grad_w = (_cross(arms, grad_t) + _cross(top_axes, _cross(m_t, u))
                   + grad_psi[..., None] * top_axes)
         wrench = -np.concatenate([grad_t.sum(axis=1), grad_w.sum(axis=1)], axis=1)
-        axial_force = tension[..., None] * u
-        axial_moment = (_cross(arms, axial_force)
-                        - (coupling * tension * drest)[..., None] * top_axes)
-        axial = -np.concatenate([axial_force.sum(axis=1), axial_moment.sum(axis=1)], axis=1)
-        twisting = np.zeros_like(wrench)
-        twisting[:, 3:] = -(torsion[..., None] * top_axes).sum(axis=1)
         return StrutState(wrench, tension, length, rest, strain, buckled, critical, servo_torque,
-                          u, arms, axial, twisting)
+                          u, arms)
 
 
 def _quaternions(euler: np.ndarray) -> np.ndarray:
