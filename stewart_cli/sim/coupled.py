@@ -55,10 +55,12 @@ class ServoPlate:
         out, final = fused.apply(np.concatenate([
             servos.angles, servos.velocities, dynamics.pose, dynamics.rate,
             dynamics.hysteresis, dynamics.strain, ONE, track[:-1].ravel()]), steps)
-        if servos.saturates(out[:, EFFORT_AND_VELOCITY]):
-            joints = servos.run_explicit(track, dynamics.servo_torque)
-            return joints, dynamics.advance(joints)
         joints = out[:, JOINTS]
+        bound = servos.saturated(out[:, EFFORT_AND_VELOCITY])
+        if bound is not None:
+            joints = servos.run_explicit(track, dynamics.servo_torque, bound, joints.copy(),
+                                         final[VELOCITY], out[:, EFFORT_AND_VELOCITY][:, :6].copy())
+            return joints, dynamics.advance(joints)
         servos.finish(track, joints, final[VELOCITY], out[:, EFFORT_AND_VELOCITY][:, :6])
         dynamics.settle(out[-1, POSE], out[-1, RATE], final[STRAIN],
                         bool((final[TESTS] > 0.0).any()), joints[-1])

@@ -100,13 +100,21 @@ class DiscreteSystem:
 
     def _step_by_step(self, initial: np.ndarray, const: np.ndarray, varying: np.ndarray
                       ) -> tuple[np.ndarray, np.ndarray]:
-        out = np.empty((len(varying), self.n_out, *initial.shape[1:]))
-        state = initial
-        for k in range(len(varying)):
-            u = np.concatenate([varying[k], const])
-            after = self.a @ state + self.b @ u
-            out[k] = self.c_after @ after + self.c_before @ state + self.d @ u
-            state = after
+        """The recursion itself, one matrix-vector product per step; the input and output maps
+        are applied to all steps at once (a young system runs this way, and a large motion
+        re-linearises the plate every few chunks, so its systems mostly do)."""
+        nv = self.n_var
+        drive = _per_step(self.b[:, :nv], varying)
+        drive += self.b[:, nv:] @ const
+        states = np.empty((len(varying) + 1, *initial.shape))
+        states[0] = state = initial
+        a = self.a
+        for k, push in enumerate(drive, 1):
+            state = states[k] = a @ state + push
+        out = _per_step(self.c_after, states[1:])
+        out += _per_step(self.c_before, states[:-1])
+        out += _per_step(self.d[:, :nv], varying)
+        out += self.d[:, nv:] @ const
         f_state, f_const = self.final
         return out, f_state @ state + f_const @ const
 
@@ -150,3 +158,10 @@ class DiscreteSystem:
         final[:, ns + nc :] = np.concatenate(
             list(f_state @ self._power[n - 1 :: -1] @ self.b[:, :nv]), axis=1)
         return matrix
+
+
+def _per_step(matrix: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """``matrix`` applied to every step of (n, k[, m]) ``rows``: (n, len(matrix)[, m])."""
+    if rows.ndim == 2:
+        return rows @ matrix.T
+    return matrix @ rows

@@ -32,6 +32,7 @@ FD_STEP = 1e-6  # m and rad: forward-difference step of the Newton and linearisa
 # Residual weights: a moment of 1 N m counts like a force of 10 N (lever arms of ~0.1 m).
 RESIDUAL_WEIGHTS = np.array([1.0, 1.0, 1.0, 10.0, 10.0, 10.0])
 MAX_STEP = np.array([0.01, 0.01, 0.01, 0.1, 0.1, 0.1])  # m and rad per Newton iteration
+PROBES = np.eye(18) * FD_STEP  # the linearisation's perturbations of (pose, joints, offset)
 
 
 @dataclass(frozen=True, slots=True)
@@ -252,11 +253,10 @@ class PlateDynamics:
         plant, x0 = self.plant, self.pose.copy()
         offset = self.hysteresis - self.strain  # held fixed by the linear model
         q0 = np.asarray(joints, dtype=float).copy()
-        eye = np.eye(6) * FD_STEP
-        poses = np.vstack([x0, x0 + eye, np.tile(x0, (12, 1))])
-        qs = np.vstack([np.tile(q0, (7, 1)), q0 + eye, np.tile(q0, (6, 1))])
-        zs = np.vstack([np.tile(offset, (13, 1)), offset + eye])
-        wrench, state = plant.wrench(poses, qs, zs)
+        # Row 0 the point, rows 1-6, 7-12, 13-18 one pose, joint, offset coordinate perturbed.
+        probes = np.tile(np.concatenate([x0, q0, offset]), (19, 1))
+        probes[1:] += PROBES
+        wrench, state = plant.wrench(probes[:, :6], probes[:, 6:12], probes[:, 12:])
         w0 = wrench[0]
         jac = (wrench[1:] - w0).T / FD_STEP  # (6, 18): d wrench / d (pose, joints, offset)
         mass = plant.mass_matrix(x0)

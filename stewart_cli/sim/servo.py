@@ -99,8 +99,9 @@ class ServoBank:
         out, _ = self._system.run(np.array((self.angles, self.velocities)), load_torque[None],
                                   held[:, None])
         angles, velocities, effort = out[:, 0], out[:, 1], out[:, 2]
-        if self.saturates(out[:, 2:].reshape(steps, 12)):
-            angles, velocities, effort = self._explicit(held, load_torque)
+        bound = self.saturated(out[:, 2:].reshape(steps, 12))
+        if bound is not None:
+            self._replace_bound(bound, held, load_torque, angles, velocities, effort)
         if not self.all_on:
             off = ~self.torque_on
             angles[:, off] = self.angles[off]
@@ -124,20 +125,38 @@ class ServoBank:
             self._profile(track, k, steps)
         return track
 
-    def run_explicit(self, track: np.ndarray, load_torque: np.ndarray) -> np.ndarray:
-        """A chunk with the torque clipped to the motor curve at every step (all torque on)."""
-        angles, velocities, effort = self._explicit(track[:-1], load_torque)
+    def run_explicit(self, track: np.ndarray, load_torque: np.ndarray, bound: np.ndarray,
+                     angles: np.ndarray, velocity: np.ndarray, effort: np.ndarray) -> np.ndarray:
+        """A chunk whose linear run (``angles``, final ``velocity`` and ``effort``, all torque
+        on) bound the motor curve for the ``bound`` servos: those are re-run with the torque
+        clipped at every step; the others keep the linear run, which is theirs alone (a servo
+        sees only its own reference and its held load)."""
+        velocities = np.empty_like(angles)
+        velocities[-1] = velocity
+        self._replace_bound(bound, track[:-1], load_torque, angles, velocities, effort)
         self.finish(track, angles, velocities[-1], effort)
         return angles
 
+    def _replace_bound(self, bound: np.ndarray, held: np.ndarray, load: np.ndarray,
+                       angles: np.ndarray, velocities: np.ndarray, effort: np.ndarray) -> None:
+        """Overwrite the ``bound`` servos' columns with the torque-clipped explicit steps."""
+        a, v, e = self._explicit(held[:, bound], load[bound], self.angles[bound],
+                                 self.velocities[bound])
+        angles[:, bound], velocities[:, bound], effort[:, bound] = a, v, e
+
     def saturates(self, effort_and_velocity: np.ndarray) -> bool:
-        """Whether the linear loop's effort exceeds the motor curve anywhere in a chunk, from
-        (steps, 12) effort and velocity before each step. A cheap pre-check first: the curve
-        can only bind at high effort or high speed."""
+        """Whether the linear loop's effort exceeds the motor curve anywhere in a chunk."""
+        return self.saturated(effort_and_velocity) is not None
+
+    def saturated(self, effort_and_velocity: np.ndarray) -> np.ndarray | None:
+        """Which servos' linear loop effort exceeds the motor curve somewhere in a chunk (a
+        (6,) mask; None: none does), from (steps, 12) effort and velocity before each step. A
+        cheap pre-check first: the curve can only bind at high effort or high speed."""
         if not (np.abs(effort_and_velocity) > self._saturation_check).any():
-            return False
+            return None
         effort, velocity = effort_and_velocity[:, :6], effort_and_velocity[:, 6:]
-        return bool(np.any(np.abs(effort) > self._available(velocity, effort)))
+        bound = np.any(np.abs(effort) > self._available(velocity, effort), axis=0)
+        return bound if bound.any() else None
 
     def finish(self, track: np.ndarray, angles: np.ndarray, velocity: np.ndarray,
                effort: np.ndarray) -> None:
@@ -157,20 +176,39 @@ class ServoBank:
         np.minimum(rows, self._reach[:n], out=rows)
         rows += origin
 
-    def _explicit(
-        self, held: np.ndarray, load: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        inertia, dt = self.params.output_inertia_kg_m2, self.dt
-        angle, velocity = self.angles.copy(), self.velocities.copy()
-        out = np.empty((3, *held.shape))
-        for k in range(len(held)):
-            effort = self.kp * (held[k] - angle) - self.kd * velocity
-            limit = self._available(velocity, effort)
-            effort = np.clip(effort, -limit, limit)
-            velocity = velocity + (effort - load) / inertia * dt
-            angle = angle + velocity * dt
-            out[:, k] = angle, velocity, effort
-        return out[0], out[1], out[2]
+    def _explicit(self, held: np.ndarray, load: np.ndarray, angle0: np.ndarray,
+                  velocity0: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Explicit 1 ms steps with the torque clipped to the motor curve (``_available``,
+        inlined) for the servos in the columns of ``held``. They are independent here (the load
+        torque is held over the chunk), so each runs as a loop over Python floats: the same
+        IEEE arithmetic as the array version at a fraction of its per-call cost, which is what
+        a large, torque-limited move spends its time on."""
+        p = self.params
+        inertia, dt, kp, kd = p.output_inertia_kg_m2, self.dt, self.kp, self.kd
+        stall, no_load = p.stall_torque_nm, p.no_load_speed_rad_s
+        out = np.empty((3, held.shape[1], len(held)))
+        for i, (angle, velocity, torque, references) in enumerate(zip(
+                angle0.tolist(), velocity0.tolist(), load.tolist(), held.T.tolist(),
+                strict=True)):
+            angles, velocities, efforts = [], [], []
+            for reference in references:
+                effort = kp * (reference - angle) - kd * velocity
+                limit = stall
+                if effort * velocity > 0.0:  # driving: the torque fades with speed
+                    fade = 1.0 - abs(velocity) / no_load
+                    limit = stall * fade if fade > 0.0 else 0.0
+                if effort > limit:
+                    effort = limit
+                elif effort < -limit:
+                    effort = -limit
+                velocity = velocity + (effort - torque) / inertia * dt
+                angle = angle + velocity * dt
+                angles.append(angle)
+                velocities.append(velocity)
+                efforts.append(effort)
+            out[:, i] = angles, velocities, efforts
+        result = out.transpose(0, 2, 1)
+        return result[0], result[1], result[2]
 
     def _available(self, velocity: np.ndarray, effort: np.ndarray) -> np.ndarray:
         """Motor curve: driving torque falls from stall at rest to zero at the no-load speed;
