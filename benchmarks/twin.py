@@ -8,8 +8,11 @@ raster_s, rigid_ik_error_mm / _deg (mean per-axis |error| of commanding 100 reac
 the rigid IK, the paper's protocol run on the twin), roll_bandwidth_hz (the frequency above which
 the commanded-roll gain stays below -3 dB, from a short sweep on the twin), sag_mm_2kg and
 realtime_factor (sim s per wall s of the twin's share of a 100 Hz ball-balancing loop, best of
-three runs) and usable_fraction (share of the raster with a stable equilibrium and no buckled
-strut, by payload).
+three runs), usable_fraction (share of the raster with a stable equilibrium and no buckled
+strut, by payload), realtime_factor_large (sim s per wall s of a teleoperation-like sequence of
+large 6-DoF moves commanded at 100 Hz through the Platform API, best of three) and raster_api_s
+(wall s for the 4096-pose raster through the API: command the combination, sleep the paper's
+3 s hold, observe).
 """
 
 from __future__ import annotations
@@ -23,6 +26,8 @@ from pathlib import Path
 import numpy as np
 
 from stewart_cli.config import load_platform_config
+from stewart_cli.errors import PlatformFault
+from stewart_cli.experiments.raster import HOLD_S, raster_joints
 from stewart_cli.geometry import Pose
 from stewart_cli.kinematics.rigid import RigidKinematics
 from stewart_cli.sim.params import SimConfig, load_sim_config
@@ -35,6 +40,10 @@ PAPER_BOUNDS = {"x": (-0.06, 0.06), "y": (-0.056, 0.061), "z": (0.237, 0.316),
                 "roll": (-15.5, 18.6), "pitch": (-18.2, 16.0), "yaw": (-14.8, 14.4)}
 PAPER_IK_ERROR = (13.0, 15.0, 17.0, 3.58, 2.86, 2.55)  # mm, mm, mm, deg, deg, deg
 PAPER_ROLL_BANDWIDTH_HZ = 16.0
+# Teleoperation: minimum-jerk moves between random poses this far from home (m, m, m, rad x3).
+TELEOP_SPAN = np.array([0.03, 0.03, 0.025, math.radians(8.0), math.radians(8.0),
+                        math.radians(8.0)])
+TELEOP_S = 60.0
 SWEEP_HZ = (0.5, 2.0, 4.0, 6.0, 8.0, 10.0, 12.0, 14.0, 16.0, 18.0, 20.0, 24.0, 28.0)
 
 
@@ -216,6 +225,50 @@ def ball_loop(config, sim_config: SimConfig, kinematics: RigidKinematics, second
         return seconds / twin_wall, seconds / wall, float(np.linalg.norm(sim.object_state.position))
 
 
+def teleoperation_joints(kinematics: RigidKinematics, seconds: float = TELEOP_S
+                         ) -> np.ndarray:
+    """(n, 6) rad per 100 Hz tick: an operator's moves across the workspace, each a minimum-jerk
+    ramp of 0.5-1.5 s between random poses around home, through the rigid IK."""
+    rng = np.random.default_rng(7)
+    home = kinematics.home.as_array()
+    ticks: list[np.ndarray] = []
+    current = home
+    while len(ticks) < seconds * 100:
+        target = home + rng.uniform(-1.0, 1.0, 6) * TELEOP_SPAN
+        s = np.linspace(0.0, 1.0, int(rng.uniform(0.5, 1.5) * 100) + 1)[1:, None]
+        ticks += list(current + (10 * s**3 - 15 * s**4 + 6 * s**5) * (target - current))
+        current = target
+    solution = kinematics.ik_batch(np.array(ticks[: round(seconds * 100)]))
+    return np.clip(solution.joints, kinematics.joint_min, kinematics.joint_max)
+
+
+def realtime_large(config, sim_config: SimConfig, joints: np.ndarray) -> float:
+    """Sim s per wall s of the teleoperation sequence through the Platform API."""
+    with SimPlatform(config, sim_config, seed=0) as sim:
+        sim.enable_torque()
+        start = time.perf_counter()
+        for tick, command in enumerate(joints):
+            sim.command_joints(command)
+            sim.clock.sleep_until((tick + 1) / 100)
+        return len(joints) / 100 / (time.perf_counter() - start)
+
+
+def raster_api(config, sim_config: SimConfig) -> float:
+    """Wall s for the paper's raster through the API: each combination commanded, held 3 s,
+    observed (a buckle is reported and the raster goes on)."""
+    with SimPlatform(config, sim_config, seed=0) as sim:
+        sim.enable_torque()
+        start = time.perf_counter()
+        for joints in raster_joints(config):
+            sim.command_joints(joints)
+            try:
+                sim.clock.sleep_until(sim.clock.now() + HOLD_S)
+            except PlatformFault:
+                pass
+            sim.observe()
+        return time.perf_counter() - start
+
+
 def main() -> None:
     config = load_platform_config(CALIBRATION)
     sim = load_sim_config(CALIBRATION / "sim.toml")
@@ -265,6 +318,14 @@ def main() -> None:
           f"real time, {whole:.0f}x with the controller's rigid IK; ball {final * 1e3:.1f} mm "
           "from centre after 30 s")
 
+    teleop = teleoperation_joints(kinematics)
+    large = max(realtime_large(config, sim, teleop) for _ in range(3))
+    print(f"teleoperation, large 6-DoF moves at 100 Hz through the API: twin {large:.0f}x real "
+          "time (issue 12: >= 100x)")
+    raster_wall = raster_api(config, sim)
+    print(f"raster through the API, 4096 combinations held {HOLD_S:g} s: {raster_wall:.0f} s wall "
+          "(issue 12: <= 60 s)")
+
     print(json.dumps({
         "workspace_bounds": bounds,
         "raster_s": round(raster_s, 3),
@@ -274,6 +335,8 @@ def main() -> None:
         "sag_mm_2kg": round(sag, 3),
         "realtime_factor": round(realtime, 1),
         "usable_fraction": {f"{p:g}kg": round(f, 4) for p, f in usable.items() if p > 0.0},
+        "realtime_factor_large": round(large, 1),
+        "raster_api_s": round(raster_wall, 1),
     }))
 
 

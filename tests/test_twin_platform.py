@@ -323,3 +323,28 @@ def test_wear_hours_are_refused_on_the_hardware_backend():
     result = stewart(["--backend", "hardware", "--wear-hours", "120", "status"])
     assert result.code == 2 and "--wear-hours" in result.stderr
     assert result.stderr.count("\n") == 1
+
+
+def test_a_servo_whose_torque_never_binds_moves_the_same_whether_a_neighbour_saturates():
+    """The torque-clipped steps run only for the servos whose own motor curve binds: the others
+    keep their exact run, so servo 1's motion cannot depend on servo 2's goal."""
+    config, sim = platform_config(), SimConfig()
+    home = RigidKinematics(config).ik(RigidKinematics(config).home).joints
+
+    def run(far: float) -> tuple[np.ndarray, ServoBank]:
+        servos = ServoBank(sim.servo, home, config.max_speed, sim.plate.physics_dt_s)
+        for index in range(6):
+            servos.set_torque(index, True)
+        goal = home.copy()
+        goal[0] += 0.01  # a small step: servo 1's loop stays on its linear part
+        goal[1] += far  # a large one: servo 2 runs at the profile speed, torque-limited
+        servos.set_goal(goal)
+        angles = np.vstack([servos.advance(10, np.full(6, 0.3)) for _ in range(30)])
+        return angles, servos
+
+    quiet, _ = run(0.0)
+    busy, servos = run(1.5)
+    assert servos.saturated(np.zeros((1, 12))) is None
+    assert not np.allclose(quiet[:, 1], busy[:, 1], atol=1e-3)  # servo 2 did move far
+    assert np.allclose(quiet[:, 0], busy[:, 0], atol=1e-12)
+    assert np.allclose(quiet[:, 2:], busy[:, 2:], atol=1e-12)
