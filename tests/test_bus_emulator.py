@@ -239,7 +239,10 @@ def test_dropped_corrupt_and_late_replies_and_a_missing_servo(
     bus.faults.late, bus.faults.late_s = 1, 0.1
     sent = bus.replies_sent
     assert PH.ping(port, 1)[1] == sdk.COMM_RX_TIMEOUT
-    until(lambda: bus.replies_sent > sent)  # the late reply went out: flush it
+    until(lambda: bus.replies_sent > sent)  # the late reply went out ...
+    # ... and a pty hands written bytes to its other end a moment later (the kernel's flip
+    # buffer): flush only once the whole status packet (14 bytes for a ping) has arrived
+    until(lambda: port.getBytesAvailable() >= 14)
     port.clearPort()
     bus.faults.missing.add(3)
     assert PH.ping(port, 3)[1] == sdk.COMM_RX_TIMEOUT
