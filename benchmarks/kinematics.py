@@ -11,7 +11,6 @@ help_startup_s <= 0.3.
 
 from __future__ import annotations
 
-import json
 import statistics
 import subprocess
 import sys
@@ -19,7 +18,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from targets import print_targets, timed
+from targets import print_results, timed
 
 from stewart_cli.config import load_platform_config
 from stewart_cli.geometry import Pose
@@ -68,9 +67,8 @@ def main() -> None:
 
     figures = {"ik_single_us": round(ik_us, 2), "ik_batch_poses_per_s": round(batch_rate, -3),
                "fk_single_us": round(fk_us, 1), "help_startup_s": round(help_s, 3)}
-    print_targets(figures, TARGETS)
-    print(f"FK worst pose error over {len(joints)} poses: {fk_err:.2e} (m and rad)")
-    print(json.dumps(figures))
+    print_results(figures, TARGETS,
+                  (f"FK worst pose error over {len(joints)} poses: {fk_err:.2e} (m and rad)",))
 
 
 

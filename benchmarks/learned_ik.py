@@ -26,14 +26,13 @@ line is JSON. Timings read slower on a machine shared with other work.
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
-from targets import print_targets, timed
+from targets import print_results, timed
 
 from stewart_cli.config import load_platform_config
 from stewart_cli.datasets.dataset import read_dataset, read_datasets
@@ -163,9 +162,9 @@ def main() -> None:
         "calibrated_home_error_mm": None,
         "poses": table.poses, "refused": result.refused,
     }
-    print_targets(figures, TARGETS)
-    print("calibrated_home_error_mm: not measured (calibrate rigid needs the twin's fit)")
-    print(json.dumps(figures))
+    print_results(figures, TARGETS,
+                  ("calibrated_home_error_mm: not measured "
+                   "(calibrate rigid needs the twin's fit)",))
 
 
 

@@ -1,8 +1,10 @@
-"""What the benchmarks share: a call's wall time, and the figures printed against their
-targets (a target is ("<=" or ">=", bound)). Imported by the benchmark scripts beside it."""
+"""What the benchmarks share: a call's wall time, and the end of every run: the figures against
+their targets (a target is ("<=" or ">=", bound)), notes, and last the figures as one JSON line
+for scripts. Imported by the benchmark scripts beside it."""
 
 from __future__ import annotations
 
+import json
 import time
 from collections.abc import Callable, Mapping
 
@@ -14,11 +16,15 @@ def timed(call: Callable[[], object]) -> float:
     return time.perf_counter() - start
 
 
-def print_targets(figures: Mapping[str, float], targets: Mapping[str, tuple[str, float]]
-                  ) -> None:
-    """One line per target: the figure, its bound, and whether it was met."""
+def print_results(figures: Mapping[str, object], targets: Mapping[str, tuple[str, float]],
+                  notes: tuple[str, ...] = ()) -> None:
+    """One line per target (the figure, its bound, whether it was met), the notes, then the
+    figures as the last line, JSON."""
     print(f"{'figure':24s}{'value':>14s}   target")
     for key, (op, bound) in targets.items():
         value = figures[key]
         met = value <= bound if op == "<=" else value >= bound
         print(f"{key:24s}{value:>14,.6g}   {op} {bound:g}  {'ok' if met else 'MISSED'}")
+    for note in notes:
+        print(note)
+    print(json.dumps(figures))
