@@ -26,8 +26,9 @@ from pathlib import Path
 import numpy as np
 
 from stewart_cli.config import load_platform_config
+from stewart_cli.datasets.sampling import raster_joints
 from stewart_cli.errors import PlatformFault
-from stewart_cli.experiments.raster import HOLD_S, raster_joints
+from stewart_cli.experiments.raster import HOLD_S
 from stewart_cli.geometry import Pose
 from stewart_cli.kinematics.rigid import RigidKinematics
 from stewart_cli.sim.params import SimConfig, load_sim_config
