@@ -39,10 +39,13 @@ if TYPE_CHECKING:
     from stewart_cli.platform.base import Platform
     from stewart_cli.recording.writer import Recorder
 
-# Targets about home, uniform in this box (m, m, m, rad, rad, rad): most of the paper's working
-# range (x, y +-60 mm, z 79 mm, tilts and yaw about +-15 deg), inside what the rigid IK reaches.
-TARGET_SPAN = np.array([0.03, 0.03, 0.025, math.radians(8.0), math.radians(8.0),
-                        math.radians(8.0)])
+# Targets about home, uniform in this box (m, m, m, rad, rad, rad): the operating range of
+# balancing and tracing (x, y +-15 mm, z +-12.5 mm, tilts and yaw +-4 deg), half the span of
+# teleoperation. The map is linear there; farther out the clamped struts bend and the yaw of the
+# plate twists them, which a per-strut length map cannot follow: fitted over twice this span
+# it trades home for the edges (on the twin 1.3 mm and 0.3 deg at home instead of 0.9 / 0.2).
+TARGET_SPAN = np.array([0.015, 0.015, 0.0125, math.radians(4.0), math.radians(4.0),
+                        math.radians(4.0)])
 ROUNDS = 3
 TARGETS = 60
 HOME_SOURCE = "home"
