@@ -47,6 +47,7 @@ PAPER_BOUNDS = {"x": (-0.06, 0.06), "y": (-0.056, 0.061), "z": (0.237, 0.316),
                 "roll": (-15.5, 18.6), "pitch": (-18.2, 16.0), "yaw": (-14.8, 14.4)}
 PAPER_IK_ERROR = (13.0, 15.0, 17.0, 3.58, 2.86, 2.55)  # mm, mm, mm, deg, deg, deg
 PAPER_ROLL_BANDWIDTH_HZ = 16.0
+MM_DEG = np.array([1e3] * 3 + [1.0] * 3)  # to_display's m to mm
 # Teleoperation: minimum-jerk moves between random poses this far from home (m, m, m, rad x3).
 TELEOP_SPAN = np.array([0.03, 0.03, 0.025, math.radians(8.0), math.radians(8.0),
                         math.radians(8.0)])
@@ -91,7 +92,7 @@ def rigid_ik_error_static(plant: Plant, kinematics: RigidKinematics) -> np.ndarr
     joints = np.clip(kinematics.ik_batch(targets).joints, kinematics.joint_min,
                      kinematics.joint_max)
     reached = equilibrium(joints, plant).poses
-    return np.abs(to_display(reached) - to_display(targets)) * np.array([1e3] * 3 + [1] * 3)
+    return np.abs(to_display(reached) - to_display(targets)) * MM_DEG
 
 
 def held_pose(sim: SimPlatform, joints: np.ndarray, seconds: float) -> np.ndarray:
@@ -114,7 +115,7 @@ def home_error(config, sim_config: SimConfig, kinematics: RigidKinematics
     with SimPlatform(config, sim_config, seed=0) as sim:
         sim.enable_torque()
         seen = held_pose(sim, kinematics.ik(kinematics.home).joints, HOLD_S)
-    error = np.abs(to_display((seen - kinematics.home.as_array())[None, :])[0])
+    error = np.abs(to_display((seen - kinematics.home.as_array())[None, :])[0]) * MM_DEG
     return float(error[:3].max()), float(error[3:].max())
 
 
@@ -152,7 +153,7 @@ def rigid_ik_error_dynamic(config, sim_config: SimConfig, kinematics: RigidKinem
                              kinematics.joint_min, kinematics.joint_max)
             reached = hold(joints, 3.0)
             errors.append(np.abs(to_display((reached - target)[None, :])[0]))
-    return np.array(errors) * np.array([1e3] * 3 + [1] * 3)
+    return np.array(errors) * MM_DEG
 
 
 def sweep_pose(kinematics: RigidKinematics) -> Pose:

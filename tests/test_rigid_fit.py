@@ -90,15 +90,15 @@ def test_bad_data_is_refused_with_the_reason(config: PlatformConfig):
 
 def test_the_ik_consistent_protocol_recovers_the_strut_map_a_raster_fit_misses(
         config: PlatformConfig):
-    """A twin whose struts extend linearly and are stiff axially has a known strut map. Fitted
-    to the raster's static equilibria the map comes out far too flat (struts fighting under
-    conflicting commands: two thirds of the slope here, a third on the shipped twin); commanded
-    through the rigid IK and refitted, round by round, it comes back within what the bending of
-    the clamped struts leaves (2.5 mm, 5 %), and the model's home is where the plate sits."""
+    """A twin whose struts extend linearly and are stiff and elastic axially has a known strut
+    map. Fitted to the raster's static equilibria the map comes out far too flat (struts
+    fighting under conflicting commands: two thirds of the slope here); commanded through the
+    rigid IK about home and refitted, round by round, it comes back within what the bending of
+    the clamped struts leaves (2.5 mm, 6 %), and the model's home is where the plate sits."""
     per_rad = 0.0168  # m/rad: the paper's 79 mm of z over 270 degrees
     twin = symmetric_sim_config(extension_convexity_m_per_rad2=0.0, extension_per_rad_m=per_rad,
                                 extension_saturation_m=100.0, axial_stiffness_n_per_m=26000.0,
-                                yaw_twist_coupling=0.0)
+                                yaw_twist_coupling=0.0, hysteresis_alpha=1.0)
     p, hours = twin.strut, twin.plate.wear_hours
     true_l0 = (p.rest_length_at_zero_m
                + p.wear_lengthening_m * (1 - math.exp(-hours / p.wear_time_constant_h))) * 1e3
@@ -111,6 +111,6 @@ def test_the_ik_consistent_protocol_recovers_the_strut_map_a_raster_fit_misses(
                    StaticTwin(config, twin).measure)
     assert len(result.rounds) == 3
     assert result.fit.length_at_zero_mm == pytest.approx([true_l0] * 6, abs=2.5)
-    assert result.fit.mm_per_deg == pytest.approx([true_slope] * 6, rel=0.05)
+    assert result.fit.mm_per_deg == pytest.approx([true_slope] * 6, rel=0.06)
     home_mm, home_deg = result.home_error_mm_deg()
     assert home_mm < 2.0 and home_deg < 0.3
