@@ -43,8 +43,7 @@ if TYPE_CHECKING:
 # balancing and tracing (x, y +-15 mm, z +-12.5 mm, tilts and yaw +-4 deg), half the span of
 # teleoperation. The map is linear there; farther out the clamped struts bend and the yaw of the
 # plate twists them, which a per-strut length map cannot follow: fitted over twice this span
-# it trades home for the edges (on a twin with wider hysteresis loops, alpha 0.2 and beta 6:
-# 1.3 mm and 0.27 deg at home instead of 0.9 / 0.18).
+# it trades accuracy at home for accuracy at the edges.
 TARGET_SPAN = np.array([0.015, 0.015, 0.0125, math.radians(4.0), math.radians(4.0),
                         math.radians(4.0)])
 ROUNDS = 3
