@@ -40,16 +40,22 @@ class ServoPlate:
         self.servos = servos
         self.dynamics = dynamics
         self._for_system: DiscreteSystem | None = None  # plate system the fused one is for
-        self._chunks = 0  # chunks run on that plate system
+        self._chunks = 0  # chunks run on that plate system with the motor curve not binding
         self._fused: DiscreteSystem | None = None
+        self._clipped = False  # the last chunk bound the motor curve
 
     def advance(self, steps: int, switch: tuple[int, np.ndarray] | None
                 ) -> tuple[np.ndarray, Trajectory]:
-        """Run a chunk: (steps, 6) joint angles after each step and the plate trajectory."""
+        """Run a chunk: (steps, 6) joint angles after each step and the plate trajectory.
+
+        A chunk after one that bound the motor curve goes the separate way at once (a large
+        move binds it for many chunks in a row: the fused product would be thrown away), and
+        so do all chunks until the plate's linearisation has run a few without binding it."""
         servos, dynamics = self.servos, self.dynamics
-        fused = self._current()
-        if fused is None or not servos.all_on:
+        fused = None if self._clipped or not servos.all_on else self._current()
+        if fused is None:
             joints = servos.advance(steps, dynamics.servo_torque, switch)
+            self._clipped = servos.clipped
             return joints, dynamics.advance(joints)
         track = servos.track(steps, switch)
         out, final = fused.apply(np.concatenate([
@@ -58,6 +64,7 @@ class ServoPlate:
         joints = out[:, JOINTS]
         bound = servos.saturated(out[:, EFFORT_AND_VELOCITY])
         if bound is not None:
+            self._clipped = True
             joints = servos.run_explicit(track, dynamics.servo_torque, bound, joints.copy(),
                                          final[VELOCITY], out[:, EFFORT_AND_VELOCITY][:, :6].copy())
             return joints, dynamics.advance(joints)

@@ -18,6 +18,7 @@ a hundred times the arithmetic of these small matrices.
 from __future__ import annotations
 
 import numpy as np
+from numpy.lib.stride_tricks import as_strided
 
 TAYLOR_ORDER = 12
 STACK_AFTER = 4  # chunks run step by step before the stacked matrices are built
@@ -67,9 +68,11 @@ class DiscreteSystem:
         self.final = final or (np.zeros((0, len(a))), np.zeros((0, n_const)))
         self.max_steps = max_steps
         self._runs = 0
-        # Built by _stack: Markov parameters, A^k, S_k and the x0 and u_const rows per step.
+        # Built by _stack: Markov parameters, the x0 and u_const rows per step, and the
+        # final outputs' f A^k, f A^k B_v and f S_k B_c + g.
         self._markov: np.ndarray | None = None
-        self._power = self._partial = self._free = self._held = np.zeros(0)
+        self._free = self._held = self._final_state = np.zeros(0)
+        self._final_var = self._final_held = np.zeros(0)
         self._by_steps: dict[int, np.ndarray] = {}
 
     def run(self, initial: np.ndarray, const: np.ndarray, varying: np.ndarray
@@ -119,44 +122,68 @@ class DiscreteSystem:
         return out, f_state @ state + f_const @ const
 
     def _stack(self) -> None:
-        """The pieces of every n-step map, from the powers of A: y_k = (C_a A + C_b) A^k x0
-        + (C_a S_{k+1} + C_b S_k) B_c u_c + D_c u_c + sum_{j<=k} G_{k-j} u_j, with
-        S_k = A^0 + .. + A^{k-1} and the Markov parameters G_0 = C_a B_v + D_v,
-        G_m = (C_a A + C_b) A^{m-1} B_v."""
-        steps, nv = self.max_steps, self.n_var
-        powers = [np.eye(self.states)]
-        for _ in range(steps):
-            powers.append(self.a @ powers[-1])
-        power = np.array(powers)  # A^0 .. A^K
-        partial = np.zeros_like(power)  # S_0 .. S_K
-        np.cumsum(power[:-1], axis=0, out=partial[1:])
+        """The pieces of every n-step map: y_k = F_k x0 + H_k u_c + sum_{j<=k} G_{k-j} u_j with
+        F_k = (C_a A + C_b) A^k, the Markov parameters G_0 = C_a B_v + D_v, G_m = F_{m-1} B_v,
+        and H_k = (C_a S_{k+1} + C_b S_k) B_c + D_c = C_a B_c + D_c + sum_{i<k} F_i B_c, with
+        S_k = A^0 + .. + A^{k-1}. The final outputs f x[n] + g u_c, with x[n] = A^n x0
+        + S_n B_c u_c + sum_j A^(n-1-j) B_v u_j, take f A^k, f A^k B_v and the running sums of
+        f A^k B_c. Every piece is kept as (output, k, column), and the powers of A side by side
+        as [A^0 | A^1 | ..]: each product over all k is then one matrix product (a stack of
+        small products costs a call each)."""
+        steps, ns, nv, no = self.max_steps, self.states, self.n_var, self.n_out
+        power = np.empty((ns, steps + 1, ns))  # power[:, k] = A^k
+        power[:, 0] = np.eye(ns)
+        done = 1
+        while done <= steps:  # doubling: A^done times the powers so far
+            count = min(done, steps + 1 - done)
+            block = power[:, done - 1].dot(self.a).dot(power[:, :count].reshape(ns, count * ns))
+            power[:, done : done + count] = block.reshape(ns, count, ns)
+            done += count
+        side_by_side = power.reshape(ns, (steps + 1) * ns)
         b_var, b_const = self.b[:, :nv], self.b[:, nv:]
-        c_a, c_b = self.c_after, self.c_before
-        lead = c_a @ self.a + c_b
-        self._free = lead @ power[:-1]
-        self._held = (c_a @ partial[1:] + c_b @ partial[:-1]) @ b_const + self.d[:, nv:]
-        markov = np.empty((steps, self.n_out, nv))
-        markov[0] = c_a @ b_var + self.d[:, :nv]
-        markov[1:] = lead @ power[: steps - 1] @ b_var
-        self._markov, self._power, self._partial = markov, power, partial
+        c_a = self.c_after
+        free = (c_a.dot(self.a) + self.c_before).dot(side_by_side[:, : steps * ns]).reshape(
+            no, steps, ns)
+        rows = free.reshape(no * steps, ns)
+        self._free = free
+        self._held = held = rows.dot(b_const).reshape(no, steps, self.n_const)
+        np.cumsum(held, axis=1, out=held)
+        held[:, 1:] = held[:, :-1]
+        held[:, 0] = 0.0
+        held += (c_a @ b_const + self.d[:, nv:])[:, None]
+        self._markov = markov = np.empty((no, steps, nv))
+        markov[:, 0] = c_a @ b_var + self.d[:, :nv]
+        markov[:, 1:] = rows.dot(b_var).reshape(no, steps, nv)[:, :-1]
+        f_state, f_const = self.final
+        n_final = len(f_state)
+        seen = f_state.dot(side_by_side)
+        seen_rows = seen.reshape(n_final * (steps + 1), ns)
+        self._final_state = seen.reshape(n_final, steps + 1, ns)
+        self._final_var = seen_rows.dot(b_var).reshape(n_final, steps + 1, nv)
+        self._final_held = np.cumsum(seen_rows.dot(b_const).reshape(n_final, steps + 1,
+                                                                    self.n_const),
+                                     axis=1) + f_const[:, None]  # f S_(k+1) B_c + g
 
     def _matrix(self, n: int) -> np.ndarray:
-        """The n-step map: n steps' outputs (block-Toeplitz in the per-step inputs), then the
-        final outputs of x[n] = A^n x0 + S_n B_c u_c + sum_j A^(n-1-j) B_v u_j."""
+        """The n-step map: n steps' outputs, then the final outputs. The per-step inputs' part
+        is block-Toeplitz, block (k, j) = G_(k-j) and zero above the diagonal: row k of
+        output o is a window, starting n - 1 - k blocks in, on the sequence G_(n-1) .. G_0
+        of that output's rows followed by zeros (one strided copy, not one per block)."""
         ns, nv, nc, no = self.states, self.n_var, self.n_const, self.n_out
-        matrix = np.zeros((n * no + len(self.final[0]), ns + nc + n * nv))
+        n_final, width = len(self.final[0]), n * nv
+        matrix = np.empty((n * no + n_final, ns + nc + width))
         steps = matrix[: n * no].reshape(n, no, -1)
-        steps[:, :, :ns], steps[:, :, ns : ns + nc] = self._free[:n], self._held[:n]
-        per_step = steps[:, :, ns + nc :].reshape(n, no, n, nv)
-        rows = np.arange(n)
-        for lag in range(n):  # block (k, k - lag) = G_lag
-            per_step[rows[lag:], :, rows[: n - lag], :] = self._markov[lag]
-        f_state, f_const = self.final
+        steps[:, :, :ns] = self._free[:, :n].transpose(1, 0, 2)
+        steps[:, :, ns : ns + nc] = self._held[:, :n].transpose(1, 0, 2)
+        sequence = np.zeros((no, width + width - nv))
+        sequence[:, :width].reshape(no, n, nv)[:] = self._markov[:, n - 1 :: -1]
+        along_output, along_input = sequence.strides
+        steps[:, :, ns + nc :] = as_strided(sequence[:, width - nv :], shape=(n, no, width),
+                                            strides=(-nv * along_input, along_output,
+                                                     along_input), writeable=False)
         final = matrix[n * no :]
-        final[:, :ns] = f_state @ self._power[n]
-        final[:, ns : ns + nc] = f_state @ self._partial[n] @ self.b[:, nv:] + f_const
-        final[:, ns + nc :] = np.concatenate(
-            list(f_state @ self._power[n - 1 :: -1] @ self.b[:, :nv]), axis=1)
+        final[:, :ns], final[:, ns : ns + nc] = self._final_state[:, n], self._final_held[:, n - 1]
+        final[:, ns + nc :].reshape(n_final, n, nv)[:] = self._final_var[:, n - 1 :: -1]
         return matrix
 
 

@@ -47,6 +47,7 @@ class ServoBank:
         self._saturation_check = 0.5 * np.repeat([params.stall_torque_nm,
                                                   params.no_load_speed_rad_s], 6)
         self.all_on = False
+        self.clipped = False  # the last chunk run by ``advance`` bound the motor curve
 
     def _build_discrete(self, omega: float) -> None:
         """(angle, velocity) driven by (reference, load torque), the same for all six.
@@ -100,6 +101,7 @@ class ServoBank:
                                   held[:, None])
         angles, velocities, effort = out[:, 0], out[:, 1], out[:, 2]
         bound = self.saturated(out[:, 2:].reshape(steps, 12))
+        self.clipped = bound is not None
         if bound is not None:
             self._replace_bound(bound, held, load_torque, angles, velocities, effort)
         if not self.all_on:
