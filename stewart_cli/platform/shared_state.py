@@ -99,9 +99,28 @@ class FileLatch:
 
     def __init__(self, key: str, folder: Path | None = None):
         self.path = (folder or state_dir()) / f"estop-{key}.json"
+        self._where = str(self.path)
         self._lock = threading.Lock()
+        self._seen: tuple[tuple[int, int, int], str] | None = None  # (inode, mtime, size), reason
 
     def reason(self) -> str | None:
+        """One ``stat`` while the latch is clear (a control loop asks every tick); the file is
+        read only when it is there and differs from the one read last (inode, mtime, size)."""
+        try:
+            stat = os.stat(self._where)
+        except FileNotFoundError:
+            return None
+        except OSError as exc:
+            return f"latch file {self.path} unreadable ({exc.strerror})"
+        identity = (stat.st_ino, stat.st_mtime_ns, stat.st_size)
+        if self._seen is not None and self._seen[0] == identity:
+            return self._seen[1]
+        reason = self._read()
+        if reason is not None:
+            self._seen = (identity, reason)
+        return reason
+
+    def _read(self) -> str | None:
         try:
             text = self.path.read_text(encoding="utf-8")
         except FileNotFoundError:

@@ -25,28 +25,29 @@ STACK_AFTER = 4  # chunks run step by step before the stacked matrices are built
 MAX_CHUNK = 20  # physics steps per chunk: the twin's systems are stacked over this many
 
 
-def expm(a: np.ndarray) -> np.ndarray:
-    """exp(a) for a small dense matrix (relative error ~1e-12)."""
-    norm = float(np.abs(a).sum(axis=1).max())
-    squarings = max(0, int(np.ceil(np.log2(norm / 0.25)))) if norm > 0.25 else 0
-    scaled = a / 2.0**squarings
-    result = np.eye(len(a))
-    term = np.eye(len(a))
-    for k in range(1, TAYLOR_ORDER + 1):
-        term = term @ scaled / k
-        result = result + term
-    for _ in range(squarings):
-        result = result @ result
-    return result
-
-
 def zero_order_hold(a: np.ndarray, b: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """Discrete (A, B) of dx/dt = a x + b u with u held over each step of ``dt``."""
-    ns, nu = b.shape
-    augmented = np.zeros((ns + nu, ns + nu))
-    augmented[:ns, :ns], augmented[:ns, ns:] = a, b
-    disc = expm(augmented * dt)
-    return disc[:ns, :ns], disc[:ns, ns:]
+    """Discrete (A, B) of dx/dt = a x + b u with u held over each step of ``dt``: the blocks
+    (e^(a dt), integral of e^(a s) ds b) of exp([[a, b], [0, 0]] dt), relative error ~1e-12.
+
+    A scaled-and-squared Taylor series on the two blocks alone: the powers of the augmented
+    matrix are [[a^k, a^(k-1) b], [0, 0]], so each term and each squaring is one product of
+    the state rows (ns x (ns + nu)) instead of the whole augmented square."""
+    ns = len(a)
+    rows = np.hstack([a, b]) * dt  # the augmented matrix's non-zero rows
+    norm = float(np.abs(rows).sum(axis=1).max())
+    squarings = max(0, int(np.ceil(np.log2(norm / 0.25)))) if norm > 0.25 else 0
+    rows /= 2.0**squarings
+    term = np.eye(ns)  # a^(k-1) / (k-1)!, scaled
+    result = np.hstack([np.eye(ns), np.zeros_like(b)])  # [e^a | integral] so far
+    for k in range(1, TAYLOR_ORDER + 1):
+        step = term.dot(rows) / k  # [a^k / k! | a^(k-1) b / k!]
+        result += step
+        term = step[:, :ns]
+    for _ in range(squarings):  # [[P, G], [0, I]]^2 = [[P^2, P G + G], [0, I]]
+        squared = result[:, :ns].dot(result)
+        squared[:, ns:] += result[:, ns:]
+        result = squared
+    return result[:, :ns], result[:, ns:]
 
 
 class DiscreteSystem:

@@ -46,6 +46,7 @@ class ServoBank:
         self._reach_back = -self._reach
         self._saturation_check = 0.5 * np.repeat([params.stall_torque_nm,
                                                   params.no_load_speed_rad_s], 6)
+        self._fade_per_speed = params.stall_torque_nm / params.no_load_speed_rad_s
         self.all_on = False
         self.clipped = False  # the last chunk run by ``advance`` bound the motor curve
 
@@ -141,10 +142,35 @@ class ServoBank:
 
     def _replace_bound(self, bound: np.ndarray, held: np.ndarray, load: np.ndarray,
                        angles: np.ndarray, velocities: np.ndarray, effort: np.ndarray) -> None:
-        """Overwrite the ``bound`` servos' columns with the torque-clipped explicit steps."""
-        a, v, e = self._explicit(held[:, bound], load[bound], self.angles[bound],
-                                 self.velocities[bound])
-        angles[:, bound], velocities[:, bound], effort[:, bound] = a, v, e
+        """Overwrite the ``bound`` servos' columns with explicit 1 ms steps whose torque is
+        clipped to the motor curve (see ``saturated``). The servos are independent here (the
+        load torque is held over the chunk), so each runs as a loop over Python floats: the
+        same IEEE arithmetic as an array version at a fraction of its per-call cost, which is
+        what a large, torque-limited move spends its time on."""
+        p = self.params
+        inertia, dt, kp, kd = p.output_inertia_kg_m2, self.dt, self.kp, self.kd
+        stall, no_load = p.stall_torque_nm, p.no_load_speed_rad_s
+        start_angles, start_velocities, loads = (self.angles.tolist(),
+                                                 self.velocities.tolist(), load.tolist())
+        for i in np.flatnonzero(bound).tolist():
+            angle, velocity, torque = start_angles[i], start_velocities[i], loads[i]
+            angle_out, velocity_out, effort_out = [], [], []
+            for reference in held[:, i].tolist():
+                push = kp * (reference - angle) - kd * velocity
+                limit = stall
+                if push * velocity > 0.0:  # driving: the torque fades with speed
+                    fade = 1.0 - abs(velocity) / no_load
+                    limit = stall * fade if fade > 0.0 else 0.0
+                if push > limit:
+                    push = limit
+                elif push < -limit:
+                    push = -limit
+                velocity = velocity + (push - torque) / inertia * dt
+                angle = angle + velocity * dt
+                angle_out.append(angle)
+                velocity_out.append(velocity)
+                effort_out.append(push)
+            angles[:, i], velocities[:, i], effort[:, i] = angle_out, velocity_out, effort_out
 
     def saturates(self, effort_and_velocity: np.ndarray) -> bool:
         """Whether the linear loop's effort exceeds the motor curve anywhere in a chunk."""
@@ -153,11 +179,21 @@ class ServoBank:
     def saturated(self, effort_and_velocity: np.ndarray) -> np.ndarray | None:
         """Which servos' linear loop effort exceeds the motor curve somewhere in a chunk (a
         (6,) mask; None: none does), from (steps, 12) effort and velocity before each step. A
-        cheap pre-check first: the curve can only bind at high effort or high speed."""
+        cheap pre-check first: the curve can only bind at high effort or high speed.
+
+        The curve binds where |e| > stall (1 - |v| / no_load) while driving (e v > 0: the
+        torque fades with speed) and where |e| > stall while braking (against the motion);
+        multiplied through by |e|, both are e^2 + (stall / no_load) max(e v, 0) > stall |e|,
+        without a branch or a clip."""
         if not (np.abs(effort_and_velocity) > self._saturation_check).any():
             return None
-        effort, velocity = effort_and_velocity[:, :6], effort_and_velocity[:, 6:]
-        bound = np.any(np.abs(effort) > self._available(velocity, effort), axis=0)
+        effort = effort_and_velocity[:, :6]
+        driving = effort * effort_and_velocity[:, 6:]
+        np.maximum(driving, 0.0, out=driving)
+        driving *= self._fade_per_speed
+        driving += effort * effort
+        driving -= self.params.stall_torque_nm * np.abs(effort)
+        bound = (driving > 0.0).any(axis=0)
         return bound if bound.any() else None
 
     def finish(self, track: np.ndarray, angles: np.ndarray, velocity: np.ndarray,
@@ -177,48 +213,6 @@ class ServoBank:
         np.maximum(rows, self._reach_back[:n], out=rows)
         np.minimum(rows, self._reach[:n], out=rows)
         rows += origin
-
-    def _explicit(self, held: np.ndarray, load: np.ndarray, angle0: np.ndarray,
-                  velocity0: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Explicit 1 ms steps with the torque clipped to the motor curve (``_available``,
-        inlined) for the servos in the columns of ``held``. They are independent here (the load
-        torque is held over the chunk), so each runs as a loop over Python floats: the same
-        IEEE arithmetic as the array version at a fraction of its per-call cost, which is what
-        a large, torque-limited move spends its time on."""
-        p = self.params
-        inertia, dt, kp, kd = p.output_inertia_kg_m2, self.dt, self.kp, self.kd
-        stall, no_load = p.stall_torque_nm, p.no_load_speed_rad_s
-        out = np.empty((3, held.shape[1], len(held)))
-        for i, (angle, velocity, torque, references) in enumerate(zip(
-                angle0.tolist(), velocity0.tolist(), load.tolist(), held.T.tolist(),
-                strict=True)):
-            angles, velocities, efforts = [], [], []
-            for reference in references:
-                effort = kp * (reference - angle) - kd * velocity
-                limit = stall
-                if effort * velocity > 0.0:  # driving: the torque fades with speed
-                    fade = 1.0 - abs(velocity) / no_load
-                    limit = stall * fade if fade > 0.0 else 0.0
-                if effort > limit:
-                    effort = limit
-                elif effort < -limit:
-                    effort = -limit
-                velocity = velocity + (effort - torque) / inertia * dt
-                angle = angle + velocity * dt
-                angles.append(angle)
-                velocities.append(velocity)
-                efforts.append(effort)
-            out[:, i] = angles, velocities, efforts
-        result = out.transpose(0, 2, 1)
-        return result[0], result[1], result[2]
-
-    def _available(self, velocity: np.ndarray, effort: np.ndarray) -> np.ndarray:
-        """Motor curve: driving torque falls from stall at rest to zero at the no-load speed;
-        braking torque (against the motion) is available in full."""
-        p = self.params
-        driving = effort * velocity > 0.0
-        fade = np.clip(1.0 - np.abs(velocity) / p.no_load_speed_rad_s, 0.0, 1.0)
-        return p.stall_torque_nm * np.where(driving, fade, 1.0)
 
     def _heat(self, duration: float, effort: np.ndarray) -> None:
         """Keep the chunk's effort: the copper losses are summed, and the thermal state
