@@ -150,3 +150,21 @@ def test_the_latch_file_is_the_shared_truth(tmp_path: Path) -> None:
     assert latch.reason() is not None
     latch.clear()
     assert latch.reason() is None
+
+
+def test_the_latch_check_sees_another_process_set_replace_and_clear_the_latch(
+        tmp_path: Path) -> None:
+    """The per-tick check is one stat while clear and re-reads the file only when it changed:
+    it must still see every change another process makes (a second FileLatch on the same
+    folder stands in for that process)."""
+    mine, theirs = FileLatch("sim_x", tmp_path), FileLatch("sim_x", tmp_path)
+    assert mine.reason() is None
+    theirs.set("operator e-stop")
+    assert mine.reason().startswith("operator e-stop (pid ")
+    assert mine.reason().startswith("operator e-stop (pid ")  # unchanged: from the cache
+    theirs.clear()
+    assert mine.reason() is None
+    theirs.set("servo 3 overheated")
+    assert mine.reason().startswith("servo 3 overheated (pid ")
+    mine.path.write_text("{half", encoding="utf-8")  # half-written or edited: still latched
+    assert mine.reason() == f"latch file {mine.path} present"

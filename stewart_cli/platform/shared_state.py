@@ -105,7 +105,9 @@ class FileLatch:
 
     def reason(self) -> str | None:
         """One ``stat`` while the latch is clear (a control loop asks every tick); the file is
-        read only when it is there and differs from the one read last (inode, mtime, size)."""
+        read only when it is there and differs from the one read last (inode, mtime, size).
+        A file replaced within one timestamp tick by one of the same inode and size keeps the
+        old reason text: the latch itself is never missed."""
         try:
             stat = os.stat(self._where)
         except FileNotFoundError:

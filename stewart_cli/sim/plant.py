@@ -311,15 +311,16 @@ class PlateDynamics:
             self.linearise(joints[0])
         held = self.held_inputs()
         varying = joints - self.q0
-        state = np.concatenate([self.pose - self.x0, self.rate])
-        out = self.system.run(state, held, varying)[0]
-        poses = out[:, :6] + self.x0
-        deviation = np.concatenate([out[-1, :6], varying[-1], held[:6]])
-        response = self.response @ deviation + self.response0
+        motion = self.system.run(np.concatenate([self.pose - self.x0, self.rate]), held,
+                                 varying)[0]  # (n, 18): pose deviation, rate, acceleration
+        end = motion[-1]
+        deviation = np.concatenate([end[:6], varying[-1], held[:6]])
+        motion[:, :6] += self.x0
+        response = self.response.dot(deviation) + self.response0
         left = (np.abs(deviation * self.inverse_trust).max() > 1.0
                 or ((response[6:] > self.critical_load) != self.buckled).any())
-        self.settle(poses[-1], out[-1, 6:12], response[:6], bool(left), joints[-1])
-        return Trajectory(poses, out[:, 6:12], out[:, 12:])
+        self.settle(end[:6], end[6:12], response[:6], bool(left), joints[-1])
+        return Trajectory(motion[:, :6], motion[:, 6:12], motion[:, 12:], motion)
 
     def is_current(self) -> bool:
         """Whether the linearisation was made for the present payload and wear."""
