@@ -172,8 +172,8 @@ def test_large_moves_through_the_coupled_chunk_equal_the_two_systems_one_after_t
     coupled = ServoPlate(coupled_servos, coupled_plate)
     home = servos.angles.copy()
     fused = separate = 0
-    for tick in range(120):
-        size = 1.2 if (tick // 30) % 2 == 0 else 0.01
+    for tick in range(180):
+        size = 1.2 if (tick // 60) % 2 == 0 else 0.01
         goal = servos.quantise(home + size * math.sin(tick / 9.0) * np.array([1, -1] * 3))
         joints, trajectory = coupled.advance(10, (3, goal))
         expected = servos.advance(10, plate.servo_torque, (3, goal))

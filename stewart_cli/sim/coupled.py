@@ -11,15 +11,17 @@ discretisation as running the two systems one after the other, without their doz
 numpy calls (which, not arithmetic, are what a 10 ms control tick costs).
 
 The separate path still runs whenever the pair is not linear: a servo with torque off, a chunk
-in which the motor curve binds, a payload or wear change, and the first chunks after each
-re-linearisation of the plate (building the fused matrices costs about 30 steps).
+in which the motor curve binds (and the chunks after it until one does not), a payload or wear
+change, and the first FUSE_AFTER chunks after each re-linearisation of the plate (building the
+fused matrices costs about as much as 15 separate chunks, so only a long-lived linearisation,
+a small or slow motion, repays it).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from stewart_cli.sim.linear import MAX_CHUNK, STACK_AFTER, DiscreteSystem
+from stewart_cli.sim.linear import MAX_CHUNK, DiscreteSystem
 from stewart_cli.sim.plant import PlateDynamics, Trajectory
 from stewart_cli.sim.servo import ServoBank
 
@@ -33,6 +35,11 @@ VELOCITY, STRAIN, TESTS = slice(0, 6), slice(6, 12), slice(12, None)
 # the linear plate holds) and a 1 for the affine terms of the linearisation.
 N_CONST = 13
 ONE = np.ones(1)
+# Chunks a plate linearisation runs without binding the motor curve before the fused map is
+# built for it: building costs about as much as 15 separate chunks, and a large motion
+# re-linearises every 10 or so (measured: teleoperation 29x -> 36x real time, small tilts
+# unchanged).
+FUSE_AFTER = 20
 
 
 class ServoPlate:
@@ -82,7 +89,7 @@ class ServoPlate:
         if dynamics.system is not self._for_system:
             self._for_system, self._chunks, self._fused = dynamics.system, 0, None
         self._chunks += 1
-        if self._chunks > STACK_AFTER and dynamics.is_current():
+        if self._chunks > FUSE_AFTER and dynamics.is_current():
             self._fused = self._build()
         return self._fused
 
