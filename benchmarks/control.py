@@ -12,13 +12,14 @@ On the twin with its fast camera model (the measured noise), the gains in calibr
 - ``reached_speedup``: HELLO WORLD's tracing time with ``--advance time`` over ``--advance
   reached`` (one trial per letter; target >= 3), with both MSEs (the accuracy it keeps);
 - ``trace_realtime_factor``: simulated over wall seconds of the HELLO WORLD tracing (>= 100);
-- ``render_letter_mse_cm2``: the first ``--render-waypoints`` waypoints of the first letter (4
-  s each) with ``--sim-camera render``, the real detector on rendered frames in the loop
-  (target <= 2x the fast camera's figure on the same waypoints, ``render_reference_mse_cm2``);
-  rendering costs about 20 s of wall time per simulated second, so not a whole letter.
+- ``render_letter_mse_cm2``: one letter (``--render-letter``, L by default: the fewest
+  waypoints), 4 s per waypoint, with ``--sim-camera render``, the real detector on rendered
+  frames in the loop (target <= 2x the fast camera's figure on the same letter,
+  ``render_reference_mse_cm2``); the rendered camera costs about 6 s of CPU per simulated
+  second (90 frames drawn and detected), so this letter takes about 10 minutes.
 
-Prints a table and one JSON line (last). Several minutes at the defaults; ``--quick`` runs one
-trial per letter and a shorter render letter for a look.
+Prints a table and one JSON line (last). Tens of minutes at the defaults; ``--quick`` runs one
+trial per letter and only the first six waypoints of the render letter, for a look.
 
     .venv/bin/python benchmarks/control.py [--quick] [--trajectories DIR]
 """
@@ -36,13 +37,14 @@ from typing import Any
 
 from stewart_cli.control.control_file import load_control_config
 from stewart_cli.control.trajectory import Trajectory
-from stewart_cli.control.trajectory_file import load_trajectory
+from stewart_cli.control.trajectory_file import load_trajectory, select_segments
 from stewart_cli.experiments.disturb import run_disturb
 from stewart_cli.experiments.trace import TraceResult, run_trace
 from stewart_cli.session import Session, SessionOptions
 
 ROOT = Path(__file__).resolve().parents[1]
-RENDER_DWELL_S = 4.0  # s per waypoint with the rendered camera (its cost: see --render-waypoints)
+RENDER_DWELL_S = 4.0  # s per waypoint with the rendered camera (its cost: the docstring)
+QUICK_RENDER_WAYPOINTS = 6
 CALIBRATION = ROOT / "calibration"
 TARGETS = {"hello_world_mse_cm2": ("<=", 0.04), "worst_letter_mse_cm2": ("<=", 0.08),
            "disturb_t95_max_s": ("<=", 5.0), "reached_speedup": (">=", 3.0),
@@ -79,10 +81,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="one trial per letter")
     parser.add_argument("--trajectories", type=Path, default=ROOT / "trajectories")
-    parser.add_argument("--render-waypoints", type=int, default=4, metavar="N",
-                        help="waypoints of the first letter traced with the rendered camera "
-                        "(about 20 s of wall time per simulated second: a whole letter is an "
-                        "hour)")
+    parser.add_argument("--render-letter", default="L", metavar="NAME",
+                        help="the HELLO WORLD letter traced with the rendered camera")
     args = parser.parse_args()
     trials = 1 if args.quick else 5
     hello = load_trajectory(args.trajectories / "hello_world.toml")
@@ -120,10 +120,13 @@ def main() -> None:
     figures["disturb_t95_mean_s"] = disturb.t95_mean_s
     note(f"disturb: t95 max {disturb.t95_max_s} s")
 
-    letter = hello.segments[0]
-    first = replace(hello, segments=(replace(letter, waypoints=letter.waypoints[
-        :args.render_waypoints], dwell_s=RENDER_DWELL_S),))
+    letter = select_segments(hello, [args.render_letter]).segments[0]
+    waypoints = letter.waypoints[:QUICK_RENDER_WAYPOINTS] if args.quick else letter.waypoints
+    first = replace(hello, segments=(replace(letter, waypoints=waypoints,
+                                             dwell_s=RENDER_DWELL_S),))
+    cpu = time.process_time()
     render, render_wall = trace(first, 1, sim_camera="render")
+    render_cpu = time.process_time() - cpu
     reference, _ = trace(first, 1)
     figures["render_letter"] = first.segments[0].name
     figures["render_letter_mse_cm2"] = render.mse_cm2
@@ -131,6 +134,7 @@ def main() -> None:
     figures["render_ratio"] = (render.mse_cm2 / reference.mse_cm2
                                if render.mse_cm2 is not None and reference.mse_cm2 else None)
     figures["render_wall_s"] = render_wall
+    figures["render_cpu_s"] = render_cpu
     figures["render_waypoints"] = len(first.segments[0].waypoints)
 
     print(f"{'figure':32} {'value':>12}  target")

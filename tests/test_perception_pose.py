@@ -89,7 +89,9 @@ def test_no_ball_is_not_seen(camera_config, renderer) -> None:
 
 
 @pytest.mark.parametrize("lighting, sensor", [
-    (Lighting(gain=0.03), Sensor()),  # nearly black frame
+    # nearly black: 3 grey levels between tag black and white under the noise of 2 (at 0.03,
+    # 6 levels, the detector finds the tags in most noise draws, as a real one would)
+    (Lighting(gain=0.015), Sensor()),
     (Lighting(), Sensor(blur_sigma=8.0)),  # badly out of focus
 ])
 def test_dark_or_blurred_frames_report_nothing(camera_config, renderer, lighting,

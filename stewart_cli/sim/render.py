@@ -1,17 +1,23 @@
 """Synthetic camera frames: the plates, their AprilTags and the ball or puck, seen by the calibrated
 camera.
 
-A ray caster rather than a rasteriser, because the lens distorts: every (supersampled) pixel
-carries its undistorted viewing ray, computed once from the calibration's intrinsics and
-distortion with OpenCV, and each planar object (plate discs, tags, a checkerboard) is intersected
-with those rays inside its projected bounding box. Supersampling (3x3 by default) followed by an
-area downscale anti-aliases the edges, so corner and circle positions are right to a small
-fraction of a pixel; that is what lets the tests hold the pipeline to sub-millimetre errors.
-Objects are painted back to front (base, its tags, top plate, its tags, ball): the camera looks
-down on the platform, so nearer objects always cover farther ones. The puck (the paper's plastic
-ring placed over the ball) is the one object that both covers and is covered by another: its
-ring and the ball inside are drawn together, each ray taking the nearest of the ball, the ring's
-top, its outer wall and the far side of its inner wall.
+A ray caster rather than a rasteriser, because the lens distorts: every pixel (and every
+supersampled subpixel) carries its undistorted viewing ray, computed once from the calibration's
+intrinsics and distortion with OpenCV, and each object is intersected with those rays inside its
+projected bounding box. Objects are composited back to front (base, its tags, top plate, its
+tags, ball): the camera looks down on the platform, so nearer objects always cover farther ones.
+The puck (the paper's plastic ring placed over the ball) is the one object that both covers and
+is covered by another: its ring and the ball inside are drawn together, each ray taking the
+nearest of the ball, the ring's top, its outer wall and the far side of its inner wall.
+
+Edges are anti-aliased so corner and circle positions are right to a small fraction of a pixel
+(that is what lets the tests hold the pipeline to sub-millimetre errors), two ways by cost: the
+small objects (tags, ball, puck, a checkerboard) are traced at 3x3 subpixels in their window
+and area-averaged into a colour and a coverage that are composited over the frame; the two plate
+discs, which fill most of the frame and carry no feature the pipeline measures, are traced once
+per pixel with their edge coverage from the distance to the rim in pixels. The base plate never
+moves, so its layer (disc and tags) is drawn once per set of hidden tags and reused. A frame
+costs tens of milliseconds instead of the ~300 ms of tracing every subpixel of the frame.
 
 Tags are the official tag36h11 layout (:func:`~stewart_cli.perception.tags.tag_cells`), so
 pupil-apriltags decodes the id and corner order of the real printed tags.
@@ -95,20 +101,22 @@ class Renderer:
         self._K = config.camera_matrix
         self._dist = config.dist_coeffs
         width, height = config.image_size
+        self._size = (height, width)
         self._rays_x, self._rays_y = _ray_map(width, height, supersample,
                                               tuple(self._K.ravel()), tuple(self._dist))
+        self._pixel_rays = _ray_map(width, height, 1, tuple(self._K.ravel()),
+                                    tuple(self._dist))
         self._camera_from_base = np.linalg.inv(config.base_from_camera)
         self._placements = config.placements()
+        self._base_layers: dict[frozenset[int], np.ndarray] = {}
 
     # ------------------------------------------------------------------ public
     def render(self, scene: Scene, lighting: Lighting = Lighting(), sensor: Sensor = Sensor(),
                rng: np.random.Generator | None = None) -> np.ndarray:
         """One 8-bit greyscale frame (height, width) of the platform in ``scene``."""
         plates = self.config.plates
-        canvas = self._canvas()
+        canvas = self._base_layer(scene.hidden_tags).copy()
         camera_from_top = self._camera_from_base @ scene.plate_pose.matrix()
-        self._disc(canvas, self._camera_from_base, plates.base_radius_mm / 1000.0, BASE_PLATE)
-        self._tags(canvas, "base", self._camera_from_base, scene.hidden_tags)
         surface = _translate_z(camera_from_top, self.config.top_surface_offset)
         self._disc(canvas, surface, plates.top_radius_mm / 1000.0, TOP_PLATE)
         self._tags(canvas, "top", camera_from_top, scene.hidden_tags)
@@ -146,15 +154,39 @@ class Renderer:
 
     # ------------------------------------------------------------------ objects
     def _canvas(self) -> np.ndarray:
-        return np.full(self._rays_x.shape, BACKGROUND, dtype=np.float32)
+        return np.full(self._size, BACKGROUND, dtype=np.float32)
+
+    def _base_layer(self, hidden: frozenset[int]) -> np.ndarray:
+        """The background, the base disc and its visible tags (drawn once per hidden set)."""
+        key = frozenset(i for i in hidden
+                        if i in self._placements and self._placements[i].plate == "base")
+        layer = self._base_layers.get(key)
+        if layer is None:
+            layer = self._base_layers[key] = self._canvas()
+            self._disc(layer, self._camera_from_base,
+                       self.config.plates.base_radius_mm / 1000.0, BASE_PLATE)
+            self._tags(layer, "base", self._camera_from_base, key)
+        return layer
 
     def _disc(self, canvas: np.ndarray, camera_from_plane: np.ndarray, radius: float,
               value: float) -> None:
-        def shade(lx: np.ndarray, ly: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-            return np.full(lx.shape, value, dtype=np.float32), lx * lx + ly * ly <= radius**2
-
-        self._plane(canvas, camera_from_plane, np.array([-radius] * 2), np.array([radius] * 2),
-                    shade)
+        """A uniform disc on a plane's z = 0, traced per pixel: the coverage of a pixel is its
+        centre's distance inside the rim over the rim's distance per pixel there (clipped to
+        0..1), which anti-aliases the rim like supersampling does."""
+        corners = np.array([[x, y, 0.0] for x in (-radius, radius) for y in (-radius, radius)])
+        window = self._window(camera_from_plane, corners, 1)
+        if window is None:
+            return
+        rows, cols = window
+        rays_x, rays_y = self._pixel_rays
+        lx, ly, ahead = _on_plane(rays_x[rows, cols], rays_y[rows, cols], camera_from_plane)
+        rho = np.hypot(lx, ly)
+        per_row, per_col = np.gradient(rho)
+        per_pixel = np.maximum(np.hypot(per_row, per_col), 1e-12)
+        coverage = np.clip(0.5 + (radius - rho) / per_pixel, 0.0, 1.0)
+        coverage[~ahead] = 0.0
+        view = canvas[rows, cols]
+        view += coverage * (value - view)
 
     def _tags(self, canvas: np.ndarray, plate: str, camera_from_plate: np.ndarray,
               hidden: frozenset[int]) -> None:
@@ -179,38 +211,28 @@ class Renderer:
 
     def _plane(self, canvas: np.ndarray, camera_from_plane: np.ndarray, lo: np.ndarray,
                hi: np.ndarray, shade: Shader) -> None:
-        """Paint the rectangle [lo, hi] of a plane's z = 0 through ``shade``."""
+        """Paint the rectangle [lo, hi] of a plane's z = 0 through ``shade`` (supersampled)."""
         corners = np.array([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]])
-        window = self._window(camera_from_plane, np.column_stack([corners, np.zeros(4)]))
+        window = self._window(camera_from_plane, np.column_stack([corners, np.zeros(4)]),
+                              self.ss)
         if window is None:
             return
         rows, cols = window
-        rx, ry = self._rays_x[rows, cols], self._rays_y[rows, cols]
-        rotation, origin = camera_from_plane[:3, :3], camera_from_plane[:3, 3]
-        normal = rotation[:, 2]
-        along = normal[0] * rx + normal[1] * ry + normal[2]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t = (normal @ origin) / along
-        px, py, pz = t * rx - origin[0], t * ry - origin[1], t - origin[2]
-        lx = rotation[0, 0] * px + rotation[1, 0] * py + rotation[2, 0] * pz
-        ly = rotation[0, 1] * px + rotation[1, 1] * py + rotation[2, 1] * pz
+        lx, ly, ahead = _on_plane(self._rays_x[rows, cols], self._rays_y[rows, cols],
+                                  camera_from_plane)
         values, mask = shade(lx, ly)
-        mask &= t > 0
-        view = canvas[rows, cols]
-        view[mask] = values[mask]
+        self._composite(canvas, window, values, mask & ahead)
 
     def _sphere(self, canvas: np.ndarray, centre: np.ndarray, radius: float,
                 albedo: float) -> None:
         offsets = radius * np.array([[dx, dy, 0.0] for dx in (-1, 1) for dy in (-1, 1)])
-        window = self._window(np.eye(4), centre + offsets * 1.5)
+        window = self._window(np.eye(4), centre + offsets * 1.5, self.ss)
         if window is None:
             return
         rows, cols = window
         depth, shade = _sphere_hits(self._rays_x[rows, cols], self._rays_y[rows, cols], centre,
                                     radius, albedo)
-        hit = np.isfinite(depth)
-        view = canvas[rows, cols]
-        view[hit] = shade[hit]
+        self._composite(canvas, window, shade, np.isfinite(depth))
 
     def _puck(self, canvas: np.ndarray, camera_from_puck: np.ndarray) -> None:
         """The ball and the ring around it; ``camera_from_puck`` sits on the plate's surface at
@@ -219,7 +241,7 @@ class Renderer:
         inner, outer, height = self.config.puck_ring
         box = np.array([[x, y, z] for x in (-outer, outer) for y in (-outer, outer)
                         for z in (0.0, 2.0 * r)])
-        window = self._window(camera_from_puck, box)
+        window = self._window(camera_from_puck, box, self.ss)
         if window is None:
             return
         rows, cols = window
@@ -245,32 +267,42 @@ class Renderer:
             nearer = t < depth
             depth = np.where(nearer, t, depth)
             shade = np.where(nearer, value, shade)
-        hit = np.isfinite(depth)
-        view = canvas[rows, cols]
-        view[hit] = shade[hit]
+        self._composite(canvas, window, shade, np.isfinite(depth))
 
-    def _window(self, camera_from_object: np.ndarray,
-                points: np.ndarray) -> tuple[slice, slice] | None:
-        """Supersampled pixel rows and columns covering the projection of ``points``."""
+    def _composite(self, canvas: np.ndarray, window: tuple[slice, slice], values: np.ndarray,
+                   mask: np.ndarray) -> None:
+        """Area-average a supersampled window's ``values`` where ``mask`` and paint the result
+        over the frame with the covered fraction of each pixel as its opacity."""
+        rows, cols = window
+        ss = self.ss
+        shape = ((rows.stop - rows.start) // ss, ss, (cols.stop - cols.start) // ss, ss)
+        covered = mask.reshape(shape).mean(axis=(1, 3), dtype=np.float32)
+        paint = np.where(mask, values, 0.0).reshape(shape).mean(axis=(1, 3), dtype=np.float32)
+        view = canvas[rows.start // ss : rows.stop // ss, cols.start // ss : cols.stop // ss]
+        view *= 1.0 - covered
+        view += paint
+
+    def _window(self, camera_from_object: np.ndarray, points: np.ndarray,
+                ss: int) -> tuple[slice, slice] | None:
+        """Rows and columns, in ``ss`` subpixels per pixel and whole pixels, covering the
+        projection of ``points`` with a pixel to spare."""
         camera = points @ camera_from_object[:3, :3].T + camera_from_object[:3, 3]
         if np.any(camera[:, 2] <= 0.01):
             return None
         image, _ = cv2.projectPoints(camera, np.zeros(3), np.zeros(3), self._K, self._dist)
         image = image.reshape(-1, 2)
-        height, width = self._rays_x.shape
-        margin = 4
-        c0, r0 = np.floor((image.min(axis=0) + 0.5) * self.ss).astype(int) - margin
-        c1, r1 = np.ceil((image.max(axis=0) + 0.5) * self.ss).astype(int) + margin
+        height, width = self._size
+        c0, r0 = np.floor(image.min(axis=0) + 0.5).astype(int) - 1
+        c1, r1 = np.ceil(image.max(axis=0) + 0.5).astype(int) + 1
         c0, r0, c1, r1 = max(c0, 0), max(r0, 0), min(c1, width), min(r1, height)
         if c0 >= c1 or r0 >= r1:
             return None
-        return slice(r0, r1), slice(c0, c1)
+        return slice(r0 * ss, r1 * ss), slice(c0 * ss, c1 * ss)
 
     # ------------------------------------------------------------------ exposure
-    def _expose(self, canvas: np.ndarray, lighting: Lighting, sensor: Sensor,
+    def _expose(self, image: np.ndarray, lighting: Lighting, sensor: Sensor,
                 rng: np.random.Generator | None) -> np.ndarray:
-        width, height = self.config.image_size
-        image = cv2.resize(canvas, (width, height), interpolation=cv2.INTER_AREA)
+        height, width = self._size
         gx = np.linspace(-0.5, 0.5, width, dtype=np.float32) * lighting.gradient[0]
         gy = np.linspace(-0.5, 0.5, height, dtype=np.float32)[:, None] * lighting.gradient[1]
         image = image * (lighting.gain * (1.0 + gx + gy)) + lighting.offset
@@ -278,13 +310,28 @@ class Renderer:
             image = cv2.GaussianBlur(image, (0, 0), sensor.blur_sigma)
         if sensor.noise_std > 0:
             rng = rng or np.random.default_rng()
-            image = image + rng.normal(0.0, sensor.noise_std, image.shape).astype(np.float32)
+            image += rng.standard_normal(image.shape, dtype=np.float32) * sensor.noise_std
         frame = np.clip(image + 0.5, 0, 255).astype(np.uint8)
         if sensor.jpeg_quality is not None:
             quality = [cv2.IMWRITE_JPEG_QUALITY, sensor.jpeg_quality]
             _, encoded = cv2.imencode(".jpg", frame, quality)
             frame = cv2.imdecode(encoded, cv2.IMREAD_UNCHANGED)
         return frame
+
+
+def _on_plane(rx: np.ndarray, ry: np.ndarray, camera_from_plane: np.ndarray
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Where the rays (rx, ry, 1) meet a plane's z = 0, in its (x, y), and which rays meet it
+    in front of the camera."""
+    rotation, origin = camera_from_plane[:3, :3], camera_from_plane[:3, 3]
+    normal = rotation[:, 2]
+    along = normal[0] * rx + normal[1] * ry + normal[2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (normal @ origin) / along
+    px, py, pz = t * rx - origin[0], t * ry - origin[1], t - origin[2]
+    lx = rotation[0, 0] * px + rotation[1, 0] * py + rotation[2, 0] * pz
+    ly = rotation[0, 1] * px + rotation[1, 1] * py + rotation[2, 1] * pz
+    return lx, ly, t > 0
 
 
 @cache
