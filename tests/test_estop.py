@@ -99,6 +99,9 @@ def bus_calibration(calibration_copy: Path) -> Path:
 def test_a_second_process_on_a_driven_port_is_refused_but_estop_gets_through(
         bus_calibration: Path) -> None:
     calibration_copy = bus_calibration
+    # Moves planned at a sixth of the servos' speed: the demo outlasts two more Python start-ups
+    # even on a loaded machine (at full speed it ends in a few seconds).
+    update_toml(calibration_copy / "platform.toml", {("limits", "max_speed_deg_s"): 40.0}, "tests")
     config = load_platform_config(calibration_copy)
     with EmulatedBus(config) as bus:
         def command(*args: str) -> list[str]:
