@@ -125,6 +125,13 @@ def test_goals_move_the_servos_and_present_reads_back_calibrated(configured: Dyn
     while not np.allclose(configured.read_present().angles, goal, atol=math.radians(0.7)):
         assert time.monotonic() < deadline, configured.read_present().angles
         time.sleep(0.01)
+    # settled (the twin behind the emulator runs in real time: under load it is still creeping
+    # a tick or two when it first comes within tolerance), then both ways read the same ticks
+    before = configured.read_present().ticks.tolist()
+    while (now := configured.read_present().ticks.tolist()) != before:
+        assert time.monotonic() < deadline + 5.0, (before, now)
+        before = now
+        time.sleep(0.05)
     assert configured.read_present(sequential=True).ticks.tolist() == configured.read_present(
         ).ticks.tolist()
 
