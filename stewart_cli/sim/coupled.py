@@ -47,7 +47,7 @@ class ServoPlate:
         self.servos = servos
         self.dynamics = dynamics
         self._for_system: DiscreteSystem | None = None  # plate system the fused one is for
-        self._chunks = 0  # chunks run on that plate system with the motor curve not binding
+        self._chunks = 0  # chunks on that plate system that did not follow a clipped one
         self._fused: DiscreteSystem | None = None
         self._clipped = False  # the last chunk bound the motor curve
 
@@ -57,7 +57,7 @@ class ServoPlate:
 
         A chunk after one that bound the motor curve goes the separate way at once (a large
         move binds it for many chunks in a row: the fused product would be thrown away), and
-        so do all chunks until the plate's linearisation has run a few without binding it."""
+        so do the first FUSE_AFTER chunks of each plate linearisation."""
         servos, dynamics = self.servos, self.dynamics
         fused = None if self._clipped or not servos.all_on else self._current()
         if fused is None:
