@@ -12,11 +12,12 @@ On the twin with its fast camera model (the measured noise), the gains in calibr
 - ``reached_speedup``: HELLO WORLD's tracing time with ``--advance time`` over ``--advance
   reached`` (one trial per letter; target >= 3), with both MSEs (the accuracy it keeps);
 - ``trace_realtime_factor``: simulated over wall seconds of the HELLO WORLD tracing (>= 100);
-- ``render_letter_mse_cm2``: one letter (``--render-letter``, L by default: the fewest
-  waypoints), 4 s per waypoint, with ``--sim-camera render``, the real detector on rendered
+- ``render_letter_mse_cm2``: one letter (``--render-letter``, H by default: it stays within
+  125 mm of the centre, where L's corners reach 130 mm and a settling puck can pass the
+  tracker's 140 mm), 4 s per waypoint, with ``--sim-camera render``, the real detector on rendered
   frames in the loop (target <= 2x the fast camera's figure on the same letter,
   ``render_reference_mse_cm2``); the rendered camera costs about 6 s of CPU per simulated
-  second (90 frames drawn and detected), so this letter takes about 10 minutes.
+  second (90 frames drawn and detected), so this letter takes about 12 minutes.
 
 Prints a table and one JSON line (last). Tens of minutes at the defaults; ``--quick`` runs one
 trial per letter and only the first six waypoints of the render letter, for a look.
@@ -81,7 +82,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="one trial per letter")
     parser.add_argument("--trajectories", type=Path, default=ROOT / "trajectories")
-    parser.add_argument("--render-letter", default="L", metavar="NAME",
+    parser.add_argument("--render-letter", default="H", metavar="NAME",
                         help="the HELLO WORLD letter traced with the rendered camera")
     args = parser.parse_args()
     trials = 1 if args.quick else 5
