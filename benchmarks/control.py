@@ -39,6 +39,7 @@ from typing import Any
 from stewart_cli.control.control_file import load_control_config
 from stewart_cli.control.trajectory import Trajectory
 from stewart_cli.control.trajectory_file import load_trajectory, select_segments
+from stewart_cli.errors import StewartError
 from stewart_cli.experiments.disturb import run_disturb
 from stewart_cli.experiments.trace import TraceResult, run_trace
 from stewart_cli.session import Session, SessionOptions
@@ -125,17 +126,20 @@ def main() -> None:
     waypoints = letter.waypoints[:QUICK_RENDER_WAYPOINTS] if args.quick else letter.waypoints
     first = replace(hello, segments=(replace(letter, waypoints=waypoints,
                                              dwell_s=RENDER_DWELL_S),))
-    cpu = time.process_time()
-    render, render_wall = trace(first, 1, sim_camera="render")
-    render_cpu = time.process_time() - cpu
-    reference, _ = trace(first, 1)
     figures["render_letter"] = first.segments[0].name
-    figures["render_letter_mse_cm2"] = render.mse_cm2
-    figures["render_reference_mse_cm2"] = reference.mse_cm2
-    figures["render_ratio"] = (render.mse_cm2 / reference.mse_cm2
-                               if render.mse_cm2 is not None and reference.mse_cm2 else None)
-    figures["render_wall_s"] = render_wall
-    figures["render_cpu_s"] = render_cpu
+    cpu = time.process_time()
+    try:
+        render, render_wall = trace(first, 1, sim_camera="render")
+    except StewartError as error:  # a lost puck ends the letter: the JSON says so, the rest stands
+        figures["render_error"] = str(error)
+    else:
+        reference, _ = trace(first, 1)
+        figures["render_letter_mse_cm2"] = render.mse_cm2
+        figures["render_reference_mse_cm2"] = reference.mse_cm2
+        figures["render_ratio"] = (render.mse_cm2 / reference.mse_cm2
+                                   if render.mse_cm2 is not None and reference.mse_cm2 else None)
+        figures["render_wall_s"] = render_wall
+    figures["render_cpu_s"] = time.process_time() - cpu
     figures["render_waypoints"] = len(first.segments[0].waypoints)
 
     print(f"{'figure':32} {'value':>12}  target")
