@@ -104,7 +104,7 @@ def test_a_home_the_model_cannot_reach_is_refused_by_every_command(calibration_c
 def test_unreachable_ik_is_an_error_line_and_still_a_json_object():
     human = run_checked(["ik", "--x", "200"])
     assert human.code == 3 and human.stdout == ""
-    assert re.match(r"error: pose unreachable: joint \d ", human.stderr)
+    assert human.stderr.startswith("error: pose unreachable: joint 3 ")
     machine = run_checked(["ik", "--x", "200", "--json"])
     assert machine.code == 3 and machine.stderr == human.stderr
     assert json.loads(machine.stdout)["status"] == "unreachable"

@@ -6,7 +6,6 @@ import json
 from collections.abc import Iterator
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from stewart_cli.config import load_platform_config
@@ -42,8 +41,7 @@ def test_motors_status_shows_the_servos_that_answer_and_exits_5(calibration: Pat
     data = json.loads(result.stdout)
     assert result.code == 5 and data["missing"] == [3]
     assert data["joints_deg"][2] is None and data["torque"][2] is None
-    home = np.degrees(load_platform_config(calibration).home_joints())
-    assert all(v == pytest.approx(home[i], abs=0.8) for i, v in enumerate(data["joints_deg"])
+    assert all(v == pytest.approx(134.6, abs=0.3) for i, v in enumerate(data["joints_deg"])
                if i != 2)
     assert result.stderr.startswith("error: servo ids 3 did not answer on ")
     human = on_bus(calibration, bus, "motors", "status")

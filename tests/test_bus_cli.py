@@ -10,7 +10,6 @@ import tomllib
 from collections.abc import Iterator
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from stewart_cli.cli.doctor_cmd import latency_timer_check
@@ -71,9 +70,8 @@ def test_motors_torque_status_and_reboot(
     assert code == 0
     assert status["torque"] == [True, True, False, True, True, True]
     assert status["hardware_errors"][2] == ["overheating"]
-    # at home; an XM430's proportional loop settles a few ticks short under the HSA's load
-    home = np.degrees(load_platform_config(calibration).home_joints())
-    assert status["joints_deg"] == pytest.approx(home.tolist(), abs=0.8)
+    # at home (135 deg); an XM430's proportional loop settles a few ticks short under the HSA's load
+    assert status["joints_deg"] == pytest.approx([134.6] * 6, abs=0.3)
     code, rebooted = stewart(capsys, calibration, bus, "motors", "reboot", "3")
     assert (code, rebooted["hardware_error_status"]) == (0, 0)
     assert stewart(capsys, calibration, bus, "motors", "torque", "off")[0] == 0

@@ -35,7 +35,7 @@ def edit(path, old, new):
         # values a servo cannot have, and NaN, which would silently disable a limit
         ("joint_min_deg = 0.0", "joint_min_deg = nan",
          r":\d+: limits\.joint_min_deg: Input should be a finite number"),
-        ("mm_per_deg = [0.28466,", "mm_per_deg = [inf,",
+        ("mm_per_deg = [0.2892,", "mm_per_deg = [inf,",
          r":\d+: struts\.mm_per_deg\.0: Input should be a finite number"),
         ("baud_rate = 4000000", "baud_rate = 0",
          r":\d+: servos\.baud_rate: must be one of the XM430's rates: 9600, 57600"),

@@ -119,7 +119,7 @@ def test_calibration_hash_ignores_what_calibrate_rigid_fits(calibration_copy):
     from stewart_cli.config import load_platform_config
 
     toml = calibration_copy / "platform.toml"
-    toml.write_text(toml.read_text().replace("mm_per_deg = [0.28466,", "mm_per_deg = [0.3,"))
+    toml.write_text(toml.read_text().replace("mm_per_deg = [0.2892,", "mm_per_deg = [0.3,"))
     config = load_platform_config(calibration_copy)
     assert calibration_hash(calibration_copy, config) == shipped_hash()
     assert rigid_hash(config) != rigid_hash(load_platform_config(CALIBRATION))

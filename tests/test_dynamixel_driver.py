@@ -22,12 +22,8 @@ from stewart_cli.platform.hardware import HardwarePlatform
 _FILE_CONFIG = load_platform_config(Path(__file__).parents[1] / "calibration")
 # The emulator runs in a thread of this process, sharing the GIL and two cores with the SDK's
 # busy-poll: allow replies the SDK's default 16 ms latency (34 ms timeout) instead of 1 ms.
-# The paper's uniform strut map (the shipped one is the twin's calibration), so every joint is
-# at the same home angle.
 CONFIG: PlatformConfig = _FILE_CONFIG.model_copy(update={
-    "servos": _FILE_CONFIG.servos.model_copy(update={"latency_timer_ms": 16}),
-    "struts": _FILE_CONFIG.struts.model_copy(update={"length_at_zero_mm": [240.8] * 6,
-                                                     "mm_per_deg": [0.2892] * 6})})
+    "servos": _FILE_CONFIG.servos.model_copy(update={"latency_timer_ms": 16})})
 HOME_DEG = 134.6484375
 
 

@@ -47,16 +47,6 @@ def weak_calibration(calibration_copy: Path) -> Path:
     return calibration_copy
 
 
-@pytest.fixture
-def elastic_calibration(calibration_copy: Path) -> Path:
-    """Struts of little hysteresis (the jsrm shape, alpha 0.6 and beta 30): the plate's rest
-    pose at home hardly depends on the path there, so a sag of a few millimetres shows."""
-    sim = calibration_copy / "sim.toml"
-    text = re.sub(r"hysteresis_alpha = [0-9.]+", "hysteresis_alpha = 0.6", sim.read_text())
-    sim.write_text(re.sub(r"hysteresis_beta = [0-9.]+", "hysteresis_beta = 30.0", text))
-    return calibration_copy
-
-
 # ------------------------------------------------------------------ the raster and its figures
 def test_the_raster_is_every_combination_once_shuffled_by_the_seed(config):
     joints = raster_joints(config)
@@ -144,18 +134,16 @@ def test_speed_test_measures_unloaded_then_loaded(tmp_path):
 
 # ------------------------------------------------------------------ load test on the twin
 def test_load_test_reports_sag_speed_and_the_usable_share_per_payload(tmp_path, config,
-                                                                      kinematics,
-                                                                      elastic_calibration):
-    code, data, err = cli_json(["--calibration", str(elastic_calibration), "--runs",
-                                str(tmp_path), "load-test", "--payloads", "5", *QUICK,
-                                "--json"])
+                                                                      kinematics):
+    code, data, err = cli_json(["--runs", str(tmp_path), "load-test", "--payloads", "5",
+                                *QUICK, "--json"])
     assert code == 0, err
     unloaded, loaded = data["payloads"]
     assert (unloaded["payload_kg"], loaded["payload_kg"]) == (0.0, 5.0)  # reference first
     assert unloaded["sag_mm"] == 0.0
     # the sag against the twin's own statics at the home joints (hysteresis moves the
     # measured one by up to a millimetre)
-    sim = SimPlatform(config, load_sim_config(elastic_calibration / "sim.toml"))
+    sim = SimPlatform(config, load_sim_config(CALIBRATION / "sim.toml"))
     home = kinematics.ik(kinematics.home).joints[None]
     static_z = []
     for payload in (0.0, 5.0):

@@ -77,7 +77,7 @@ def test_evaluation_of_a_perfect_model_is_exact_and_the_rigid_error_is_the_twins
     reached = np.array([twin.measure(Visit(q, "x")).pose for q in rigid])
     expected = axis_errors(reached, result.targets).mean(axis=0)
     np.testing.assert_allclose(list(table.rigid.values()), expected, atol=1e-4)
-    assert max(table.rigid[k] for k in ("x_mm", "y_mm", "z_mm")) > 3.0  # it misses the twin
+    assert table.rigid["z_mm"] > 3.0  # the rigid model misses the twin
 
 
 def test_refused_targets_are_replaced_and_counted(twin, config, kinematics):

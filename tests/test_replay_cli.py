@@ -467,7 +467,6 @@ def test_a_loaded_run_replays_on_a_twin_carrying_its_payload(characterisation: d
                   "--json"])["execute"]
     assert execute["payload_kg"] == 2.0
     assert read_recording(execute["recording"]).meta["payload_kg"] == 2.0
-    # an earlier trial ran first in the recorded process, so the twin's history (the struts'
-    # hysteresis, the loads the servos hold against) differs: close, not identical (a single
-    # tick is 0.088 deg; 2 deg seen)
-    assert max(execute["joints"]["max_deg"].values()) < 3.0
+    # an earlier trial ran first in the recorded process, so the twin's history differs: close,
+    # not identical (a single tick is 0.088 deg)
+    assert max(execute["joints"]["max_deg"].values()) < 1.0

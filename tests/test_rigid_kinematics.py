@@ -6,24 +6,10 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from test_twin_support import uniform_platform_config
 
-from stewart_cli.config import PlatformConfig
 from stewart_cli.geometry import Pose
 from stewart_cli.kinematics.base import Reach
 from stewart_cli.kinematics.rigid import RigidKinematics
-
-
-@pytest.fixture(scope="module")
-def config() -> PlatformConfig:
-    """The paper's geometry with its uncalibrated strut map (one line for every strut): the
-    figures below are the paper's; the shipped map is the twin's calibration."""
-    return uniform_platform_config()
-
-
-@pytest.fixture(scope="module")
-def kinematics(config: PlatformConfig) -> RigidKinematics:
-    return RigidKinematics(config)
 
 
 def hand_strut_length(pose: Pose, strut: int) -> float:

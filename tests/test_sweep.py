@@ -129,9 +129,9 @@ def test_the_twin_follows_a_slow_roll_and_lags_a_fast_one(quick_sweep):
     bode_summary = quick_sweep["bode"]
     magnitude, phase = bode_summary["magnitude_db"], bode_summary["phase_deg"]
     # 1 Hz is below the plate's modes (4 Hz and up) and the servos' 18 Hz: the plate follows
-    # within the rigid IK's error and the struts' hysteresis (a few dB) and lags by some degrees
-    # (9 ms of latency and zero-order hold, the servo loop, the first plate mode)
-    assert -5.0 < magnitude[0] < 0.5 and -25.0 < phase[0] < 0.0
+    # within the rigid IK's error (a few dB) and lags by some degrees (9 ms of latency and
+    # zero-order hold, the servo loop, the first plate mode)
+    assert -3.5 < magnitude[0] < 0.5 and -25.0 < phase[0] < 0.0
     # at 4 Hz the 3.4 deg sine asks for more than the servos' speed: less gain, more lag
     assert magnitude[2] < magnitude[0] - 1.0 and phase[2] < phase[0] - 20.0
 

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from test_twin_support import platform_config, symmetric_sim_config, uniform_platform_config
+from test_twin_support import platform_config, symmetric_sim_config
 
 from stewart_cli.geometry import Pose
 from stewart_cli.kinematics.rigid import RigidKinematics
@@ -111,7 +111,7 @@ def test_fence_keeps_the_ball_on_the_plate_and_bounces_it():
 
 
 def test_ball_on_a_level_plate_stays_put():
-    config = uniform_platform_config()
+    config = platform_config()
     with SimPlatform(config, symmetric_sim_config()) as sim:
         sim.enable_torque()
         sim.place_object("ball", (0.05, -0.03))

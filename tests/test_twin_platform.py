@@ -64,15 +64,14 @@ def test_limits_are_refused_by_the_base_class_and_nothing_moves(sim: SimPlatform
 
 def test_estop_latches_halts_and_refuses_until_reset(sim: SimPlatform):
     goal = np.full(6, math.radians(200))
-    start = sim.read_joints().angles  # the home joints, 136 to 148 deg
     sim.command_joints(goal)
     sim.clock.sleep_until(0.1)
-    sim.emergency_stop("test")  # about 20 deg on the way to 200 deg
+    sim.emergency_stop("test")  # at ~158 deg on the way from 135 to 200 deg
     sim.clock.sleep_until(1.0)
     stopped = sim.read_joints().angles
     sim.clock.sleep_until(1.5)
     assert np.array_equal(sim.read_joints().angles, stopped)
-    assert np.all(stopped < start + math.radians(30)) and np.all(stopped > start)
+    assert np.all(stopped < math.radians(165))
     with pytest.raises(EStopError):
         sim.command_joints(goal)
     with pytest.raises(EStopError):

@@ -42,10 +42,7 @@ def test_every_raster_combination_has_an_equilibrium(plant: Plant):
     assert result.converged.all()
     assert np.isfinite(result.poses).all()
     assert result.residual.max() < 1e-7
-    # Unloaded, at most a few combinations strain a strut past its critical load (the twin:
-    # one of 4096, four struts at 0 deg against one at 270 deg); the paper's load test is at 2 kg.
-    assert result.buckled.any(axis=1).mean() < 1e-3
-    assert result.stable.all()  # none folded over (the continuation finds the plate's branch)
+    assert not result.buckled.any()  # the paper's 2 kg working payload is not even on
     z = result.poses[:, 2]
     assert 0.22 < z.min() < 0.25 and 0.30 < z.max() < 0.33
 

@@ -14,15 +14,6 @@ def platform_config() -> PlatformConfig:
     return load_platform_config(CALIBRATION)
 
 
-def uniform_platform_config() -> PlatformConfig:
-    """The shipped calibration with the paper's uncalibrated strut map, the same for every
-    strut (240.8 mm + 0.2892 mm/deg): a symmetric platform, level at home on a symmetric twin.
-    The shipped map was fitted to the twin's scattered struts."""
-    config = platform_config()
-    return config.model_copy(update={"struts": config.struts.model_copy(update={
-        "length_at_zero_mm": [240.8] * 6, "mm_per_deg": [0.2892] * 6})})
-
-
 def sim_config(**strut: float) -> SimConfig:
     """The shipped twin parameters with some strut parameters replaced."""
     base = SimConfig()

@@ -29,9 +29,9 @@ class StrutParams(_Section):
     """One HSA strut: extension law, stiffnesses, hysteresis, buckling, scatter, wear."""
 
     rest_length_at_zero_m: float = Field(0.2408, ge=0.05, le=1.0)
-    extension_per_rad_m: float = Field(0.01, gt=0, le=0.1)
-    extension_convexity_m_per_rad2: float = Field(0.00252, ge=0, le=0.1)
-    extension_saturation_m: float = Field(0.100, ge=0.001, le=1.0)
+    extension_per_rad_m: float = Field(0.0005, gt=0, le=0.1)
+    extension_convexity_m_per_rad2: float = Field(0.00375, ge=0, le=0.1)
+    extension_saturation_m: float = Field(0.150, ge=0.001, le=1.0)
     axial_stiffness_n_per_m: float = Field(2600.0, ge=10.0, le=1e6)
     axial_stiffness_gain_per_rad: float = Field(0.24, ge=0, le=10.0)
     bending_stiffness_nm2: float = Field(5.5, ge=0.01, le=1e4)
@@ -41,8 +41,8 @@ class StrutParams(_Section):
     torsion_stiffness_nm_per_rad: float = Field(5.5, ge=0, le=1e4)
     yaw_twist_coupling: float = Field(0.5, ge=0, le=1)
     twist_torque_nm_per_rad: float = Field(0.15, ge=0, le=100.0)
-    hysteresis_alpha: float = Field(0.45, gt=0, le=1)
-    hysteresis_beta: float = Field(10.0, ge=0, le=1e3)
+    hysteresis_alpha: float = Field(0.6, gt=0, le=1)
+    hysteresis_beta: float = Field(30.0, ge=0, le=1e3)
     hysteresis_gamma: float = Field(1.0, ge=0, le=1e3)
     buckling_load_n: float = Field(340.0, ge=0.1, le=1e5)
     buckling_load_drop_per_rad: float = Field(0.1, ge=0, lt=0.2)

@@ -33,8 +33,6 @@ FD_STEP = 1e-6  # m and rad: forward-difference step of the Newton and linearisa
 RESIDUAL_WEIGHTS = np.array([1.0, 1.0, 1.0, 10.0, 10.0, 10.0])
 MAX_STEP = np.array([0.01, 0.01, 0.01, 0.1, 0.1, 0.1])  # m and rad per Newton iteration
 PROBES = np.eye(18) * FD_STEP  # the linearisation's perturbations of (pose, joints, offset)
-# Joint steps from home of the statics' fallback for rows the level guess leads astray.
-CONTINUATION_STEPS = 4
 
 
 @dataclass(frozen=True, slots=True)
@@ -143,43 +141,13 @@ def equilibrium(
     """Static equilibrium poses for (N, 6) joint angles (rad): damped batched Newton.
 
     ``tolerance_n`` bounds the weighted residual (forces in N, moments in N m times 10).
-    ``hysteresis_offset`` is the Bouc-Wen state minus the strut strain per strut (N, 6); None
-    loads each strut monotonically from rest. Rows that converge stop iterating, so the cost
-    follows the hard cases. Without ``initial``, a row whose Newton run from the level guess
-    ends unconverged or on an unstable branch (struts far past the linear part of their law
-    can fold the plate over in the first steps) is solved again by continuation: its joints
-    walked from the home joints in :data:`CONTINUATION_STEPS` steps, each solve starting where
-    the last ended, as the platform itself gets there; that result is kept where it converged.
+    ``hysteresis_offset`` is the Bouc-Wen state minus the strain per strut (N, 6); None loads
+    each strut monotonically from rest. Rows that converge stop iterating, so the cost follows the
+    hard cases.
     """
     joints = np.atleast_2d(np.asarray(joints, dtype=float))
     poses = plant.initial_guess(joints) if initial is None else np.array(initial, dtype=float)
     hyst_all = None if hysteresis_offset is None else np.atleast_2d(hysteresis_offset)
-    poses, active, merit, iterations = _newton(plant, joints, poses, hyst_all, tolerance_n,
-                                               max_iterations)
-    stable = _stable(plant, poses, joints, hyst_all)
-    retry = np.flatnonzero(active | ~stable) if initial is None else np.empty(0, int)
-    if len(retry):
-        h = None if hyst_all is None else hyst_all[retry]
-        home = plant.config.home_joints()
-        x = plant.initial_guess(home[None, :]).repeat(len(retry), axis=0)
-        for fraction in np.linspace(0.0, 1.0, CONTINUATION_STEPS + 1):
-            q = home + fraction * (joints[retry] - home)
-            x, still, m, n = _newton(plant, q, x, h, tolerance_n, max_iterations)
-            iterations += n
-        better = ~still & _stable(plant, x, joints[retry], h)
-        keep = retry[better]
-        poses[keep], active[keep], merit[keep] = x[better], False, m[better]
-        stable[keep] = True
-    _, state = plant.wrench(poses, joints, hyst_all)
-    return EquilibriumResult(poses, ~active, state.buckled, merit, iterations, state.tension,
-                             stable)
-
-
-def _newton(plant: Plant, joints: np.ndarray, poses: np.ndarray,
-            hyst_all: np.ndarray | None, tolerance_n: float, max_iterations: int
-            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
-    """Damped Newton from ``poses`` (changed in place): poses, still-active rows, merits and
-    iterations run."""
     residual, _ = plant.wrench(poses, joints, hyst_all)
     merit = np.max(np.abs(residual) * RESIDUAL_WEIGHTS, axis=1)
     active = merit > tolerance_n
@@ -213,16 +181,11 @@ def _newton(plant: Plant, joints: np.ndarray, poses: np.ndarray,
         residual[idx] = r_trial
         merit[idx] = new_merit
         active = merit > tolerance_n
-    return poses, active, merit, iterations
-
-
-def _stable(plant: Plant, poses: np.ndarray, joints: np.ndarray,
-            hyst_all: np.ndarray | None) -> np.ndarray:
-    """(N,) bool: the tangent stiffness at ``poses`` is positive definite (an energy minimum,
-    with the geometric stiffness of the strut loads and the payload's height)."""
-    final, _ = plant.wrench(poses, joints, hyst_all)
+    final, state = plant.wrench(poses, joints, hyst_all)
     stiffness = -_jacobian(plant, poses, joints, hyst_all, final)
-    return np.linalg.eigvalsh(0.5 * (stiffness + np.swapaxes(stiffness, 1, 2)))[:, 0] > 0.0
+    lowest = np.linalg.eigvalsh(0.5 * (stiffness + np.swapaxes(stiffness, 1, 2)))[:, 0]
+    return EquilibriumResult(poses, ~active, state.buckled, merit, iterations, state.tension,
+                             lowest > 0.0)
 
 
 def _jacobian(plant: Plant, poses: np.ndarray, joints: np.ndarray,

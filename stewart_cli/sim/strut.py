@@ -4,10 +4,9 @@ Each HSA is clamped at both ends (no ball joints). Its bottom end sits on the se
 points along the strut's home direction; its top end is clamped to the plate and turns with it.
 The strut is modelled as a quasi-static elastic element with four parts:
 
-- axial: a spring on a twist-dependent rest length ``L0(phi)`` (about linear over the operating
-  range, slightly convex from rest, saturating near full extension), stiffness rising with twist,
-  Bouc-Wen hysteresis on the axial strain, and a buckling plateau past a critical compressive
-  load;
+- axial: a spring on a twist-dependent rest length ``L0(phi)`` (about linear, slightly convex,
+  saturating near full extension), stiffness rising with twist, Bouc-Wen hysteresis on the axial
+  strain, and a buckling plateau past a critical compressive load;
 - bending: a clamped-clamped Timoshenko beam between the two end tangents (stiffness falling
   with twist), which is what lets the platform reach every raster combination: a strut whose
   rest length disagrees with the rigid geometry bends and compresses instead of failing;
@@ -94,8 +93,7 @@ class StrutSet:
         return 1.0 - math.exp(-wear_hours / self.params.wear_time_constant_h)
 
     def rest_length(self, twist: np.ndarray, wear_hours: float) -> tuple[np.ndarray, np.ndarray]:
-        """Rest length L0 and dL0/dphi for twist ``phi`` (rad): convex from rest, about linear
-        through the operating range, saturating toward full extension (sim.toml)."""
+        """Rest length L0 and dL0/dphi for twist ``phi`` (rad): tanh-saturated convex law."""
         p, props = self.params, self.properties
         raw = props.extension_per_rad * twist + p.extension_convexity_m_per_rad2 * twist**2
         draw = props.extension_per_rad + 2.0 * p.extension_convexity_m_per_rad2 * twist
