@@ -7,10 +7,16 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_twin_support import symmetric_sim_config
 
 from stewart_cli.config import PlatformConfig, StrutConfig, load_platform_config
+from stewart_cli.datasets.sampling import raster_joints
+from stewart_cli.datasets.synthetic import StaticTwin
+from stewart_cli.experiments.protocols import drive
+from stewart_cli.experiments.rigid_calibration import calibration_targets, rigid_calibration
 from stewart_cli.kinematics.fit import fit_strut_map, measured_lengths
 from stewart_cli.kinematics.rigid import RigidKinematics
+from stewart_cli.sim.plant import Plant, equilibrium
 
 TRUE_L0_MM = [239.0, 241.5, 240.2, 242.8, 238.4, 240.9]
 TRUE_MM_PER_DEG = [0.281, 0.295, 0.288, 0.301, 0.279, 0.292]
@@ -80,3 +86,31 @@ def test_bad_data_is_refused_with_the_reason(config: PlatformConfig):
     still[:, 2] = 1.0
     with pytest.raises(ValueError, match="joint 3 spans 0.0 deg"):
         fit_strut_map(config, still, poses)
+
+
+def test_the_ik_consistent_protocol_recovers_the_strut_map_a_raster_fit_misses(
+        config: PlatformConfig):
+    """A twin whose struts extend linearly and are stiff axially has a known strut map. Fitted
+    to the raster's static equilibria the map comes out far too flat (struts fighting under
+    conflicting commands: two thirds of the slope here, a third on the shipped twin); commanded
+    through the rigid IK and refitted, round by round, it comes back within what the bending of
+    the clamped struts leaves (2.5 mm, 5 %), and the model's home is where the plate sits."""
+    per_rad = 0.0168  # m/rad: the paper's 79 mm of z over 270 degrees
+    twin = symmetric_sim_config(extension_convexity_m_per_rad2=0.0, extension_per_rad_m=per_rad,
+                                extension_saturation_m=100.0, axial_stiffness_n_per_m=26000.0,
+                                yaw_twist_coupling=0.0)
+    p, hours = twin.strut, twin.plate.wear_hours
+    true_l0 = (p.rest_length_at_zero_m
+               + p.wear_lengthening_m * (1 - math.exp(-hours / p.wear_time_constant_h))) * 1e3
+    true_slope = per_rad * 1e3 * math.pi / 180.0
+    commands = raster_joints(config)[::8]
+    raster = fit_strut_map(config, commands, equilibrium(commands, Plant(config, twin)).poses)
+    assert max(raster.mm_per_deg) < 0.75 * true_slope
+    home = RigidKinematics(config).home
+    result = drive(rigid_calibration(config, calibration_targets(home, 60), rounds=3),
+                   StaticTwin(config, twin).measure)
+    assert len(result.rounds) == 3
+    assert result.fit.length_at_zero_mm == pytest.approx([true_l0] * 6, abs=2.5)
+    assert result.fit.mm_per_deg == pytest.approx([true_slope] * 6, rel=0.05)
+    home_mm, home_deg = result.home_error_mm_deg()
+    assert home_mm < 2.0 and home_deg < 0.3

@@ -1,20 +1,32 @@
-"""`stewart calibrate rigid DATASET...`: the rigid model's strut length map fitted to measured
-poses (the paper's "appropriately calibrated" rigid model)."""
+"""`stewart calibrate rigid [DATASET...]`: the rigid model's strut length map fitted to measured
+poses (the paper's "appropriately calibrated" rigid model): measured on the platform by the
+IK-consistent protocol (no DATASET), or fitted to pose datasets."""
 
 from __future__ import annotations
 
-from typing import Annotated, Any
+from pathlib import Path
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
 from stewart_cli.cli.confirm import DECLINED, YesFlag, confirm_write
 from stewart_cli.cli.context import JsonFlag, UnitsCommand, console, emit, state, table
-from stewart_cli.cli.dataset_args import DATASETS, read_session_datasets
+from stewart_cli.cli.dataset_args import read_session_datasets
 from stewart_cli.cli.units import SEED_MAX, number_option
 
+if TYPE_CHECKING:
+    from stewart_cli.cli.context import CliState
+    from stewart_cli.kinematics.fit import RigidFit
+
 PRODUCER = "stewart calibrate rigid (linear strut map, soft-L1 least squares per strut)"
+PRODUCER_MEASURED = ("stewart calibrate rigid (IK-consistent protocol: targets through the rigid "
+                     "IK, strut map refitted each round)")
 HELD_OUT = 0.2  # of the samples, for the before/after errors
 MIN_SAMPLES = 30
+OPTIONAL_DATASETS = Annotated[list[Path] | None, typer.Argument(
+    metavar="[DATASET]...", show_default=False,
+    help="Pose datasets (.parquet) of the current calibration to fit instead of measuring "
+    "(stewart scan, collect; a raster's conflicting commands bias the fit flat).")]
 
 
 def register_into(group: typer.Typer) -> None:
@@ -23,25 +35,34 @@ def register_into(group: typer.Typer) -> None:
 
 def rigid(
     ctx: typer.Context,
-    datasets: DATASETS,
+    datasets: OPTIONAL_DATASETS = None,
+    poses: Annotated[int, number_option(
+        "--poses", low=10, high=10_000,
+        help="Without DATASET: target poses per round, spread over the working range.")] = 60,
+    rounds: Annotated[int, number_option(
+        "--rounds", low=1, high=10, help="Without DATASET: fit-and-command rounds.")] = 3,
     seed: Annotated[int, number_option("--seed", low=0, high=SEED_MAX,
-                                       help="Seed of the held-out split.")] = 0,
+                                       help="Seed of the targets, or of the held-out split."
+                                       )] = 0,
     yes: YesFlag = False,
     json: JsonFlag = False,
 ) -> None:
     """Fit the strut length map (length_at_zero_mm, mm_per_deg per strut; linear in the joint
-    angle) to the measured poses by robust least squares; print the rigid model's strut length
-    error before and after on held-out samples; write platform.toml (comments kept, [meta]
-    stamped; asks first, --yes: don't)."""
+    angle) and write platform.toml (comments kept, [meta] stamped; asks first, --yes: don't).
+    Without DATASET it measures on the platform: --poses targets through the present rigid IK,
+    held 3 s each, the map refitted to what the camera saw, --rounds times, then the final
+    model's home error. With DATASET it fits those samples by robust least squares and prints
+    the strut length error before and after on held-out samples."""
+    if not datasets:
+        _measure(ctx, poses, rounds, seed, yes, json)
+        return
     import numpy as np
 
-    from stewart_cli.config import PLATFORM_FILE
     from stewart_cli.errors import ConfigError
     from stewart_cli.kinematics.fit import fit_strut_map, measured_lengths
 
     cli = state(ctx)
     config = cli.session.config
-    folder = cli.options.calibration_dir
     collection, _ = read_session_datasets(cli, datasets, MIN_SAMPLES)
     data = collection.data
     order = np.random.default_rng(seed).permutation(len(data))
@@ -63,31 +84,60 @@ def rigid(
         return float(np.median(np.abs(needed - mapped)) * 1000.0)
 
     before, after = length_error_mm(config), length_error_mm(fit.apply(config))
-    path = folder / PLATFORM_FILE
-    result: dict[str, Any] = {
-        "file": str(path), "samples": fit.samples, "held_out": len(held),
-        "length_at_zero_mm": list(fit.length_at_zero_mm), "mm_per_deg": list(fit.mm_per_deg),
-        "previous": {"length_at_zero_mm": config.struts.length_at_zero_mm,
-                     "mm_per_deg": config.struts.mm_per_deg},
-        "residual_rms_mm": list(fit.residual_rms_mm),
-        "held_out_length_error_mm": {"before": round(before, 4), "after": round(after, 4)},
-    }
-    if not json:
+    _write(cli, fit, {"held_out": len(held), "held_out_length_error_mm": {
+        "before": round(before, 4), "after": round(after, 4)}}, PRODUCER, yes, json,
+        lambda out: out.print(f"rigid model on {len(held)} held-out samples: median strut "
+                              f"length error {before:.2f} mm before, {after:.2f} mm after"))
+
+
+def _measure(ctx: typer.Context, poses: int, rounds: int, seed: int, yes: bool,
+             as_json: bool) -> None:
+    """The IK-consistent protocol on the session's platform, then the write."""
+    from stewart_cli.cli.motion_cmds import recorder_for
+    from stewart_cli.cli.progress import progress_bar
+    from stewart_cli.experiments.rigid_calibration import calibrate_rigid, calibration_targets
+
+    cli = state(ctx)
+    session = cli.session
+    targets = calibration_targets(session.config.home.pose(), poses, seed)
+    with recorder_for(cli, "calibrate_rigid", poses=poses, rounds=rounds, seed=seed) as recorder, \
+            progress_bar("rigid calibration", rounds * poses + 1, as_json) as update:
+        result = calibrate_rigid(session.platform, targets, rounds, recorder=recorder,
+                                 progress=lambda done, total: update(completed=done))
+    summary = {**result.summary(), "recording": str(recorder.path) if recorder else None}
+    _write(cli, result.fit, summary, PRODUCER_MEASURED, yes, as_json, lambda out: out.print(
+        "home error of the fitted model (measured at its home joints): "
+        + ("not seen" if result.home_error is None else
+           "{:.2f} mm / {:.2f} deg".format(*result.home_error_mm_deg()))))
+
+
+def _write(cli: CliState, fit: RigidFit, result: dict[str, Any], producer: str, yes: bool,
+           as_json: bool, extra: Any) -> None:
+    """Show the map before and after, ask, write platform.toml, reload the session."""
+    from stewart_cli.config import PLATFORM_FILE
+
+    config = cli.session.config
+    path = cli.options.calibration_dir / PLATFORM_FILE
+    result = {"file": str(path), "samples": fit.samples,
+              "length_at_zero_mm": list(fit.length_at_zero_mm), "mm_per_deg": list(fit.mm_per_deg),
+              "previous": {"length_at_zero_mm": config.struts.length_at_zero_mm,
+                           "mm_per_deg": config.struts.mm_per_deg},
+              "residual_rms_mm": list(fit.residual_rms_mm), **result}
+    if not as_json:
         rows = [[i + 1, config.struts.length_at_zero_mm[i], fit.length_at_zero_mm[i],
                  config.struts.mm_per_deg[i], fit.mm_per_deg[i], fit.residual_rms_mm[i]]
                 for i in range(6)]
         console().print(table(f"strut length map for {path}",
                               ["strut", "L(0) before (mm)", "L(0) after (mm)",
                                "before (mm/deg)", "after (mm/deg)", "residual rms (mm)"], rows))
-        console().print(f"rigid model on {len(held)} held-out samples: median strut length "
-                        f"error {before:.2f} mm before, {after:.2f} mm after")
+        extra(console())
     if not confirm_write(path, yes):
-        emit(json, {**result, "status": DECLINED, "written": False},
+        emit(as_json, {**result, "status": DECLINED, "written": False},
              lambda out: out.print("nothing written"))
         return
-    fit.write(path, PRODUCER)
+    fit.write(path, producer)
     cli.session.close()
     cli.session.reload_calibration()
-    emit(json, {"status": "ok", **result, "written": True},
+    emit(as_json, {"status": "ok", **result, "written": True},
          lambda out: out.print(f"written to {path}; a residual model trained on the old map is "
                                "refused until trained again"))
