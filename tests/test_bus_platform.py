@@ -25,6 +25,7 @@ from stewart_cli.geometry import Pose
 from stewart_cli.kinematics.rigid import RigidKinematics
 from stewart_cli.platform.hardware import HardwarePlatform
 from stewart_cli.recording import Recorder, read_recording
+from stewart_cli.sim.params import SimConfig
 from stewart_cli.sim.platform import SimPlatform
 
 from conftest import sdk_latency_calibration
@@ -143,6 +144,31 @@ def test_the_cli_reports_a_fault_in_one_line_and_keeps_the_recording(
     assert err.count("\n") == 1 and "Traceback" not in err
     (recording,) = (tmp_path / "runs").glob("*.rrd")
     assert len(read_recording(recording).joint_states().t)
+
+
+def test_a_strut_that_buckles_on_the_twin_is_an_overload_on_the_bus(calibration: Path) -> None:
+    """Struts whose critical load falls below the plate's weight as they extend: the move up
+    buckles them, the bus reports an overload of a buckled strut's servo (shut down as a real
+    XM430 would be), and the move stops with that fault instead of the twin's thread dying."""
+    config = _config(calibration)
+    sim = SimConfig()
+    sim = sim.model_copy(update={"strut": sim.strut.model_copy(update={
+        "buckling_load_n": 5.0, "buckling_load_drop_per_rad": 0.19})})
+    kinematics = RigidKinematics(config)
+    with EmulatedBus(config, sim_config=sim) as bus:
+        assert not any(bus.servo(i).memory.get("hardware_error_status") for i in range(1, 7))
+        platform = HardwarePlatform(config, port=bus.port)
+        platform.connect()
+        try:
+            with pytest.raises(PlatformFault) as caught:
+                move_joints(platform, kinematics.ik(Pose(z=0.30)).joints, None, settle_s=0.5)
+            assert caught.value.fault == "overload"
+            assert caught.value.servo_id is not None
+            assert bus.servo(caught.value.servo_id).memory.get("hardware_error_status") & (
+                HardwareError.OVERLOAD)
+            assert not bus.servo(caught.value.servo_id).memory.torque_on
+        finally:
+            platform.close()
 
 
 @pytest.fixture

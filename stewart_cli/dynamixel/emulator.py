@@ -20,7 +20,7 @@ import time
 import tty
 from collections import deque
 from dataclasses import dataclass, field
-from typing import Self
+from typing import TYPE_CHECKING, Self
 
 from stewart_cli.config import PlatformConfig
 from stewart_cli.dynamixel.control_table import BY_NAME, RETURN_DELAY_UNIT
@@ -38,6 +38,9 @@ from stewart_cli.dynamixel.protocol import (
 )
 from stewart_cli.dynamixel.servo_memory import Refused, ServoMemory
 from stewart_cli.dynamixel.twin_servos import TwinServos
+
+if TYPE_CHECKING:
+    from stewart_cli.sim.params import SimConfig
 
 SRL_PING_ONLY, SRL_READ, SRL_ALL = 0, 1, 2
 SWITCH_INTERVAL_S = 1e-4
@@ -88,10 +91,10 @@ class EmulatedBus:
     """
 
     def __init__(self, config: PlatformConfig, seed: int = 0, faults: FaultPlan | None = None,
-                 pty: bool = True):
+                 pty: bool = True, sim_config: SimConfig | None = None):
         self.config = config
         self.faults = faults or FaultPlan()
-        self.twin = TwinServos(config, seed)
+        self.twin = TwinServos(config, seed, sim_config)
         self.servos = [Servo(ServoMemory(servo_id), i)
                        for i, servo_id in enumerate(config.servos.ids)]
         for servo in self.servos:
@@ -248,6 +251,9 @@ class EmulatedBus:
         for servo in self.servos:
             raw = self.twin.present(servo.index)
             memory = servo.memory
+            if raw.hardware_error:  # the twin's buckle or overheating: a real shutdown
+                self.twin.take_errors(servo.index)
+                self.inject_hardware_error(servo.id, raw.hardware_error)
             memory.set("present_position", raw.position + memory.get("homing_offset"))
             memory.set("present_velocity", raw.velocity)
             memory.set("present_current", raw.current)
