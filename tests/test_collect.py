@@ -134,3 +134,27 @@ def test_the_datasets_wear_is_the_global_wear_hours(tmp_path):
     np.testing.assert_array_equal(read_dataset(out).wear_hours, 120.0)
     local = stewart(["--no-record", "scan", "--limit", "1", "--wear-hours", "120", "--json"])
     assert local.code == 2 and "--wear-hours" in local.stderr  # the global option only
+
+
+def test_a_buckle_during_a_collection_is_a_sample_not_the_end(tmp_path, config):
+    """Struts whose critical load falls below the plate's weight as they extend (all joints at
+    270 deg buckle them, the neutral does not): the collection notes the buckles and measures
+    every sample, the buckled one included, instead of stopping at the first."""
+    from stewart_cli.experiments.collect import CollectionPlan
+
+    sim_config = load_sim_config(CALIBRATION / "sim.toml")
+    sim_config = sim_config.model_copy(update={"strut": sim_config.strut.model_copy(update={
+        "buckling_load_n": 5.0, "buckling_load_drop_per_rad": 0.19})})
+    neutral = config.home_joints()
+    commands = np.array([neutral + 0.1, np.full(6, config.joint_max), neutral - 0.1])
+    plan = CollectionPlan("random", 0, commands, np.arange(3))
+    meta = DatasetMeta(calibration_hash=shipped_hash(), backend="sim", seed=0,
+                       twin_hash=None, created=now_iso(), produced_by="test",
+                       hold_s=1.0, settle_window_s=0.5, details=plan.details)
+    with SimPlatform(config, sim_config, seed=0) as sim:
+        result = collect(sim, plan, tmp_path / "c.parquet", meta, VisitTiming(hold_s=1.0))
+        assert sim.faults and "buckled" in sim.faults[0]
+    assert result.visits.faults_tolerated >= 1
+    dataset = read_dataset(tmp_path / "c.parquet")
+    assert dataset.sample.tolist() == [0, 1, 2]
+    assert np.isfinite(dataset.pose).all()

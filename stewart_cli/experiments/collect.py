@@ -6,7 +6,9 @@ sample is added to the dataset as it is measured, and the file is rewritten ever
 :data:`SAVE_EVERY` samples and however the run ends (done, Ctrl-C, e-stop, fault), so an
 interrupted scan loses at most the samples since the last save if the process is killed
 outright, and nothing otherwise. Resuming reads the partial file, checks it is the same plan
-(kind, seed, calibration, platform) and visits only the samples it lacks.
+(kind, seed, calibration, platform) and visits only the samples it lacks. A strut that buckles
+during a visit (the twin reports it as a fault) does not end the collection: the plate still
+stands somewhere, and that pose is the sample (the paper's raster covers such combinations too).
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ from stewart_cli.datasets.dataset import DatasetMeta, PoseDataset, write_dataset
 from stewart_cli.datasets.sampling import neutral_joints, random_joints, raster_joints
 from stewart_cli.errors import ConfigError
 from stewart_cli.experiments.protocols import Measurement, Visit, collection
+from stewart_cli.experiments.raster import BUCKLED
 from stewart_cli.experiments.visits import VisitRunner, VisitsResult, VisitTiming
 
 if TYPE_CHECKING:
@@ -141,9 +144,9 @@ def collect(platform: Platform, plan: CollectionPlan, path: Path, meta: DatasetM
 
     controller = VisitRunner(collection(plan.commands[todo], plan.kind),
                              neutral_joints(platform.config), timing or VisitTiming(),
-                             on_measurement)
+                             on_measurement, tolerate=(BUCKLED,))
     try:
-        run(platform, controller, recorder=recorder)
+        run(platform, controller, recorder=recorder, tolerate=controller.note_fault)
     finally:
         if file.rows:
             file.save()
