@@ -4,9 +4,13 @@ Platform). Every number is measured on the twin as it ships (calibration/sim.tom
     .venv/bin/python benchmarks/twin.py
 
 The last line is JSON: workspace_bounds (m and deg, [min, max] over the 4096-pose raster),
-raster_s, rigid_ik_error_mm / _deg (mean per-axis |error| of commanding 100 reached poses through
-the rigid IK, the paper's protocol run on the twin), roll_bandwidth_hz (the frequency above which
-the commanded-roll gain stays below -3 dB, from a short sweep on the twin), sag_mm_2kg and
+raster_s, home_error_mm / _deg (the rigid model's home joints held 3 s on the running twin:
+the largest position and rotation component of the camera's pose against the model's home),
+rigid_ik_error_mm / _deg (mean per-axis |error| of commanding 100 reached poses through
+the rigid IK, the paper's protocol run on the twin), roll_bandwidth_hz (the frequency above
+which the commanded-roll gain stays below -3 dB, from a short sweep on the twin), sag_mm_2kg,
+top_speed_m_s and speed_loss_2kg_pct (`stewart speed-test` on the twin: z speed unloaded, %
+lost with 2 kg),
 realtime_factor (sim s per wall s of the twin's share of a 100 Hz ball-balancing loop, best of
 three runs), usable_fraction (share of the raster with a stable equilibrium and no buckled
 strut, by payload), realtime_factor_large (sim s per wall s of a teleoperation-like sequence of
@@ -17,6 +21,7 @@ large 6-DoF moves commanded at 100 Hz through the Platform API, best of three) a
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import json
 import math
@@ -28,6 +33,7 @@ import numpy as np
 from stewart_cli.config import load_platform_config
 from stewart_cli.datasets.sampling import raster_joints
 from stewart_cli.errors import PlatformFault
+from stewart_cli.experiments.load import TwinPayload, run_load_test
 from stewart_cli.experiments.raster import HOLD_S
 from stewart_cli.geometry import Pose
 from stewart_cli.kinematics.rigid import RigidKinematics
@@ -88,6 +94,42 @@ def rigid_ik_error_static(plant: Plant, kinematics: RigidKinematics) -> np.ndarr
     return np.abs(to_display(reached) - to_display(targets)) * np.array([1e3] * 3 + [1] * 3)
 
 
+def held_pose(sim: SimPlatform, joints: np.ndarray, seconds: float) -> np.ndarray:
+    """Command ``joints``, hold them ``seconds`` and average the camera's pose over the last
+    0.5 s (the paper's settle window), SI."""
+    sim.command_joints(joints)
+    end = sim.clock.now() + seconds
+    sim.clock.sleep_until(end - 0.5)
+    seen = []
+    while sim.clock.now() < end - 1e-9:
+        sim.clock.sleep_until(sim.clock.now() + 1 / 45)
+        seen.append(sim.observe().plate_pose.as_array())
+    return np.mean(seen, axis=0)
+
+
+def home_error(config, sim_config: SimConfig, kinematics: RigidKinematics
+               ) -> tuple[float, float]:
+    """The rigid model's home error on the running twin: its home joints held 3 s, the camera's
+    pose against the model's home; the largest position (mm) and rotation (deg) component."""
+    with SimPlatform(config, sim_config, seed=0) as sim:
+        sim.enable_torque()
+        seen = held_pose(sim, kinematics.ik(kinematics.home).joints, HOLD_S)
+    error = np.abs(to_display((seen - kinematics.home.as_array())[None, :])[0])
+    return float(error[:3].max()), float(error[3:].max())
+
+
+def speed_loss(config, sim_config: SimConfig, kinematics: RigidKinematics,
+               payload_kg: float = 2.0) -> tuple[float, float]:
+    """`stewart speed-test` on the twin: top plate speed along z (m/s) unloaded, and its loss
+    (%) with ``payload_kg``."""
+    with SimPlatform(config, sim_config, seed=0) as sim:
+        sim.enable_torque()
+        result = run_load_test(sim, kinematics, [payload_kg], TwinPayload(sim),
+                               lambda payload: contextlib.nullcontext(None))
+    unloaded, loaded = (t.speed.top_speed_m_s for t in result.trials)
+    return unloaded, 100.0 * (1.0 - loaded / unloaded)
+
+
 def rigid_ik_error_dynamic(config, sim_config: SimConfig, kinematics: RigidKinematics
                            ) -> np.ndarray:
     """The paper's protocol on the running twin: from neutral, a random servo command held 3 s
@@ -100,14 +142,7 @@ def rigid_ik_error_dynamic(config, sim_config: SimConfig, kinematics: RigidKinem
         sim.enable_torque()
 
         def hold(joints: np.ndarray, seconds: float) -> np.ndarray:
-            sim.command_joints(joints)
-            end = sim.clock.now() + seconds
-            sim.clock.sleep_until(end - 0.5)
-            seen = []
-            while sim.clock.now() < end - 1e-9:
-                sim.clock.sleep_until(sim.clock.now() + 1 / 45)
-                seen.append(sim.observe().plate_pose.as_array())
-            return np.mean(seen, axis=0)
+            return held_pose(sim, joints, seconds)
 
         for command in random_commands(kinematics):
             hold(neutral, 1.5)
@@ -302,6 +337,10 @@ def main() -> None:
     print(f"  mean   twin {ik_mm:.1f} mm / {ik_deg:.2f} deg ({static[:3].mean():.1f} mm / "
           f"{static[3:].mean():.2f} deg)   paper 14.8 mm / 3.00 deg")
 
+    home_mm, home_deg = home_error(config, sim, kinematics)
+    print(f"rigid model's home error (its home joints held {HOLD_S:g} s, camera): "
+          f"{home_mm:.2f} mm / {home_deg:.2f} deg (issue 12: <= 2 mm / 0.3 deg)")
+
     natural = modes(config, sim, kinematics)
     print("plate modes at the sweep pose (Hz): " + ", ".join(f"{f:.1f}" for f in natural)
           + "   (paper Bode peaks: 4, 6, 9, 20 Hz)")
@@ -312,6 +351,9 @@ def main() -> None:
 
     sag = sag_2kg(plant, kinematics)
     print(f"sag at home with the 2 kg working payload: {sag:.2f} mm")
+    top_speed, loss = speed_loss(config, sim, kinematics)
+    print(f"top speed along z: {top_speed:.3f} m/s unloaded, {loss:.1f} % slower with 2 kg "
+          "(paper: 0.1 m/s, 10 % slower; issue 12: 5-15 %)")
     # Best of three: the figure is the twin's speed, not other load on a shared machine.
     runs = [ball_loop(config, sim, kinematics) for _ in range(3)]
     realtime, whole, final = max(r[0] for r in runs), max(r[1] for r in runs), runs[0][2]
@@ -333,7 +375,11 @@ def main() -> None:
         "rigid_ik_error_mm": round(ik_mm, 2),
         "rigid_ik_error_deg": round(ik_deg, 2),
         "roll_bandwidth_hz": round(bandwidth, 2),
+        "home_error_mm": round(home_mm, 3),
+        "home_error_deg": round(home_deg, 3),
         "sag_mm_2kg": round(sag, 3),
+        "top_speed_m_s": round(top_speed, 4),
+        "speed_loss_2kg_pct": round(loss, 2),
         "realtime_factor": round(realtime, 1),
         "usable_fraction": {f"{p:g}kg": round(f, 4) for p, f in usable.items() if p > 0.0},
         "realtime_factor_large": round(large, 1),
