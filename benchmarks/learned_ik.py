@@ -14,8 +14,10 @@ commanded through the learned and the rigid model; mean |error| per axis) with t
 on the same targets, and the numpy inference speed: ``infer_single_us`` (median of one pose
 through ``LearnedKinematics.ik``, the domain check and the joint limits included) and
 ``infer_batch_per_s`` (100k poses through ``ik_batch``, best of 7; numpy's BLAS threads as
-configured, ``OPENBLAS_NUM_THREADS``). ``calibrated_home_error_mm`` needs `calibrate rigid`,
-whose fit (``stewart_cli/kinematics/fit.py``) has not landed on this branch: it is null.
+configured, ``OPENBLAS_NUM_THREADS``), and ``calibrated_home_error_mm`` / ``_deg``: `stewart
+calibrate rigid`'s protocol run on the twin from the shipped calibration (60 targets about home
+through the rigid IK, three rounds), the largest component of the home error it measures at
+the end with the map it fitted (nothing is written).
 
 Targets (issue 11): every learned axis better than the paper's (x 4, y 3, z 5 mm; roll 0.69,
 pitch 1.37, yaw 1.37 deg) and means <= 3 mm / 0.8 deg; improvement_pct_min >= 60; train_s <= 60;
@@ -38,6 +40,7 @@ from stewart_cli.config import load_platform_config
 from stewart_cli.datasets.dataset import read_dataset, read_datasets
 from stewart_cli.experiments.learned_ik import evaluate
 from stewart_cli.experiments.protocols import ClosedLoopSpec
+from stewart_cli.experiments.rigid_calibration import calibrate_rigid, calibration_targets
 from stewart_cli.experiments.visits import VisitTiming
 from stewart_cli.geometry import POSE_FIELDS_MM_DEG, Pose
 from stewart_cli.identity import calibration_hash
@@ -55,7 +58,8 @@ PAPER_LEARNED = {"x_mm": 4.0, "y_mm": 3.0, "z_mm": 5.0, "roll_deg": 0.69, "pitch
 TARGETS = {"learned_mean_mm": ("<=", 3.0), "learned_mean_deg": ("<=", 0.8),
            "improvement_pct_min": (">=", 60.0), "train_s": ("<=", 60.0),
            "infer_single_us": ("<=", 15.0), "infer_batch_per_s": (">=", 1e6),
-           "closed_loop_mm": ("<=", 1.0), "closed_loop_deg": ("<=", 0.2)}
+           "closed_loop_mm": ("<=", 1.0), "closed_loop_deg": ("<=", 0.2),
+           "calibrated_home_error_mm": ("<=", 2.0), "calibrated_home_error_deg": ("<=", 0.3)}
 
 
 def collect_datasets(folder: Path) -> tuple[list[Path], float]:
@@ -146,6 +150,12 @@ def main() -> None:
     better_than_paper = all(table.errors[k] < PAPER_LEARNED[k] for k in PAPER_LEARNED)
     print(f"  better than the paper's learned model on every axis: {better_than_paper}")
 
+    with SimPlatform(config, sim_config, seed=0) as sim:
+        calibration = calibrate_rigid(sim, calibration_targets(rigid.home))
+    home = calibration.home_error_mm_deg()
+    assert home is not None, "the camera did not see the plate at home"
+    print(f"calibrate rigid on the twin: home error {home[0]:.2f} mm / {home[1]:.2f} deg")
+
     single_us, batch_rate = inference(model, collection.data.pose)
     improvement_min = min(v for v in table.improvement_pct.values() if v is not None)
     figures = {
@@ -159,12 +169,11 @@ def main() -> None:
         "closed_loop_mm": round(float(np.mean(list(loop.values())[:3])), 3),
         "closed_loop_deg": round(float(np.mean(list(loop.values())[3:])), 3),
         "closed_loop_converged": sum(r.converged for r in result.closed_loop),
-        "calibrated_home_error_mm": None,
+        "calibrated_home_error_mm": round(home[0], 3),
+        "calibrated_home_error_deg": round(home[1], 3),
         "poses": table.poses, "refused": result.refused,
     }
-    print_results(figures, TARGETS,
-                  ("calibrated_home_error_mm: not measured "
-                   "(calibrate rigid needs the twin's fit)",))
+    print_results(figures, TARGETS)
 
 
 
