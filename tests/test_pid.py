@@ -4,6 +4,7 @@ deadband, variable dt, and the tilt signs against the twin's ball physics."""
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -155,3 +156,20 @@ def test_cascade_terms_are_labelled_in_mm_and_degrees():
     assert terms["x_velocity_setpoint_mm_s"] == pytest.approx(10.0)  # kp 1 /s
     assert terms["pitch_deg"] == pytest.approx(math.degrees(0.005), rel=1e-3)
     assert terms["roll_deg"] == 0.0
+
+
+def test_tilt_filter_is_a_first_order_low_pass_over_the_measurement_stamps():
+    """A step in the loop's output reaches the plate through exp(-t/tau)-like steps of
+    dt/(tau+dt) per measurement, so a 45 Hz measurement's noise is not passed on whole."""
+    filtered = replace(BALL, tilt_filter_s=0.1)
+    plain, smooth = Cascade(BALL), Cascade(filtered)
+    setpoint, zeros = np.array([0.01, 0.0]), np.zeros(2)
+    first = smooth.update(setpoint, zeros, zeros, 0.0)
+    assert first.pitch == plain.update(setpoint, zeros, zeros, 0.0).pitch  # no history yet
+    smooth.reset()
+    smooth.update(np.zeros(2), zeros, zeros, 0.0)  # level
+    step = smooth.update(setpoint, zeros, zeros, 0.02)
+    raw = plain.update(setpoint, zeros, zeros, 0.02).pitch
+    assert step.pitch == pytest.approx(raw * 0.02 / (0.1 + 0.02), rel=1e-6)
+    again = smooth.update(setpoint, zeros, zeros, 0.02)  # a repeated stamp holds
+    assert again.pitch == step.pitch

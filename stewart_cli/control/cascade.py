@@ -11,7 +11,9 @@ output along an axis is the slope that accelerates the object that way (a rollin
 gravity components in the plate frame.
 
 The inner loop's output limit is at most ``max_tilt``, so its anti-windup sees the same clamp
-the plate does.
+the plate does. The slopes pass a first-order low-pass (``tilt_filter_s``) before they become a
+tilt: the plate has lightly damped modes between 4 and 20 Hz, and the 45 Hz measurement's noise
+and its steps, differentiated by the inner loop, would otherwise drive them.
 """
 
 from __future__ import annotations
@@ -91,18 +93,33 @@ class Cascade:
     def __init__(self, control: ObjectControl):
         self.control = control
         self.axes = (AxisCascade(control), AxisCascade(control))
+        self.reset()
 
     def reset(self) -> None:
         for axis in self.axes:
             axis.reset()
+        self._slopes = np.zeros(2)  # rad, the low-passed inner outputs
+        self._last_t: float | None = None
 
     def update(self, setpoint: np.ndarray, position: np.ndarray, velocity: np.ndarray,
                t: float) -> CascadeOutput:
         terms = tuple(axis.update(float(setpoint[i]), float(position[i]), float(velocity[i]), t)
                       for i, axis in enumerate(self.axes))
-        roll, pitch = tilt_for_slopes(terms[0].inner.output, terms[1].inner.output,
-                                      self.control.max_tilt)
+        slopes = self._filtered(np.array([terms[0].inner.output, terms[1].inner.output]), t)
+        roll, pitch = tilt_for_slopes(float(slopes[0]), float(slopes[1]), self.control.max_tilt)
         return CascadeOutput(roll, pitch, terms)  # type: ignore[arg-type]
+
+    def _filtered(self, slopes: np.ndarray, t: float) -> np.ndarray:
+        """The first-order low-pass of the slopes over the time since the last update (the
+        first update and a repeated stamp pass the slopes through or hold the last)."""
+        tau = self.control.tilt_filter_s
+        if self._last_t is None or tau <= 0.0:
+            self._slopes = slopes
+        elif t > self._last_t:
+            dt = t - self._last_t
+            self._slopes = self._slopes + dt / (tau + dt) * (slopes - self._slopes)
+        self._last_t = t
+        return self._slopes
 
 
 def level_output(setpoint: np.ndarray, position: np.ndarray) -> CascadeOutput:

@@ -58,7 +58,8 @@ OBJECT_FIELDS = (FieldSpec("max_tilt_deg", "max_tilt", "deg", _DEG),
                  FieldSpec("reached_tolerance_mm", "reached_tolerance", "mm", 1e-3),
                  FieldSpec("reached_hold_s", "reached_hold_s", "s", 1.0),
                  FieldSpec("settle_tolerance_mm", "settle_tolerance", "mm", 1e-3),
-                 FieldSpec("settle_hold_s", "settle_hold_s", "s", 1.0))
+                 FieldSpec("settle_hold_s", "settle_hold_s", "s", 1.0),
+                 FieldSpec("tilt_filter_s", "tilt_filter_s", "s", 1.0))
 TOP_FIELDS = (FieldSpec("rate_hz", "rate_hz", "Hz", 1.0),
               FieldSpec("usable_radius_mm", "usable_radius", "mm", 1e-3))
 
@@ -82,6 +83,7 @@ class ObjectFile(_Model):
     reached_hold_s: float = Field(ge=0)
     settle_tolerance_mm: float = Field(gt=0)
     settle_hold_s: float = Field(ge=0)
+    tilt_filter_s: float = Field(ge=0, le=1)
 
     @model_validator(mode="after")
     def _lost_after_hold(self) -> ObjectFile:

@@ -44,6 +44,10 @@ class ObjectControl:
     reached_hold_s: float  # s: time within reached_tolerance before the next waypoint
     settle_tolerance: float  # m: a trial starts once the object rests this close to its start
     settle_hold_s: float  # s: ... for this long
+    # s: time constant of a first-order low-pass on the commanded slopes (0: none), so the
+    # loop does not drive the plate's resonances with the measurement's noise (paper: "we were
+    # able to manage the systems' resonant behavior by filtering our perception pipeline").
+    tilt_filter_s: float = 0.0
 
 
 @dataclass(frozen=True, slots=True)

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 from pydantic import Field
 
 from stewart_cli.config import _Model, load_toml_model
@@ -54,13 +55,22 @@ class StrutParams(_Section):
     wear_time_constant_h: float = Field(40.0, ge=0.01, le=1e5)
     wear_lengthening_m: float = Field(0.002, ge=0, le=0.05)
     wear_softening_fraction: float = Field(0.15, ge=0, lt=1)
-    damping_ratio: float = Field(0.40, ge=0.001, lt=1)
+    sway_damping_ratio: float = Field(0.22, ge=0.001, lt=1)
+    heave_damping_ratio: float = Field(0.30, ge=0.001, lt=1)
+    tilt_damping_ratio: float = Field(0.24, ge=0.001, lt=1)
+    yaw_damping_ratio: float = Field(0.44, ge=0.001, lt=1)
+
+    @property
+    def motion_damping_ratios(self) -> np.ndarray:
+        """Damping ratio per pose coordinate (x, y, z, roll, pitch, yaw), for the modes."""
+        return np.array([self.sway_damping_ratio] * 2 + [self.heave_damping_ratio]
+                        + [self.tilt_damping_ratio] * 2 + [self.yaw_damping_ratio])
 
 
 class PlateParams(_Section):
     mass_kg: float = Field(1.0, ge=0.05, le=20.0)
     inertia_xx_kg_m2: float = Field(0.011, ge=1e-5, le=1.0)
-    inertia_yy_kg_m2: float = Field(0.011, ge=1e-5, le=1.0)
+    inertia_yy_kg_m2: float = Field(0.024, ge=1e-5, le=1.0)
     inertia_zz_kg_m2: float = Field(0.020, ge=1e-5, le=1.0)
     com_height_m: float = Field(0.01, ge=-0.5, le=0.5)
     payload_com_height_m: float = Field(0.03, ge=-0.5, le=0.5)

@@ -12,7 +12,8 @@ Around a linearisation point the equations are linear, so they are discretised e
 (zero-order hold on the joint angles) and a whole step of the simulation is one matrix
 product; the point is refreshed whenever the state leaves a small trust region, so the
 nonlinear statics still decide where the plate settles and which struts buckle. Damping is
-modal (the same ratio for every mode); the resonances come out of the stiffness and inertia.
+modal, each mode damped by the kind of motion it is made of (sway, heave, tilt, yaw); the
+resonances come out of the stiffness and inertia.
 """
 
 from __future__ import annotations
@@ -262,7 +263,7 @@ class PlateDynamics:
         mass = plant.mass_matrix(x0)
         inv_mass = np.linalg.inv(mass)
         stiffness = -jac[:, :6]
-        damping = _modal_damping(mass, stiffness, plant.sim.strut.damping_ratio)
+        damping = _modal_damping(mass, stiffness, plant.sim.strut.motion_damping_ratios)
         # s = (pose - x0, rate); u = (joints - q0, offset - offset0, wrench at (x0, q0, offset0)).
         cont_a = np.zeros((12, 12))
         cont_a[:6, 6:] = np.eye(6)
@@ -342,9 +343,21 @@ class PlateDynamics:
         self.strain = strain
 
 
-def _modal_damping(mass: np.ndarray, stiffness: np.ndarray, ratio: float) -> np.ndarray:
-    """Damping matrix giving every mode of (mass, stiffness) the same damping ratio."""
+def _modal_damping(mass: np.ndarray, stiffness: np.ndarray, ratios: np.ndarray) -> np.ndarray:
+    """Damping matrix giving each mode of (mass, stiffness) the damping of the motion it is.
+
+    ``ratios`` are damping ratios per pose coordinate (x, y, z, roll, pitch, yaw); a mode's
+    ratio is their mean weighted by the mode's kinetic energy in each coordinate. The struts
+    dissipate differently in each kind of motion (sway bends the HSAs, heave and tilt stretch
+    them, yaw twists them), so a sway mode can ring while a tilt mode of the same plate is
+    well damped: the paper's sweeps show resonant peaks where uniform damping shows none.
+    """
     values, vectors = np.linalg.eig(np.linalg.solve(mass, stiffness))
     omega = np.sqrt(np.abs(values.real))
-    modal = vectors @ np.diag(2.0 * ratio * omega) @ np.linalg.inv(vectors)
+    shape = vectors.real
+    energy = shape * (mass @ shape)  # (coordinate, mode): the kinetic energy's split
+    share = np.clip(energy, 0.0, None)
+    share /= np.maximum(share.sum(axis=0), 1e-300)
+    zeta = ratios @ share
+    modal = vectors @ np.diag(2.0 * zeta * omega) @ np.linalg.inv(vectors)
     return (mass @ modal).real

@@ -1,0 +1,41 @@
+"""The plate's modal damping: each mode damped by the kind of motion it is (sim/plant.py)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from stewart_cli.sim.plant import _modal_damping
+
+RATIOS = np.array([0.2, 0.2, 0.3, 0.25, 0.25, 0.45])  # x, y, z, roll, pitch, yaw
+
+
+def mode_ratios(mass: np.ndarray, damping: np.ndarray, stiffness: np.ndarray) -> np.ndarray:
+    """Damping ratios of the second-order system's modes, ascending in frequency."""
+    n = len(mass)
+    state = np.block([[np.zeros((n, n)), np.eye(n)],
+                      [-np.linalg.solve(mass, stiffness), -np.linalg.solve(mass, damping)]])
+    poles = np.linalg.eigvals(state)
+    poles = poles[poles.imag > 0]
+    poles = poles[np.argsort(np.abs(poles))]
+    return -poles.real / np.abs(poles)
+
+
+def test_uncoupled_modes_get_their_own_coordinates_ratio():
+    mass = np.diag([1.0, 1.0, 1.0, 0.011, 0.024, 0.02])
+    omega = 2 * np.pi * np.array([5.0, 5.5, 26.0, 19.0, 12.0, 8.0])
+    stiffness = mass * omega**2
+    ratios = mode_ratios(mass, _modal_damping(mass, stiffness, RATIOS), stiffness)
+    expected = RATIOS[np.argsort(omega)]
+    assert ratios == pytest.approx(expected, rel=1e-9)
+
+
+def test_a_coupled_mode_is_damped_by_its_kinetic_energy_share():
+    """Two coordinates with equal mass and a mode moving both equally: the mean ratio."""
+    mass = np.diag([1.0, 1.0, 1.0, 1.0, 1.0, 1.0])
+    stiffness = np.diag([350.0, 200.0, 700.0, 800.0, 900.0, 350.0])
+    stiffness[0, 5] = stiffness[5, 0] = -50.0  # x and yaw: modes (1, 1) at 300, (1, -1) at 400
+    ratios = mode_ratios(mass, _modal_damping(mass, stiffness, RATIOS), stiffness)
+    mean = 0.5 * (RATIOS[0] + RATIOS[5])
+    assert sorted(ratios) == pytest.approx(sorted([mean, mean, 0.2, 0.3, 0.25, 0.25]),
+                                           rel=1e-9)
