@@ -5,8 +5,12 @@ Platform). Every number is measured on the twin as it ships (calibration/sim.tom
 
 The last line is JSON: workspace_bounds (m and deg, [min, max] over the 4096-pose raster),
 raster_s, rigid_ik_error_mm / _deg (mean per-axis |error| of commanding 100 reached poses through
-the rigid IK, the paper's protocol run on the twin), roll_bandwidth_hz (the frequency above which
-the commanded-roll gain stays below -3 dB, from a short sweep on the twin), sag_mm_2kg and
+the rigid IK, the paper's protocol run on the twin); from the sweep command's library (the
+paper's 30 frequencies, 20 s each, recorded, then `stewart bode`'s analysis of the camera's
+view): resonances_hz (peaks at least 1 dB above the trend beside them in the small-amplitude
+roll and pitch sweeps and the 10 % yaw sweep), roll_bandwidth_hz and pitch_bandwidth_hz (-3 dB,
+gain normalised to the lowest frequency, at 0.75 % of the range: the plate's dynamics) and
+roll_bandwidth_10pct_hz (at the paper's 10 %: the servos' speed limit); sag_mm_2kg and
 realtime_factor (sim s per wall s of the twin's share of a 100 Hz ball-balancing loop, best of
 three runs), usable_fraction (share of the raster with a stable equilibrium and no buckled
 strut, by payload), realtime_factor_large (sim s per wall s of a teleoperation-like sequence of
@@ -20,17 +24,23 @@ from __future__ import annotations
 import itertools
 import json
 import math
+import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
+from stewart_cli.analysis.bode import BodeResult, bode
+from stewart_cli.analysis.crossings import bandwidth
+from stewart_cli.analysis.sources import read_sweeps
 from stewart_cli.config import load_platform_config
 from stewart_cli.datasets.sampling import raster_joints
 from stewart_cli.errors import PlatformFault
 from stewart_cli.experiments.raster import HOLD_S
+from stewart_cli.experiments.sweep import RECORDING_KIND, plan_sweep, run_sweep
 from stewart_cli.geometry import Pose
 from stewart_cli.kinematics.rigid import RigidKinematics
+from stewart_cli.recording import Recorder
 from stewart_cli.sim.params import SimConfig, load_sim_config
 from stewart_cli.sim.plant import Plant, PlateDynamics, equilibrium
 from stewart_cli.sim.platform import SimPlatform
@@ -45,7 +55,14 @@ PAPER_ROLL_BANDWIDTH_HZ = 16.0
 TELEOP_SPAN = np.array([0.03, 0.03, 0.025, math.radians(8.0), math.radians(8.0),
                         math.radians(8.0)])
 TELEOP_S = 60.0
-SWEEP_HZ = (0.5, 2.0, 4.0, 6.0, 8.0, 10.0, 12.0, 14.0, 16.0, 18.0, 20.0, 24.0, 28.0)
+SWEEP_S = 20.0  # per frequency: two periods of the paper's lowest (0.1 Hz)
+# Sweep amplitudes (% of the axis's working range): small tilts keep the servos' speed limit out
+# (0.75 % of roll is 0.26 deg; 20 Hz then asks 140 deg/s of a joint); the paper's 10 % for the
+# 10 % bandwidth and for yaw, whose joints turn little (small yaw is below the 4096-tick
+# quantisation) and whose sweep is not speed-limited at 10 %.
+SMALL_PCT = 0.75
+PAPER_PCT = 10.0
+PAPER_RESONANCES_HZ = (4.0, 6.0, 9.0, 20.0)
 
 
 def to_display(poses: np.ndarray) -> np.ndarray:
@@ -121,58 +138,29 @@ def rigid_ik_error_dynamic(config, sim_config: SimConfig, kinematics: RigidKinem
 
 
 def sweep_pose(kinematics: RigidKinematics) -> Pose:
-    """The paper's sweep: 20 % of the z range above home."""
-    z_range = PAPER_BOUNDS["z"][1] - PAPER_BOUNDS["z"][0]
-    return Pose(z=kinematics.home.z + 0.2 * z_range)
+    """The paper's sweep centre: 20 % of the z range above home."""
+    return plan_sweep("roll", kinematics.home).centre
 
 
-def roll_sweep(config, sim_config: SimConfig, kinematics: RigidKinematics
-               ) -> tuple[list[float], float]:
-    """Commanded roll sinusoids at 100 Hz through the rigid IK; gain of the true roll,
-    normalised to the slowest frequency. Small amplitude so the servo speed limit stays out."""
-    amplitude = math.radians(0.25)
-    centre = sweep_pose(kinematics)
-    gains = []
-    for frequency in SWEEP_HZ:
-        with SimPlatform(config, sim_config, seed=0) as sim:
-            sim.enable_torque()
-            base = kinematics.ik(centre).joints
-            sim.command_joints(base)
-            sim.clock.sleep_until(2.0)
-            rest = sim.true_pose.roll
-            cycles = max(3, round(frequency * 1.5))
-            duration = cycles / frequency
-            t0 = 2.0
-            times, rolls = [], []
-            tick = 0
-            while sim.clock.now() < t0 + 1.0 + duration:
-                t = t0 + tick * 0.01
-                command = Pose(z=centre.z, roll=amplitude * math.sin(2 * math.pi * frequency
-                                                                      * (t - t0)))
-                sim.command_joints(kinematics.ik(command).joints)
-                for sub in range(10):  # sample the true roll at 1 kHz
-                    sim.clock.sleep_until(t + (sub + 1) * 0.001)
-                    if sim.clock.now() >= t0 + 1.0:
-                        times.append(sim.clock.now())
-                        rolls.append(sim.true_pose.roll - rest)
-                tick += 1
-            phase = 2 * math.pi * frequency * np.array(times)
-            design = np.c_[np.sin(phase), np.cos(phase), np.ones_like(phase)]
-            coef = np.linalg.lstsq(design, np.array(rolls), rcond=None)[0]
-            gains.append(math.hypot(coef[0], coef[1]) / amplitude)
-    gains_db = 20 * np.log10(np.array(gains) / gains[0])
-    return [round(float(g), 2) for g in gains_db], crossing(np.array(SWEEP_HZ), gains_db)
+def sweep_bode(config, sim_config: SimConfig, kinematics: RigidKinematics, axis: str,
+               amplitude_pct: float, folder: Path) -> BodeResult:
+    """``stewart sweep AXIS --amplitude-pct P --seconds 20`` on the twin (the paper's 30
+    frequencies), recorded, and ``stewart bode`` on its recording: the camera's view (45 Hz,
+    so the frequencies above 22.5 Hz are left out as the reader notes)."""
+    plan = plan_sweep(axis, kinematics.home, amplitude_pct=amplitude_pct, seconds=SWEEP_S)
+    path = folder / f"{axis}_{amplitude_pct:g}pct.rrd"
+    with SimPlatform(config, sim_config, seed=0) as sim, \
+            Recorder(path, RECORDING_KIND, {"sweep": plan.summary()}) as recorder:
+        run_sweep(sim, kinematics, plan, recorder=recorder)
+    (sweep,) = read_sweeps(path)
+    return bode(sweep)
 
 
-def crossing(frequencies: np.ndarray, gains_db: np.ndarray) -> float:
-    """First frequency where the gain falls below -3 dB and stays below (log interpolation)."""
-    above = np.flatnonzero(gains_db >= -3.0)
-    last = above.max()
-    if last == len(gains_db) - 1:
-        return float(frequencies[-1])
-    f0, f1 = np.log(frequencies[last]), np.log(frequencies[last + 1])
-    g0, g1 = gains_db[last], gains_db[last + 1]
-    return float(np.exp(f0 + (f1 - f0) * (-3.0 - g0) / (g1 - g0)))
+def normalised_bandwidth(result: BodeResult) -> float | None:
+    """The -3 dB bandwidth of the magnitude normalised to the lowest frequency, as the paper
+    plots it (the soft plate tilts a little less than the rigid IK commands: static gain below
+    0 dB)."""
+    return bandwidth(result.freq_hz, result.magnitude_db - result.magnitude_db[0])
 
 
 def modes(config, sim: SimConfig, kinematics: RigidKinematics) -> np.ndarray:
@@ -270,6 +258,14 @@ def raster_api(config, sim_config: SimConfig) -> float:
         return time.perf_counter() - start
 
 
+def _hz(value: float | None) -> str:
+    return "not reached" if value is None else f"{value:.1f} Hz"
+
+
+def _rounded(value: float | None) -> float | None:
+    return None if value is None else round(value, 2)
+
+
 def main() -> None:
     config = load_platform_config(CALIBRATION)
     sim = load_sim_config(CALIBRATION / "sim.toml")
@@ -305,10 +301,30 @@ def main() -> None:
     natural = modes(config, sim, kinematics)
     print("plate modes at the sweep pose (Hz): " + ", ".join(f"{f:.1f}" for f in natural)
           + "   (paper Bode peaks: 4, 6, 9, 20 Hz)")
-    gains_db, bandwidth = roll_sweep(config, sim, kinematics)
-    print("roll sweep gain (dB): " + ", ".join(f"{f:g} Hz {g:+.1f}" for f, g in
-                                              zip(SWEEP_HZ, gains_db, strict=True)))
-    print(f"roll bandwidth (-3 dB): twin {bandwidth:.1f} Hz, paper {PAPER_ROLL_BANDWIDTH_HZ} Hz")
+    with tempfile.TemporaryDirectory() as folder:
+        sweeps = {(axis, pct): sweep_bode(config, sim, kinematics, axis, pct, Path(folder))
+                  for axis, pct in (("roll", SMALL_PCT), ("pitch", SMALL_PCT),
+                                    ("yaw", PAPER_PCT), ("roll", PAPER_PCT))}
+    peaked = (("roll", SMALL_PCT), ("pitch", SMALL_PCT), ("yaw", PAPER_PCT))
+    resonances = sorted({round(f, 2) for key in peaked for f in sweeps[key].resonances_hz})
+    for (axis, pct), result in sweeps.items():
+        shown = ""
+        if (axis, pct) in peaked:
+            shown = "; peaks " + (", ".join(f"{f:.2f} Hz" for f in result.resonances_hz)
+                                  or "none")
+        print(f"{axis} sweep at {pct:g} % of its range: bandwidth "
+              f"{_hz(normalised_bandwidth(result))} (normalised to {result.freq_hz[0]:g} Hz; "
+              f"static gain {result.magnitude_db[0]:+.1f} dB){shown}")
+    roll_bw = normalised_bandwidth(sweeps["roll", SMALL_PCT])
+    roll_10 = normalised_bandwidth(sweeps["roll", PAPER_PCT])
+    pitch_bw = normalised_bandwidth(sweeps["pitch", SMALL_PCT])
+    print(f"resonant peaks (>= 1 dB above the trend beside them): {resonances} Hz "
+          f"(paper: {', '.join(f'{f:g}' for f in PAPER_RESONANCES_HZ)} Hz)")
+    print(f"roll bandwidth {_hz(roll_bw)} at {SMALL_PCT:g} %, {_hz(roll_10)} at the paper's 10 % "
+          f"(paper {PAPER_ROLL_BANDWIDTH_HZ:g} Hz at 10 %: at that amplitude 16 Hz needs about "
+          "1500 deg/s at the joint, more than an XM430 turns (276 deg/s), so the twin's servo "
+          f"speed limit sets it); pitch {_hz(pitch_bw)} at {SMALL_PCT:g} % (paper: pitch slower "
+          "than roll)")
 
     sag = sag_2kg(plant, kinematics)
     print(f"sag at home with the 2 kg working payload: {sag:.2f} mm")
@@ -332,7 +348,10 @@ def main() -> None:
         "raster_s": round(raster_s, 3),
         "rigid_ik_error_mm": round(ik_mm, 2),
         "rigid_ik_error_deg": round(ik_deg, 2),
-        "roll_bandwidth_hz": round(bandwidth, 2),
+        "resonances_hz": resonances,
+        "roll_bandwidth_hz": _rounded(roll_bw),
+        "roll_bandwidth_10pct_hz": _rounded(roll_10),
+        "pitch_bandwidth_hz": _rounded(pitch_bw),
         "sag_mm_2kg": round(sag, 3),
         "realtime_factor": round(realtime, 1),
         "usable_fraction": {f"{p:g}kg": round(f, 4) for p, f in usable.items() if p > 0.0},

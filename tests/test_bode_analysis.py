@@ -11,6 +11,7 @@ from scipy.signal import find_peaks
 from stewart_cli.analysis.bode import bode
 from stewart_cli.analysis.crossings import bandwidth, phase_crossing, unwrap_phase
 from stewart_cli.analysis.figures import plot_bode
+from stewart_cli.analysis.peaks import resonant_peaks
 from stewart_cli.analysis.sweep import Sweep, SweepBlock
 from stewart_cli.analysis.sweep_csv import load_sweep_csv, write_sweep_csv
 from stewart_cli.analysis.synthetic import PAPER_FREQUENCIES_HZ as FREQUENCIES
@@ -64,6 +65,7 @@ def test_two_resonances_bandwidth_is_the_last_downward_crossing():
     # resonance lifts it back above: the bandwidth is past the second one
     peaks = FREQUENCIES[find_peaks(result.magnitude_db)[0]]
     np.testing.assert_allclose(peaks, [4.0, 20.0], rtol=0.25)
+    np.testing.assert_allclose(result.resonances_hz, peaks)  # both stand well above the trend
     between = result.magnitude_db[(FREQUENCIES > 5) & (FREQUENCIES < 15)]
     assert between.max() < -3 and between.min() < -10
     assert result.bandwidth_hz > 20.0
@@ -158,10 +160,19 @@ def test_csv_round_trip_sorts_blocks_and_ignores_extra_columns(tmp_path):
     assert load_sweep_csv(path).name == "roll"
 
 
+def test_a_shoulder_or_a_bump_under_1_db_is_not_a_resonance():
+    """A well-damped plant rolls off without a peak; a 0.6 dB ripple is not one either."""
+    assert bode(sweep_of(second_order(12.0, 0.7)), "fit", LATENCY).resonances_hz == ()
+    frequency = np.geomspace(1.0, 30.0, 20)
+    ripple = -0.02 * frequency + 0.3 * np.sin(frequency)  # 0.6 dB peak to trough
+    assert resonant_peaks(frequency, ripple) == []
+    assert [round(p.freq_hz, 2) for p in resonant_peaks(frequency, 2.0 * np.sin(frequency))]
+
+
 def test_summary_rounds_every_number_to_three_decimals():
     summary = bode(sweep_of(second_order(12.0, 0.4)), "fit", LATENCY).summary()
     assert set(summary) == {"freq_hz", "magnitude_db", "phase_deg", "bandwidth_hz",
-                            "phase180_hz", "method", "latency_ms"}
+                            "phase180_hz", "method", "latency_ms", "resonances_hz"}
     numbers = [*summary["freq_hz"], *summary["magnitude_db"], *summary["phase_deg"],
                summary["bandwidth_hz"], summary["latency_ms"]]
     assert all(round(v, 3) == v for v in numbers)

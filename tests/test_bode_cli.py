@@ -27,7 +27,7 @@ SAMPLING = Sampling(min_duration=3.0)
 ROLL = second_order(12.0, 0.4)
 PITCH = modes([(0.6, 4.0, 0.15), (0.4, 20.0, 0.1)], dead_time=0.005)
 KEYS = {"freq_hz", "magnitude_db", "phase_deg", "bandwidth_hz", "phase180_hz", "method",
-        "latency_ms"}
+        "latency_ms", "resonances_hz"}
 PNG = b"\x89PNG\r\n\x1a\n"
 
 

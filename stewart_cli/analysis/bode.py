@@ -3,7 +3,8 @@
 :func:`bode` takes a :class:`Sweep` (from a CSV file, a recording or a test's analytic plant),
 so the analysis never depends on where the data came from. The result holds the Bode curve in
 the units it is read in (Hz, dB, deg, each in the field's name) and the two figures operators
-quote from it: the -3 dB bandwidth and the -180 deg crossing.
+quote from it: the -3 dB bandwidth and the -180 deg crossing, and the resonant peaks (the paper
+reads 4, 6, 9 and 20 Hz off its sweeps to choose a control frequency that does not excite them).
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import numpy as np
 
 from stewart_cli.analysis import paper_method, sine_fit
 from stewart_cli.analysis.crossings import bandwidth, phase_crossing, unwrap_phase
+from stewart_cli.analysis.peaks import resonant_peaks
 from stewart_cli.analysis.sweep import Sweep
 
 Method = Callable[[Sweep, float], tuple[np.ndarray, np.ndarray]]
@@ -38,6 +40,7 @@ class BodeResult:
     phase180_hz: float | None
     method: str
     latency_s: float
+    resonances_hz: tuple[float, ...] = ()  # peaks >= 1 dB above the trend beside them
 
     def summary(self) -> dict[str, Any]:
         """JSON-ready, every number rounded to the same :data:`DECIMALS` (of Hz, dB, deg, ms)."""
@@ -49,6 +52,7 @@ class BodeResult:
             "phase180_hz": _rounded(self.phase180_hz),
             "method": self.method,
             "latency_ms": _rounded(self.latency_s * 1e3),
+            "resonances_hz": [_rounded(f) for f in self.resonances_hz],
         }
 
 
@@ -66,8 +70,9 @@ def bode(sweep: Sweep, method: str = "fit", latency: float = 0.0) -> BodeResult:
     frequency = sweep.frequencies
     magnitude_db = 20.0 * np.log10(gain)
     phase_deg = np.degrees(unwrap_phase(phase))
+    peaks = tuple(peak.freq_hz for peak in resonant_peaks(frequency, magnitude_db))
     return BodeResult(frequency, magnitude_db, phase_deg, bandwidth(frequency, magnitude_db),
-                      phase_crossing(frequency, phase_deg), method, latency)
+                      phase_crossing(frequency, phase_deg), method, latency, peaks)
 
 
 def _rounded(value: np.ndarray | float | None) -> list[float] | float | None:
