@@ -4,8 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from test_twin_support import platform_config
 
-from stewart_cli.sim.plant import _modal_damping
+from stewart_cli.kinematics.rigid import RigidKinematics
+from stewart_cli.sim.params import SimConfig
+from stewart_cli.sim.plant import Plant, PlateDynamics, _modal_damping
 
 RATIOS = np.array([0.2, 0.2, 0.3, 0.25, 0.25, 0.45])  # x, y, z, roll, pitch, yaw
 
@@ -39,3 +42,22 @@ def test_a_coupled_mode_is_damped_by_its_kinetic_energy_share():
     mean = 0.5 * (RATIOS[0] + RATIOS[5])
     assert sorted(ratios) == pytest.approx(sorted([mean, mean, 0.2, 0.3, 0.25, 0.25]),
                                            rel=1e-9)
+
+
+def test_the_shipped_twin_damps_its_sway_modes_least_and_its_yaw_mode_most():
+    """The plate's modes at home on the shipped twin: the two lowest (sway, ~5 Hz) ring with
+    about the sway ratio and the yaw mode is damped near the yaw ratio, so a sweep shows peaks
+    that one ratio for every mode would flatten."""
+    config, sim = platform_config(), SimConfig()
+    joints = RigidKinematics(config).ik(RigidKinematics(config).home).joints
+    dynamics = PlateDynamics(Plant(config, sim, seed=0), joints, 1e-3)
+    acceleration = dynamics.acceleration_map[0]  # (6, 12): d accel / d (pose, rate)
+    state = np.vstack([np.hstack([np.zeros((6, 6)), np.eye(6)]), acceleration])
+    poles = np.linalg.eigvals(state)
+    poles = poles[poles.imag > 0]
+    poles = poles[np.argsort(np.abs(poles))]
+    ratios = -poles.real / np.abs(poles)
+    strut = sim.strut
+    assert ratios[:2] == pytest.approx([strut.sway_damping_ratio] * 2, abs=0.04)
+    assert ratios[2] == pytest.approx(strut.yaw_damping_ratio, abs=0.04)  # yaw, ~8 Hz
+    assert ratios.max() - ratios.min() > 0.15
