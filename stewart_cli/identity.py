@@ -9,7 +9,9 @@ orphan the datasets it was fitted to.
 
 The *platform* is the machine the data came from: the backend, and for the twin its seed (which
 draws the struts' scatter) and its parameters (``sim.toml``). A residual model is also tied to
-the rigid model it corrects, by the *rigid hash* (geometry, strut map, home).
+the rigid model it corrects, by the *rigid hash* (geometry, strut map, home). A twin parameter
+left unset (None: an optional override such as a per-kind damping ratio) is not part of the
+twin's hash, so adding such an option does not orphan the datasets of twins that do not use it.
 
 Hashes are the first 16 hex digits of a SHA-256 over canonical JSON: short enough to read in an
 error message, long enough never to collide by accident.
@@ -93,4 +95,4 @@ def platform_identity(backend: str, calibration_dir: Path, seed: int) -> Platfor
 
     path = calibration_dir / SIM_FILE
     sim = load_sim_config(path) if path.exists() else SimConfig()
-    return PlatformIdentity("sim", seed, digest(sim.model_dump()))
+    return PlatformIdentity("sim", seed, digest(sim.model_dump(exclude_none=True)))

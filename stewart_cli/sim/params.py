@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 from pydantic import Field
 
 from stewart_cli.config import _Model, load_toml_model
@@ -55,6 +56,21 @@ class StrutParams(_Section):
     wear_lengthening_m: float = Field(0.002, ge=0, le=0.05)
     wear_softening_fraction: float = Field(0.15, ge=0, lt=1)
     damping_ratio: float = Field(0.40, ge=0.001, lt=1)
+    # Per kind of motion, each overriding damping_ratio when set (None: unset, and left out of
+    # the twin's identity, so a twin that sets none keeps the hash its datasets carry).
+    sway_damping_ratio: float | None = Field(None, ge=0.001, lt=1)
+    heave_damping_ratio: float | None = Field(None, ge=0.001, lt=1)
+    tilt_damping_ratio: float | None = Field(None, ge=0.001, lt=1)
+    yaw_damping_ratio: float | None = Field(None, ge=0.001, lt=1)
+
+    @property
+    def motion_damping_ratios(self) -> np.ndarray:
+        """Damping ratio per pose coordinate (x, y, z, roll, pitch, yaw), for the modes."""
+        def ratio(kind: float | None) -> float:
+            return self.damping_ratio if kind is None else kind
+
+        return np.array([ratio(self.sway_damping_ratio)] * 2 + [ratio(self.heave_damping_ratio)]
+                        + [ratio(self.tilt_damping_ratio)] * 2 + [ratio(self.yaw_damping_ratio)])
 
 
 class PlateParams(_Section):
