@@ -41,10 +41,16 @@ def test_shipped_sim_toml_equals_the_defaults():
 
 
 def test_the_shipped_file_sets_every_parameter():
-    data = tomllib.loads(sim_text())
+    """Every parameter but the optional overrides (default None), which the file shows as
+    comments with the values they were measured with."""
+    text = sim_text()
+    data = tomllib.loads(text)
     for name, field in SimConfig.model_fields.items():
         section = field.annotation.model_fields
-        assert set(data[name]) == set(section), f"[{name}] keys differ from params.py"
+        required = {key for key, value in section.items() if value.default is not None}
+        assert set(data[name]) == required, f"[{name}] keys differ from params.py"
+        for key in set(section) - required:
+            assert f"\n# {key} = " in text, f"[{name}] {key}: not shown in a comment"
 
 
 def test_every_parameter_says_where_it_comes_from():
