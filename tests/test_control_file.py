@@ -106,6 +106,17 @@ def test_missing_table_and_missing_file(tmp_path):
         "the folder")
 
 
+def test_a_file_from_before_the_tilt_filter_loads_without_it(tmp_path):
+    """control.toml written by an earlier `stewart init` has no tilt_filter_s: no filter."""
+    text = (CALIBRATION / CONTROL_FILE).read_text()
+    folder = tmp_path / "calibration"
+    folder.mkdir()
+    (folder / CONTROL_FILE).write_text(re.sub(r"^tilt_filter_s = .*\n", "", text, flags=re.M))
+    assert "tilt_filter_s" not in (folder / CONTROL_FILE).read_text()
+    control = load_control_config(folder)
+    assert control.ball.tilt_filter_s == 0.0 and control.puck.tilt_filter_s == 0.0
+
+
 @pytest.mark.parametrize("path", list(UNITS))
 def test_set_value_round_trips_every_path_in_file_units(path):
     config = load_control_config(CALIBRATION)

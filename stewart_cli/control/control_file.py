@@ -83,7 +83,7 @@ class ObjectFile(_Model):
     reached_hold_s: float = Field(ge=0)
     settle_tolerance_mm: float = Field(gt=0)
     settle_hold_s: float = Field(ge=0)
-    tilt_filter_s: float = Field(ge=0, le=1)
+    tilt_filter_s: float = Field(0.0, ge=0, le=1)  # optional: files written before it have none
 
     @model_validator(mode="after")
     def _lost_after_hold(self) -> ObjectFile:
