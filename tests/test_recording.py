@@ -117,3 +117,27 @@ def test_a_killed_run_leaves_a_recording_the_reader_reads(tmp_path):
     assert recording.result is None and recording.meta["kind"] == "demo"
     assert len(recording.joint_commands()) > 0
     assert json.loads(json.dumps(recording.meta))["command_line"].endswith("demo")
+
+
+def test_an_interrupt_the_moment_the_file_appears_still_leaves_a_complete_recording(
+        tmp_path, monkeypatch):
+    """A signal handled right after rerun creates the file (before anything else of begin()
+    runs): close() must still write meta/run and meta/result into it."""
+    import rerun as rr
+
+    save = rr.RecordingStream.save
+
+    def save_then_interrupt(self, path, *args, **kwargs):
+        save(self, path, *args, **kwargs)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(rr.RecordingStream, "save", save_then_interrupt)
+    path = tmp_path / "interrupted.rrd"
+    recorder = Recorder(path, "test")
+    with pytest.raises(KeyboardInterrupt):
+        recorder.begin(command="demo")
+    recorder.set_result(stopped_by="interrupted")
+    recorder.close()
+    recording = read_recording(path)
+    assert recording.meta["command"] == "demo"
+    assert recording.result["stopped_by"] == "interrupted"

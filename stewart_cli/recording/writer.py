@@ -131,8 +131,10 @@ class Recorder:
             {"schema_version": schema.SCHEMA_VERSION, "kind": self.kind, **self._meta})
         self.path.parent.mkdir(parents=True, exist_ok=True)
         rec = rr.RecordingStream("stewart_cli", recording_id=self.path.stem)
+        # Kept before the file exists: a signal handled the moment save() returns (the file is
+        # on disk) must find it, so close() completes the file whatever interrupts us.
+        self._rec = rec
         rec.save(str(self.path))
-        self._rec = rec  # from here on, close() completes the file whatever interrupts us
         self._write_meta()
         rec.flush(timeout_sec=FLUSH_TIMEOUT_S)  # on disk first: a killed run is still ours
 
