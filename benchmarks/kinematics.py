@@ -1,8 +1,10 @@
 """Rigid kinematics and CLI start-up: the figures of the foundation issue.
 
-Prints a table, then one JSON line with ik_single_us (median, one pose through the public IK
-call, reachability included), ik_batch_poses_per_s (100k poses), fk_single_us (median,
-converged to 1e-9 m) and help_startup_s (`stewart --help` wall time, median of 5 runs).
+Prints a table, then one JSON line last (``json.dumps`` of the figures, by
+``targets.print_results``) with ik_single_us (median, one pose through the public IK call,
+reachability included), ik_batch_poses_per_s (100k poses), fk_single_us (median, converged to
+1e-9 m), fk_worst_error (m and rad, over 300 poses) and help_startup_s (`stewart --help` wall
+time, median of 5 runs).
 Targets: ik_single_us <= 10, ik_batch_poses_per_s >= 5e6, fk_single_us <= 100,
 help_startup_s <= 0.3.
 
@@ -66,7 +68,8 @@ def main() -> None:
         for _ in range(5))
 
     figures = {"ik_single_us": round(ik_us, 2), "ik_batch_poses_per_s": round(batch_rate, -3),
-               "fk_single_us": round(fk_us, 1), "help_startup_s": round(help_s, 3)}
+               "fk_single_us": round(fk_us, 1), "fk_worst_error": float(f"{fk_err:.3g}"),
+               "help_startup_s": round(help_s, 3)}
     print_results(figures, TARGETS,
                   (f"FK worst pose error over {len(joints)} poses: {fk_err:.2e} (m and rad)",))
 
