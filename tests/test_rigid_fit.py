@@ -13,10 +13,17 @@ from stewart_cli.config import PlatformConfig, StrutConfig, load_platform_config
 from stewart_cli.datasets.sampling import raster_joints
 from stewart_cli.datasets.synthetic import StaticTwin
 from stewart_cli.experiments.protocols import drive
-from stewart_cli.experiments.rigid_calibration import calibration_targets, rigid_calibration
+from stewart_cli.experiments.rigid_calibration import (
+    ANCHOR_STEPS,
+    calibration_targets,
+    rigid_calibration,
+)
 from stewart_cli.kinematics.fit import fit_strut_map, measured_lengths
 from stewart_cli.kinematics.rigid import RigidKinematics
+from stewart_cli.sim.params import load_sim_config
 from stewart_cli.sim.plant import Plant, equilibrium
+
+from conftest import CALIBRATION
 
 TRUE_L0_MM = [239.0, 241.5, 240.2, 242.8, 238.4, 240.9]
 TRUE_MM_PER_DEG = [0.281, 0.295, 0.288, 0.301, 0.279, 0.292]
@@ -114,3 +121,26 @@ def test_the_ik_consistent_protocol_recovers_the_strut_map_a_raster_fit_misses(
     assert result.fit.mm_per_deg == pytest.approx([true_slope] * 6, rel=0.05)
     home_mm, home_deg = result.home_error_mm_deg()
     assert home_mm < 2.0 and home_deg < 0.3
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_anchoring_at_home_removes_the_home_error_a_line_leaves(config: PlatformConfig, seed: int):
+    """On the shipped twin (its struts bend, its extension is convex) a line fitted over the
+    working range leaves the model's home 1.4-2.1 mm and 0.4-0.6 deg from where the plate sits at
+    its home joints; anchoring the map there, step by step, brings it within the paper's
+    "appropriately calibrated" figures (the targets: 2 mm and 0.3 deg)."""
+    twin = StaticTwin(config, load_sim_config(CALIBRATION / "sim.toml"), seed)
+    targets = calibration_targets(RigidKinematics(config).home, 60)
+    line = drive(rigid_calibration(config, targets, rounds=3, anchor_steps=0), twin.measure)
+    anchored = drive(rigid_calibration(config, targets, rounds=3), twin.measure)
+    line_mm, line_deg = line.home_error_mm_deg()
+    assert line_mm > 1.0 and line_deg > 0.4
+    assert anchored.rounds == line.rounds and line.fit == line.rounds[-1]
+    assert 1 <= len(anchored.anchor_errors) <= ANCHOR_STEPS
+    home_mm, home_deg = anchored.home_error_mm_deg()
+    assert home_mm < 0.5 and home_deg < 0.2
+    # The slopes are the fit's; only the offsets moved, by a few millimetres (the plate follows
+    # a change of strut length only in part, so the yaw takes more length than it would rigid).
+    assert anchored.fit.mm_per_deg == line.fit.mm_per_deg
+    assert np.abs(np.subtract(anchored.fit.length_at_zero_mm, line.fit.length_at_zero_mm)
+                  ).max() < 5.0

@@ -95,13 +95,17 @@ def _measure(ctx: typer.Context, poses: int, rounds: int, seed: int, yes: bool,
     """The IK-consistent protocol on the session's platform, then the write."""
     from stewart_cli.cli.motion_cmds import recorder_for
     from stewart_cli.cli.progress import progress_bar
-    from stewart_cli.experiments.rigid_calibration import calibrate_rigid, calibration_targets
+    from stewart_cli.experiments.rigid_calibration import (
+        calibrate_rigid,
+        calibration_targets,
+        visit_count,
+    )
 
     cli = state(ctx)
     session = cli.session
     targets = calibration_targets(session.config.home.pose(), poses, seed)
     with recorder_for(cli, "calibrate_rigid", poses=poses, rounds=rounds, seed=seed) as recorder, \
-            progress_bar("rigid calibration", rounds * poses + 1, as_json) as update:
+            progress_bar("rigid calibration", visit_count(rounds, poses), as_json) as update:
         result = calibrate_rigid(session.platform, targets, rounds, recorder=recorder,
                                  progress=lambda done, total: update(completed=done))
     summary = {**result.summary(), "recording": str(recorder.path) if recorder else None}

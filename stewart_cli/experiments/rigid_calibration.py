@@ -8,8 +8,14 @@ struts' own (docs/NOTES.md). Commands that come from the rigid IK of reachable t
 for lengths that agree with one pose, so the struts do not fight and the measured lengths follow
 their map. The protocol therefore commands targets spread over the working range through the
 present rigid model, measures where the plate went, fits the map to those (joints, pose) pairs,
-and repeats with the refitted model (each round's commands agree better with the struts); then
-it visits the final model's home and measures how far from the model's home the plate sits.
+and repeats with the refitted model (each round's commands agree better with the struts). A line
+over the whole range still misses any one pose by millimetres (the struts bend, and through the
+near-vertical struts a fraction of a millimetre of length is tenths of a degree of yaw), so the
+map is then anchored at home: the model's home joints are visited and the offsets shifted until
+the map passes through where the plate went (each step closes most of the error: the struts bend,
+so the plate follows a change of length only in part), until the error is within what the
+camera resolves or eight steps are done; the last visit measures how far from the model's home
+the plate sits.
 
 A protocol (:mod:`~stewart_cli.experiments.protocols`): the same logic runs on a platform (the
 control runner: ramp, hold, camera over the settle window, back to neutral) and on the twin's
@@ -45,20 +51,23 @@ TARGET_SPAN = np.array([0.03, 0.03, 0.025, math.radians(8.0), math.radians(8.0),
                         math.radians(8.0)])
 ROUNDS = 3
 TARGETS = 60
+ANCHOR_STEPS = 8  # home visits that anchor the map at most (each a Newton step of its offsets)
+# Anchoring stops once the home error is within what the camera resolves (m, rad).
+ANCHOR_TOLERANCE = np.array([1e-4, 1e-4, 1e-4, math.radians(0.02), math.radians(0.02),
+                             math.radians(0.02)])
 HOME_SOURCE = "home"
 
 
 @dataclass(frozen=True)
 class RigidCalibration:
-    """The fitted map of each round (the last one is the result) and the final model's home
-    error (measured pose at its home joints minus its home pose; None: the plate not seen)."""
+    """The map fitted in each round, the last round's map anchored at home (the result), the
+    home error before each anchoring, and the result's home error (measured pose at its home
+    joints minus its home pose, SI; None: the plate not seen)."""
 
     rounds: tuple[RigidFit, ...]
-    home_error: np.ndarray | None  # (6,) SI
-
-    @property
-    def fit(self) -> RigidFit:
-        return self.rounds[-1]
+    fit: RigidFit
+    anchor_errors: tuple[np.ndarray, ...]  # (6,) SI each
+    home_error: np.ndarray | None
 
     def home_error_mm_deg(self) -> tuple[float, float] | None:
         """Largest position (mm) and rotation (deg) component of the home error."""
@@ -72,6 +81,8 @@ class RigidCalibration:
         return {"rounds": [{"length_at_zero_mm": list(f.length_at_zero_mm),
                             "mm_per_deg": list(f.mm_per_deg), "samples": f.samples,
                             "residual_rms_mm": list(f.residual_rms_mm)} for f in self.rounds],
+                "home_error_before_anchoring": [Pose.from_array(e).to_mm_deg()
+                                                for e in self.anchor_errors],
                 "home_error": None if self.home_error is None
                 else Pose.from_array(self.home_error).to_mm_deg(),
                 "home_error_mm": None if home is None else home[0],
@@ -84,10 +95,14 @@ def calibration_targets(home: Pose, count: int = TARGETS, seed: int = 0) -> np.n
     return home.as_array() + rng.uniform(-1.0, 1.0, (count, 6)) * TARGET_SPAN
 
 
-def rigid_calibration(config: PlatformConfig, targets: np.ndarray, rounds: int = ROUNDS
+def rigid_calibration(config: PlatformConfig, targets: np.ndarray, rounds: int = ROUNDS,
+                      anchor_steps: int = ANCHOR_STEPS
                       ) -> Generator[Visit, Measurement, RigidCalibration]:
     """Each round: the targets through the present rigid model (those it cannot reach are left
-    out), measured, the map fitted to them; then the final model's home, measured."""
+    out), measured, the map fitted to them. Then the model's home joints are visited and the map
+    anchored where the plate went (:meth:`RigidFit.anchored`), up to ``anchor_steps`` times or
+    until the home error is within :data:`ANCHOR_TOLERANCE`; the last visit measures the final
+    model's home error."""
     if rounds < 1:
         raise ConfigError(f"--rounds must be at least 1 (got {rounds})")
     fits: list[RigidFit] = []
@@ -109,10 +124,24 @@ def rigid_calibration(config: PlatformConfig, targets: np.ndarray, rounds: int =
                               f"seen of {len(commands)} commanded): {exc}") from None
         fits.append(fit)
         config = fit.apply(config)
-    kinematics = RigidKinematics(config)
-    home = yield Visit(kinematics.ik(kinematics.home).joints, HOME_SOURCE)
-    error = None if home.pose is None else home.pose - kinematics.home.as_array()
-    return RigidCalibration(tuple(fits), error)
+    anchored, home_errors = fits[-1], []
+    while True:
+        kinematics = RigidKinematics(config)
+        home = yield Visit(kinematics.ik(kinematics.home).joints, HOME_SOURCE)
+        if home.pose is None:
+            return RigidCalibration(tuple(fits), anchored, tuple(home_errors), None)
+        error = home.pose - kinematics.home.as_array()
+        if len(home_errors) == anchor_steps or (np.abs(error) <= ANCHOR_TOLERANCE).all():
+            return RigidCalibration(tuple(fits), anchored, tuple(home_errors), error)
+        home_errors.append(error)
+        anchored = anchored.anchored(config, home.commanded, home.pose)
+        config = anchored.apply(config)
+
+
+def visit_count(rounds: int, targets: int) -> int:
+    """Visits the protocol makes at most: each target each round, then the home visits (it
+    stops anchoring early once the home is within tolerance)."""
+    return rounds * targets + ANCHOR_STEPS + 1
 
 
 def calibrate_rigid(platform: Platform, targets: np.ndarray, rounds: int = ROUNDS,
@@ -121,7 +150,7 @@ def calibrate_rigid(platform: Platform, targets: np.ndarray, rounds: int = ROUND
     """Run :func:`rigid_calibration` on ``platform`` (nothing is written: the caller decides);
     ``progress(done, total)`` after each visit (``total`` counts every target in each round)."""
     config = platform.config
-    total = rounds * len(targets) + 1
+    total = visit_count(rounds, len(targets))
     done = iter(range(1, total + 1))
 
     def on_measurement(visit: Visit, measurement: Measurement) -> None:
@@ -133,4 +162,6 @@ def calibrate_rigid(platform: Platform, targets: np.ndarray, rounds: int = ROUND
     run(platform, controller, recorder=recorder)
     outcome = controller.result.outcome
     assert isinstance(outcome, RigidCalibration)
+    if progress is not None:
+        progress(total, total)  # anchoring may have stopped before its last step
     return outcome

@@ -53,6 +53,22 @@ class RigidFit:
                              mm_per_deg=updates[("struts", "mm_per_deg")])
         return config.model_copy(update={"struts": struts})
 
+    def anchored(self, config: PlatformConfig, joints: np.ndarray, pose: np.ndarray
+                 ) -> RigidFit:
+        """This map shifted so that ``joints`` (6,) rad map to the strut lengths of the measured
+        ``pose`` (6,) SI: the model made exact at one point (home), slopes kept.
+
+        A straight line fitted over the working range leaves millimetres at any one pose (the
+        struts bend, and a fraction of a millimetre of strut length is tenths of a degree of
+        yaw through the near-vertical struts); anchoring at the pose the platform spends its
+        time in removes that there and shifts the rest of the range by the same offsets."""
+        needed_mm = measured_lengths(config, pose)[0] * 1e3
+        mapped_mm = (np.array(self.length_at_zero_mm)
+                     + np.array(self.mm_per_deg) * np.degrees(np.asarray(joints, dtype=float)))
+        shifted = np.array(self.length_at_zero_mm) + needed_mm - mapped_mm
+        return RigidFit(tuple(float(v) for v in shifted), self.mm_per_deg, self.residual_rms_mm,
+                        self.residual_median_mm, self.samples)
+
     def write(self, path: Path, produced_by: str) -> None:
         """Write the map into ``platform.toml`` in place, keeping its comments."""
         update_toml(path, self.toml_updates(), produced_by)
