@@ -52,8 +52,8 @@ def rigid(
     Without DATASET it measures on the platform: --poses targets through the present rigid IK,
     held 3 s each, the map refitted to what the camera saw, --rounds times, then anchored at
     home (its offsets stepped until the map meets the plate's pose at the home joints) and the
-    final model's home error measured. With DATASET it fits those samples by robust least squares and prints
-    the strut length error before and after on held-out samples."""
+    final model's home error measured. With DATASET it fits those samples by robust least
+    squares and prints the strut length error before and after on held-out samples."""
     if not datasets:
         _measure(ctx, poses, rounds, seed, yes, json)
         return
