@@ -320,6 +320,42 @@ def test_a_waypoint_is_scored_over_the_last_quarter_of_its_dwell():
     assert result.mse_cm2 == pytest.approx(0.04, rel=0.05)
 
 
+def test_advance_reached_leaves_once_the_scored_window_meets_the_tolerance():
+    """The object sits 6 mm off each waypoint for its first second, then 1 mm off. It crosses
+    into a 2 mm circle at 1 s; leaving then would score the approach (the stay's last quarter
+    would hold 6 mm samples). It leaves once the last quarter's RMS is within 2 mm (about
+    1.3 s), so each waypoint scores at most (2 mm)^2, far sooner than the 8 s dwell."""
+    from stewart_cli.experiments.ball_control import Measurement
+    from stewart_cli.experiments.trace import TraceTrial
+
+    segment = Segment("I", np.array([[0.0, 0.0], [0.01, 0.0], [0.02, 0.0]]), 8.0)
+    control = replace(CONTROL.puck, settle_hold_s=0.0, reached_tolerance=0.002,
+                      reached_hold_s=0.1)
+    trial = TraceTrial(segment, 1, control, advance="reached")
+
+    class Hardware:
+        pass
+
+    trial.begin(Hardware(), 0.0)  # type: ignore[arg-type]
+    arrived, stays = 0.0, []
+    for k in range(2000):
+        t = k * 0.02
+        index = trial.waypoint_index
+        if index >= 0 and len(stays) < index:
+            stays.append(t - arrived)
+            arrived = t
+        target = segment.waypoints[max(index, 0)]
+        off = 0.006 if index >= 0 and len(stays) == index and t - arrived < 1.0 else 0.001
+        step = trial.update(t, Measurement(t, target + np.array([0.0, off]), np.zeros(2)), True,
+                            (0.0, 0.0))
+        if step.done:
+            break
+    result = trial.result
+    assert result.visited == 3
+    assert all(m <= 0.04 for m in result.waypoint_mse_cm2)
+    assert result.duration_s == pytest.approx(3 * 1.3, abs=0.3)
+
+
 def test_rejection_metrics():
     from stewart_cli.experiments.disturb import rejection_metrics
 

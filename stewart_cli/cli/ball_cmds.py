@@ -99,8 +99,9 @@ def trace(
              "(paper: 8 s).")] = None,
     advance: Annotated[str, typer.Option(
         "--advance", metavar="time|reached",
-        help="Next waypoint after the dwell (time, the paper's), or once the object has stayed "
-             "within control.toml's reached tolerance for its hold time (reached).")] = "time",
+        help="Next waypoint after the dwell (time, the paper's), or once the RMS distance over "
+             "the last quarter of the stay (at least the hold time) is within control.toml's "
+             "reached tolerance (reached).")] = "time",
     plot: PlotFlag = None,
     yes: YesFlag = False,
     json: JsonFlag = False,

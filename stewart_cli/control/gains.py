@@ -40,8 +40,8 @@ class ObjectControl:
     max_tilt: float  # rad, limit on the commanded roll and pitch
     hold_lost_s: float  # s: a stale or missing measurement holds the last tilt this long ...
     lost_s: float  # s: ... then the plate levels; lost this long and the run stops (exit 5)
-    reached_tolerance: float  # m: `--advance reached` waypoint radius
-    reached_hold_s: float  # s: time within reached_tolerance before the next waypoint
+    reached_tolerance: float  # m: `--advance reached`: RMS distance over the stay's scored window
+    reached_hold_s: float  # s: ... the shortest window judged
     settle_tolerance: float  # m: a trial starts once the object rests this close to its start
     settle_hold_s: float  # s: ... for this long
     # s: time constant of a first-order low-pass on the commanded slopes (0: none), so the

@@ -2,8 +2,13 @@
 
 A trial (:class:`TraceTrial`) first drives the object to its segment's first waypoint and waits
 until it rests there (the settle), then visits the waypoints in order: with ``advance="time"``
-each for the segment's dwell (the paper's 8 s), with ``"reached"`` until the object has stayed
-within ``reached_tolerance`` for ``reached_hold_s`` (at most the dwell).
+each for the segment's dwell (the paper's 8 s); with ``"reached"`` until the waypoint is
+reached at the accuracy the metric asks (at most the dwell): the root-mean-square distance over
+the stay's last quarter (at least ``reached_hold_s``) is within ``reached_tolerance``. That
+window is the one the metric scores, so a waypoint left early scores at most the tolerance
+squared; a criterion on the distance alone (within the tolerance for a hold time) leaves as the
+object crosses into the circle and scores its approach (on the twin: 0.062 cm2 at 2.5 mm, where
+``time`` scores 0.039).
 
 The metric (paper: MSE 0.085 cm2 over its 50 trials): for each waypoint, the mean squared
 distance between the measured object and the waypoint over the last quarter of the time spent
@@ -13,6 +18,8 @@ mean over their trials. On the twin the same is computed from the true position.
 
 from __future__ import annotations
 
+import bisect
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Literal
@@ -81,19 +88,28 @@ def _mean(values: tuple[float | None, ...] | list[float | None]) -> float | None
 
 
 class _Waypoint:
-    """The samples taken at one waypoint: (t, squared distance measured, and true)."""
+    """The samples taken at one waypoint: (t, squared distance measured, and true), with the
+    running sum of the measured ones so any trailing window's mean costs a bisection."""
 
     def __init__(self, target: np.ndarray, t0: float):
         self.target = target
         self.t0 = t0
         self.samples: list[tuple[float, float, float]] = []
-        self.within_since: float | None = None
+        self._times: list[float] = []
+        self._summed = [0.0]  # _summed[i]: sum of the first i measured squared distances
 
-    def add(self, t: float, measured: np.ndarray, true: np.ndarray | None) -> float:
+    def add(self, t: float, measured: np.ndarray, true: np.ndarray | None) -> None:
         d2 = float(np.sum((measured - self.target) ** 2))
         true_d2 = float(np.sum((true - self.target) ** 2)) if true is not None else np.nan
         self.samples.append((t, d2, true_d2))
-        return d2
+        self._times.append(t)
+        self._summed.append(self._summed[-1] + d2)
+
+    def mean_d2_since(self, since: float) -> float:
+        """Mean squared measured distance (m2) of the samples taken at or after ``since``."""
+        first = bisect.bisect_left(self._times, since)
+        count = len(self._times) - first
+        return (self._summed[-1] - self._summed[first]) / count if count else math.inf
 
     def scores(self, t_end: float) -> tuple[float | None, float | None]:
         """(measured, true) MSE in cm2 over the last quarter of the stay."""
@@ -185,12 +201,8 @@ class TraceTrial:
         if new and measurement is not None:
             assert self._truth is not None
             true = self._truth.position()
-            d2 = current.add(t, measurement.position, true)
+            current.add(t, measurement.position, true)
             self._log.add(t, measurement.position, true)
-            if d2 > self.control.reached_tolerance ** 2:
-                current.within_since = None
-            elif current.within_since is None:
-                current.within_since = t
         if self._leave(t, current):
             self._scores.append(current.scores(t))
             if self._index + 1 >= len(waypoints):
@@ -203,8 +215,11 @@ class TraceTrial:
     def _leave(self, t: float, current: _Waypoint) -> bool:
         if t - current.t0 >= self.dwell_s - 1e-9:
             return True
-        return (self.advance == "reached" and current.within_since is not None
-                and t - current.within_since >= self.control.reached_hold_s)
+        if self.advance != "reached":
+            return False
+        window = max(self.control.reached_hold_s, SCORED_FRACTION * (t - current.t0))
+        return (t - current.t0 >= window
+                and current.mean_d2_since(t - window) <= self.control.reached_tolerance ** 2)
 
     def _next(self, t: float, events: tuple[dict[str, Any], ...] = ()) -> TaskStep:
         self._index += 1
