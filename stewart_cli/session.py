@@ -30,6 +30,7 @@ if TYPE_CHECKING:
     from stewart_cli.dynamixel.driver import DynamixelBus
     from stewart_cli.kinematics.rigid import RigidKinematics
     from stewart_cli.platform.shared_state import FileLatch
+    from stewart_cli.sim.params import SimConfig
 
 BACKENDS = ("sim", "hardware")
 SIM_CAMERAS = ("fast", "render")
@@ -229,8 +230,8 @@ def open_platform(name: str, config: PlatformConfig, options: SessionOptions,
                 files, "the digital twin's statics",
                 "[plate] masses and inertias, [strut] stiffnesses and the strut length map"):
             platform = SimPlatform(config, sim_config, seed=options.seed,
-                                   realtime=options.realtime, observation=_sim_camera(options),
-                                   latch=latch)
+                                   realtime=options.realtime,
+                                   observation=_sim_camera(options, sim_config), latch=latch)
             if not platform.true_pose.is_finite():
                 raise FloatingPointError("the plate's rest pose is not finite")
         return platform
@@ -268,12 +269,20 @@ def numerical_failure_is_config_error(files: object, model: str, check: str) -> 
                           ) from None
 
 
-def _sim_camera(options: SessionOptions):  # noqa: ANN202 - an ObservationModel, imported lazily
-    """None (the twin's fast model) or the rendered camera through the real pipeline."""
+def _sim_camera(options: SessionOptions, sim: SimConfig):  # noqa: ANN202 - ObservationModel
+    """The twin's camera: the fast measurement model, blind where the pipeline is (beyond
+    camera.toml's ball_area_radius_mm, when the folder has one), or rendered frames through the
+    real pipeline."""
+    from stewart_cli.perception.camera_config import CAMERA_FILE, load_camera_config
+
+    camera_path = options.calibration_dir / CAMERA_FILE
     if options.sim_camera == "fast":
-        return None
+        from stewart_cli.sim.fast_observation import FastObservation
+
+        reach = (load_camera_config(options.calibration_dir).ball_area_radius
+                 if camera_path.exists() else None)
+        return FastObservation(sim.camera, options.seed, reach)
     if options.sim_camera == "render":
-        from stewart_cli.perception.camera_config import load_camera_config
         from stewart_cli.sim.render_observation import RenderedObservation
 
         return RenderedObservation(load_camera_config(options.calibration_dir), options.seed)

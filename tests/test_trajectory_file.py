@@ -184,7 +184,7 @@ def test_config_check_summarizes_a_trajectory():
     (h,) = summary["segments"]
     assert h["duration_s"] == h["waypoints"] * 8.0 == summary["duration_s"]
     assert summary["usable_radius_mm"] == 135.0
-    assert math.isclose(h["max_radius_mm"], math.hypot(70.0, 110.0), rel_tol=1e-5)
+    assert math.isclose(h["max_radius_mm"], math.hypot(60.0, 110.0), rel_tol=1e-5)
     human = stewart(["--calibration", str(CALIBRATION), "config", "check", "--trajectory",
                      str(path)])
     assert human.code == 0 and "10 segments" in " ".join(human.stdout.split())
@@ -234,12 +234,13 @@ def test_every_letter_is_22_cm_high_centred_reachable_and_evenly_spaced(file):
         where = f"{file} {segment.name}"
         assert 24 <= len(mm) <= 44, where
         assert np.ptp(mm[:, 1]) == pytest.approx(220.0, abs=0.15), where
-        assert np.ptp(mm[:, 0]) <= 150.0 + 0.15, where
+        assert np.ptp(mm[:, 0]) <= 130.0, where
         centre = (mm.min(axis=0) + mm.max(axis=0)) / 2.0
         np.testing.assert_allclose(centre, 0.0, atol=0.1, err_msg=where)
-        assert np.linalg.norm(mm, axis=1).max() <= 135.0, where
+        # corners within 128 mm: a puck overshooting one stays inside the tracker's 140 mm
+        assert np.linalg.norm(mm, axis=1).max() <= 128.0, where
         steps = np.linalg.norm(np.diff(mm, axis=0), axis=1)  # one continuous path: no jumps
-        assert steps.min() >= 15.0 and steps.max() <= 25.0, (where, steps.min(), steps.max())
+        assert steps.min() >= 14.0 and steps.max() <= 25.0, (where, steps.min(), steps.max())
         assert segment.dwell_s == 8.0
 
 

@@ -201,6 +201,28 @@ def test_fast_observation_publishes_averaged_ball_at_45_hz_with_latency():
         assert observation.ball_velocity[1] == pytest.approx(0.0, abs=5 * slope_sigma)
 
 
+def test_fast_observation_is_blind_beyond_the_trackers_reach(tmp_path):
+    """A ball rolling outwards along x is seen until its centre passes the reach (camera.toml's
+    ball_area_radius_mm, through the session) and not after, as the pipeline would lose it."""
+    params = CameraParams()
+    model = FastObservation(params, seed=0, reach=0.14)
+    seen = []
+    for frame in range(90):
+        stamp = frame / params.frame_rate_hz
+        x = 0.12 + 0.04 * stamp  # crosses 0.14 m at 0.5 s
+        model.update(Truth(stamp, Pose(z=0.27), np.array([x, 0.0]), 0.019, "ball"))
+        latest = model.latest()
+        if frame >= params.latency_frames and (not seen or latest.stamp > seen[-1][0]):
+            seen.append((latest.stamp, latest.ball is not None))
+    seen = [(0.12 + 0.04 * stamp, visible) for stamp, visible in seen]
+    assert len(seen) >= 40
+    assert all(s for x, s in seen if x < 0.139) and not any(s for x, s in seen if x > 0.141)
+    # The session's fast camera takes its reach from the calibration folder's camera.toml.
+    with open_platform("sim", platform_config(), SessionOptions(calibration_dir=CALIBRATION)
+                       ) as platform:
+        assert platform._observation.reach == pytest.approx(0.14)
+
+
 def test_twin_accepts_any_observation_model_and_calls_it_at_90_hz():
     class Counting:
         def __init__(self) -> None:

@@ -4,13 +4,13 @@ Run ``python trajectories/make_letters.py`` after changing a stroke; tests/test_
 checks that the files are exactly what this script writes and that every letter keeps the rules
 below.
 
-Each letter is one continuous path (a puck cannot lift off the plate the way a pen does: where
-a pen would lift, the path goes back over a stroke it has drawn, e.g. E's bars), drawn in a box
-LETTER_HEIGHT_MM high and at most MAX_WIDTH_MM wide, then centred on the plate on its own: the
-letters are traced one after another, each spanning the plate. A path is a list of pieces: a
-straight line to a corner, or an elliptic arc. Corners and arc ends are kept as waypoints; each
-piece is cut into equal steps of about STEP_MM, the step chosen per letter so that a letter has
-MIN_WAYPOINTS to MAX_WAYPOINTS waypoints (the issue's 24 to 44).
+Each letter is one continuous path (a puck cannot lift off the plate the way a pen does: where a pen
+would lift, the path goes back over a stroke it has drawn, e.g. E's bars), drawn in a box
+LETTER_HEIGHT_MM high and at most MAX_WIDTH_MM wide, narrowed by WIDTH_SCALE, then centred on the
+plate on its own: the letters are traced one after another, each spanning the plate. A path is a
+list of pieces: a straight line to a corner, or an elliptic arc. Corners and arc ends are kept as
+waypoints; each piece is cut into equal steps of about STEP_MM, the step chosen per letter so that a
+letter has MIN_WAYPOINTS to MAX_WAYPOINTS waypoints (the issue's 24 to 44).
 """
 
 from __future__ import annotations
@@ -24,7 +24,11 @@ import numpy as np
 
 LETTER_HEIGHT_MM = 220.0  # the paper's letters are 22 cm high
 HALF_H = LETTER_HEIGHT_MM / 2.0
-MAX_WIDTH_MM = 150.0  # keeps a letter's corners within 135 mm of the centre (sqrt(110^2+75^2))
+MAX_WIDTH_MM = 150.0  # the widest letter as drawn (W)
+# Letters are drawn up to 15 cm wide, then narrowed by this: the corners then lie within 128 mm
+# of the centre (sqrt(110^2 + 64^2)), so the 6-10 mm a puck overshoots a corner by stays inside
+# the tracker's 140 mm (drawn 15 cm wide, W's corners at 133 mm sent the puck to 141 mm).
+WIDTH_SCALE = 6.0 / 7.0
 STEP_MM = 20.0  # preferred spacing of waypoints along the path
 MIN_WAYPOINTS, MAX_WAYPOINTS = 24, 44
 DENSE_ARC_POINTS = 400  # an arc is measured along this many chords before it is cut
@@ -118,12 +122,20 @@ def _arc_points(arc: Arc, start_deg: float, end_deg: float, step: float) -> np.n
     return np.c_[np.interp(at, along, dense[:, 0]), np.interp(at, along, dense[:, 1])]
 
 
+def narrowed(piece: Piece) -> Piece:
+    """The piece with its x coordinates scaled by WIDTH_SCALE (before it is cut into steps)."""
+    if isinstance(piece, Line):
+        return Line((piece.to[0] * WIDTH_SCALE, piece.to[1]))
+    return Arc((piece.centre[0] * WIDTH_SCALE, piece.centre[1]), piece.rx * WIDTH_SCALE, piece.ry,
+               piece.start_deg, piece.end_deg)
+
+
 def path(letter: str, step: float) -> np.ndarray:
     """(N, 2) mm: the letter's waypoints, its bounding box centred on the origin."""
     start, pieces = LETTERS[letter]
-    points = [np.asarray(start, dtype=float)[None, :]]
+    points = [np.array([start[0] * WIDTH_SCALE, start[1]])[None, :]]
     for piece in pieces:
-        points.append(piece_points(points[-1][-1], piece, step))
+        points.append(piece_points(points[-1][-1], narrowed(piece), step))
     waypoints = np.concatenate(points)
     return waypoints - (waypoints.min(axis=0) + waypoints.max(axis=0)) / 2.0
 

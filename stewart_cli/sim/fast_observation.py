@@ -6,11 +6,13 @@ BallFilter` (the 4-sample moving average, and the velocity fitted through the sa
 every second frame is published (45 Hz), and a published observation becomes visible
 ``latency_frames`` frames after its capture (detection and transport time). Latency is counted
 in frames because the ObservationModel protocol has no clock of its own: ``update`` is its only
-notion of time.
+notion of time. Like the pipeline (camera.toml ``ball_area_radius_mm``), it sees no ball whose
+centre is beyond ``reach`` from the plate centre.
 """
 
 from __future__ import annotations
 
+import math
 from collections import deque
 
 import numpy as np
@@ -27,8 +29,9 @@ NOISE_BLOCK = 64  # frames of measurement noise drawn per generator call
 class FastObservation:
     """:class:`~stewart_cli.sim.observation.ObservationModel` with noise, averaging, latency."""
 
-    def __init__(self, params: CameraParams, seed: int = 0):
+    def __init__(self, params: CameraParams, seed: int = 0, reach: float | None = None):
         self.params = params
+        self.reach = reach  # m: no ball is seen whose centre is farther from the plate centre
         self._rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(2)[1])
         self._frames = 0
         self._filter = BallFilter(params.moving_average)
@@ -55,6 +58,9 @@ class FastObservation:
         measured = Pose(pose.x + noise[0], pose.y + noise[1], pose.z + noise[2],
                         pose.roll + noise[3], pose.pitch + noise[4], pose.yaw + noise[5])
         ball = truth.ball
+        if ball is not None and self.reach is not None and math.hypot(ball[0], ball[1]) > (
+                self.reach):
+            ball = None
         self._filter.add(truth.stamp, None if ball is None else
                          (float(ball[0]) + noise[6], float(ball[1]) + noise[7]))
         if frame % p.publish_every == 0:
