@@ -285,6 +285,7 @@ def _sim_camera(options: SessionOptions, sim: SimConfig):  # noqa: ANN202 - Obse
     if options.sim_camera == "render":
         from stewart_cli.sim.render_observation import RenderedObservation
 
-        return RenderedObservation(load_camera_config(options.calibration_dir), options.seed)
+        return RenderedObservation(load_camera_config(options.calibration_dir), options.seed,
+                                   latency_frames=sim.camera.latency_frames)
     raise BackendError(f"unknown sim camera {options.sim_camera!r}; choose one of "
                        f"{', '.join(SIM_CAMERAS)}")

@@ -45,3 +45,22 @@ def test_session_option_selects_the_camera():
         with Session(options) as session:
             session.platform.clock.sleep_until(0.03)
             assert (session.platform.observe().frame is not None) is has_frames
+
+
+def test_the_rendered_camera_delivers_its_observations_late_as_the_fast_one_does():
+    """The session gives the rendered camera sim.toml's capture-to-publication latency: each
+    observation reaches the controller two frames after its capture, as the fast model's do."""
+    options = SessionOptions(calibration_dir=CALIBRATION, sim_camera="render")
+    with Session(options) as session:
+        sim = session.platform
+        latency = sim.sim_config.camera.latency_frames
+        assert latency == 2
+        lags = []
+        for frame in range(4, 12):
+            sim.clock.sleep_until(frame / 90.0 + 1e-4)
+            observation = sim.observe()
+            lags.append(round((frame / 90.0 - observation.stamp) * 90.0))
+    # published every second frame and visible `latency` frames later (a frame is drawn at the
+    # first physics step after its instant, so one more frame may be pending): without the
+    # transport the lag would start at 0
+    assert min(lags) == latency and max(lags) <= latency + 2

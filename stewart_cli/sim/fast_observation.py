@@ -13,14 +13,13 @@ centre is beyond ``reach`` from the plate centre.
 from __future__ import annotations
 
 import math
-from collections import deque
 
 import numpy as np
 
 from stewart_cli.geometry import Pose
 from stewart_cli.perception.ball_filter import BallFilter
 from stewart_cli.platform.types import Observation
-from stewart_cli.sim.observation import Truth
+from stewart_cli.sim.observation import Transport, Truth
 from stewart_cli.sim.params import CameraParams
 
 NOISE_BLOCK = 64  # frames of measurement noise drawn per generator call
@@ -37,8 +36,7 @@ class FastObservation:
         self._filter = BallFilter(params.moving_average)
         self._noise_scale = np.array([params.pose_noise_m] * 3 + [params.pose_noise_rad] * 3
                                      + [params.ball_noise_m] * 2)
-        self._in_flight: deque[tuple[int, Observation]] = deque()
-        self._latest = Observation(stamp=0.0, plate_pose=None)
+        self._transport = Transport(params.latency_frames)
         self._noise: list[list[float]] = []
 
     def _next_noise(self) -> list[float]:
@@ -63,13 +61,12 @@ class FastObservation:
             ball = None
         self._filter.add(truth.stamp, None if ball is None else
                          (float(ball[0]) + noise[6], float(ball[1]) + noise[7]))
+        published = None
         if frame % p.publish_every == 0:
             published = Observation(stamp=truth.stamp, plate_pose=measured,
                                     ball=self._filter.position(),
                                     ball_velocity=self._filter.velocity())
-            self._in_flight.append((frame + p.latency_frames, published))
-        while self._in_flight and self._in_flight[0][0] <= frame:
-            self._latest = self._in_flight.popleft()[1]
+        self._transport.frame(published)
 
     def latest(self) -> Observation:
-        return self._latest
+        return self._transport.latest

@@ -8,6 +8,7 @@ a 1280x720 frame, run the real AprilTag and ball pipeline on it).
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -36,3 +37,23 @@ class ObservationModel(Protocol):
     def latest(self) -> Observation:
         """The most recently *published* observation (its stamp is the frame's capture time)."""
         ...
+
+
+class Transport:
+    """Capture-to-publication latency in frames: an observation published at frame k becomes
+    visible at frame k + ``latency_frames`` (detection and transport time on the real camera).
+    Counted in frames because an ObservationModel has no clock: ``update`` is its only time."""
+
+    def __init__(self, latency_frames: int):
+        self.latency_frames = latency_frames
+        self._frame = -1
+        self._in_flight: deque[tuple[int, Observation]] = deque()
+        self.latest = Observation(stamp=0.0, plate_pose=None)
+
+    def frame(self, published: Observation | None = None) -> None:
+        """One camera frame: ``published`` (if any) leaves now; whatever is due arrives."""
+        self._frame += 1
+        if published is not None:
+            self._in_flight.append((self._frame + self.latency_frames, published))
+        while self._in_flight and self._in_flight[0][0] <= self._frame:
+            self.latest = self._in_flight.popleft()[1]
