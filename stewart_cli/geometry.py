@@ -17,7 +17,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 EULER_SEQUENCE = "xyz"  # scipy lowercase = extrinsic: R = Rz(yaw) Ry(pitch) Rx(roll)
 POSE_FIELDS_MM_DEG = ("x_mm", "y_mm", "z_mm", "roll_deg", "pitch_deg", "yaw_deg")
@@ -60,6 +59,10 @@ class Pose:
 
     @classmethod
     def from_matrix(cls, transform: np.ndarray) -> Pose:
+        # Imported here: scipy.spatial costs 0.25 s to import, a twentieth of tracing a letter
+        # on the twin, and nothing else on that path needs it.
+        from scipy.spatial.transform import Rotation
+
         roll, pitch, yaw = Rotation.from_matrix(transform[:3, :3]).as_euler(EULER_SEQUENCE)
         x, y, z = transform[:3, 3]
         return cls(float(x), float(y), float(z), float(roll), float(pitch), float(yaw))

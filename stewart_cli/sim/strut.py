@@ -111,16 +111,24 @@ class StrutSet:
     def hysteresis_step(self, z: np.ndarray, total: np.ndarray) -> np.ndarray:
         """Bouc-Wen (n = 1, A = 1) over a strain increment ``total``, in explicit sub-steps
         small enough for the update (beta * sub-step well below 1):
-        dz = de - beta |de| z - gamma de |z| per sub-step (rate independent)."""
+        dz = de - beta |de| z - gamma de |z| per sub-step (rate independent).
+
+        Runs on Python floats, strut by strut (the twin calls it once per chunk on six
+        struts): the same IEEE operations as on arrays, without five numpy calls per
+        sub-step."""
         p = self.params
-        size = np.abs(total)
-        substeps = 1 + int(size.max() / HYSTERESIS_STEP)
-        increment = total / substeps if substeps > 1 else total
-        decay = 1.0 - (p.hysteresis_beta / substeps) * size
-        spread = p.hysteresis_gamma * increment
-        for _ in range(substeps):
-            z = decay * z + increment - spread * np.abs(z)
-        return z
+        totals = total.tolist()
+        substeps = 1 + int(max(map(abs, totals)) / HYSTERESIS_STEP)
+        beta = p.hysteresis_beta / substeps
+        gamma = p.hysteresis_gamma
+        out = []
+        for state, strain in zip(z.tolist(), totals, strict=True):
+            increment = strain / substeps if substeps > 1 else strain
+            decay, spread = 1.0 - beta * abs(strain), gamma * increment
+            for _ in range(substeps):
+                state = decay * state + increment - spread * abs(state)
+            out.append(state)
+        return np.array(out)
 
     # ------------------------------------------------------------------ evaluation
     def evaluate(
