@@ -34,6 +34,23 @@ def random_system(rng: np.random.Generator, states: int, n_var: int, n_const: in
     return DiscreteSystem(a, b, STEPS, maps, n_const=n_const, final=final)
 
 
+def step_by_step(system: DiscreteSystem, initial: np.ndarray, const: np.ndarray,
+                 varying: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The recursion the stacked map stands for, one step at a time: outputs per step and
+    the final outputs."""
+    nv = system.n_var
+    b_var, b_const = system.b[:, :nv], system.b[:, nv:]
+    d_var, d_const = system.d[:, :nv], system.d[:, nv:]
+    state, out = initial, []
+    for u in varying:
+        following = system.a @ state + b_var @ u + b_const @ const
+        out.append(system.c_after @ following + system.c_before @ state + d_var @ u
+                   + d_const @ const)
+        state = following
+    f_state, f_const = system.final
+    return np.array(out), f_state @ state + f_const @ const
+
+
 @pytest.mark.parametrize("trailing", [(), (3,)])
 def test_the_stacked_map_of_every_chunk_length_equals_the_step_by_step_recursion(trailing):
     rng = np.random.default_rng(4)
@@ -42,7 +59,7 @@ def test_the_stacked_map_of_every_chunk_length_equals_the_step_by_step_recursion
         initial = rng.normal(size=(7, *trailing))
         const = rng.normal(size=(3, *trailing))
         varying = rng.normal(size=(n, 2, *trailing))
-        expected, expected_final = system._step_by_step(initial, const, varying)
+        expected, expected_final = step_by_step(system, initial, const, varying)
         vector = np.concatenate([initial, const, varying.reshape(n * 2, *trailing)])
         out, final = system.apply(vector, n)
         assert np.allclose(out, expected, rtol=1e-10, atol=1e-10), n
