@@ -6,8 +6,8 @@ linear map of the initial state, the inputs held for the whole chunk and the per
 ``outputs = M_n @ [x0; u_const; u_0; ...; u_{n-1}]``, one matrix product per chunk. A per-tick
 cost in numpy is dominated by call overhead (about a microsecond per call on these tiny arrays),
 so one product instead of a dozen small ones is what makes the twin run far faster than real
-time. The stacked matrix of an n-step chunk is built by running the recursion on maps instead
-of states (one product per step, about as much as stepping one chunk), so even a plate
+time. The pieces of the stacked matrices are built by running the recursion on maps instead of
+states (one small product per step, about what stepping one chunk costs), so even a plate
 linearisation that lives two chunks is run by products.
 
 The matrix exponential is a scaled-and-squared Taylor series in plain matrix products: SciPy's
@@ -18,6 +18,7 @@ a hundred times the arithmetic of these small matrices.
 from __future__ import annotations
 
 import numpy as np
+from numpy.lib.stride_tricks import as_strided
 
 TAYLOR_ORDER = 12
 MAX_CHUNK = 20  # physics steps per chunk: the twin's systems are stacked over this many
@@ -66,10 +67,9 @@ class DiscreteSystem:
         self.n_out = len(self.d)
         self.final = final or (np.zeros((0, len(a))), np.zeros((0, n_const)))
         self.max_steps = max_steps
-        # X_k, x[k] as a map of the stacked columns (x0, u_const, u_0 .. u_(max_steps - 1)):
-        # the recursion's prefix, extended as longer chunks are asked for.
-        width = self.states + n_const + max_steps * self.n_var
-        self._state_maps = [np.eye(self.states, width)]
+        # Cut into every n-step map (see _build): the outputs' rows on (x0, u_const) per step,
+        # the Markov parameters, and the final outputs' rows per step count.
+        self._pieces: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._by_steps: dict[int, np.ndarray] = {}
 
     def run(self, initial: np.ndarray, const: np.ndarray, varying: np.ndarray
@@ -91,30 +91,68 @@ class DiscreteSystem:
         split = n * self.n_out
         return out[:split].reshape(n, self.n_out, *vector.shape[1:]), out[split:]
 
-    def _matrix(self, n: int) -> np.ndarray:
-        """The n-step map: n steps' outputs, then the final outputs, as rows on the stacked
-        columns. Built from the state maps by the recursion itself, X_0 = [I | 0 | 0] and
-        X_(k+1) = A X_k + [0 | B_c | B_v in u_k's columns]: one product per step, so the
-        map costs about what stepping one chunk does (the Markov parameters and powers of A
-        of a closed-form stacking cost several times more in numpy calls)."""
-        ns, nv, nc = self.states, self.n_var, self.n_const
-        b_var, b_const = self.b[:, :nv], self.b[:, nv:]
-        maps = self._state_maps
-        while len(maps) <= n:
-            k = len(maps) - 1
-            following = self.a.dot(maps[k])
-            following[:, ns : ns + nc] += b_const
-            following[:, ns + nc + k * nv : ns + nc + (k + 1) * nv] = b_var  # A X_k has zeros
-            maps.append(following)
-        width = ns + nc + n * nv
-        states = np.array(maps[: n + 1])[:, :, :width]
-        steps = np.matmul(self.c_after, states[1:])
-        steps += np.matmul(self.c_before, states[:-1])
-        steps[:, :, ns : ns + nc] += self.d[:, nv:]
-        k = np.arange(n)[:, None]
-        steps[k, :, ns + nc + k * nv + np.arange(nv)] += self.d[:, :nv].T  # D_v on u_k
+    def _build(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The pieces of every n-step map, from the maps W_k = [A^k | S_k B_c | A^k B_v]
+        (S_k = A^0 + .. + A^(k-1)) of k = 0 .. max_steps, by doubling: W_m = A W_(m-1) +
+        [0 | B_c | 0], then W_(m+j) = A^m W_j + [0 | S_m B_c | 0] for all j < m in one product
+        (a small product costs about 2 us whatever its size, so 5 rounds instead of 20 steps).
+        Step k's outputs are (C_a W_(k+1) + C_b W_k) + [0 | D_c] on (x0, u_c) and the Markov
+        parameter G_(k-j) on u_j: G_0 = C_a B_v + D_v, G_m = C_a A^m B_v + C_b A^(m-1) B_v;
+        the final outputs after n steps are F W_n + [0 | G] on (x0, u_c) and F A^(n-1-j) B_v
+        on u_j. Returned as (steps, output, column) arrays: the outputs' (x0, u_c) rows, the
+        Markov parameters, and F W_k + [0 | G]."""
+        ns, nv, nc, steps = self.states, self.n_var, self.n_const, self.max_steps
+        width = ns + nc + nv
+        maps = np.zeros((ns, steps + 1, width))  # maps[:, k] = W_k, side by side
+        maps[:, 0, :ns] = np.eye(ns)
+        maps[:, 0, ns + nc :] = self.b[:, :nv]
+        b_const = self.b[:, nv:]
+        done = 1
+        while done <= steps:
+            latest = maps[:, done]
+            latest[:] = self.a.dot(maps[:, done - 1])
+            latest[:, ns : ns + nc] += b_const
+            count = min(done, steps + 1 - done)
+            if count > 1:
+                block = latest[:, :ns].dot(maps[:, 1:count].reshape(ns, (count - 1) * width))
+                maps[:, done + 1 : done + count] = block.reshape(ns, count - 1, width)
+                maps[:, done + 1 : done + count, ns : ns + nc] += latest[:, None, ns : ns + nc]
+            done += count
+        maps = np.ascontiguousarray(maps.transpose(1, 0, 2))  # matmul runs BLAS on these
+        after = np.matmul(self.c_after, maps)
+        rows = after[1:]
+        if self.c_before.any():  # the plate's outputs are all after the step
+            rows = rows + np.matmul(self.c_before, maps[:-1])
+        rows[:, :, ns : ns + nc] += self.d[:, nv:]
+        markov = np.empty((steps, self.n_out, nv))
+        markov[0] = after[0, :, ns + nc :] + self.d[:, :nv]
+        markov[1:] = rows[:-1, :, ns + nc :]
         f_state, f_const = self.final
-        final = f_state.dot(states[n])
-        final[:, ns : ns + nc] += f_const
-        return np.concatenate([steps.reshape(n * self.n_out, width), final])
+        seen = np.matmul(f_state, maps)
+        seen[:, :, ns : ns + nc] += f_const
+        return rows[:, :, : ns + nc], markov, seen
 
+    def _matrix(self, n: int) -> np.ndarray:
+        """The n-step map: n steps' outputs, then the final outputs. The per-step inputs' part
+        is block-Toeplitz, block (k, j) = G_(k-j) and zero above the diagonal: row k of
+        output o is a window, starting n - 1 - k blocks in, on the sequence G_(n-1) .. G_0
+        of that output's rows followed by zeros (one strided copy, not one per block)."""
+        if self._pieces is None:
+            self._pieces = self._build()
+        held, markov, seen = self._pieces
+        ns, nv, nc, no = self.states, self.n_var, self.n_const, self.n_out
+        n_final, width = len(self.final[0]), n * nv
+        matrix = np.empty((n * no + n_final, ns + nc + width))
+        steps = matrix[: n * no].reshape(n, no, -1)
+        steps[:, :, : ns + nc] = held[:n]
+        sequence = np.zeros((no, width + width - nv))
+        sequence[:, :width].reshape(no, n, nv)[:] = markov[n - 1 :: -1].transpose(1, 0, 2)
+        along_output, along_input = sequence.strides
+        steps[:, :, ns + nc :] = as_strided(sequence[:, width - nv :], shape=(n, no, width),
+                                            strides=(-nv * along_input, along_output,
+                                                     along_input), writeable=False)
+        final = matrix[n * no :]
+        final[:, : ns + nc] = seen[n, :, : ns + nc]
+        final[:, ns + nc :].reshape(n_final, n, nv)[:] = seen[n - 1 :: -1, :, ns + nc :].transpose(
+            1, 0, 2)
+        return matrix
