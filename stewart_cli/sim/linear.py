@@ -54,8 +54,7 @@ class DiscreteSystem:
     at every step and through ``final`` = (F, G): f = F x[n] + G u_const once, at the end.
 
     The input is u = (varying, const): the first ``nu - n_const`` entries change every step,
-    the last ``n_const`` are held over a whole chunk. ``run`` handles m systems side by side
-    (trailing axis of every argument).
+    the last ``n_const`` are held over a whole chunk.
     """
 
     def __init__(self, a: np.ndarray, b: np.ndarray, max_steps: int,
@@ -72,18 +71,10 @@ class DiscreteSystem:
         self._pieces: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._by_steps: dict[int, np.ndarray] = {}
 
-    def run(self, initial: np.ndarray, const: np.ndarray, varying: np.ndarray
-            ) -> tuple[np.ndarray, np.ndarray]:
-        """Outputs of each of the n = len(varying) <= max_steps steps, (n, n_out[, m]), and
-        the final outputs after the last step, (n_final[, m])."""
-        n = len(varying)
-        return self.apply(np.concatenate([initial, const,
-                                          varying.reshape(n * self.n_var, *varying.shape[2:])]),
-                          n)
-
     def apply(self, vector: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
-        """``run`` on the stacked columns (x0, u_const, u_0 .. u_{n-1}) as one vector (or one
-        (columns, m) array): for callers that assemble it in one concatenation."""
+        """Outputs of each of the n <= max_steps steps, (n, n_out[, m]), and the final outputs
+        after the last step, (n_final[, m]), from the stacked columns (x0, u_const, u_0 ..
+        u_{n-1}) as one vector (or one (columns, m) array: m systems side by side)."""
         matrix = self._by_steps.get(n)
         if matrix is None:
             matrix = self._by_steps[n] = self._matrix(n)

@@ -312,8 +312,9 @@ class PlateDynamics:
             self.linearise(joints[0])
         held = self.held_inputs()
         varying = joints - self.q0
-        motion = self.system.run(np.concatenate([self.pose - self.x0, self.rate]), held,
-                                 varying)[0]  # (n, 18): pose deviation, rate, acceleration
+        motion = self.system.apply(np.concatenate([self.pose - self.x0, self.rate, held,
+                                                   varying.ravel()]), len(joints))[0]
+        # motion: (n, 18) pose deviation, rate, acceleration
         end = motion[-1]
         deviation = np.concatenate([end[:6], varying[-1], held[:6]])
         motion[:, :6] += self.x0

@@ -96,27 +96,38 @@ class ServoBank:
         ``switch`` = (k, goal): the goal register takes ``goal`` (quantised) at the start of
         step k.
         """
-        track = self.track(steps, switch)
+        # The linear run's columns in one array: x0 (angles, velocities), the held load, then
+        # the reference track in place (no concatenation).
+        columns = np.empty((steps + 4, 6))
+        columns[0], columns[1], columns[2] = self.angles, self.velocities, load_torque
+        track = columns[3:]
+        self._fill_track(track, switch)
         held = track[:-1]
-        out, _ = self._system.run(np.array((self.angles, self.velocities)), load_torque[None],
-                                  held[:, None])
-        angles, velocities, effort = out[:, 0], out[:, 1], out[:, 2]
-        bound = self.saturated(out[:, 2:].reshape(steps, 12))
+        out, _ = self._system.apply(columns[:-1], steps)
+        angles, effort = out[:, 0], out[:, 2]
+        velocity = out[-1, 1]
+        bound = self.saturated(out[:, 2:].reshape(steps, 12), precheck=not self.clipped)
         self.clipped = bound is not None
         if bound is not None:
-            self._replace_bound(bound, held, load_torque, angles, velocities, effort)
+            self._replace_bound(bound, held, load_torque, angles, velocity, effort)
         if not self.all_on:
             off = ~self.torque_on
             angles[:, off] = self.angles[off]
-            velocities[:, off] = 0.0
+            velocity[off] = 0.0
             effort[:, off] = 0.0
-        self.finish(track, angles, velocities[-1], effort)
+        self.finish(track, angles, velocity, effort)
         return angles
 
     def track(self, steps: int, switch: tuple[int, np.ndarray] | None) -> np.ndarray:
         """Profile reference for a chunk, row k during step k (row ``steps``: after it); takes
         the switched goal, a register value (quantised)."""
         track = np.empty((steps + 1, 6))
+        self._fill_track(track, switch)
+        return track
+
+    def _fill_track(self, track: np.ndarray, switch: tuple[int, np.ndarray] | None) -> None:
+        """``track`` for a chunk of len(track) - 1 steps, filled in place."""
+        steps = len(track) - 1
         track[0] = self.reference
         if switch is None or switch[0] >= steps:
             self._profile(track, 0, steps)
@@ -126,7 +137,6 @@ class ServoBank:
                 self._profile(track, 0, k)
             self.goal = goal
             self._profile(track, k, steps)
-        return track
 
     def run_explicit(self, track: np.ndarray, load_torque: np.ndarray, bound: np.ndarray,
                      angles: np.ndarray, velocity: np.ndarray, effort: np.ndarray) -> np.ndarray:
@@ -134,58 +144,60 @@ class ServoBank:
         on) bound the motor curve for the ``bound`` servos: those are re-run with the torque
         clipped at every step; the others keep the linear run, which is theirs alone (a servo
         sees only its own reference and its held load)."""
-        velocities = np.empty_like(angles)
-        velocities[-1] = velocity
-        self._replace_bound(bound, track[:-1], load_torque, angles, velocities, effort)
-        self.finish(track, angles, velocities[-1], effort)
+        velocity = velocity.copy()
+        self._replace_bound(bound, track[:-1], load_torque, angles, velocity, effort)
+        self.finish(track, angles, velocity, effort)
         return angles
 
     def _replace_bound(self, bound: np.ndarray, held: np.ndarray, load: np.ndarray,
-                       angles: np.ndarray, velocities: np.ndarray, effort: np.ndarray) -> None:
-        """Overwrite the ``bound`` servos' columns with explicit 1 ms steps whose torque is
-        clipped to the motor curve (see ``saturated``). The servos are independent here (the
-        load torque is held over the chunk), so each runs as a loop over Python floats: the
-        same IEEE arithmetic as an array version at a fraction of its per-call cost, which is
-        what a large, torque-limited move spends its time on."""
+                       angles: np.ndarray, velocity: np.ndarray, effort: np.ndarray) -> None:
+        """Overwrite the ``bound`` servos' columns of ``angles`` and ``effort`` (and their final
+        ``velocity``) with explicit 1 ms steps whose torque is clipped to the motor curve (see
+        ``saturated``). The servos are independent here (the load torque is held over the
+        chunk), so each runs as a loop over Python floats: the same IEEE arithmetic as an
+        array version at a fraction of its per-call cost, which is what a large,
+        torque-limited move spends its time on (a traced letter: 2.3 servos in 93 % of its
+        chunks). Only the final velocity is kept: nothing reads the others."""
         p = self.params
         inertia, dt, kp, kd = p.output_inertia_kg_m2, self.dt, self.kp, self.kd
         stall, no_load = p.stall_torque_nm, p.no_load_speed_rad_s
         start_angles, start_velocities, loads = (self.angles.tolist(),
                                                  self.velocities.tolist(), load.tolist())
         for i in np.flatnonzero(bound).tolist():
-            angle, velocity, torque = start_angles[i], start_velocities[i], loads[i]
-            angle_out, velocity_out, effort_out = [], [], []
+            angle, speed, torque = start_angles[i], start_velocities[i], loads[i]
+            angle_out, effort_out = [], []
             for reference in held[:, i].tolist():
-                push = kp * (reference - angle) - kd * velocity
+                push = kp * (reference - angle) - kd * speed
                 limit = stall
-                if push * velocity > 0.0:  # driving: the torque fades with speed
-                    fade = 1.0 - abs(velocity) / no_load
+                if push * speed > 0.0:  # driving: the torque fades with speed
+                    fade = 1.0 - abs(speed) / no_load
                     limit = stall * fade if fade > 0.0 else 0.0
                 if push > limit:
                     push = limit
                 elif push < -limit:
                     push = -limit
-                velocity = velocity + (push - torque) / inertia * dt
-                angle = angle + velocity * dt
+                speed = speed + (push - torque) / inertia * dt
+                angle = angle + speed * dt
                 angle_out.append(angle)
-                velocity_out.append(velocity)
                 effort_out.append(push)
-            angles[:, i], velocities[:, i], effort[:, i] = angle_out, velocity_out, effort_out
+            angles[:, i], effort[:, i], velocity[i] = angle_out, effort_out, speed
 
     def saturates(self, effort_and_velocity: np.ndarray) -> bool:
         """Whether the linear loop's effort exceeds the motor curve anywhere in a chunk."""
         return self.saturated(effort_and_velocity) is not None
 
-    def saturated(self, effort_and_velocity: np.ndarray) -> np.ndarray | None:
+    def saturated(self, effort_and_velocity: np.ndarray, precheck: bool = True
+                  ) -> np.ndarray | None:
         """Which servos' linear loop effort exceeds the motor curve somewhere in a chunk (a
         (6,) mask; None: none does), from (steps, 12) effort and velocity before each step. A
-        cheap pre-check first: the curve can only bind at high effort or high speed.
+        cheap pre-check first, unless the last chunk bound the curve (a large move binds it
+        for many chunks in a row): the curve can only bind at high effort or high speed.
 
         The curve binds where |e| > stall (1 - |v| / no_load) while driving (e v > 0: the
         torque fades with speed) and where |e| > stall while braking (against the motion);
         multiplied through by |e|, both are e^2 + (stall / no_load) max(e v, 0) > stall |e|,
         without a branch or a clip."""
-        if not (np.abs(effort_and_velocity) > self._saturation_check).any():
+        if precheck and not (np.abs(effort_and_velocity) > self._saturation_check).any():
             return None
         effort = effort_and_velocity[:, :6]
         driving = effort * effort_and_velocity[:, 6:]
