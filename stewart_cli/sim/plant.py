@@ -255,7 +255,8 @@ class PlateDynamics:
         offset = self.hysteresis - self.strain  # held fixed by the linear model
         q0 = np.asarray(joints, dtype=float).copy()
         # Row 0 the point, rows 1-6, 7-12, 13-18 one pose, joint, offset coordinate perturbed.
-        probes = np.tile(np.concatenate([x0, q0, offset]), (19, 1))
+        probes = np.empty((19, 18))
+        probes[:] = np.concatenate([x0, q0, offset])
         probes[1:] += PROBES
         wrench, state = plant.wrench(probes[:, :6], probes[:, 6:12], probes[:, 12:])
         w0 = wrench[0]

@@ -163,14 +163,15 @@ class ServoBank:
         stall, no_load = p.stall_torque_nm, p.no_load_speed_rad_s
         start_angles, start_velocities, loads = (self.angles.tolist(),
                                                  self.velocities.tolist(), load.tolist())
-        for i in np.flatnonzero(bound).tolist():
+        for i in bound.nonzero()[0].tolist():
             angle, speed, torque = start_angles[i], start_velocities[i], loads[i]
             angle_out, effort_out = [], []
+            keep_angle, keep_effort = angle_out.append, effort_out.append
             for reference in held[:, i].tolist():
                 push = kp * (reference - angle) - kd * speed
                 limit = stall
                 if push * speed > 0.0:  # driving: the torque fades with speed
-                    fade = 1.0 - abs(speed) / no_load
+                    fade = 1.0 - (speed if speed > 0.0 else -speed) / no_load
                     limit = stall * fade if fade > 0.0 else 0.0
                 if push > limit:
                     push = limit
@@ -178,8 +179,8 @@ class ServoBank:
                     push = -limit
                 speed = speed + (push - torque) / inertia * dt
                 angle = angle + speed * dt
-                angle_out.append(angle)
-                effort_out.append(push)
+                keep_angle(angle)
+                keep_effort(push)
             angles[:, i], effort[:, i], velocity[i] = angle_out, effort_out, speed
 
     def saturates(self, effort_and_velocity: np.ndarray) -> bool:

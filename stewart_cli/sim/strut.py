@@ -187,14 +187,14 @@ class StrutSet:
         bend = p.bending_stiffness_nm2 * softness * (
             p.bending_residual_fraction + (1.0 - p.bending_residual_fraction)
             * np.exp(-np.maximum(twist, 0.0) / p.bending_decay_rad))
-        th_b = _cross(u, np.broadcast_to(self.axes, u.shape))
+        th_b = _cross(u, self.axes)
         th_t = _cross(u, top_axes)
         scale = (bend / length)[..., None]
         m_b = scale * (self._bend_diag * th_b + self._bend_off * th_t)
         m_t = scale * (self._bend_diag * th_t + self._bend_off * th_b)
         energy = 0.5 * np.einsum("nki,nki->nk", m_b, th_b) + 0.5 * np.einsum(
             "nki,nki->nk", m_t, th_t)
-        g = _cross(np.broadcast_to(self.axes, u.shape), m_b) + _cross(top_axes, m_t)
+        g = _cross(self.axes, m_b) + _cross(top_axes, m_t)
         g_perp = g - u * np.einsum("nki,nki->nk", u, g)[..., None]
         grad_t = g_perp / length[..., None] + ((tension - energy / length)[..., None]) * u
 
@@ -224,7 +224,7 @@ def _quaternions(euler: np.ndarray) -> np.ndarray:
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Cross product over the last axis (np.cross is several times slower on small arrays)."""
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out = np.empty(np.broadcast(a, b).shape)  # np.broadcast_shapes is Python, 3 us a call
     out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
     out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
     out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
