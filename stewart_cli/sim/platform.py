@@ -208,9 +208,10 @@ class SimPlatform(Platform):
 
     def _advance_to(self, t: float) -> None:
         """Integrate up to time ``t``, one chunk at a time under the lock: a halt from another
-        thread lands between two chunks, never inside one."""
+        thread lands between two chunks, never inside one (a halt that waited for the lock
+        while the last chunk ran takes itself up once it has the lock)."""
         target = math.floor(t / self._dt + 1e-9)
-        while self._advance_chunk(target):
+        while self._step < target and self._advance_chunk(target):
             pass
         self._raise_unreported()
 
