@@ -13,8 +13,8 @@ numpy calls (which, not arithmetic, are what a 10 ms control tick costs).
 The separate path still runs whenever the pair is not linear: a servo with torque off, a chunk
 in which the motor curve binds (and the chunks after it until one does not), a payload or wear
 change, and the first FUSE_AFTER chunks after each re-linearisation of the plate (building the
-fused matrices costs about as much as 15 separate chunks, so only a long-lived linearisation,
-a small or slow motion, repays it).
+fused matrices costs about as much as 30 separate chunks of a small move, so only a
+long-lived linearisation, a small or slow motion, repays it).
 """
 
 from __future__ import annotations
@@ -36,9 +36,9 @@ VELOCITY, STRAIN, TESTS = slice(0, 6), slice(6, 12), slice(12, None)
 N_CONST = 13
 ONE = np.ones(1)
 # Chunks a plate linearisation runs without binding the motor curve before the fused map is
-# built for it: building costs about as much as 15 separate chunks, and a large motion
-# re-linearises every 10 or so (measured: teleoperation 29x -> 36x real time, small tilts
-# unchanged).
+# built for it: building costs about as much as 30 separate chunks of a small move (1.1 ms
+# against 33 us, 2026-12-24), and a large motion re-linearises every 10 or so (measured:
+# teleoperation 29x -> 36x real time, small tilts unchanged).
 FUSE_AFTER = 20
 
 
