@@ -255,7 +255,8 @@ class PlateDynamics:
         offset = self.hysteresis - self.strain  # held fixed by the linear model
         q0 = np.asarray(joints, dtype=float).copy()
         # Row 0 the point, rows 1-6, 7-12, 13-18 one pose, joint, offset coordinate perturbed.
-        probes = np.tile(np.concatenate([x0, q0, offset]), (19, 1))
+        probes = np.empty((19, 18))
+        probes[:] = np.concatenate([x0, q0, offset])
         probes[1:] += PROBES
         wrench, state = plant.wrench(probes[:, :6], probes[:, 6:12], probes[:, 12:])
         w0 = wrench[0]
@@ -312,8 +313,9 @@ class PlateDynamics:
             self.linearise(joints[0])
         held = self.held_inputs()
         varying = joints - self.q0
-        motion = self.system.run(np.concatenate([self.pose - self.x0, self.rate]), held,
-                                 varying)[0]  # (n, 18): pose deviation, rate, acceleration
+        motion = self.system.apply(np.concatenate([self.pose - self.x0, self.rate, held,
+                                                   varying.ravel()]), len(joints))[0]
+        # motion: (n, 18) pose deviation, rate, acceleration
         end = motion[-1]
         deviation = np.concatenate([end[:6], varying[-1], held[:6]])
         motion[:, :6] += self.x0
