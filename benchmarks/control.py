@@ -12,10 +12,13 @@ On the twin with its fast camera model (the measured noise), the gains in calibr
 - ``reached_speedup``: HELLO WORLD's tracing time with ``--advance time`` over ``--advance
   reached`` (one trial per letter; target >= 3), with both MSEs (the accuracy it keeps);
 - ``trace_realtime_factor``: simulated over wall seconds of the HELLO WORLD tracing (>= 100);
-- ``render_letter_mse_cm2``: one letter (``--render-letter``, H by default: it stays within
-  125 mm of the centre, where L's corners reach 130 mm and a settling puck can pass the
-  tracker's 140 mm), 4 s per waypoint, with ``--sim-camera render``, the real detector on rendered
-  frames in the loop (target <= 2x the fast camera's figure on the same letter,
+- ``latency_mse_cm2`` / ``latency_worst_ratio``: the render letter's first eight waypoints (4 s
+  each) on twins whose camera is a frame faster or slower than sim.toml's 2 frames (None: never
+  settled or lost); the ratio is the worst over the shipped latency's (target <= 2: a real
+  camera's latency is not known to the frame);
+- ``render_letter_mse_cm2``: one letter (``--render-letter``, H by default), 4 s per waypoint,
+  with ``--sim-camera render``, the real detector on rendered frames in the loop and sim.toml's
+  camera latency (target <= 2x the fast camera's figure on the same letter,
   ``render_reference_mse_cm2``); the rendered camera costs about 6 s of CPU per simulated
   second (90 frames drawn and detected), so this letter takes about 12 minutes.
 
@@ -29,12 +32,17 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
+import shutil
 import sys
+import tempfile
 import time
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
+
+import tomlkit
 
 from stewart_cli.control.control_file import load_control_config
 from stewart_cli.control.trajectory import Trajectory
@@ -43,26 +51,31 @@ from stewart_cli.errors import StewartError
 from stewart_cli.experiments.disturb import run_disturb
 from stewart_cli.experiments.trace import TraceResult, run_trace
 from stewart_cli.session import Session, SessionOptions
+from stewart_cli.sim.params import load_sim_config
 
 ROOT = Path(__file__).resolve().parents[1]
 RENDER_DWELL_S = 4.0  # s per waypoint with the rendered camera (its cost: the docstring)
+LATENCY_WAYPOINTS = 8  # of the render letter, 4 s each
 QUICK_RENDER_WAYPOINTS = 6
 CALIBRATION = ROOT / "calibration"
+CAMERA_LATENCY_FRAMES = load_sim_config(CALIBRATION / "sim.toml").camera.latency_frames
+LATENCIES = (CAMERA_LATENCY_FRAMES - 1, CAMERA_LATENCY_FRAMES, CAMERA_LATENCY_FRAMES + 1)
 TARGETS = {"hello_world_mse_cm2": ("<=", 0.04), "worst_letter_mse_cm2": ("<=", 0.08),
            "disturb_t95_max_s": ("<=", 5.0), "reached_speedup": (">=", 3.0),
-           "trace_realtime_factor": (">=", 100.0)}
+           "trace_realtime_factor": (">=", 100.0), "latency_worst_ratio": ("<=", 2.0)}
 
 
-def session(sim_camera: str = "fast") -> Session:
-    return Session(SessionOptions(calibration_dir=CALIBRATION, backend="sim",
+def session(sim_camera: str = "fast", calibration: Path = CALIBRATION) -> Session:
+    return Session(SessionOptions(calibration_dir=calibration, backend="sim",
                                   sim_camera=sim_camera))
 
 
 def trace(trajectory: Trajectory, trials: int, advance: str = "time",
-          sim_camera: str = "fast") -> tuple[TraceResult, float]:
+          sim_camera: str = "fast", calibration: Path = CALIBRATION
+          ) -> tuple[TraceResult, float]:
     """The trace and its wall seconds (on a fresh twin)."""
     control = load_control_config(CALIBRATION)
-    with session(sim_camera) as s:
+    with session(sim_camera, calibration) as s:
         kind = trajectory.object
         started = time.perf_counter()
         result = run_trace(s.platform, s.kinematics, trajectory, control.for_object(kind), kind,
@@ -73,6 +86,29 @@ def trace(trajectory: Trajectory, trials: int, advance: str = "time",
 def note(what: str) -> None:
     """A step done (stderr: the table and the JSON line stay the output)."""
     print(f"[{time.strftime('%H:%M:%S')}] {what}", file=sys.stderr, flush=True)
+
+
+def latency_check(letter: Trajectory) -> dict[str, float | None]:
+    """MSE (cm2) of ``letter`` on twins whose camera delivers its observations
+    :data:`LATENCIES` frames late, the rest of the calibration as shipped; None: the trial never
+    settled at its first waypoint or lost the puck. A real camera's latency is not known to the
+    frame, so gains that work only at the twin's own are not robust."""
+    out: dict[str, float | None] = {}
+    for frames in LATENCIES:
+        with tempfile.TemporaryDirectory() as folder:
+            calibration = Path(folder) / "calibration"
+            shutil.copytree(CALIBRATION, calibration)
+            sim = calibration / "sim.toml"
+            document = tomlkit.parse(sim.read_text(encoding="utf-8"))
+            document["camera"]["latency_frames"] = frames  # type: ignore[index]
+            sim.write_text(tomlkit.dumps(document), encoding="utf-8")
+            try:
+                result, _ = trace(letter, 1, calibration=calibration)
+            except StewartError:
+                out[str(frames)] = None
+            else:
+                out[str(frames)] = result.mse_cm2 if result.trials[0].settled else None
+    return out
 
 
 def tracing_s(result: TraceResult) -> float:
@@ -123,6 +159,15 @@ def main() -> None:
     note(f"disturb: t95 max {disturb.t95_max_s} s")
 
     letter = select_segments(hello, [args.render_letter]).segments[0]
+    short = replace(hello, segments=(replace(letter, waypoints=letter.waypoints[:LATENCY_WAYPOINTS],
+                                             dwell_s=RENDER_DWELL_S),))
+    by_latency = figures["latency_mse_cm2"] = latency_check(short)
+    shipped = by_latency[str(CAMERA_LATENCY_FRAMES)]
+    figures["latency_worst_ratio"] = (max(v / shipped for v in by_latency.values())
+                                      if shipped and None not in by_latency.values()
+                                      else math.inf)
+    note(f"latency: {by_latency}")
+
     waypoints = letter.waypoints[:QUICK_RENDER_WAYPOINTS] if args.quick else letter.waypoints
     first = replace(hello, segments=(replace(letter, waypoints=waypoints,
                                              dwell_s=RENDER_DWELL_S),))
