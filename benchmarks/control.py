@@ -19,8 +19,8 @@ On the twin with its fast camera model (the measured noise), the gains in calibr
 - ``render_letter_mse_cm2``: one letter (``--render-letter``, H by default), 4 s per waypoint,
   with ``--sim-camera render``, the real detector on rendered frames in the loop and sim.toml's
   camera latency (target <= 2x the fast camera's figure on the same letter,
-  ``render_reference_mse_cm2``); the rendered camera costs about 6 s of CPU per simulated
-  second (90 frames drawn and detected), so this letter takes about 12 minutes.
+  ``render_reference_mse_cm2``); the rendered camera costs about 4 s of CPU per simulated
+  second (90 frames drawn and detected), so this letter takes 12-14 minutes.
 
 Prints a table and one JSON line (last). Tens of minutes at the defaults; ``--quick`` runs one
 trial per letter and only the first six waypoints of the render letter, for a look.
