@@ -88,38 +88,39 @@ def _mean(values: tuple[float | None, ...] | list[float | None]) -> float | None
 
 
 class _Waypoint:
-    """The samples taken at one waypoint: (t, squared distance measured, and true), with the
-    running sum of the measured ones so any trailing window's mean costs a bisection."""
+    """The samples taken at one waypoint, as running sums of the squared distances (measured,
+    and true; NaN where there is no truth), so any trailing window's mean costs a bisection."""
 
     def __init__(self, target: np.ndarray, t0: float):
         self.target = target
         self.t0 = t0
-        self.samples: list[tuple[float, float, float]] = []
         self._times: list[float] = []
-        self._summed = [0.0]  # _summed[i]: sum of the first i measured squared distances
+        self._summed = [(0.0, 0.0)]  # [i]: sums over the first i samples (measured, true)
 
     def add(self, t: float, measured: np.ndarray, true: np.ndarray | None) -> None:
         d2 = float(np.sum((measured - self.target) ** 2))
-        true_d2 = float(np.sum((true - self.target) ** 2)) if true is not None else np.nan
-        self.samples.append((t, d2, true_d2))
+        true_d2 = float(np.sum((true - self.target) ** 2)) if true is not None else math.nan
+        measured_sum, true_sum = self._summed[-1]
         self._times.append(t)
-        self._summed.append(self._summed[-1] + d2)
+        self._summed.append((measured_sum + d2, true_sum + true_d2))
 
-    def mean_d2_since(self, since: float) -> float:
-        """Mean squared measured distance (m2) of the samples taken at or after ``since``."""
+    def mean_d2_since(self, since: float) -> tuple[float, float]:
+        """Mean squared (measured, true) distance (m2) of the samples taken at or after
+        ``since``; inf when there are none."""
         first = bisect.bisect_left(self._times, since)
         count = len(self._times) - first
-        return (self._summed[-1] - self._summed[first]) / count if count else math.inf
+        if not count:
+            return math.inf, math.inf
+        (measured_end, true_end), (measured_start, true_start) = (self._summed[-1],
+                                                                  self._summed[first])
+        return (measured_end - measured_start) / count, (true_end - true_start) / count
 
     def scores(self, t_end: float) -> tuple[float | None, float | None]:
         """(measured, true) MSE in cm2 over the last quarter of the stay."""
-        start = t_end - SCORED_FRACTION * (t_end - self.t0)
-        scored = np.array([s for s in self.samples if s[0] >= start]).reshape(-1, 3)
-        if not len(scored):
+        measured, true = self.mean_d2_since(t_end - SCORED_FRACTION * (t_end - self.t0))
+        if math.isinf(measured):
             return None, None
-        true = scored[:, 2]
-        return (float(np.mean(scored[:, 1])) * M2_TO_CM2,
-                float(np.mean(true)) * M2_TO_CM2 if np.isfinite(true).all() else None)
+        return measured * M2_TO_CM2, true * M2_TO_CM2 if math.isfinite(true) else None
 
 
 class TraceTrial:
@@ -219,7 +220,7 @@ class TraceTrial:
             return False
         window = max(self.control.reached_hold_s, SCORED_FRACTION * (t - current.t0))
         return (t - current.t0 >= window
-                and current.mean_d2_since(t - window) <= self.control.reached_tolerance ** 2)
+                and current.mean_d2_since(t - window)[0] <= self.control.reached_tolerance ** 2)
 
     def _next(self, t: float, events: tuple[dict[str, Any], ...] = ()) -> TaskStep:
         self._index += 1

@@ -62,10 +62,10 @@ class RigidFit:
         struts bend, and a fraction of a millimetre of strut length is tenths of a degree of
         yaw through the near-vertical struts); anchoring at the pose the platform spends its
         time in removes that there and shifts the rest of the range by the same offsets."""
-        needed_mm = measured_lengths(config, pose)[0] * 1e3
-        mapped_mm = (np.array(self.length_at_zero_mm)
-                     + np.array(self.mm_per_deg) * np.degrees(np.asarray(joints, dtype=float)))
-        shifted = np.array(self.length_at_zero_mm) + needed_mm - mapped_mm
+        mapped = self.apply(config)
+        short = measured_lengths(config, pose)[0] - (
+            mapped.length_at_zero + mapped.length_per_rad * np.asarray(joints, dtype=float))
+        shifted = np.array(self.length_at_zero_mm) + short * 1e3
         return RigidFit(tuple(float(v) for v in shifted), self.mm_per_deg, self.residual_rms_mm,
                         self.residual_median_mm, self.samples)
 
