@@ -106,15 +106,19 @@ def test_missing_table_and_missing_file(tmp_path):
         "the folder")
 
 
-def test_a_file_from_before_the_tilt_filter_loads_without_it(tmp_path):
-    """control.toml written by an earlier `stewart init` has no tilt_filter_s: no filter."""
+def test_a_file_from_before_the_tilt_filter_and_friction_loads_without_them(tmp_path):
+    """control.toml written by an earlier `stewart init` has no tilt_filter_s and no friction
+    feed-forward: no filter, no feed-forward."""
     text = (CALIBRATION / CONTROL_FILE).read_text()
     folder = tmp_path / "calibration"
     folder.mkdir()
-    (folder / CONTROL_FILE).write_text(re.sub(r"^tilt_filter_s = .*\n", "", text, flags=re.M))
-    assert "tilt_filter_s" not in (folder / CONTROL_FILE).read_text()
+    optional = r"^(tilt_filter_s|friction_\w+) = .*\n"
+    (folder / CONTROL_FILE).write_text(re.sub(optional, "", text, flags=re.M))
+    assert not re.search(optional, (folder / CONTROL_FILE).read_text(), flags=re.M)
     control = load_control_config(folder)
-    assert control.ball.tilt_filter_s == 0.0 and control.puck.tilt_filter_s == 0.0
+    for obj in (control.ball, control.puck):
+        assert obj.tilt_filter_s == 0.0
+        assert obj.friction_static == 0.0 and obj.friction_kinetic == 0.0
 
 
 @pytest.mark.parametrize("path", list(UNITS))

@@ -26,7 +26,7 @@ def test_a_shell_session_sets_shows_and_saves_keeping_the_comments(calibration_c
                                  if line.startswith("{"))
     assert set_ == {"status": "ok", "path": "ball.inner.kp", "value": 0.8, "previous": 0.0286,
                     "unit": "deg/(mm/s)", "saved": False}
-    assert shown["values"]["ball.inner.kp"] == 0.8 and shown["values"]["puck.inner.kp"] == 0.0286
+    assert shown["values"]["ball.inner.kp"] == 0.8 and shown["values"]["puck.inner.kp"] == 0.0344
     assert shown["unsaved"] == {"ball.inner.kp": {"file": 0.0286, "session": 0.8}}
     assert shown["units"] == UNITS and list(shown["values"]) == list(UNITS)
     assert "0.8*" in result.stdout and "not saved" in result.stdout  # the table marks it
@@ -113,5 +113,7 @@ def test_config_check_validates_control_toml(calibration_copy):
     args = ["--calibration", str(calibration_copy), "config", "check", "--json"]
     result = stewart(args)
     assert_contract(result, args)
-    assert result.code == 2 and result.stderr.startswith(f"error: {path}:14: rate_hz: Input "
+    line = next(n for n, text in enumerate(path.read_text().splitlines(), 1)
+                if text.startswith("rate_hz = -100.0"))
+    assert result.code == 2 and result.stderr.startswith(f"error: {path}:{line}: rate_hz: Input "
                                                          "should be greater than 0")

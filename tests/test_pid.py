@@ -9,7 +9,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from stewart_cli.control.cascade import Cascade, tilt_for_slopes
+from stewart_cli.control.cascade import Cascade, friction_slopes, tilt_for_slopes
 from stewart_cli.control.gains import ObjectControl, PidGains
 from stewart_cli.control.pid import Pid, apply_deadband
 from stewart_cli.sim.ball import PlateObject, plate_frame_kinematics
@@ -173,3 +173,48 @@ def test_tilt_filter_is_a_first_order_low_pass_over_the_measurement_stamps():
     assert step.pitch == pytest.approx(raw * 0.02 / (0.1 + 0.02), rel=1e-6)
     again = smooth.update(setpoint, zeros, zeros, 0.02)  # a repeated stamp holds
     assert again.pitch == step.pitch
+
+
+PUCK_P = replace(BALL, inner=PidGains(kp=0.6, output_limit=0.26), max_tilt=0.26,
+                 outer=PidGains(kp=2.5, output_limit=0.06, deadband=0.0007))
+
+
+def test_friction_is_fed_forward_along_the_desired_velocity():
+    """Static while at rest, kinetic while sliding, faded in over friction_fade of desired
+    speed, nothing at a reached set point."""
+    control = replace(BALL, friction_static=0.1, friction_kinetic=0.04, friction_speed=0.005,
+                      friction_fade=0.005)
+    toward = np.array([0.03, -0.04])  # 50 mm/s
+    assert friction_slopes(control, toward, np.zeros(2)) == pytest.approx([0.06, -0.08])
+    assert friction_slopes(control, toward, np.array([0.0, -0.006])) == pytest.approx(
+        [0.024, -0.032])
+    assert friction_slopes(control, toward / 20, np.zeros(2)) == pytest.approx([0.03, -0.04])
+    assert list(friction_slopes(control, np.zeros(2), np.zeros(2))) == [0.0, 0.0]
+    out = Cascade(control).update(np.array([0.01, 0.0]), np.zeros(2), np.zeros(2), 0.0)
+    assert out.terms()["x_friction_deg"] == pytest.approx(math.degrees(0.1))
+    assert out.terms()["y_friction_deg"] == 0.0
+
+
+def settle_puck(control: ObjectControl, target: np.ndarray, seconds: float = 6.0
+                ) -> np.ndarray:
+    """The twin's puck under the cascade on a plate that takes the tilt at once; where it
+    ends."""
+    puck = PlateObject("puck", np.zeros(2), ObjectParams())
+    cascade = Cascade(control)
+    dt = 0.02
+    for k in range(round(seconds / dt)):
+        out = cascade.update(target, puck.state.position, puck.state.velocity, k * dt)
+        poses = np.tile([0.0, 0.0, 0.27, out.roll, out.pitch, 0.0], (20, 1))
+        zeros = np.zeros((20, 6))
+        puck.step(plate_frame_kinematics(Trajectory(poses, zeros, zeros)), dt / 20)
+    return puck.state.position
+
+
+def test_a_puck_stuck_by_friction_is_moved_only_with_the_feed_forward():
+    """Without an integral, a velocity loop alone never tilts past the puck's breakaway
+    (0.12); the static feed-forward breaks it free and brings it from 50 mm to within 3 mm of
+    the set point (the last millimetres, where the fade weakens it, are the integral's)."""
+    target = np.array([0.04, -0.03])
+    assert list(settle_puck(PUCK_P, target)) == [0.0, 0.0]
+    fed = replace(PUCK_P, friction_static=0.125, friction_kinetic=0.06)
+    assert np.linalg.norm(settle_puck(fed, target) - target) < 3e-3

@@ -11,9 +11,12 @@ output along an axis is the slope that accelerates the object that way (a rollin
 gravity components in the plate frame.
 
 The inner loop's output limit is at most ``max_tilt``, so its anti-windup sees the same clamp
-the plate does. The slopes pass a first-order low-pass (``tilt_filter_s``) before they become a
-tilt: the plate has lightly damped modes between 4 and 20 Hz, and the 45 Hz measurement's noise
-and its steps, differentiated by the inner loop, would otherwise drive them.
+the plate does. To the loops' slopes the cascade adds the object's Coulomb friction, fed
+forward along the desired velocity (:func:`friction_slopes`). The sum passes a first-order
+low-pass (``tilt_filter_s``) before it becomes a tilt: the plate has lightly damped modes
+between 4 and 20 Hz, and a tilt that changes fast moves the object by itself (the plate turns
+under it: a velocity of about the object's height times the tilt rate), a path that closes the
+velocity loop above a few hertz, where the delay leaves no phase.
 """
 
 from __future__ import annotations
@@ -38,6 +41,20 @@ def tilt_for_slopes(slope_x: float, slope_y: float, max_tilt: float) -> tuple[fl
     return min(max(roll, -max_tilt), max_tilt), pitch
 
 
+def friction_slopes(control: ObjectControl, desired: np.ndarray, velocity: np.ndarray
+                    ) -> np.ndarray:
+    """(2,) rad: the slope that cancels the object's friction toward the desired velocity:
+    the static value while it rests, the kinetic one while it slides, faded in over
+    ``friction_fade`` of desired speed so that a set point reached (zero desired velocity)
+    levels the plate instead of hunting around it."""
+    speed = math.hypot(desired[0], desired[1])
+    if speed <= 0.0 or (control.friction_static == 0.0 and control.friction_kinetic == 0.0):
+        return np.zeros(2)
+    moving = math.hypot(velocity[0], velocity[1]) > control.friction_speed
+    slope = control.friction_kinetic if moving else control.friction_static
+    return desired * (slope * min(1.0, speed / control.friction_fade) / speed)
+
+
 @dataclass(frozen=True, slots=True)
 class AxisTerms:
     setpoint: float  # m
@@ -52,12 +69,14 @@ class CascadeOutput:
     roll: float  # rad
     pitch: float  # rad
     axes: tuple[AxisTerms, AxisTerms]  # x, y
+    friction: tuple[float, float] = (0.0, 0.0)  # rad, the slopes fed forward along x and y
 
     def terms(self) -> dict[str, float]:
         """What the recording holds per tick (``controller/<name>``), in mm, mm/s and deg."""
         out = {"roll_deg": math.degrees(self.roll), "pitch_deg": math.degrees(self.pitch)}
-        for name, axis in zip(AXES, self.axes, strict=True):
+        for name, axis, friction in zip(AXES, self.axes, self.friction, strict=True):
             out.update({
+                f"{name}_friction_deg": math.degrees(friction),
                 f"{name}_setpoint_mm": axis.setpoint * 1e3,
                 f"{name}_error_mm": (axis.setpoint - axis.position) * 1e3,
                 f"{name}_velocity_setpoint_mm_s": axis.velocity_setpoint * 1e3,
@@ -105,9 +124,13 @@ class Cascade:
                t: float) -> CascadeOutput:
         terms = tuple(axis.update(float(setpoint[i]), float(position[i]), float(velocity[i]), t)
                       for i, axis in enumerate(self.axes))
-        slopes = self._filtered(np.array([terms[0].inner.output, terms[1].inner.output]), t)
+        desired = np.array([terms[0].velocity_setpoint, terms[1].velocity_setpoint])
+        friction = friction_slopes(self.control, desired, velocity)
+        slopes = self._filtered(
+            np.array([terms[0].inner.output, terms[1].inner.output]) + friction, t)
         roll, pitch = tilt_for_slopes(float(slopes[0]), float(slopes[1]), self.control.max_tilt)
-        return CascadeOutput(roll, pitch, terms)  # type: ignore[arg-type]
+        return CascadeOutput(roll, pitch, terms,  # type: ignore[arg-type]
+                             (float(friction[0]), float(friction[1])))
 
     def _filtered(self, slopes: np.ndarray, t: float) -> np.ndarray:
         """The first-order low-pass of the slopes over the time since the last update (the

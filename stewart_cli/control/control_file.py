@@ -59,7 +59,11 @@ OBJECT_FIELDS = (FieldSpec("max_tilt_deg", "max_tilt", "deg", _DEG),
                  FieldSpec("reached_hold_s", "reached_hold_s", "s", 1.0),
                  FieldSpec("settle_tolerance_mm", "settle_tolerance", "mm", 1e-3),
                  FieldSpec("settle_hold_s", "settle_hold_s", "s", 1.0),
-                 FieldSpec("tilt_filter_s", "tilt_filter_s", "s", 1.0))
+                 FieldSpec("tilt_filter_s", "tilt_filter_s", "s", 1.0),
+                 FieldSpec("friction_static_deg", "friction_static", "deg", _DEG),
+                 FieldSpec("friction_kinetic_deg", "friction_kinetic", "deg", _DEG),
+                 FieldSpec("friction_speed_mm_s", "friction_speed", "mm/s", 1e-3),
+                 FieldSpec("friction_fade_mm_s", "friction_fade", "mm/s", 1e-3))
 TOP_FIELDS = (FieldSpec("rate_hz", "rate_hz", "Hz", 1.0),
               FieldSpec("usable_radius_mm", "usable_radius", "mm", 1e-3))
 
@@ -83,7 +87,12 @@ class ObjectFile(_Model):
     reached_hold_s: float = Field(ge=0)
     settle_tolerance_mm: float = Field(gt=0)
     settle_hold_s: float = Field(ge=0)
-    tilt_filter_s: float = Field(0.0, ge=0, le=1)  # optional: files written before it have none
+    # optional: files written before these have none
+    tilt_filter_s: float = Field(0.0, ge=0, le=1)
+    friction_static_deg: float = Field(0.0, ge=0, le=MAX_TILT_LIMIT_DEG)
+    friction_kinetic_deg: float = Field(0.0, ge=0, le=MAX_TILT_LIMIT_DEG)
+    friction_speed_mm_s: float = Field(5.0, ge=0)
+    friction_fade_mm_s: float = Field(5.0, gt=0)
 
     @model_validator(mode="after")
     def _lost_after_hold(self) -> ObjectFile:

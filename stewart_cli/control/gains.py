@@ -48,6 +48,14 @@ class ObjectControl:
     # loop does not drive the plate's resonances with the measurement's noise (paper: "we were
     # able to manage the systems' resonant behavior by filtering our perception pipeline").
     tilt_filter_s: float = 0.0
+    # rad: Coulomb friction fed forward, a slope along the desired velocity that the inner loop
+    # need not integrate up itself (a puck's breakaway and sliding friction; 0 for a ball).
+    # Without it only the integral breaks a stuck puck free, and an integral fast enough for
+    # that leaves the loop so little phase margin that it works at one camera latency only.
+    friction_static: float = 0.0  # rad: while the object rests (speed within friction_speed)
+    friction_kinetic: float = 0.0  # rad: while it slides
+    friction_speed: float = 0.005  # m/s: a measured speed up to this counts as at rest
+    friction_fade: float = 0.005  # m/s: the feed-forward grows from 0 over this desired speed
 
 
 @dataclass(frozen=True, slots=True)
