@@ -32,6 +32,8 @@ from stewart_cli.geometry import rotation_matrices
 from stewart_cli.sim.params import StrutParams
 
 HYSTERESIS_STEP = 5e-4  # strain per explicit Bouc-Wen sub-step
+SMALL_CROSS = 2000  # elements up to which _cross gathers (faster below, slower above)
+_NEXT, _AFTER = np.array([1, 2, 0]), np.array([2, 0, 1])  # component i -> i + 1, i + 2
 
 
 @dataclass(frozen=True, slots=True)
@@ -223,8 +225,16 @@ def _quaternions(euler: np.ndarray) -> np.ndarray:
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Cross product over the last axis (np.cross is several times slower on small arrays)."""
+    """Cross product over the last axis (np.cross is several times slower on small arrays).
+
+    A small batch (a linearisation's 19 probes) gathers the rotated components with ``take``:
+    7 numpy calls instead of about 25, which is what the cost is at that size (6 us against
+    16, bit for bit the same products); a large one (the raster's statics) writes the
+    components through views, which copies less (gathering is 5x slower on 4096 poses)."""
     out = np.empty(np.broadcast(a, b).shape)  # np.broadcast_shapes is Python, 3 us a call
+    if out.size <= SMALL_CROSS:
+        return np.subtract(a.take(_NEXT, -1) * b.take(_AFTER, -1),
+                           a.take(_AFTER, -1) * b.take(_NEXT, -1), out=out)
     out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
     out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
     out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
