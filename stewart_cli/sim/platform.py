@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 import threading
 from collections import deque
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -43,6 +44,20 @@ CURRENT_UNIT = 0.00269  # A per Present Current unit
 OVERHEAT_C = 80.0  # XM430 default Temperature Limit
 OVERHEAT_BIT = 1 << 2
 CAMERA_PREROLL_FRAMES = 8  # frames before t = 0 (latency, averaging and publication rate)
+
+
+@dataclass(frozen=True, slots=True)
+class RawSample:
+    """A servo sample as the physics left it (views of one chunk's outputs, which no later
+    chunk writes): quantising it into a JointState costs more than a chunk of a held goal, and
+    a run that never reads the joints needs none of them."""
+
+    stamp: float
+    angles: np.ndarray
+    previous: np.ndarray  # the angles one step earlier: the present velocity
+    dt: float
+    motor_torque: np.ndarray
+    temperature: np.ndarray  # rounded, C
 
 
 class SimPlatform(Platform):
@@ -75,8 +90,11 @@ class SimPlatform(Platform):
         self._step = 0
         self._pending: deque[tuple[int, np.ndarray]] = deque()
         self._last_slot = -(10**9)
-        self._samples: deque[tuple[float, JointState]] = deque()
-        self._joint_state = self._sample(0.0, self._servos.angles, np.zeros(6))
+        # Servo samples not yet read, as (time it is delivered, raw sample); built into a
+        # JointState only when read_joints returns it.
+        self._samples: deque[tuple[float, RawSample]] = deque()
+        self._joint_state = self._joint_state_of(self._sample(0.0, self._servos.angles,
+                                                              self._servos.angles, 1.0))
         self._sample_index = 1
         self._next_sample_step = self._step_at(1.0 / sim.servo.state_rate_hz)
         # The platform stood at rest with its camera running before it connected: the camera
@@ -123,8 +141,11 @@ class SimPlatform(Platform):
         self._raise_unreported()
         with self._lock:
             now = self.clock.now()
+            latest = None
             while self._samples and self._samples[0][0] <= now + 1e-12:
-                self._joint_state = self._samples.popleft()[1]
+                latest = self._samples.popleft()[1]
+            if latest is not None:
+                self._joint_state = self._joint_state_of(latest)
             return self._joint_state
 
     def _observe(self) -> Observation:
@@ -250,13 +271,21 @@ class SimPlatform(Platform):
         servo = self.sim_config.servo
         while self._next_sample_step <= self._step:
             row = max(self._next_sample_step - start - 1, 0)
-            previous = joints[row - 1] if row else before
             stamp = self._sample_index / servo.state_rate_hz
-            self._samples.append((stamp + servo.measurement_latency_s,
-                                  self._sample(stamp, joints[row], (joints[row] - previous)
-                                               / self._dt)))
+            self._deliver(stamp + servo.measurement_latency_s,
+                          self._sample(stamp, joints[row], joints[row - 1] if row else before,
+                                       self._dt))
             self._sample_index += 1
             self._next_sample_step = self._step_at(self._sample_index / servo.state_rate_hz)
+
+    def _deliver(self, due: float, sample: RawSample) -> None:
+        """Queue a sample for read_joints, dropping the one before it once this one is due at
+        the physics' present time: every later read would return this one or a newer one, so
+        a run that never reads (a raster hold) keeps two samples, not every one."""
+        samples = self._samples
+        samples.append((due, sample))
+        if len(samples) > 1 and samples[1][0] <= self._step * self._dt + 1e-12:
+            samples.popleft()
 
     def _step_object(self, start: int, trajectory: Trajectory) -> list[tuple[float, float]]:
         """Move the object every ``object_dt_s`` on the global step grid. Returns its position
@@ -292,16 +321,24 @@ class SimPlatform(Platform):
         ))
         self._frame_index += 1
 
-    def _sample(self, stamp: float, angles: np.ndarray, velocities: np.ndarray) -> JointState:
-        """One Present-state read: quantised like the XM430's registers."""
-        servos = self._servos
-        temperature = np.rint(servos.temperature)
+    def _sample(self, stamp: float, angles: np.ndarray, previous: np.ndarray, dt: float
+                ) -> RawSample:
+        """One Present-state read at ``stamp`` (``angles``, the step before them ``previous``,
+        ``dt`` apart): the winding temperature is state and is read now; the rest of the
+        JointState is built only if the sample is read."""
+        return RawSample(stamp, angles, previous, dt, self._servos.motor_torque,
+                         np.rint(self._servos.temperature))
+
+    def _joint_state_of(self, sample: RawSample) -> JointState:
+        """The sample quantised like the XM430's registers."""
+        servos, temperature = self._servos, sample.temperature
         errors = tuple(OVERHEAT_BIT if c >= OVERHEAT_C else 0 for c in temperature.tolist())
+        velocities = (sample.angles - sample.previous) / sample.dt
         return JointState(
-            stamp=stamp,
-            angles=servos.quantise(angles),
+            stamp=sample.stamp,
+            angles=servos.quantise(sample.angles),
             velocities=np.rint(velocities / VELOCITY_UNIT) * VELOCITY_UNIT,
-            currents=np.rint(servos.currents() / CURRENT_UNIT) * CURRENT_UNIT,
+            currents=np.rint(servos.currents(sample.motor_torque) / CURRENT_UNIT) * CURRENT_UNIT,
             temperatures=temperature,
             hardware_errors=errors,
         )

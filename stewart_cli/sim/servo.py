@@ -249,8 +249,9 @@ class ServoBank:
             self._efforts = []
         return self._temperature
 
-    def currents(self) -> np.ndarray:
-        """Present current (A), signed like the XM430's, standby current included."""
+    def currents(self, motor_torque: np.ndarray | None = None) -> np.ndarray:
+        """Present current (A), signed like the XM430's, standby current included: of the
+        present motor torque, or of ``motor_torque`` (the torque when a sample was taken)."""
         p = self.params
-        return self.motor_torque / p.torque_per_amp_nm + np.sign(self.motor_torque) * (
-            p.idle_current_a)
+        torque = self.motor_torque if motor_torque is None else motor_torque
+        return torque / p.torque_per_amp_nm + np.sign(torque) * p.idle_current_a
