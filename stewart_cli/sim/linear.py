@@ -24,13 +24,23 @@ TAYLOR_ORDER = 12
 MAX_CHUNK = 20  # physics steps per chunk: the twin's systems are stacked over this many
 
 
-def zero_order_hold(a: np.ndarray, b: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+def zero_order_hold(a: np.ndarray, b: np.ndarray, dt: float, scale: np.ndarray | None = None
+                    ) -> tuple[np.ndarray, np.ndarray]:
     """Discrete (A, B) of dx/dt = a x + b u with u held over each step of ``dt``: the blocks
     (e^(a dt), integral of e^(a s) ds b) of exp([[a, b], [0, 0]] dt), relative error ~1e-12.
 
     A scaled-and-squared Taylor series on the two blocks alone: the powers of the augmented
     matrix are [[a^k, a^(k-1) b], [0, 0]], so each term and each squaring is one product of
-    the state rows (ns x (ns + nu)) instead of the whole augmented square."""
+    the state rows (ns x (ns + nu)) instead of the whole augmented square.
+
+    ``scale`` (powers of two, one per state) runs the series in the coordinates x / scale:
+    a second-order system's rates scaled by about its highest frequency bring the norm that
+    sets the squarings from ~50 to ~0.4 (the plate: 8 squarings to 1), and scaling by powers
+    of two is exact, so the result is the same up to rounding."""
+    if scale is not None:
+        a_scaled, b_scaled = a * (scale / scale[:, None]), b / scale[:, None]
+        phi, gamma = zero_order_hold(a_scaled, b_scaled, dt)
+        return phi * (scale[:, None] / scale), gamma * scale[:, None]
     ns = len(a)
     rows = np.hstack([a, b]) * dt  # the augmented matrix's non-zero rows
     norm = float(np.abs(rows).sum(axis=1).max())
@@ -47,6 +57,16 @@ def zero_order_hold(a: np.ndarray, b: np.ndarray, dt: float) -> tuple[np.ndarray
         squared[:, ns:] += result[:, ns:]
         result = squared
     return result[:, :ns], result[:, ns:]
+
+
+def rate_scale(acceleration_by_position: np.ndarray) -> np.ndarray:
+    """``scale`` for zero_order_hold of a second-order system (positions, then rates): the
+    rates scaled by the power of two nearest the square root of the stiffness term's norm
+    (about the highest natural frequency, rad/s)."""
+    n = len(acceleration_by_position)
+    stiffest = float(np.abs(acceleration_by_position).sum(axis=1).max())
+    rates = 2.0 ** round(0.5 * np.log2(stiffest)) if stiffest > 0.0 else 1.0
+    return np.concatenate([np.ones(n), np.full(n, rates)])
 
 
 class DiscreteSystem:

@@ -24,7 +24,7 @@ import numpy as np
 
 from stewart_cli.config import PlatformConfig
 from stewart_cli.geometry import rotation_matrix, skew
-from stewart_cli.sim.linear import MAX_CHUNK, DiscreteSystem, zero_order_hold
+from stewart_cli.sim.linear import MAX_CHUNK, DiscreteSystem, rate_scale, zero_order_hold
 from stewart_cli.sim.params import PlateParams, SimConfig
 from stewart_cli.sim.strut import StrutProperties, StrutSet, StrutState
 
@@ -276,7 +276,7 @@ class PlateDynamics:
         # Observed per step: the state after it and the plate's acceleration during it.
         outputs = (np.vstack([np.eye(12), cont_a[6:]]), np.zeros((18, 12)),
                    np.vstack([np.zeros((12, 18)), cont_b[6:]]))
-        self.discrete = zero_order_hold(cont_a, cont_b, self.dt)
+        self.discrete = zero_order_hold(cont_a, cont_b, self.dt, rate_scale(cont_a[6:, :6]))
         self.acceleration_map = cont_a[6:], cont_b[6:]
         self.system = DiscreteSystem(*self.discrete, MAX_CHUNK, outputs, n_const=12)
         # The linearisation point (the coupled servo-plate system reads it too).
