@@ -18,6 +18,7 @@ resonances come out of the stiffness and inertia.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -105,19 +106,23 @@ class Plant:
         the centre of mass above the plate frame.
         """
         p = self.plate
-        roll, pitch, yaw = pose[3:]
+        roll, pitch, yaw = pose[3:].tolist()
         rot = rotation_matrix(roll, pitch, yaw)
-        inertia_body = np.diag([p.inertia_xx_kg_m2, p.inertia_yy_kg_m2, p.inertia_zz_kg_m2])
-        r_com = rot @ np.array([0.0, 0.0, self.com_height])
-        inertia = rot @ inertia_body @ rot.T + self.mass * (r_com @ r_com * np.eye(3)
-                                                            - np.outer(r_com, r_com))
+        # rot @ diag(I) @ rot.T and rot @ (0, 0, h), without the diagonal matrix and the
+        # vector: the same products (a linearisation's mass matrix was 30 us of small calls).
+        body = np.array([p.inertia_xx_kg_m2, p.inertia_yy_kg_m2, p.inertia_zz_kg_m2])
+        r_com = rot[:, 2] * self.com_height
+        mass_kg = self.mass
+        inertia = (rot * body) @ rot.T + mass_kg * (r_com @ r_com * np.eye(3)
+                                                    - np.outer(r_com, r_com))
         # omega = E @ (roll_dot, pitch_dot, yaw_dot) for R = Rz(yaw) Ry(pitch) Rx(roll).
-        cy, sy, cp, sp = np.cos(yaw), np.sin(yaw), np.cos(pitch), np.sin(pitch)
+        cy, sy, cp, sp = math.cos(yaw), math.sin(yaw), math.cos(pitch), math.sin(pitch)
         rate_map = np.array([[cy * cp, -sy, 0.0], [sy * cp, cy, 0.0], [-sp, 0.0, 1.0]])
+        arm = skew(r_com)
         mass = np.zeros((6, 6))
-        mass[:3, :3] = self.mass * np.eye(3)
-        mass[:3, 3:] = -self.mass * skew(r_com) @ rate_map
-        mass[3:, :3] = self.mass * skew(r_com)
+        mass[:3, :3] = mass_kg * np.eye(3)
+        mass[:3, 3:] = -mass_kg * arm @ rate_map
+        mass[3:, :3] = mass_kg * arm
         mass[3:, 3:] = inertia @ rate_map
         return mass
 
@@ -362,5 +367,6 @@ def _modal_damping(mass: np.ndarray, stiffness: np.ndarray, ratios: np.ndarray) 
     share = np.clip(energy, 0.0, None)
     share /= np.maximum(share.sum(axis=0), 1e-300)
     zeta = ratios @ share
-    modal = vectors @ np.diag(2.0 * zeta * omega) @ np.linalg.inv(vectors)
+    # V diag(d) V^-1 with the diagonal as a column scaling: the same products, two calls fewer.
+    modal = (vectors * (2.0 * zeta * omega)) @ np.linalg.inv(vectors)
     return (mass @ modal).real
