@@ -211,17 +211,20 @@ class StrutSet:
 
 
 def _quaternions(euler: np.ndarray) -> np.ndarray:
-    """(N, 4) unit quaternions (w, x, y, z) of Rz(yaw) Ry(pitch) Rx(roll)."""
+    """(N, 4) unit quaternions (w, x, y, z) of Rz(yaw) Ry(pitch) Rx(roll). The half-angle
+    cosines and sines in one call each and the roll-pitch products shared: 20 numpy calls
+    instead of 28, the same products."""
     half = 0.5 * euler
-    cr, sr = np.cos(half[:, 0]), np.sin(half[:, 0])
-    cp, sp = np.cos(half[:, 1]), np.sin(half[:, 1])
-    cy, sy = np.cos(half[:, 2]), np.sin(half[:, 2])
-    return np.stack([
-        cr * cp * cy + sr * sp * sy,
-        sr * cp * cy - cr * sp * sy,
-        cr * sp * cy + sr * cp * sy,
-        cr * cp * sy - sr * sp * cy,
-    ], axis=1)
+    cos, sin = np.cos(half), np.sin(half)
+    cr, cp, cy = cos[:, 0], cos[:, 1], cos[:, 2]
+    sr, sp, sy = sin[:, 0], sin[:, 1], sin[:, 2]
+    crcp, srsp, srcp, crsp = cr * cp, sr * sp, sr * cp, cr * sp
+    quat = np.empty((len(euler), 4))
+    np.add(crcp * cy, srsp * sy, out=quat[:, 0])
+    np.subtract(srcp * cy, crsp * sy, out=quat[:, 1])
+    np.add(crsp * cy, srcp * sy, out=quat[:, 2])
+    np.subtract(crcp * sy, srsp * cy, out=quat[:, 3])
+    return quat
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
