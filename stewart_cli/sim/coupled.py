@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from stewart_cli.sim.linear import MAX_CHUNK, DiscreteSystem
-from stewart_cli.sim.plant import PlateDynamics, Trajectory
+from stewart_cli.sim.plant import N_HELD, ONE, PlateDynamics, Trajectory
 from stewart_cli.sim.servo import ServoBank
 
 # Per-step outputs: joints, effort, velocity before the step, pose, rate, acceleration.
@@ -31,10 +31,6 @@ JOINTS, EFFORT_AND_VELOCITY, POSE, RATE, ACCEL = (
 MOTION = slice(18, 36)
 # Final outputs: servo velocity, strut strain, then the trust-region and buckling tests (> 0).
 VELOCITY, STRAIN, TESTS = slice(0, 6), slice(6, 12), slice(12, None)
-# Inputs held over a chunk: Bouc-Wen state, strain (their difference is the hysteresis offset
-# the linear plate holds) and a 1 for the affine terms of the linearisation.
-N_CONST = 13
-ONE = np.ones(1)
 # Chunks a plate linearisation runs without binding the motor curve before the fused map is
 # built for it: building costs about as much as 30 separate chunks of a small move (1.1 ms
 # against 33 us, 2026-12-24), and a large motion re-linearises every 10 or so (measured:
@@ -96,77 +92,39 @@ class ServoPlate:
     def _build(self) -> DiscreteSystem:
         """State (servo angles, servo velocities, plate pose, plate rate); inputs: reference per
         step; Bouc-Wen state, strain and 1 held over the chunk."""
-        servos, dyn = self.servos, self.dynamics
+        servos, plate = self.servos, self.dynamics.absolute
         a_s, b_s = (np.kron(m, np.eye(6)) for m in servos.discrete)  # [angle, velocity]
-        a_p, b_p = dyn.discrete
-        acc_s, acc_u = dyn.acceleration_map
         eye, zero = np.eye(6), np.zeros((6, 6))
         pick = np.hstack([eye, zero])  # servo state -> angles
-        b_joint, b_offset, b_wrench = b_p[:, :6], b_p[:, 6:12], b_p[:, 12:]
-        offset = self._offset_map()
-        plate_point = np.concatenate([dyn.x0, np.zeros(6)])
-        # Servo: x' = a_s x + b_ref ref + c_servo; plate (absolute): z' = a_p z + b_joint q' + ...
-        b_ref, c_servo = b_s[:, :6], b_s[:, 6:] @ dyn.servo_torque
-        c_plate = (plate_point - a_p @ plate_point - b_joint @ dyn.q0 + b_wrench @ dyn.w0)
-        coupling = b_joint @ pick
-        a = np.block([[a_s, np.zeros((12, 12))], [coupling @ a_s, a_p]])
-        b = np.zeros((24, 6 + N_CONST))
+        # Servo: x' = a_s x + b_ref ref + c_servo; plate: z' = a z + b_joint q' + b_held h.
+        b_ref, c_servo = b_s[:, :6], b_s[:, 6:] @ self.dynamics.servo_torque
+        coupling = plate.b_joint @ pick
+        a = np.block([[a_s, np.zeros((12, 12))], [coupling @ a_s, plate.a]])
+        b = np.zeros((24, 6 + N_HELD))
         b[:12, :6], b[12:, :6] = b_ref, coupling @ b_ref
-        b[12:, 6:] = b_offset @ offset
+        b[12:, 6:] = plate.b_held
         b[:12, -1] += c_servo
-        b[12:, -1] += coupling @ c_servo + c_plate
-        acc_joint = acc_u[:, :6]
+        b[12:, -1] += coupling @ c_servo
         c_after = np.zeros((36, 24))
         c_after[JOINTS, :12] = pick
         c_after[18:30, 12:] = np.eye(12)
-        c_after[ACCEL] = np.hstack([acc_joint @ pick, acc_s])
+        c_after[ACCEL] = np.hstack([plate.acc_joint @ pick, plate.acc_state])
         c_before = np.zeros((36, 24))
         c_before[6:12, :12] = np.hstack([-servos.kp * eye, -servos.kd * eye])
         c_before[12:18, 6:12] = eye
-        d = np.zeros((36, 6 + N_CONST))
+        d = np.zeros((36, 6 + N_HELD))
         d[6:12, :6] = servos.kp * eye
-        d[ACCEL, 6:] = acc_u[:, 6:12] @ offset
-        d[ACCEL, -1] += acc_u[:, 12:] @ dyn.w0 - acc_s[:, :6] @ dyn.x0 - acc_joint @ dyn.q0
-        return DiscreteSystem(a, b, MAX_CHUNK, (c_after, c_before, d), n_const=N_CONST,
-                              final=self._final_outputs(offset))
+        d[ACCEL, 6:] = plate.acc_held
+        return DiscreteSystem(a, b, MAX_CHUNK, (c_after, c_before, d), n_const=N_HELD,
+                              final=self._final_outputs())
 
-    def _offset_map(self) -> np.ndarray:
-        """(6, 13): held inputs -> hysteresis offset deviation, Bouc-Wen - strain - offset0."""
-        offset = np.zeros((6, N_CONST))
-        offset[:, :6], offset[:, 6:12] = np.eye(6), -np.eye(6)
-        offset[:, -1] = -self.dynamics.offset0
-        return offset
-
-    def _final_outputs(self, offset: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Maps of the end state (24) and the held inputs to: servo velocity, strut strain,
-        and tests that are positive when the chunk left the trust region or a strut's load
-        crossed its critical load."""
-        dyn = self.dynamics
-        # Deviation from the linearisation point: (pose, joints, offset) - (x0, q0, offset0).
-        dev_state, dev_const = np.zeros((18, 24)), np.zeros((18, N_CONST))
-        dev_state[:6, 12:18] = np.eye(6)
-        dev_state[6:12, :6] = np.eye(6)
-        dev_const[12:] = offset
-        dev_const[:6, -1], dev_const[6:12, -1] = -dyn.x0, -dyn.q0
-        strain_map, load_map = dyn.response[:6], dyn.response[6:]
-        inverse_trust = dyn.inverse_trust[:, None]
-        side = np.where(dyn.buckled, -1.0, 1.0)[:, None]  # a crossing makes side*(load-crit) > 0
-        f_state = np.vstack([
-            np.hstack([np.zeros((6, 6)), np.eye(6), np.zeros((6, 12))]),
-            strain_map @ dev_state,
-            inverse_trust * dev_state,
-            -inverse_trust * dev_state,
-            side * (load_map @ dev_state),
-        ])
-        f_const = np.vstack([
-            np.zeros((6, N_CONST)),
-            strain_map @ dev_const,
-            inverse_trust * dev_const,
-            -inverse_trust * dev_const,
-            side * (load_map @ dev_const),
-        ])
-        # Constant parts: the strain at the point, the trust bound of 1, the load margin.
-        f_const[6:12, -1] += dyn.response0[:6]
-        f_const[12:48, -1] -= 1.0
-        f_const[48:, -1] += side[:, 0] * (dyn.response0[6:] - dyn.critical_load)
+    def _final_outputs(self) -> tuple[np.ndarray, np.ndarray]:
+        """Maps of the end state (24) and the held inputs to: servo velocity, then the plate's
+        strut strain and tests (``PlateDynamics.final_maps``, the joints being servo angles)."""
+        on_pose, on_joints, on_const = self.dynamics.final_maps
+        rows = len(on_pose)
+        f_state = np.zeros((6 + rows, 24))
+        f_state[:6, 6:12] = np.eye(6)
+        f_state[6:, :6], f_state[6:, 12:18] = on_joints, on_pose
+        f_const = np.vstack([np.zeros((6, N_HELD)), on_const])
         return f_state, f_const

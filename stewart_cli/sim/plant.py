@@ -205,6 +205,34 @@ def _jacobian(plant: Plant, poses: np.ndarray, joints: np.ndarray,
     return np.swapaxes(jac, 1, 2)
 
 
+# Inputs a plate linearisation holds over a chunk: the Bouc-Wen state and the strain (their
+# difference is the hysteresis offset the linear plate holds) and a 1 for the affine terms.
+N_HELD = 13
+ONE = np.ones(1)
+
+
+def offset_map(offset0: np.ndarray) -> np.ndarray:
+    """(6, N_HELD): held inputs -> hysteresis offset deviation, Bouc-Wen - strain - offset0."""
+    offset = np.zeros((6, N_HELD))
+    offset[:, :6], offset[:, 6:12] = np.eye(6), -np.eye(6)
+    offset[:, -1] = -offset0
+    return offset
+
+
+@dataclass(frozen=True, slots=True)
+class AbsoluteMaps:
+    """A plate linearisation on absolute pose, rate and joints: z' = a z + b_joint q +
+    b_held h, acceleration = acc_state z + acc_joint q + acc_held h, with z = (pose, rate),
+    q the joints during the step and h the N_HELD held inputs (Bouc-Wen, strain, 1)."""
+
+    a: np.ndarray  # (12, 12)
+    b_joint: np.ndarray  # (12, 6)
+    b_held: np.ndarray  # (12, N_HELD)
+    acc_state: np.ndarray  # (6, 12)
+    acc_joint: np.ndarray  # (6, 6)
+    acc_held: np.ndarray  # (6, N_HELD)
+
+
 @dataclass(frozen=True, slots=True)
 class Trajectory:
     """Plate motion over one chunk of physics steps (row k: after step k + 1)."""
@@ -278,15 +306,10 @@ class PlateDynamics:
         cont_b = np.zeros((12, 18))
         cont_b[6:, :12] = inv_mass @ jac[:, 6:]
         cont_b[6:, 12:] = inv_mass
-        # Observed per step: the state after it and the plate's acceleration during it.
-        outputs = (np.vstack([np.eye(12), cont_a[6:]]), np.zeros((18, 12)),
-                   np.vstack([np.zeros((12, 18)), cont_b[6:]]))
         self.discrete = zero_order_hold(cont_a, cont_b, self.dt, rate_scale(cont_a[6:, :6]))
         self.acceleration_map = cont_a[6:], cont_b[6:]
-        self.system = DiscreteSystem(*self.discrete, MAX_CHUNK, outputs, n_const=12)
         # The linearisation point (the coupled servo-plate system reads it too).
         self.x0, self.q0, self.offset0, self.w0 = x0, q0, offset, w0
-        self._held = np.concatenate([np.zeros(6), w0])  # inputs held over a chunk
         self.strain = state.strain[0]
         self.tension = state.tension[0]
         # Strain and compressive load, linear in (pose, joints, offset) deviations: one product.
@@ -299,6 +322,56 @@ class PlateDynamics:
         self.buckled = state.buckled[0]
         self._modes = inv_mass @ stiffness
         self._linearised_for = (plant.payload_kg, plant.wear_hours)
+        self.absolute = self._absolute()
+        self.final_maps = self._final_maps()
+        self.system = self._system()
+
+    def _absolute(self) -> AbsoluteMaps:
+        """The linearisation in absolute coordinates (see AbsoluteMaps): the point's affine
+        terms folded into the held input 1."""
+        a, b = self.discrete
+        acc_state, acc_input = self.acceleration_map
+        offset = offset_map(self.offset0)
+        point = np.concatenate([self.x0, np.zeros(6)])
+        b_joint, acc_joint = b[:, :6], acc_input[:, :6]
+        b_held, acc_held = b[:, 6:12] @ offset, acc_input[:, 6:12] @ offset
+        b_held[:, -1] += point - a @ point - b_joint @ self.q0 + b[:, 12:] @ self.w0
+        acc_held[:, -1] += (acc_input[:, 12:] @ self.w0 - acc_state[:, :6] @ self.x0
+                            - acc_joint @ self.q0)
+        return AbsoluteMaps(a, b_joint, b_held, acc_state, acc_joint, acc_held)
+
+    def _final_maps(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Maps of the end pose, the last joints and the held inputs to the strut strain and
+        the tests that are positive when a chunk left the trust region or a strut's load
+        crossed its critical load: (pose, joints, held) -> (6 + 42)."""
+        # Deviation from the point: (pose, joints, offset) - (x0, q0, offset0).
+        dev_const = np.zeros((18, N_HELD))
+        dev_const[12:] = offset_map(self.offset0)
+        dev_const[:6, -1], dev_const[6:12, -1] = -self.x0, -self.q0
+        strain_map, load_map = self.response[:6], self.response[6:]
+        inverse_trust = self.inverse_trust[:, None]
+        side = np.where(self.buckled, -1.0, 1.0)[:, None]  # a crossing: side*(load-crit) > 0
+        on_deviation = np.vstack([strain_map, np.diag(self.inverse_trust),
+                                  -np.diag(self.inverse_trust), side * load_map])
+        on_const = np.vstack([strain_map @ dev_const, inverse_trust * dev_const,
+                              -inverse_trust * dev_const, side * (load_map @ dev_const)])
+        # Constant parts: the strain at the point, the trust bound of 1, the load margin.
+        on_const[:6, -1] += self.response0[:6]
+        on_const[6:42, -1] -= 1.0
+        on_const[42:, -1] += side[:, 0] * (self.response0[6:] - self.critical_load)
+        return on_deviation[:, :6], on_deviation[:, 6:12], on_const
+
+    def _system(self) -> DiscreteSystem:
+        """The plate alone, driven by the joints: state (pose, rate); per step the state after
+        it and the acceleration during it; at the end the strain and the tests, but for the
+        last joints' part (joints are an input here, added in ``advance``)."""
+        m = self.absolute
+        outputs = (np.vstack([np.eye(12), m.acc_state]), np.zeros((18, 12)),
+                   np.vstack([np.zeros((12, 6 + N_HELD)), np.hstack([m.acc_joint, m.acc_held])]))
+        on_pose, _, on_const = self.final_maps
+        final = (np.hstack([on_pose, np.zeros((len(on_pose), 6))]), on_const)
+        return DiscreteSystem(m.a, np.hstack([m.b_joint, m.b_held]), MAX_CHUNK, outputs,
+                              n_const=N_HELD, final=final)
 
     @property
     def frequencies_hz(self) -> np.ndarray:
@@ -306,28 +379,17 @@ class PlateDynamics:
         return np.sort(np.sqrt(np.abs(np.linalg.eigvals(self._modes))) / (2 * np.pi))
 
     # ------------------------------------------------------------------ simulation
-    def held_inputs(self) -> np.ndarray:
-        """The inputs held over the next chunk: hysteresis offset deviation (the history the
-        last chunk's Bouc-Wen update left) and the wrench at the linearisation point."""
-        self._held[:6] = self.hysteresis - self.strain - self.offset0
-        return self._held
-
     def advance(self, joints: np.ndarray) -> Trajectory:
-        """Integrate over (n, 6) joint angles (one row per step, n <= MAX_CHUNK)."""
+        """Integrate over (n, 6) joint angles (one row per step, n <= MAX_CHUNK): one product
+        gives the trajectory, the strain at its end and the trust-region and buckling tests."""
         if not self.is_current():
             self.linearise(joints[0])
-        held = self.held_inputs()
-        varying = joints - self.q0
-        motion = self.system.apply(np.concatenate([self.pose - self.x0, self.rate, held,
-                                                   varying.ravel()]), len(joints))[0]
-        # motion: (n, 18) pose deviation, rate, acceleration
-        end = motion[-1]
-        deviation = np.concatenate([end[:6], varying[-1], held[:6]])
-        motion[:, :6] += self.x0
-        response = self.response.dot(deviation) + self.response0
-        left = (np.abs(deviation * self.inverse_trust).max() > 1.0
-                or ((response[6:] > self.critical_load) != self.buckled).any())
-        self.settle(end[:6], end[6:12], response[:6], bool(left), joints[-1])
+        motion, final = self.system.apply(np.concatenate([
+            self.pose, self.rate, self.hysteresis, self.strain, ONE, joints.ravel()]), len(joints))
+        final += self.final_maps[1].dot(joints[-1])
+        # motion: (n, 18) pose, rate, acceleration
+        self.settle(motion[-1, :6], motion[-1, 6:12], final[:6], bool((final[6:] > 0.0).any()),
+                    joints[-1])
         return Trajectory(motion[:, :6], motion[:, 6:12], motion[:, 12:], motion)
 
     def is_current(self) -> bool:
