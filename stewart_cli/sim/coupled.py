@@ -60,10 +60,15 @@ class ServoPlate:
             joints = servos.advance(steps, dynamics.servo_torque, switch)
             self._clipped = servos.clipped
             return joints, dynamics.advance(joints)
-        track = servos.track(steps, switch)
-        out, final = fused.apply(np.concatenate([
-            servos.angles, servos.velocities, dynamics.pose, dynamics.rate,
-            dynamics.hysteresis, dynamics.strain, ONE, track[:-1].ravel()]), steps)
+        state = [servos.angles, servos.velocities, dynamics.pose, dynamics.rate,
+                 dynamics.hysteresis, dynamics.strain, ONE]
+        if switch is None and servos.holding():
+            # The profile reached the goal: the reference is held all chunk.
+            track = np.repeat(servos.reference[None, :], steps + 1, axis=0)
+            out, final = fused.apply_constant(np.concatenate([*state, servos.goal]), steps)
+        else:
+            track = servos.track(steps, switch)
+            out, final = fused.apply(np.concatenate([*state, track[:-1].ravel()]), steps)
         joints = out[:, JOINTS]
         bound = servos.saturated(out[:, EFFORT_AND_VELOCITY])
         if bound is not None:

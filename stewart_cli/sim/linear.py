@@ -90,6 +90,7 @@ class DiscreteSystem:
         # the Markov parameters, and the final outputs' rows per step count.
         self._pieces: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._by_steps: dict[int, np.ndarray] = {}
+        self._constant: dict[int, np.ndarray] = {}  # the n-step maps for a constant input
 
     def apply(self, vector: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
         """Outputs of each of the n <= max_steps steps, (n, n_out[, m]), and the final outputs
@@ -98,9 +99,28 @@ class DiscreteSystem:
         matrix = self._by_steps.get(n)
         if matrix is None:
             matrix = self._by_steps[n] = self._matrix(n)
-        out = matrix.dot(vector)
+        return self._split(matrix.dot(vector), n, vector.shape[1:])
+
+    def apply_constant(self, vector: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """``apply`` with the varying input the same at every step: (x0, u_const, u) as one
+        vector. The per-step blocks of the n-step map summed into one (a held goal: a product
+        a seventh the size of the full map, which for the fused servo-plate system is what
+        its chunk costs)."""
+        matrix = self._constant.get(n)
+        if matrix is None:
+            full = self._by_steps.get(n)
+            if full is None:
+                full = self._by_steps[n] = self._matrix(n)
+            head = self.states + self.n_const
+            matrix = self._constant[n] = np.hstack([
+                full[:, :head], full[:, head:].reshape(len(full), n, self.n_var).sum(axis=1)])
+        return self._split(matrix.dot(vector), n, vector.shape[1:])
+
+    def _split(self, out: np.ndarray, n: int, trailing: tuple[int, ...]
+               ) -> tuple[np.ndarray, np.ndarray]:
+        """A product's rows as (n, n_out[, m]) step outputs and the final outputs."""
         split = n * self.n_out
-        return out[:split].reshape(n, self.n_out, *vector.shape[1:]), out[split:]
+        return out[:split].reshape(n, self.n_out, *trailing), out[split:]
 
     def _build(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The pieces of every n-step map, from the maps W_k = [A^k | S_k B_c | A^k B_v]

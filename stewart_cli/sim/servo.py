@@ -138,6 +138,11 @@ class ServoBank:
             self.goal = goal
             self._profile(track, k, steps)
 
+    def holding(self) -> bool:
+        """Whether the profile reference has reached the goal (exactly: the profile's last
+        step lands on it), so that the reference stays constant until the goal changes."""
+        return bool((self.reference == self.goal).all())
+
     def run_explicit(self, track: np.ndarray, load_torque: np.ndarray, bound: np.ndarray,
                      angles: np.ndarray, velocity: np.ndarray, effort: np.ndarray) -> np.ndarray:
         """A chunk whose linear run (``angles``, final ``velocity`` and ``effort``, all torque
