@@ -125,11 +125,10 @@ class ServoPlate:
 
     def _final_outputs(self) -> tuple[np.ndarray, np.ndarray]:
         """Maps of the end state (24) and the held inputs to: servo velocity, then the plate's
-        strut strain and tests (``PlateDynamics.final_maps``, the joints being servo angles)."""
-        on_pose, on_joints, on_const = self.dynamics.final_maps
-        rows = len(on_pose)
-        f_state = np.zeros((6 + rows, 24))
+        strut strain and tests (``PlateDynamics.final_map``, the joints being servo angles)."""
+        final = self.dynamics.final_map
+        f_state = np.zeros((6 + len(final), 24))
         f_state[:6, 6:12] = np.eye(6)
-        f_state[6:, :6], f_state[6:, 12:18] = on_joints, on_pose
-        f_const = np.vstack([np.zeros((6, N_HELD)), on_const])
+        f_state[6:, :6], f_state[6:, 12:18] = final[:, 6:12], final[:, :6]
+        f_const = np.vstack([np.zeros((6, N_HELD)), final[:, 12:]])
         return f_state, f_const

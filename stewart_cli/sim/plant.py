@@ -211,12 +211,11 @@ N_HELD = 13
 ONE = np.ones(1)
 
 
-def offset_map(offset0: np.ndarray) -> np.ndarray:
-    """(6, N_HELD): held inputs -> hysteresis offset deviation, Bouc-Wen - strain - offset0."""
-    offset = np.zeros((6, N_HELD))
-    offset[:, :6], offset[:, 6:12] = np.eye(6), -np.eye(6)
-    offset[:, -1] = -offset0
-    return offset
+# (pose, joints, held inputs) -> (pose, joints, hysteresis offset = Bouc-Wen - strain), the
+# point's deviation to be put in the last column (PlateDynamics._deviation).
+DEVIATION = np.zeros((18, 12 + N_HELD))
+DEVIATION[:12, :12] = np.eye(12)
+DEVIATION[12:, 12:18], DEVIATION[12:, 18:24] = np.eye(6), -np.eye(6)
 
 
 @dataclass(frozen=True, slots=True)
@@ -252,6 +251,12 @@ class Trajectory:
         return motion[picked].tolist()
 
 
+# A linearisation's trust region: pose (m, rad), joints (rad) and hysteresis offset (strain).
+TRUST = np.array([5e-3] * 3 + [0.05] * 3 + [0.25] * 6 + [2e-3] * 6)
+# Deviation (18) -> the trust-region tests before their bound of 1: above and below.
+TRUST_TESTS = np.vstack([np.diag(1.0 / TRUST), -np.diag(1.0 / TRUST)])
+
+
 class PlateDynamics:
     """Rigid plate on the strut wrenches: exact discretisation around a moving linearisation.
 
@@ -266,10 +271,6 @@ class PlateDynamics:
     resting pose and the buckling flags. Within the trust region the neglected second-order
     terms stay near 1 N (of ~10 N weight) during fast motion, and vanish at rest.
     """
-
-    # Trust region: pose (m, rad), joints (rad) and hysteresis offset (strain).
-    TRUST = np.array([5e-3] * 3 + [0.05] * 3 + [0.25] * 6 + [2e-3] * 6)
-    inverse_trust = 1.0 / TRUST
 
     def __init__(self, plant: Plant, joints: np.ndarray, dt: float):
         self.plant = plant
@@ -322,56 +323,56 @@ class PlateDynamics:
         self.buckled = state.buckled[0]
         self._modes = inv_mass @ stiffness
         self._linearised_for = (plant.payload_kg, plant.wear_hours)
-        self.absolute = self._absolute()
-        self.final_maps = self._final_maps()
+        deviation = self._deviation()
+        self.absolute = self._absolute(deviation[12:, 12:])
+        self.final_map = self._final_map(deviation)
         self.system = self._system()
 
-    def _absolute(self) -> AbsoluteMaps:
+    def _absolute(self, offset: np.ndarray) -> AbsoluteMaps:
         """The linearisation in absolute coordinates (see AbsoluteMaps): the point's affine
-        terms folded into the held input 1."""
+        terms folded into the held input 1; ``offset`` maps the held inputs to the hysteresis
+        offset's deviation."""
         a, b = self.discrete
         acc_state, acc_input = self.acceleration_map
-        offset = offset_map(self.offset0)
-        point = np.concatenate([self.x0, np.zeros(6)])
         b_joint, acc_joint = b[:, :6], acc_input[:, :6]
         b_held, acc_held = b[:, 6:12] @ offset, acc_input[:, 6:12] @ offset
-        b_held[:, -1] += point - a @ point - b_joint @ self.q0 + b[:, 12:] @ self.w0
-        acc_held[:, -1] += (acc_input[:, 12:] @ self.w0 - acc_state[:, :6] @ self.x0
-                            - acc_joint @ self.q0)
+        affine = b[:, 12:].dot(self.w0) - a[:, :6].dot(self.x0) - b_joint.dot(self.q0)
+        affine[:6] += self.x0
+        b_held[:, -1] += affine
+        acc_held[:, -1] += (acc_input[:, 12:].dot(self.w0) - acc_state[:, :6].dot(self.x0)
+                            - acc_joint.dot(self.q0))
         return AbsoluteMaps(a, b_joint, b_held, acc_state, acc_joint, acc_held)
 
-    def _final_maps(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Maps of the end pose, the last joints and the held inputs to the strut strain and
-        the tests that are positive when a chunk left the trust region or a strut's load
-        crossed its critical load: (pose, joints, held) -> (6 + 42)."""
-        # Deviation from the point: (pose, joints, offset) - (x0, q0, offset0).
-        dev_const = np.zeros((18, N_HELD))
-        dev_const[12:] = offset_map(self.offset0)
-        dev_const[:6, -1], dev_const[6:12, -1] = -self.x0, -self.q0
-        strain_map, load_map = self.response[:6], self.response[6:]
-        inverse_trust = self.inverse_trust[:, None]
-        side = np.where(self.buckled, -1.0, 1.0)[:, None]  # a crossing: side*(load-crit) > 0
-        on_deviation = np.vstack([strain_map, np.diag(self.inverse_trust),
-                                  -np.diag(self.inverse_trust), side * load_map])
-        on_const = np.vstack([strain_map @ dev_const, inverse_trust * dev_const,
-                              -inverse_trust * dev_const, side * (load_map @ dev_const)])
+    def _deviation(self) -> np.ndarray:
+        """(18, 12 + N_HELD): (pose, joints, held inputs) -> deviation from the point, (pose,
+        joints, hysteresis offset) - (x0, q0, offset0); its last column is the point's."""
+        deviation = DEVIATION.copy()
+        deviation[:, -1] = np.concatenate([self.x0, self.q0, self.offset0])
+        deviation[:, -1] *= -1.0
+        return deviation
+
+    def _final_map(self, deviation: np.ndarray) -> np.ndarray:
+        """(48, 12 + N_HELD): (end pose, last joints, held inputs) -> the strut strain, then
+        tests that are positive when a chunk left the trust region or a strut's load crossed
+        its critical load."""
+        side = np.where(self.buckled, -1.0, 1.0)  # a crossing makes side*(load-crit) > 0
+        on_deviation = np.concatenate([self.response[:6], TRUST_TESTS,
+                                       side[:, None] * self.response[6:]])
+        final = on_deviation @ deviation
         # Constant parts: the strain at the point, the trust bound of 1, the load margin.
-        on_const[:6, -1] += self.response0[:6]
-        on_const[6:42, -1] -= 1.0
-        on_const[42:, -1] += side[:, 0] * (self.response0[6:] - self.critical_load)
-        return on_deviation[:, :6], on_deviation[:, 6:12], on_const
+        final[:6, -1] += self.response0[:6]
+        final[6:42, -1] -= 1.0
+        final[42:, -1] += side * (self.response0[6:] - self.critical_load)
+        return final
 
     def _system(self) -> DiscreteSystem:
         """The plate alone, driven by the joints: state (pose, rate); per step the state after
-        it and the acceleration during it; at the end the strain and the tests, but for the
-        last joints' part (joints are an input here, added in ``advance``)."""
+        it and the acceleration during it."""
         m = self.absolute
         outputs = (np.vstack([np.eye(12), m.acc_state]), np.zeros((18, 12)),
                    np.vstack([np.zeros((12, 6 + N_HELD)), np.hstack([m.acc_joint, m.acc_held])]))
-        on_pose, _, on_const = self.final_maps
-        final = (np.hstack([on_pose, np.zeros((len(on_pose), 6))]), on_const)
         return DiscreteSystem(m.a, np.hstack([m.b_joint, m.b_held]), MAX_CHUNK, outputs,
-                              n_const=N_HELD, final=final)
+                              n_const=N_HELD)
 
     @property
     def frequencies_hz(self) -> np.ndarray:
@@ -381,12 +382,14 @@ class PlateDynamics:
     # ------------------------------------------------------------------ simulation
     def advance(self, joints: np.ndarray) -> Trajectory:
         """Integrate over (n, 6) joint angles (one row per step, n <= MAX_CHUNK): one product
-        gives the trajectory, the strain at its end and the trust-region and buckling tests."""
+        gives the trajectory, one more the strain at its end and the trust-region and buckling
+        tests."""
         if not self.is_current():
             self.linearise(joints[0])
-        motion, final = self.system.apply(np.concatenate([
-            self.pose, self.rate, self.hysteresis, self.strain, ONE, joints.ravel()]), len(joints))
-        final += self.final_maps[1].dot(joints[-1])
+        vector = np.concatenate([self.pose, self.rate, self.hysteresis, self.strain, ONE,
+                                 joints.ravel()])
+        motion = self.system.apply(vector, len(joints))[0]
+        final = self.final_map.dot(np.concatenate([motion[-1, :6], joints[-1], vector[12:25]]))
         # motion: (n, 18) pose, rate, acceleration
         self.settle(motion[-1, :6], motion[-1, 6:12], final[:6], bool((final[6:] > 0.0).any()),
                     joints[-1])
