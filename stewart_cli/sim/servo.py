@@ -200,18 +200,15 @@ class ServoBank:
         for many chunks in a row): the curve can only bind at high effort or high speed.
 
         The curve binds where |e| > stall (1 - |v| / no_load) while driving (e v > 0: the
-        torque fades with speed) and where |e| > stall while braking (against the motion);
-        multiplied through by |e|, both are e^2 + (stall / no_load) max(e v, 0) > stall |e|,
-        without a branch or a clip."""
-        if precheck and not (np.abs(effort_and_velocity) > self._saturation_check).any():
+        torque fades with speed) and where |e| > stall while braking (against the motion):
+        both are |e| + (stall / no_load) |v| [e v > 0] > stall, in 9 numpy calls."""
+        magnitude = np.abs(effort_and_velocity)
+        if precheck and not (magnitude > self._saturation_check).any():
             return None
-        effort = effort_and_velocity[:, :6]
-        driving = effort * effort_and_velocity[:, 6:]
-        np.maximum(driving, 0.0, out=driving)
-        driving *= self._fade_per_speed
-        driving += effort * effort
-        driving -= self.params.stall_torque_nm * np.abs(effort)
-        bound = (driving > 0.0).any(axis=0)
+        fade = magnitude[:, 6:] * self._fade_per_speed
+        fade *= effort_and_velocity[:, :6] * effort_and_velocity[:, 6:] > 0.0
+        fade += magnitude[:, :6]
+        bound = (fade > self.params.stall_torque_nm).any(axis=0)
         return bound if bound.any() else None
 
     def finish(self, track: np.ndarray, angles: np.ndarray, velocity: np.ndarray,
