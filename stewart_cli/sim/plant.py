@@ -88,12 +88,11 @@ class Plant:
         total = state.wrench.copy()
         total[:, 2] -= weight
         # Gravity moment: r_com x (0, 0, -W) with r_com = R e_z h, i.e. h * (-W R21, W R20, 0).
-        roll, pitch = poses[:, 3], poses[:, 4]
+        # The angles' cosines and sines in one call each (the same values as column by column).
+        cos, sin = np.cos(poses[:, 3:]), np.sin(poses[:, 3:])
         h = self.com_height
-        r20 = np.cos(poses[:, 5]) * np.sin(pitch) * np.cos(roll) + np.sin(poses[:, 5]) * np.sin(
-            roll)
-        r21 = np.sin(poses[:, 5]) * np.sin(pitch) * np.cos(roll) - np.cos(poses[:, 5]) * np.sin(
-            roll)
+        r20 = cos[:, 2] * sin[:, 1] * cos[:, 0] + sin[:, 2] * sin[:, 0]
+        r21 = sin[:, 2] * sin[:, 1] * cos[:, 0] - cos[:, 2] * sin[:, 0]
         total[:, 3] -= h * weight * r21
         total[:, 4] += h * weight * r20
         return total, state
