@@ -103,18 +103,30 @@ class DiscreteSystem:
 
     def apply_constant(self, vector: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
         """``apply`` with the varying input the same at every step: (x0, u_const, u) as one
-        vector. The per-step blocks of the n-step map summed into one (a held goal: a product
-        a seventh the size of the full map, which for the fused servo-plate system is what
-        its chunk costs)."""
+        vector. Its map is the n-step map with the per-step blocks summed (a held goal: a
+        product a seventh the size of the full map, which for the fused servo-plate system is
+        what its chunk costs), built from the pieces without the full map."""
         matrix = self._constant.get(n)
         if matrix is None:
-            full = self._by_steps.get(n)
-            if full is None:
-                full = self._by_steps[n] = self._matrix(n)
-            head = self.states + self.n_const
-            matrix = self._constant[n] = np.hstack([
-                full[:, :head], full[:, head:].reshape(len(full), n, self.n_var).sum(axis=1)])
+            matrix = self._constant[n] = self._constant_matrix(n)
         return self._split(matrix.dot(vector), n, vector.shape[1:])
+
+    def _constant_matrix(self, n: int) -> np.ndarray:
+        """The n-step map for a constant varying input: step k's block is G_0 + .. + G_k (a
+        running sum of the Markov parameters), the final outputs' the sum of F A^m B_v over
+        m < n."""
+        if self._pieces is None:
+            self._pieces = self._build()
+        held, markov, seen = self._pieces
+        head, no = self.states + self.n_const, self.n_out
+        matrix = np.empty((n * no + len(self.final[0]), head + self.n_var))
+        steps = matrix[: n * no].reshape(n, no, -1)
+        steps[:, :, :head] = held[:n]
+        np.cumsum(markov[:n], axis=0, out=steps[:, :, head:])
+        final = matrix[n * no :]
+        final[:, :head] = seen[n, :, :head]
+        final[:, head:] = seen[:n, :, head:].sum(axis=0)
+        return matrix
 
     def _split(self, out: np.ndarray, n: int, trailing: tuple[int, ...]
                ) -> tuple[np.ndarray, np.ndarray]:
