@@ -24,13 +24,23 @@ TAYLOR_ORDER = 12
 MAX_CHUNK = 20  # physics steps per chunk: the twin's systems are stacked over this many
 
 
-def zero_order_hold(a: np.ndarray, b: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+def zero_order_hold(a: np.ndarray, b: np.ndarray, dt: float, scale: np.ndarray | None = None
+                    ) -> tuple[np.ndarray, np.ndarray]:
     """Discrete (A, B) of dx/dt = a x + b u with u held over each step of ``dt``: the blocks
     (e^(a dt), integral of e^(a s) ds b) of exp([[a, b], [0, 0]] dt), relative error ~1e-12.
 
     A scaled-and-squared Taylor series on the two blocks alone: the powers of the augmented
     matrix are [[a^k, a^(k-1) b], [0, 0]], so each term and each squaring is one product of
-    the state rows (ns x (ns + nu)) instead of the whole augmented square."""
+    the state rows (ns x (ns + nu)) instead of the whole augmented square.
+
+    ``scale`` (powers of two, one per state) runs the series in the coordinates x / scale:
+    a second-order system's rates scaled by about its highest frequency bring the norm that
+    sets the squarings from ~50 to ~0.4 (the plate: 8 squarings to 1), and scaling by powers
+    of two is exact, so the result is the same up to rounding."""
+    if scale is not None:
+        a_scaled, b_scaled = a * (scale / scale[:, None]), b / scale[:, None]
+        phi, gamma = zero_order_hold(a_scaled, b_scaled, dt)
+        return phi * (scale[:, None] / scale), gamma * scale[:, None]
     ns = len(a)
     rows = np.hstack([a, b]) * dt  # the augmented matrix's non-zero rows
     norm = float(np.abs(rows).sum(axis=1).max())
@@ -47,6 +57,16 @@ def zero_order_hold(a: np.ndarray, b: np.ndarray, dt: float) -> tuple[np.ndarray
         squared[:, ns:] += result[:, ns:]
         result = squared
     return result[:, :ns], result[:, ns:]
+
+
+def rate_scale(acceleration_by_position: np.ndarray) -> np.ndarray:
+    """``scale`` for zero_order_hold of a second-order system (positions, then rates): the
+    rates scaled by the power of two nearest the square root of the stiffness term's norm
+    (about the highest natural frequency, rad/s)."""
+    n = len(acceleration_by_position)
+    stiffest = float(np.abs(acceleration_by_position).sum(axis=1).max())
+    rates = 2.0 ** round(0.5 * np.log2(stiffest)) if stiffest > 0.0 else 1.0
+    return np.concatenate([np.ones(n), np.full(n, rates)])
 
 
 class DiscreteSystem:
@@ -70,6 +90,7 @@ class DiscreteSystem:
         # the Markov parameters, and the final outputs' rows per step count.
         self._pieces: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._by_steps: dict[int, np.ndarray] = {}
+        self._constant: dict[int, np.ndarray] = {}  # the n-step maps for a constant input
 
     def apply(self, vector: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
         """Outputs of each of the n <= max_steps steps, (n, n_out[, m]), and the final outputs
@@ -78,9 +99,40 @@ class DiscreteSystem:
         matrix = self._by_steps.get(n)
         if matrix is None:
             matrix = self._by_steps[n] = self._matrix(n)
-        out = matrix.dot(vector)
+        return self._split(matrix.dot(vector), n, vector.shape[1:])
+
+    def apply_constant(self, vector: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """``apply`` with the varying input the same at every step: (x0, u_const, u) as one
+        vector. Its map is the n-step map with the per-step blocks summed (a held goal: a
+        product a seventh the size of the full map, which for the fused servo-plate system is
+        what its chunk costs), built from the pieces without the full map."""
+        matrix = self._constant.get(n)
+        if matrix is None:
+            matrix = self._constant[n] = self._constant_matrix(n)
+        return self._split(matrix.dot(vector), n, vector.shape[1:])
+
+    def _constant_matrix(self, n: int) -> np.ndarray:
+        """The n-step map for a constant varying input: step k's block is G_0 + .. + G_k (a
+        running sum of the Markov parameters), the final outputs' the sum of F A^m B_v over
+        m < n."""
+        if self._pieces is None:
+            self._pieces = self._build()
+        held, markov, seen = self._pieces
+        head, no = self.states + self.n_const, self.n_out
+        matrix = np.empty((n * no + len(self.final[0]), head + self.n_var))
+        steps = matrix[: n * no].reshape(n, no, -1)
+        steps[:, :, :head] = held[:n]
+        np.cumsum(markov[:n], axis=0, out=steps[:, :, head:])
+        final = matrix[n * no :]
+        final[:, :head] = seen[n, :, :head]
+        final[:, head:] = seen[:n, :, head:].sum(axis=0)
+        return matrix
+
+    def _split(self, out: np.ndarray, n: int, trailing: tuple[int, ...]
+               ) -> tuple[np.ndarray, np.ndarray]:
+        """A product's rows as (n, n_out[, m]) step outputs and the final outputs."""
         split = n * self.n_out
-        return out[:split].reshape(n, self.n_out, *vector.shape[1:]), out[split:]
+        return out[:split].reshape(n, self.n_out, *trailing), out[split:]
 
     def _build(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The pieces of every n-step map, from the maps W_k = [A^k | S_k B_c | A^k B_v]

@@ -18,13 +18,14 @@ resonances come out of the stiffness and inertia.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from stewart_cli.config import PlatformConfig
 from stewart_cli.geometry import rotation_matrix, skew
-from stewart_cli.sim.linear import MAX_CHUNK, DiscreteSystem, zero_order_hold
+from stewart_cli.sim.linear import MAX_CHUNK, DiscreteSystem, rate_scale, zero_order_hold
 from stewart_cli.sim.params import PlateParams, SimConfig
 from stewart_cli.sim.strut import StrutProperties, StrutSet, StrutState
 
@@ -87,12 +88,11 @@ class Plant:
         total = state.wrench.copy()
         total[:, 2] -= weight
         # Gravity moment: r_com x (0, 0, -W) with r_com = R e_z h, i.e. h * (-W R21, W R20, 0).
-        roll, pitch = poses[:, 3], poses[:, 4]
+        # The angles' cosines and sines in one call each (the same values as column by column).
+        cos, sin = np.cos(poses[:, 3:]), np.sin(poses[:, 3:])
         h = self.com_height
-        r20 = np.cos(poses[:, 5]) * np.sin(pitch) * np.cos(roll) + np.sin(poses[:, 5]) * np.sin(
-            roll)
-        r21 = np.sin(poses[:, 5]) * np.sin(pitch) * np.cos(roll) - np.cos(poses[:, 5]) * np.sin(
-            roll)
+        r20 = cos[:, 2] * sin[:, 1] * cos[:, 0] + sin[:, 2] * sin[:, 0]
+        r21 = sin[:, 2] * sin[:, 1] * cos[:, 0] - cos[:, 2] * sin[:, 0]
         total[:, 3] -= h * weight * r21
         total[:, 4] += h * weight * r20
         return total, state
@@ -105,19 +105,23 @@ class Plant:
         the centre of mass above the plate frame.
         """
         p = self.plate
-        roll, pitch, yaw = pose[3:]
+        roll, pitch, yaw = pose[3:].tolist()
         rot = rotation_matrix(roll, pitch, yaw)
-        inertia_body = np.diag([p.inertia_xx_kg_m2, p.inertia_yy_kg_m2, p.inertia_zz_kg_m2])
-        r_com = rot @ np.array([0.0, 0.0, self.com_height])
-        inertia = rot @ inertia_body @ rot.T + self.mass * (r_com @ r_com * np.eye(3)
-                                                            - np.outer(r_com, r_com))
+        # rot @ diag(I) @ rot.T and rot @ (0, 0, h), without the diagonal matrix and the
+        # vector: the same products (a linearisation's mass matrix was 30 us of small calls).
+        body = np.array([p.inertia_xx_kg_m2, p.inertia_yy_kg_m2, p.inertia_zz_kg_m2])
+        r_com = rot[:, 2] * self.com_height
+        mass_kg = self.mass
+        inertia = (rot * body) @ rot.T + mass_kg * (r_com @ r_com * np.eye(3)
+                                                    - np.outer(r_com, r_com))
         # omega = E @ (roll_dot, pitch_dot, yaw_dot) for R = Rz(yaw) Ry(pitch) Rx(roll).
-        cy, sy, cp, sp = np.cos(yaw), np.sin(yaw), np.cos(pitch), np.sin(pitch)
+        cy, sy, cp, sp = math.cos(yaw), math.sin(yaw), math.cos(pitch), math.sin(pitch)
         rate_map = np.array([[cy * cp, -sy, 0.0], [sy * cp, cy, 0.0], [-sp, 0.0, 1.0]])
+        arm = skew(r_com)
         mass = np.zeros((6, 6))
-        mass[:3, :3] = self.mass * np.eye(3)
-        mass[:3, 3:] = -self.mass * skew(r_com) @ rate_map
-        mass[3:, :3] = self.mass * skew(r_com)
+        mass[:3, :3] = mass_kg * np.eye(3)
+        mass[:3, 3:] = -mass_kg * arm @ rate_map
+        mass[3:, :3] = mass_kg * arm
         mass[3:, 3:] = inertia @ rate_map
         return mass
 
@@ -200,6 +204,33 @@ def _jacobian(plant: Plant, poses: np.ndarray, joints: np.ndarray,
     return np.swapaxes(jac, 1, 2)
 
 
+# Inputs a plate linearisation holds over a chunk: the Bouc-Wen state and the strain (their
+# difference is the hysteresis offset the linear plate holds) and a 1 for the affine terms.
+N_HELD = 13
+ONE = np.ones(1)
+
+
+# (pose, joints, held inputs) -> (pose, joints, hysteresis offset = Bouc-Wen - strain), the
+# point's deviation to be put in the last column (PlateDynamics._deviation).
+DEVIATION = np.zeros((18, 12 + N_HELD))
+DEVIATION[:12, :12] = np.eye(12)
+DEVIATION[12:, 12:18], DEVIATION[12:, 18:24] = np.eye(6), -np.eye(6)
+
+
+@dataclass(frozen=True, slots=True)
+class AbsoluteMaps:
+    """A plate linearisation on absolute pose, rate and joints: z' = a z + b_joint q +
+    b_held h, acceleration = acc_state z + acc_joint q + acc_held h, with z = (pose, rate),
+    q the joints during the step and h the N_HELD held inputs (Bouc-Wen, strain, 1)."""
+
+    a: np.ndarray  # (12, 12)
+    b_joint: np.ndarray  # (12, 6)
+    b_held: np.ndarray  # (12, N_HELD)
+    acc_state: np.ndarray  # (6, 12)
+    acc_joint: np.ndarray  # (6, 6)
+    acc_held: np.ndarray  # (6, N_HELD)
+
+
 @dataclass(frozen=True, slots=True)
 class Trajectory:
     """Plate motion over one chunk of physics steps (row k: after step k + 1)."""
@@ -219,6 +250,12 @@ class Trajectory:
         return motion[picked].tolist()
 
 
+# A linearisation's trust region: pose (m, rad), joints (rad) and hysteresis offset (strain).
+TRUST = np.array([5e-3] * 3 + [0.05] * 3 + [0.25] * 6 + [2e-3] * 6)
+# Deviation (18) -> the trust-region tests before their bound of 1: above and below.
+TRUST_TESTS = np.vstack([np.diag(1.0 / TRUST), -np.diag(1.0 / TRUST)])
+
+
 class PlateDynamics:
     """Rigid plate on the strut wrenches: exact discretisation around a moving linearisation.
 
@@ -233,10 +270,6 @@ class PlateDynamics:
     resting pose and the buckling flags. Within the trust region the neglected second-order
     terms stay near 1 N (of ~10 N weight) during fast motion, and vanish at rest.
     """
-
-    # Trust region: pose (m, rad), joints (rad) and hysteresis offset (strain).
-    TRUST = np.array([5e-3] * 3 + [0.05] * 3 + [0.25] * 6 + [2e-3] * 6)
-    inverse_trust = 1.0 / TRUST
 
     def __init__(self, plant: Plant, joints: np.ndarray, dt: float):
         self.plant = plant
@@ -273,15 +306,10 @@ class PlateDynamics:
         cont_b = np.zeros((12, 18))
         cont_b[6:, :12] = inv_mass @ jac[:, 6:]
         cont_b[6:, 12:] = inv_mass
-        # Observed per step: the state after it and the plate's acceleration during it.
-        outputs = (np.vstack([np.eye(12), cont_a[6:]]), np.zeros((18, 12)),
-                   np.vstack([np.zeros((12, 18)), cont_b[6:]]))
-        self.discrete = zero_order_hold(cont_a, cont_b, self.dt)
+        self.discrete = zero_order_hold(cont_a, cont_b, self.dt, rate_scale(cont_a[6:, :6]))
         self.acceleration_map = cont_a[6:], cont_b[6:]
-        self.system = DiscreteSystem(*self.discrete, MAX_CHUNK, outputs, n_const=12)
         # The linearisation point (the coupled servo-plate system reads it too).
         self.x0, self.q0, self.offset0, self.w0 = x0, q0, offset, w0
-        self._held = np.concatenate([np.zeros(6), w0])  # inputs held over a chunk
         self.strain = state.strain[0]
         self.tension = state.tension[0]
         # Strain and compressive load, linear in (pose, joints, offset) deviations: one product.
@@ -294,6 +322,56 @@ class PlateDynamics:
         self.buckled = state.buckled[0]
         self._modes = inv_mass @ stiffness
         self._linearised_for = (plant.payload_kg, plant.wear_hours)
+        deviation = self._deviation()
+        self.absolute = self._absolute(deviation[12:, 12:])
+        self.final_map = self._final_map(deviation)
+        self.system = self._system()
+
+    def _absolute(self, offset: np.ndarray) -> AbsoluteMaps:
+        """The linearisation in absolute coordinates (see AbsoluteMaps): the point's affine
+        terms folded into the held input 1; ``offset`` maps the held inputs to the hysteresis
+        offset's deviation."""
+        a, b = self.discrete
+        acc_state, acc_input = self.acceleration_map
+        b_joint, acc_joint = b[:, :6], acc_input[:, :6]
+        b_held, acc_held = b[:, 6:12] @ offset, acc_input[:, 6:12] @ offset
+        affine = b[:, 12:].dot(self.w0) - a[:, :6].dot(self.x0) - b_joint.dot(self.q0)
+        affine[:6] += self.x0
+        b_held[:, -1] += affine
+        acc_held[:, -1] += (acc_input[:, 12:].dot(self.w0) - acc_state[:, :6].dot(self.x0)
+                            - acc_joint.dot(self.q0))
+        return AbsoluteMaps(a, b_joint, b_held, acc_state, acc_joint, acc_held)
+
+    def _deviation(self) -> np.ndarray:
+        """(18, 12 + N_HELD): (pose, joints, held inputs) -> deviation from the point, (pose,
+        joints, hysteresis offset) - (x0, q0, offset0); its last column is the point's."""
+        deviation = DEVIATION.copy()
+        deviation[:, -1] = np.concatenate([self.x0, self.q0, self.offset0])
+        deviation[:, -1] *= -1.0
+        return deviation
+
+    def _final_map(self, deviation: np.ndarray) -> np.ndarray:
+        """(48, 12 + N_HELD): (end pose, last joints, held inputs) -> the strut strain, then
+        tests that are positive when a chunk left the trust region or a strut's load crossed
+        its critical load."""
+        side = np.where(self.buckled, -1.0, 1.0)  # a crossing makes side*(load-crit) > 0
+        on_deviation = np.concatenate([self.response[:6], TRUST_TESTS,
+                                       side[:, None] * self.response[6:]])
+        final = on_deviation @ deviation
+        # Constant parts: the strain at the point, the trust bound of 1, the load margin.
+        final[:6, -1] += self.response0[:6]
+        final[6:42, -1] -= 1.0
+        final[42:, -1] += side * (self.response0[6:] - self.critical_load)
+        return final
+
+    def _system(self) -> DiscreteSystem:
+        """The plate alone, driven by the joints: state (pose, rate); per step the state after
+        it and the acceleration during it."""
+        m = self.absolute
+        outputs = (np.vstack([np.eye(12), m.acc_state]), np.zeros((18, 12)),
+                   np.vstack([np.zeros((12, 6 + N_HELD)), np.hstack([m.acc_joint, m.acc_held])]))
+        return DiscreteSystem(m.a, np.hstack([m.b_joint, m.b_held]), MAX_CHUNK, outputs,
+                              n_const=N_HELD)
 
     @property
     def frequencies_hz(self) -> np.ndarray:
@@ -301,28 +379,19 @@ class PlateDynamics:
         return np.sort(np.sqrt(np.abs(np.linalg.eigvals(self._modes))) / (2 * np.pi))
 
     # ------------------------------------------------------------------ simulation
-    def held_inputs(self) -> np.ndarray:
-        """The inputs held over the next chunk: hysteresis offset deviation (the history the
-        last chunk's Bouc-Wen update left) and the wrench at the linearisation point."""
-        self._held[:6] = self.hysteresis - self.strain - self.offset0
-        return self._held
-
     def advance(self, joints: np.ndarray) -> Trajectory:
-        """Integrate over (n, 6) joint angles (one row per step, n <= MAX_CHUNK)."""
+        """Integrate over (n, 6) joint angles (one row per step, n <= MAX_CHUNK): one product
+        gives the trajectory, one more the strain at its end and the trust-region and buckling
+        tests."""
         if not self.is_current():
             self.linearise(joints[0])
-        held = self.held_inputs()
-        varying = joints - self.q0
-        motion = self.system.apply(np.concatenate([self.pose - self.x0, self.rate, held,
-                                                   varying.ravel()]), len(joints))[0]
-        # motion: (n, 18) pose deviation, rate, acceleration
-        end = motion[-1]
-        deviation = np.concatenate([end[:6], varying[-1], held[:6]])
-        motion[:, :6] += self.x0
-        response = self.response.dot(deviation) + self.response0
-        left = (np.abs(deviation * self.inverse_trust).max() > 1.0
-                or ((response[6:] > self.critical_load) != self.buckled).any())
-        self.settle(end[:6], end[6:12], response[:6], bool(left), joints[-1])
+        vector = np.concatenate([self.pose, self.rate, self.hysteresis, self.strain, ONE,
+                                 joints.ravel()])
+        motion = self.system.apply(vector, len(joints))[0]
+        final = self.final_map.dot(np.concatenate([motion[-1, :6], joints[-1], vector[12:25]]))
+        # motion: (n, 18) pose, rate, acceleration
+        self.settle(motion[-1, :6], motion[-1, 6:12], final[:6], bool((final[6:] > 0.0).any()),
+                    joints[-1])
         return Trajectory(motion[:, :6], motion[:, 6:12], motion[:, 12:], motion)
 
     def is_current(self) -> bool:
@@ -362,5 +431,6 @@ def _modal_damping(mass: np.ndarray, stiffness: np.ndarray, ratios: np.ndarray) 
     share = np.clip(energy, 0.0, None)
     share /= np.maximum(share.sum(axis=0), 1e-300)
     zeta = ratios @ share
-    modal = vectors @ np.diag(2.0 * zeta * omega) @ np.linalg.inv(vectors)
+    # V diag(d) V^-1 with the diagonal as a column scaling: the same products, two calls fewer.
+    modal = (vectors * (2.0 * zeta * omega)) @ np.linalg.inv(vectors)
     return (mass @ modal).real

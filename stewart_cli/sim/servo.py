@@ -138,6 +138,11 @@ class ServoBank:
             self.goal = goal
             self._profile(track, k, steps)
 
+    def holding(self) -> bool:
+        """Whether the profile reference has reached the goal (exactly: the profile's last
+        step lands on it), so that the reference stays constant until the goal changes."""
+        return bool((self.reference == self.goal).all())
+
     def run_explicit(self, track: np.ndarray, load_torque: np.ndarray, bound: np.ndarray,
                      angles: np.ndarray, velocity: np.ndarray, effort: np.ndarray) -> np.ndarray:
         """A chunk whose linear run (``angles``, final ``velocity`` and ``effort``, all torque
@@ -195,18 +200,15 @@ class ServoBank:
         for many chunks in a row): the curve can only bind at high effort or high speed.
 
         The curve binds where |e| > stall (1 - |v| / no_load) while driving (e v > 0: the
-        torque fades with speed) and where |e| > stall while braking (against the motion);
-        multiplied through by |e|, both are e^2 + (stall / no_load) max(e v, 0) > stall |e|,
-        without a branch or a clip."""
-        if precheck and not (np.abs(effort_and_velocity) > self._saturation_check).any():
+        torque fades with speed) and where |e| > stall while braking (against the motion):
+        both are |e| + (stall / no_load) |v| [e v > 0] > stall, in 9 numpy calls."""
+        magnitude = np.abs(effort_and_velocity)
+        if precheck and not (magnitude > self._saturation_check).any():
             return None
-        effort = effort_and_velocity[:, :6]
-        driving = effort * effort_and_velocity[:, 6:]
-        np.maximum(driving, 0.0, out=driving)
-        driving *= self._fade_per_speed
-        driving += effort * effort
-        driving -= self.params.stall_torque_nm * np.abs(effort)
-        bound = (driving > 0.0).any(axis=0)
+        fade = magnitude[:, 6:] * self._fade_per_speed
+        fade *= effort_and_velocity[:, :6] * effort_and_velocity[:, 6:] > 0.0
+        fade += magnitude[:, :6]
+        bound = (fade > self.params.stall_torque_nm).any(axis=0)
         return bound if bound.any() else None
 
     def finish(self, track: np.ndarray, angles: np.ndarray, velocity: np.ndarray,
@@ -249,8 +251,9 @@ class ServoBank:
             self._efforts = []
         return self._temperature
 
-    def currents(self) -> np.ndarray:
-        """Present current (A), signed like the XM430's, standby current included."""
+    def currents(self, motor_torque: np.ndarray | None = None) -> np.ndarray:
+        """Present current (A), signed like the XM430's, standby current included: of the
+        present motor torque, or of ``motor_torque`` (the torque when a sample was taken)."""
         p = self.params
-        return self.motor_torque / p.torque_per_amp_nm + np.sign(self.motor_torque) * (
-            p.idle_current_a)
+        torque = self.motor_torque if motor_torque is None else motor_torque
+        return torque / p.torque_per_amp_nm + np.sign(torque) * p.idle_current_a

@@ -32,6 +32,8 @@ from stewart_cli.geometry import rotation_matrices
 from stewart_cli.sim.params import StrutParams
 
 HYSTERESIS_STEP = 5e-4  # strain per explicit Bouc-Wen sub-step
+SMALL_CROSS = 2000  # elements up to which _cross gathers (faster below, slower above)
+_NEXT, _AFTER = np.array([1, 2, 0]), np.array([2, 0, 1])  # component i -> i + 1, i + 2
 
 
 @dataclass(frozen=True, slots=True)
@@ -209,22 +211,33 @@ class StrutSet:
 
 
 def _quaternions(euler: np.ndarray) -> np.ndarray:
-    """(N, 4) unit quaternions (w, x, y, z) of Rz(yaw) Ry(pitch) Rx(roll)."""
+    """(N, 4) unit quaternions (w, x, y, z) of Rz(yaw) Ry(pitch) Rx(roll). The half-angle
+    cosines and sines in one call each and the roll-pitch products shared: 20 numpy calls
+    instead of 28, the same products."""
     half = 0.5 * euler
-    cr, sr = np.cos(half[:, 0]), np.sin(half[:, 0])
-    cp, sp = np.cos(half[:, 1]), np.sin(half[:, 1])
-    cy, sy = np.cos(half[:, 2]), np.sin(half[:, 2])
-    return np.stack([
-        cr * cp * cy + sr * sp * sy,
-        sr * cp * cy - cr * sp * sy,
-        cr * sp * cy + sr * cp * sy,
-        cr * cp * sy - sr * sp * cy,
-    ], axis=1)
+    cos, sin = np.cos(half), np.sin(half)
+    cr, cp, cy = cos[:, 0], cos[:, 1], cos[:, 2]
+    sr, sp, sy = sin[:, 0], sin[:, 1], sin[:, 2]
+    crcp, srsp, srcp, crsp = cr * cp, sr * sp, sr * cp, cr * sp
+    quat = np.empty((len(euler), 4))
+    np.add(crcp * cy, srsp * sy, out=quat[:, 0])
+    np.subtract(srcp * cy, crsp * sy, out=quat[:, 1])
+    np.add(crsp * cy, srcp * sy, out=quat[:, 2])
+    np.subtract(crcp * sy, srsp * cy, out=quat[:, 3])
+    return quat
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Cross product over the last axis (np.cross is several times slower on small arrays)."""
+    """Cross product over the last axis (np.cross is several times slower on small arrays).
+
+    A small batch (a linearisation's 19 probes) gathers the rotated components with ``take``:
+    7 numpy calls instead of about 25, which is what the cost is at that size (6 us against
+    16, bit for bit the same products); a large one (the raster's statics) writes the
+    components through views, which copies less (gathering is 5x slower on 4096 poses)."""
     out = np.empty(np.broadcast(a, b).shape)  # np.broadcast_shapes is Python, 3 us a call
+    if out.size <= SMALL_CROSS:
+        return np.subtract(a.take(_NEXT, -1) * b.take(_AFTER, -1),
+                           a.take(_AFTER, -1) * b.take(_NEXT, -1), out=out)
     out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
     out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
     out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
