@@ -132,8 +132,9 @@ def test_the_twin_follows_a_slow_roll_and_lags_a_fast_one(quick_sweep):
     # within the rigid IK's error (a few dB) and lags by some degrees (9 ms of latency and
     # zero-order hold, the servo loop, the first plate mode)
     assert -3.5 < magnitude[0] < 0.5 and -25.0 < phase[0] < 0.0
-    # at 4 Hz the 3.4 deg sine asks for more than the servos' speed: less gain, more lag
-    assert magnitude[2] < magnitude[0] - 1.0 and phase[2] < phase[0] - 20.0
+    # at 4 Hz the 3.4 deg sine asks for more than the servos' speed: less gain and more lag,
+    # though the lightly damped sway and tilt modes near 4 Hz give some of the gain back
+    assert magnitude[2] < magnitude[0] - 0.3 and phase[2] < phase[0] - 20.0
 
 
 # ------------------------------------------------------------------ reading recordings

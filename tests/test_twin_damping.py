@@ -57,20 +57,21 @@ def home_mode_ratios(sim: SimConfig) -> np.ndarray:
     return -poles.real / np.abs(poles)
 
 
-def test_per_kind_ratios_reach_the_twins_modes_sway_least_and_yaw_most():
-    """On the shipped twin's struts with the ratios of the paper-like Bode figure (sim.toml's
-    comment): the two lowest modes (sway, ~5 Hz) ring with about the sway ratio and the yaw
-    mode is damped near the yaw ratio, so a sweep shows peaks that one ratio would flatten."""
-    shipped = SimConfig()
-    strut = shipped.strut.model_copy(update={
-        "sway_damping_ratio": 0.22, "heave_damping_ratio": 0.30, "tilt_damping_ratio": 0.36,
-        "yaw_damping_ratio": 0.44})
-    ratios = home_mode_ratios(shipped.model_copy(update={"strut": strut}))
+def test_the_shipped_twins_modes_ring_sway_least_and_yaw_most():
+    """The shipped per-kind ratios (sim.toml, fit to the paper's kind of Bode figure): the two
+    lowest modes (sway, ~5 Hz) ring with about the sway ratio and the yaw mode is damped near
+    the yaw ratio, so a sweep shows peaks that one ratio would flatten."""
+    ratios = home_mode_ratios(SimConfig())
     assert ratios[:2] == pytest.approx([0.22] * 2, abs=0.04)
     assert ratios[2] == pytest.approx(0.44, abs=0.04)  # yaw, ~8 Hz
     assert ratios.max() - ratios.min() > 0.15
 
 
-def test_the_shipped_twin_damps_every_mode_alike():
-    """Shipped with one ratio for every kind (the puck loop's gains are tuned on it)."""
-    assert home_mode_ratios(SimConfig()) == pytest.approx([0.40] * 6, abs=1e-6)
+def test_a_twin_with_no_kind_set_damps_every_mode_alike():
+    """A kind left unset takes damping_ratio: with none set, every mode rings alike."""
+    shipped = SimConfig()
+    strut = shipped.strut.model_copy(update={
+        "sway_damping_ratio": None, "heave_damping_ratio": None, "tilt_damping_ratio": None,
+        "yaw_damping_ratio": None})
+    ratios = home_mode_ratios(shipped.model_copy(update={"strut": strut}))
+    assert ratios == pytest.approx([shipped.strut.damping_ratio] * 6, abs=1e-6)
