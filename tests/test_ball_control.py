@@ -365,3 +365,30 @@ def test_rejection_metrics():
     assert peak == pytest.approx(80.0)
     assert t95 == pytest.approx(np.log(20.0), abs=0.02)
     assert final == pytest.approx(np.mean(distance[t >= 19.0]))
+
+
+def test_a_trial_approaches_its_start_at_the_approach_speed_while_settling():
+    """The object first seen 100 mm from the segment's start: the settle's set point moves
+    toward the start at approach_speed (30 mm/s) and stays there once reached."""
+    from stewart_cli.experiments.ball_control import Measurement
+    from stewart_cli.experiments.trace import TraceTrial
+
+    start = np.array([0.06, 0.08])
+    segment = Segment("I", np.array([start, [0.0, 0.0]]), 4.0)
+    trial = TraceTrial(segment, 1, replace(CONTROL.puck, approach_speed=0.03))
+
+    class Hardware:
+        pass
+
+    trial.begin(Hardware(), 0.0)  # type: ignore[arg-type]
+    here = Measurement(0.0, np.zeros(2), np.zeros(2))  # the object stays put: never settles
+    assert trial.update(0.0, None, False, (0.0, 0.0)).setpoint.tolist() == start.tolist()
+    points = {t: trial.update(t, replace(here, stamp=t), True, (0.0, 0.0)).setpoint
+              for t in (1.0, 2.0, 3.0, 5.0)}
+    assert np.allclose(points[1.0], [0.0, 0.0])  # first seen at 1 s: the ramp starts there
+    assert np.allclose(points[2.0], 0.3 * start)  # 30 mm of the 100
+    assert np.allclose(points[3.0], 0.6 * start)
+    assert np.allclose(points[5.0], start)  # reached by 4.33 s, held
+    jumped = TraceTrial(segment, 1, replace(CONTROL.puck, approach_speed=0.0))
+    jumped.begin(Hardware(), 0.0)  # type: ignore[arg-type]
+    assert jumped.update(1.0, here, True, (0.0, 0.0)).setpoint.tolist() == start.tolist()

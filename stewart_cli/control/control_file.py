@@ -63,7 +63,8 @@ OBJECT_FIELDS = (FieldSpec("max_tilt_deg", "max_tilt", "deg", _DEG),
                  FieldSpec("friction_static_deg", "friction_static", "deg", _DEG),
                  FieldSpec("friction_kinetic_deg", "friction_kinetic", "deg", _DEG),
                  FieldSpec("friction_speed_mm_s", "friction_speed", "mm/s", 1e-3),
-                 FieldSpec("friction_fade_mm_s", "friction_fade", "mm/s", 1e-3))
+                 FieldSpec("friction_fade_mm_s", "friction_fade", "mm/s", 1e-3),
+                 FieldSpec("approach_speed_mm_s", "approach_speed", "mm/s", 1e-3))
 TOP_FIELDS = (FieldSpec("rate_hz", "rate_hz", "Hz", 1.0),
               FieldSpec("usable_radius_mm", "usable_radius", "mm", 1e-3))
 
@@ -93,6 +94,7 @@ class ObjectFile(_Model):
     friction_kinetic_deg: float = Field(0.0, ge=0, le=MAX_TILT_LIMIT_DEG)
     friction_speed_mm_s: float = Field(5.0, ge=0)
     friction_fade_mm_s: float = Field(5.0, gt=0)
+    approach_speed_mm_s: float = Field(0.0, ge=0)
 
     @model_validator(mode="after")
     def _lost_after_hold(self) -> ObjectFile:

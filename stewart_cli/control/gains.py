@@ -56,6 +56,9 @@ class ObjectControl:
     friction_kinetic: float = 0.0  # rad: while it slides
     friction_speed: float = 0.005  # m/s: a measured speed up to this counts as at rest
     friction_fade: float = 0.005  # m/s: the feed-forward grows from 0 over this desired speed
+    # m/s: a trace trial's set point moves to the segment's start at this speed while the
+    # object settles (0: it jumps there)
+    approach_speed: float = 0.0
 
 
 @dataclass(frozen=True, slots=True)
