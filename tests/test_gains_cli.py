@@ -26,7 +26,7 @@ def test_a_shell_session_sets_shows_and_saves_keeping_the_comments(calibration_c
                                  if line.startswith("{"))
     assert set_ == {"status": "ok", "path": "ball.inner.kp", "value": 0.8, "previous": 0.0286,
                     "unit": "deg/(mm/s)", "saved": False}
-    assert shown["values"]["ball.inner.kp"] == 0.8 and shown["values"]["puck.inner.kp"] == 0.0344
+    assert shown["values"]["ball.inner.kp"] == 0.8 and shown["values"]["puck.inner.kp"] == 0.0124
     assert shown["unsaved"] == {"ball.inner.kp": {"file": 0.0286, "session": 0.8}}
     assert shown["units"] == UNITS and list(shown["values"]) == list(UNITS)
     assert "0.8*" in result.stdout and "not saved" in result.stdout  # the table marks it

@@ -59,6 +59,12 @@ class ObjectControl:
     # m/s: a trace trial's set point moves to the segment's start at this speed while the
     # object settles (0: it jumps there)
     approach_speed: float = 0.0
+    # The plate's tilt per commanded tilt to start from (0: the commands are the cascade's own
+    # tilts). Set, the cascade's tilts are the plate's as the camera measures it, and the
+    # command is fitted to give them (:mod:`stewart_cli.control.tilt_response`), over the last
+    # tilt_fit_window_s of the run.
+    plate_tilt_gain: float = 0.0
+    tilt_fit_window_s: float = 3.0  # s
 
 
 @dataclass(frozen=True, slots=True)

@@ -38,6 +38,7 @@ from stewart_cli.control.runner import (
     run,
 )
 from stewart_cli.control.sequence import Sequence
+from stewart_cli.control.tilt_response import TiltResponse
 from stewart_cli.errors import ObjectLostError, StewartError, UnreachablePoseError
 from stewart_cli.experiments.move import Move, reachable_joints
 from stewart_cli.geometry import Pose
@@ -112,6 +113,8 @@ class BallControl:
         self._levelled = False
         self._first = True  # the first tick commands the plate whatever it sees
         self._arrived: float | None = None  # tick time the last new measurement was seen
+        self.response = (TiltResponse(control.plate_tilt_gain, control.tilt_fit_window_s)
+                         if control.plate_tilt_gain > 0.0 else None)
 
     @property
     def result(self) -> Result | None:
@@ -133,6 +136,8 @@ class BallControl:
                                      np.asarray(obs.ball_velocity, dtype=float))
             self._since = obs.stamp
             self._levelled = False
+            if self.response is not None and obs.plate_pose is not None:
+                self.response.measured(obs.stamp, obs.plate_pose.roll, obs.plate_pose.pitch)
         measurement = self._last if fresh else None
         step = self.task.update(tick.t, measurement, new, self._tilt)
         output = self._output(tick.t, step, measurement, new)
@@ -146,7 +151,9 @@ class BallControl:
                                        f"{math.degrees(pose.pitch):.1f} deg unreachable: "
                                        f"{solution.reason}")
         terms = {**(output.terms() if output is not None else {}),
-                 "seen": 1.0 if fresh else 0.0, **step.terms}
+                 "seen": 1.0 if fresh else 0.0, **self._response_terms(), **step.terms}
+        if self.response is not None:
+            self.response.commanded(tick.t, *self._tilt)
         return Command(joints=solution.joints, pose=pose, terms=terms, events=step.events,
                        done=step.done, wake_at=self._wake_at(tick.t) if new else None)
 
@@ -159,6 +166,25 @@ class BallControl:
             return None
         return t + WAKE_FRACTION * (t - previous)
 
+    def _command_for(self, roll: float, pitch: float) -> tuple[float, float]:
+        """The commanded tilt that gives the plate the cascade's (rad), within max_tilt."""
+        if self.response is None:
+            return roll, pitch
+        limit = self.control.max_tilt
+        return tuple(min(max(c, -limit), limit)  # type: ignore[return-value]
+                     for c in self.response.command_for(roll, pitch))
+
+    def _response_terms(self) -> dict[str, float]:
+        """The command and the fitted plate response, recorded with the cascade's terms."""
+        if self.response is None:
+            return {}
+        roll, pitch = self.response.roll, self.response.pitch
+        return {"roll_command_deg": math.degrees(self._tilt[0]),
+                "pitch_command_deg": math.degrees(self._tilt[1]),
+                "roll_gain": roll.gain, "pitch_gain": pitch.gain,
+                "roll_offset_deg": math.degrees(roll.offset),
+                "pitch_offset_deg": math.degrees(pitch.offset)}
+
     def _output(self, t: float, step: TaskStep, measurement: Measurement | None,
                 new: bool) -> CascadeOutput | None:
         """The cascade's output on a new measurement; holding, levelling or giving up without
@@ -168,7 +194,7 @@ class BallControl:
                 return None
             output = self.cascade.update(step.setpoint, measurement.position,
                                          measurement.velocity, measurement.stamp)
-            self._tilt = (output.roll, output.pitch)
+            self._tilt = self._command_for(output.roll, output.pitch)
             return output
         lost_for = t - self._since
         where = self._last.position if self._last is not None else None

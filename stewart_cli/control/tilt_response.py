@@ -1,0 +1,124 @@
+"""How far the plate really tilts for a commanded tilt, learned from the camera while a loop runs.
+
+The soft plate tilts by only about half of what the rigid IK commands (the struts bend as well as
+stretch), and by how much depends on the rigid model's calibration, the payload and the struts'
+wear: `stewart calibrate rigid`'s map on the twin tilts it 1.25 times as far as the paper's
+defaults. A puck loop tuned at one of those gains loses its accuracy at 0.8 or 1.25 times it
+and the puck at 1.5 times (docs/NOTES.md). The camera measures the plate's roll and pitch from
+its tags in every frame, so the cascade asks for the tilt the plate should have and this module
+turns it into the command that gives it: per axis, ``measured = gain * commanded + offset``,
+fitted over the last ``window_s`` of the run and pulled toward the configured prior gain while
+the commands have varied too little to tell (a level plate says nothing about a gain).
+
+The command paired with a measurement is the one in effect at the frame's capture, so the
+camera's latency does not look like a smaller gain; both are low-passed (``FILTER_S``) before
+the fit, so the servos' and the struts' lag and the plate's ringing do not either.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+FILTER_S = 0.1  # s: first-order low-pass on the paired command and measurement
+# s: the plate's measured tilt follows a command this late: the servos' dead time, the struts'
+# rise and the camera's 4-frame average (the twin's step response is half way at 65 ms)
+RESPONSE_LAG_S = 0.065
+HISTORY_S = 0.5  # s: commands kept for pairing (the camera's latency is under 0.1 s)
+PRIOR_TILT = math.radians(0.5)  # rad: the prior weighs as much as this much spread of commands
+GAIN_RANGE = (0.5, 2.0)  # the fitted gain stays within these factors of the prior
+
+
+@dataclass(frozen=True, slots=True)
+class AxisResponse:
+    """One axis's fit: ``measured = gain * commanded + offset`` (rad)."""
+
+    gain: float
+    offset: float  # rad
+
+    def command_for(self, desired: float) -> float:
+        return (desired - self.offset) / self.gain
+
+
+class _AxisFit:
+    """Exponentially weighted least squares of the filtered measurement on the filtered command,
+    with a ridge toward the prior gain."""
+
+    def __init__(self, prior_gain: float, window_s: float, rate_hz: float):
+        self.prior_gain = prior_gain
+        self.window_s = window_s
+        self.ridge = PRIOR_TILT ** 2 * window_s * rate_hz
+        self.sums = [0.0] * 5  # weight, command, measured, command^2, command * measured
+        self.filtered: tuple[float, float] | None = None
+        self.response = AxisResponse(prior_gain, 0.0)
+
+    def update(self, dt: float, command: float, measured: float) -> None:
+        if self.filtered is None:
+            self.filtered = (command, measured)
+        else:
+            a = dt / (FILTER_S + dt)
+            fc, fm = self.filtered
+            self.filtered = (fc + a * (command - fc), fm + a * (measured - fm))
+        c, m = self.filtered
+        keep = math.exp(-dt / self.window_s)
+        w, sc, sm, scc, scm = (s * keep for s in self.sums)
+        self.sums = [w + 1.0, sc + c, sm + m, scc + c * c, scm + c * m]
+        self.response = self._solve()
+
+    def _solve(self) -> AxisResponse:
+        w, sc, sm, scc, scm = self.sums
+        a11, a12, a22 = scc + self.ridge, sc, w
+        b1, b2 = scm + self.ridge * self.prior_gain, sm
+        det = a11 * a22 - a12 * a12
+        gain = (b1 * a22 - a12 * b2) / det
+        low, high = (f * self.prior_gain for f in GAIN_RANGE)
+        gain = min(max(gain, low), high)
+        return AxisResponse(gain, (b2 - a12 * gain) / a22)
+
+
+class TiltResponse:
+    """The plate's roll and pitch response, fitted from ``(stamp, measured)`` frames against the
+    commands recorded with :meth:`commanded`."""
+
+    def __init__(self, prior_gain: float, window_s: float, rate_hz: float = 45.0):
+        self._axes = (_AxisFit(prior_gain, window_s, rate_hz),
+                      _AxisFit(prior_gain, window_s, rate_hz))
+        self._commands: deque[tuple[float, float, float]] = deque()
+        self._last_stamp: float | None = None
+
+    @property
+    def roll(self) -> AxisResponse:
+        return self._axes[0].response
+
+    @property
+    def pitch(self) -> AxisResponse:
+        return self._axes[1].response
+
+    def commanded(self, t: float, roll: float, pitch: float) -> None:
+        """The tilt commanded from ``t`` on (rad)."""
+        self._commands.append((t, roll, pitch))
+        while len(self._commands) > 1 and self._commands[1][0] <= t - HISTORY_S:
+            self._commands.popleft()
+
+    def measured(self, stamp: float, roll: float, pitch: float) -> None:
+        """A frame captured at ``stamp`` saw the plate at (roll, pitch) rad."""
+        command = self._command_at(stamp - RESPONSE_LAG_S)
+        if command is None or (self._last_stamp is not None and stamp <= self._last_stamp):
+            return
+        dt = 0.0 if self._last_stamp is None else stamp - self._last_stamp
+        self._last_stamp = stamp
+        self._axes[0].update(dt, command[0], roll)
+        self._axes[1].update(dt, command[1], pitch)
+
+    def command_for(self, roll: float, pitch: float) -> tuple[float, float]:
+        """The command (rad) that tilts the plate to (roll, pitch)."""
+        return self.roll.command_for(roll), self.pitch.command_for(pitch)
+
+    def _command_at(self, stamp: float) -> tuple[float, float] | None:
+        chosen = None
+        for t, roll, pitch in self._commands:
+            if t > stamp:
+                break
+            chosen = (roll, pitch)
+        return chosen
