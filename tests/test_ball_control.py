@@ -176,6 +176,20 @@ def test_a_lost_ball_levels_the_plate_then_stops_with_exit_5(twin, tmp_path):
     assert result["stopped_by"] == "fault" and "ball lost" in result["stop_reason"]
 
 
+def test_the_controller_sleeps_through_the_ticks_that_cannot_see_a_new_frame(twin):
+    """45 Hz frames on a 100 Hz tick grid: after a frame the next tick (10 ms on) cannot see
+    the next one (22 ms on), so the controller sleeps it: about 1.2 ticks per frame, not 2."""
+    twin.platform.place_object("ball", (0.0, 0.0))
+    task = Balance(Reference(np.zeros(2)), 6.0, CONTROL.ball)
+    start = twin.platform.clock.now()
+    outcome = run_levelled(twin.platform, twin.kinematics,
+                           [BallControl(task, twin.kinematics, CONTROL.ball)])
+    frames = (twin.platform.clock.now() - start) * 45.0
+    assert outcome.loop.ticks < 1.4 * frames
+    assert outcome.loop.slept > 0.6 * frames
+    assert task.result is not None and task.result.rms_mm < 3.0
+
+
 def test_an_estop_mid_letter_stops_the_trace_and_the_recording_says_so(twin, tmp_path):
     platform = twin.platform
     partial: list[TraceResult] = []

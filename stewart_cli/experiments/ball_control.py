@@ -112,7 +112,7 @@ class BallControl:
         self._since = 0.0  # s: when the last fresh measurement was captured (or the start)
         self._levelled = False
         self._first = True  # the first tick commands the plate whatever it sees
-        self._arrived: float | None = None  # tick time the last new measurement was seen
+        self._interval: float | None = None  # s between the last two measurements' captures
         self.response = (TiltResponse(control.plate_tilt_gain, control.tilt_fit_window_s)
                          if control.plate_tilt_gain > 0.0 else None)
 
@@ -132,6 +132,7 @@ class BallControl:
                  and tick.t - obs.stamp <= STALE_S)
         new = fresh and (self._last is None or obs.stamp > self._last.stamp)
         if new:
+            self._interval = None if self._last is None else obs.stamp - self._last.stamp
             self._last = Measurement(obs.stamp, np.asarray(obs.ball, dtype=float),
                                      np.asarray(obs.ball_velocity, dtype=float))
             self._since = obs.stamp
@@ -160,11 +161,12 @@ class BallControl:
     def _wake_at(self, t: float) -> float | None:
         """After a new measurement the next one is at least half the camera's interval away
         (45 Hz: 22 ms): nothing to do until then (the runner sleeps, the twin runs longer
-        chunks). The interval is the one seen between the last two arrivals."""
-        previous, self._arrived = self._arrived, t
-        if previous is None or t - previous > STALE_S:
+        chunks). The interval is the one between the last two frames' captures: the ticks that
+        saw them are on the 100 Hz grid, 20 ms apart for most 22 ms frames, and half of that
+        would wake at the very next tick, which cannot see a new frame."""
+        if self._interval is None or self._interval > STALE_S:
             return None
-        return t + WAKE_FRACTION * (t - previous)
+        return t + WAKE_FRACTION * self._interval
 
     def _command_for(self, roll: float, pitch: float) -> tuple[float, float]:
         """The commanded tilt that gives the plate the cascade's (rad), within max_tilt."""
