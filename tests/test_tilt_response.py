@@ -13,7 +13,7 @@ import pytest
 
 from stewart_cli.config import PlatformConfig
 from stewart_cli.control.control_file import load_control_config
-from stewart_cli.control.tilt_response import GAIN_RANGE, RESPONSE_LAG_S, TiltResponse
+from stewart_cli.control.tilt_response import GAIN_RANGE, TiltResponse
 from stewart_cli.experiments.balance import Balance, Reference
 from stewart_cli.experiments.ball_control import BallControl, place_on_twin, run_levelled
 from stewart_cli.kinematics.rigid import RigidKinematics
@@ -21,6 +21,7 @@ from stewart_cli.session import Session, SessionOptions
 
 CALIBRATION = Path(__file__).resolve().parents[1] / "calibration"
 FRAME_S = 1 / 45
+LAG_S = 0.065  # s: the plate follows the synthetic commands this late
 
 
 def drive(response: TiltResponse, seconds: float, command, plate) -> None:
@@ -41,10 +42,10 @@ def test_the_fit_finds_a_lagging_plates_gain_and_offset_and_commands_what_it_nee
         return 0.05 * math.sin(2 * math.pi * 0.4 * t), 0.04 * math.sin(2 * math.pi * 0.7 * t + 1)
 
     def plate(t):  # tilts 0.6 (roll) and 0.4 (pitch) of the command, lagging, 0.5 deg off level
-        roll, pitch = command(t - RESPONSE_LAG_S)
+        roll, pitch = command(t - LAG_S)
         return 0.6 * roll + math.radians(0.5), 0.4 * pitch - math.radians(0.2)
 
-    response = TiltResponse(prior_gain=0.5, window_s=3.0)
+    response = TiltResponse(prior_gain=0.5, window_s=3.0, lag_s=LAG_S)
     drive(response, 12.0, command, plate)
     assert response.roll.gain == pytest.approx(0.6, rel=0.05)
     assert response.pitch.gain == pytest.approx(0.4, rel=0.05)
@@ -56,16 +57,16 @@ def test_the_fit_finds_a_lagging_plates_gain_and_offset_and_commands_what_it_nee
 
 
 def test_a_level_plate_keeps_the_prior_gain_and_fits_only_its_offset():
-    response = TiltResponse(prior_gain=0.5, window_s=3.0)
+    response = TiltResponse(prior_gain=0.5, window_s=3.0, lag_s=LAG_S)
     drive(response, 10.0, lambda t: (0.0, 0.0), lambda t: (math.radians(0.3), 0.0))
     assert response.roll.gain == pytest.approx(0.5, rel=0.01)
     assert math.degrees(response.roll.offset) == pytest.approx(0.3, abs=0.02)
 
 
 def test_the_gain_stays_within_its_range_of_the_prior():
-    response = TiltResponse(prior_gain=0.5, window_s=3.0)
+    response = TiltResponse(prior_gain=0.5, window_s=3.0, lag_s=LAG_S)
     drive(response, 10.0, lambda t: (0.05 * math.sin(3 * t), 0.05 * math.sin(2 * t)),
-          lambda t: (0.0, 0.2 * 0.05 * math.sin(2 * (t - RESPONSE_LAG_S))))
+          lambda t: (0.0, 0.2 * 0.05 * math.sin(2 * (t - LAG_S))))
     assert response.roll.gain == pytest.approx(0.5 * GAIN_RANGE[0])  # a plate that never tilts
     assert response.pitch.gain == pytest.approx(0.5 * GAIN_RANGE[0])
 

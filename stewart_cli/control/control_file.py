@@ -66,7 +66,8 @@ OBJECT_FIELDS = (FieldSpec("max_tilt_deg", "max_tilt", "deg", _DEG),
                  FieldSpec("friction_fade_mm_s", "friction_fade", "mm/s", 1e-3),
                  FieldSpec("approach_speed_mm_s", "approach_speed", "mm/s", 1e-3),
                  FieldSpec("plate_tilt_gain", "plate_tilt_gain", "-", 1.0),
-                 FieldSpec("tilt_fit_window_s", "tilt_fit_window_s", "s", 1.0))
+                 FieldSpec("tilt_fit_window_s", "tilt_fit_window_s", "s", 1.0),
+                 FieldSpec("tilt_fit_lag_ms", "tilt_fit_lag_s", "ms", 1e-3))
 TOP_FIELDS = (FieldSpec("rate_hz", "rate_hz", "Hz", 1.0),
               FieldSpec("usable_radius_mm", "usable_radius", "mm", 1e-3))
 
@@ -99,6 +100,7 @@ class ObjectFile(_Model):
     approach_speed_mm_s: float = Field(0.0, ge=0)
     plate_tilt_gain: float = Field(0.0, ge=0, le=2)
     tilt_fit_window_s: float = Field(3.0, gt=0, le=60)
+    tilt_fit_lag_ms: float = Field(65.0, ge=0, le=500)
 
     @model_validator(mode="after")
     def _lost_after_hold(self) -> ObjectFile:

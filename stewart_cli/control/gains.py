@@ -62,9 +62,11 @@ class ObjectControl:
     # The plate's tilt per commanded tilt to start from (0: the commands are the cascade's own
     # tilts). Set, the cascade's tilts are the plate's as the camera measures it, and the
     # command is fitted to give them (:mod:`stewart_cli.control.tilt_response`), over the last
-    # tilt_fit_window_s of the run.
+    # tilt_fit_window_s of the run, each frame paired with the command tilt_fit_lag_s before it.
     plate_tilt_gain: float = 0.0
     tilt_fit_window_s: float = 3.0  # s
+    # s: each frame is paired with the command this long before its capture (the plate's lag)
+    tilt_fit_lag_s: float = 0.065
 
 
 @dataclass(frozen=True, slots=True)

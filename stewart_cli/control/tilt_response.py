@@ -10,9 +10,11 @@ turns it into the command that gives it: per axis, ``measured = gain * commanded
 fitted over the last ``window_s`` of the run and pulled toward the configured prior gain while
 the commands have varied too little to tell (a level plate says nothing about a gain).
 
-The command paired with a measurement is the one in effect at the frame's capture, so the
-camera's latency does not look like a smaller gain; both are low-passed (``FILTER_S``) before
-the fit, so the servos' and the struts' lag and the plate's ringing do not either.
+The command paired with a measurement is the one in effect ``lag_s`` before the frame's capture
+(the servos' dead time, the struts' rise and the camera's 4-frame average: the twin's step
+response is half way at 65 ms), so the plate's lag does not look like a smaller gain; both are
+low-passed (``FILTER_S``) before the fit, so its ringing does not either. A gain read low would
+raise the loop gain, swing the tilt more and read lower still.
 """
 
 from __future__ import annotations
@@ -22,9 +24,6 @@ from collections import deque
 from dataclasses import dataclass
 
 FILTER_S = 0.1  # s: first-order low-pass on the paired command and measurement
-# s: the plate's measured tilt follows a command this late: the servos' dead time, the struts'
-# rise and the camera's 4-frame average (the twin's step response is half way at 65 ms)
-RESPONSE_LAG_S = 0.065
 HISTORY_S = 0.5  # s: commands kept for pairing (the camera's latency is under 0.1 s)
 PRIOR_TILT = math.radians(0.5)  # rad: the prior weighs as much as this much spread of commands
 GAIN_RANGE = (0.5, 2.0)  # the fitted gain stays within these factors of the prior
@@ -81,7 +80,9 @@ class TiltResponse:
     """The plate's roll and pitch response, fitted from ``(stamp, measured)`` frames against the
     commands recorded with :meth:`commanded`."""
 
-    def __init__(self, prior_gain: float, window_s: float, rate_hz: float = 45.0):
+    def __init__(self, prior_gain: float, window_s: float, lag_s: float,
+                 rate_hz: float = 45.0):
+        self.lag_s = lag_s
         self._axes = (_AxisFit(prior_gain, window_s, rate_hz),
                       _AxisFit(prior_gain, window_s, rate_hz))
         self._commands: deque[tuple[float, float, float]] = deque()
@@ -103,7 +104,7 @@ class TiltResponse:
 
     def measured(self, stamp: float, roll: float, pitch: float) -> None:
         """A frame captured at ``stamp`` saw the plate at (roll, pitch) rad."""
-        command = self._command_at(stamp - RESPONSE_LAG_S)
+        command = self._command_at(stamp - self.lag_s)
         if command is None or (self._last_stamp is not None and stamp <= self._last_stamp):
             return
         dt = 0.0 if self._last_stamp is None else stamp - self._last_stamp

@@ -113,7 +113,8 @@ class BallControl:
         self._levelled = False
         self._first = True  # the first tick commands the plate whatever it sees
         self._interval: float | None = None  # s between the last two measurements' captures
-        self.response = (TiltResponse(control.plate_tilt_gain, control.tilt_fit_window_s)
+        self.response = (TiltResponse(control.plate_tilt_gain, control.tilt_fit_window_s,
+                                      control.tilt_fit_lag_s)
                          if control.plate_tilt_gain > 0.0 else None)
 
     @property
