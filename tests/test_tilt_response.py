@@ -116,3 +116,24 @@ def test_without_a_prior_gain_the_loop_commands_its_own_tilts():
         controller = BallControl(Balance(Reference(np.zeros(2)), 1.0, control), session.rigid,
                                  control)
     assert controller.response is None
+
+
+def test_a_trace_shares_one_fit_over_its_trials_and_reports_the_whole_runs():
+    from stewart_cli.control.trajectory_file import load_trajectory, select_segments
+    from stewart_cli.experiments.trace import Tracing, run_trace
+
+    control = load_control_config(CALIBRATION)
+    hello = load_trajectory(CALIBRATION.parent / "trajectories" / "hello_world.toml")
+    letter = select_segments(hello, ["H"]).segments[0]
+    short = replace(hello, segments=(replace(letter, waypoints=letter.waypoints[:4],
+                                             dwell_s=3.0),))
+    with Session(SessionOptions(calibration_dir=CALIBRATION)) as session:
+        tracing = Tracing(short, 2, session.kinematics, control.puck)
+        assert tracing.response is not None
+        assert all(part.response is tracing.response for part in tracing.parts)
+        assert Tracing(short, 2, session.kinematics, control.ball).response is None
+        result = run_trace(session.platform, session.kinematics, short, control.puck, "puck", 2)
+    fit = result.summary()["tilt_fit"]
+    assert fit["prior_gain"] == control.puck.plate_tilt_gain
+    assert 0.35 < fit["roll_gain"] < 0.6 and 0.35 < fit["pitch_gain"] < 0.6
+    assert abs(fit["roll_offset_deg"]) < 1.5 and abs(fit["pitch_offset_deg"]) < 1.5

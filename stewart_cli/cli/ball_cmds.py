@@ -199,7 +199,7 @@ def trace_json(result: TraceResult, recording: Path | None, figure: Path | None,
                          for s in result.segments],
             "mse_cm2": result.mse_cm2, "true_mse_cm2": result.true_mse_cm2,
             "object": result.object, "advance": result.advance,
-            "duration_s": result.duration_s,
+            "duration_s": result.duration_s, "tilt_fit": result.tilt_fit,
             "figure": str(figure) if figure else None,
             "recording": str(recording) if recording else None}
 
@@ -217,6 +217,12 @@ def _print_trace(result: TraceResult, recording: Path | None, figure: Path | Non
                          "tracing (s)"], rows))
         shown = "-" if data["mse_cm2"] is None else f"{data['mse_cm2']:.4f}"
         out.print(f"MSE over all trials {shown} cm2 ({PAPER_TRACE})")
+        if result.tilt_fit is not None:
+            fit = result.tilt_fit
+            out.print(f"plate tilt fit: roll {fit['roll_gain']:.3f}, pitch {fit['pitch_gain']:.3f}"
+                      f" of the command, level at {fit['roll_offset_deg']:+.2f} / "
+                      f"{fit['pitch_offset_deg']:+.2f} deg (control.toml plate_tilt_gain "
+                      f"{fit['prior_gain']:g})")
         if figure:
             out.print(f"figure: {figure}")
         if recording:

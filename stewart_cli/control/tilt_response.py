@@ -49,6 +49,7 @@ class _AxisFit:
         self.window_s = window_s
         self.ridge = PRIOR_TILT ** 2 * window_s * rate_hz
         self.sums = [0.0] * 5  # weight, command, measured, command^2, command * measured
+        self.run_sums = [0.0] * 5  # the same, never forgotten
         self.filtered: tuple[float, float] | None = None
         self.response = AxisResponse(prior_gain, 0.0)
 
@@ -61,12 +62,20 @@ class _AxisFit:
             self.filtered = (fc + a * (command - fc), fm + a * (measured - fm))
         c, m = self.filtered
         keep = math.exp(-dt / self.window_s)
-        w, sc, sm, scc, scm = (s * keep for s in self.sums)
-        self.sums = [w + 1.0, sc + c, sm + m, scc + c * c, scm + c * m]
-        self.response = self._solve()
+        self.sums = [s * keep + x for s, x in zip(self.sums, (1.0, c, m, c * c, c * m),
+                                                   strict=True)]
+        self.run_sums = [s + x for s, x in zip(self.run_sums, (1.0, c, m, c * c, c * m),
+                                               strict=True)]
+        self.response = self._solve(self.sums)
 
-    def _solve(self) -> AxisResponse:
-        w, sc, sm, scc, scm = self.sums
+    @property
+    def run_response(self) -> AxisResponse:
+        """The fit over the whole run, nothing forgotten: what the plate did on average (the
+        windowed fit returns to the prior wherever the plate rests level, as at a run's end)."""
+        return self._solve(self.run_sums)
+
+    def _solve(self, sums: list[float]) -> AxisResponse:
+        w, sc, sm, scc, scm = sums
         a11, a12, a22 = scc + self.ridge, sc, w
         b1, b2 = scm + self.ridge * self.prior_gain, sm
         det = a11 * a22 - a12 * a12
@@ -111,6 +120,14 @@ class TiltResponse:
         self._last_stamp = stamp
         self._axes[0].update(dt, command[0], roll)
         self._axes[1].update(dt, command[1], pitch)
+
+    def summary(self) -> dict[str, float]:
+        """The whole run's fit, as an operator reads it (and sets ``plate_tilt_gain`` from)."""
+        roll, pitch = (axis.run_response for axis in self._axes)
+        return {"prior_gain": self._axes[0].prior_gain,
+                "roll_gain": roll.gain, "pitch_gain": pitch.gain,
+                "roll_offset_deg": math.degrees(roll.offset),
+                "pitch_offset_deg": math.degrees(pitch.offset)}
 
     def command_for(self, roll: float, pitch: float) -> tuple[float, float]:
         """The command (rad) that tilts the plate to (roll, pitch)."""

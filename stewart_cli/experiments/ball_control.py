@@ -99,10 +99,21 @@ def check_tilt_reachable(kinematics: Kinematics, max_tilt: float) -> None:
                 f"that far is unreachable ({solution.reason}); nothing moved")
 
 
-class BallControl:
-    """The Controller: ``task`` says the set point; the cascade tilts the plate."""
+def tilt_response_for(control: ObjectControl) -> TiltResponse | None:
+    """A fit of the plate's tilt response for ``control`` (None when it commands its tilts as
+    they are). One per run: its trials share what it has learnt about the plate."""
+    if control.plate_tilt_gain <= 0.0:
+        return None
+    return TiltResponse(control.plate_tilt_gain, control.tilt_fit_window_s,
+                        control.tilt_fit_lag_s)
 
-    def __init__(self, task: Task, kinematics: Kinematics, control: ObjectControl):
+
+class BallControl:
+    """The Controller: ``task`` says the set point; the cascade tilts the plate (through
+    ``response``, the run's tilt fit, when the control has one)."""
+
+    def __init__(self, task: Task, kinematics: Kinematics, control: ObjectControl,
+                 response: TiltResponse | None = None):
         self.task = task
         self.kinematics = kinematics
         self.control = control
@@ -113,9 +124,7 @@ class BallControl:
         self._levelled = False
         self._first = True  # the first tick commands the plate whatever it sees
         self._interval: float | None = None  # s between the last two measurements' captures
-        self.response = (TiltResponse(control.plate_tilt_gain, control.tilt_fit_window_s,
-                                      control.tilt_fit_lag_s)
-                         if control.plate_tilt_gain > 0.0 else None)
+        self.response = response if response is not None else tilt_response_for(control)
 
     @property
     def result(self) -> Result | None:

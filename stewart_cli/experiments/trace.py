@@ -39,6 +39,7 @@ from stewart_cli.experiments.ball_control import (
     TwinTruth,
     place_on_twin,
     run_levelled,
+    tilt_response_for,
 )
 from stewart_cli.kinematics.base import Kinematics
 
@@ -281,6 +282,7 @@ class TraceResult(_MeanOfTrials):
     trials_per_segment: int
     segments: tuple[SegmentResult, ...]  # those with at least one trial begun
     duration_s: float  # s, the whole run
+    tilt_fit: dict[str, float] | None = None  # the plate's tilt response as fitted at the end
 
     @property
     def trials(self) -> list[TrialResult]:  # type: ignore[override]
@@ -294,7 +296,7 @@ class TraceResult(_MeanOfTrials):
                               "trials": [t.summary() for t in s.trials]}
                              for s in self.segments],
                 "mse_cm2": self.mse_cm2, "true_mse_cm2": self.true_mse_cm2,
-                "duration_s": self.duration_s}
+                "duration_s": self.duration_s, "tilt_fit": self.tilt_fit}
 
 
 TraceProgress = Callable[[float, float, str], None]  # (done s, planned s, what runs now)
@@ -313,7 +315,9 @@ class Tracing:
         self.advance = advance
         self.tasks = [TraceTrial(segment, n, control, advance, dwell_s)
                       for segment in trajectory.segments for n in range(1, trials + 1)]
-        self.parts = [BallControl(task, kinematics, control) for task in self.tasks]
+        self.response = tilt_response_for(control)
+        self.parts = [BallControl(task, kinematics, control, self.response)
+                      for task in self.tasks]
         self.planned_s = sum(task.planned_s for task in self.tasks)
         self._progress = progress
         self._next_report = -np.inf
@@ -343,7 +347,8 @@ class Tracing:
         segments = tuple(SegmentResult(self.trajectory.segments[i], tuple(trials))
                          for i, trials in sorted(by_segment.items()))
         return TraceResult(self.trajectory, kind, self.advance, self.trials, segments,
-                           duration_s)
+                           duration_s,
+                           None if self.response is None else self.response.summary())
 
 
 def run_trace(platform: Platform, kinematics: Kinematics, trajectory: Trajectory,
