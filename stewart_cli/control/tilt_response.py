@@ -48,6 +48,7 @@ class _AxisFit:
         self.prior_gain = prior_gain
         self.window_s = window_s
         self.ridge = PRIOR_TILT ** 2 * window_s * rate_hz
+        self.gain_range = (GAIN_RANGE[0] * prior_gain, GAIN_RANGE[1] * prior_gain)
         self.sums = [0.0] * 5  # weight, command, measured, command^2, command * measured
         self.run_sums = [0.0] * 5  # the same, never forgotten
         self.filtered: tuple[float, float] | None = None
@@ -62,10 +63,11 @@ class _AxisFit:
             self.filtered = (fc + a * (command - fc), fm + a * (measured - fm))
         c, m = self.filtered
         keep = math.exp(-dt / self.window_s)
-        self.sums = [s * keep + x for s, x in zip(self.sums, (1.0, c, m, c * c, c * m),
-                                                   strict=True)]
-        self.run_sums = [s + x for s, x in zip(self.run_sums, (1.0, c, m, c * c, c * m),
-                                               strict=True)]
+        w, sc, sm, scc, scm = self.sums
+        self.sums = [w * keep + 1.0, sc * keep + c, sm * keep + m, scc * keep + c * c,
+                     scm * keep + c * m]
+        w, sc, sm, scc, scm = self.run_sums
+        self.run_sums = [w + 1.0, sc + c, sm + m, scc + c * c, scm + c * m]
         self.response = self._solve(self.sums)
 
     @property
@@ -80,8 +82,7 @@ class _AxisFit:
         b1, b2 = scm + self.ridge * self.prior_gain, sm
         det = a11 * a22 - a12 * a12
         gain = (b1 * a22 - a12 * b2) / det
-        low, high = (f * self.prior_gain for f in GAIN_RANGE)
-        gain = min(max(gain, low), high)
+        gain = min(max(gain, self.gain_range[0]), self.gain_range[1])
         return AxisResponse(gain, (b2 - a12 * gain) / a22)
 
 
