@@ -6,8 +6,9 @@ seen, with its velocity, captured at most :data:`STALE_S` ago) updates the casca
 frame's own stamp, so the 45 Hz measurements are each used once; the plate pose is the home
 pose with the cascade's roll and pitch (with a tilt fit, control.toml's ``plate_tilt_gain``,
 the command fitted to give the plate that tilt: :mod:`stewart_cli.control.tilt_response`),
-through ``session.kinematics`` (rigid by default, ``--ik`` chooses) to joint goals. A stale or missing measurement holds the last tilt for
-``hold_lost_s`` (a dropped frame or two), then levels the plate and forgets the loops' state;
+through ``session.kinematics`` (rigid by default, ``--ik`` chooses) to joint goals. A stale or
+missing measurement holds the last tilt for ``hold_lost_s`` (a dropped frame or two), then
+levels the plate and forgets the loops' state;
 lost for ``lost_s`` the run stops with :class:`~stewart_cli.errors.ObjectLostError` (exit 5),
 the plate already level.
 
