@@ -22,7 +22,7 @@ from __future__ import annotations
 import contextlib
 import itertools
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Protocol
 
@@ -103,11 +103,19 @@ def check_tilt_reachable(kinematics: Kinematics, max_tilt: float) -> None:
 
 def tilt_response_for(control: ObjectControl) -> TiltResponse | None:
     """A fit of the plate's tilt response for ``control`` (None when it commands its tilts as
-    they are). One per run: its trials share what it has learnt about the plate."""
+    they are)."""
     if control.plate_tilt_gain <= 0.0:
         return None
     return TiltResponse(control.plate_tilt_gain, control.tilt_fit_window_s,
                         control.tilt_fit_lag_s)
+
+
+def trial_controllers(tasks: Iterable[Task], kinematics: Kinematics, control: ObjectControl
+                      ) -> list[BallControl]:
+    """One controller per trial of a run, sharing one tilt fit: the plate is the same from one
+    trial to the next, so each starts from what the ones before learnt about it."""
+    response = tilt_response_for(control)
+    return [BallControl(task, kinematics, control, response) for task in tasks]
 
 
 class BallControl:

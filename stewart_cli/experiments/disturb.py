@@ -24,7 +24,6 @@ import numpy as np
 from stewart_cli.control.gains import ObjectControl, ObjectKind
 from stewart_cli.control.sequence import Sequence
 from stewart_cli.experiments.ball_control import (
-    BallControl,
     Measurement,
     Path,
     PathLog,
@@ -33,6 +32,7 @@ from stewart_cli.experiments.ball_control import (
     TwinTruth,
     place_on_twin,
     run_levelled,
+    trial_controllers,
 )
 from stewart_cli.kinematics.base import Kinematics
 
@@ -227,7 +227,7 @@ class Disturbing:
                  push: Push | None, progress: DisturbProgress | None = None):
         self.tasks = [DisturbTrial(d, n, control, settle_s, duration_s, push)
                       for d in directions for n in range(1, trials + 1)]
-        self.parts = [BallControl(task, kinematics, control) for task in self.tasks]
+        self.parts = trial_controllers(self.tasks, kinematics, control)
         self.planned_s = sum(task.planned_s for task in self.tasks)
         self._progress = progress
         self._next_report = -math.inf

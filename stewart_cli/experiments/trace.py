@@ -30,7 +30,6 @@ from stewart_cli.control.gains import ObjectControl, ObjectKind
 from stewart_cli.control.sequence import Sequence
 from stewart_cli.control.trajectory import Segment, Trajectory
 from stewart_cli.experiments.ball_control import (
-    BallControl,
     Measurement,
     Path,
     PathLog,
@@ -39,7 +38,7 @@ from stewart_cli.experiments.ball_control import (
     TwinTruth,
     place_on_twin,
     run_levelled,
-    tilt_response_for,
+    trial_controllers,
 )
 from stewart_cli.kinematics.base import Kinematics
 
@@ -315,9 +314,8 @@ class Tracing:
         self.advance = advance
         self.tasks = [TraceTrial(segment, n, control, advance, dwell_s)
                       for segment in trajectory.segments for n in range(1, trials + 1)]
-        self.response = tilt_response_for(control)
-        self.parts = [BallControl(task, kinematics, control, self.response)
-                      for task in self.tasks]
+        self.parts = trial_controllers(self.tasks, kinematics, control)
+        self.response = self.parts[0].response if self.parts else None
         self.planned_s = sum(task.planned_s for task in self.tasks)
         self._progress = progress
         self._next_report = -np.inf
