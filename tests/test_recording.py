@@ -22,10 +22,11 @@ from runner_fakes import FakePlatform, Script
 @pytest.fixture
 def complete(config, tmp_path):
     """A finished 20 s run on the fake platform: 2000 commands, 600 joint states, sent in
-    several batches (every 5 s of platform time)."""
+    many batches (flushed every tick: the default, every 2 s of wall time, would send a run
+    this quick in one)."""
     path = tmp_path / "complete.rrd"
     run(FakePlatform(config), Script(2000, joints=config.home_joints()),
-        recorder=Recorder(path, "test"))
+        recorder=Recorder(path, "test", flush_every_s=0.0))
     return path
 
 

@@ -18,7 +18,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from stewart_cli.config import update_toml
-from stewart_cli.recording import Recorder, read_recording
+from stewart_cli.recording import Recorder, read_recording, writer
 from stewart_cli.recording.schema import SCHEMA_VERSION
 
 from clirun import assert_contract, stewart, stewart_process
@@ -45,9 +45,11 @@ def fails(args: list[str], code: int, match: str) -> str:
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory: pytest.TempPathFactory) -> dict:
     """One run of each kind on main (move, home, demo; the demo with seed 7 and struts worn
-    120 h), in one folder."""
+    120 h), in one folder, flushed every tick (a run this quick would otherwise go to the file
+    in one send at its end, and half of it would hold nothing to replay)."""
     folder = tmp_path_factory.mktemp("runs")
-    with module_state_dir(tmp_path_factory):
+    with module_state_dir(tmp_path_factory), pytest.MonkeyPatch.context() as patch:
+        patch.setattr(writer, "FLUSH_EVERY_S", 0.0)
         made = {"move": ok(["--runs", str(folder), "move", "--x", "10", "--roll", "3",
                             "--json"]),
                 "home": ok(["--runs", str(folder), "home", "--json"]),

@@ -305,7 +305,7 @@ class _Loop:
                 recorder.terms(deadline, k, command.terms)
             for event in command.events:
                 recorder.event(deadline, k, event)
-            recorder.flush_if_due(deadline)
+            recorder.flush_if_due()
         return command
 
     def stop(self, exc: BaseException) -> None:

@@ -20,6 +20,7 @@ from __future__ import annotations
 import datetime as dt
 import math
 import tempfile
+import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -35,7 +36,9 @@ from stewart_cli.platform.types import JointState, Observation
 from stewart_cli.recording import schema
 
 DEFAULT_RUNS_DIR = Path("runs")
-FLUSH_EVERY_S = 5.0  # platform time between column sends (what a killed run may lose)
+# wall-clock s between column sends: what a killed run may lose (the twin runs tens of times
+# faster than real time, and each send costs the same whatever it holds)
+FLUSH_EVERY_S = 2.0
 FLUSH_TIMEOUT_S = 5.0  # longest a blocking flush to the file may take
 
 
@@ -90,12 +93,12 @@ class Recorder:
     """Streams one run to a rerun file; use as a context manager (or let the runner close it)."""
 
     def __init__(self, path: Path, kind: str, meta: Mapping[str, Any] | None = None, *,
-                 flush_every_s: float = FLUSH_EVERY_S):
+                 flush_every_s: float | None = None):
         self.path = Path(path)
         self.kind = kind
         self._meta = dict(meta or {})
         self._result: dict[str, Any] = {}
-        self._flush_every_s = flush_every_s
+        self._flush_every_s = FLUSH_EVERY_S if flush_every_s is None else flush_every_s
         self._rr: Any = None
         self._rec: Any = None
         self._closed = False
@@ -106,7 +109,9 @@ class Recorder:
         self._commanded_poses = _TickRows()
         self._lateness = _TickRows()
         self._events = _TickRows()
-        self._terms: dict[str, _TickRows] = {}
+        # the controller's terms, one table per set of names (a controller reports the same
+        # names tick after tick): one row per tick, sent column by column
+        self._terms: dict[tuple[str, ...], _TickRows] = {}
         self._states: list[JointState] = []
         self._observations: list[Observation] = []
         self._last_state_stamp = math.nan
@@ -194,11 +199,11 @@ class Recorder:
             self._observations.append(observation)
 
     def terms(self, t: float, tick: int, terms: Mapping[str, float]) -> None:
-        for name, value in terms.items():
-            rows = self._terms.get(name)
-            if rows is None:
-                rows = self._terms[name] = _TickRows()
-            rows.add(t, tick, float(value))
+        names = tuple(terms)
+        rows = self._terms.get(names)
+        if rows is None:
+            rows = self._terms[names] = _TickRows()
+        rows.add(t, tick, tuple(terms.values()))
 
     def lateness(self, t: float, tick: int, seconds: float) -> None:
         self._lateness.add(t, tick, seconds * 1000.0)
@@ -206,10 +211,11 @@ class Recorder:
     def event(self, t: float, tick: int, data: Mapping[str, Any]) -> None:
         self._events.add(t, tick, dumps(data))
 
-    def flush_if_due(self, t: float) -> None:
-        """Send the buffered rows if ``t`` (platform time) is a flush period past the last."""
-        if t >= self._next_flush:
-            self._next_flush = t + self._flush_every_s
+    def flush_if_due(self) -> None:
+        """Send the buffered rows if a flush period of wall time has passed since the last."""
+        now = time.monotonic()
+        if now >= self._next_flush:
+            self._next_flush = now + self._flush_every_s
             self.flush()
 
     # ------------------------------------------------------------------ columns
@@ -224,8 +230,14 @@ class Recorder:
             self._send(schema.PLATE_COMMANDED_MM_DEG, indexes, _mm_deg(poses))
             self._commanded_poses.clear()
         self._send_tick_rows(schema.LATENESS_MS, self._lateness)
-        for name, rows in self._terms.items():
-            self._send_tick_rows(schema.controller_entity(name), rows)
+        for names, rows in self._terms.items():
+            if not rows.times:
+                continue
+            table = np.asarray(rows.values, dtype=float)
+            indexes = self._tick_indexes(rows)
+            for column, name in enumerate(names):
+                self._send(schema.controller_entity(name), indexes, table[:, column])
+            rows.clear()
         if self._events.times:
             self._rec.send_columns(schema.EVENTS, indexes=self._tick_indexes(self._events),
                                    columns=self._rr.TextLog.columns(text=self._events.values))
