@@ -24,7 +24,7 @@ from collections import deque
 from dataclasses import dataclass
 
 FILTER_S = 0.1  # s: first-order low-pass on the paired command and measurement
-HISTORY_S = 0.5  # s: commands kept for pairing (the camera's latency is under 0.1 s)
+HISTORY_S = 0.5  # s: commands kept for pairing beyond the lag (the camera's latency is < 0.1 s)
 PRIOR_TILT = math.radians(0.5)  # rad: the prior weighs as much as this much spread of commands
 GAIN_RANGE = (0.5, 2.0)  # the fitted gain stays within these factors of the prior
 
@@ -93,6 +93,7 @@ class TiltResponse:
     def __init__(self, prior_gain: float, window_s: float, lag_s: float,
                  rate_hz: float = 45.0):
         self.lag_s = lag_s
+        self._history_s = lag_s + HISTORY_S
         self._axes = (_AxisFit(prior_gain, window_s, rate_hz),
                       _AxisFit(prior_gain, window_s, rate_hz))
         self._commands: deque[tuple[float, float, float]] = deque()
@@ -109,7 +110,7 @@ class TiltResponse:
     def commanded(self, t: float, roll: float, pitch: float) -> None:
         """The tilt commanded from ``t`` on (rad)."""
         self._commands.append((t, roll, pitch))
-        while len(self._commands) > 1 and self._commands[1][0] <= t - HISTORY_S:
+        while len(self._commands) > 1 and self._commands[1][0] <= t - self._history_s:
             self._commands.popleft()
 
     def measured(self, stamp: float, roll: float, pitch: float) -> None:

@@ -281,7 +281,7 @@ class TraceResult(_MeanOfTrials):
     trials_per_segment: int
     segments: tuple[SegmentResult, ...]  # those with at least one trial begun
     duration_s: float  # s, the whole run
-    tilt_fit: dict[str, float] | None = None  # the plate's tilt response as fitted at the end
+    tilt_fit: dict[str, float] | None = None  # the whole run's tilt fit (None: no fit)
 
     @property
     def trials(self) -> list[TrialResult]:  # type: ignore[override]
