@@ -41,18 +41,20 @@ def tilt_for_slopes(slope_x: float, slope_y: float, max_tilt: float) -> tuple[fl
     return min(max(roll, -max_tilt), max_tilt), pitch
 
 
-def friction_slopes(control: ObjectControl, desired: np.ndarray, velocity: np.ndarray
-                    ) -> np.ndarray:
-    """(2,) rad: the slope that cancels the object's friction toward the desired velocity:
-    the static value while it rests, the kinetic one while it slides, faded in over
-    ``friction_fade`` of desired speed so that a set point reached (zero desired velocity)
-    levels the plate instead of hunting around it."""
+def friction_slopes(control: ObjectControl, desired: tuple[float, float],
+                    velocity: tuple[float, float]) -> tuple[float, float]:
+    """(x, y) rad: the slope that cancels the object's friction toward the desired velocity
+    (m/s): the static value while it rests (``velocity``, m/s), the kinetic one while it
+    slides, faded in over ``friction_fade`` of desired speed so that a set point reached (zero
+    desired velocity) levels the plate instead of hunting around it. Floats, not arrays: the
+    cascade runs on every camera frame."""
     speed = math.hypot(desired[0], desired[1])
     if speed <= 0.0 or (control.friction_static == 0.0 and control.friction_kinetic == 0.0):
-        return np.zeros(2)
+        return 0.0, 0.0
     moving = math.hypot(velocity[0], velocity[1]) > control.friction_speed
     slope = control.friction_kinetic if moving else control.friction_static
-    return desired * (slope * min(1.0, speed / control.friction_fade) / speed)
+    scale = slope * min(1.0, speed / control.friction_fade) / speed
+    return desired[0] * scale, desired[1] * scale
 
 
 @dataclass(frozen=True, slots=True)
@@ -117,30 +119,32 @@ class Cascade:
     def reset(self) -> None:
         for axis in self.axes:
             axis.reset()
-        self._slopes = np.zeros(2)  # rad, the low-passed inner outputs
+        self._slopes = (0.0, 0.0)  # rad, the low-passed inner outputs
         self._last_t: float | None = None
 
     def update(self, setpoint: np.ndarray, position: np.ndarray, velocity: np.ndarray,
                t: float) -> CascadeOutput:
-        terms = tuple(axis.update(float(setpoint[i]), float(position[i]), float(velocity[i]), t)
-                      for i, axis in enumerate(self.axes))
-        desired = np.array([terms[0].velocity_setpoint, terms[1].velocity_setpoint])
-        friction = friction_slopes(self.control, desired, velocity)
-        slopes = self._filtered(
-            np.array([terms[0].inner.output, terms[1].inner.output]) + friction, t)
-        roll, pitch = tilt_for_slopes(float(slopes[0]), float(slopes[1]), self.control.max_tilt)
-        return CascadeOutput(roll, pitch, terms,  # type: ignore[arg-type]
-                             (float(friction[0]), float(friction[1])))
+        vx, vy = float(velocity[0]), float(velocity[1])
+        x = self.axes[0].update(float(setpoint[0]), float(position[0]), vx, t)
+        y = self.axes[1].update(float(setpoint[1]), float(position[1]), vy, t)
+        friction = friction_slopes(self.control, (x.velocity_setpoint, y.velocity_setpoint),
+                                   (vx, vy))
+        slope_x, slope_y = self._filtered(x.inner.output + friction[0],
+                                          y.inner.output + friction[1], t)
+        roll, pitch = tilt_for_slopes(slope_x, slope_y, self.control.max_tilt)
+        return CascadeOutput(roll, pitch, (x, y), friction)
 
-    def _filtered(self, slopes: np.ndarray, t: float) -> np.ndarray:
+    def _filtered(self, slope_x: float, slope_y: float, t: float) -> tuple[float, float]:
         """The first-order low-pass of the slopes over the time since the last update (the
         first update and a repeated stamp pass the slopes through or hold the last)."""
         tau = self.control.tilt_filter_s
         if self._last_t is None or tau <= 0.0:
-            self._slopes = slopes
+            self._slopes = (slope_x, slope_y)
         elif t > self._last_t:
             dt = t - self._last_t
-            self._slopes = self._slopes + dt / (tau + dt) * (slopes - self._slopes)
+            a = dt / (tau + dt)
+            fx, fy = self._slopes
+            self._slopes = (fx + a * (slope_x - fx), fy + a * (slope_y - fy))
         self._last_t = t
         return self._slopes
 

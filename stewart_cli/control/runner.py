@@ -95,6 +95,7 @@ class Tick:
     joints: JointState  # the latest joint state (``joints.stamp``: when it was sampled)
     observation: Observation  # the latest observation (``observation.stamp``: capture time)
     loop: LoopStats  # the runner's running totals, live (copy to keep)
+    recording: bool = True  # whether Command.terms is recorded (a controller may skip them)
 
 
 @dataclass(frozen=True, slots=True)
@@ -291,7 +292,8 @@ class _Loop:
             recorder.joint_state(joints)
             recorder.observation(observation)
             recorder.lateness(deadline, k, lateness)
-        command = self.controller.step(Tick(k, deadline, joints, observation, self.stats))
+        command = self.controller.step(Tick(k, deadline, joints, observation, self.stats,
+                                            recorder is not None))
         require_clear(platform.latch)  # one stat of the shared latch: any process's e-stop
         if command.joints is not None:
             sent = platform.clock.now()

@@ -171,8 +171,9 @@ class BallControl:
             raise UnreachablePoseError(f"tilt roll {math.degrees(pose.roll):.1f} deg, pitch "
                                        f"{math.degrees(pose.pitch):.1f} deg unreachable: "
                                        f"{solution.reason}")
-        terms = {**(output.terms() if output is not None else {}),
-                 "seen": 1.0 if fresh else 0.0, **self._response_terms(), **step.terms}
+        terms = ({**(output.terms() if output is not None else {}),
+                  "seen": 1.0 if fresh else 0.0, **self._response_terms(), **step.terms}
+                 if tick.recording else {})
         if self.response is not None:
             self.response.commanded(tick.t, *self._tilt)
         return Command(joints=solution.joints, pose=pose, terms=terms, events=step.events,
