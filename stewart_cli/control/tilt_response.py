@@ -123,13 +123,14 @@ class TiltResponse:
         self._axes[0].update(dt, command[0], roll)
         self._axes[1].update(dt, command[1], pitch)
 
+    def terms(self) -> dict[str, float]:
+        """The fit as it stands (the last ``window_s``): recorded with the controller's terms."""
+        return _described(self.roll, self.pitch)
+
     def summary(self) -> dict[str, float]:
         """The whole run's fit, as an operator reads it (and sets ``plate_tilt_gain`` from)."""
         roll, pitch = (axis.run_response for axis in self._axes)
-        return {"prior_gain": self._axes[0].prior_gain,
-                "roll_gain": roll.gain, "pitch_gain": pitch.gain,
-                "roll_offset_deg": math.degrees(roll.offset),
-                "pitch_offset_deg": math.degrees(pitch.offset)}
+        return {"prior_gain": self._axes[0].prior_gain, **_described(roll, pitch)}
 
     def command_for(self, roll: float, pitch: float) -> tuple[float, float]:
         """The command (rad) that tilts the plate to (roll, pitch)."""
@@ -142,3 +143,9 @@ class TiltResponse:
                 break
             chosen = (roll, pitch)
         return chosen
+
+
+def _described(roll: AxisResponse, pitch: AxisResponse) -> dict[str, float]:
+    return {"roll_gain": roll.gain, "pitch_gain": pitch.gain,
+            "roll_offset_deg": math.degrees(roll.offset),
+            "pitch_offset_deg": math.degrees(pitch.offset)}

@@ -194,19 +194,15 @@ class BallControl:
         if self.response is None:
             return roll, pitch
         limit = self.control.max_tilt
-        return tuple(min(max(c, -limit), limit)  # type: ignore[return-value]
-                     for c in self.response.command_for(roll, pitch))
+        roll, pitch = self.response.command_for(roll, pitch)
+        return min(max(roll, -limit), limit), min(max(pitch, -limit), limit)
 
     def _response_terms(self) -> dict[str, float]:
         """The command and the fitted plate response, recorded with the cascade's terms."""
         if self.response is None:
             return {}
-        roll, pitch = self.response.roll, self.response.pitch
         return {"roll_command_deg": math.degrees(self._tilt[0]),
-                "pitch_command_deg": math.degrees(self._tilt[1]),
-                "roll_gain": roll.gain, "pitch_gain": pitch.gain,
-                "roll_offset_deg": math.degrees(roll.offset),
-                "pitch_offset_deg": math.degrees(pitch.offset)}
+                "pitch_command_deg": math.degrees(self._tilt[1]), **self.response.terms()}
 
     def _output(self, t: float, step: TaskStep, measurement: Measurement | None,
                 new: bool) -> CascadeOutput | None:
