@@ -29,8 +29,11 @@ from stewart_cli.sim.servo import ServoBank
 JOINTS, EFFORT_AND_VELOCITY, POSE, RATE, ACCEL = (
     slice(0, 6), slice(6, 18), slice(18, 24), slice(24, 30), slice(30, 36))
 MOTION = slice(18, 36)
-# Final outputs: servo velocity, strut strain, then the trust-region and buckling tests (> 0).
-VELOCITY, STRAIN, TESTS = slice(0, 6), slice(6, 12), slice(12, None)
+# Final outputs: servo velocity, strut strain, servo load torque, then the trust-region and
+# buckling tests (> 0).
+VELOCITY, STRAIN, TORQUE, TESTS = slice(0, 6), slice(6, 12), slice(12, 18), slice(18, None)
+# Inputs held over a chunk: the plate's (Bouc-Wen state, strain, 1) and the servos' load torque.
+N_FUSED_HELD = N_HELD + 6
 # Chunks a plate linearisation runs without binding the motor curve before the fused map is
 # built for it: building costs about as much as 30 separate chunks of a small move (1.1 ms
 # against 33 us, 2026-12-24), and a large motion re-linearises every 10 or so (measured:
@@ -61,7 +64,7 @@ class ServoPlate:
             self._clipped = servos.clipped
             return joints, dynamics.advance(joints)
         state = [servos.angles, servos.velocities, dynamics.pose, dynamics.rate,
-                 dynamics.hysteresis, dynamics.strain, ONE]
+                 dynamics.hysteresis, dynamics.strain, ONE, dynamics.servo_torque]
         if switch is None and servos.holding():
             # The profile reached the goal: the reference is held all chunk.
             track = np.repeat(servos.reference[None, :], steps + 1, axis=0)
@@ -77,7 +80,7 @@ class ServoPlate:
                                          final[VELOCITY], out[:, EFFORT_AND_VELOCITY][:, :6].copy())
             return joints, dynamics.advance(joints)
         servos.finish(track, joints, final[VELOCITY], out[:, EFFORT_AND_VELOCITY][:, :6])
-        dynamics.settle(out[-1, POSE], out[-1, RATE], final[STRAIN],
+        dynamics.settle(out[-1, POSE], out[-1, RATE], final[STRAIN], final[TORQUE],
                         bool((final[TESTS] > 0.0).any()), joints[-1])
         return joints, Trajectory(out[:, POSE], out[:, RATE], out[:, ACCEL], out[:, MOTION])
 
@@ -96,20 +99,19 @@ class ServoPlate:
 
     def _build(self) -> DiscreteSystem:
         """State (servo angles, servo velocities, plate pose, plate rate); inputs: reference per
-        step; Bouc-Wen state, strain and 1 held over the chunk."""
+        step; Bouc-Wen state, strain, 1 and the servos' load torque held over the chunk."""
         servos, plate = self.servos, self.dynamics.absolute
         a_s, b_s = (np.kron(m, np.eye(6)) for m in servos.discrete)  # [angle, velocity]
         eye, zero = np.eye(6), np.zeros((6, 6))
         pick = np.hstack([eye, zero])  # servo state -> angles
-        # Servo: x' = a_s x + b_ref ref + c_servo; plate: z' = a z + b_joint q' + b_held h.
-        b_ref, c_servo = b_s[:, :6], b_s[:, 6:] @ self.dynamics.servo_torque
+        # Servo: x' = a_s x + b_ref ref + b_load load; plate: z' = a z + b_joint q' + b_held h.
+        b_ref, b_load = b_s[:, :6], b_s[:, 6:]
         coupling = plate.b_joint @ pick
         a = np.block([[a_s, np.zeros((12, 12))], [coupling @ a_s, plate.a]])
-        b = np.zeros((24, 6 + N_HELD))
+        b = np.zeros((24, 6 + N_FUSED_HELD))
         b[:12, :6], b[12:, :6] = b_ref, coupling @ b_ref
-        b[12:, 6:] = plate.b_held
-        b[:12, -1] += c_servo
-        b[12:, -1] += coupling @ c_servo
+        b[12:, 6 : 6 + N_HELD] = plate.b_held
+        b[:12, 6 + N_HELD :], b[12:, 6 + N_HELD :] = b_load, coupling @ b_load
         c_after = np.zeros((36, 24))
         c_after[JOINTS, :12] = pick
         c_after[18:30, 12:] = np.eye(12)
@@ -117,18 +119,20 @@ class ServoPlate:
         c_before = np.zeros((36, 24))
         c_before[6:12, :12] = np.hstack([-servos.kp * eye, -servos.kd * eye])
         c_before[12:18, 6:12] = eye
-        d = np.zeros((36, 6 + N_HELD))
+        d = np.zeros((36, 6 + N_FUSED_HELD))
         d[6:12, :6] = servos.kp * eye
-        d[ACCEL, 6:] = plate.acc_held
-        return DiscreteSystem(a, b, MAX_CHUNK, (c_after, c_before, d), n_const=N_HELD,
+        d[ACCEL, 6 : 6 + N_HELD] = plate.acc_held
+        return DiscreteSystem(a, b, MAX_CHUNK, (c_after, c_before, d), n_const=N_FUSED_HELD,
                               final=self._final_outputs())
 
     def _final_outputs(self) -> tuple[np.ndarray, np.ndarray]:
         """Maps of the end state (24) and the held inputs to: servo velocity, then the plate's
-        strut strain and tests (``PlateDynamics.final_map``, the joints being servo angles)."""
+        strut strain, load torque and tests (``PlateDynamics.final_map``, the joints being
+        servo angles)."""
         final = self.dynamics.final_map
         f_state = np.zeros((6 + len(final), 24))
         f_state[:6, 6:12] = np.eye(6)
         f_state[6:, :6], f_state[6:, 12:18] = final[:, 6:12], final[:, :6]
-        f_const = np.vstack([np.zeros((6, N_HELD)), final[:, 12:]])
+        f_const = np.zeros((len(f_state), N_FUSED_HELD))
+        f_const[6:, :N_HELD] = final[:, 12:]
         return f_state, f_const

@@ -250,8 +250,16 @@ class Trajectory:
         return motion[picked].tolist()
 
 
+# PlateDynamics.final_map's rows: strut strain, servo load torque, trust and buckling tests.
+FINAL_STRAIN, FINAL_TORQUE, FINAL_TESTS = slice(0, 6), slice(6, 12), slice(12, None)
+
 # A linearisation's trust region: pose (m, rad), joints (rad) and hysteresis offset (strain).
-TRUST = np.array([5e-3] * 3 + [0.05] * 3 + [0.25] * 6 + [2e-3] * 6)
+# The wrench is linear in the offset but for the buckling plateau, so its bound is loose: 1e-2
+# (was 2e-3, 95 % of a raster hold's re-linearisations) moves a raster hold's rest pose 0.3 mm at
+# most from a twin with every bound 20 times tighter, now that the servos' load torque follows
+# the linearisation (docs/NOTES.md, "The twin's cost"); the joints' bound is what the
+# extension law's curvature needs (twice as wide: 0.6 mm).
+TRUST = np.array([5e-3] * 3 + [0.05] * 3 + [0.25] * 6 + [1e-2] * 6)
 # Deviation (18) -> the trust-region tests before their bound of 1: above and below.
 TRUST_TESTS = np.vstack([np.diag(1.0 / TRUST), -np.diag(1.0 / TRUST)])
 
@@ -312,11 +320,13 @@ class PlateDynamics:
         self.x0, self.q0, self.offset0, self.w0 = x0, q0, offset, w0
         self.strain = state.strain[0]
         self.tension = state.tension[0]
-        # Strain and compressive load, linear in (pose, joints, offset) deviations: one product.
-        self.response = np.zeros((12, 18))
+        # Strain, the servos' load torque and the compressive load, linear in (pose, joints,
+        # offset) deviations: one product.
+        self.response = np.zeros((18, 18))
         self.response[:6, :12] = (state.strain[1:13] - state.strain[0]).T / FD_STEP
-        self.response[6:] = -(state.tension[1:] - state.tension[0]).T / FD_STEP
-        self.response0 = np.concatenate([self.strain, -self.tension])
+        self.response[6:12] = (state.servo_torque[1:] - state.servo_torque[0]).T / FD_STEP
+        self.response[12:] = -(state.tension[1:] - state.tension[0]).T / FD_STEP
+        self.response0 = np.concatenate([self.strain, state.servo_torque[0], -self.tension])
         self.critical_load = state.critical_load[0]
         self.servo_torque = state.servo_torque[0]
         self.buckled = state.buckled[0]
@@ -351,17 +361,18 @@ class PlateDynamics:
         return deviation
 
     def _final_map(self, deviation: np.ndarray) -> np.ndarray:
-        """(48, 12 + N_HELD): (end pose, last joints, held inputs) -> the strut strain, then
-        tests that are positive when a chunk left the trust region or a strut's load crossed
-        its critical load."""
+        """(54, 12 + N_HELD): (end pose, last joints, held inputs) -> the strut strain and the
+        servos' load torque (FINAL_STRAIN, FINAL_TORQUE), then tests that are positive when a
+        chunk left the trust region or a strut's load crossed its critical load
+        (FINAL_TESTS)."""
         side = np.where(self.buckled, -1.0, 1.0)  # a crossing makes side*(load-crit) > 0
-        on_deviation = np.concatenate([self.response[:6], TRUST_TESTS,
-                                       side[:, None] * self.response[6:]])
+        on_deviation = np.concatenate([self.response[:12], TRUST_TESTS,
+                                       side[:, None] * self.response[12:]])
         final = on_deviation @ deviation
-        # Constant parts: the strain at the point, the trust bound of 1, the load margin.
-        final[:6, -1] += self.response0[:6]
-        final[6:42, -1] -= 1.0
-        final[42:, -1] += side * (self.response0[6:] - self.critical_load)
+        # Constant parts: strain and torque at the point, the trust bound of 1, the load margin.
+        final[:12, -1] += self.response0[:12]
+        final[12:48, -1] -= 1.0
+        final[48:, -1] += side * (self.response0[12:] - self.critical_load)
         return final
 
     def _system(self) -> DiscreteSystem:
@@ -390,8 +401,8 @@ class PlateDynamics:
         motion = self.system.apply(vector, len(joints))[0]
         final = self.final_map.dot(np.concatenate([motion[-1, :6], joints[-1], vector[12:25]]))
         # motion: (n, 18) pose, rate, acceleration
-        self.settle(motion[-1, :6], motion[-1, 6:12], final[:6], bool((final[6:] > 0.0).any()),
-                    joints[-1])
+        self.settle(motion[-1, :6], motion[-1, 6:12], final[FINAL_STRAIN], final[FINAL_TORQUE],
+                    bool((final[FINAL_TESTS] > 0.0).any()), joints[-1])
         return Trajectory(motion[:, :6], motion[:, 6:12], motion[:, 12:], motion)
 
     def is_current(self) -> bool:
@@ -399,12 +410,17 @@ class PlateDynamics:
         payload, wear = self._linearised_for
         return payload == self.plant.payload_kg and wear == self.plant.wear_hours
 
-    def settle(self, pose: np.ndarray, rate: np.ndarray, strain: np.ndarray, left: bool,
-               joints: np.ndarray) -> None:
-        """Take the state at the end of a chunk: pose, rate and strut strain; update the
-        hysteresis; re-linearise at ``joints`` if the chunk ``left`` the trust region or a
-        strut crossed its critical load."""
-        self.pose, self.rate = pose, rate
+    def settle(self, pose: np.ndarray, rate: np.ndarray, strain: np.ndarray,
+               servo_torque: np.ndarray, left: bool, joints: np.ndarray) -> None:
+        """Take the state at the end of a chunk: pose, rate, strut strain and the load torque
+        the servos hold over the next chunk; update the hysteresis; re-linearise at ``joints``
+        if the chunk ``left`` the trust region or a strut crossed its critical load.
+
+        The load torque follows the linearisation chunk by chunk: held from one
+        re-linearisation to the next, it set the servos' resting angles by where the last one
+        happened to fall (0.6 mm of rest pose after a raster hold), which is what kept the
+        trust region tight."""
+        self.pose, self.rate, self.servo_torque = pose, rate, servo_torque
         self._update_hysteresis(strain)
         if left:
             self.linearise(joints)
