@@ -110,3 +110,26 @@ def test_a_raster_hold_rests_where_a_twin_with_a_twenty_times_tighter_trust_regi
     tight = rest_pose()
     assert np.abs(shipped[:3] - tight[:3]).max() < 0.3e-3
     assert np.degrees(np.abs(shipped[3:] - tight[3:])).max() < 0.06
+
+
+def test_slewing_servos_re_linearise_the_plate_ahead_of_them(monkeypatch):
+    """A new linearisation point lies toward the servos' goals (PlateDynamics.settle), so a
+    slew crosses the joints' whole trust region: ten raster holds re-linearise about 120 times
+    (161 with the point at the present joints, 254 before the load torque followed the
+    linearisation)."""
+    config = platform_config()
+    count = 0
+    linearise = plant.PlateDynamics.linearise
+
+    def counted(self, *args):  # noqa: ANN001, ANN002, ANN202 - the wrapped method
+        nonlocal count
+        count += 1
+        linearise(self, *args)
+
+    monkeypatch.setattr(plant.PlateDynamics, "linearise", counted)
+    with SimPlatform(config, seed=0) as sim:
+        sim.enable_torque()
+        for joints in raster_joints(config)[:10]:
+            sim.command_joints(joints)
+            sim.clock.sleep_until(sim.clock.now() + 3.0)
+    assert count < 140

@@ -194,7 +194,7 @@ def test_large_moves_through_the_coupled_chunk_equal_the_two_systems_one_after_t
         goal = servos.quantise(home + size * math.sin(tick / 9.0) * np.array([1, -1] * 3))
         joints, trajectory = coupled.advance(10, (3, goal))
         expected = servos.advance(10, plate.servo_torque, (3, goal))
-        alone = plate.advance(expected)
+        alone = plate.advance(expected, servos.goal)
         fused += coupled._fused is not None and not coupled._clipped
         separate += coupled._clipped
         assert np.allclose(joints, expected, atol=1e-9)

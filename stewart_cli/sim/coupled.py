@@ -62,7 +62,7 @@ class ServoPlate:
         if fused is None:
             joints = servos.advance(steps, dynamics.servo_torque, switch)
             self._clipped = servos.clipped
-            return joints, dynamics.advance(joints)
+            return joints, dynamics.advance(joints, servos.goal)
         state = [servos.angles, servos.velocities, dynamics.pose, dynamics.rate,
                  dynamics.hysteresis, dynamics.strain, ONE, dynamics.servo_torque]
         if switch is None and servos.holding():
@@ -78,10 +78,10 @@ class ServoPlate:
             self._clipped = True
             joints = servos.run_explicit(track, dynamics.servo_torque, bound, joints.copy(),
                                          final[VELOCITY], out[:, EFFORT_AND_VELOCITY][:, :6].copy())
-            return joints, dynamics.advance(joints)
+            return joints, dynamics.advance(joints, servos.goal)
         servos.finish(track, joints, final[VELOCITY], out[:, EFFORT_AND_VELOCITY][:, :6])
         dynamics.settle(out[-1, POSE], out[-1, RATE], final[STRAIN], final[TORQUE],
-                        bool((final[TESTS] > 0.0).any()), joints[-1])
+                        bool((final[TESTS] > 0.0).any()), joints[-1], servos.goal)
         return joints, Trajectory(out[:, POSE], out[:, RATE], out[:, ACCEL], out[:, MOTION])
 
     def _current(self) -> DiscreteSystem | None:

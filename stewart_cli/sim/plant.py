@@ -261,6 +261,8 @@ FINAL_STRAIN, FINAL_TORQUE, FINAL_TESTS = slice(0, 6), slice(6, 12), slice(12, N
 # extension law's curvature needs (twice as wide: 0.6 mm).
 TRUST = np.array([5e-3] * 3 + [0.05] * 3 + [0.25] * 6 + [1e-2] * 6)
 # Deviation (18) -> the trust-region tests before their bound of 1: above and below.
+# rad: how far toward their goal the joints of a new linearisation point lie (PlateDynamics.settle)
+LOOK_AHEAD = 0.8 * TRUST[6]
 TRUST_TESTS = np.vstack([np.diag(1.0 / TRUST), -np.diag(1.0 / TRUST)])
 
 
@@ -291,10 +293,13 @@ class PlateDynamics:
         self.linearise(joints)
 
     # ------------------------------------------------------------------ linearisation
-    def linearise(self, joints: np.ndarray) -> None:
+    def linearise(self, joints: np.ndarray, ahead: np.ndarray | None = None) -> None:
+        """Linearise at the present pose and hysteresis offset and at joints ``ahead`` (the
+        present ``joints`` if None); the present strain and load torque are the linearisation's
+        at the present joints."""
         plant, x0 = self.plant, self.pose.copy()
         offset = self.hysteresis - self.strain  # held fixed by the linear model
-        q0 = np.asarray(joints, dtype=float).copy()
+        q0 = np.asarray(joints if ahead is None else ahead, dtype=float).copy()
         # Row 0 the point, rows 1-6, 7-12, 13-18 one pose, joint, offset coordinate perturbed.
         probes = np.empty((19, 18))
         probes[:] = np.concatenate([x0, q0, offset])
@@ -330,6 +335,10 @@ class PlateDynamics:
         self.critical_load = state.critical_load[0]
         self.servo_torque = state.servo_torque[0]
         self.buckled = state.buckled[0]
+        if ahead is not None:
+            behind = np.asarray(joints, dtype=float) - q0
+            self.strain = self.strain + self.response[:6, 6:12].dot(behind)
+            self.servo_torque = self.servo_torque + self.response[6:12, 6:12].dot(behind)
         self._modes = inv_mass @ stiffness
         self._linearised_for = (plant.payload_kg, plant.wear_hours)
         deviation = self._deviation()
@@ -390,10 +399,10 @@ class PlateDynamics:
         return np.sort(np.sqrt(np.abs(np.linalg.eigvals(self._modes))) / (2 * np.pi))
 
     # ------------------------------------------------------------------ simulation
-    def advance(self, joints: np.ndarray) -> Trajectory:
+    def advance(self, joints: np.ndarray, goal: np.ndarray | None = None) -> Trajectory:
         """Integrate over (n, 6) joint angles (one row per step, n <= MAX_CHUNK): one product
         gives the trajectory, one more the strain at its end and the trust-region and buckling
-        tests."""
+        tests. ``goal``: where the joints are heading (see ``settle``)."""
         if not self.is_current():
             self.linearise(joints[0])
         vector = np.concatenate([self.pose, self.rate, self.hysteresis, self.strain, ONE,
@@ -402,7 +411,7 @@ class PlateDynamics:
         final = self.final_map.dot(np.concatenate([motion[-1, :6], joints[-1], vector[12:25]]))
         # motion: (n, 18) pose, rate, acceleration
         self.settle(motion[-1, :6], motion[-1, 6:12], final[FINAL_STRAIN], final[FINAL_TORQUE],
-                    bool((final[FINAL_TESTS] > 0.0).any()), joints[-1])
+                    bool((final[FINAL_TESTS] > 0.0).any()), joints[-1], goal)
         return Trajectory(motion[:, :6], motion[:, 6:12], motion[:, 12:], motion)
 
     def is_current(self) -> bool:
@@ -411,19 +420,26 @@ class PlateDynamics:
         return payload == self.plant.payload_kg and wear == self.plant.wear_hours
 
     def settle(self, pose: np.ndarray, rate: np.ndarray, strain: np.ndarray,
-               servo_torque: np.ndarray, left: bool, joints: np.ndarray) -> None:
+               servo_torque: np.ndarray, left: bool, joints: np.ndarray,
+               goal: np.ndarray | None = None) -> None:
         """Take the state at the end of a chunk: pose, rate, strut strain and the load torque
-        the servos hold over the next chunk; update the hysteresis; re-linearise at ``joints``
-        if the chunk ``left`` the trust region or a strut crossed its critical load.
+        the servos hold over the next chunk; update the hysteresis; re-linearise if the chunk
+        ``left`` the trust region or a strut crossed its critical load.
+
+        The new point's joints are ``joints`` moved up to LOOK_AHEAD toward ``goal``: a slewing
+        servo then crosses the whole trust region instead of half of it, and a servo near its
+        goal is linearised where it will rest (half the re-linearisations of a raster hold;
+        docs/NOTES.md, "The twin's cost").
 
         The load torque follows the linearisation chunk by chunk: held from one
         re-linearisation to the next, it set the servos' resting angles by where the last one
-        happened to fall (0.6 mm of rest pose after a raster hold), which is what kept the
-        trust region tight."""
+        happened to fall (up to 1.8 mm of rest pose after a raster hold), which is what kept
+        the trust region tight."""
         self.pose, self.rate, self.servo_torque = pose, rate, servo_torque
         self._update_hysteresis(strain)
         if left:
-            self.linearise(joints)
+            self.linearise(joints, None if goal is None else
+                           joints + np.clip(goal - joints, -LOOK_AHEAD, LOOK_AHEAD))
 
     def _update_hysteresis(self, strain: np.ndarray) -> None:
         """Bouc-Wen over the chunk's strain increment (rate independent)."""
