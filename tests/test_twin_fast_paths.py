@@ -1,6 +1,6 @@
 """The twin's shortcuts against the plain ways they stand for: the constant-input map, the
-zero-order hold in scaled coordinates, servo samples a run never reads, the recursion a
-short-lived system runs instead of its maps, and the linear plate's trust region."""
+zero-order hold in scaled coordinates, servo samples a run never reads, and the linear plate's
+trust region."""
 
 from __future__ import annotations
 
@@ -13,8 +13,8 @@ from test_twin_integration import plate_continuous, random_system
 from test_twin_support import platform_config
 
 from stewart_cli.datasets.sampling import raster_joints
-from stewart_cli.sim import linear, plant
-from stewart_cli.sim.linear import DiscreteSystem, rate_scale, zero_order_hold
+from stewart_cli.sim import plant
+from stewart_cli.sim.linear import rate_scale, zero_order_hold
 from stewart_cli.sim.params import SimConfig
 from stewart_cli.sim.plant import Plant
 from stewart_cli.sim.platform import SimPlatform
@@ -66,25 +66,6 @@ def test_unread_servo_samples_do_not_pile_up_and_the_next_read_is_the_latest_due
     assert late.stamp == seen.stamp
     for field in ("angles", "velocities", "currents", "temperatures"):
         np.testing.assert_array_equal(getattr(late, field), getattr(seen, field))
-
-
-def test_a_short_lived_system_runs_its_recursion_and_its_built_maps_give_the_same(monkeypatch):
-    """The first chunks of a system (a plate linearisation the servos slew through) are run
-    step by step instead of building the stacked maps: the same numbers either way."""
-    rng = np.random.default_rng(11)
-    recursive = random_system(rng, states=6, n_var=2, n_const=3, outputs=4, finals=3)
-    built = DiscreteSystem(recursive.a, recursive.b, recursive.max_steps,
-                           (recursive.c_after, recursive.c_before, recursive.d),
-                           n_const=recursive.n_const, final=recursive.final)
-    for n in (20, 7, 1, 20):
-        vector = rng.normal(size=9 + 2 * n)
-        out, final = recursive.apply(vector, n)
-        assert recursive._pieces is None  # the recursion ran: nothing was built
-        with monkeypatch.context() as patch:
-            patch.setattr(linear, "BUILD_AFTER", 0)
-            built_out, built_final = built.apply(vector, n)
-        assert np.allclose(out, built_out, rtol=1e-12, atol=1e-12), n
-        assert np.allclose(final, built_final, rtol=1e-12, atol=1e-12), n
 
 
 @pytest.mark.parametrize("combination", [16, 1000])

@@ -22,11 +22,6 @@ from numpy.lib.stride_tricks import as_strided
 
 TAYLOR_ORDER = 12
 MAX_CHUNK = 20  # physics steps per chunk: the twin's systems are stacked over this many
-# Chunks a system runs by its recursion, step by step, before its stacked maps are built:
-# building costs about 0.35 ms for the plate, seven of its recursive chunks (50 us each against
-# 15 us for a product once built), and while the servos slew a plate linearisation lives 2-4
-# chunks (measured 2026-12-24, docs/NOTES.md "The twin's cost").
-BUILD_AFTER = 8
 
 
 def zero_order_hold(a: np.ndarray, b: np.ndarray, dt: float, scale: np.ndarray | None = None
@@ -96,43 +91,15 @@ class DiscreteSystem:
         self._pieces: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._by_steps: dict[int, np.ndarray] = {}
         self._constant: dict[int, np.ndarray] = {}  # the n-step maps for a constant input
-        self._recursive_runs = 0  # chunks run by the recursion before the maps were built
 
     def apply(self, vector: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
         """Outputs of each of the n <= max_steps steps, (n, n_out[, m]), and the final outputs
         after the last step, (n_final[, m]), from the stacked columns (x0, u_const, u_0 ..
-        u_{n-1}) as one vector (or one (columns, m) array: m systems side by side).
-
-        A system's first BUILD_AFTER chunks (of one system at a time) run the recursion
-        instead: a short-lived system never pays for its maps."""
+        u_{n-1}) as one vector (or one (columns, m) array: m systems side by side)."""
         matrix = self._by_steps.get(n)
         if matrix is None:
-            if self._pieces is None and self._recursive_runs < BUILD_AFTER and vector.ndim == 1:
-                self._recursive_runs += 1
-                return self._recursion(vector, n)
             matrix = self._by_steps[n] = self._matrix(n)
         return self._split(matrix.dot(vector), n, vector.shape[1:])
-
-    def _recursion(self, vector: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
-        """``apply`` step by step: the per-step inputs' drive in one product, then one small
-        product per step for the state, then the outputs of all steps in one product each."""
-        ns, nc, nv = self.states, self.n_const, self.n_var
-        const = vector[ns : ns + nc]
-        varying = vector[ns + nc :].reshape(n, nv)
-        drive = varying.dot(self.b[:, :nv].T)
-        drive += self.b[:, nv:].dot(const)
-        states = np.empty((n + 1, ns))
-        states[0] = vector[:ns]
-        a = self.a
-        for k in range(n):
-            np.add(a.dot(states[k]), drive[k], out=states[k + 1])
-        out = states[1:].dot(self.c_after.T)
-        out += varying.dot(self.d[:, :nv].T)
-        out += self.d[:, nv:].dot(const)
-        if self.c_before.any():
-            out += states[:-1].dot(self.c_before.T)
-        f_state, f_const = self.final
-        return out, f_state.dot(states[n]) + f_const.dot(const)
 
     def apply_constant(self, vector: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
         """``apply`` with the varying input the same at every step: (x0, u_const, u) as one
