@@ -177,7 +177,7 @@ def test_a_large_torque_limited_move_follows_the_explicit_clipped_steps():
 
 
 def test_large_moves_through_the_coupled_chunk_equal_the_two_systems_one_after_the_other():
-    """Large steps (the clipped, separate path) and small ones (the fused map) in turn."""
+    """Large steps (the clipped, separate path) and small held ones (the fused map) in turn."""
     config, sim = platform_config(), SimConfig()
 
     def build() -> tuple[ServoBank, PlateDynamics]:
@@ -189,13 +189,18 @@ def test_large_moves_through_the_coupled_chunk_equal_the_two_systems_one_after_t
     coupled = ServoPlate(coupled_servos, coupled_plate)
     home = servos.angles.copy()
     fused = separate = 0
-    for tick in range(180):
-        size = 1.2 if (tick // 60) % 2 == 0 else 0.01
-        goal = servos.quantise(home + size * math.sin(tick / 9.0) * np.array([1, -1] * 3))
-        joints, trajectory = coupled.advance(10, (3, goal))
-        expected = servos.advance(10, plate.servo_torque, (3, goal))
+    for tick in range(240):
+        large = (tick // 60) % 2 == 0
+        size = 1.2 if large else 0.01
+        switch = None
+        if large or tick % 10 == 0:  # a small goal is held for ten ticks
+            goal = servos.quantise(home + size * math.sin(tick / 9.0) * np.array([1, -1] * 3))
+            switch = (3, goal)
+        held = switch is None and coupled_servos.holding()
+        joints, trajectory = coupled.advance(10, switch)
+        expected = servos.advance(10, plate.servo_torque, switch)
         alone = plate.advance(expected, servos.goal)
-        fused += coupled._fused is not None and not coupled._clipped
+        fused += held and coupled._fused is not None and not coupled._clipped
         separate += coupled._clipped
         assert np.allclose(joints, expected, atol=1e-9)
         assert np.allclose(trajectory.poses, alone.poses, atol=1e-9)

@@ -315,11 +315,14 @@ def test_servos_and_plate_fused_into_one_map_integrate_as_they_do_one_after_the_
     fused_servos, fused_plate = build()
     servos, plate = build()
     coupled = ServoPlate(fused_servos, fused_plate)
-    for tick in range(40):  # a slow roll: the fused map takes over after a few chunks
-        goal = servos.quantise(home + 0.02 * math.sin(tick / 6.0) * np.array([1, -1] * 3))
-        joints, trajectory = coupled.advance(10, (4, goal))
-        expected = servos.advance(10, plate.servo_torque, (4, goal))
-        alone = plate.advance(expected)
+    for tick in range(80):  # a slow roll, each goal held: the fused map takes over
+        switch = None
+        if tick % 8 == 0:
+            goal = servos.quantise(home + 0.02 * math.sin(tick / 48.0) * np.array([1, -1] * 3))
+            switch = (4, goal)
+        joints, trajectory = coupled.advance(10, switch)
+        expected = servos.advance(10, plate.servo_torque, switch)
+        alone = plate.advance(expected, servos.goal)
         assert np.allclose(joints, expected, atol=1e-10)
         assert np.allclose(trajectory.poses, alone.poses, atol=1e-10)
         assert np.allclose(trajectory.accelerations, alone.accelerations, atol=1e-6)

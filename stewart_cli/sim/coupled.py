@@ -2,19 +2,20 @@
 
 The servos' angles are the plate's inputs step by step (held over each 1 ms step), so the pair
 is itself a linear discrete system: servo angles and velocities with the plate's pose and rate,
-driven by the profile reference per step and by the hysteresis offset held over a chunk; the
-linearisation point, its wrench and the HSAs' load torque on the servos are constant until the
-next re-linearisation and enter as one affine term. Over a chunk, the joints, the servo effort,
-the plate trajectory and its accelerations, and at its end the strut strains and the tests for
+driven by the profile reference per step and by the hysteresis offset and the HSAs' load
+torque on the servos held over a chunk (the linearisation point and its wrench enter as one
+affine term). Over a chunk, the joints, the servo effort, the plate trajectory and its
+accelerations, and at its end the strut strains, the next chunk's load torque and the tests for
 leaving the trust region or crossing a critical load are one matrix product: the same
 discretisation as running the two systems one after the other, without their dozens of small
 numpy calls (which, not arithmetic, are what a 10 ms control tick costs).
 
-The separate path still runs whenever the pair is not linear: a servo with torque off, a chunk
-in which the motor curve binds (and the chunks after it until one does not), a payload or wear
-change, and the first FUSE_AFTER chunks after each re-linearisation of the plate (building the
-fused matrices costs about as much as 30 separate chunks of a small move, so only a
-long-lived linearisation, a small or slow motion, repays it).
+The fused path runs only while the servos hold their goal (a raster hold, a settle, a pause):
+the separate path runs whenever the goal moves, and whenever the pair is not linear: a servo
+with torque off, a chunk in which the motor curve binds (and the chunks after it until one does
+not), a payload or wear change, and the first FUSE_AFTER held chunks after each
+re-linearisation of the plate (building the fused matrices costs about as much as 30 separate
+chunks of a small move, so only a long-lived linearisation repays it).
 """
 
 from __future__ import annotations
@@ -34,8 +35,8 @@ MOTION = slice(18, 36)
 VELOCITY, STRAIN, TORQUE, TESTS = slice(0, 6), slice(6, 12), slice(12, 18), slice(18, None)
 # Inputs held over a chunk: the plate's (Bouc-Wen state, strain, 1) and the servos' load torque.
 N_FUSED_HELD = N_HELD + 6
-# Chunks a plate linearisation runs without binding the motor curve before the fused map is
-# built for it: building costs about as much as 30 separate chunks of a small move (1.1 ms
+# Held chunks a plate linearisation runs without binding the motor curve before the fused map
+# is built for it: building costs about as much as 30 separate chunks of a small move (1.1 ms
 # against 33 us, 2026-12-24), and a large motion re-linearises every 10 or so (measured:
 # teleoperation 29x -> 36x real time, small tilts unchanged).
 FUSE_AFTER = 20
@@ -46,7 +47,7 @@ class ServoPlate:
         self.servos = servos
         self.dynamics = dynamics
         self._for_system: DiscreteSystem | None = None  # plate system the fused one is for
-        self._chunks = 0  # chunks on that plate system that did not follow a clipped one
+        self._chunks = 0  # held chunks on that plate system that did not follow a clipped one
         self._fused: DiscreteSystem | None = None
         self._clipped = False  # the last chunk bound the motor curve
 
@@ -54,24 +55,25 @@ class ServoPlate:
                 ) -> tuple[np.ndarray, Trajectory]:
         """Run a chunk: (steps, 6) joint angles after each step and the plate trajectory.
 
-        A chunk after one that bound the motor curve goes the separate way at once (a large
-        move binds it for many chunks in a row: the fused product would be thrown away), and
-        so do the first FUSE_AFTER chunks of each plate linearisation."""
+        Only a held goal goes the fused way (its map is the constant-input one, a seventh of
+        the full map: with a reference that moves, the fused product costs about what the two
+        systems do, and building it does not pay: teleoperation 8 % fewer instructions
+        without it, tracing the same). A chunk after one that bound the motor curve goes the
+        separate way at once (a large move binds it for many chunks in a row: the fused
+        product would be thrown away), and so do the first FUSE_AFTER held chunks of each
+        plate linearisation."""
         servos, dynamics = self.servos, self.dynamics
-        fused = None if self._clipped or not servos.all_on else self._current()
+        held = switch is None and servos.holding()
+        fused = self._current() if held and servos.all_on and not self._clipped else None
         if fused is None:
             joints = servos.advance(steps, dynamics.servo_torque, switch)
             self._clipped = servos.clipped
             return joints, dynamics.advance(joints, servos.goal)
         state = [servos.angles, servos.velocities, dynamics.pose, dynamics.rate,
                  dynamics.hysteresis, dynamics.strain, ONE, dynamics.servo_torque]
-        if switch is None and servos.holding():
-            # The profile reached the goal: the reference is held all chunk.
-            track = np.repeat(servos.reference[None, :], steps + 1, axis=0)
-            out, final = fused.apply_constant(np.concatenate([*state, servos.goal]), steps)
-        else:
-            track = servos.track(steps, switch)
-            out, final = fused.apply(np.concatenate([*state, track[:-1].ravel()]), steps)
+        # The profile reached the goal: the reference is held all chunk.
+        track = np.repeat(servos.reference[None, :], steps + 1, axis=0)
+        out, final = fused.apply_constant(np.concatenate([*state, servos.goal]), steps)
         joints = out[:, JOINTS]
         bound = servos.saturated(out[:, EFFORT_AND_VELOCITY])
         if bound is not None:
