@@ -201,6 +201,36 @@ def test_fast_observation_publishes_averaged_ball_at_45_hz_with_latency():
         assert observation.ball_velocity[1] == pytest.approx(0.0, abs=5 * slope_sigma)
 
 
+@pytest.mark.parametrize("latency_frames", [0, 2, 5])
+def test_fast_observation_read_now_and_then_reports_what_it_would_read_every_frame(
+        latency_frames):
+    """Frames are measured when an observation is asked for and the ones nothing can depend
+    on any more are skipped: reads at irregular gaps (a raster hold reads once in 270 frames)
+    return, bit for bit, what a model read after every frame returns then, ball gaps and the
+    tracker's reach included."""
+    params = CameraParams(latency_frames=latency_frames)
+    every, sparse = FastObservation(params, seed=3, reach=0.14), FastObservation(
+        params, seed=3, reach=0.14)
+    rng = np.random.default_rng(0)
+    reads = 0
+    for frame in range(2000):
+        stamp = frame / params.frame_rate_hz
+        x = 0.13 + 0.02 * math.sin(stamp)  # in and out of the reach
+        ball = None if frame % 300 < 7 else np.array([x, -0.01])  # and off the plate
+        truth = Truth(stamp, Pose(x=1e-3 * math.sin(3 * stamp), z=0.27), ball, 0.019, "ball")
+        every.update(truth)
+        sparse.update(truth)
+        expected = every.latest()
+        if rng.random() < 0.05 or frame % 270 == 0:
+            reads += 1
+            got = sparse.latest()
+            assert (got.stamp, got.plate_pose) == (expected.stamp, expected.plate_pose), frame
+            for name in ("ball", "ball_velocity"):
+                mine, theirs = getattr(got, name), getattr(expected, name)
+                assert (mine is None and theirs is None) or np.array_equal(mine, theirs), frame
+    assert reads > 80
+
+
 def test_fast_observation_is_blind_beyond_the_trackers_reach(tmp_path):
     """A ball rolling outwards along x is seen until its centre passes the reach (camera.toml's
     ball_area_radius_mm, through the session) and not after, as the pipeline would lose it."""

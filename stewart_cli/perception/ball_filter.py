@@ -37,6 +37,10 @@ class BallFilter:
         else:
             self._samples.append((float(stamp), float(position[0]), float(position[1])))
 
+    def clear(self) -> None:
+        """Forget every sample (a gap in the frames)."""
+        self._samples.clear()
+
     def position(self) -> np.ndarray | None:
         """(2,) m, the mean of the window; None while it is empty."""
         n = len(self._samples)

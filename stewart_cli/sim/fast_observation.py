@@ -8,11 +8,17 @@ every second frame is published (45 Hz), and a published observation becomes vis
 in frames because the ObservationModel protocol has no clock of its own: ``update`` is its only
 notion of time. Like the pipeline (camera.toml ``ball_area_radius_mm``), it sees no ball whose
 centre is beyond ``reach`` from the plate centre.
+
+Frames are measured when an observation is asked for, not as they arrive: what ``latest``
+returns depends only on the last few frames (the publication that is due, the moving average
+behind it), so a run that does not look (a raster hold, a teleoperation sequence) keeps those
+and skips the rest, drawing their noise all the same: the same observations, bit for bit.
 """
 
 from __future__ import annotations
 
 import math
+from collections import deque
 
 import numpy as np
 
@@ -38,16 +44,52 @@ class FastObservation:
                                      + [params.ball_noise_m] * 2)
         self._transport = Transport(params.latency_frames)
         self._noise: list[list[float]] = []
+        # Frames not measured yet; the older ones are skipped (see _catch_up): what a later
+        # ``latest`` can depend on is the due publication and the moving average behind it.
+        self._pending: deque[Truth] = deque(
+            maxlen=params.latency_frames + params.publish_every + params.moving_average)
+        self._arrived = 0  # frames that arrived since the last catch-up
+
+    def _draw_block(self) -> None:
+        """NOISE_BLOCK frames of noise, the next frame's last: the generator gives the same
+        stream in blocks as frame by frame, at a fraction of the per-call cost."""
+        block = self._rng.standard_normal((NOISE_BLOCK, 8)) * self._noise_scale
+        self._noise = block.tolist()[::-1]
 
     def _next_noise(self) -> list[float]:
-        """One frame's 8 noise samples. Drawn NOISE_BLOCK frames at a time: the generator gives
-        the same stream in blocks as frame by frame, at a fraction of the per-call cost."""
+        """One frame's 8 noise samples."""
         if not self._noise:
-            block = self._rng.standard_normal((NOISE_BLOCK, 8)) * self._noise_scale
-            self._noise = block.tolist()[::-1]
+            self._draw_block()
         return self._noise.pop()
 
+    def _skip_noise(self, frames: int) -> None:
+        """Draw and drop ``frames`` frames' noise (the stream stays the one frame by frame)."""
+        while frames > 0:
+            if not self._noise:
+                self._draw_block()
+            take = min(frames, len(self._noise))
+            del self._noise[len(self._noise) - take :]
+            frames -= take
+
     def update(self, truth: Truth) -> None:
+        self._pending.append(truth)
+        self._arrived += 1
+
+    def _catch_up(self) -> None:
+        """Measure the frames that arrived since the last look; the ones the pending queue
+        dropped only advance the frame count, the noise and the transport (nothing they
+        published can still be the latest, and the average starts over from frames kept)."""
+        skipped = self._arrived - len(self._pending)
+        if skipped:
+            self._frames += skipped
+            self._skip_noise(skipped)
+            self._filter.clear()
+            self._transport.skip(skipped)
+        self._arrived = 0
+        while self._pending:
+            self._measure(self._pending.popleft())
+
+    def _measure(self, truth: Truth) -> None:
         p = self.params
         frame = self._frames
         self._frames += 1
@@ -69,4 +111,6 @@ class FastObservation:
         self._transport.frame(published)
 
     def latest(self) -> Observation:
+        if self._arrived:
+            self._catch_up()
         return self._transport.latest

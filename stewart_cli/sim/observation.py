@@ -50,6 +50,12 @@ class Transport:
         self._in_flight: deque[tuple[int, Observation]] = deque()
         self.latest = Observation(stamp=0.0, plate_pose=None)
 
+    def skip(self, frames: int) -> None:
+        """``frames`` frames that published nothing."""
+        self._frame += frames
+        while self._in_flight and self._in_flight[0][0] <= self._frame:
+            self.latest = self._in_flight.popleft()[1]
+
     def frame(self, published: Observation | None = None) -> None:
         """One camera frame: ``published`` (if any) leaves now; whatever is due arrives."""
         self._frame += 1
