@@ -88,6 +88,7 @@ def test_a_raster_hold_rests_where_a_twin_with_a_twenty_times_tighter_trust_regi
 
     shipped = rest_pose()
     monkeypatch.setattr(plant, "TRUST_TESTS", plant.TRUST_TESTS * 20.0)
+    monkeypatch.setattr(plant, "LOOK_AHEAD", plant.LOOK_AHEAD / 20.0)
     tight = rest_pose()
     assert np.abs(shipped[:3] - tight[:3]).max() < 0.3e-3
     assert np.degrees(np.abs(shipped[3:] - tight[3:])).max() < 0.06
@@ -95,9 +96,9 @@ def test_a_raster_hold_rests_where_a_twin_with_a_twenty_times_tighter_trust_regi
 
 def test_slewing_servos_re_linearise_the_plate_ahead_of_them(monkeypatch):
     """A new linearisation point lies toward the servos' goals (PlateDynamics.settle), so a
-    slew crosses the joints' whole trust region: ten raster holds re-linearise about 120 times
-    (161 with the point at the present joints, 254 before the load torque followed the
-    linearisation)."""
+    slew crosses the joints' whole trust region: ten raster holds re-linearise about 100 times
+    (122 with the hysteresis offset's bound at 1e-2, 161 with the point at the present joints as
+    well, 254 before the load torque followed the linearisation)."""
     config = platform_config()
     count = 0
     linearise = plant.PlateDynamics.linearise
@@ -113,4 +114,4 @@ def test_slewing_servos_re_linearise_the_plate_ahead_of_them(monkeypatch):
         for joints in raster_joints(config)[:10]:
             sim.command_joints(joints)
             sim.clock.sleep_until(sim.clock.now() + 3.0)
-    assert count < 140
+    assert count < 120

@@ -254,12 +254,13 @@ class Trajectory:
 FINAL_STRAIN, FINAL_TORQUE, FINAL_TESTS = slice(0, 6), slice(6, 12), slice(12, None)
 
 # A linearisation's trust region: pose (m, rad), joints (rad) and hysteresis offset (strain).
-# The wrench is linear in the offset but for the buckling plateau, so its bound is loose: 1e-2
-# (was 2e-3, 95 % of a raster hold's re-linearisations) moves a raster hold's rest pose 0.3 mm at
-# most from a twin with every bound 20 times tighter, now that the servos' load torque follows
-# the linearisation (docs/NOTES.md, "The twin's cost"); the joints' bound is what the
-# extension law's curvature needs (twice as wide: 0.6 mm).
-TRUST = np.array([5e-3] * 3 + [0.05] * 3 + [0.25] * 6 + [1e-2] * 6)
+# The wrench is linear in the offset but for the buckling plateau and the offset's coefficient
+# moving with pose and joints, so its bound is loose: 2e-2 (was 2e-3, 95 % of a raster hold's
+# re-linearisations) keeps a raster hold's rest pose within 0.44 mm of a twin with every bound 20
+# times tighter, now that the servos' load torque follows the linearisation (docs/NOTES.md,
+# "Third speed round"; 3e-2: 0.78 mm for no fewer); the joints' bound is what the extension
+# law's curvature needs (twice as wide: 0.6 mm).
+TRUST = np.array([5e-3] * 3 + [0.05] * 3 + [0.25] * 6 + [2e-2] * 6)
 # Deviation (18) -> the trust-region tests before their bound of 1: above and below.
 # rad: how far toward their goal the joints of a new linearisation point lie (PlateDynamics.settle)
 LOOK_AHEAD = 0.8 * TRUST[6]
