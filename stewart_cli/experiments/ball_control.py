@@ -45,6 +45,7 @@ from stewart_cli.errors import ObjectLostError, StewartError, UnreachablePoseErr
 from stewart_cli.experiments.move import Move, reachable_joints
 from stewart_cli.geometry import Pose
 from stewart_cli.kinematics.base import Kinematics
+from stewart_cli.kinematics.level import level_pose
 
 if TYPE_CHECKING:
     from stewart_cli.platform.base import Platform
@@ -53,6 +54,7 @@ if TYPE_CHECKING:
 STALE_S = 0.1  # s: an observation captured longer ago than this (4.5 frames at 45 Hz) is stale
 WAKE_FRACTION = 0.5  # of the interval between measurements: asleep after a new one
 SETTLE_TIMEOUT_S = 60.0  # s: a trial that has not settled by then starts anyway, and says so
+TILT_BISECTIONS = 12  # halvings of the largest reachable tilt a refusal names (under 0.01 deg)
 
 
 @dataclass(frozen=True, slots=True)
@@ -91,14 +93,32 @@ def tilted_pose(home: Pose, roll: float, pitch: float) -> Pose:
     return Pose(home.x, home.y, home.z, roll, pitch, home.yaw)
 
 
-def check_tilt_reachable(kinematics: Kinematics, max_tilt: float) -> None:
-    """Refuse a max_tilt the IK cannot command at home (every corner of the tilt square)."""
+def _tilt_refusal(kinematics: Kinematics, level: Pose, max_tilt: float) -> str | None:
+    """Why ``level`` tilted by ``max_tilt`` is unreachable at some corner of the tilt square
+    (None: every corner is)."""
     for roll, pitch in itertools.product((-max_tilt, max_tilt), repeat=2):
-        solution = kinematics.ik(tilted_pose(kinematics.home, roll, pitch))
+        solution = kinematics.ik(tilted_pose(level, roll, pitch))
         if not solution.ok:
-            raise UnreachablePoseError(
-                f"control.toml max_tilt_deg {math.degrees(max_tilt):.1f}: the home pose tilted "
-                f"that far is unreachable ({solution.reason}); nothing moved")
+            return solution.reason
+    return None
+
+
+def check_tilt_reachable(kinematics: Kinematics, max_tilt: float, level: Pose) -> None:
+    """Refuse a max_tilt the IK cannot command about the level pose (every corner of the tilt
+    square), saying how far it can: a learned model's data may cover only a few degrees."""
+    reason = _tilt_refusal(kinematics, level, max_tilt)
+    if reason is None:
+        return
+    low, high = 0.0, max_tilt
+    for _ in range(TILT_BISECTIONS):
+        middle = 0.5 * (low + high)
+        low, high = (middle, high) if _tilt_refusal(kinematics, level, middle) is None else (
+            low, middle)
+    raise UnreachablePoseError(
+        f"control.toml max_tilt_deg {math.degrees(max_tilt):.1f}: the home pose tilted that far "
+        f"is unreachable ({reason}); the {kinematics.name} IK model reaches "
+        f"{math.floor(math.degrees(low) * 10.0) / 10.0:.1f} deg there: set max_tilt_deg at most "
+        "to that (control.toml, or `gains set` in the shell); nothing moved")
 
 
 def tilt_response_for(control: ObjectControl) -> TiltResponse | None:
@@ -115,17 +135,20 @@ def trial_controllers(tasks: Iterable[Task], kinematics: Kinematics, control: Ob
     """One controller per trial of a run, sharing one tilt fit: the plate is the same from one
     trial to the next, so each starts from what the ones before learnt about it."""
     response = tilt_response_for(control)
-    return [BallControl(task, kinematics, control, response) for task in tasks]
+    level = level_pose(kinematics)
+    return [BallControl(task, kinematics, control, response, level) for task in tasks]
 
 
 class BallControl:
     """The Controller: ``task`` says the set point; the cascade tilts the plate (through
-    ``response``, the run's tilt fit, when the control has one)."""
+    ``response``, the run's tilt fit, when the control has one) about ``level``, the pose
+    the IK model rests the plate at at the home joints (kinematics/level.py)."""
 
     def __init__(self, task: Task, kinematics: Kinematics, control: ObjectControl,
-                 response: TiltResponse | None = None):
+                 response: TiltResponse | None = None, level: Pose | None = None):
         self.task = task
         self.kinematics = kinematics
+        self.level = level if level is not None else level_pose(kinematics)
         self.control = control
         self.cascade = Cascade(control)
         self._tilt = (0.0, 0.0)
@@ -141,7 +164,7 @@ class BallControl:
         return self.task.result
 
     def start(self, platform: Platform, t: float) -> None:
-        check_tilt_reachable(self.kinematics, self.control.max_tilt)
+        check_tilt_reachable(self.kinematics, self.control.max_tilt, self.level)
         platform.ensure_torque()
         self._since = t
         self.task.begin(platform, t)
@@ -165,7 +188,7 @@ class BallControl:
         if output is None and not self._first:  # the goal register holds the last command
             return Command(events=step.events, done=step.done)
         self._first = False
-        pose = tilted_pose(self.kinematics.home, *self._tilt)
+        pose = tilted_pose(self.level, *self._tilt)
         solution = self.kinematics.ik(pose)
         if not solution.ok or solution.joints is None:
             raise UnreachablePoseError(f"tilt roll {math.degrees(pose.roll):.1f} deg, pitch "
@@ -344,7 +367,7 @@ def run_levelled(platform: Platform, kinematics: Kinematics, parts: list[Control
     """Run ``parts`` then level the plate at home, as one recorded run. Interrupted (Ctrl-C),
     the runner halts the plate where it is; it is levelled here (unrecorded: the recording is
     closed) before the interruption goes on up."""
-    home = kinematics.home
+    home = level_pose(kinematics)
     level = Move(reachable_joints(kinematics, home), home)
     sequence = Sequence([*parts, level])
     controller: Controller = sequence if watch is None else Watched(sequence, watch)
@@ -360,6 +383,6 @@ def level_plate(platform: Platform, kinematics: Kinematics) -> None:
     latched e-stop leaves the plate where it is)."""
     if platform.estop_reason is not None:
         return
-    home = kinematics.home
+    home = level_pose(kinematics)
     with contextlib.suppress(KeyboardInterrupt, StewartError):
         run(platform, Move(reachable_joints(kinematics, home), home))

@@ -16,7 +16,7 @@ from typing import Protocol
 
 import numpy as np
 
-from stewart_cli.config import LimitsConfig
+from stewart_cli.config import LimitsConfig, PlatformConfig
 from stewart_cli.geometry import Pose
 
 
@@ -67,6 +67,7 @@ class Kinematics(Protocol):
 
     name: str  # the ``--ik`` name it is chosen by
     home: Pose  # the calibrated neutral pose
+    config: PlatformConfig  # the calibration it models
 
     def ik(self, pose: Pose) -> IKSolution:
         """Joint angles for one pose, with its reachability (the control path's call)."""
