@@ -12,10 +12,13 @@ On the twin with its fast camera model (the measured noise), the gains in calibr
 - ``reached_speedup``: HELLO WORLD's tracing time with ``--advance time`` over ``--advance
   reached`` (one trial per letter; target >= 3), with both MSEs (the accuracy it keeps);
 - ``trace_realtime_factor``: simulated over wall seconds of the HELLO WORLD tracing (>= 100);
-- ``latency_mse_cm2`` / ``latency_worst_ratio``: the render letter's first eight waypoints (4 s
-  each) on twins whose camera is a frame faster or slower than sim.toml's 2 frames (None: never
-  settled or lost); the ratio is the worst over the shipped latency's (target <= 2: a real
-  camera's latency is not known to the frame);
+- ``latency_mse_cm2`` / ``latency_worst_ratio`` / ``latency_lost``: the render letter's first
+  eight waypoints (4 s each) on twins whose camera is a frame faster or slower than sim.toml's 2
+  frames, LATENCY_SEEDS twins each: the median MSE of the trials that kept the puck (None: most
+  lost it or never settled), and how many did not; the ratio is the worst median over the
+  shipped latency's (target <= 2: a real camera's latency is not known to the frame). One
+  trial per latency was a coin toss: at 3 frames late 10-17 % of the seeds lose the puck
+  (90 seeds, 2026-12-25);
 - ``render_letter_mse_cm2``: one letter (``--render-letter``, H by default), 4 s per waypoint,
   with ``--sim-camera render``, the real detector on rendered frames in the loop and sim.toml's
   camera latency (target <= 2x the fast camera's figure on the same letter,
@@ -35,6 +38,7 @@ import json
 import math
 import os
 import shutil
+import statistics
 import sys
 import tempfile
 import time
@@ -60,22 +64,24 @@ QUICK_RENDER_WAYPOINTS = 6
 CALIBRATION = ROOT / "calibration"
 CAMERA_LATENCY_FRAMES = load_sim_config(CALIBRATION / "sim.toml").camera.latency_frames
 LATENCIES = (CAMERA_LATENCY_FRAMES - 1, CAMERA_LATENCY_FRAMES, CAMERA_LATENCY_FRAMES + 1)
+LATENCY_SEEDS = 10  # twins per latency
 TARGETS = {"hello_world_mse_cm2": ("<=", 0.04), "worst_letter_mse_cm2": ("<=", 0.08),
            "disturb_t95_max_s": ("<=", 5.0), "reached_speedup": (">=", 3.0),
            "trace_realtime_factor": (">=", 100.0), "latency_worst_ratio": ("<=", 2.0)}
 
 
-def session(sim_camera: str = "fast", calibration: Path = CALIBRATION) -> Session:
+def session(sim_camera: str = "fast", calibration: Path = CALIBRATION, seed: int = 0
+            ) -> Session:
     return Session(SessionOptions(calibration_dir=calibration, backend="sim",
-                                  sim_camera=sim_camera))
+                                  sim_camera=sim_camera, seed=seed))
 
 
 def trace(trajectory: Trajectory, trials: int, advance: str = "time",
-          sim_camera: str = "fast", calibration: Path = CALIBRATION
+          sim_camera: str = "fast", calibration: Path = CALIBRATION, seed: int = 0
           ) -> tuple[TraceResult, float]:
     """The trace and its wall seconds (on a fresh twin)."""
     control = load_control_config(CALIBRATION)
-    with session(sim_camera, calibration) as s:
+    with session(sim_camera, calibration, seed) as s:
         kind = trajectory.object
         started = time.perf_counter()
         result = run_trace(s.platform, s.kinematics, trajectory, control.for_object(kind), kind,
@@ -88,12 +94,14 @@ def note(what: str) -> None:
     print(f"[{time.strftime('%H:%M:%S')}] {what}", file=sys.stderr, flush=True)
 
 
-def latency_check(letter: Trajectory) -> dict[str, float | None]:
-    """MSE (cm2) of ``letter`` on twins whose camera delivers its observations
-    :data:`LATENCIES` frames late, the rest of the calibration as shipped; None: the trial never
-    settled at its first waypoint or lost the puck. A real camera's latency is not known to the
-    frame, so gains that work only at the twin's own are not robust."""
-    out: dict[str, float | None] = {}
+def latency_check(letter: Trajectory) -> tuple[dict[str, float | None], dict[str, int]]:
+    """Per latency of :data:`LATENCIES` frames (the twin's camera delivering its observations
+    that late, the rest of the calibration as shipped): the median MSE (cm2) of ``letter`` over
+    LATENCY_SEEDS twins, of the trials that settled at the first waypoint and kept the puck
+    (None: fewer than half did), and how many did not. A real camera's latency is not known to
+    the frame, so gains that work only at the twin's own are not robust."""
+    medians: dict[str, float | None] = {}
+    lost: dict[str, int] = {}
     for frames in LATENCIES:
         with tempfile.TemporaryDirectory() as folder:
             calibration = Path(folder) / "calibration"
@@ -102,13 +110,18 @@ def latency_check(letter: Trajectory) -> dict[str, float | None]:
             document = tomlkit.parse(sim.read_text(encoding="utf-8"))
             document["camera"]["latency_frames"] = frames  # type: ignore[index]
             sim.write_text(tomlkit.dumps(document), encoding="utf-8")
-            try:
-                result, _ = trace(letter, 1, calibration=calibration)
-            except StewartError:
-                out[str(frames)] = None
-            else:
-                out[str(frames)] = result.mse_cm2 if result.trials[0].settled else None
-    return out
+            kept = []
+            for seed in range(LATENCY_SEEDS):
+                try:
+                    result, _ = trace(letter, 1, calibration=calibration, seed=seed)
+                except StewartError:
+                    continue
+                if result.trials[0].settled:
+                    kept.append(result.mse_cm2)
+            lost[str(frames)] = LATENCY_SEEDS - len(kept)
+            medians[str(frames)] = (statistics.median(kept) if 2 * len(kept) > LATENCY_SEEDS
+                                    else None)
+    return medians, lost
 
 
 def tracing_s(result: TraceResult) -> float:
@@ -161,12 +174,13 @@ def main() -> None:
     letter = select_segments(hello, [args.render_letter]).segments[0]
     short = replace(hello, segments=(replace(letter, waypoints=letter.waypoints[:LATENCY_WAYPOINTS],
                                              dwell_s=RENDER_DWELL_S),))
-    by_latency = figures["latency_mse_cm2"] = latency_check(short)
+    by_latency, figures["latency_lost"] = latency_check(short)
+    figures["latency_mse_cm2"] = by_latency
     shipped = by_latency[str(CAMERA_LATENCY_FRAMES)]
     figures["latency_worst_ratio"] = (max(v / shipped for v in by_latency.values())
                                       if shipped and None not in by_latency.values()
                                       else math.inf)
-    note(f"latency: {by_latency}")
+    note(f"latency: medians {by_latency}, lost {figures['latency_lost']} of {LATENCY_SEEDS}")
 
     waypoints = letter.waypoints[:QUICK_RENDER_WAYPOINTS] if args.quick else letter.waypoints
     first = replace(hello, segments=(replace(letter, waypoints=waypoints,
