@@ -406,3 +406,21 @@ def test_a_trial_approaches_its_start_at_the_approach_speed_while_settling():
     jumped = TraceTrial(segment, 1, replace(CONTROL.puck, approach_speed=0.0))
     jumped.begin(Hardware(), 0.0)  # type: ignore[arg-type]
     assert jumped.update(1.0, here, True, (0.0, 0.0)).setpoint.tolist() == start.tolist()
+
+
+@pytest.mark.parametrize("seed", [3, 5, 10, 12])
+def test_a_puck_settling_near_the_trackers_edge_is_kept_with_the_camera_a_frame_late(
+        calibration_copy, seed):
+    """H's first waypoint is 125 mm out, 15 mm inside the tracker's reach. With the camera 3
+    frames late (one more than the twin's) the puck used to stick a few millimetres off it,
+    wind the integral up, break away 15-17 mm outward, out of view, and be lost: these seeds
+    lost it, 10 of 30 in all. The cascade drops the integral at breakaway."""
+    sim = calibration_copy / "sim.toml"
+    sim.write_text(sim.read_text().replace("latency_frames = 2 ", "latency_frames = 3 "))
+    letter = Segment("H", np.array([[-0.06, -0.11], [-0.06, -0.09]]), 4.0)
+    trajectory = Trajectory("H", "puck", (letter,))
+    with Session(SessionOptions(calibration_dir=calibration_copy, seed=seed)) as session:
+        assert session.platform.sim_config.camera.latency_frames == 3
+        result = run_trace(session.platform, session.kinematics, trajectory,
+                           load_control_config(calibration_copy).puck, "puck", 1, "time")
+    assert result.trials[0].settled and result.mse_cm2 < 0.1

@@ -218,3 +218,25 @@ def test_a_puck_stuck_by_friction_is_moved_only_with_the_feed_forward():
     assert list(settle_puck(PUCK_P, target)) == [0.0, 0.0]
     fed = replace(PUCK_P, friction_static=0.125, friction_kinetic=0.06)
     assert np.linalg.norm(settle_puck(fed, target) - target) < 3e-3
+
+
+@pytest.mark.parametrize("static", [0.1, 0.0])
+def test_the_inner_integrals_are_dropped_when_a_puck_breaks_away(static):
+    """Stuck, the integral winds up against static friction; once the measured speed passes
+    friction_speed it would only throw the puck past the set point, so it goes (an object
+    without static friction, a ball, keeps it)."""
+    control = replace(BALL, friction_static=static, friction_kinetic=0.04,
+                      friction_speed=0.005)
+    cascade = Cascade(control)
+    target, stuck = np.array([0.02, -0.01]), np.zeros(2)
+    for k in range(50):  # 1 s stuck 22 mm off
+        cascade.update(target, stuck, np.zeros(2), 0.02 * k)
+    wound = [axis.inner.integral for axis in cascade.axes]
+    assert min(abs(w) for w in wound) > 0.004  # rad: 0.01 and 0.005
+    cascade.update(target, stuck, np.array([0.006, 0.0]), 1.0)  # it slides
+    after = [axis.inner.integral for axis in cascade.axes]
+    one_step = [abs(axis.inner.gains.ki * axis.inner.terms.error * 0.02) for axis in cascade.axes]
+    if static:
+        assert all(abs(a) <= s + 1e-12 for a, s in zip(after, one_step, strict=True))
+    else:
+        assert all(abs(a) > abs(w) for a, w in zip(after, wound, strict=True))

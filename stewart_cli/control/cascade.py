@@ -17,6 +17,13 @@ low-pass (``tilt_filter_s``) before it becomes a tilt: the plate has lightly dam
 between 4 and 20 Hz, and a tilt that changes fast moves the object by itself (the plate turns
 under it: a velocity of about the object's height times the tilt rate), a path that closes the
 velocity loop above a few hertz, where the delay leaves no phase.
+
+An object with static friction (a puck) breaks away with the inner integrals wound up against
+the static friction the feed-forward leaves uncompensated; once it slides, the kinetic
+feed-forward takes over and that integral only throws it past the set point (15-17 mm on the
+twin, out of the tracker's view near the plate's edge). So the inner integrals are dropped at
+breakaway: at 3 frames of camera latency the puck was lost in 10 of 30 twins settling at H's
+first waypoint, and in none after (docs/NOTES.md).
 """
 
 from __future__ import annotations
@@ -121,10 +128,16 @@ class Cascade:
             axis.reset()
         self._slopes = (0.0, 0.0)  # rad, the low-passed inner outputs
         self._last_t: float | None = None
+        self._moving = True  # the object's last measured speed was above friction_speed
 
     def update(self, setpoint: np.ndarray, position: np.ndarray, velocity: np.ndarray,
                t: float) -> CascadeOutput:
         vx, vy = float(velocity[0]), float(velocity[1])
+        moving = math.hypot(vx, vy) > self.control.friction_speed
+        if moving and not self._moving and self.control.friction_static > 0.0:
+            for axis in self.axes:  # breakaway: see the module's docstring
+                axis.inner.integral = 0.0
+        self._moving = moving
         x = self.axes[0].update(float(setpoint[0]), float(position[0]), vx, t)
         y = self.axes[1].update(float(setpoint[1]), float(position[1]), vy, t)
         friction = friction_slopes(self.control, (x.velocity_setpoint, y.velocity_setpoint),
