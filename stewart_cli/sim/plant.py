@@ -261,9 +261,9 @@ FINAL_STRAIN, FINAL_TORQUE, FINAL_TESTS = slice(0, 6), slice(6, 12), slice(12, N
 # "Third speed round"; 3e-2: 0.78 mm for no fewer); the joints' bound is what the extension
 # law's curvature needs (twice as wide: 0.6 mm).
 TRUST = np.array([5e-3] * 3 + [0.05] * 3 + [0.25] * 6 + [2e-2] * 6)
-# Deviation (18) -> the trust-region tests before their bound of 1: above and below.
 # rad: how far toward their goal the joints of a new linearisation point lie (PlateDynamics.settle)
 LOOK_AHEAD = 0.8 * TRUST[6]
+# Deviation (18) -> the trust-region tests before their bound of 1: above and below.
 TRUST_TESTS = np.vstack([np.diag(1.0 / TRUST), -np.diag(1.0 / TRUST)])
 
 
@@ -429,8 +429,8 @@ class PlateDynamics:
 
         The new point's joints are ``joints`` moved up to LOOK_AHEAD toward ``goal``: a slewing
         servo then crosses the whole trust region instead of half of it, and a servo near its
-        goal is linearised where it will rest (half the re-linearisations of a raster hold;
-        docs/NOTES.md, "The twin's cost").
+        goal is linearised where it will rest (a quarter fewer re-linearisations in a raster
+        hold; docs/NOTES.md, "Third speed round").
 
         The load torque follows the linearisation chunk by chunk: held from one
         re-linearisation to the next, it set the servos' resting angles by where the last one
