@@ -135,8 +135,7 @@ def trial_controllers(tasks: Iterable[Task], kinematics: Kinematics, control: Ob
     """One controller per trial of a run, sharing one tilt fit: the plate is the same from one
     trial to the next, so each starts from what the ones before learnt about it."""
     response = tilt_response_for(control)
-    level = level_pose(kinematics)
-    return [BallControl(task, kinematics, control, response, level) for task in tasks]
+    return [BallControl(task, kinematics, control, response) for task in tasks]
 
 
 class BallControl:
@@ -145,10 +144,10 @@ class BallControl:
     the IK model rests the plate at at the home joints (kinematics/level.py)."""
 
     def __init__(self, task: Task, kinematics: Kinematics, control: ObjectControl,
-                 response: TiltResponse | None = None, level: Pose | None = None):
+                 response: TiltResponse | None = None):
         self.task = task
         self.kinematics = kinematics
-        self.level = level if level is not None else level_pose(kinematics)
+        self.level = level_pose(kinematics)
         self.control = control
         self.cascade = Cascade(control)
         self._tilt = (0.0, 0.0)

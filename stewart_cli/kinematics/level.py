@@ -11,6 +11,8 @@ model itself maps to the home joints keeps the servos where they rest.
 
 from __future__ import annotations
 
+import weakref
+
 import numpy as np
 
 from stewart_cli.errors import UnreachablePoseError
@@ -51,6 +53,14 @@ def resting_pose(kinematics: Kinematics, joints: np.ndarray, start: Pose) -> Pos
         "covers home (stewart collect, stewart ik train), or use --ik rigid; nothing moved")
 
 
+_LEVEL: weakref.WeakKeyDictionary[Kinematics, Pose] = weakref.WeakKeyDictionary()
+
+
 def level_pose(kinematics: Kinematics) -> Pose:
-    """The level pose at the calibrated home joints, through ``kinematics`` itself."""
-    return resting_pose(kinematics, kinematics.config.home_joints(), kinematics.home)
+    """The level pose at the calibrated home joints, through ``kinematics`` itself; found once
+    per model (a run's controllers, its levelling and the command's check all ask)."""
+    level = _LEVEL.get(kinematics)
+    if level is None:
+        level = _LEVEL[kinematics] = resting_pose(kinematics, kinematics.config.home_joints(),
+                                                  kinematics.home)
+    return level
