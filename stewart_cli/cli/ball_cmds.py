@@ -183,10 +183,8 @@ def _planned(trajectory: Any, trials: int, dwell: float | None) -> float:
 
 def _check_tilt(cli: CliState, control: ObjectControl) -> None:
     from stewart_cli.experiments.ball_control import check_tilt_reachable
-    from stewart_cli.kinematics.level import level_pose
 
-    kinematics = cli.session.kinematics
-    check_tilt_reachable(kinematics, control.max_tilt, level_pose(kinematics))
+    check_tilt_reachable(cli.session.kinematics, control.max_tilt)
 
 
 def trace_json(result: TraceResult, recording: Path | None, figure: Path | None,

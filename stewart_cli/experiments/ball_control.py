@@ -103,9 +103,10 @@ def _tilt_refusal(kinematics: Kinematics, level: Pose, max_tilt: float) -> str |
     return None
 
 
-def check_tilt_reachable(kinematics: Kinematics, max_tilt: float, level: Pose) -> None:
-    """Refuse a max_tilt the IK cannot command about the level pose (every corner of the tilt
+def check_tilt_reachable(kinematics: Kinematics, max_tilt: float) -> None:
+    """Refuse a max_tilt the IK cannot command about its level pose (every corner of the tilt
     square), saying how far it can: a learned model's data may cover only a few degrees."""
+    level = level_pose(kinematics)
     reason = _tilt_refusal(kinematics, level, max_tilt)
     if reason is None:
         return
@@ -163,7 +164,7 @@ class BallControl:
         return self.task.result
 
     def start(self, platform: Platform, t: float) -> None:
-        check_tilt_reachable(self.kinematics, self.control.max_tilt, self.level)
+        check_tilt_reachable(self.kinematics, self.control.max_tilt)
         platform.ensure_torque()
         self._since = t
         self.task.begin(platform, t)
@@ -366,9 +367,7 @@ def run_levelled(platform: Platform, kinematics: Kinematics, parts: list[Control
     """Run ``parts`` then level the plate at home, as one recorded run. Interrupted (Ctrl-C),
     the runner halts the plate where it is; it is levelled here (unrecorded: the recording is
     closed) before the interruption goes on up."""
-    home = level_pose(kinematics)
-    level = Move(reachable_joints(kinematics, home), home)
-    sequence = Sequence([*parts, level])
+    sequence = Sequence([*parts, _level_move(kinematics)])
     controller: Controller = sequence if watch is None else Watched(sequence, watch)
     try:
         return run(platform, controller, rate_hz=rate_hz, recorder=recorder)
@@ -382,6 +381,11 @@ def level_plate(platform: Platform, kinematics: Kinematics) -> None:
     latched e-stop leaves the plate where it is)."""
     if platform.estop_reason is not None:
         return
-    home = level_pose(kinematics)
     with contextlib.suppress(KeyboardInterrupt, StewartError):
-        run(platform, Move(reachable_joints(kinematics, home), home))
+        run(platform, _level_move(kinematics))
+
+
+def _level_move(kinematics: Kinematics) -> Move:
+    """The move to the level pose the controllers tilt about."""
+    level = level_pose(kinematics)
+    return Move(reachable_joints(kinematics, level), level)

@@ -53,13 +53,15 @@ class Transport:
     def skip(self, frames: int) -> None:
         """``frames`` frames that published nothing."""
         self._frame += frames
-        while self._in_flight and self._in_flight[0][0] <= self._frame:
-            self.latest = self._in_flight.popleft()[1]
+        self._arrive()
 
     def frame(self, published: Observation | None = None) -> None:
         """One camera frame: ``published`` (if any) leaves now; whatever is due arrives."""
         self._frame += 1
         if published is not None:
             self._in_flight.append((self._frame + self.latency_frames, published))
+        self._arrive()
+
+    def _arrive(self) -> None:
         while self._in_flight and self._in_flight[0][0] <= self._frame:
             self.latest = self._in_flight.popleft()[1]
