@@ -8,13 +8,14 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from test_twin_objects import held_plate
 
 from stewart_cli.control.cascade import Cascade, friction_slopes, tilt_for_slopes
 from stewart_cli.control.gains import ObjectControl, PidGains
 from stewart_cli.control.pid import Pid, apply_deadband
-from stewart_cli.sim.ball import PlateObject, plate_frame_kinematics
+from stewart_cli.sim.ball import PlateObject
 from stewart_cli.sim.params import ObjectParams
-from stewart_cli.sim.plant import GRAVITY, Trajectory
+from stewart_cli.sim.plant import GRAVITY
 
 
 def simulate_first_order(pid: Pid, setpoint: float, seconds: float, dt: float = 0.01,
@@ -109,11 +110,14 @@ BALL = ObjectControl(outer=PidGains(kp=1.0), inner=PidGains(kp=0.5, ki=0.5),
 
 
 def gravity_in_plate(roll: float, pitch: float) -> tuple[float, float]:
-    """The twin's own plate-frame gravity (sim.ball) for a plate held at this tilt."""
-    poses = np.array([[0.0, 0.0, 0.27, roll, pitch, 0.4]])  # yaw does not matter
-    zeros = np.zeros((1, 6))
-    gx, gy = plate_frame_kinematics(Trajectory(poses, zeros, zeros))[0][:2]
-    return gx, gy
+    """The twin's own plate-frame gravity (sim.ball) for a plate held at this tilt: what a
+    frictionless puck released on it gains in one step."""
+    motion = held_plate(roll, pitch, 1)
+    motion[:, 5] = 0.4  # yaw does not matter
+    puck = PlateObject("puck", np.zeros(2), ObjectParams(puck_static_friction=0.0,
+                                                         puck_kinetic_friction=0.0))
+    puck.advance(motion, 0, 1, 1e-3)
+    return puck.vx / 1e-3, puck.vy / 1e-3
 
 
 @pytest.mark.parametrize(("slope_x", "slope_y"), [(0.05, 0.0), (0.0, 0.05), (-0.04, 0.07),
@@ -140,9 +144,7 @@ def test_cascade_tilts_the_plate_so_the_twin_ball_rolls_toward_the_setpoint(targ
     first = None
     for k in range(500):
         out = cascade.update(setpoint, ball.state.position, ball.state.velocity, k * dt)
-        poses = np.tile([0.0, 0.0, 0.27, out.roll, out.pitch, 0.0], (20, 1))
-        zeros = np.zeros((20, 6))
-        ball.step(plate_frame_kinematics(Trajectory(poses, zeros, zeros)), dt / 20)
+        ball.advance(held_plate(out.roll, out.pitch, 20), 0, 1, dt / 20)
         if first is None:
             first = ball.state.velocity.copy()
     assert float(np.dot(first, setpoint)) > 0.0  # the first push is toward the set point
@@ -204,9 +206,7 @@ def settle_puck(control: ObjectControl, target: np.ndarray, seconds: float = 6.0
     dt = 0.02
     for k in range(round(seconds / dt)):
         out = cascade.update(target, puck.state.position, puck.state.velocity, k * dt)
-        poses = np.tile([0.0, 0.0, 0.27, out.roll, out.pitch, 0.0], (20, 1))
-        zeros = np.zeros((20, 6))
-        puck.step(plate_frame_kinematics(Trajectory(poses, zeros, zeros)), dt / 20)
+        puck.advance(held_plate(out.roll, out.pitch, 20), 0, 1, dt / 20)
     return puck.state.position
 
 

@@ -1,5 +1,5 @@
-"""The twin's shortcuts against the plain ways they stand for: the constant-input map, the
-zero-order hold in scaled coordinates, servo samples a run never reads, and the linear plate's
+"""The twin's shortcuts against the plain ways they stand for: the zero-order hold in scaled
+coordinates, servo samples a run never reads, and the linear plate's
 trust region."""
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 from scipy.linalg import expm
-from test_twin_integration import plate_continuous, random_system
+from test_twin_integration import plate_continuous
 from test_twin_support import platform_config
 
 from stewart_cli.datasets.sampling import raster_joints
@@ -18,20 +18,6 @@ from stewart_cli.sim.linear import rate_scale, zero_order_hold
 from stewart_cli.sim.params import SimConfig
 from stewart_cli.sim.plant import Plant
 from stewart_cli.sim.platform import SimPlatform
-
-
-@pytest.mark.parametrize("trailing", [(), (3,)])
-def test_the_constant_input_map_equals_the_full_map_with_the_input_repeated(trailing):
-    rng = np.random.default_rng(5)
-    system = random_system(rng, states=6, n_var=2, n_const=3, outputs=4, finals=3)
-    for n in (1, 7, 20):
-        head = rng.normal(size=(9, *trailing))
-        varying = rng.normal(size=(2, *trailing))
-        repeated = np.concatenate([head, np.concatenate([varying] * n)])
-        out, final = system.apply(repeated, n)
-        held_out, held_final = system.apply_constant(np.concatenate([head, varying]), n)
-        assert np.allclose(held_out, out, rtol=1e-12, atol=1e-12), n
-        assert np.allclose(held_final, final, rtol=1e-12, atol=1e-12), n
 
 
 def test_the_plate_hold_in_rate_scaled_coordinates_matches_the_exponential():

@@ -1,12 +1,9 @@
-"""The twin's fast integration paths against the plain scheme they stand for: the stacked chunk
-maps against step-by-step recursion, the zero-order hold against SciPy's expm, the servo bank's
-torque-clipped chunks against explicit 1 ms steps, and the coupled servo-plate chunk (fused or
-separate) against the two systems run one after the other, on large moves that bind the motor
-curve."""
+"""The twin's compiled chunks against the plain scheme they stand for: the plate's chunk against
+its maps stepped in numpy, the zero-order hold against SciPy's expm, and the servo bank's
+torque-clipped chunks against explicit 1 ms steps written out on Python floats, on large moves
+that bind the motor curve."""
 
 from __future__ import annotations
-
-import math
 
 import numpy as np
 import pytest
@@ -14,8 +11,8 @@ from scipy.linalg import expm
 from test_twin_support import platform_config
 
 from stewart_cli.kinematics.rigid import RigidKinematics
-from stewart_cli.sim.coupled import ServoPlate
-from stewart_cli.sim.linear import DiscreteSystem, zero_order_hold
+from stewart_cli.sim import plant
+from stewart_cli.sim.linear import zero_order_hold
 from stewart_cli.sim.params import SimConfig
 from stewart_cli.sim.plant import Plant, PlateDynamics
 from stewart_cli.sim.servo import ServoBank
@@ -23,47 +20,30 @@ from stewart_cli.sim.servo import ServoBank
 STEPS = 20
 
 
-def random_system(rng: np.random.Generator, states: int, n_var: int, n_const: int,
-                  outputs: int, finals: int) -> DiscreteSystem:
-    a = rng.normal(size=(states, states))
-    a *= 0.95 / np.abs(np.linalg.eigvals(a)).max()  # stable, so powers stay of order one
-    b = rng.normal(size=(states, n_var + n_const))
-    maps = (rng.normal(size=(outputs, states)), rng.normal(size=(outputs, states)),
-            rng.normal(size=(outputs, n_var + n_const)))
-    final = (rng.normal(size=(finals, states)), rng.normal(size=(finals, n_const)))
-    return DiscreteSystem(a, b, STEPS, maps, n_const=n_const, final=final)
-
-
-def step_by_step(system: DiscreteSystem, initial: np.ndarray, const: np.ndarray,
-                 varying: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The recursion the stacked map stands for, one step at a time: outputs per step and
-    the final outputs."""
-    nv = system.n_var
-    b_var, b_const = system.b[:, :nv], system.b[:, nv:]
-    d_var, d_const = system.d[:, :nv], system.d[:, nv:]
-    state, out = initial, []
-    for u in varying:
-        following = system.a @ state + b_var @ u + b_const @ const
-        out.append(system.c_after @ following + system.c_before @ state + d_var @ u
-                   + d_const @ const)
-        state = following
-    f_state, f_const = system.final
-    return np.array(out), f_state @ state + f_const @ const
-
-
-@pytest.mark.parametrize("trailing", [(), (3,)])
-def test_the_stacked_map_of_every_chunk_length_equals_the_step_by_step_recursion(trailing):
+def test_the_compiled_plate_chunk_steps_the_linearisation_written_out_in_numpy():
+    """The plate's chunk (compiled) against its linearised maps stepped one product at a time:
+    z' = a z + b_joint q + b_held h, acceleration = acc_state z' + acc_joint q + acc_held h,
+    and the final map on the end pose, the last joints and the held inputs."""
+    config, sim = platform_config(), SimConfig()
+    plate = PlateDynamics(Plant(config, sim, seed=0), config.home_joints(), 1e-3)
     rng = np.random.default_rng(4)
-    system = random_system(rng, states=7, n_var=2, n_const=3, outputs=5, finals=4)
-    for n in range(1, STEPS + 1):
-        initial = rng.normal(size=(7, *trailing))
-        const = rng.normal(size=(3, *trailing))
-        varying = rng.normal(size=(n, 2, *trailing))
-        expected, expected_final = step_by_step(system, initial, const, varying)
-        vector = np.concatenate([initial, const, varying.reshape(n * 2, *trailing)])
-        out, final = system.apply(vector, n)
-        assert np.allclose(out, expected, rtol=1e-10, atol=1e-10), n
-        assert np.allclose(final, expected_final, rtol=1e-10, atol=1e-10), n
+    for n in (1, 7, STEPS):
+        plate.pose = plate.pose + rng.normal(scale=1e-4, size=6)
+        plate.rate = rng.normal(scale=1e-2, size=6)
+        joints = config.home_joints() + np.cumsum(rng.normal(scale=1e-3, size=(n, 6)), axis=0)
+        m, held = plate.absolute, np.concatenate([plate.hysteresis, plate.strain, [1.0]])
+        state, rows = np.concatenate([plate.pose, plate.rate]), []
+        for q in joints:
+            state = m.a @ state + m.b_joint @ q + m.b_held @ held
+            rows.append(np.concatenate([state, m.acc_state @ state + m.acc_joint @ q
+                                        + m.acc_held @ held]))
+        final = plate.final_map @ np.concatenate([state[:6], joints[-1], held])
+        motion, compiled_final = np.empty((n, 18)), np.empty(len(final))
+        plant._run_plate(m.a, m.b_joint, m.b_held, m.acc_state, m.acc_joint, m.acc_held,
+                         plate.final_map, plate.pose, plate.rate, plate.hysteresis,
+                         plate.strain, joints, motion, compiled_final)
+        assert np.allclose(motion, rows, rtol=1e-10, atol=1e-10), n
+        assert np.allclose(compiled_final, final, rtol=1e-10, atol=1e-10), n
 
 
 def plate_continuous(plant: Plant, joints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -155,7 +135,7 @@ def torque_on_bank(config, sim: SimConfig) -> ServoBank:
 
 
 def test_a_large_torque_limited_move_follows_the_explicit_clipped_steps():
-    """Six servos slewing 1-2.5 rad, goals switched inside chunks: the chunked bank (stacked
+    """Six servos slewing 1-2.5 rad, goals switched inside chunks: the chunked bank (compiled
     linear run, motor-curve test, clipped steps for the servos that bind) agrees with the
     scheme written out step by step to 1e-9 rad (the two sum the same terms in another order;
     the motion is continuous across the clip, so rounding does not grow)."""
@@ -174,36 +154,3 @@ def test_a_large_torque_limited_move_follows_the_explicit_clipped_steps():
         clipped += servos.clipped
     assert clipped >= 20  # the motor curve bound for most of the move
     assert np.abs(np.vstack(rows) - expected).max() < 1e-9
-
-
-def test_large_moves_through_the_coupled_chunk_equal_the_two_systems_one_after_the_other():
-    """Large steps (the clipped, separate path) and small held ones (the fused map) in turn."""
-    config, sim = platform_config(), SimConfig()
-
-    def build() -> tuple[ServoBank, PlateDynamics]:
-        servos = torque_on_bank(config, sim)
-        return servos, PlateDynamics(Plant(config, sim, seed=0), servos.angles, 1e-3)
-
-    coupled_servos, coupled_plate = build()
-    servos, plate = build()
-    coupled = ServoPlate(coupled_servos, coupled_plate)
-    home = servos.angles.copy()
-    fused = separate = 0
-    for tick in range(240):
-        large = (tick // 60) % 2 == 0
-        size = 1.2 if large else 0.01
-        switch = None
-        if large or tick % 10 == 0:  # a small goal is held for ten ticks
-            goal = servos.quantise(home + size * math.sin(tick / 9.0) * np.array([1, -1] * 3))
-            switch = (3, goal)
-        held = switch is None and coupled_servos.holding()
-        joints, trajectory = coupled.advance(10, switch)
-        expected = servos.advance(10, plate.servo_torque, switch)
-        alone = plate.advance(expected, servos.goal)
-        fused += held and coupled._fused is not None and not coupled._clipped
-        separate += coupled._clipped
-        assert np.allclose(joints, expected, atol=1e-9)
-        assert np.allclose(trajectory.poses, alone.poses, atol=1e-9)
-        assert np.allclose(trajectory.rates, alone.rates, atol=1e-7)
-    assert fused > 10 and separate > 10  # both paths ran
-    assert np.allclose(coupled_plate.hysteresis, plate.hysteresis, atol=1e-10)

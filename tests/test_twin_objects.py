@@ -10,25 +10,29 @@ from test_twin_support import platform_config, symmetric_sim_config
 
 from stewart_cli.geometry import Pose
 from stewart_cli.kinematics.rigid import RigidKinematics
-from stewart_cli.sim.ball import PlateObject, plate_frame_kinematics
+from stewart_cli.sim.ball import PlateObject
 from stewart_cli.sim.params import ObjectParams
-from stewart_cli.sim.plant import GRAVITY, Trajectory
+from stewart_cli.sim.plant import GRAVITY
 from stewart_cli.sim.platform import SimPlatform
 
 DT = 1e-3
 
 
-def tilted_plate(pitch: float, steps: int) -> list[tuple[float, ...]]:
-    """Plate-frame kinematics of a plate held still at a pitch angle."""
-    poses = np.tile([0.0, 0.0, 0.27, 0.0, pitch, 0.0], (steps, 1))
-    zeros = np.zeros((steps, 6))
-    return plate_frame_kinematics(Trajectory(poses, zeros, zeros))
+def tilted_plate(pitch: float, steps: int) -> np.ndarray:
+    """The motion (pose, rate, acceleration per step) of a plate held still at a pitch."""
+    return held_plate(0.0, pitch, steps)
+
+
+def held_plate(roll: float, pitch: float, steps: int) -> np.ndarray:
+    motion = np.zeros((steps, 18))
+    motion[:, 2:5] = 0.27, roll, pitch
+    return motion
 
 
 def roll_for(obj: PlateObject, pitch: float, seconds: float) -> float:
     """Acceleration along the plate x axis from the velocity gained in ``seconds``."""
     steps = round(seconds / DT)
-    obj.step(tilted_plate(pitch, steps), DT)
+    obj.advance(tilted_plate(pitch, steps), 0, 1, DT)
     return obj.vx / seconds
 
 
@@ -83,7 +87,7 @@ def test_sliding_puck_sticks_again_when_friction_stops_it():
     puck = PlateObject("puck", np.zeros(2), params)
     puck.apply_impulse(np.array([0.01, 0.0]))  # 0.2 m/s for the 50 g puck
     assert puck.vx == pytest.approx(0.2)
-    positions = puck.step(tilted_plate(math.radians(2.0), 1000), DT)
+    positions = puck.advance(tilted_plate(math.radians(2.0), 1000), 0, 1, DT)
     stopped = positions[-1][0]
     decel = GRAVITY * (params.puck_kinetic_friction * math.cos(math.radians(2))
                        - math.sin(math.radians(2)))
@@ -102,7 +106,7 @@ def test_fence_keeps_the_ball_on_the_plate_and_bounces_it():
     params = ObjectParams()
     ball = PlateObject("ball", np.zeros(2), params)
     ball.apply_impulse(np.array([0.0, 0.03]))  # ~0.5 m/s toward the +y edge (corners at 0 deg)
-    positions = np.array(ball.step(tilted_plate(0.0, 1500), DT))
+    positions = np.array(ball.advance(tilted_plate(0.0, 1500), 0, 1, DT))
     apothem = params.fence_circumradius_m * math.cos(math.pi / 6)
     assert positions[:, 1].max() == pytest.approx(apothem - params.ball_radius_m, abs=1e-3)
     assert positions[:, 1].max() <= apothem - params.ball_radius_m + 1e-12

@@ -16,11 +16,9 @@ from stewart_cli.kinematics.rigid import RigidKinematics
 from stewart_cli.platform.types import Observation
 from stewart_cli.session import SessionOptions, open_platform
 from stewart_cli.sim.clock import SimClock
-from stewart_cli.sim.coupled import ServoPlate
 from stewart_cli.sim.fast_observation import FastObservation
 from stewart_cli.sim.observation import Truth
 from stewart_cli.sim.params import SIM_FILE, CameraParams, ServoParams, SimConfig
-from stewart_cli.sim.plant import Plant, PlateDynamics
 from stewart_cli.sim.platform import SimPlatform
 from stewart_cli.sim.servo import ServoBank
 
@@ -87,20 +85,20 @@ def test_an_estop_from_another_thread_lands_between_physics_chunks(sim: SimPlatf
     for it, so the goal that chunk was taking up cannot take effect after the stop."""
     sim.enable_torque()
     sim.command_joints(np.full(6, math.radians(200)))
-    coupled = sim._servo_plate
-    advance = coupled.advance
+    servos = sim._servos
+    advance = servos.advance
     stopper = threading.Thread(target=sim.emergency_stop, args=("other thread",))
 
-    def advance_while_stopping(steps: int, switch):  # noqa: ANN001, ANN202 - the wrapped hook
+    def advance_while_stopping(steps: int, load, switch):  # noqa: ANN001, ANN202 - the hook
         if switch is not None and not stopper.is_alive() and sim.estop_reason is None:
             stopper.start()  # the e-stop arrives while this chunk takes up the goal
             stopper.join(timeout=0.5)  # returns early only if the halt did not wait
-        return advance(steps, switch)
+        return advance(steps, load, switch)
 
-    coupled.advance = advance_while_stopping
+    servos.advance = advance_while_stopping
     sim.clock.sleep_until(0.2)
     stopper.join()
-    coupled.advance = advance
+    servos.advance = advance
     sim.clock.sleep_until(1.5)
     assert sim.estop_reason == "other thread"
     # stopped within a few ms of starting toward 200 deg from home (about 135 deg)
@@ -332,34 +330,6 @@ def test_open_platform_reads_the_calibration_sim_toml(tmp_path):
     assert default.sim_config == SimConfig()
 
 
-def test_servos_and_plate_fused_into_one_map_integrate_as_they_do_one_after_the_other():
-    config, sim = platform_config(), SimConfig()
-    home = RigidKinematics(config).ik(RigidKinematics(config).home).joints
-
-    def build() -> tuple[ServoBank, PlateDynamics]:
-        servos = ServoBank(sim.servo, home, config.max_speed, sim.plate.physics_dt_s)
-        for index in range(6):
-            servos.set_torque(index, True)
-        return servos, PlateDynamics(Plant(config, sim, seed=0), servos.angles, 1e-3)
-
-    fused_servos, fused_plate = build()
-    servos, plate = build()
-    coupled = ServoPlate(fused_servos, fused_plate)
-    for tick in range(80):  # a slow roll, each goal held: the fused map takes over
-        switch = None
-        if tick % 8 == 0:
-            goal = servos.quantise(home + 0.02 * math.sin(tick / 48.0) * np.array([1, -1] * 3))
-            switch = (4, goal)
-        joints, trajectory = coupled.advance(10, switch)
-        expected = servos.advance(10, plate.servo_torque, switch)
-        alone = plate.advance(expected, servos.goal)
-        assert np.allclose(joints, expected, atol=1e-10)
-        assert np.allclose(trajectory.poses, alone.poses, atol=1e-10)
-        assert np.allclose(trajectory.accelerations, alone.accelerations, atol=1e-6)
-    assert coupled._fused is not None  # the fused map did run
-    assert np.allclose(fused_plate.hysteresis, plate.hysteresis, atol=1e-12)
-
-
 def test_wear_hours_lengthen_the_struts_of_the_twin_a_session_opens(calibration_copy):
     from stewart_cli.session import Session
 
@@ -386,7 +356,7 @@ def test_a_servo_whose_torque_never_binds_moves_the_same_whether_a_neighbour_sat
     config, sim = platform_config(), SimConfig()
     home = RigidKinematics(config).ik(RigidKinematics(config).home).joints
 
-    def run(far: float) -> tuple[np.ndarray, ServoBank]:
+    def run(far: float) -> tuple[np.ndarray, bool]:
         servos = ServoBank(sim.servo, home, config.max_speed, sim.plate.physics_dt_s)
         for index in range(6):
             servos.set_torque(index, True)
@@ -394,12 +364,15 @@ def test_a_servo_whose_torque_never_binds_moves_the_same_whether_a_neighbour_sat
         goal[0] += 0.01  # a small step: servo 1's loop stays on its linear part
         goal[1] += far  # a large one: servo 2 runs at the profile speed, torque-limited
         servos.set_goal(goal)
-        angles = np.vstack([servos.advance(10, np.full(6, 0.3)) for _ in range(30)])
-        return angles, servos
+        chunks, clipped = [], False
+        for _ in range(30):
+            chunks.append(servos.advance(10, np.full(6, 0.3)))
+            clipped |= servos.clipped
+        return np.vstack(chunks), clipped
 
-    quiet, _ = run(0.0)
-    busy, servos = run(1.5)
-    assert servos.saturated(np.zeros((1, 12))) is None
+    quiet, quiet_clipped = run(0.0)
+    busy, busy_clipped = run(1.5)
+    assert busy_clipped and not quiet_clipped  # servo 2's motor curve binds
     assert not np.allclose(quiet[:, 1], busy[:, 1], atol=1e-3)  # servo 2 did move far
     assert np.allclose(quiet[:, 0], busy[:, 0], atol=1e-12)
     assert np.allclose(quiet[:, 2:], busy[:, 2:], atol=1e-12)

@@ -22,10 +22,11 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from stewart_cli.config import PlatformConfig
 from stewart_cli.geometry import rotation_matrix, skew
-from stewart_cli.sim.linear import MAX_CHUNK, DiscreteSystem, rate_scale, zero_order_hold
+from stewart_cli.sim.linear import rate_scale, zero_order_hold
 from stewart_cli.sim.params import PlateParams, SimConfig
 from stewart_cli.sim.strut import StrutProperties, StrutSet, StrutState
 
@@ -207,7 +208,6 @@ def _jacobian(plant: Plant, poses: np.ndarray, joints: np.ndarray,
 # Inputs a plate linearisation holds over a chunk: the Bouc-Wen state and the strain (their
 # difference is the hysteresis offset the linear plate holds) and a 1 for the affine terms.
 N_HELD = 13
-ONE = np.ones(1)
 
 
 # (pose, joints, held inputs) -> (pose, joints, hysteresis offset = Bouc-Wen - strain), the
@@ -235,19 +235,11 @@ class AbsoluteMaps:
 class Trajectory:
     """Plate motion over one chunk of physics steps (row k: after step k + 1)."""
 
-    poses: np.ndarray  # (n, 6)
-    rates: np.ndarray  # (n, 6) pose-coordinate rates
-    accelerations: np.ndarray  # (n, 6) pose-coordinate accelerations
-    # (n, 18) the three side by side, when the integrator produced them so (one slice for the
-    # ball's rows instead of three).
-    motion: np.ndarray | None = None
+    motion: np.ndarray  # (n, 18) pose, pose-coordinate rate and acceleration side by side
 
-    def rows(self, picked: slice) -> list[list[float]]:
-        """Pose, rate and acceleration of the picked rows, 18 Python floats per row."""
-        motion = self.motion
-        if motion is None:
-            motion = np.hstack([self.poses, self.rates, self.accelerations])
-        return motion[picked].tolist()
+    @property
+    def poses(self) -> np.ndarray:
+        return self.motion[:, :6]
 
 
 # PlateDynamics.final_map's rows: strut strain, servo load torque, trust and buckling tests.
@@ -273,8 +265,8 @@ class PlateDynamics:
     The state is the pose, its rate and the struts' Bouc-Wen states; within a chunk each strut
     responds with its small-motion stiffness and the chunk's Bouc-Wen update carries the
     history (the offset of the state from the strain) into the next chunk. ``advance`` takes
-    the joint angles of each 1 ms step and returns the plate trajectory (a few matrix products,
-    see :class:`~stewart_cli.sim.linear.DiscreteSystem`).
+    the joint angles of each 1 ms step and returns the plate trajectory (one compiled loop over
+    the chunk's steps, ``_run_plate``).
     The model is re-linearised (a full nonlinear strut evaluation) whenever the pose, the joints
     or the hysteresis leave the trust region, when a strut's estimated load crosses its
     critical load, and when the payload or wear changes, so the nonlinear statics decide the
@@ -322,7 +314,7 @@ class PlateDynamics:
         cont_b[6:, 12:] = inv_mass
         self.discrete = zero_order_hold(cont_a, cont_b, self.dt, rate_scale(cont_a[6:, :6]))
         self.acceleration_map = cont_a[6:], cont_b[6:]
-        # The linearisation point (the coupled servo-plate system reads it too).
+        # The linearisation point.
         self.x0, self.q0, self.offset0, self.w0 = x0, q0, offset, w0
         self.strain = state.strain[0]
         self.tension = state.tension[0]
@@ -345,7 +337,6 @@ class PlateDynamics:
         deviation = self._deviation()
         self.absolute = self._absolute(deviation[12:, 12:])
         self.final_map = self._final_map(deviation)
-        self.system = self._system()
 
     def _absolute(self, offset: np.ndarray) -> AbsoluteMaps:
         """The linearisation in absolute coordinates (see AbsoluteMaps): the point's affine
@@ -385,15 +376,6 @@ class PlateDynamics:
         final[48:, -1] += side * (self.response0[12:] - self.critical_load)
         return final
 
-    def _system(self) -> DiscreteSystem:
-        """The plate alone, driven by the joints: state (pose, rate); per step the state after
-        it and the acceleration during it."""
-        m = self.absolute
-        outputs = (np.vstack([np.eye(12), m.acc_state]), np.zeros((18, 12)),
-                   np.vstack([np.zeros((12, 6 + N_HELD)), np.hstack([m.acc_joint, m.acc_held])]))
-        return DiscreteSystem(m.a, np.hstack([m.b_joint, m.b_held]), MAX_CHUNK, outputs,
-                              n_const=N_HELD)
-
     @property
     def frequencies_hz(self) -> np.ndarray:
         """Undamped natural frequencies at the linearisation point, ascending."""
@@ -401,19 +383,20 @@ class PlateDynamics:
 
     # ------------------------------------------------------------------ simulation
     def advance(self, joints: np.ndarray, goal: np.ndarray | None = None) -> Trajectory:
-        """Integrate over (n, 6) joint angles (one row per step, n <= MAX_CHUNK): one product
-        gives the trajectory, one more the strain at its end and the trust-region and buckling
-        tests. ``goal``: where the joints are heading (see ``settle``)."""
+        """Integrate over (n, 6) joint angles (one row per step, n <= MAX_CHUNK): the
+        trajectory, then the strain and load torque at its end and the trust-region and
+        buckling tests. ``goal``: where the joints are heading (see ``settle``)."""
         if not self.is_current():
             self.linearise(joints[0])
-        vector = np.concatenate([self.pose, self.rate, self.hysteresis, self.strain, ONE,
-                                 joints.ravel()])
-        motion = self.system.apply(vector, len(joints))[0]
-        final = self.final_map.dot(np.concatenate([motion[-1, :6], joints[-1], vector[12:25]]))
+        m = self.absolute
+        motion, final = np.empty((len(joints), 18)), np.empty(len(self.final_map))
+        _run_plate(m.a, m.b_joint, m.b_held, m.acc_state, m.acc_joint, m.acc_held,
+                   self.final_map, self.pose, self.rate, self.hysteresis, self.strain, joints,
+                   motion, final)
         # motion: (n, 18) pose, rate, acceleration
         self.settle(motion[-1, :6], motion[-1, 6:12], final[FINAL_STRAIN], final[FINAL_TORQUE],
                     bool((final[FINAL_TESTS] > 0.0).any()), joints[-1], goal)
-        return Trajectory(motion[:, :6], motion[:, 6:12], motion[:, 12:], motion)
+        return Trajectory(motion)
 
     def is_current(self) -> bool:
         """Whether the linearisation was made for the present payload and wear."""
@@ -467,3 +450,52 @@ def _modal_damping(mass: np.ndarray, stiffness: np.ndarray, ratios: np.ndarray) 
     # V diag(d) V^-1 with the diagonal as a column scaling: the same products, two calls fewer.
     modal = (vectors * (2.0 * zeta * omega)) @ np.linalg.inv(vectors)
     return (mass @ modal).real
+
+
+@njit("void(f8[:, :], f8[:, :], f8[:, :], f8[:, :], f8[:, :], f8[:, :], f8[:, :], f8[:], f8[:], "
+       "f8[:], f8[:], f8[:, :], f8[:, :], f8[:])", cache=True)
+def _run_plate(a: np.ndarray, b_joint: np.ndarray, b_held: np.ndarray, acc_state: np.ndarray,
+               acc_joint: np.ndarray, acc_held: np.ndarray, final_map: np.ndarray,
+               pose: np.ndarray, rate: np.ndarray, hysteresis: np.ndarray, strain: np.ndarray,
+               joints: np.ndarray, motion: np.ndarray, final: np.ndarray) -> None:
+    """One chunk of the linearised plate (AbsoluteMaps), compiled: fills ``motion`` (n, 18:
+    pose and rate after each step, acceleration during it) and ``final`` (the final map on the
+    end pose, the last joints and the held inputs). Step by step: twenty steps of a 12-state
+    recursion are a tenth of the arithmetic of the stacked n-step map, and compiled they cost
+    less than the numpy calls that would assemble its input."""
+    steps, states, n_held = len(joints), len(a), len(b_held[0])
+    held = np.empty(n_held)
+    held[:6], held[6:12], held[12] = hysteresis, strain, 1.0
+    drive, drive_acc = np.zeros(states), np.zeros(6)  # the held inputs' part of each step
+    for c in range(n_held):
+        for r in range(states):
+            drive[r] += b_held[r, c] * held[c]
+        for r in range(6):
+            drive_acc[r] += acc_held[r, c] * held[c]
+    state = np.empty(states)
+    state[:6], state[6:] = pose, rate
+    for k in range(steps):
+        after = drive.copy()
+        for r in range(states):
+            total = after[r]
+            for c in range(states):
+                total += a[r, c] * state[c]
+            for c in range(6):
+                total += b_joint[r, c] * joints[k, c]
+            after[r] = total
+        for r in range(6):
+            total = drive_acc[r]
+            for c in range(states):
+                total += acc_state[r, c] * after[c]
+            for c in range(6):
+                total += acc_joint[r, c] * joints[k, c]
+            motion[k, states + r] = total
+        motion[k, :states] = after
+        state = after
+    for r in range(len(final)):
+        total = 0.0
+        for c in range(6):
+            total += final_map[r, c] * state[c] + final_map[r, 6 + c] * joints[steps - 1, c]
+        for c in range(n_held):
+            total += final_map[r, 12 + c] * held[c]
+        final[r] = total

@@ -4,8 +4,9 @@ One simulated clock drives everything on a 1 ms grid: goal commands pass a laten
 100 Hz rate limit into the servo bank, the servos' angles drive the plate on its soft struts,
 the plate carries the ball or puck, the camera model sees a frame every 1/90 s and the servo
 state is sampled at 30 Hz and delivered after the measurement latency. Physics runs in chunks
-of up to 20 steps (one goal change may fall inside a chunk), each chunk a few matrix products;
-the ball or puck moves every ``object_dt_s`` on the same grid.
+of up to 20 steps (one goal change may fall inside a chunk), each chunk one compiled loop for
+the servos and one for the plate; the ball or puck moves every ``object_dt_s`` on the same
+grid.
 
 Twin-only API (tests, benchmarks, the emulated servo bus, experiments): ``true_pose``,
 ``set_servo_torque``, ``place_object``/``remove_object``/``apply_impulse``/``object_state``,
@@ -29,9 +30,8 @@ from stewart_cli.geometry import Pose
 from stewart_cli.platform.base import Platform
 from stewart_cli.platform.shared_state import EStopLatch
 from stewart_cli.platform.types import JointState, Observation
-from stewart_cli.sim.ball import ObjectKind, ObjectState, PlateObject, plate_frame_kinematics
+from stewart_cli.sim.ball import ObjectKind, ObjectState, PlateObject
 from stewart_cli.sim.clock import SimClock
-from stewart_cli.sim.coupled import ServoPlate
 from stewart_cli.sim.fast_observation import FastObservation
 from stewart_cli.sim.linear import MAX_CHUNK
 from stewart_cli.sim.observation import ObservationModel, Truth
@@ -84,7 +84,6 @@ class SimPlatform(Platform):
         self._servos = ServoBank(sim.servo, home, config.max_speed, self._dt)
         self._servos.set_goal(home)
         self._dynamics = PlateDynamics(self.plant, self._servos.angles, self._dt)
-        self._servo_plate = ServoPlate(self._servos, self._dynamics)
         self._observation = observation or FastObservation(sim.camera, seed)
         self._object: PlateObject | None = None
         self._step = 0
@@ -258,7 +257,8 @@ class SimPlatform(Platform):
     def _chunk(self, n: int, switch: tuple[int, np.ndarray] | None) -> None:
         start = self._step
         before = self._servos.angles  # replaced, never written in place, by the chunk
-        joints, trajectory = self._servo_plate.advance(n, switch)
+        joints = self._servos.advance(n, self._dynamics.servo_torque, switch)
+        trajectory = self._dynamics.advance(joints, self._servos.goal)
         positions = self._step_object(start, trajectory)
         self._step = start + n
         self._check_buckling()
@@ -297,8 +297,7 @@ class SimPlatform(Platform):
         rows = range(self._first_object_row(start), len(trajectory.poses), stride)
         held = [(self._object.x, self._object.y)]
         if rows:
-            held += self._object.step(plate_frame_kinematics(trajectory, rows),
-                                      stride * self._dt)
+            held += self._object.advance(trajectory.motion, rows.start, stride, stride * self._dt)
         return held
 
     def _first_object_row(self, start: int) -> int:

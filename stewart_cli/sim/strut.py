@@ -26,6 +26,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from stewart_cli.config import PlatformConfig
 from stewart_cli.geometry import rotation_matrices
@@ -115,22 +116,10 @@ class StrutSet:
         small enough for the update (beta * sub-step well below 1):
         dz = de - beta |de| z - gamma de |z| per sub-step (rate independent).
 
-        Runs on Python floats, strut by strut (the twin calls it once per chunk on six
-        struts): the same IEEE operations as on arrays, without five numpy calls per
-        sub-step."""
+        Compiled, strut by strut (the twin calls it once per chunk on six struts): the same
+        IEEE operations as on arrays, without five numpy calls per sub-step."""
         p = self.params
-        totals = total.tolist()
-        substeps = 1 + int(max(map(abs, totals)) / HYSTERESIS_STEP)
-        beta = p.hysteresis_beta / substeps
-        gamma = p.hysteresis_gamma
-        out = []
-        for state, strain in zip(z.tolist(), totals, strict=True):
-            increment = strain / substeps if substeps > 1 else strain
-            decay, spread = 1.0 - beta * abs(strain), gamma * increment
-            for _ in range(substeps):
-                state = decay * state + increment - spread * abs(state)
-            out.append(state)
-        return np.array(out)
+        return _bouc_wen(z, total, p.hysteresis_beta, p.hysteresis_gamma)
 
     # ------------------------------------------------------------------ evaluation
     def evaluate(
@@ -246,3 +235,19 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def _softplus(x: np.ndarray) -> np.ndarray:
     return np.logaddexp(0.0, x)
+
+
+@njit("f8[:](f8[:], f8[:], f8, f8)", cache=True)
+def _bouc_wen(z: np.ndarray, total: np.ndarray, beta: float, gamma: float) -> np.ndarray:
+    """StrutSet.hysteresis_step's sub-stepped update (see there)."""
+    substeps = 1 + int(np.abs(total).max() / HYSTERESIS_STEP)
+    beta = beta / substeps
+    out = np.empty(len(z))
+    for i in range(len(z)):
+        state, strain = z[i], total[i]
+        increment = strain / substeps if substeps > 1 else strain
+        decay, spread = 1.0 - beta * abs(strain), gamma * increment
+        for _ in range(substeps):
+            state = decay * state + increment - spread * abs(state)
+        out[i] = state
+    return out
