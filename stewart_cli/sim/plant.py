@@ -393,7 +393,6 @@ class PlateDynamics:
         _run_plate(m.a, m.b_joint, m.b_held, m.acc_state, m.acc_joint, m.acc_held,
                    self.final_map, self.pose, self.rate, self.hysteresis, self.strain, joints,
                    motion, final)
-        # motion: (n, 18) pose, rate, acceleration
         self.settle(motion[-1, :6], motion[-1, 6:12], final[FINAL_STRAIN], final[FINAL_TORQUE],
                     bool((final[FINAL_TESTS] > 0.0).any()), joints[-1], goal)
         return Trajectory(motion)
