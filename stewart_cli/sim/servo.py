@@ -150,8 +150,7 @@ def _run_chunk(phi: np.ndarray, gamma: np.ndarray, kp: float, kd: float, stall: 
     driving, |e| > stall while braking) is re-run from the chunk's start with explicit 1 ms
     steps and the torque clipped. A servo with torque off keeps its angle, and its reference
     follows it. Compiled because these are a few dozen multiplications per step, which numpy
-    spends in call overhead (with the plate's chunk: the raster through the API 1.4x faster,
-    large moves 1.35x; docs/NOTES.md, "Compiled chunks")."""
+    spent in call overhead (docs/NOTES.md, "Compiled chunks")."""
     steps = angles.shape[0]
     fade_per_speed = stall / no_load
     clipped = False
