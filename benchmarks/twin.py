@@ -181,8 +181,8 @@ def sweep_pose(kinematics: RigidKinematics) -> Pose:
 def sweep_bode(config, sim_config: SimConfig, kinematics: RigidKinematics, axis: str,
                amplitude_pct: float, folder: Path) -> BodeResult:
     """``stewart sweep AXIS --amplitude-pct P --seconds 20`` on the twin (the paper's 30
-    frequencies), recorded, and ``stewart bode`` on its recording: the camera's view (45 Hz,
-    so the frequencies above 22.5 Hz are left out as the reader notes)."""
+    frequencies), recorded, and ``stewart bode`` on its recording: the camera's view (the plate
+    pose of every 90 Hz frame, so all 30 frequencies)."""
     plan = plan_sweep(axis, kinematics.home, amplitude_pct=amplitude_pct, seconds=SWEEP_S)
     path = folder / f"{axis}_{amplitude_pct:g}pct.rrd"
     with SimPlatform(config, sim_config, seed=0) as sim, \

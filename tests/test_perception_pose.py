@@ -104,3 +104,26 @@ def test_dark_or_blurred_frames_report_nothing(camera_config, renderer, lighting
     assert result.plate_pose is None and result.ball is None
     published = perception.published
     assert published.stamp == 1 / 90 and published.plate_pose is None and published.ball is None
+
+
+def test_each_publication_carries_the_plate_pose_of_every_frame_since_the_last(
+        camera_config, renderer) -> None:
+    """Published at every second frame (45 Hz), with the pose each of those frames measured:
+    a frequency sweep reads the plate at the camera's 90 Hz; a frame that did not see the plate
+    is there as None, not left out."""
+    perception = Perception(camera_config)
+    rng = np.random.default_rng(2)
+    poses = [Pose.from_mm_deg(z_mm=276.5, roll_deg=r) for r in (0.0, 2.0, 4.0, 6.0)]
+    dark = Lighting(gain=0.015)
+    published = []
+    for k, pose in enumerate(poses):
+        frame = renderer.render(Scene(pose, np.zeros(2)), dark if k == 2 else Lighting(),
+                                Sensor(), rng)
+        results = perception.process(frame, k / 90)
+        published.append(perception.published)
+    assert published[0] is None and published[2] is published[1]
+    first, second = published[1].plate_frames, published[3].plate_frames
+    assert [f.stamp for f in first + second] == [k / 90 for k in range(4)]
+    assert second[0].pose is None and second[1].pose == results.plate_pose
+    for frame, truth in zip(first + second[1:], poses[:2] + poses[3:], strict=True):
+        assert pose_errors(truth, frame.pose)[1] <= 0.2

@@ -18,7 +18,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from stewart_cli.config import update_toml
-from stewart_cli.recording import Recorder, read_recording, writer
+from stewart_cli.recording import Recorder, read_recording, schema, writer
 from stewart_cli.recording.schema import SCHEMA_VERSION
 
 from clirun import assert_contract, stewart, stewart_process
@@ -205,7 +205,8 @@ def test_export_writes_every_timeline_with_units(runs: dict, tmp_path: Path) -> 
         data = ok(["replay", str(runs["demo"]), "--export", fmt, str(tmp_path / fmt), "--json"])
         names = {str(Path(f).relative_to(tmp_path / fmt)) for f in data["export"]["files"]}
         assert {f"{t}.{fmt}" for t in ("commands", "commanded_poses", "ticks", "joint_states",
-                                       "observations", "events")} | {"run.json"} | {
+                                       "observations", "plate_frames", "events")} | {
+            "run.json"} | {
             f"calibration/{p.name}" for p in CALIBRATION.glob("*.toml")} == names
         read = pacsv.read_csv if fmt == "csv" else pq.read_table
         commands = read(tmp_path / fmt / f"commands.{fmt}")
@@ -221,6 +222,10 @@ def test_export_writes_every_timeline_with_units(runs: dict, tmp_path: Path) -> 
         assert observations.num_rows == len(recording.observations().t)
         assert "plate_z_mm" in observations.column_names
         assert "ball_vx_mm_s" in observations.column_names
+        # Every frame's plate pose: twice the published observations' rate (90 Hz, 45 Hz).
+        frames = read(tmp_path / fmt / f"plate_frames.{fmt}")
+        assert frames.column_names == ["t_s", *schema.POSE_COLUMNS]
+        assert frames.num_rows == pytest.approx(2 * observations.num_rows, abs=2)
         ticks = read(tmp_path / fmt / f"ticks.{fmt}")
         assert ticks.num_rows == recording.result["loop"]["ticks"]
         assert "lateness_ms" in ticks.column_names

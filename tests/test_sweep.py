@@ -20,8 +20,8 @@ from stewart_cli.experiments.sweep import (
     plan_sweep,
 )
 from stewart_cli.geometry import Pose
-from stewart_cli.platform.types import Observation
-from stewart_cli.recording import Recorder, read_recording
+from stewart_cli.platform.types import Observation, PlateFrame
+from stewart_cli.recording import Recorder, read_recording, schema
 
 from clirun import assert_contract, stewart
 
@@ -140,8 +140,11 @@ def test_the_twin_follows_a_slow_roll_and_lags_a_fast_one(quick_sweep):
 # ------------------------------------------------------------------ reading recordings
 def write_sweep_recording(path: Path, frequencies: list[float], gain: float, delay_s: float,
                           seconds: float = 3.0, camera_hz: float = 45.0, jitter_s: float = 0.002,
-                          seed: int = 0) -> None:
-    """A sweep recording of a known plant: measured roll = gain x commanded roll, delayed."""
+                          seed: int = 0, publish_every: int = 0) -> None:
+    """A sweep recording of a known plant: measured roll = gain x commanded roll, delayed.
+    ``publish_every`` > 0: the camera's frames come at ``camera_hz`` and every
+    ``publish_every``-th is published carrying the plate poses of the frames before it, as the
+    pipeline publishes (0: observations at ``camera_hz`` without them, as recorded before)."""
     rng = np.random.default_rng(seed)
     amplitude = 3.4
     recorder = Recorder(path, RECORDING_KIND, {"sweep": {"axis": "roll"}})
@@ -157,10 +160,17 @@ def write_sweep_recording(path: Path, frequencies: list[float], gain: float, del
             recorder.commanded_pose(t0 + k / 100, tick + k, Pose.from_mm_deg(0, 0, 290, roll))
         stamps = np.arange(t0 - 0.5, end + 0.5, 1 / camera_hz)
         stamps = np.sort(stamps + rng.uniform(-jitter_s, jitter_s, len(stamps)))
+        frames = []
         for stamp in stamps:
             roll = 0.3 + gain * amplitude * math.sin(2 * math.pi * frequency
                                                       * (stamp - t0 - delay_s))
-            recorder.observation(Observation(float(stamp), Pose.from_mm_deg(0, 0, 290, roll)))
+            frames.append(PlateFrame(float(stamp), Pose.from_mm_deg(0, 0, 290, roll)))
+            if not publish_every:
+                recorder.observation(Observation(frames[-1].stamp, frames.pop().pose))
+            elif len(frames) == publish_every:
+                recorder.observation(Observation(frames[-1].stamp, frames[-1].pose,
+                                                 plate_frames=tuple(frames)))
+                frames.clear()
         t0, tick = end + 2.0, tick + ticks + 200
     recorder.set_result(stopped_by="done")
     recorder.close()
@@ -185,6 +195,23 @@ def test_frequencies_the_camera_cannot_resolve_are_left_out_with_a_note(tmp_path
     (sweep,) = read_sweeps(path)
     assert list(sweep.frequencies) == [1.0, 5.0]
     assert any("Nyquist" in note and "25, 30 Hz" in note for note in sweep.notes)
+
+
+def test_every_frames_plate_pose_resolves_the_papers_whole_range(tmp_path):
+    """Published at 45 Hz, the plate pose cannot show 25 or 30 Hz; the plate poses of every 90 Hz
+    frame that each publication carries (camera/plate_frames_mm_deg) can, and are what is read."""
+    path = tmp_path / "frames.rrd"
+    frequencies = [1.0, 5.0, 20.0, 25.0, 30.0]
+    write_sweep_recording(path, frequencies, gain=0.5, delay_s=0.01, camera_hz=90.0,
+                          publish_every=2)
+    recording = read_recording(path)
+    assert len(recording.series(schema.CAMERA_PLATE_FRAMES_MM_DEG)) == pytest.approx(
+        2 * len(recording.series(schema.PLATE_MEASURED_MM_DEG)), abs=1)
+    (sweep,) = read_sweeps(path)
+    assert list(sweep.frequencies) == frequencies and sweep.notes == ()
+    result = bode(sweep)
+    assert np.allclose(result.magnitude_db, 20 * math.log10(0.5), atol=0.1)
+    assert np.allclose(result.phase_deg, -360 * np.array(frequencies) * 0.01, atol=2.0)
 
 
 def test_bode_shows_the_notes_of_a_recording(tmp_path):

@@ -186,6 +186,13 @@ def test_fast_observation_publishes_averaged_ball_at_45_hz_with_latency():
         if frame >= params.latency_frames:
             assert params.latency_frames <= lag_frames <= params.latency_frames + 1
     assert 44 <= len(published) <= 46
+    # Each publication carries the plate pose of every frame since the one before, itself last:
+    # every frame once, in order (before the first arrives, latest() is an empty placeholder).
+    seen = [o for o in published if o.plate_pose is not None]
+    frames = [round(f.stamp * params.frame_rate_hz) for o in seen for f in o.plate_frames]
+    assert np.all(np.diff(frames) == 1) and len(frames) >= 86
+    assert all((o.plate_frames[-1].stamp, o.plate_frames[-1].pose) == (o.stamp, o.plate_pose)
+               for o in seen)
     last = published[-1]
     # 4-sample average of a ramp lags its newest sample by 1.5 frames.
     expected = 0.1 * (last.stamp - 1.5 / params.frame_rate_hz)

@@ -2,16 +2,20 @@
 
 Read through the one reader of recordings. Each block is marked by the sweep's
 ``sweep_block`` event (frequency, first and last commanded tick); its command is the commanded
-pose's axis (``plate/commanded_mm_deg``, every tick) and its response the measured pose's axis
-(``plate/measured_mm_deg``, at the camera's own capture stamps, which jitter on hardware). The
-two are on different clocks' grids, so the command is interpolated at the response stamps with
-a cubic spline through its 100 Hz samples (0.06 dB at 20 Hz, where linear interpolation would
-lose 1.2 dB): the analysis then sees both at the response's real time stamps.
+pose's axis (``plate/commanded_mm_deg``, every tick) and its response the plate pose the camera
+measured in every frame (``camera/plate_frames_mm_deg``, 90 Hz, at the frames' own capture
+stamps, which jitter on hardware; recordings from before it was kept fall back on the 45 Hz
+published ``plate/measured_mm_deg``). The two are on different clocks' grids, so the command is
+interpolated at the response stamps (its sine fitted at the block's frequency, plus a cubic
+spline through the rest: a spline alone through the 100 Hz samples loses 0.3 dB at 30 Hz,
+linear interpolation 1.2 dB at 20 Hz): the analysis then sees both at the response's real time
+stamps.
 
 What cannot be analysed is left out with a note rather than refused, as long as two blocks
 remain: the incomplete last block of an interrupted or killed run, and frequencies at or above
-the Nyquist frequency of the observations (the camera publishes at 45 Hz: 22.5 Hz; the paper
-measured with a 100 Hz IMU). Observations that did not see the plate are dropped and counted.
+the Nyquist frequency of the observations (45 Hz for the camera's 90 Hz frames, so all of the
+paper's 0.1-30 Hz; 22.5 Hz for published observations alone; the paper measured with a 100 Hz
+IMU). Observations that did not see the plate are dropped and counted.
 Anything else wrong is one :class:`ConfigError` line naming the file, the entity and the time.
 """
 
@@ -28,8 +32,7 @@ from stewart_cli.experiments.sweep import BLOCK_EVENT, RECORDING_KIND
 from stewart_cli.recording import TruncatedRecordingWarning, read_recording, schema
 from stewart_cli.recording.reader import Event, Recording, Series
 
-DEFECT_ENTITY = {"t_s": schema.PLATE_MEASURED_MM_DEG, "response": schema.PLATE_MEASURED_MM_DEG,
-                 "command": schema.PLATE_COMMANDED_MM_DEG, "freq_hz": schema.EVENTS}
+DEFECT_ENTITY = {"command": schema.PLATE_COMMANDED_MM_DEG, "freq_hz": schema.EVENTS}
 
 
 def load_sweep_recording(path: Path) -> list[Sweep]:
@@ -48,9 +51,13 @@ def load_sweep_recording(path: Path) -> list[Sweep]:
                           "frequency)")
     axes = sorted({str(e.data.get("axis")) for e in starts})
     commanded = recording.series(schema.PLATE_COMMANDED_MM_DEG)
-    measured = recording.series(schema.PLATE_MEASURED_MM_DEG)
+    response = schema.CAMERA_PLATE_FRAMES_MM_DEG
+    measured = recording.series(response)
+    if not len(measured):  # recorded before every frame's pose was kept
+        response = schema.PLATE_MEASURED_MM_DEG
+        measured = recording.series(response)
     return [_sweep(path, axis, [e for e in starts if e.data.get("axis") == axis], commanded,
-                   measured, list(notes)) for axis in axes]
+                   measured, response, list(notes)) for axis in axes]
 
 
 def _read(path: Path) -> tuple[Recording, list[str]]:
@@ -64,7 +71,7 @@ def _read(path: Path) -> tuple[Recording, list[str]]:
 
 
 def _sweep(path: Path, axis: str, starts: list[Event], commanded: Series, measured: Series,
-           notes: list[str]) -> Sweep:
+           response: str, notes: list[str]) -> Sweep:
     column = _column(path, axis)
     blocks: list[SweepBlock] = []
     unseen = 0
@@ -83,15 +90,16 @@ def _sweep(path: Path, axis: str, starts: list[Event], commanded: Series, measur
                          "inside it): left out")
             continue
         if not resp_t.size:
-            raise ConfigError(f"{path}: {schema.PLATE_MEASURED_MM_DEG}: the camera did not see "
+            raise ConfigError(f"{path}: {response}: the camera did not see "
                               f"the plate during the {frequency:.4g} Hz block ({start:.3f} to "
                               f"{end:.3f} s)")
         if len(resp_t) > 1 and frequency >= 0.5 / float(np.median(np.diff(resp_t))):
             above_nyquist.append(frequency)
             continue
-        block = SweepBlock(frequency, resp_t, _resample(cmd_t, cmd_v, resp_t), resp_v)
+        block = SweepBlock(frequency, resp_t, _resample(frequency, cmd_t, cmd_v, resp_t),
+                           resp_v)
         if (defect := find_defect(block)) is not None:
-            raise _defect_error(path, block, defect)
+            raise _defect_error(path, block, defect, response)
         blocks.append(block)
     if unseen:
         notes.append(f"{unseen} observations without the plate left out")
@@ -138,14 +146,28 @@ def _complete(cmd_t: np.ndarray, resp_t: np.ndarray, end: float) -> bool:
     return bool(resp_t[-1] >= end - 3.0 * float(np.median(np.diff(resp_t))))
 
 
-def _resample(cmd_t: np.ndarray, cmd_v: np.ndarray, at: np.ndarray) -> np.ndarray:
-    """The command at the response stamps: a cubic spline through its samples."""
+def _resample(frequency: float, cmd_t: np.ndarray, cmd_v: np.ndarray, at: np.ndarray
+              ) -> np.ndarray:
+    """The command at the response stamps: the sine (with offset and drift) fitted at the
+    block's frequency, plus a cubic spline through what the sine leaves. A spline alone through
+    100 Hz samples of a 30 Hz sine (3.3 per period) loses 0.3 dB of the command's amplitude
+    between them, and the gain would gain it; the sweep commands a sine, which the fit carries
+    exactly, and anything else in the command is still interpolated."""
     from scipy.interpolate import CubicSpline
 
-    return CubicSpline(cmd_t, cmd_v)(np.clip(at, cmd_t[0], cmd_t[-1]))
+    def basis(t: np.ndarray) -> np.ndarray:
+        tau, wt = t - cmd_t[0], 2.0 * np.pi * frequency * (t - cmd_t[0])
+        return np.column_stack([np.ones_like(tau), tau, np.cos(wt), np.sin(wt)])
+
+    at = np.clip(at, cmd_t[0], cmd_t[-1])
+    sine = np.linalg.lstsq(basis(cmd_t), cmd_v, rcond=None)[0]
+    rest = CubicSpline(cmd_t, cmd_v - basis(cmd_t) @ sine)
+    return basis(at) @ sine + rest(at)
 
 
-def _defect_error(path: Path, block: SweepBlock, defect: Defect) -> ConfigError:
-    entity = DEFECT_ENTITY.get(defect.column, defect.column)
+def _defect_error(path: Path, block: SweepBlock, defect: Defect, response: str
+                  ) -> ConfigError:
+    entity = {"t_s": response, "response": response}.get(defect.column) or DEFECT_ENTITY.get(
+        defect.column, defect.column)
     return ConfigError(f"{path}: {entity} at t = {block.t[defect.index]:.3f} s: "
                        f"{defect.problem}")

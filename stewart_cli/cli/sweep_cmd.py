@@ -82,8 +82,8 @@ def sweep(
     """The paper's frequency sweep of one axis (30 log-spaced sines, 0.1 to 30 Hz, 10 % of the
     axis's range about +20 % z, 60 s each with 3 s between; 31 minutes at the defaults),
     recorded, then its Bode summary and figure (beside the recording). The response is the
-    camera's: its 45 Hz observations resolve frequencies below 22.5 Hz only, and blocks that
-    ask the servos for more than their calibrated speed show the speed limit, not the plate."""
+    plate pose of every camera frame (90 Hz: all of 0.1-30 Hz resolved), and blocks that ask
+    the servos for more than their calibrated speed show the speed limit, not the plate."""
     from stewart_cli.experiments.sweep import check_sweep, log_frequencies, plan_sweep
 
     if axis not in AXES:

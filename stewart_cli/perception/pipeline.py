@@ -1,7 +1,8 @@
 """One camera frame in, what it shows out: tags, both plates, the plate pose, the ball.
 
 :meth:`Perception.process` handles every 90 Hz frame; every ``publish_every``-th frame (45 Hz,
-as in the paper) it publishes an :class:`Observation` with the moving-averaged ball. Anything the
+as in the paper) it publishes an :class:`Observation` with the moving-averaged ball and the plate
+pose of every frame since the last publication (a sweep reads the plate at 90 Hz). Anything the
 frame does not show is None, in the per-frame result and in the published observation: the
 pipeline never reports a value it did not measure in that frame.
 
@@ -33,7 +34,7 @@ from stewart_cli.perception.ball_filter import BallFilter
 from stewart_cli.perception.camera_config import CameraConfig
 from stewart_cli.perception.frames import check_frame_size, to_gray8
 from stewart_cli.perception.tags import PlateFix, TagDetector, TagSighting, fit_plate
-from stewart_cli.platform.types import Observation
+from stewart_cli.platform.types import Observation, PlateFrame
 
 # Where the top plate's rim can be, for the tag search window: beyond the workspace on purpose.
 WORKSPACE_HEIGHTS = (0.17, 0.39)  # m, anchor plane height range incl. the rim lifted by a tilt
@@ -74,6 +75,7 @@ class Perception:
         self._expected_tags = 0
         self._publish_every = publish_every
         self._frames = 0
+        self._plate_frames: list[PlateFrame] = []  # since the last publication
         self._published: Observation | None = None
 
     def process(self, image: np.ndarray, stamp: float) -> FrameResult:
@@ -97,13 +99,15 @@ class Perception:
         result = FrameResult(stamp, tuple(sightings), base, top, pose, ball)
         self._window = self._track(sightings) if sightings else None
         self._filter.add(stamp, None if ball is None else ball.position)
+        self._plate_frames.append(PlateFrame(stamp, pose))
         self._frames += 1
         if self._frames % self._publish_every == 0:
             used = tuple(sorted((base.tag_ids if base else ()) + (top.tag_ids if top else ())))
             self._published = Observation(
                 stamp, pose, self._filter.position(), self._filter.velocity(),
                 base_pose=Pose.from_matrix(base.camera_from_plate) if base else None,
-                tags=used, frame=image)
+                tags=used, frame=image, plate_frames=tuple(self._plate_frames))
+            self._plate_frames.clear()
         return result
 
     def _detect(self, gray: np.ndarray, box: tuple[int, int, int, int]) -> list[TagSighting]:

@@ -61,6 +61,14 @@ class JointState:
 
 
 @dataclass(frozen=True, slots=True)
+class PlateFrame:
+    """The plate pose of one camera frame, published or not."""
+
+    stamp: float  # s, platform clock, capture time
+    pose: Pose | None  # None where that frame did not see the plate
+
+
+@dataclass(frozen=True, slots=True)
 class Observation:
     """What the camera pipeline reports; None fields were not seen in that frame."""
 
@@ -71,6 +79,10 @@ class Observation:
     base_pose: Pose | None = None  # base frame L in the camera frame, where a camera sees it
     tags: tuple[int, ...] = ()  # ids of the AprilTags the poses were solved from
     frame: np.ndarray | None = field(default=None, repr=False)  # the image, when rendered
+    # The plate pose of every frame captured since the previous publication, this one's last:
+    # the camera sees the plate at its full frame rate (90 Hz) while observations are published
+    # at every second frame, and a frequency sweep needs the full rate to see past 22.5 Hz.
+    plate_frames: tuple[PlateFrame, ...] = field(default=(), repr=False)
 
 
 class ObservationSource(Protocol):

@@ -42,6 +42,9 @@ BASE_MEASURED_MM_DEG = "base/measured_mm_deg"  # 6 scalars, base frame L in the 
 BALL_POSITION_MM = "ball/position_mm"  # 2 scalars, x and y in the plate frame
 BALL_VELOCITY_MM_S = "ball/velocity_mm_s"  # 2 scalars, plate frame
 CAMERA_TAGS = "camera/tags"  # a variable number of scalars: the AprilTag ids the poses used
+# The plate pose of every camera frame (90 Hz, published or not) at its capture stamp, 6
+# scalars as plate/measured_mm_deg: what a frequency sweep is analysed from.
+CAMERA_PLATE_FRAMES_MM_DEG = "camera/plate_frames_mm_deg"
 
 # What the reader's SI views read: Recording.joint_states() and Recording.observations().
 JOINT_STATES = (JOINTS_ANGLE_DEG, JOINTS_VELOCITY_DEG_S, JOINTS_CURRENT_A, JOINTS_TEMPERATURE_C,
@@ -55,7 +58,8 @@ POSE_COLUMNS = ("x_mm", "y_mm", "z_mm", "roll_deg", "pitch_deg", "yaw_deg")
 ENTITIES = (META_RUN, META_RESULT, EVENTS, LATENESS_MS, JOINTS_COMMANDED_DEG, PLATE_COMMANDED,
             PLATE_COMMANDED_MM_DEG, JOINTS_ANGLE_DEG, JOINTS_VELOCITY_DEG_S, JOINTS_CURRENT_A,
             JOINTS_TEMPERATURE_C, JOINTS_HARDWARE_ERROR, PLATE_MEASURED, PLATE_MEASURED_MM_DEG,
-            BASE_MEASURED_MM_DEG, BALL_POSITION_MM, BALL_VELOCITY_MM_S, CAMERA_TAGS)
+            BASE_MEASURED_MM_DEG, BALL_POSITION_MM, BALL_VELOCITY_MM_S, CAMERA_TAGS,
+            CAMERA_PLATE_FRAMES_MM_DEG)
 
 
 def controller_entity(name: str) -> str:

@@ -195,7 +195,8 @@ class Recorder:
             return
         self._last_observation_stamp = observation.stamp
         if (observation.plate_pose is not None or observation.base_pose is not None
-                or observation.ball is not None or observation.tags):
+                or observation.ball is not None or observation.tags
+                or any(f.pose is not None for f in observation.plate_frames)):
             self._observations.append(observation)
 
     def terms(self, t: float, tick: int, terms: Mapping[str, float]) -> None:
@@ -263,6 +264,11 @@ class Recorder:
         if not self._observations:
             return
         observations, self._observations = self._observations, []
+        frames = [f for o in observations for f in o.plate_frames]
+        if frames:
+            self._send(schema.CAMERA_PLATE_FRAMES_MM_DEG,
+                       [self._time_column([f.stamp for f in frames])],
+                       _mm_deg(_poses([f.pose for f in frames])))
         indexes = [self._time_column([o.stamp for o in observations])]
         plates = _poses([o.plate_pose for o in observations])
         self._send(schema.PLATE_MEASURED_MM_DEG, indexes, _mm_deg(plates))

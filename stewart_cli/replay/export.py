@@ -2,9 +2,10 @@
 
 Entities written at the same stamps become one table: ``joint_states`` (the servos' samples),
 ``observations`` (the camera's), ``ticks`` (each tick run: its lateness and the controller's
-terms, joined on the tick), ``commands`` (joint goals as sent) and ``commanded_poses``;
-``events`` holds the event log. Any other scalar entity (a later experiment's) gets a table of
-its own named after its path. ``run.json`` holds ``meta/run`` and ``meta/result``, and
+terms, joined on the tick), ``commands`` (joint goals as sent), ``commanded_poses`` and
+``plate_frames`` (the plate pose of every camera frame, 90 Hz); ``events`` holds the event
+log. Any other scalar entity (a later experiment's) gets a table of its own named after its
+path. ``run.json`` holds ``meta/run`` and ``meta/result``, and
 ``calibration/`` the calibration files the run recorded, as they were. Times are ``t_s`` (the
 platform clock, s) and ``tick`` (the loop grid's index).
 """
@@ -44,7 +45,8 @@ OBSERVATION_ENTITIES = {
 }
 _HANDLED = {schema.META_RUN, schema.META_RESULT, schema.EVENTS, schema.LATENESS_MS,
             schema.JOINTS_COMMANDED_DEG, schema.PLATE_COMMANDED, schema.PLATE_COMMANDED_MM_DEG,
-            schema.PLATE_MEASURED, schema.CAMERA_TAGS, *STATE_ENTITIES, *OBSERVATION_ENTITIES}
+            schema.PLATE_MEASURED, schema.CAMERA_TAGS, schema.CAMERA_PLATE_FRAMES_MM_DEG,
+            *STATE_ENTITIES, *OBSERVATION_ENTITIES}
 
 
 def tables(recording: Recording) -> dict[str, pa.Table]:
@@ -56,10 +58,11 @@ def tables(recording: Recording) -> dict[str, pa.Table]:
     if len(commands):
         out["commands"] = _table(commands.t, commands.tick,
                                  {f"{j}_deg": commands.values[:, k] for k, j in enumerate(JOINTS)})
-    poses = recording.series(schema.PLATE_COMMANDED_MM_DEG)
-    if len(poses):
-        out["commanded_poses"] = _table(poses.t, poses.tick,
-                                        dict(zip(POSE, poses.values.T, strict=True)))
+    for name, entity in (("commanded_poses", schema.PLATE_COMMANDED_MM_DEG),
+                         ("plate_frames", schema.CAMERA_PLATE_FRAMES_MM_DEG)):
+        poses = recording.series(entity)
+        if len(poses):
+            out[name] = _table(poses.t, poses.tick, dict(zip(POSE, poses.values.T, strict=True)))
     ticks = _ticks(recording)
     if ticks is not None:
         out["ticks"] = ticks

@@ -3,7 +3,8 @@
 Per 90 Hz frame: the plate pose and the ball centre (plate frame) with Gaussian measurement
 noise; the ball goes through the pipeline's own :class:`~stewart_cli.perception.ball_filter.
 BallFilter` (the 4-sample moving average, and the velocity fitted through the same samples);
-every second frame is published (45 Hz), and a published observation becomes visible
+every second frame is published (45 Hz) with the plate poses of the frames since the last
+publication (as the pipeline does), and a published observation becomes visible
 ``latency_frames`` frames after its capture (detection and transport time). Latency is counted
 in frames because the ObservationModel protocol has no clock of its own: ``update`` is its only
 notion of time. Like the pipeline (camera.toml ``ball_area_radius_mm``), it sees no ball whose
@@ -24,7 +25,7 @@ import numpy as np
 
 from stewart_cli.geometry import Pose
 from stewart_cli.perception.ball_filter import BallFilter
-from stewart_cli.platform.types import Observation
+from stewart_cli.platform.types import Observation, PlateFrame
 from stewart_cli.sim.observation import Transport, Truth
 from stewart_cli.sim.params import CameraParams
 
@@ -49,6 +50,7 @@ class FastObservation:
         self._pending: deque[Truth] = deque(
             maxlen=params.latency_frames + params.publish_every + params.moving_average)
         self._arrived = 0  # frames that arrived since the last catch-up
+        self._plate_frames: list[PlateFrame] = []  # measured since the last publication
 
     def _draw_block(self) -> None:
         """NOISE_BLOCK frames of noise, the next frame's last: the generator gives the same
@@ -84,6 +86,7 @@ class FastObservation:
             self._frames += skipped
             self._skip_noise(skipped)
             self._filter.clear()
+            self._plate_frames.clear()
             self._transport.skip(skipped)
         self._arrived = 0
         while self._pending:
@@ -103,11 +106,14 @@ class FastObservation:
             ball = None
         self._filter.add(truth.stamp, None if ball is None else
                          (float(ball[0]) + noise[6], float(ball[1]) + noise[7]))
+        self._plate_frames.append(PlateFrame(truth.stamp, measured))
         published = None
         if frame % p.publish_every == 0:
             published = Observation(stamp=truth.stamp, plate_pose=measured,
                                     ball=self._filter.position(),
-                                    ball_velocity=self._filter.velocity())
+                                    ball_velocity=self._filter.velocity(),
+                                    plate_frames=tuple(self._plate_frames))
+            self._plate_frames.clear()
         self._transport.frame(published)
 
     def latest(self) -> Observation:
