@@ -60,7 +60,7 @@ class StrutParams(_Section):
     # the twin's identity, so a twin that sets none has the hash of one without these keys).
     sway_damping_ratio: float | None = Field(0.22, ge=0.001, lt=1)
     heave_damping_ratio: float | None = Field(0.30, ge=0.001, lt=1)
-    tilt_damping_ratio: float | None = Field(0.36, ge=0.001, lt=1)
+    tilt_damping_ratio: float | None = Field(0.15, ge=0.001, lt=1)
     yaw_damping_ratio: float | None = Field(0.44, ge=0.001, lt=1)
 
     @property
@@ -75,7 +75,7 @@ class StrutParams(_Section):
 
 class PlateParams(_Section):
     mass_kg: float = Field(1.0, ge=0.05, le=20.0)
-    inertia_xx_kg_m2: float = Field(0.011, ge=1e-5, le=1.0)
+    inertia_xx_kg_m2: float = Field(0.0095, ge=1e-5, le=1.0)
     inertia_yy_kg_m2: float = Field(0.016, ge=1e-5, le=1.0)
     inertia_zz_kg_m2: float = Field(0.020, ge=1e-5, le=1.0)
     com_height_m: float = Field(0.01, ge=-0.5, le=0.5)
