@@ -211,8 +211,8 @@ def test_fast_observation_read_now_and_then_reports_what_it_would_read_every_fra
         latency_frames):
     """Frames are measured when an observation is asked for and the ones nothing can depend
     on any more are skipped: reads at irregular gaps (a raster hold reads once in 270 frames)
-    return, bit for bit, what a model read after every frame returns then, ball gaps and the
-    tracker's reach included."""
+    return, bit for bit, what a model read after every frame returns then, ball gaps, the
+    tracker's reach and every frame's plate pose included."""
     params = CameraParams(latency_frames=latency_frames)
     every, sparse = FastObservation(params, seed=3, reach=0.14), FastObservation(
         params, seed=3, reach=0.14)
@@ -229,7 +229,8 @@ def test_fast_observation_read_now_and_then_reports_what_it_would_read_every_fra
         if rng.random() < 0.05 or frame % 270 == 0:
             reads += 1
             got = sparse.latest()
-            assert (got.stamp, got.plate_pose) == (expected.stamp, expected.plate_pose), frame
+            assert (got.stamp, got.plate_pose, got.plate_frames) == (
+                expected.stamp, expected.plate_pose, expected.plate_frames), frame
             for name in ("ball", "ball_velocity"):
                 mine, theirs = getattr(got, name), getattr(expected, name)
                 assert (mine is None and theirs is None) or np.array_equal(mine, theirs), frame

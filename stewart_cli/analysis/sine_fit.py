@@ -13,12 +13,18 @@ import numpy as np
 from stewart_cli.analysis.sweep import Sweep, SweepBlock
 
 
+def sine_basis(tau: np.ndarray, omega: float) -> np.ndarray:
+    """The fit's columns at times ``tau`` (s from an origin near the samples, for
+    conditioning): offset, drift, cosine and sine at ``omega`` (rad/s)."""
+    wt = omega * tau
+    return np.column_stack([np.ones_like(tau), tau, np.cos(wt), np.sin(wt)])
+
+
 def phasors(block: SweepBlock) -> tuple[complex, complex]:
     """Complex amplitudes X of command and response, each signal ~ Re(X exp(j w t))."""
-    tau = block.t - block.t[0]  # conditioning; the same origin for both keeps their phases
-    wt = block.omega * tau
-    design = np.column_stack([np.ones_like(tau), tau, np.cos(wt), np.sin(wt)])
-    coefficients = np.linalg.lstsq(design, np.column_stack([block.command, block.response]),
+    tau = block.t - block.t[0]  # the same origin for both keeps their phases
+    coefficients = np.linalg.lstsq(sine_basis(tau, block.omega),
+                                   np.column_stack([block.command, block.response]),
                                    rcond=None)[0]
     cosine, sine = coefficients[2], coefficients[3]
     command, response = cosine - 1j * sine

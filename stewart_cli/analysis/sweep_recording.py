@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from stewart_cli.analysis.sine_fit import sine_basis
 from stewart_cli.analysis.sweep import Defect, Sweep, SweepBlock, find_defect
 from stewart_cli.errors import ConfigError
 from stewart_cli.experiments.sweep import BLOCK_EVENT, RECORDING_KIND
@@ -155,19 +156,17 @@ def _resample(frequency: float, cmd_t: np.ndarray, cmd_v: np.ndarray, at: np.nda
     exactly, and anything else in the command is still interpolated."""
     from scipy.interpolate import CubicSpline
 
-    def basis(t: np.ndarray) -> np.ndarray:
-        tau, wt = t - cmd_t[0], 2.0 * np.pi * frequency * (t - cmd_t[0])
-        return np.column_stack([np.ones_like(tau), tau, np.cos(wt), np.sin(wt)])
-
+    omega = 2.0 * np.pi * frequency
     at = np.clip(at, cmd_t[0], cmd_t[-1])
-    sine = np.linalg.lstsq(basis(cmd_t), cmd_v, rcond=None)[0]
-    rest = CubicSpline(cmd_t, cmd_v - basis(cmd_t) @ sine)
-    return basis(at) @ sine + rest(at)
+    basis = sine_basis(cmd_t - cmd_t[0], omega)
+    sine = np.linalg.lstsq(basis, cmd_v, rcond=None)[0]
+    rest = CubicSpline(cmd_t, cmd_v - basis @ sine)
+    return sine_basis(at - cmd_t[0], omega) @ sine + rest(at)
 
 
 def _defect_error(path: Path, block: SweepBlock, defect: Defect, response: str
                   ) -> ConfigError:
-    entity = {"t_s": response, "response": response}.get(defect.column) or DEFECT_ENTITY.get(
-        defect.column, defect.column)
+    entity = (response if defect.column in ("t_s", "response")
+              else DEFECT_ENTITY.get(defect.column, defect.column))
     return ConfigError(f"{path}: {entity} at t = {block.t[defect.index]:.3f} s: "
                        f"{defect.problem}")
