@@ -125,6 +125,16 @@ def test_the_sweep_prints_the_bode_of_its_own_recording_and_draws_it_beside(quic
     assert json.loads(again.stdout)["magnitude_db"] == data["bode"]["magnitude_db"]
 
 
+def test_a_sweep_from_above_the_modes_does_not_blame_its_gain_on_the_ik(tmp_path):
+    """The lowest block's gain is the IK's static error only where the plate is quasi-static;
+    at 20 Hz it is the resonance's, and the note says only what the bandwidth is against."""
+    result = stewart(["--runs", str(tmp_path), "sweep", "roll", "--freqs", "20:30:2",
+                      "--seconds", "1", "--gap", "0.2", "--amplitude-pct", "0.75"])
+    assert result.code == 0, result.stderr
+    text = " ".join(result.stdout.split())
+    assert "the lowest frequency's gain is" in text and "static error" not in text
+
+
 def test_the_twin_follows_a_slow_roll_and_lags_a_fast_one(quick_sweep):
     bode_summary = quick_sweep["bode"]
     magnitude, phase = bode_summary["magnitude_db"], bode_summary["phase_deg"]

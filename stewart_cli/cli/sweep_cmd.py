@@ -28,6 +28,7 @@ AXES = ("roll", "pitch", "yaw")  # experiments.sweep.AXES, without importing num
 MIN_HZ, MAX_HZ = 0.01, 40.0  # 40 Hz: 2.5 ticks a period at the loop's 100 Hz
 MAX_FREQUENCIES = 200
 STATIC_GAIN_NOTE_DB = 0.5  # a lowest-frequency gain this far from 0 dB gets a note
+QUASI_STATIC_HZ = 1.0  # well below the plate's first mode (4 Hz): there the gain is the IK's error
 MIN_PERIODS = 2  # of the lowest frequency in a block: the analysis needs one whole period seen
 
 
@@ -141,11 +142,12 @@ def _render(out: Any, plan: SweepPlan, data: dict[str, Any]) -> None:
                   "response there is the servos' speed limit[/]")
     if data["bode"] is not None:
         render_bode(out, plan.axis, data["bode"])
-        static_db = data["bode"]["magnitude_db"][0]
+        lowest_hz, static_db = data["bode"]["freq_hz"][0], data["bode"]["magnitude_db"][0]
         if abs(static_db) >= STATIC_GAIN_NOTE_DB:
-            out.print(f"the lowest frequency's gain is {static_db:+.2f} dB (the IK's static "
-                      "error): the bandwidth above is against 0 dB; the paper normalised to its "
-                      f"lowest frequency: stewart bode {data['recording']} --method paper")
+            why = " (the IK's static error)" if lowest_hz <= QUASI_STATIC_HZ else ""
+            out.print(f"the lowest frequency's gain is {static_db:+.2f} dB{why}: the bandwidth "
+                      "above is against 0 dB; the paper normalised to its lowest frequency: "
+                      f"stewart bode {data['recording']} --method paper")
         out.print(f"figure: {data['figure']}")
     else:
         out.print("[yellow]not recorded (--no-record): no Bode analysis[/]")
