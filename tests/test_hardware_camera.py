@@ -58,6 +58,10 @@ def test_hardware_observations_come_from_the_camera(calibration: Path, footage: 
     error = observation.plate_pose.as_array() - FOOTAGE_POSE.as_array()
     assert np.all(np.abs(error[:3]) < 1e-3) and np.all(np.abs(error[3:]) < math.radians(0.2))
     assert observation.ball is not None and np.allclose(observation.ball, [0.02, 0.01], atol=2e-3)
+    # The publication carries its frames' plate poses (a sweep reads the plate at 90 Hz).
+    frames = observation.plate_frames
+    assert len(frames) == 2 and frames[-1].stamp == observation.stamp
+    assert frames[0].stamp < frames[1].stamp and frames[-1].pose == observation.plate_pose
 
 
 def test_move_on_hardware_reports_the_camera_pose(calibration: Path, footage: Path,
