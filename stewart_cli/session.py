@@ -34,6 +34,9 @@ if TYPE_CHECKING:
 
 BACKENDS = ("sim", "hardware")
 SIM_CAMERAS = ("fast", "render")
+# Said when a command that talks to the real servos finds no bus while the backend is the twin.
+TWIN_BUS_HINT = ("(this command talks to the real servos; to try it on the twin, run `stewart "
+                 "sim bus` in another terminal and pass the port it prints)")
 
 
 @dataclass(frozen=True)
@@ -134,14 +137,33 @@ class Session:
         return self.options.port or self.config.servos.port
 
     @cached_property
-    def latch(self) -> FileLatch:
-        """This platform's e-stop latch, shared by every process: the real platform is known by
-        its port, the twin by its calibration folder."""
-        from stewart_cli.platform.shared_state import FileLatch, port_key, sim_key
+    def bus_latch(self) -> FileLatch:
+        """The e-stop latch of the real servo bus on this session's port: the one `motors`
+        commands obey whatever the backend, because they always talk to that bus."""
+        from stewart_cli.platform.shared_state import FileLatch, port_key
 
-        if self.backend_name == "hardware":
-            return FileLatch(port_key(self.port))
+        return FileLatch(port_key(self.port))
+
+    @cached_property
+    def twin_latch(self) -> FileLatch:
+        """The twin's e-stop latch: the twin is known by its calibration folder."""
+        from stewart_cli.platform.shared_state import FileLatch, sim_key
+
         return FileLatch(sim_key(self.options.calibration_dir))
+
+    @property
+    def latch(self) -> FileLatch:
+        """This session's platform's e-stop latch, shared by every process."""
+        return self.bus_latch if self.backend_name == "hardware" else self.twin_latch
+
+    @property
+    def latches(self) -> dict[str, FileLatch]:
+        """Every platform this session can drive, by name: its twin and the servo bus on its
+        port. An e-stop latches both, so a stop typed without `--backend hardware` (the
+        calibration says sim) still stops the robot another terminal drives on that port."""
+        return {f"the twin of calibration folder {self.options.calibration_dir}":
+                self.twin_latch,
+                f"the servo bus on {self.port}": self.bus_latch}
 
     @property
     def platform(self) -> Platform:
@@ -163,44 +185,66 @@ class Session:
             return
         from stewart_cli.dynamixel.driver import DynamixelBus
 
-        with DynamixelBus(self.config.servos, self.options.port) as bus:
+        bus = DynamixelBus(self.config.servos, self.options.port)
+        try:
+            bus.open()
+        except BackendError as exc:
+            if self.backend_name == "hardware":
+                raise
+            raise BackendError(f"{exc} {TWIN_BUS_HINT}") from None
+        try:
             yield bus
+        finally:
+            bus.close()
 
     def emergency_stop(self) -> str:
-        """Latch the e-stop for every process, stop and drop torque; returns the latched reason.
+        """Latch the e-stop for every process and every platform of this session (the twin and
+        the servo bus on the port, see ``latches``), stop and drop torque; returns the latched
+        reason.
 
-        The latch is written first: every process driving this platform refuses its next
-        command (a control loop checks it every tick). On hardware with no platform open in
-        this process (another terminal's `stewart move` may hold the port), a torque-off
-        broadcast that needs nothing but the port stops the servos now; an open platform (the
-        REPL's) halts and drops torque itself. Torque is dropped even if the latch cannot be
+        The latches are written first: every process driving either platform refuses its next
+        command (a control loop checks it every tick). With no platform open in this process
+        (another terminal's `stewart move` may hold the port), a torque-off broadcast that needs
+        nothing but the port stops the servos now: an error if the backend is the hardware,
+        skipped if the port cannot be opened on the twin (no U2D2 plugged in); an open platform
+        (the REPL's) halts and drops torque itself. Torque is dropped even if a latch cannot be
         written.
         """
         reason = "operator e-stop"
         try:
             if self._platform is not None:
                 self._platform.emergency_stop(reason)
-            else:
-                self.latch.set(reason)
+            for latch in self.latches.values():
+                latch.set(reason)
         finally:
             if self._platform is not None:
                 self._platform.disable_torque()
-            elif self.backend_name == "hardware":
-                from stewart_cli.platform.hardware import drop_torque_on_port
-
-                drop_torque_on_port(self.config, self.options.port)
+            self._drop_torque_on_port()
         return self.latch.reason() or reason
 
+    def _drop_torque_on_port(self) -> None:
+        from stewart_cli.platform.hardware import HardwarePlatform, drop_torque_on_port
+
+        if isinstance(self._platform, HardwarePlatform):
+            return  # its own bus, torque dropped above
+        try:
+            drop_torque_on_port(self.config, self.options.port)
+        except BackendError:
+            if self.backend_name == "hardware":
+                raise
+
     def reset_emergency_stop(self) -> None:
-        """Clear the latch for every process; needs no backend (the servos keep torque off
-        until the next move turns it on, and says so)."""
-        self.latch.clear()
+        """Clear every latch ``emergency_stop`` sets, for every process; needs no backend (the
+        servos keep torque off until the next move turns it on, and says so)."""
+        for latch in self.latches.values():
+            latch.clear()
 
     def require_not_stopped(self) -> None:
-        """EStopError if the e-stop is latched (for commands below the Platform: `motors`)."""
+        """EStopError if the servo bus's e-stop is latched (for commands below the Platform:
+        `motors`, which drive the bus on the port whatever the backend)."""
         from stewart_cli.platform.shared_state import require_clear
 
-        require_clear(self.latch)
+        require_clear(self.bus_latch)
 
     def close(self) -> None:
         if self._platform is not None:

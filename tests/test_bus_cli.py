@@ -140,12 +140,26 @@ def test_doctor_names_a_missing_servo_and_fails(
 
 
 def test_doctor_without_a_port(capsys: pytest.CaptureFixture[str], calibration: Path) -> None:
-    code = run(["--calibration", str(calibration), "--port", "/dev/nope", "doctor", "--json"])
+    base = ["--calibration", str(calibration), "--port", "/dev/nope"]
+    code = run([*base, "--backend", "hardware", "doctor", "--json"])
     data = json.loads(capsys.readouterr().out)
     assert code == 6
     assert data["checks"][-1] == {"name": "port", "status": "fail", "detail":
                                   "/dev/nope does not exist: plug in the U2D2 or pass --port "
                                   "(ls /dev/serial/by-id/)"}
+    assert run([*base, "--backend", "sim", "doctor", "--json"]) == 6  # on the twin: where to go
+    assert "run `stewart sim bus`" in json.loads(capsys.readouterr().out)["checks"][-1]["detail"]
+
+
+def test_motors_on_the_twin_backend_without_a_bus_say_where_to_find_one(
+        capsys: pytest.CaptureFixture[str], calibration: Path) -> None:
+    code = run(["--calibration", str(calibration), "--backend", "sim", "--port", "/dev/nope",
+                "motors", "scan"])
+    err = capsys.readouterr().err
+    assert code == 6 and err.count("\n") == 1
+    assert err.startswith("error: cannot open servo bus port /dev/nope (No such file or "
+                          "directory); check the U2D2 cable or pass --port (this command talks "
+                          "to the real servos; to try it on the twin, run `stewart sim bus`")
 
 
 def test_a_move_with_a_missing_servo_is_one_line_naming_it(

@@ -143,6 +143,31 @@ def test_motors_torque_on_is_refused_while_latched(bus_calibration: Path) -> Non
         assert all(servo.memory.torque_on for servo in bus.servos)
 
 
+def test_an_estop_on_the_twin_backend_latches_and_stops_the_bus_on_its_port(
+        bus_calibration: Path) -> None:
+    """An operator whose calibration says sim types `stewart --port P estop` (no --backend):
+    the robot on P must stop and stay stopped, and `motors` on the bus must obey the bus's
+    latch whichever backend they are given."""
+    config = load_platform_config(bus_calibration)
+    with EmulatedBus(config) as bus:
+        sim = ["--calibration", str(bus_calibration), "--port", bus.port]
+        hardware = [*sim, "--backend", "hardware"]
+        assert stewart([*hardware, "motors", "torque", "on"]).code == 0
+        stopped = stewart([*sim, "estop", "--json"])
+        assert stopped.code == 0, stopped.stderr
+        assert json.loads(stopped.stdout)["platforms"] == [
+            f"the twin of calibration folder {bus_calibration}",
+            f"the servo bus on {bus.port}"]
+        assert not any(servo.memory.torque_on for servo in bus.servos)  # the broadcast got there
+        for base in (sim, hardware):
+            refused = stewart([*base, "motors", "torque", "on"])
+            assert refused.code == 4 and "estop --reset" in refused.stderr
+        assert stewart([*hardware, "--no-record", "move", "--x", "3"]).code == 4
+        assert not any(servo.memory.torque_on for servo in bus.servos)
+        assert stewart([*sim, "estop", "--reset"]).code == 0
+        assert stewart([*sim, "motors", "torque", "on"]).code == 0
+
+
 def test_the_latch_file_is_the_shared_truth(tmp_path: Path) -> None:
     latch = FileLatch("x", tmp_path)
     assert latch.reason() is None

@@ -66,8 +66,11 @@ def _checks(ctx: typer.Context) -> list[Check]:
                     f"{config.meta.created} by {config.meta.produced_by}")]
     port = cli.options.port or servos.port
     if not os.path.exists(port):
+        from stewart_cli.session import TWIN_BUS_HINT
+
+        hint = f" {TWIN_BUS_HINT}" if cli.session.backend_name == "sim" else ""
         return [*checks, Check("port", "fail", f"{port} does not exist: plug in the U2D2 or "
-                               "pass --port (ls /dev/serial/by-id/)")]
+                               f"pass --port (ls /dev/serial/by-id/){hint}")]
     if not stat.S_ISCHR(os.stat(port).st_mode):
         kind = "a directory" if os.path.isdir(port) else "not a character device"
         return [*checks, Check("port", "fail", f"{port} is {kind}, not a serial port: pass the "

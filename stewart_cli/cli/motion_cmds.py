@@ -192,20 +192,24 @@ def estop(
     json: JsonFlag = False,
 ) -> None:
     """Emergency stop: latch for every process, halt and drop torque on every servo; all
-    motion is refused, in every terminal, until `estop --reset`. Works while another process
-    (another terminal's `stewart move`) is driving the platform: that run stops within one
-    control period with exit 4, and the servos lose torque at once (goals cannot move a servo
-    without torque; the plate settles onto its struts). The next move after a reset turns
-    torque back on and says so."""
+    motion is refused, in every terminal, until `estop --reset`. It latches both platforms the
+    calibration knows, the twin and the servo bus on the port (`--port`, else the
+    calibration's), whichever `--backend` says, and sends the bus a torque-off broadcast.
+    Works while another process (another terminal's `stewart move`) is driving the platform:
+    that run stops within one control period with exit 4, and the servos lose torque at once
+    (goals cannot move a servo without torque; the plate settles onto its struts). The next
+    move after a reset turns torque back on and says so."""
     session = state(ctx).session
     if reset:
         session.reset_emergency_stop()
         reason = None
     else:
         reason = session.emergency_stop()
-    data = {"estop": reason, "torque": "unchanged" if reset else "off"}
+    platforms = list(session.latches)
+    data = {"estop": reason, "torque": "unchanged" if reset else "off", "platforms": platforms}
     emit(json, data, lambda out: out.print(
-        f"e-stop: {reason or 'clear'}" + ("" if reset else "; torque off")))
+        f"e-stop: {reason or 'clear'}; " + ("cleared for " if reset else "latched for ")
+        + " and ".join(platforms) + ("" if reset else "; torque off")))
 
 
 def demo(ctx: typer.Context, json: JsonFlag = False) -> None:

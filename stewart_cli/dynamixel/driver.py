@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import logging
 import math
+import os
 import threading
 import time
 from collections.abc import Callable
@@ -137,7 +138,8 @@ class DynamixelBus:
             port.openPort()
         except (serial.SerialException, OSError) as exc:
             self._release()
-            raise BackendError(f"cannot open servo bus port {self.port_name}: {exc}; check the "
+            why = os.strerror(exc.errno) if exc.errno else str(exc)  # pyserial nests the OSError
+            raise BackendError(f"cannot open servo bus port {self.port_name} ({why}); check the "
                                "U2D2 cable or pass --port") from None
         if not port.setBaudRate(self.config.baud_rate):
             port.closePort()
