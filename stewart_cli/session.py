@@ -212,10 +212,12 @@ class Session:
         """
         reason = "operator e-stop"
         try:
-            if self._platform is not None:
-                self._platform.emergency_stop(reason)
-            for latch in self.latches.values():
-                latch.set(reason)
+            try:
+                if self._platform is not None:
+                    self._platform.emergency_stop(reason)  # halts first: no file I/O before it
+            finally:
+                for latch in self.latches.values():
+                    latch.set(reason)
         finally:
             if self._platform is not None:
                 self._platform.disable_torque()
