@@ -133,6 +133,57 @@ def test_disturb_reports_peak_t95_and_final_offset_and_draws_the_rows(tmp_path):
     assert "pushed" in events
 
 
+
+# ---------------------------------------------------------------------- --plot
+QUICK_DISTURB = ("disturb", "--directions", "0", "--trials", "1", "--settle", "1",
+                 "--duration", "2")
+
+
+def _quick(command: str, short_file: Path) -> tuple[str, ...]:
+    return (("trace", str(short_file), "--segment", "J", "--dwell", "0.5")
+            if command == "trace" else QUICK_DISTURB)
+
+
+@pytest.mark.parametrize("command", ["trace", "disturb"])
+@pytest.mark.parametrize(("plot", "words"), [
+    ("missing/folder/x.png", "is not an existing folder"),
+    ("out.txt", "use a .png name"),
+    ("myfig", "use a .png name"),
+    ("a_folder", "is a folder"),
+    ("a_folder.png", "is a folder"),
+])
+def test_a_bad_plot_path_is_refused_before_anything_moves(tmp_path, short_file, command,
+                                                          plot, words):
+    (tmp_path / "a_folder").mkdir()
+    (tmp_path / "a_folder.png").mkdir()
+    code, data, stderr = cli(tmp_path, *_quick(command, short_file), "--plot",
+                             str(tmp_path / plot), "--json")
+    assert code == 2 and "'--plot'" in stderr and words in stderr
+    assert data["status"] == "error" and runs(tmp_path) == []
+
+
+@pytest.mark.parametrize("command", ["trace", "disturb"])
+def test_the_figure_reported_is_the_file_written(tmp_path, short_file, command):
+    figure = tmp_path / "fig.png"
+    code, data, _ = cli(tmp_path, *_quick(command, short_file), "--plot", str(figure), "--json")
+    assert code == 0 and data["figure"] == str(figure) and figure.stat().st_size > 1000
+    assert [p.name for p in tmp_path.iterdir() if p.suffix == ".png"] == ["fig.png"]
+
+
+def test_a_figure_that_cannot_be_written_after_the_run_keeps_the_result(tmp_path, short_file,
+                                                                      monkeypatch):
+    from stewart_cli.analysis import tracking
+
+    def refuse(*args: object) -> None:
+        raise PermissionError(13, "Permission denied")
+
+    monkeypatch.setattr(tracking, "plot_trace", refuse)
+    code, data, stderr = cli(tmp_path, *_quick("trace", short_file), "--plot",
+                             str(tmp_path / "fig.png"), "--json")
+    assert code == 2 and "--plot" in stderr and "cannot write the figure" in stderr
+    assert data["figure"] is None and data["segments"][0]["name"] == "J"
+    assert data["recording"] is not None
+
 # ---------------------------------------------------------------------- library-level stops
 @pytest.fixture
 def twin():

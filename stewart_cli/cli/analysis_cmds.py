@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING, Annotated, Any, Optional
 import typer
 
 from stewart_cli.cli.context import JsonFlag, UnitsCommand, emit, table
+from stewart_cli.cli.figure_option import plot_option, write_figure
 from stewart_cli.cli.units import number_option
 
 if TYPE_CHECKING:
@@ -23,17 +24,6 @@ COLUMNS = ["frequency (Hz)", "magnitude (dB)", "phase (deg)"]
 
 def register(app: typer.Typer) -> None:
     app.command("bode", cls=UnitsCommand)(bode)
-
-
-def _plot_path(value: Path | None) -> Path | None:
-    """Refuse a figure path before the analysis runs, not after."""
-    if value is None:
-        return None
-    if value.suffix.lower() != ".png":
-        raise typer.BadParameter(f"{value}: the figure is written as PNG; use a .png name")
-    if not value.parent.is_dir():
-        raise typer.BadParameter(f"{value}: {value.parent} is not an existing folder")
-    return value
 
 
 def bode(
@@ -55,8 +45,7 @@ def bode(
              "paper's procedure, rolling one-wavelength min/max of the response normalised to "
              "the lowest frequency and the cross-correlation lag; rolling min/max needs many "
              "samples per period, accurate up to about 15 Hz at 100 Hz sampling.")] = "fit",
-    plot: Annotated[Optional[Path], typer.Option(  # noqa: UP045 - typer needs Optional
-        metavar="PNG", callback=_plot_path,
+    plot: Annotated[Optional[Path], plot_option(  # noqa: UP045 - typer needs Optional
         help="Write the Bode figure (magnitude and phase, crossings marked) to this PNG "
              "file.")] = None,
     json: JsonFlag = False,
@@ -78,7 +67,7 @@ def bode(
                                  param_hint="SOURCE")
     results = {sweep.name: analyse(sweep, method, latency_ms / 1e3) for sweep in sweeps}
     if plot is not None:
-        draw(results, plot)
+        draw(results, plot, given=True)
     summaries = {sweep.name: {**results[sweep.name].summary(), "notes": list(sweep.notes)}
                  for sweep in sweeps}
     figure = None if plot is None else str(plot)
@@ -108,15 +97,12 @@ def render_bode(out: Any, name: str, summary: dict[str, Any]) -> None:
         out.print(f"[yellow]{name}: {note}[/]")
 
 
-def draw(results: dict[str, BodeResult], path: Path) -> None:
-    """The Bode figure as PNG; an unwritable path is a usage error naming it."""
+def draw(results: dict[str, BodeResult], path: Path, given: bool = False) -> None:
+    """The Bode figure as PNG; an unwritable path is one error line naming it (and --plot
+    when ``given`` there; `stewart sweep` names its figure itself)."""
     from stewart_cli.analysis.figures import plot_bode
 
-    try:
-        plot_bode(results, path)
-    except OSError as exc:
-        raise typer.BadParameter(f"{path}: cannot write the figure: {exc.strerror or exc}",
-                                 param_hint="--plot") from None
+    write_figure(lambda figure: plot_bode(results, figure), path, given)
 
 
 def _hz(value: float | None) -> str:

@@ -19,9 +19,11 @@ from typing import TYPE_CHECKING, Annotated, Any, Optional
 import typer
 
 from stewart_cli.cli.context import CliState, JsonFlag, UnitsCommand, emit, state, table
+from stewart_cli.cli.figure_option import plot_option, write_figure
 from stewart_cli.cli.motion_cmds import recorder_for
 from stewart_cli.cli.progress import progress_bar
 from stewart_cli.cli.units import number_list, number_option
+from stewart_cli.errors import ImageFileError
 
 if TYPE_CHECKING:
     from stewart_cli.control.gains import ControlConfig, ObjectControl
@@ -30,8 +32,9 @@ if TYPE_CHECKING:
 
 YesFlag = Annotated[bool, typer.Option(
     "--yes", "-y", help="Hardware: the object is on the plate already; do not ask (scripts).")]
-PlotFlag = Annotated[Optional[Path], typer.Option(  # noqa: UP045 - typer needs Optional
-    "--plot", metavar="PNG", help="Write the figure here. Default: beside the recording.")]
+PlotFlag = Annotated[Optional[Path], plot_option(  # noqa: UP045 - typer needs Optional
+    help="Write the figure to this PNG file (checked before anything moves). Default: beside "
+         "the recording (none with --no-record).")]
 OBJECTS = ("ball", "puck")  # control.gains.OBJECTS, without importing it for --help
 ADVANCES = ("time", "reached")
 PAPER_TRACE = "paper: MSE 0.085 cm2 over 50 trials (HELLO WORLD, five trials per letter, puck)"
@@ -155,7 +158,8 @@ def _recorded_run(cli: CliState, kind: str, meta: dict[str, Any], label: str, pl
                   plot: Path | None, suffix: str, draw: Callable[[Any, Path], None]) -> None:
     """One recorded run with progress: ``run(recorder, progress, partial)``; Ctrl-C shows the
     result so far (``partial``) before the interruption goes on up; then the figure (beside the
-    recording unless ``plot``) and ``show``."""
+    recording unless ``plot``, checked when the command line was parsed) and ``show``. A figure
+    that cannot be written after all still shows the result (without it) before its error."""
     partial: list[Any] = []
     with recorder_for(cli, kind, **meta) as recorder:
         try:
@@ -170,7 +174,11 @@ def _recorded_run(cli: CliState, kind: str, meta: dict[str, Any], label: str, pl
     recording = recorder.path if recorder else None
     figure = _figure_path(plot, recording, suffix)
     if figure is not None:
-        draw(result, figure)
+        try:
+            write_figure(lambda path: draw(result, path), figure, given=plot is not None)
+        except ImageFileError:
+            show(result, recording, None, as_json, "ok")
+            raise
     show(result, recording, figure, as_json, "ok")
 
 
