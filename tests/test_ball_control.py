@@ -120,6 +120,31 @@ def test_balance_holds_the_ball_and_reports_rms(tmp_path):
     assert data["at_mm"] == [30.0, -20.0]
 
 
+@pytest.mark.parametrize(("args", "named", "not_named"), [
+    (["--at", "200", "0"], "--at 200 0:", "--circle"),
+    (["--circle", "150"], "--circle 150:", "--at"),
+    (["--at", "100", "0", "--circle", "50"], "--at 100 0 --circle 50:", None),
+])
+def test_an_unreachable_balance_names_only_the_options_given(tmp_path, args, named, not_named):
+    code, _, stderr = cli(tmp_path, "balance", *args, "--json")
+    assert code == 3 and named in stderr and "nothing moved" in stderr
+    assert not_named is None or not_named not in stderr
+    assert runs(tmp_path) == []
+
+
+@pytest.mark.parametrize(("args", "words"), [
+    (["--at", "30", "--duration", "3"], ["'--at'", "takes two numbers X Y in mm",
+                                         "'--duration' is not a number"]),
+    (["--at", "30", "y"], ["'--at'", "takes two numbers X Y in mm"]),
+    (["--period", "5"], ["--period", "--circle"]),
+    (["--circle", "0", "--period", "5"], ["--period", "--circle"]),
+])
+def test_balance_usage_errors_say_what_the_option_takes(tmp_path, args, words):
+    code, data, stderr = cli(tmp_path, "balance", *args, "--duration", "0.5", "--json")
+    assert code == 2 and all(word in stderr for word in words), stderr
+    assert data["status"] == "error" and runs(tmp_path) == []
+
+
 def test_disturb_reports_peak_t95_and_final_offset_and_draws_the_rows(tmp_path):
     code, data, _ = cli(tmp_path, "disturb", "--directions", "90", "--trials", "1",
                         "--settle", "2", "--duration", "8", "--json")

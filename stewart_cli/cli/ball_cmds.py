@@ -18,11 +18,19 @@ from typing import TYPE_CHECKING, Annotated, Any, Optional
 
 import typer
 
-from stewart_cli.cli.context import CliState, JsonFlag, UnitsCommand, emit, state, table
+from stewart_cli.cli.context import (
+    CliState,
+    JsonFlag,
+    UnitsCommand,
+    emit,
+    given,
+    state,
+    table,
+)
 from stewart_cli.cli.figure_option import plot_option, write_figure
 from stewart_cli.cli.motion_cmds import recorder_for
 from stewart_cli.cli.progress import progress_bar
-from stewart_cli.cli.units import number_list, number_option
+from stewart_cli.cli.units import number_list, number_option, number_pair_option
 from stewart_cli.errors import ImageFileError
 
 if TYPE_CHECKING:
@@ -242,15 +250,15 @@ def _print_trace(result: TraceResult, recording: Path | None, figure: Path | Non
 def balance(
     ctx: typer.Context,
     object_: ObjectFlag = None,
-    at: Annotated[tuple[float, float], number_option(
+    at: Annotated[tuple[float, float], number_pair_option(
         "--at", low=-200.0, high=200.0, unit="mm", metavar="X Y",
         help="The point to hold (or the circle's centre), plate frame.")] = (0.0, 0.0),
     circle: Annotated[float, number_option(
         "--circle", low=0.0, high=200.0, unit="mm", metavar="R_MM",
         help="Follow a circle of this radius about --at (0: hold the point).")] = 0.0,
     period: Annotated[float, number_option(
-        "--period", low=1.0, high=600.0, unit="s", help="Time per turn of the circle.")
-    ] = 20.0,
+        "--period", low=1.0, high=600.0, unit="s",
+        help="Time per turn of the circle (with --circle only).")] = 20.0,
     duration: Annotated[float, number_option(
         "--duration", low=0.1, high=3600.0, unit="s",
         help="Time to hold or follow, after the object has settled at its start.")] = 30.0,
@@ -263,6 +271,9 @@ def balance(
 
     from stewart_cli.experiments.balance import Reference, run_balance
 
+    if given(ctx, "period") and not circle:
+        raise typer.BadParameter("is the time per turn of a circle: give --circle R_MM too, or "
+                                 "drop --period to hold the point", param_hint="--period")
     cli = state(ctx)
     kind = _object(object_, "ball")
     config = _control(cli)
@@ -271,8 +282,11 @@ def balance(
     if reach > config.usable_radius:
         from stewart_cli.errors import UnreachablePoseError
 
+        typed = [f"{flag} {value}" for flag, name, value in (
+            ("--at", "at", f"{at[0]:g} {at[1]:g}"), ("--circle", "circle", f"{circle:g}"))
+            if given(ctx, name)]
         raise UnreachablePoseError(
-            f"--at {at[0]:g} {at[1]:g} --circle {circle:g}: reaches {reach * 1e3:.0f} mm from the "
+            f"{' '.join(typed) or 'the set point'}: reaches {reach * 1e3:.0f} mm from the "
             f"plate centre, outside control.toml's usable_radius_mm "
             f"{config.usable_radius * 1e3:.0f}; nothing moved")
     control = config.for_object(kind)  # type: ignore[arg-type]

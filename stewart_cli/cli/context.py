@@ -95,6 +95,15 @@ def state(ctx: typer.Context) -> CliState:
     return ctx.find_root().obj
 
 
+def given(ctx: typer.Context, name: str) -> bool:
+    """Whether parameter ``name`` of ``ctx``'s command was given (on the command line, or from
+    the environment), not left at its default: an option that only means something beside
+    another is refused when given alone, and messages name only what was typed."""
+    from typer._click.core import ParameterSource
+
+    return ctx.get_parameter_source(name) not in (None, ParameterSource.DEFAULT)
+
+
 def console() -> Console:
     from rich.console import Console
 

@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Annotated, Any, Optional
 
 import typer
 
-from stewart_cli.cli.context import JsonFlag, UnitsCommand, emit, fmt, state, table
+from stewart_cli.cli.context import JsonFlag, UnitsCommand, emit, fmt, given, state, table
 from stewart_cli.cli.units import number_option
 
 if TYPE_CHECKING:
@@ -237,8 +237,6 @@ def _replay_session(ctx: typer.Context, cli: CliState, recording: Recording,
     one (a twin that has run before is not where the recording started), with the recording's
     seed, HSA wear and camera model, unless --seed or --wear-hours is given on the command
     line."""
-    from typer._click.core import ParameterSource
-
     from stewart_cli.session import Session
 
     if backend == "hardware" and cli.session.backend_name == "hardware":
@@ -247,13 +245,9 @@ def _replay_session(ctx: typer.Context, cli: CliState, recording: Recording,
     meta = recording.meta
     if backend == "sim" and meta.get("backend") == "sim":
         root = ctx.find_root()
-
-        def given(name: str) -> bool:
-            return root.get_parameter_source(name) not in (None, ParameterSource.DEFAULT)
-
-        if not given("seed") and isinstance(meta.get("seed"), int):
+        if not given(root, "seed") and isinstance(meta.get("seed"), int):
             options = replace(options, seed=meta["seed"])
-        if not given("wear_hours") and isinstance(meta.get("wear_hours"), int | float):
+        if not given(root, "wear_hours") and isinstance(meta.get("wear_hours"), int | float):
             options = replace(options, wear_hours=float(meta["wear_hours"]))
         if meta.get("sim_camera") in ("fast", "render"):
             options = replace(options, sim_camera=meta["sim_camera"])

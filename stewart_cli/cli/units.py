@@ -59,6 +59,23 @@ def number_option(*decls: str, help: str, low: float, high: float, unit: str = "
                         callback=in_range(low, high, unit), **kwargs)
 
 
+def number_pair_option(*decls: str, help: str, low: float, high: float, unit: str,
+                       metavar: str, **kwargs: Any) -> Any:
+    """A ``typer.Option`` for two numbers (``tuple[float, float]``) in [low, high] of ``unit``.
+    An option given one number takes the next word as its second (``--at 30 --duration 3``
+    reads ``--duration`` as Y): a word that is no number says the option takes two."""
+
+    def parse(text: str | float) -> float:
+        try:
+            return float(text)
+        except ValueError:
+            raise typer.BadParameter(f"takes two numbers {metavar} in {unit}; {text!r} is not a "
+                                     "number") from None
+
+    return number_option(*decls, help=help, low=low, high=high, unit=unit, metavar=metavar,
+                         parser=parse, **kwargs)
+
+
 def number_argument(help: str, low: float, high: float, unit: str, metavar: str,
                     **kwargs: Any) -> Any:
     """A ``typer.Argument`` for numbers in [low, high] of ``unit``."""
