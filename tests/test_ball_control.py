@@ -159,6 +159,14 @@ def test_disturb_reports_peak_t95_and_final_offset_and_draws_the_rows(tmp_path):
 
 
 
+@pytest.mark.parametrize(("directions", "words"), [
+    ("0,400", "-360..360 (got 400)"), ("0,east", "expected degrees values"), ("nan", "finite")])
+def test_bad_directions_are_usage_errors_naming_the_option(tmp_path, directions, words):
+    code, data, stderr = cli(tmp_path, "disturb", "--directions", directions, "--json")
+    assert code == 2 and "--directions" in stderr and words in stderr
+    assert data["status"] == "error" and runs(tmp_path) == []
+
+
 # ---------------------------------------------------------------------- --plot
 QUICK_DISTURB = ("disturb", "--directions", "0", "--trials", "1", "--settle", "1",
                  "--duration", "2")

@@ -289,7 +289,8 @@ def test_a_fault_is_never_tolerated_with_the_estop_latched(config):
 def test_bad_payloads_are_usage_errors(tmp_path, payloads, words):
     code, data, err = cli_json(["--runs", str(tmp_path), "load-test", "--payloads", payloads,
                                 "--json"])
-    assert code == 2 and words in err and not list(tmp_path.glob("*.rrd"))
+    assert code == 2 and words in err and "--payloads" in err
+    assert not list(tmp_path.glob("*.rrd"))
 
 
 @pytest.mark.parametrize("command", [["load-test", "--poses", "1"], ["speed-test"]])

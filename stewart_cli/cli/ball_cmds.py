@@ -318,7 +318,8 @@ def balance(
 
 
 def _directions(value: str) -> list[float]:
-    return number_list(value, "direction", "degrees", -360.0, 360.0, "0,120,240")
+    return number_list(value, "direction", "degrees", -360.0, 360.0, "0,120,240",
+                       "--directions")
 
 
 def disturb(
