@@ -312,6 +312,29 @@ def test_ctrl_c_mid_letter_levels_the_plate_and_keeps_what_was_done(twin, tmp_pa
     assert trial.visited == 2 and trial.mse_cm2 is not None
 
 
+def test_the_report_marks_a_trial_cut_short_by_ctrl_c(twin, tmp_path):
+    def progress(done, total, what):  # noqa: ANN001
+        if "waypoint 3" in what:
+            raise KeyboardInterrupt
+
+    path = tmp_path / "runs" / "stop.rrd"
+    path.parent.mkdir()
+    with pytest.raises(KeyboardInterrupt):
+        run_trace(twin.platform, twin.kinematics, letter(), CONTROL.ball, "ball",
+                  recorder=Recorder(path, "trace"), progress=progress)
+    code, report, _ = cli(tmp_path, "report", str(path), "--out", str(tmp_path / "report"),
+                          "--json")
+    assert code == 0
+    text = (tmp_path / "report" / "report.md").read_text()
+    assert "| I | 1 | 2/4, interrupted |" in text and "cut short" in text
+    code, summary, _ = cli(tmp_path, "replay", str(path), "--json")
+    (trial,) = summary["metrics"]["trials"]
+    assert trial["complete"] is False and (trial["visited"], trial["waypoints"]) == (2, 4)
+    assert summary["metrics"]["headline"]["cut_short"] == 1
+    code, listing, _ = cli(tmp_path, "runs", "--json")
+    assert "1 cut short" in listing["runs"][0]["headline_text"]
+
+
 class _Stream:
     """Collects what the viewer scene logs (entity paths)."""
 
