@@ -120,6 +120,31 @@ def test_balance_holds_the_ball_and_reports_rms(tmp_path):
     assert data["at_mm"] == [30.0, -20.0]
 
 
+@pytest.mark.parametrize(("args", "named", "not_named"), [
+    (["--at", "200", "0"], "--at 200 0:", "--circle"),
+    (["--circle", "150"], "--circle 150:", "--at"),
+    (["--at", "100", "0", "--circle", "50"], "--at 100 0 --circle 50:", None),
+])
+def test_an_unreachable_balance_names_only_the_options_given(tmp_path, args, named, not_named):
+    code, _, stderr = cli(tmp_path, "balance", *args, "--json")
+    assert code == 3 and named in stderr and "nothing moved" in stderr
+    assert not_named is None or not_named not in stderr
+    assert runs(tmp_path) == []
+
+
+@pytest.mark.parametrize(("args", "words"), [
+    (["--at", "30", "--duration", "3"], ["'--at'", "takes two numbers X Y in mm",
+                                         "'--duration' is not a number"]),
+    (["--at", "30", "y"], ["'--at'", "takes two numbers X Y in mm"]),
+    (["--period", "5"], ["--period", "--circle"]),
+    (["--circle", "0", "--period", "5"], ["--period", "--circle"]),
+])
+def test_balance_usage_errors_say_what_the_option_takes(tmp_path, args, words):
+    code, data, stderr = cli(tmp_path, "balance", *args, "--duration", "0.5", "--json")
+    assert code == 2 and all(word in stderr for word in words), stderr
+    assert data["status"] == "error" and runs(tmp_path) == []
+
+
 def test_disturb_reports_peak_t95_and_final_offset_and_draws_the_rows(tmp_path):
     code, data, _ = cli(tmp_path, "disturb", "--directions", "90", "--trials", "1",
                         "--settle", "2", "--duration", "8", "--json")
@@ -132,6 +157,65 @@ def test_disturb_reports_peak_t95_and_final_offset_and_draws_the_rows(tmp_path):
     events = [e.data["event"] for e in read_recording(data["recording"]).events()]
     assert "pushed" in events
 
+
+
+@pytest.mark.parametrize(("directions", "words"), [
+    ("0,400", "-360..360 (got 400)"), ("0,east", "expected degrees values"), ("nan", "finite")])
+def test_bad_directions_are_usage_errors_naming_the_option(tmp_path, directions, words):
+    code, data, stderr = cli(tmp_path, "disturb", "--directions", directions, "--json")
+    assert code == 2 and "--directions" in stderr and words in stderr
+    assert data["status"] == "error" and runs(tmp_path) == []
+
+
+# ---------------------------------------------------------------------- --plot
+QUICK_DISTURB = ("disturb", "--directions", "0", "--trials", "1", "--settle", "1",
+                 "--duration", "2")
+
+
+def _quick(command: str, short_file: Path) -> tuple[str, ...]:
+    return (("trace", str(short_file), "--segment", "J", "--dwell", "0.5")
+            if command == "trace" else QUICK_DISTURB)
+
+
+@pytest.mark.parametrize("command", ["trace", "disturb"])
+@pytest.mark.parametrize(("plot", "words"), [
+    ("missing/folder/x.png", "is not an existing folder"),
+    ("out.txt", "use a .png name"),
+    ("myfig", "use a .png name"),
+    ("a_folder", "is a folder"),
+    ("a_folder.png", "is a folder"),
+])
+def test_a_bad_plot_path_is_refused_before_anything_moves(tmp_path, short_file, command,
+                                                          plot, words):
+    (tmp_path / "a_folder").mkdir()
+    (tmp_path / "a_folder.png").mkdir()
+    code, data, stderr = cli(tmp_path, *_quick(command, short_file), "--plot",
+                             str(tmp_path / plot), "--json")
+    assert code == 2 and "'--plot'" in stderr and words in stderr
+    assert data["status"] == "error" and runs(tmp_path) == []
+
+
+@pytest.mark.parametrize("command", ["trace", "disturb"])
+def test_the_figure_reported_is_the_file_written(tmp_path, short_file, command):
+    figure = tmp_path / "fig.png"
+    code, data, _ = cli(tmp_path, *_quick(command, short_file), "--plot", str(figure), "--json")
+    assert code == 0 and data["figure"] == str(figure) and figure.stat().st_size > 1000
+    assert [p.name for p in tmp_path.iterdir() if p.suffix == ".png"] == ["fig.png"]
+
+
+def test_a_figure_that_cannot_be_written_after_the_run_keeps_the_result(tmp_path, short_file,
+                                                                      monkeypatch):
+    from stewart_cli.analysis import tracking
+
+    def refuse(*args: object) -> None:
+        raise PermissionError(13, "Permission denied")
+
+    monkeypatch.setattr(tracking, "plot_trace", refuse)
+    code, data, stderr = cli(tmp_path, *_quick("trace", short_file), "--plot",
+                             str(tmp_path / "fig.png"), "--json")
+    assert code == 2 and "--plot" in stderr and "cannot write the figure" in stderr
+    assert data["figure"] is None and data["segments"][0]["name"] == "J"
+    assert data["recording"] is not None
 
 # ---------------------------------------------------------------------- library-level stops
 @pytest.fixture
@@ -226,6 +310,29 @@ def test_ctrl_c_mid_letter_levels_the_plate_and_keeps_what_was_done(twin, tmp_pa
     assert read_recording(tmp_path / "stop.rrd").result["stopped_by"] == "interrupted"
     (trial,) = partial[0].trials
     assert trial.visited == 2 and trial.mse_cm2 is not None
+
+
+def test_the_report_marks_a_trial_cut_short_by_ctrl_c(twin, tmp_path):
+    def progress(done, total, what):  # noqa: ANN001
+        if "waypoint 3" in what:
+            raise KeyboardInterrupt
+
+    path = tmp_path / "runs" / "stop.rrd"
+    path.parent.mkdir()
+    with pytest.raises(KeyboardInterrupt):
+        run_trace(twin.platform, twin.kinematics, letter(), CONTROL.ball, "ball",
+                  recorder=Recorder(path, "trace"), progress=progress)
+    code, report, _ = cli(tmp_path, "report", str(path), "--out", str(tmp_path / "report"),
+                          "--json")
+    assert code == 0
+    text = (tmp_path / "report" / "report.md").read_text()
+    assert "| I | 1 | 2/4, interrupted |" in text and "cut short" in text
+    code, summary, _ = cli(tmp_path, "replay", str(path), "--json")
+    (trial,) = summary["metrics"]["trials"]
+    assert trial["complete"] is False and (trial["visited"], trial["waypoints"]) == (2, 4)
+    assert summary["metrics"]["headline"]["cut_short"] == 1
+    code, listing, _ = cli(tmp_path, "runs", "--json")
+    assert "1 cut short" in listing["runs"][0]["headline_text"]
 
 
 class _Stream:
