@@ -10,6 +10,7 @@ line and the field, and what is allowed. Updates (calibration commands) go throu
 from __future__ import annotations
 
 import datetime as dt
+import difflib
 import json
 import math
 import re
@@ -256,7 +257,7 @@ def load_toml_model(path: Path, model: type[M], what: str = "file",
     error into the one line (default :func:`describe_validation_error`), for files whose
     layout needs its own locator (arrays of tables)."""
     try:
-        text = path.read_text(encoding="utf-8")
+        text = read_toml_text(path)
     except UnicodeDecodeError as exc:
         raise ConfigError(f"{path}: not a text file: byte {exc.start} is not UTF-8 (a TOML file "
                           "is UTF-8 text)") from None
@@ -275,7 +276,20 @@ def load_toml_model(path: Path, model: type[M], what: str = "file",
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+    if not data:
+        try:
+            return model.model_validate(data)  # a file whose every field has a default
+        except ValidationError:
+            comments = " (only comments)" if text.strip() else ""
+            raise ConfigError(f"{path}: the file is empty{comments}, not a {what} "
+                              f"({missing})") from None
     return validate_model(data, model, path, text, describe)
+
+
+def read_toml_text(path: Path) -> str:
+    """A TOML file's text. A leading byte-order mark (what some Windows editors write) is
+    dropped: TOML forbids it, but the operator meant the text after it."""
+    return path.read_text(encoding="utf-8-sig")
 
 
 def validate_model(data: dict[str, Any], model: type[M], path: Path, text: str,
@@ -307,13 +321,34 @@ def validate_json_meta(raw: bytes, model: type[M], path: Path, what: str, schema
 
 
 def describe_validation_error(exc: ValidationError, path: Path, text: str) -> str:
-    """The first validation error as ``file:line: field: problem (got value)``."""
-    err = exc.errors()[0]
+    """The reported validation error as ``file:line: field: problem (got value)``."""
+    err = reported_error(exc)
     loc = tuple(err["loc"])
     field = ".".join(str(p) for p in loc)
     line = line_of(text, loc)
     where = f"{path}:{line}" if line else str(path)
     return f"{where}: {field + ': ' if field else ''}{validation_problem(err)}"
+
+
+def reported_error(exc: ValidationError) -> Any:
+    """The one error of ``exc`` the operator sees: the first, unless a key of the same table is
+    unknown. A misspelt required key (``nme`` for ``name``) gives both "missing" and "unknown",
+    and the unknown key is what the operator typed and must fix; it then carries
+    ``did_you_mean``, the closest missing key of its table, for :func:`validation_problem`."""
+    errors = exc.errors()
+    first = errors[0]
+    table = tuple(first["loc"][:-1])
+    unknown = [e for e in errors if e["type"] == "extra_forbidden"
+               and tuple(e["loc"][:-1]) == table]
+    if first["type"] != "missing" or not unknown:
+        return first
+    missing = [str(e["loc"][-1]) for e in errors
+               if e["type"] == "missing" and tuple(e["loc"][:-1]) == table]
+    for err in unknown:
+        close = difflib.get_close_matches(str(err["loc"][-1]), missing, n=1)
+        if close:
+            return {**err, "did_you_mean": close[0]}
+    return unknown[0]
 
 
 def validation_problem(err: Any) -> str:
@@ -323,7 +358,9 @@ def validation_problem(err: Any) -> str:
     if err["type"] == "missing":
         message = "required field is missing"
     elif err["type"] == "extra_forbidden":
-        message = "unknown field (check the spelling)"
+        hint = (f"did you mean {err['did_you_mean']!r}?" if err.get("did_you_mean")
+                else "check the spelling")
+        message = f"unknown field ({hint})"
     got = err.get("input")
     shown = err["type"] not in ("missing", "model_type") and _short(got)
     return message + (f" (got {got!r})" if shown else "")
@@ -370,7 +407,7 @@ def update_toml(path: Path, updates: dict[tuple[str, ...], Any], produced_by: st
     The file is written to a temporary sibling and renamed, so an interrupted write never leaves
     a half-written calibration behind.
     """
-    document = tomlkit.parse(path.read_text(encoding="utf-8"))
+    document = tomlkit.parse(read_toml_text(path))
     for keys, value in {**updates, ("meta", "created"): today(),
                         ("meta", "produced_by"): produced_by}.items():
         table: Any = document

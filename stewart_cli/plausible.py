@@ -7,3 +7,8 @@ POSITION_LIMIT_MM = 1000.0
 ANGLE_LIMIT_DEG = 180.0  # plate angles: beyond +-180 deg the same orientation has another name
 # The XM430's extended position mode spans +-256 turns: no servo has a joint angle beyond it.
 JOINT_LIMIT_DEG = 256 * 360.0
+# A trajectory's dwell at each waypoint, the file's dwell_s or --dwell: under a tenth of a
+# second the object cannot get there and the last quarter's MSE means nothing; over ten minutes
+# per waypoint is a typo (a 40-waypoint letter would take hours).
+DWELL_MIN_S = 0.1
+DWELL_MAX_S = 600.0

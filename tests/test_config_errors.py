@@ -29,7 +29,7 @@ def edit(path, old, new):
          r"servos: ids must be six distinct"),
         ("joint_max_deg = 270.0", "joint_max_deg = -5.0",
          r"limits: joint_min_deg .* must be below"),
-        ("z_mm = 276.5", "z_mmm = 276.5", r"home\.z_mm: required field is missing"),
+        ("z_mm = 276.5", "", r"home\.z_mm: required field is missing"),
         ("[struts]", "[struts]\nstiffness = 3", r":\d+: struts\.stiffness: unknown field"),
         ("[geometry]", "[geometry", r"platform\.toml: not valid TOML: .*line \d+"),
         # values a servo cannot have, and NaN, which would silently disable a limit
@@ -56,6 +56,8 @@ def edit(path, old, new):
         ('port = "/dev/ttyUSB0"', 'port = ""', r":\d+: servos\.port: String should have"),
         ("# Soft Stewart", "# \udcff Soft Stewart",
          r"platform\.toml: not a text file: byte \d+ is not UTF-8"),
+        ("z_mm = 276.5", "zmm = 276.5",
+         r":\d+: home\.zmm: unknown field \(did you mean 'z_mm'\?\)"),
     ],
 )
 def test_bad_calibration_is_one_line_naming_file_line_and_field(calibration_copy, old, new,
@@ -88,6 +90,23 @@ def test_missing_calibration_folder(tmp_path):
     assert f"nowhere: no calibration folder; run 'stewart init {tmp_path / 'nowhere'}'" in (
         result.stderr)
     assert '"status":"error"' in result.stdout
+
+
+def test_a_byte_order_mark_is_read_past_and_kept_out_of_updates(calibration_copy):
+    path = calibration_copy / "platform.toml"
+    path.write_bytes(b"\xef\xbb\xbf" + path.read_bytes())  # what Notepad writes
+    assert load_platform_config(calibration_copy).schema_version == 1
+    update_toml(path, {("servos", "retries"): 3}, "test suite")
+    assert not path.read_bytes().startswith(b"\xef\xbb\xbf")
+    assert load_platform_config(calibration_copy).servos.retries == 3
+
+
+def test_an_empty_calibration_file_says_it_is_empty(calibration_copy):
+    path = calibration_copy / "platform.toml"
+    path.write_text("")
+    with pytest.raises(ConfigError, match=rf"^{path}: the file is empty, not a platform "
+                       "calibration"):
+        load_platform_config(calibration_copy)
 
 
 def test_update_keeps_comments_and_stamps_meta(calibration_copy):

@@ -97,13 +97,25 @@ CASES = [  # (old, new, exit code, expected message after "error: FILE")
     ('frame = "plate"', 'frame = "base"', 2, ":5: frame: Input should be 'plate' (got 'base')"),
     ('object = "ball"', 'object = "cube"', 2,
      ":3: object: Input should be 'ball' or 'puck' (got 'cube')"),
-    ("dwell_s = 2.0", "dwell_s = 0", 2, ":6: dwell_s: Input should be greater than 0 (got 0)"),
+    ("dwell_s = 2.0", "dwell_s = 0", 2,
+     ":6: dwell_s: Input should be greater than or equal to 0.1 (got 0)"),
+    # --dwell's range: a nanosecond traces nothing, a billion seconds is a typo
+    ("dwell_s = 2.0", "dwell_s = 1e-9", 2,
+     ":6: dwell_s: Input should be greater than or equal to 0.1 (got 1e-09)"),
+    ("dwell_s = 2.0", "dwell_s = 1e9", 2,
+     ":6: dwell_s: Input should be less than or equal to 600 (got 1000000000.0)"),
+    ('name = "A"\n', 'name = "A"\ndwell_s = 601.0\n', 2,
+     ":10: segment 1 ('A') dwell_s: Input should be less than or equal to 600 (got 601.0)"),
     ("dwell_s = 2.0", "dwell_s = inf", 2, ":6: dwell_s: Input should be a finite number "
      "(got inf)"),
     ('name = "A"\n', 'name = "A"\ndwell_s = -1.0\n', 2,
-     ":10: segment 1 ('A') dwell_s: Input should be greater than 0 (got -1.0)"),
+     ":10: segment 1 ('A') dwell_s: Input should be greater than or equal to 0.1 (got -1.0)"),
     ('name = "T"\n', "", 2, ": name: required field is missing"),
     ('name = "A"\n', "", 2, ":8: segment 1 name: required field is missing"),
+    # a misspelt required key: the unknown key the operator typed, not the missing one
+    ('name = "A"\n', 'nme = "A"\n', 2,
+     ":9: segment 1 nme: unknown field (did you mean 'name'?) (got 'A')"),
+    ('name = "T"\n', 'nam = "T"\n', 2, ":2: nam: unknown field (did you mean 'name'?) (got 'T')"),
     ("[30.0, 5.0]", "[130.0, 60.0]", 3,
      ":16: segment 2 ('B') waypoint 4 at (130.0, 60.0) mm is 143.2 mm from the plate centre, "
      "beyond the usable radius of 135.0 mm (control.toml usable_radius_mm); nothing moved"),
@@ -131,6 +143,33 @@ def test_not_toml_not_text_and_missing_files(tmp_path):
     with pytest.raises(ConfigError, match=rf"^{tmp_path / 'none.toml'}: trajectory file not "
                        r"found \(check the path; trajectories/ holds the shipped ones\)$"):
         load_trajectory(tmp_path / "none.toml")
+
+
+def test_a_byte_order_mark_is_read_past_and_an_empty_file_says_so(tmp_path):
+    marked = tmp_path / "bom.toml"
+    marked.write_bytes(b"\xef\xbb\xbf" + BASE.encode())  # what Notepad writes
+    assert load_trajectory(marked).name == "T"
+    marked.write_bytes(b"\xef\xbb\xbf" + variant("[20.0, 0.0]", "[nan, 0.0]").encode())
+    with pytest.raises(ConfigError, match=r"bom\.toml:16: segment 2 \('B'\) waypoint 3"):
+        load_trajectory(marked)  # the lines are still counted from the file's first
+    empty = write(tmp_path, "")
+    with pytest.raises(ConfigError, match=rf"^{empty}: the file is empty, not a trajectory "
+                       r"file \(check the path; trajectories/ holds the shipped ones\)$"):
+        load_trajectory(empty)
+    comments = write(tmp_path, "# to do\n")
+    with pytest.raises(ConfigError, match=r": the file is empty \(only comments\), not a"):
+        load_trajectory(comments)
+
+
+def test_the_files_dwell_has_the_range_of_the_dwell_option():
+    from typer.main import get_command
+
+    from stewart_cli.cli.app import app
+    from stewart_cli.plausible import DWELL_MAX_S, DWELL_MIN_S
+
+    trace = get_command(app).commands["trace"]  # type: ignore[attr-defined]
+    option = next(p for p in trace.params if p.name == "dwell")
+    assert f"[{DWELL_MIN_S:g}..{DWELL_MAX_S:g} s]" in option.help
 
 
 def test_unreachable_in_other_units_names_position_in_mm(tmp_path):

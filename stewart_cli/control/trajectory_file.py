@@ -19,9 +19,18 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import AfterValidator, Field, ValidationError, field_validator
 
-from stewart_cli.config import _TABLE, _Model, line_of, load_toml_model, validation_problem
+from stewart_cli.config import (
+    _TABLE,
+    _Model,
+    line_of,
+    load_toml_model,
+    read_toml_text,
+    reported_error,
+    validation_problem,
+)
 from stewart_cli.control.trajectory import Segment, Trajectory
 from stewart_cli.errors import ConfigError, UnreachablePoseError
+from stewart_cli.plausible import DWELL_MAX_S, DWELL_MIN_S
 
 SCHEMA_VERSION = 1
 UNITS_TO_M = {"mm": 1e-3, "cm": 1e-2, "m": 1.0}
@@ -45,7 +54,8 @@ Waypoint = Annotated[Any, AfterValidator(_waypoint)]
 class SegmentFile(_Model):
     name: str = Field(min_length=1, description="what the segment is called, e.g. a letter")
     waypoints: list[Waypoint] = Field(min_length=1, description="[x, y] in the file's units")
-    dwell_s: float | None = Field(default=None, gt=0, description="the file's dwell_s if unset")
+    dwell_s: float | None = Field(default=None, ge=DWELL_MIN_S, le=DWELL_MAX_S,
+                                  description="the file's dwell_s if unset")
 
 
 class TrajectoryFile(_Model):
@@ -54,7 +64,8 @@ class TrajectoryFile(_Model):
     object: Literal["ball", "puck"]
     units: Literal["mm", "cm", "m"]
     frame: Literal["plate"]
-    dwell_s: float = Field(gt=0, description="s at each waypoint before the next")
+    dwell_s: float = Field(ge=DWELL_MIN_S, le=DWELL_MAX_S,
+                           description="s at each waypoint before the next")
     segments: list[SegmentFile] = Field(min_length=1)
 
     @field_validator("schema_version")
@@ -140,14 +151,14 @@ def _where(trajectory: Trajectory, line: int | None = None) -> str:
 
 def _waypoint_line(source: Path | None, segment: int, waypoint: int) -> int | None:
     try:
-        text = source.read_text(encoding="utf-8") if source else ""
+        text = read_toml_text(source) if source else ""
     except (OSError, UnicodeDecodeError):
         return None  # the message still names segment and waypoint
     return segment_line(text, segment, "waypoints", waypoint)
 
 
 def _describe(exc: ValidationError, path: Path, text: str) -> str:
-    err = exc.errors()[0]
+    err = reported_error(exc)
     loc = tuple(err["loc"])
     if len(loc) >= 2 and loc[0] == "segments" and isinstance(loc[1], int):
         index, rest = loc[1], loc[2:]
