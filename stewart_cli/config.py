@@ -23,6 +23,7 @@ from typing import Annotated, Any, Literal, TypeVar
 import numpy as np
 import tomlkit
 from pydantic import (
+    AfterValidator,
     BaseModel,
     ConfigDict,
     Field,
@@ -54,6 +55,29 @@ class _Model(BaseModel):
     """
 
     model_config = ConfigDict(extra="forbid", frozen=True, strict=True, allow_inf_nan=False)
+
+
+def schema_version_problem(version: int, current: int) -> str | None:
+    """What is wrong with a file's ``schema_version`` for a reader of ``current`` (None: it
+    reads). A newer file says so and to upgrade, rather than only which number is allowed: the
+    operator's stewart-cli is old, the file is fine."""
+    if version > current:
+        return (f"this file was written for a newer stewart-cli (this one reads schema_version "
+                f"{current}); upgrade stewart-cli")
+    if version != current:
+        return f"must be {current}"
+    return None
+
+
+def known_schema_version(current: int) -> AfterValidator:
+    """The validator of a TOML file's ``schema_version`` field, for
+    ``Annotated[int, known_schema_version(N)]`` (the message is :func:`schema_version_problem`)."""
+    def check(version: int) -> int:
+        if problem := schema_version_problem(version, current):
+            raise ValueError(problem)
+        return version
+
+    return AfterValidator(check)
 
 
 class Meta(_Model):
@@ -201,7 +225,7 @@ class LimitsConfig(_Model):
 class PlatformConfig(_Model):
     """``calibration/platform.toml``."""
 
-    schema_version: Literal[1] = 1
+    schema_version: Annotated[int, known_schema_version(1)] = 1
     backend: Literal["sim", "hardware"] = "sim"
     meta: Meta
     geometry: GeometryConfig
@@ -309,9 +333,12 @@ def validate_json_meta(raw: bytes, model: type[M], path: Path, what: str, schema
         data = json.loads(raw)
     except (ValueError, UnicodeDecodeError):
         raise ConfigError(f"{path}: {not_json}") from None
-    if isinstance(data, dict) and data.get("schema_version", schema_version) != schema_version:
-        raise ConfigError(f"{path}: {what} schema {data['schema_version']!r}; this version "
-                          f"reads schema {schema_version}")
+    version = data.get("schema_version", schema_version) if isinstance(data, dict) else None
+    if version is not None and version != schema_version:
+        problem = (schema_version_problem(version, schema_version)
+                   if isinstance(version, int) and not isinstance(version, bool)
+                   else f"must be {schema_version}")
+        raise ConfigError(f"{path}: {what} schema_version {version!r}: {problem}")
     try:
         return model.model_validate(data)
     except ValidationError as exc:

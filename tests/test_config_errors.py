@@ -56,6 +56,12 @@ def edit(path, old, new):
         ('port = "/dev/ttyUSB0"', 'port = ""', r":\d+: servos\.port: String should have"),
         ("# Soft Stewart", "# \udcff Soft Stewart",
          r"platform\.toml: not a text file: byte \d+ is not UTF-8"),
+        # a newer file says so, as a trajectory file does, not only which number is allowed
+        ("schema_version = 1", "schema_version = 9",
+         r"platform\.toml:4: schema_version: this file was written for a newer stewart-cli "
+         r"\(this one reads schema_version 1\); upgrade stewart-cli \(got 9\)"),
+        ("schema_version = 1", "schema_version = 0",
+         r"platform\.toml:4: schema_version: must be 1"),
         ("z_mm = 276.5", "zmm = 276.5",
          r":\d+: home\.zmm: unknown field \(did you mean 'z_mm'\?\)"),
     ],
@@ -150,6 +156,8 @@ def test_config_check_validates_every_calibration_file(calibration_copy):
          r"sim\.toml:\d+: plate\.mass_kg: Input should be a finite number"),
         ("sim.toml", "ticks_per_rev = 4096", "ticks_per_rev = 4096.5",
          r"sim\.toml:\d+: servo\.ticks_per_rev: Input should be a valid integer"),
+        ("camera.toml", "schema_version = 1", "schema_version = 2",
+         r"camera\.toml:4: schema_version: this file was written for a newer stewart-cli"),
     ],
 )
 def test_camera_and_twin_files_refuse_what_a_lens_or_servo_cannot_have(calibration_copy, name,

@@ -177,7 +177,9 @@ def test_random_commands_stay_within_the_limits(config):
 
 @pytest.mark.parametrize(("metadata", "phrase"), [
     (b"{not json", "metadata is not JSON"),
-    (b'{"schema_version": 2}', "dataset schema 2; this version reads schema 1"),
+    (b'{"schema_version": 2}', r"dataset schema_version 2: this file was written for a newer "
+     r"stewart-cli \(this one reads schema_version 1\); upgrade stewart-cli"),
+    (b'{"schema_version": 0}', "dataset schema_version 0: must be 1"),
     (b'{"schema_version": 1, "backend": "sim"}', "metadata calibration_hash: Field required"),
 ])
 def test_bad_metadata_is_refused(tmp_path, dataset, metadata, phrase):

@@ -17,11 +17,12 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import numpy as np
-from pydantic import AfterValidator, Field, ValidationError, field_validator
+from pydantic import AfterValidator, Field, ValidationError
 
 from stewart_cli.config import (
     _TABLE,
     _Model,
+    known_schema_version,
     line_of,
     load_toml_model,
     read_toml_text,
@@ -59,7 +60,7 @@ class SegmentFile(_Model):
 
 
 class TrajectoryFile(_Model):
-    schema_version: int
+    schema_version: Annotated[int, known_schema_version(SCHEMA_VERSION)]
     name: str = Field(min_length=1)
     object: Literal["ball", "puck"]
     units: Literal["mm", "cm", "m"]
@@ -67,16 +68,6 @@ class TrajectoryFile(_Model):
     dwell_s: float = Field(ge=DWELL_MIN_S, le=DWELL_MAX_S,
                            description="s at each waypoint before the next")
     segments: list[SegmentFile] = Field(min_length=1)
-
-    @field_validator("schema_version")
-    @classmethod
-    def _known_version(cls, version: int) -> int:
-        if version > SCHEMA_VERSION:
-            raise ValueError(f"this file was written for a newer stewart-cli (this one reads "
-                             f"schema_version {SCHEMA_VERSION}); upgrade stewart-cli")
-        if version != SCHEMA_VERSION:
-            raise ValueError(f"must be {SCHEMA_VERSION}")
-        return version
 
     def trajectory(self, source: Path | None) -> Trajectory:
         scale = UNITS_TO_M[self.units]

@@ -17,7 +17,7 @@ from typing import Annotated, Literal
 import numpy as np
 from pydantic import ConfigDict, Field, model_validator
 
-from stewart_cli.config import Meta, _Model, load_toml_model
+from stewart_cli.config import Meta, _Model, known_schema_version, load_toml_model
 from stewart_cli.errors import ConfigError
 from stewart_cli.geometry import Pose
 
@@ -104,7 +104,7 @@ class TagPlacement:
 
 
 class CameraConfig(_Finite):
-    schema_version: Literal[1] = 1
+    schema_version: Annotated[int, known_schema_version(1)] = 1
     meta: Meta
     image: ImageConfig
     intrinsics: IntrinsicsConfig
