@@ -45,7 +45,19 @@ def file_hash(path: Path) -> str:
     return sha.hexdigest()[:HASH_DIGITS]
 
 
-def calibration_hash(calibration_dir: Path, config: PlatformConfig) -> str:
+class CalibrationHash(str):
+    """A calibration hash (the string) that remembers the ``camera.toml`` it went without.
+
+    A folder without camera.toml hashes without the tag layout, by design (a platform run
+    without a camera has no measured poses to tie), so every model and dataset made with a
+    camera stops matching. Said as "the tag layout changed", that sends the operator looking
+    for an edit; :func:`calibration_change` says the file is missing instead. A ``str``, so
+    the call sites that store or compare the hash need not change."""
+
+    missing_camera: Path | None = None
+
+
+def calibration_hash(calibration_dir: Path, config: PlatformConfig) -> CalibrationHash:
     """The hash of what gives joint angles and measured poses their meaning (module docstring).
 
     The camera's part is read from ``camera.toml`` when the folder has one (a platform run
@@ -59,11 +71,25 @@ def calibration_hash(calibration_dir: Path, config: PlatformConfig) -> str:
         "servo_directions": servos.directions,
         "zero_offset_ticks": servos.zero_offset_ticks,
     }
-    if (calibration_dir / CAMERA_FILE).exists():
+    camera_file = calibration_dir / CAMERA_FILE
+    if camera_file.exists():
         camera = load_camera_config(calibration_dir)
         parts["tags"] = [tag.model_dump() for tag in camera.tags]
         parts["top_surface_offset_mm"] = camera.plates.top_surface_offset_mm
-    return digest(parts)
+    result = CalibrationHash(digest(parts))
+    if not camera_file.exists():
+        result.missing_camera = camera_file
+    return result
+
+
+def calibration_change(current: str) -> str:
+    """Why a file made for another calibration than ``current`` does not fit it: the end of
+    the mismatch messages of datasets and learned models."""
+    missing = getattr(current, "missing_camera", None)
+    if missing is not None:
+        return (f"{missing} is missing, and the tag layout it holds is part of the calibration; "
+                f"put it back, or run 'stewart init {missing.parent}' to add the default one")
+    return "servo zero, directions or tag layout changed since"
 
 
 def rigid_hash(config: PlatformConfig) -> str:

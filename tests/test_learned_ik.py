@@ -262,6 +262,19 @@ def test_model_of_another_kind_calibration_or_rigid_model_is_refused(tmp_path, c
         "residual"
 
 
+def test_a_missing_camera_file_is_named_rather_than_a_changed_tag_layout(calibration_copy):
+    """Without camera.toml the calibration hash leaves out the tag layout (by design), so the
+    shipped model no longer matches: the message says the file is missing, not that the
+    servo zero, directions or tags changed."""
+    (calibration_copy / "camera.toml").unlink()
+    result = stewart(["--calibration", str(calibration_copy), "--ik", "learned", "move",
+                      "--x", "1"])
+    assert result.code == 2 and result.stderr.count("\n") == 1, result.stderr
+    assert f"{calibration_copy / 'camera.toml'} is missing" in result.stderr
+    assert f"'stewart init {calibration_copy}'" in result.stderr
+    assert "changed since" not in result.stderr
+
+
 def test_model_trained_on_too_few_samples_is_refused(tmp_path):
     model = constant_model(100)
     path = tmp_path / "m.npz"

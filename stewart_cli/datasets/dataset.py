@@ -27,7 +27,7 @@ from pydantic import BaseModel, ConfigDict
 from stewart_cli.config import validate_json_meta
 from stewart_cli.errors import ConfigError
 from stewart_cli.geometry import POSE_FIELDS_MM_DEG
-from stewart_cli.identity import PlatformIdentity, file_hash
+from stewart_cli.identity import PlatformIdentity, calibration_change, file_hash
 
 FORMAT = "stewart-pose-dataset"
 SCHEMA_VERSION = 1
@@ -157,9 +157,8 @@ def read_dataset(path: Path, calibration_hash: str | None = None) -> PoseDataset
     if calibration_hash is not None and meta.calibration_hash != calibration_hash:
         raise ConfigError(
             f"{path}: collected with calibration {meta.calibration_hash}, but the current "
-            f"calibration is {calibration_hash} (servo zero, directions or tag layout "
-            "changed since); collect it again, or pass --calibration with the folder it was "
-            "collected with")
+            f"calibration is {calibration_hash} ({calibration_change(calibration_hash)}); "
+            "collect it again, or pass --calibration with the folder it was collected with")
     missing = [n for n in (*COMMANDED, *MEASURED, *POSE, *POSE_STD, "sample", "source",
                            "pose_count", "payload_kg", "wear_hours", "time_s", "unix_time_s",
                            "calibration_hash") if n not in table.column_names]

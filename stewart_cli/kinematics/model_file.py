@@ -26,6 +26,7 @@ from pydantic import BaseModel, ConfigDict
 
 from stewart_cli.config import validate_json_meta
 from stewart_cli.errors import ConfigError
+from stewart_cli.identity import calibration_change
 from stewart_cli.kinematics.domain import PoseDomain
 from stewart_cli.kinematics.network import MlpWeights
 
@@ -146,8 +147,8 @@ def load_model(path: Path, kind: str | None = None, calibration_hash: str | None
     if calibration_hash is not None and meta.calibration_hash != calibration_hash:
         raise ConfigError(
             f"{path}: trained for calibration {meta.calibration_hash}, but the current "
-            f"calibration is {calibration_hash} (servo zero, directions or tag layout changed "
-            "since); train it again on datasets collected with the current calibration")
+            f"calibration is {calibration_hash} ({calibration_change(calibration_hash)}); train "
+            "it again on datasets collected with the current calibration")
     if meta.kind == "residual" and rigid_hash is not None and meta.rigid_hash != rigid_hash:
         raise ConfigError(
             f"{path}: a residual on rigid model {meta.rigid_hash}, but platform.toml's rigid "
