@@ -239,12 +239,21 @@ def test_truncated_garbage_or_missing_model_files_are_one_line_errors(tmp_path):
     corrupt.write_bytes(bytes(flipped))
     garbage = tmp_path / "garbage.npz"
     garbage.write_text("weights, honestly")
-    for bad, phrase in ((truncated, "corrupt or truncated"), (corrupt, "corrupt"),
-                        (garbage, "corrupt or truncated"), (tmp_path / "no.npz", "not found")):
+    single = tmp_path / "single.npz"  # one .npy array, not an archive
+    with single.open("wb") as handle:
+        np.save(handle, np.zeros(3))
+    invalid = "not a valid learned IK model (corrupt, truncated or not a model file); rebuild it"
+    for bad, phrase in ((truncated, invalid), (corrupt, "corrupt"), (garbage, invalid),
+                        (single, invalid), (tmp_path / "no.npz", "not found"),
+                        (tmp_path, "is a directory; give a learned IK model file (.npz)")):
         with pytest.raises(ConfigError) as info:
             load_model(bad)
         assert str(info.value).startswith(str(bad)) and phrase in str(info.value)
         assert "\n" not in str(info.value)
+        assert "pickle" not in str(info.value)  # numpy's advice to load it unsafely
+    with pytest.raises(ConfigError, match="rebuild it with 'stewart ik train DATASET... "
+                                          "--kind residual'"):
+        load_model(garbage, "residual")
 
 
 def test_model_of_another_kind_calibration_or_rigid_model_is_refused(tmp_path, config):

@@ -139,7 +139,7 @@ def save_model(path: Path, model: LearnedModel) -> None:
 def load_model(path: Path, kind: str | None = None, calibration_hash: str | None = None,
                rigid_hash: str | None = None) -> LearnedModel:
     """Read and validate a model file; each given expectation must hold (module docstring)."""
-    arrays = _read_arrays(path)
+    arrays = _read_arrays(path, kind)
     meta = _meta(path, arrays.pop("metadata", None))
     if kind is not None and meta.kind != kind:
         raise ConfigError(f"{path}: a {meta.kind} model, not a {kind} one (--ik {kind} loads "
@@ -163,17 +163,25 @@ def load_model(path: Path, kind: str | None = None, calibration_hash: str | None
                         _mlp(path, arrays, architecture.forward_hidden, "forward_"))
 
 
-def _read_arrays(path: Path) -> dict[str, np.ndarray]:
+def _read_arrays(path: Path, kind: str | None) -> dict[str, np.ndarray]:
+    train = "stewart ik train DATASET..." + (" --kind residual" if kind == "residual" else "")
+    if path.is_dir():
+        raise ConfigError(f"{path}: is a directory; give a learned IK model file (.npz)")
     if not path.is_file():
-        raise ConfigError(f"{path}: learned IK model not found (train one with 'stewart ik "
-                          "train DATASET...', or use --ik rigid)")
+        raise ConfigError(f"{path}: learned IK model not found (train one with '{train}', or "
+                          "use --ik rigid)")
     try:
-        with np.load(path, allow_pickle=False) as archive:
+        archive = np.load(path, allow_pickle=False)
+        if not isinstance(archive, np.lib.npyio.NpzFile):
+            raise ValueError("a single .npy array, not an .npz archive")
+        with archive:
             return {name: archive[name] for name in archive.files}
-    except (zipfile.BadZipFile, OSError, ValueError, EOFError, KeyError) as exc:
-        reason = " ".join(str(exc).split()) or type(exc).__name__
-        raise ConfigError(f"{path}: corrupt or truncated model file ({reason}); train it again "
-                          "with 'stewart ik train'") from None
+    except (zipfile.BadZipFile, OSError, ValueError, EOFError, KeyError):
+        # numpy's own reason is no help here: for a file that is not an archive it suggests
+        # loading it with allow_pickle, which would run whatever code the file holds
+        raise ConfigError(f"{path}: not a valid learned IK model (corrupt, truncated or not a "
+                          f"model file); rebuild it with '{train}' from pose datasets, or use "
+                          "--ik rigid") from None
 
 
 def _meta(path: Path, raw: np.ndarray | None) -> ModelMeta:
