@@ -290,6 +290,7 @@ def test_bad_payloads_are_usage_errors(tmp_path, payloads, words):
     code, data, err = cli_json(["--runs", str(tmp_path), "load-test", "--payloads", payloads,
                                 "--json"])
     assert code == 2 and words in err and not list(tmp_path.glob("*.rrd"))
+    assert "Invalid value for --payloads: " in err  # names the option, as the others do
 
 
 @pytest.mark.parametrize("command", [["load-test", "--poses", "1"], ["speed-test"]])

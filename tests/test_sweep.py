@@ -314,6 +314,8 @@ def test_bad_options_are_usage_errors_and_nothing_runs(tmp_path, args, words):
     result = stewart(argv)
     assert_contract(result, argv)
     assert result.code == 2 and words in result.stderr
+    if "--freqs" in args:  # the error names the option, as the number options' do
+        assert "Invalid value for --freqs: " in result.stderr
     assert not list(tmp_path.glob("*.rrd"))
 
 

@@ -38,9 +38,10 @@ def register(app: typer.Typer) -> None:
 def _payloads(value: str) -> list[float]:
     """A comma-separated list of payloads in kg, as a usage error if it is not one."""
     payloads: list[float] = []
-    for kg in number_list(value, "payload", "kg", 0.0, MAX_PAYLOAD_KG, "0,1,2,3.5,5"):
+    for kg in number_list(value, "payload", "kg", 0.0, MAX_PAYLOAD_KG, "0,1,2,3.5,5",
+                          "--payloads"):
         if kg in payloads:
-            raise typer.BadParameter(f"{kg:g} kg is given twice")
+            raise typer.BadParameter(f"{kg:g} kg is given twice", param_hint="--payloads")
         payloads.append(kg)
     return payloads
 

@@ -37,22 +37,25 @@ def register(app: typer.Typer) -> None:
 
 
 def _frequencies(value: str) -> tuple[float, float, int]:
-    """LO:HI:N, checked as a usage error."""
+    """LO:HI:N, checked as a usage error naming --freqs."""
+    def bad(problem: str) -> typer.BadParameter:
+        return typer.BadParameter(problem, param_hint="--freqs")
+
     parts = value.split(":")
     try:
         lo, hi, n = float(parts[0]), float(parts[1]), int(parts[2])
         if len(parts) != 3:
             raise ValueError
     except (ValueError, IndexError):
-        raise typer.BadParameter(f"expected LO:HI:N, e.g. 0.1:30:30 (got {value!r})") from None
+        raise bad(f"expected LO:HI:N, e.g. 0.1:30:30 (got {value!r})") from None
     if not (math.isfinite(lo) and math.isfinite(hi) and MIN_HZ <= lo <= hi <= MAX_HZ):
-        raise typer.BadParameter(f"LO and HI must be finite, {MIN_HZ:g} <= LO <= HI <= "
-                                 f"{MAX_HZ:g} Hz (got {value!r})")
+        raise bad(f"LO and HI must be finite, {MIN_HZ:g} <= LO <= HI <= {MAX_HZ:g} Hz "
+                  f"(got {value!r})")
     if not 2 <= n <= MAX_FREQUENCIES:
-        raise typer.BadParameter(f"N must be 2..{MAX_FREQUENCIES}: a Bode curve needs two "
-                                 f"frequencies or more (got {n})")
+        raise bad(f"N must be 2..{MAX_FREQUENCIES}: a Bode curve needs two frequencies or more "
+                  f"(got {n})")
     if n > 1 and lo == hi:
-        raise typer.BadParameter(f"LO and HI are equal: {n} copies of {lo:g} Hz")
+        raise bad(f"LO and HI are equal: {n} copies of {lo:g} Hz")
     return lo, hi, n
 
 

@@ -67,18 +67,21 @@ def number_argument(help: str, low: float, high: float, unit: str, metavar: str,
 
 
 def number_list(value: str, what: str, unit: str, low: float, high: float,
-                example: str) -> list[float]:
+                example: str, option: str | None = None) -> list[float]:
     """A comma-separated list of finite numbers of ``unit`` in [low, high], as a usage error
-    (naming ``what`` each item is, and an ``example``) if it is not one."""
+    (naming ``what`` each item is, and an ``example``) if it is not one. Parsed in the command,
+    not in a callback, so click does not know the option: ``option`` names it in the error."""
     numbers = []
     for item in value.split(","):
         try:
             number = float(item)
         except ValueError:
             raise typer.BadParameter(f"expected {unit} values separated by commas, e.g. "
-                                     f"{example} (got {item.strip()!r})") from None
+                                     f"{example} (got {item.strip()!r})",
+                                     param_hint=option) from None
         if not _within(number, low, high):
             raise typer.BadParameter(f"each {what} must be a finite number of {unit} in "
-                                     f"{_span(low, high)} (got {item.strip()})")
+                                     f"{_span(low, high)} (got {item.strip()})",
+                                     param_hint=option)
         numbers.append(number)
     return numbers
