@@ -42,6 +42,15 @@ def test_script_stops_at_the_first_failing_command(tmp_path):
     assert not list(tmp_path.glob("*.rrd"))  # the move after the failure never ran
 
 
+def test_a_leading_stewart_word_is_dropped_as_pasted_from_the_readme(tmp_path):
+    script = "stewart move --pitch 4 --json\nstewart\nstewart --seed 3 status --json\n"
+    result = stewart_process(["--runs", str(tmp_path), "shell"], cwd=REPO, stdin=script)
+    assert result.code == 2, result.stderr  # the global option is refused as without 'stewart'
+    assert json.loads(result.stdout.splitlines()[0])["status"] == "ok"
+    assert "No such command 'stewart'" not in result.stderr
+    assert "exit and run 'stewart --seed 3 shell'" in result.stderr
+
+
 def test_script_unknown_command_stops_with_usage_error():
     result = stewart_process(["shell"], cwd=REPO, stdin="geometry --json\nfly\n")
     assert result.code == 2 and "No such command" in result.stderr

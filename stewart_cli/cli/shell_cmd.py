@@ -3,7 +3,8 @@
 Interactive on a terminal (prompt-toolkit: history, completion of commands and options, Ctrl-C
 cancels the running command and keeps the shell, Ctrl-D exits). With stdin not a terminal it runs
 the lines as a script: each command is echoed to stderr (stdout stays JSON Lines with --json) and
-the first failing command stops the script with its exit code.
+the first failing command stops the script with its exit code. A line may start with
+``stewart``, as the commands in the README and the help do: the word is dropped.
 
 Global options (``--backend``, ``--seed``, ``--no-record``, ...) belong to the shell's start,
 ``stewart --backend hardware shell``: they hold for every line. Typed on a line they are
@@ -23,6 +24,7 @@ from stewart_cli.cli.context import CliState, state
 HISTORY_FILE = Path.home() / ".stewart_history"
 PROMPT = "stewart> "
 EXIT_WORDS = {"exit", "quit"}
+PROGRAM = "stewart"  # a line's leading program name is dropped: the shell already is stewart
 
 
 def register(app: typer.Typer) -> None:
@@ -46,6 +48,8 @@ def run_line(cli: CliState, line: str) -> int | None:
     except ValueError as exc:
         typer.echo(f"error: cannot parse the line: {exc}", err=True)
         return EXIT_USAGE
+    if args[:1] == [PROGRAM]:
+        args = args[1:]  # a command pasted from the README or a terminal: 'stewart move ...'
     if not args:
         return 0
     if args[0] in EXIT_WORDS:
