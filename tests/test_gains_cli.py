@@ -77,6 +77,14 @@ def test_outside_the_shell_set_needs_save(calibration_copy):
     assert nothing.code == 0 and json.loads(nothing.stdout)["saved"] is False
 
 
+def test_saving_says_what_it_kept_and_stamped(calibration_copy):
+    args = ["--calibration", str(calibration_copy), "gains", "set", "ball.inner.kp", "0.06",
+            "--save", "--yes"]
+    result = stewart(args)
+    assert result.code == 0, result.stderr
+    assert "(comments kept, [meta] stamped)" in " ".join(result.stdout.split())
+
+
 @pytest.mark.parametrize(("args", "message"), [
     (["gains", "set", "ball.inner.kq", "1"], "error: ball.inner.kq: no such gain or limit; "
      "the names are {ball|puck}.{outer|inner}.{kp|"),

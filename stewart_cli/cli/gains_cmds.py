@@ -130,8 +130,9 @@ def _save(cli: CliState, yes: bool, as_json: bool, extra: dict[str, Any]) -> Non
         return
     save_control_config(path, cli.session.control, PRODUCER)
     cli.session.reload_control()
+    # markup off: rich would take "[meta]" (and brackets in a path) for a style tag and drop it
     emit(as_json, {**result, "saved": True}, lambda out: out.print(
-        f"wrote {', '.join(changes)} to {path} (comments kept, [meta] stamped)"))
+        f"wrote {', '.join(changes)} to {path} (comments kept, [meta] stamped)", markup=False))
 
 
 def _path(cli: CliState) -> Path:
