@@ -427,6 +427,11 @@ def load_platform_config(calibration_dir: Path) -> PlatformConfig:
     return load_toml_model(calibration_dir / PLATFORM_FILE, PlatformConfig, "platform calibration")
 
 
+def config_toml(model: BaseModel) -> str:
+    """A loaded file's model as TOML text, in the file's units and layout (``config show``)."""
+    return tomlkit.dumps(model.model_dump(exclude_none=True))
+
+
 def update_toml(path: Path, updates: dict[tuple[str, ...], Any], produced_by: str) -> None:
     """Set values in a TOML file in place, keeping comments, and stamp ``[meta]``.
 

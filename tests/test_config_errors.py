@@ -166,3 +166,17 @@ def test_camera_and_twin_files_refuse_what_a_lens_or_servo_cannot_have(calibrati
     result = stewart(["--calibration", str(calibration_copy), "config", "check"])
     assert result.code == 2 and result.stderr.count("\n") == 1, result.stderr
     assert re.search(expected, result.stderr), result.stderr
+
+
+def test_config_show_prints_toml_that_reads_back_and_json(calibration_copy):
+    import json
+    import tomllib
+
+    args = ["--calibration", str(calibration_copy), "config", "show"]
+    shown = stewart(args)
+    assert shown.code == 0, shown.stderr
+    assert shown.stdout.startswith(f"# {calibration_copy / 'platform.toml'}\n")
+    as_toml = tomllib.loads(shown.stdout)  # not a Python dict's repr, and no line wrapped
+    as_json = json.loads(stewart([*args, "--json"]).stdout)
+    assert as_json.pop("status") == "ok"
+    assert as_toml == as_json == load_platform_config(calibration_copy).model_dump()

@@ -22,17 +22,17 @@ def register(app: typer.Typer) -> None:
 
 
 def show(ctx: typer.Context, json: JsonFlag = False) -> None:
-    """Print the platform calibration (mm and degrees, as in the file)."""
+    """Print the platform calibration as loaded (defaults filled in), as TOML in the file's
+    mm and degrees: what could be pasted back into platform.toml (--json: a JSON object)."""
+    from stewart_cli.config import PLATFORM_FILE, config_toml
+
     config = state(ctx).session.config
-    data = config.model_dump()
-
-    def render(out) -> None:  # noqa: ANN001
-        from rich.pretty import Pretty
-
-        out.print(f"{state(ctx).options.calibration_dir / 'platform.toml'}")
-        out.print(Pretty(data))
-
-    emit(json, data, render)
+    path = state(ctx).options.calibration_dir / PLATFORM_FILE
+    # markup off: rich would take the TOML's [tables] for style tags; soft wrap: a line
+    # broken at the terminal's width would not be TOML
+    emit(json, config.model_dump(),
+         lambda out: out.print(f"# {path}\n{config_toml(config)}", markup=False, end="",
+                               soft_wrap=True))
 
 
 def check(
