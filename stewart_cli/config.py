@@ -33,7 +33,7 @@ from pydantic import (
 )
 
 from stewart_cli.dynamixel.control_table import BAUD_RATES, POSITION_MODE, TICKS_PER_REV
-from stewart_cli.errors import ConfigError
+from stewart_cli.errors import ConfigError, refuse_directory
 from stewart_cli.geometry import Pose
 from stewart_cli.plausible import ANGLE_LIMIT_DEG, POSITION_LIMIT_MM
 
@@ -280,6 +280,7 @@ def load_toml_model(path: Path, model: type[M], what: str = "file",
     ``missing`` is the hint when the file does not exist; ``describe`` turns a validation
     error into the one line (default :func:`describe_validation_error`), for files whose
     layout needs its own locator (arrays of tables)."""
+    refuse_directory(path, f"a {what} (a .toml file)")
     try:
         text = read_toml_text(path)
     except UnicodeDecodeError as exc:

@@ -5,6 +5,8 @@ went wrong, where (file and line, field, servo, joint) and what to do; the CLI p
 traceback and exits non-zero. Anything else escaping is a bug.
 """
 
+from pathlib import Path
+
 
 class StewartError(Exception):
     """Base of all operator-facing errors; ``str(error)`` is the one-line message."""
@@ -66,3 +68,10 @@ class BackendError(StewartError):
     """The backend could not be opened (wrong port, no device, unknown backend name)."""
 
     exit_code = 6
+
+
+def refuse_directory(path: Path, wanted: str) -> None:
+    """ConfigError when ``path``, given as a file, is a directory: said as such, with the kind
+    of file ``wanted`` (e.g. "a .parquet file"), rather than as a missing or unreadable file."""
+    if path.is_dir():
+        raise ConfigError(f"{path}: is a directory; give {wanted}")

@@ -207,3 +207,9 @@ def test_missing_file_and_unknown_type(tmp_path):
     other.write_text(edited({}))
     unknown = stewart(["bode", str(other)])
     assert unknown.code == 2 and "readable: .csv" in unknown.stderr
+    for folder in (tmp_path, tmp_path / "looks_like.rrd"):  # a folder, whatever its name
+        folder.mkdir(exist_ok=True)
+        result = stewart(["bode", str(folder)])
+        assert (result.code, result.stderr) == (2, f"error: {folder}: is a directory; give a "
+                                                "sweep recording (.rrd) or a sweep CSV file "
+                                                "(.csv)\n")

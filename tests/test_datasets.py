@@ -56,7 +56,8 @@ def test_missing_truncated_and_garbage_files_are_one_line_errors(tmp_path, datas
     garbage = tmp_path / "garbage.parquet"
     garbage.write_bytes(b"PAR1 this is not a dataset")
     for bad, phrase in ((tmp_path / "none.parquet", "dataset not found"),
-                        (truncated, "corrupt or truncated"), (garbage, "corrupt or truncated")):
+                        (truncated, "corrupt or truncated"), (garbage, "corrupt or truncated"),
+                        (tmp_path, "is a directory; give a pose dataset (a .parquet file)")):
         with pytest.raises(ConfigError) as info:
             read_dataset(bad)
         message = str(info.value)

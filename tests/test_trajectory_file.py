@@ -143,6 +143,9 @@ def test_not_toml_not_text_and_missing_files(tmp_path):
     with pytest.raises(ConfigError, match=rf"^{tmp_path / 'none.toml'}: trajectory file not "
                        r"found \(check the path; trajectories/ holds the shipped ones\)$"):
         load_trajectory(tmp_path / "none.toml")
+    with pytest.raises(ConfigError, match=rf"^{tmp_path}: is a directory; give a trajectory "
+                       r"file \(a \.toml file\)$"):
+        load_trajectory(tmp_path)
 
 
 def test_a_byte_order_mark_is_read_past_and_an_empty_file_says_so(tmp_path):

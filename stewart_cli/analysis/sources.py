@@ -13,7 +13,7 @@ from pathlib import Path
 from stewart_cli.analysis.sweep import Sweep
 from stewart_cli.analysis.sweep_csv import load_sweep_csv
 from stewart_cli.analysis.sweep_recording import load_sweep_recording
-from stewart_cli.errors import ConfigError
+from stewart_cli.errors import ConfigError, refuse_directory
 
 READERS: dict[str, Callable[[Path], list[Sweep]]] = {
     ".csv": lambda path: [load_sweep_csv(path)],
@@ -23,6 +23,7 @@ READERS: dict[str, Callable[[Path], list[Sweep]]] = {
 
 def read_sweeps(path: Path) -> list[Sweep]:
     """The sweeps in one file; an unknown file type is a one-line :class:`ConfigError`."""
+    refuse_directory(path, "a sweep recording (.rrd) or a sweep CSV file (.csv)")
     reader = READERS.get(path.suffix.lower())
     if reader is None:
         kinds = ", ".join(READERS)

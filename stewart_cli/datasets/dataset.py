@@ -25,7 +25,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict
 
 from stewart_cli.config import validate_json_meta
-from stewart_cli.errors import ConfigError
+from stewart_cli.errors import ConfigError, refuse_directory
 from stewart_cli.geometry import POSE_FIELDS_MM_DEG
 from stewart_cli.identity import PlatformIdentity, calibration_change, file_hash
 
@@ -145,6 +145,7 @@ def read_dataset(path: Path, calibration_hash: str | None = None) -> PoseDataset
     import pyarrow as pa
     import pyarrow.parquet as pq
 
+    refuse_directory(path, "a pose dataset (a .parquet file)")
     if not path.is_file():
         raise ConfigError(f"{path}: dataset not found")
     try:

@@ -25,7 +25,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict
 
 from stewart_cli.config import validate_json_meta
-from stewart_cli.errors import ConfigError
+from stewart_cli.errors import ConfigError, refuse_directory
 from stewart_cli.identity import calibration_change
 from stewart_cli.kinematics.domain import PoseDomain
 from stewart_cli.kinematics.network import MlpWeights
@@ -165,8 +165,7 @@ def load_model(path: Path, kind: str | None = None, calibration_hash: str | None
 
 def _read_arrays(path: Path, kind: str | None) -> dict[str, np.ndarray]:
     train = "stewart ik train DATASET..." + (" --kind residual" if kind == "residual" else "")
-    if path.is_dir():
-        raise ConfigError(f"{path}: is a directory; give a learned IK model file (.npz)")
+    refuse_directory(path, "a learned IK model file (.npz)")
     if not path.is_file():
         raise ConfigError(f"{path}: learned IK model not found (train one with '{train}', or "
                           "use --ik rigid)")
