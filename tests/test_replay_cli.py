@@ -477,3 +477,35 @@ def test_a_loaded_run_replays_on_a_twin_carrying_its_payload(characterisation: d
     # an earlier trial ran first in the recorded process, so the twin's history differs: close,
     # not identical (a single tick is 0.088 deg)
     assert max(execute["joints"]["max_deg"].values()) < 1.0
+
+
+def test_an_estopped_demo_counts_moves_done_of_moves_planned_everywhere(tmp_path):
+    """`runs` read the sequence's total (3/10 moves), `replay` and `report` counted the moves
+    they had (3/3): one function now gives the headline to all three."""
+    from stewart_cli.reports.moves import describe, figures_of
+
+    axes = ("x_mm", "y_mm", "z_mm", "roll_deg", "pitch_deg", "yaw_deg")
+    move = {"target": dict.fromkeys(axes, 0.0), "reached": dict.fromkeys(axes, 0.0),
+            "error": {**dict.fromkeys(axes, 0.1), "x_mm": 2.0}, "failure": None,
+            "duration_s": 0.5}
+    path = tmp_path / "20261215T100000_demo.rrd"
+    meta = {"started_utc": "2026-12-15T10:00:00+00:00", "backend": "sim", "rate_hz": 100.0}
+    with Recorder(path, "demo", meta) as recorder:
+        recorder.begin()
+        for part in range(3):
+            recorder.event(0.5 * part, part, {"event": "part_done", "part": part,
+                                              "result": move})
+        recorder.set_result(stopped_by="estop", stop_reason="operator e-stop", started_s=0.0,
+                            ended_s=1.5,
+                            result={"parts": [move] * 3, "completed": 3, "total": 10})
+    runs = ok(["--runs", str(tmp_path), "runs", "--json"])["runs"]
+    replayed = ok(["--runs", str(tmp_path), "replay", "last", "--json"])
+    assert runs[0]["headline_text"] == describe(replayed["metrics"]["headline"])
+    assert runs[0]["headline_text"].endswith("(3/10 moves)")
+    for shown in (["replay", "last"], ["report", "last", "--out", str(tmp_path / "report")]):
+        result = stewart(["--runs", str(tmp_path), *shown])
+        assert result.code == 0 and "(3/10 moves)" in result.stdout + (
+            (tmp_path / "report" / "report.md").read_text() if shown[0] == "report" else "")
+    # cut short before its result: the moves done, and no made-up total
+    assert describe(figures_of([move] * 3, None)).endswith("(3 moves done; the run was cut "
+                                                           "short)")

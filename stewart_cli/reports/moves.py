@@ -53,9 +53,27 @@ def _worst(moves: Sequence[Mapping[str, Any]], axes: Sequence[str]) -> float | N
     return max(errors) if errors else None
 
 
-def _figures(moves: Sequence[Mapping[str, Any]], total: int | None = None) -> Headline:
+def planned(result: Mapping[str, Any] | None) -> int | None:
+    """Moves the run planned: a demo's sequence total (written even when an e-stop ended it
+    early), 1 for a move or home; None when the run was cut short before its result."""
+    summary = result.get("result") if result else None
+    if not isinstance(summary, dict):
+        return None
+    if "parts" not in summary:
+        return 1
+    total = summary.get("total")
+    return total if isinstance(total, int) else None
+
+
+def figures_of(moves: Sequence[Mapping[str, Any]], result: Mapping[str, Any] | None
+               ) -> Headline | None:
+    """The headline of a run's moves, the one both `stewart runs` (:func:`headline`, from the
+    result alone) and `stewart replay` or `report` (:func:`metrics`) show: moves done of moves
+    planned, and the worst errors of those measured."""
+    if not moves:
+        return None
     measured = [move for move in moves if move.get("error")]
-    return {"moves": len(moves), "total": total if total is not None else len(moves),
+    return {"moves": len(moves), "total": planned(result),
             "measured": len(measured),
             "failed": sum(1 for move in moves if move.get("failure")),
             "max_pos_error_mm": _worst(measured, POSITION),
@@ -63,11 +81,7 @@ def _figures(moves: Sequence[Mapping[str, Any]], total: int | None = None) -> He
 
 
 def headline(meta: Mapping[str, Any], result: Mapping[str, Any] | None) -> Headline | None:
-    moves = moves_of(result)
-    if not moves:
-        return None
-    total = result["result"].get("total") if result and "parts" in result["result"] else None
-    return _figures(moves, total)
+    return figures_of(moves_of(result), result)
 
 
 def describe(figures: Headline) -> str:
@@ -77,7 +91,9 @@ def describe(figures: Headline) -> str:
         worst = "" if figures["moves"] == 1 else "worst "
         text = (f"{worst}pos err {figures['max_pos_error_mm']:.2f} mm, rot err "
                 f"{figures['max_rot_error_deg']:.2f} deg")
-    if figures["total"] != 1:
+    if figures["total"] is None:
+        text += f" ({figures['moves']} moves done; the run was cut short)"
+    elif figures["total"] != 1:
         text += f" ({figures['moves']}/{figures['total']} moves)"
     if figures["failed"]:
         text += f", {figures['failed']} failed"
@@ -86,7 +102,7 @@ def describe(figures: Headline) -> str:
 
 def metrics(recording: Recording) -> dict[str, Any]:
     moves = moves_in(recording)
-    return {"headline": _figures(moves) if moves else None,
+    return {"headline": figures_of(moves, recording.result),
             "moves": [_row(move) for move in moves]}
 
 
