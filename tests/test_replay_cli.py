@@ -509,3 +509,13 @@ def test_an_estopped_demo_counts_moves_done_of_moves_planned_everywhere(tmp_path
     # cut short before its result: the moves done, and no made-up total
     assert describe(figures_of([move] * 3, None)).endswith("(3 moves done; the run was cut "
                                                            "short)")
+
+
+def test_a_result_without_its_start_and_end_replays_without_a_duration(tmp_path):
+    path = tmp_path / "20261215T100000_move.rrd"
+    with Recorder(path, "move", {"started_utc": "2026-12-15T10:00:00+00:00"}) as recorder:
+        recorder.begin()
+        recorder.set_result(stopped_by="error", stop_reason="BackendError: no port")
+    result = stewart(["--runs", str(tmp_path), "replay", "last"])
+    assert result.code == 0, result.stderr
+    assert "stopped by error: BackendError: no port\n" in result.stdout

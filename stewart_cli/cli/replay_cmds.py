@@ -280,7 +280,9 @@ def _render(out: Any, data: dict[str, Any]) -> None:
         out.print("result: none (the run was cut short)")
     else:
         reason = f": {result['stop_reason']}" if result["stop_reason"] else ""
-        out.print(f"stopped by {result['stopped_by']}{reason} after {result['duration_s']:.2f} s")
+        # no duration: the run stopped (an error) before its loop wrote its start
+        after = "" if result["duration_s"] is None else f" after {result['duration_s']:.2f} s"
+        out.print(f"stopped by {result['stopped_by']}{reason}{after}")
     metrics = data["metrics"]
     report = report_for(run["kind"])
     if metrics and metrics.get("headline") and report:
