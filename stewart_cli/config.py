@@ -10,6 +10,7 @@ line and the field, and what is allowed. Updates (calibration commands) go throu
 from __future__ import annotations
 
 import datetime as dt
+import difflib
 import json
 import math
 import re
@@ -22,6 +23,7 @@ from typing import Annotated, Any, Literal, TypeVar
 import numpy as np
 import tomlkit
 from pydantic import (
+    AfterValidator,
     BaseModel,
     ConfigDict,
     Field,
@@ -31,7 +33,7 @@ from pydantic import (
 )
 
 from stewart_cli.dynamixel.control_table import BAUD_RATES, POSITION_MODE, TICKS_PER_REV
-from stewart_cli.errors import ConfigError
+from stewart_cli.errors import ConfigError, refuse_directory
 from stewart_cli.geometry import Pose
 from stewart_cli.plausible import ANGLE_LIMIT_DEG, POSITION_LIMIT_MM
 
@@ -53,6 +55,29 @@ class _Model(BaseModel):
     """
 
     model_config = ConfigDict(extra="forbid", frozen=True, strict=True, allow_inf_nan=False)
+
+
+def schema_version_problem(version: int, current: int) -> str | None:
+    """What is wrong with a file's ``schema_version`` for a reader of ``current`` (None: it
+    reads). A newer file says so and to upgrade, rather than only which number is allowed: the
+    operator's stewart-cli is old, the file is fine."""
+    if version > current:
+        return (f"this file was written for a newer stewart-cli (this one reads schema_version "
+                f"{current}); upgrade stewart-cli")
+    if version != current:
+        return f"must be {current}"
+    return None
+
+
+def known_schema_version(current: int) -> AfterValidator:
+    """The validator of a TOML file's ``schema_version`` field, for
+    ``Annotated[int, known_schema_version(N)]`` (the message is :func:`schema_version_problem`)."""
+    def check(version: int) -> int:
+        if problem := schema_version_problem(version, current):
+            raise ValueError(problem)
+        return version
+
+    return AfterValidator(check)
 
 
 class Meta(_Model):
@@ -200,7 +225,7 @@ class LimitsConfig(_Model):
 class PlatformConfig(_Model):
     """``calibration/platform.toml``."""
 
-    schema_version: Literal[1] = 1
+    schema_version: Annotated[int, known_schema_version(1)] = 1
     backend: Literal["sim", "hardware"] = "sim"
     meta: Meta
     geometry: GeometryConfig
@@ -255,8 +280,9 @@ def load_toml_model(path: Path, model: type[M], what: str = "file",
     ``missing`` is the hint when the file does not exist; ``describe`` turns a validation
     error into the one line (default :func:`describe_validation_error`), for files whose
     layout needs its own locator (arrays of tables)."""
+    refuse_directory(path, f"a {what} (a .toml file)")
     try:
-        text = path.read_text(encoding="utf-8")
+        text = read_toml_text(path)
     except UnicodeDecodeError as exc:
         raise ConfigError(f"{path}: not a text file: byte {exc.start} is not UTF-8 (a TOML file "
                           "is UTF-8 text)") from None
@@ -275,7 +301,20 @@ def load_toml_model(path: Path, model: type[M], what: str = "file",
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+    if not data:
+        try:
+            return model.model_validate(data)  # a file whose every field has a default
+        except ValidationError:
+            comments = " (only comments)" if text.strip() else ""
+            raise ConfigError(f"{path}: the file is empty{comments}, not a {what} "
+                              f"({missing})") from None
     return validate_model(data, model, path, text, describe)
+
+
+def read_toml_text(path: Path) -> str:
+    """A TOML file's text. A leading byte-order mark (what some Windows editors write) is
+    dropped: TOML forbids it, but the operator meant the text after it."""
+    return path.read_text(encoding="utf-8-sig")
 
 
 def validate_model(data: dict[str, Any], model: type[M], path: Path, text: str,
@@ -295,9 +334,12 @@ def validate_json_meta(raw: bytes, model: type[M], path: Path, what: str, schema
         data = json.loads(raw)
     except (ValueError, UnicodeDecodeError):
         raise ConfigError(f"{path}: {not_json}") from None
-    if isinstance(data, dict) and data.get("schema_version", schema_version) != schema_version:
-        raise ConfigError(f"{path}: {what} schema {data['schema_version']!r}; this version "
-                          f"reads schema {schema_version}")
+    version = data.get("schema_version", schema_version) if isinstance(data, dict) else None
+    if version is not None and version != schema_version:
+        problem = (schema_version_problem(version, schema_version)
+                   if isinstance(version, int) and not isinstance(version, bool)
+                   else f"must be {schema_version}")
+        raise ConfigError(f"{path}: {what} schema_version {version!r}: {problem}")
     try:
         return model.model_validate(data)
     except ValidationError as exc:
@@ -307,13 +349,34 @@ def validate_json_meta(raw: bytes, model: type[M], path: Path, what: str, schema
 
 
 def describe_validation_error(exc: ValidationError, path: Path, text: str) -> str:
-    """The first validation error as ``file:line: field: problem (got value)``."""
-    err = exc.errors()[0]
+    """The reported validation error as ``file:line: field: problem (got value)``."""
+    err = reported_error(exc)
     loc = tuple(err["loc"])
     field = ".".join(str(p) for p in loc)
     line = line_of(text, loc)
     where = f"{path}:{line}" if line else str(path)
     return f"{where}: {field + ': ' if field else ''}{validation_problem(err)}"
+
+
+def reported_error(exc: ValidationError) -> Any:
+    """The one error of ``exc`` the operator sees: the first, unless a key of the same table is
+    unknown. A misspelt required key (``nme`` for ``name``) gives both "missing" and "unknown",
+    and the unknown key is what the operator typed and must fix; it then carries
+    ``did_you_mean``, the closest missing key of its table, for :func:`validation_problem`."""
+    errors = exc.errors()
+    first = errors[0]
+    table = tuple(first["loc"][:-1])
+    unknown = [e for e in errors if e["type"] == "extra_forbidden"
+               and tuple(e["loc"][:-1]) == table]
+    if first["type"] != "missing" or not unknown:
+        return first
+    missing = [str(e["loc"][-1]) for e in errors
+               if e["type"] == "missing" and tuple(e["loc"][:-1]) == table]
+    for err in unknown:
+        close = difflib.get_close_matches(str(err["loc"][-1]), missing, n=1)
+        if close:
+            return {**err, "did_you_mean": close[0]}
+    return unknown[0]
 
 
 def validation_problem(err: Any) -> str:
@@ -323,7 +386,9 @@ def validation_problem(err: Any) -> str:
     if err["type"] == "missing":
         message = "required field is missing"
     elif err["type"] == "extra_forbidden":
-        message = "unknown field (check the spelling)"
+        hint = (f"did you mean {err['did_you_mean']!r}?" if err.get("did_you_mean")
+                else "check the spelling")
+        message = f"unknown field ({hint})"
     got = err.get("input")
     shown = err["type"] not in ("missing", "model_type") and _short(got)
     return message + (f" (got {got!r})" if shown else "")
@@ -363,6 +428,11 @@ def load_platform_config(calibration_dir: Path) -> PlatformConfig:
     return load_toml_model(calibration_dir / PLATFORM_FILE, PlatformConfig, "platform calibration")
 
 
+def config_toml(model: BaseModel) -> str:
+    """A loaded file's model as TOML text, in the file's units and layout (``config show``)."""
+    return tomlkit.dumps(model.model_dump(exclude_none=True))
+
+
 def update_toml(path: Path, updates: dict[tuple[str, ...], Any], produced_by: str) -> None:
     """Set values in a TOML file in place, keeping comments, and stamp ``[meta]``.
 
@@ -370,7 +440,7 @@ def update_toml(path: Path, updates: dict[tuple[str, ...], Any], produced_by: st
     The file is written to a temporary sibling and renamed, so an interrupted write never leaves
     a half-written calibration behind.
     """
-    document = tomlkit.parse(path.read_text(encoding="utf-8"))
+    document = tomlkit.parse(read_toml_text(path))
     for keys, value in {**updates, ("meta", "created"): today(),
                         ("meta", "produced_by"): produced_by}.items():
         table: Any = document

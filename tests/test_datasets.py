@@ -56,7 +56,8 @@ def test_missing_truncated_and_garbage_files_are_one_line_errors(tmp_path, datas
     garbage = tmp_path / "garbage.parquet"
     garbage.write_bytes(b"PAR1 this is not a dataset")
     for bad, phrase in ((tmp_path / "none.parquet", "dataset not found"),
-                        (truncated, "corrupt or truncated"), (garbage, "corrupt or truncated")):
+                        (truncated, "corrupt or truncated"), (garbage, "corrupt or truncated"),
+                        (tmp_path, "is a directory; give a pose dataset (a .parquet file)")):
         with pytest.raises(ConfigError) as info:
             read_dataset(bad)
         message = str(info.value)
@@ -177,7 +178,9 @@ def test_random_commands_stay_within_the_limits(config):
 
 @pytest.mark.parametrize(("metadata", "phrase"), [
     (b"{not json", "metadata is not JSON"),
-    (b'{"schema_version": 2}', "dataset schema 2; this version reads schema 1"),
+    (b'{"schema_version": 2}', r"dataset schema_version 2: this file was written for a newer "
+     r"stewart-cli \(this one reads schema_version 1\); upgrade stewart-cli"),
+    (b'{"schema_version": 0}', "dataset schema_version 0: must be 1"),
     (b'{"schema_version": 1, "backend": "sim"}', "metadata calibration_hash: Field required"),
 ])
 def test_bad_metadata_is_refused(tmp_path, dataset, metadata, phrase):

@@ -239,12 +239,21 @@ def test_truncated_garbage_or_missing_model_files_are_one_line_errors(tmp_path):
     corrupt.write_bytes(bytes(flipped))
     garbage = tmp_path / "garbage.npz"
     garbage.write_text("weights, honestly")
-    for bad, phrase in ((truncated, "corrupt or truncated"), (corrupt, "corrupt"),
-                        (garbage, "corrupt or truncated"), (tmp_path / "no.npz", "not found")):
+    single = tmp_path / "single.npz"  # one .npy array, not an archive
+    with single.open("wb") as handle:
+        np.save(handle, np.zeros(3))
+    invalid = "not a valid learned IK model (corrupt, truncated or not a model file); rebuild it"
+    for bad, phrase in ((truncated, invalid), (corrupt, "corrupt"), (garbage, invalid),
+                        (single, invalid), (tmp_path / "no.npz", "not found"),
+                        (tmp_path, "is a directory; give a learned IK model file (.npz)")):
         with pytest.raises(ConfigError) as info:
             load_model(bad)
         assert str(info.value).startswith(str(bad)) and phrase in str(info.value)
         assert "\n" not in str(info.value)
+        assert "pickle" not in str(info.value)  # numpy's advice to load it unsafely
+    with pytest.raises(ConfigError, match="rebuild it with 'stewart ik train DATASET... "
+                                          "--kind residual'"):
+        load_model(garbage, "residual")
 
 
 def test_model_of_another_kind_calibration_or_rigid_model_is_refused(tmp_path, config):
@@ -260,6 +269,19 @@ def test_model_of_another_kind_calibration_or_rigid_model_is_refused(tmp_path, c
         load_model(path, "residual", shipped_hash(), "ffffffffffffffff")
     assert load_model(path, "residual", shipped_hash(), rigid_hash(config)).meta.kind == \
         "residual"
+
+
+def test_a_missing_camera_file_is_named_rather_than_a_changed_tag_layout(calibration_copy):
+    """Without camera.toml the calibration hash leaves out the tag layout (by design), so the
+    shipped model no longer matches: the message says the file is missing, not that the
+    servo zero, directions or tags changed."""
+    (calibration_copy / "camera.toml").unlink()
+    result = stewart(["--calibration", str(calibration_copy), "--ik", "learned", "move",
+                      "--x", "1"])
+    assert result.code == 2 and result.stderr.count("\n") == 1, result.stderr
+    assert f"{calibration_copy / 'camera.toml'} is missing" in result.stderr
+    assert f"'stewart init {calibration_copy}'" in result.stderr
+    assert "changed since" not in result.stderr
 
 
 def test_model_trained_on_too_few_samples_is_refused(tmp_path):

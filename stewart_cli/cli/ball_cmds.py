@@ -32,6 +32,7 @@ from stewart_cli.cli.motion_cmds import recorder_for
 from stewart_cli.cli.progress import progress_bar
 from stewart_cli.cli.units import number_list, number_option, number_pair_option
 from stewart_cli.errors import ImageFileError
+from stewart_cli.plausible import DWELL_MAX_S, DWELL_MIN_S
 
 if TYPE_CHECKING:
     from stewart_cli.control.gains import ControlConfig, ObjectControl
@@ -105,7 +106,7 @@ def trace(
                                          help="Trials per segment (paper: 5).")] = 1,
     object_: ObjectFlag = None,
     dwell: Annotated[Optional[float], number_option(  # noqa: UP045
-        "--dwell", low=0.1, high=600.0, unit="s",
+        "--dwell", low=DWELL_MIN_S, high=DWELL_MAX_S, unit="s",
         help="Time at each waypoint (with --advance reached: at most). Default: the file's "
              "(paper: 8 s).")] = None,
     advance: Annotated[str, typer.Option(
