@@ -173,23 +173,17 @@ def test_a_payload_the_twin_cannot_hold_is_refused_before_anything_moves(tmp_pat
 
 
 class FakeTwin:
-    """payload_kg and a clock whose advance buckles above 3 kg, like SimPlatform's."""
+    """payload_kg and a rest_fault that buckles above 3 kg, like SimPlatform's."""
 
     def __init__(self):
         self.payload_kg = 0.5
-        self.clock = self
-        self.t = 0.0
 
-    def now(self):
-        return self.t
-
-    def sleep_until(self, t):
-        self.t = t
-        if self.payload_kg > 3.0:
-            raise PlatformFault("strut 2 (40 N) buckled", fault="buckled")
+    def rest_fault(self, payload_kg):
+        return (PlatformFault("strut 2 (40 N) buckled", fault="buckled") if payload_kg > 3.0
+                else None)
 
 
-def test_the_twin_check_names_the_payload_and_restores_the_twins():
+def test_the_twin_check_names_the_payload_and_leaves_the_twins():
     twin = FakeTwin()
     change = TwinPayload(twin)
     change.check([0.0, 2.0])
@@ -197,6 +191,31 @@ def test_the_twin_check_names_the_payload_and_restores_the_twins():
     with pytest.raises(PlatformFault, match="cannot hold a 3.5 kg payload at rest: strut 2"):
         change.check([0.0, 2.0, 3.5, 5.0])
     assert twin.payload_kg == 0.5
+
+
+def test_asking_the_twin_about_a_payload_changes_nothing(config):
+    """The check before a load or speed test is a question, not an experiment: the unloaded
+    trial after it is the one a twin that was never asked runs (same pose, same time, same
+    strut memory), so the baseline does not depend on the payloads asked about."""
+    with SimPlatform(config, seed=0) as asked, SimPlatform(config, seed=0) as fresh:
+        TwinPayload(asked).check([0.0, 2.0, 3.5])
+        assert asked.clock.now() == fresh.clock.now()
+        for sim in (asked, fresh):
+            sim.enable_torque()
+            sim.command_joints(np.radians([150.0, 120.0, 150.0, 120.0, 150.0, 120.0]))
+            sim.clock.sleep_until(2.0)
+        assert asked.true_pose.as_array() == pytest.approx(fresh.true_pose.as_array(), abs=0.0)
+        assert asked.observe().plate_pose.as_array() == pytest.approx(
+            fresh.observe().plate_pose.as_array(), abs=0.0)
+
+
+def test_the_twin_check_sees_a_payload_the_struts_cannot_hold(weak_calibration):
+    with SimPlatform(load_platform_config(weak_calibration),
+                     load_sim_config(weak_calibration / "sim.toml")) as sim:
+        assert sim.rest_fault(2.0) is None
+        fault = sim.rest_fault(5.0)
+        assert fault is not None and fault.fault == "buckled" and "buckled" in str(fault)
+        assert sim.payload_kg == 0.0
 
 
 def test_buckles_during_raster_visits_are_counted_and_the_scan_goes_on(config, kinematics,

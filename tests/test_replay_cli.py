@@ -475,8 +475,23 @@ def test_a_loaded_run_replays_on_a_twin_carrying_its_payload(characterisation: d
     assert execute["payload_kg"] == 2.0
     assert read_recording(execute["recording"]).meta["payload_kg"] == 2.0
     # an earlier trial ran first in the recorded process, so the twin's history differs: close,
-    # not identical (a single tick is 0.088 deg)
+    # not identical (a single tick is 0.088 deg), and the replay says why
     assert max(execute["joints"]["max_deg"].values()) < 1.0
+    assert execute["note"].startswith("trial 2 of 2: the recorded twin had run the trials")
+
+
+def test_the_first_trial_of_a_load_test_replays_exactly(characterisation: dict,
+                                                        tmp_path: Path) -> None:
+    """The check before the trials asks the twin's statics, so the unloaded trial ran on the
+    twin a fresh one with its seed is: its replay reproduces it to a servo tick."""
+    unloaded = next(t for t in characterisation["printed"]["load_test"]["payloads"]
+                    if t["payload_kg"] == 0.0)
+    execute = ok(["--runs", str(tmp_path), "replay", unloaded["recording"], "--execute",
+                  "--json"])["execute"]
+    assert execute["note"] is None and not execute["approach"]
+    assert max(execute["joints"]["max_deg"].values()) <= SERVO_TICK_DEG
+    # the plate too: a check that ran the twin under each payload left it 0.45-0.58 mm away
+    assert max(v for k, v in execute["pose"]["max"].items() if k.endswith("_mm")) < 0.2
 
 
 def test_an_estopped_demo_counts_moves_done_of_moves_planned_everywhere(tmp_path):

@@ -126,7 +126,8 @@ def _run(cli: CliState, order: list[float], raster: Any, hold_s: float, yes: boo
         with progress_bar(what, total, as_json) as update:
             return run_load_test(
                 session.platform, session.kinematics, order, change,
-                lambda kg: recorder_for(cli, what.replace(" ", "_"), payload_kg=kg), raster,
+                lambda kg: recorder_for(cli, what.replace(" ", "_"), payload_kg=kg,
+                                        trial=order.index(kg), trials=len(order)), raster,
                 hold_s, lambda done, _, label: update(completed=done, description=label))
     finally:
         if twin is not None:

@@ -208,7 +208,13 @@ def _view(recording: Recording) -> dict[str, Any]:
 def _execute(ctx: typer.Context, cli: CliState, recording: Recording, backend: str,
              speed: float) -> dict[str, Any]:
     from stewart_cli.cli.motion_cmds import recorder_for
-    from stewart_cli.replay.execute import load_twin, plan, recorded_payload, replay
+    from stewart_cli.replay.execute import (
+        history_note,
+        load_twin,
+        plan,
+        recorded_payload,
+        replay,
+    )
 
     session, own = _replay_session(ctx, cli, recording, backend)
     payload = recorded_payload(recording)
@@ -225,6 +231,7 @@ def _execute(ctx: typer.Context, cli: CliState, recording: Recording, backend: s
             session.close()
     return {"backend": session.backend_name, "seed": session.options.seed,
             "wear_hours": session.options.wear_hours, "payload_kg": payload,
+            "note": history_note(recording) if session.backend_name == "sim" else None,
             "calibration": str(session.options.calibration_dir), "approach": approached,
             "recording": str(recorder.path) if recorder else None,
             **(result.summary() if result else {})}
@@ -314,6 +321,8 @@ def _render_execute(out: Any, execute: dict[str, Any]) -> None:
               f"{execute['backend']} backend (seed {execute['seed']}) at speed "
               f"{execute['speed']:g}" + (", after a move to the recorded start"
                                          if execute["approach"] else ""))
+    if execute.get("note"):
+        out.print(f"[yellow]{execute['note']}[/]")
     if execute["payload_kg"] is not None:
         out.print(f"the run had {execute['payload_kg']:g} kg on the plate: "
                   + ("so had the twin" if execute["backend"] == "sim"

@@ -42,7 +42,7 @@ SAG_SETTLE_S = 2.0  # at home before the pose is read (the last 0.2 s are averag
 # Home is approached from this far above in every trial: the struts' hysteresis then has the
 # same recent history whatever the trial before did, so the sag is the payload's alone.
 APPROACH_DZ_M = 0.010
-TWIN_CHECK_S = 1.0  # the twin at rest under each payload before the test, to see it holds
+TWIN_SETTLE_S = 1.0  # the twin at rest once the test's payload is off: a fault shows now
 PROGRESS_EVERY_S = 1.0  # platform seconds between progress reports
 
 ChangePayload = Callable[[float], None]  # put this payload (kg) on the plate
@@ -152,25 +152,20 @@ class TwinPayload:
         self.sim.payload_kg = payload_kg
 
     def check(self, payloads: list[float]) -> None:
-        """Before anything is commanded: the twin at rest under each payload in turn. One it
-        cannot hold (a strut buckles) is a PlatformFault naming it; the payload is restored."""
-        try:
-            for payload in payloads:
-                self.sim.payload_kg = payload
-                try:
-                    self.sim.clock.sleep_until(self.sim.clock.now() + TWIN_CHECK_S)
-                except PlatformFault as fault:
-                    raise PlatformFault(
-                        f"the twin cannot hold a {payload:g} kg payload at rest: {fault}; "
-                        "nothing was commanded; test lighter payloads", fault.servo_id,
-                        fault.fault) from None
-        finally:
-            self.restore()
+        """Before anything is commanded: could the twin stand at rest under each payload? One
+        it cannot hold (a strut buckles, the plate tips) is a PlatformFault naming it. Asked of
+        the statics, so the question leaves the twin as it was: the unloaded trial after it
+        starts where it would have without it (and a replay of it reproduces it)."""
+        for payload in payloads:
+            if (fault := self.sim.rest_fault(payload)) is not None:
+                raise PlatformFault(f"the twin cannot hold a {payload:g} kg payload at rest: "
+                                    f"{fault}; nothing was commanded; test lighter payloads",
+                                    fault.servo_id, fault.fault)
 
     def restore(self) -> None:
         self.sim.payload_kg = self.original_kg
         with contextlib.suppress(PlatformFault):  # standing again: the fault was reported
-            self.sim.clock.sleep_until(self.sim.clock.now() + TWIN_CHECK_S)
+            self.sim.clock.sleep_until(self.sim.clock.now() + TWIN_SETTLE_S)
 
 
 def with_unloaded_first(payloads: list[float]) -> list[float]:

@@ -251,13 +251,25 @@ def recorded_payload(recording: Recording) -> float | None:
     return float(payload) if isinstance(payload, int | float) and payload >= 0 else None
 
 
-def load_twin(platform: Platform, payload_kg: float) -> None:
-    """Put the recorded payload on the twin and let it settle, as the load test does before
-    it commands anything (PlatformFault if the twin cannot hold it)."""
-    from stewart_cli.experiments.load import TWIN_CHECK_S, TwinPayload
+def history_note(recording: Recording) -> str | None:
+    """Why a replay on a fresh twin cannot reproduce this run exactly, if it cannot: a load or
+    speed test's later trials ran on a twin that had run the trials before them (its struts'
+    memory and its servos' heat), which a fresh twin with the same seed has not."""
+    trial, trials = recording.meta.get("trial"), recording.meta.get("trials")
+    if not isinstance(trial, int) or not isinstance(trials, int) or trial == 0:
+        return None
+    return (f"trial {trial + 1} of {trials}: the recorded twin had run the trials before it "
+            "and this fresh one has not, so expect differences beyond a servo tick")
 
-    TwinPayload(platform)(payload_kg)  # type: ignore[arg-type] - the twin-only payload
-    platform.clock.sleep_until(platform.clock.now() + TWIN_CHECK_S)
+
+def load_twin(platform: Platform, payload_kg: float) -> None:
+    """Put the recorded payload on the twin the way the load test does before its trial's
+    first command: checked at rest (PlatformFault if the twin cannot hold it), then on."""
+    from stewart_cli.experiments.load import TwinPayload
+
+    twin = TwinPayload(platform)  # type: ignore[arg-type] - the twin-only payload
+    twin.check([payload_kg])
+    twin(payload_kg)
 
 
 def needs_approach(plan: Plan, present: np.ndarray, config: PlatformConfig) -> bool:

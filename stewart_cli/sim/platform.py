@@ -36,7 +36,7 @@ from stewart_cli.sim.fast_observation import FastObservation
 from stewart_cli.sim.linear import MAX_CHUNK
 from stewart_cli.sim.observation import ObservationModel, Truth
 from stewart_cli.sim.params import SimConfig
-from stewart_cli.sim.plant import Plant, PlateDynamics, Trajectory
+from stewart_cli.sim.plant import Plant, PlateDynamics, Trajectory, equilibrium
 from stewart_cli.sim.servo import ServoBank
 
 VELOCITY_UNIT = 0.229 * 2.0 * math.pi / 60.0  # rad/s per Present Velocity unit (0.229 rpm)
@@ -169,6 +169,32 @@ class SimPlatform(Platform):
     def true_pose(self) -> Pose:
         """Ground truth, for tests and benchmarks (the real platform has no such thing)."""
         return Pose.from_array(self._dynamics.pose)
+
+    def rest_fault(self, payload_kg: float) -> PlatformFault | None:
+        """The fault the twin would have standing at rest under ``payload_kg`` where it stands
+        now (None if it holds it): the statics at the present joints and strut memory, so
+        asking changes nothing (no time passes, no hysteresis is cycled, no noise is drawn) and
+        a run after the question is the run it would have been without it."""
+        with self._lock:
+            saved = self.plant.payload_kg
+            self.plant.payload_kg = float(payload_kg)
+            try:
+                now = self._dynamics
+                rest = equilibrium(self._servos.angles[None, :], self.plant,
+                                   initial=now.pose[None, :],
+                                   hysteresis_offset=(now.hysteresis - now.strain)[None, :])
+            finally:
+                self.plant.payload_kg = saved
+        if rest.buckled[0].any():
+            return PlatformFault(", ".join(
+                f"strut {i + 1} ({-rest.tension[0, i]:.0f} N)"
+                for i in np.flatnonzero(rest.buckled[0])) + " buckled", fault="buckled")
+        if not rest.converged[0]:
+            return PlatformFault("the plate finds no equilibrium", fault="no equilibrium")
+        if not rest.stable[0]:
+            return PlatformFault("the plate tips over (its equilibrium is unstable)",
+                                 fault="unstable")
+        return None
 
     def set_servo_torque(self, index: int, enabled: bool) -> None:
         """Torque of one servo (the emulated Dynamixel bus writes Torque Enable per id)."""
