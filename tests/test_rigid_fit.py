@@ -15,8 +15,11 @@ from stewart_cli.datasets.synthetic import StaticTwin
 from stewart_cli.experiments.protocols import drive
 from stewart_cli.experiments.rigid_calibration import (
     ANCHOR_STEPS,
+    HOME_CHECKS,
+    HOME_SOURCE,
     calibration_targets,
     rigid_calibration,
+    visit_count,
 )
 from stewart_cli.kinematics.fit import fit_strut_map, measured_lengths
 from stewart_cli.kinematics.rigid import RigidKinematics
@@ -144,3 +147,29 @@ def test_anchoring_at_home_removes_the_home_error_a_line_leaves(config: Platform
     assert anchored.fit.mm_per_deg == line.fit.mm_per_deg
     assert np.abs(np.subtract(anchored.fit.length_at_zero_mm, line.fit.length_at_zero_mm)
                   ).max() < 5.0
+
+
+def test_home_is_reached_from_the_last_move_and_checked_after_several(config: PlatformConfig):
+    """The calibration's home visits come straight from the pose before them, as `stewart home`
+    does after a move, not from the neutral of the calibration being replaced (the old home
+    joints, 50 degrees away on the shipped folder: from there the struts' memory put the plate
+    1.9 mm from where operators then found it); and it reports home as reached after
+    HOME_CHECKS different targets, not only after its own anchoring visit."""
+    twin = StaticTwin(config, load_sim_config(CALIBRATION / "sim.toml"))
+    visits: list = []
+
+    def measure(visit):
+        visits.append(visit)
+        return twin.measure(visit)
+
+    targets = calibration_targets(RigidKinematics(config).home, 20)
+    result = drive(rigid_calibration(config, targets, rounds=1), measure)
+    homes = [v for v in visits if v.source == HOME_SOURCE]
+    assert homes and not any(v.from_neutral for v in homes)
+    assert len(result.home_checks) == HOME_CHECKS
+    checks = visits[-2 * HOME_CHECKS:]
+    assert [v.source for v in checks] == ["home check", HOME_SOURCE] * HOME_CHECKS
+    assert len(visits) <= visit_count(1, 20)
+    after_mm, after_deg = result.home_after_moves_mm_deg()
+    assert result.summary()["home_after_moves_mm"] == after_mm
+    assert after_mm >= 0.0 and after_deg >= 0.0

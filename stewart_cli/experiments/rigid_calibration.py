@@ -56,6 +56,10 @@ ANCHOR_STEPS = 8  # home visits that anchor the map at most (each a Newton step 
 ANCHOR_TOLERANCE = np.array([1e-4, 1e-4, 1e-4, math.radians(0.02), math.radians(0.02),
                              math.radians(0.02)])
 HOME_SOURCE = "home"
+# After anchoring, home is reached this many more times, each straight after a different target:
+# the struts' memory moves the plate there by tenths of a millimetre and of a degree, so the
+# anchored visit alone would promise more than `stewart home` gives after a move.
+HOME_CHECKS = 4
 
 
 @dataclass(frozen=True)
@@ -68,16 +72,20 @@ class RigidCalibration:
     fit: RigidFit
     anchor_errors: tuple[np.ndarray, ...]  # (6,) SI each
     home_error: np.ndarray | None
+    home_checks: tuple[np.ndarray, ...] = ()  # (6,) SI: home errors straight after targets
 
     def home_error_mm_deg(self) -> tuple[float, float] | None:
         """Largest position (mm) and rotation (deg) component of the home error."""
-        if self.home_error is None:
-            return None
-        shown = np.abs(self.home_error) * TO_DISPLAY
-        return float(shown[:3].max()), float(shown[3:].max())
+        return _worst(() if self.home_error is None else (self.home_error,))
+
+    def home_after_moves_mm_deg(self) -> tuple[float, float] | None:
+        """Largest position (mm) and rotation (deg) component of the home errors reached
+        straight after a move (None: no check seen)."""
+        return _worst(self.home_checks)
 
     def summary(self) -> dict[str, Any]:
         home = self.home_error_mm_deg()
+        after = self.home_after_moves_mm_deg()
         return {"rounds": [{"length_at_zero_mm": list(f.length_at_zero_mm),
                             "mm_per_deg": list(f.mm_per_deg), "samples": f.samples,
                             "residual_rms_mm": list(f.residual_rms_mm)} for f in self.rounds],
@@ -86,7 +94,17 @@ class RigidCalibration:
                 "home_error": None if self.home_error is None
                 else Pose.from_array(self.home_error).to_mm_deg(),
                 "home_error_mm": None if home is None else home[0],
-                "home_error_deg": None if home is None else home[1]}
+                "home_error_deg": None if home is None else home[1],
+                "home_after_moves": [Pose.from_array(e).to_mm_deg() for e in self.home_checks],
+                "home_after_moves_mm": None if after is None else after[0],
+                "home_after_moves_deg": None if after is None else after[1]}
+
+
+def _worst(errors: tuple[np.ndarray, ...]) -> tuple[float, float] | None:
+    if not errors:
+        return None
+    shown = np.abs(np.array(errors)) * TO_DISPLAY
+    return float(shown[:, :3].max()), float(shown[:, 3:].max())
 
 
 def calibration_targets(home: Pose, count: int = TARGETS, seed: int = 0) -> np.ndarray:
@@ -127,21 +145,33 @@ def rigid_calibration(config: PlatformConfig, targets: np.ndarray, rounds: int =
     anchored, home_errors = fits[-1], []
     while True:
         kinematics = RigidKinematics(config)
-        home = yield Visit(kinematics.ik(kinematics.home).joints, HOME_SOURCE)
+        home_joints = kinematics.ik(kinematics.home).joints
+        # Straight from the last pose, not from neutral (the home joints of the calibration
+        # being replaced, far from the new ones): home is reached as `stewart home` reaches
+        # it after a move, so the struts' memory is the one operators will see there.
+        home = yield Visit(home_joints, HOME_SOURCE, from_neutral=False)
         if home.pose is None:
             return RigidCalibration(tuple(fits), anchored, tuple(home_errors), None)
         error = home.pose - kinematics.home.as_array()
         if len(home_errors) == anchor_steps or (np.abs(error) <= ANCHOR_TOLERANCE).all():
-            return RigidCalibration(tuple(fits), anchored, tuple(home_errors), error)
+            break
         home_errors.append(error)
         anchored = anchored.anchored(config, home.commanded, home.pose)
         config = anchored.apply(config)
+    checks = []
+    solution = kinematics.ik_batch(np.atleast_2d(targets))
+    for command in solution.joints[solution.ok][:HOME_CHECKS]:
+        yield Visit(command, "home check", from_neutral=False)
+        seen = yield Visit(home_joints, HOME_SOURCE, from_neutral=False)
+        if seen.pose is not None:
+            checks.append(seen.pose - kinematics.home.as_array())
+    return RigidCalibration(tuple(fits), anchored, tuple(home_errors), error, tuple(checks))
 
 
 def visit_count(rounds: int, targets: int) -> int:
     """Visits the protocol makes at most: each target each round, then the home visits (it
-    stops anchoring early once the home is within tolerance)."""
-    return rounds * targets + ANCHOR_STEPS + 1
+    stops anchoring early once the home is within tolerance), then the home checks."""
+    return rounds * targets + ANCHOR_STEPS + 1 + 2 * HOME_CHECKS
 
 
 def calibrate_rigid(platform: Platform, targets: np.ndarray, rounds: int = ROUNDS,
