@@ -1,21 +1,23 @@
 """`stewart scan` and `stewart collect` on the twin: what they measure is the twin's pose, the
 files are complete, an interrupted collection resumes without repeating or losing samples."""
 
+import dataclasses
 import json
+import shlex
 
 import numpy as np
 import pytest
 
 from stewart_cli.analysis.workspace import workspace_bounds
 from stewart_cli.config import load_platform_config
-from stewart_cli.datasets.dataset import DatasetMeta, now_iso, read_dataset
+from stewart_cli.datasets.dataset import DatasetMeta, now_iso, read_dataset, write_dataset
 from stewart_cli.experiments.collect import collect, raster_plan
 from stewart_cli.experiments.visits import VisitTiming
 from stewart_cli.identity import platform_identity
 from stewart_cli.sim.params import load_sim_config
 from stewart_cli.sim.platform import SimPlatform
 
-from clirun import stewart
+from clirun import assert_contract, stewart
 from conftest import CALIBRATION
 from learned_data import shipped_hash, twin_reached
 
@@ -98,7 +100,11 @@ def test_resuming_with_other_options_or_another_calibration_is_refused(tmp_path,
                     str(out)]).code == 0
     other_seed = stewart(["--no-record", "scan", "--seed", "2", "--hold", "1", "--resume",
                           str(out)])
-    assert other_seed.code == 2 and "seed 0, not this raster one with seed 2" in other_seed.stderr
+    assert other_seed.code == 2 and other_seed.stderr.startswith(
+        "error: Invalid value for --resume: --seed 2 differs from scan.parquet's seed 0; resume "
+        "with --seed 0")
+    other_kind = stewart(["--no-record", "collect", "--resume", str(out)])
+    assert other_kind.code == 2 and "a raster dataset, not a random one" in other_kind.stderr
     toml = calibration_copy / "platform.toml"
     toml.write_text(toml.read_text().replace("zero_offset_ticks = [512,",
                                              "zero_offset_ticks = [500,"))
@@ -107,6 +113,8 @@ def test_resuming_with_other_options_or_another_calibration_is_refused(tmp_path,
     assert other.code == 2 and "collected with calibration" in other.stderr
     twin = stewart(["--seed", "9", "--no-record", "scan", "--hold", "1", "--resume", str(out)])
     assert twin.code == 2 and "this session drives the twin (seed 9" in twin.stderr
+    for refused in (other_seed, other_kind, other, twin):  # every resume refusal names --resume
+        assert refused.stderr.startswith("error: Invalid value for --resume: ")
     assert len(read_dataset(out)) == 2  # nothing was added by the refused runs
 
 
@@ -158,3 +166,135 @@ def test_a_buckle_during_a_collection_is_a_sample_not_the_end(tmp_path, config):
     dataset = read_dataset(tmp_path / "c.parquet")
     assert dataset.sample.tolist() == [0, 1, 2]
     assert np.isfinite(dataset.pose).all()
+
+
+def resume_hint(result):
+    """The command line a collection prints to continue its dataset, as arguments."""
+    line = next(line for line in result.stderr.splitlines() if line.startswith("dataset: "))
+    hint = line.split("(if interrupted: ", 1)[1].rstrip(")")
+    assert hint.startswith("stewart ")
+    return shlex.split(hint)[1:]
+
+
+def test_a_resume_takes_the_files_settings_and_refuses_others(tmp_path):
+    """The printed hint continues the dataset as it is; an option that would change what a
+    sample means is refused naming the file's value; a larger --limit extends the plan, its
+    samples taken with the file's hold, payload and wear."""
+    out = tmp_path / "h.parquet"
+    first = stewart(["--no-record", "--wear-hours", "100", "scan", "--limit", "2", "--hold", "1",
+                     "--payload-kg", "1", "--out", str(out), "--json"])
+    assert first.code == 0, first.stderr
+    hint = resume_hint(first)
+    assert hint == ["--no-record", "--wear-hours", "100", "scan", "--resume", str(out),
+                    "--limit", "2"]
+    again = stewart([*hint, "--json"])
+    assert again.code == 0 and one_json(again)["new_samples"] == 0, again.stderr
+    for option, message in (
+            (["--hold", "3"], "--hold 3 differs from h.parquet's hold_s 1; resume with --hold 1"),
+            (["--payload-kg", "0"], "--payload-kg 0 differs from h.parquet's payload_kg 1; "
+             "resume with --payload-kg 1"),
+            (["--limit", "1"], "--limit 1 is fewer than the 2 samples h.parquet holds")):
+        refused = stewart(["--no-record", "scan", *option, "--resume", str(out)])
+        assert refused.code == 2 and f"--resume: {message}" in refused.stderr, refused.stderr
+        assert_contract(refused, option)
+    worn = stewart(["--no-record", "--wear-hours", "3", "scan", "--resume", str(out)])
+    assert worn.code == 2 and "the global --wear-hours 3 differs from h.parquet's wear_hours " \
+        "100; resume with --wear-hours 100" in worn.stderr
+    assert len(read_dataset(out)) == 2  # nothing was added by the refused runs
+    extended = stewart(["--no-record", "scan", "--limit", "3", "--resume", str(out), "--json"])
+    assert extended.code == 0 and one_json(extended)["new_samples"] == 1, extended.stderr
+    dataset = read_dataset(out)
+    assert dataset.sample.tolist() == [0, 1, 2]
+    np.testing.assert_array_equal(dataset.payload_kg, 1.0)
+    np.testing.assert_array_equal(dataset.wear_hours, 100.0)
+    assert dataset.meta.hold_s == 1.0
+    assert dataset.meta.details == {"kind": "raster", "seed": 0, "planned": 3, "payload_kg": 1.0,
+                                    "wear_hours": 100.0}
+    assert resume_hint(extended) == ["--no-record", "scan", "--resume", str(out), "--limit", "3"]
+
+
+def test_collect_resumes_with_its_settings_and_a_larger_random_extends_the_draw(tmp_path):
+    out = tmp_path / "r.parquet"
+    first = stewart(["--no-record", "collect", "--random", "2", "--seed", "5", "--hold", "0.5",
+                     "--out", str(out)])
+    assert first.code == 0, first.stderr
+    assert resume_hint(first) == ["--no-record", "collect", "--resume", str(out), "--random", "2"]
+    refused = stewart(["--no-record", "collect", "--hold", "3", "--resume", str(out)])
+    assert refused.code == 2 and "--hold 3 differs from r.parquet's hold_s 0.5" in refused.stderr
+    extended = stewart(["--no-record", "collect", "--random", "3", "--resume", str(out),
+                        "--json"])
+    assert extended.code == 0 and one_json(extended)["new_samples"] == 1, extended.stderr
+    dataset = read_dataset(out)
+    expected = np.random.default_rng(5).uniform(0, np.radians(270), (3, 6))
+    np.testing.assert_allclose(dataset.commanded, expected, atol=1e-12)
+    assert dataset.meta.details["planned"] == 3 and dataset.meta.hold_s == 0.5
+    missing = stewart(["--no-record", "collect", "--hold", "1"])
+    assert missing.code == 2 and "--random" in missing.stderr
+
+
+def test_an_existing_out_is_refused_before_anything_moves(tmp_path):
+    """A new collection never replaces a dataset silently: it says what the file holds and
+    how to continue or replace it; --force replaces it."""
+    out = tmp_path / "x.parquet"
+    assert stewart(["--no-record", "scan", "--limit", "2", "--hold", "1", "--out",
+                    str(out)]).code == 0
+    runs = tmp_path / "runs"
+    for args in (["scan", "--limit", "1"], ["collect", "--random", "1"]):
+        refused = stewart(["--runs", str(runs), *args, "--hold", "1", "--out", str(out)])
+        assert refused.code == 2 and refused.stderr == (
+            f"error: Invalid value for --out: {out} exists (2 samples); pass --resume {out} to "
+            f"continue it, or --force to replace it (try 'stewart {args[0]} --help')\n")
+        assert not runs.exists()  # nothing ran, nothing was recorded
+    assert len(read_dataset(out)) == 2
+    garbage = tmp_path / "notes.parquet"
+    garbage.write_text("not a dataset")
+    refused = stewart(["--no-record", "scan", "--limit", "1", "--out", str(garbage)])
+    assert refused.code == 2 and "exists and is not a readable pose dataset" in refused.stderr
+    assert garbage.read_text() == "not a dataset"
+    both = stewart(["--no-record", "scan", "--force", "--resume", str(out)])
+    assert both.code == 2 and "--force" in both.stderr
+    replaced = stewart(["--no-record", "scan", "--limit", "1", "--hold", "1", "--out", str(out),
+                        "--force"])
+    assert replaced.code == 0, replaced.stderr
+    assert len(read_dataset(out)) == 1
+
+
+def test_a_resume_that_adds_nothing_counts_the_files_goal_misses(tmp_path, config):
+    """The summary is the dataset's: the goal misses of every sample in the file, beside this
+    run's."""
+    out = tmp_path / "m.parquet"
+    assert stewart(["--no-record", "scan", "--limit", "2", "--hold", "1", "--out",
+                    str(out)]).code == 0
+    dataset = read_dataset(out)
+    measured = dataset.commanded.copy()
+    measured[:, 0] += 2 * config.goal_tolerance  # both samples held joint 1 off its goal
+    write_dataset(out, dataclasses.replace(dataset, measured=measured))
+    result = stewart(["--no-record", "scan", "--resume", str(out), "--json"])
+    data = one_json(result)
+    assert result.code == 0 and data["new_samples"] == 0, result.stderr
+    assert data["goal_misses"] == 2 and data["new_goal_misses"] == 0
+    assert data["worst_miss_deg"] == pytest.approx(np.degrees(2 * config.goal_tolerance),
+                                                   abs=1e-3)
+
+
+def test_a_file_that_already_mixes_payloads_is_not_resumed(tmp_path):
+    out = tmp_path / "mixed.parquet"
+    assert stewart(["--no-record", "scan", "--limit", "2", "--hold", "1", "--out",
+                    str(out)]).code == 0
+    dataset = read_dataset(out)
+    write_dataset(out, dataclasses.replace(dataset, payload_kg=np.array([0.0, 1.0])))
+    result = stewart(["--no-record", "scan", "--resume", str(out), "--limit", "3"])
+    assert result.code == 2 and "its samples mix payload_kg 0, 1" in result.stderr
+    assert len(read_dataset(out)) == 2
+
+
+def test_carrying_restores_the_twins_payload_and_wear(config):
+    """`stewart shell` keeps its twin: a collection's payload and wear are its own."""
+    from stewart_cli.experiments.collect import carrying
+
+    sim_config = load_sim_config(CALIBRATION / "sim.toml")
+    with SimPlatform(config, sim_config, seed=0) as sim:
+        before = sim.payload_kg, sim.wear_hours
+        with carrying(sim, 2.0, 50.0) as (payload, wear):
+            assert (payload, wear) == (sim.payload_kg, sim.wear_hours) == (2.0, 50.0)
+        assert (sim.payload_kg, sim.wear_hours) == before

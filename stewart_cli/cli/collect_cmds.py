@@ -4,33 +4,47 @@ point clouds."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any, Optional
 
 import typer
 
-from stewart_cli.cli.context import JsonFlag, emit, state, table
+from stewart_cli.cli.context import INVOCATION, Invocation, JsonFlag, emit, state, table
 from stewart_cli.cli.motion_cmds import recorder_for
 from stewart_cli.cli.progress import progress_bar
 from stewart_cli.cli.units import SEED_MAX, number_option
+from stewart_cli.errors import ConfigError
 
 if TYPE_CHECKING:
     from stewart_cli.cli.context import CliState
-    from stewart_cli.experiments.collect import CollectionPlan, CollectionResult
+    from stewart_cli.datasets.dataset import PoseDataset
+    from stewart_cli.experiments.collect import (
+        CollectionOptions,
+        CollectionPlan,
+        CollectionResult,
+    )
+    from stewart_cli.identity import PlatformIdentity
 
-HOLD = Annotated[float, number_option(
+HOLD = Annotated[Optional[float], number_option(  # noqa: UP045 - typer needs Optional on 3.11
     "--hold", low=0.5, high=600.0, unit="s",
     help="How long each command is held before its sample is taken (the camera is averaged "
-    "over the last 0.5 s of it).")]
-RESUME = Annotated[Optional[Path], typer.Option(  # noqa: UP045 - typer needs Optional on 3.11
-    metavar="PARQUET", help="Continue an interrupted collection: its dataset file (the same "
-    "options); only the samples it lacks are visited.")]
+    "over the last 0.5 s of it). Default: 3; with --resume, the dataset's.")]
+RESUME = Annotated[Optional[Path], typer.Option(  # noqa: UP045
+    metavar="PARQUET", help="Continue a dataset in place, visiting only the samples it lacks. "
+    "Every option left out (--seed, the plan's size, --hold, --payload-kg, the global "
+    "--wear-hours) is the dataset's; one given must equal it, except the size: a larger one "
+    "extends the plan.")]
 OUT = Annotated[Optional[Path], typer.Option(  # noqa: UP045
-    metavar="PARQUET", help="Dataset file. Default: <runs>/<UTC time>_<kind>.parquet.")]
+    metavar="PARQUET", help="Dataset file; an existing one is refused (continue it with "
+    "--resume, or replace it with --force). Default: <runs>/<UTC time>_<kind>.parquet.")]
+FORCE = Annotated[bool, typer.Option(
+    "--force", help="Replace an existing --out dataset (its samples are lost).")]
 PAYLOAD = Annotated[Optional[float], number_option(  # noqa: UP045
     "--payload-kg", low=0.0, high=10.0, unit="kg",
     help="Payload on the plate, recorded with every sample (the twin carries it). Default: the "
-    "twin's own; 0 on hardware.")]
+    "twin's own, 0 on hardware; with --resume, the dataset's.")]
+SEED_HELP = "Default: 0; with --resume, the dataset's."
 
 
 def register(app: typer.Typer) -> None:
@@ -40,20 +54,25 @@ def register(app: typer.Typer) -> None:
 
 def scan(
     ctx: typer.Context,
-    hold: HOLD = 3.0,
+    hold: HOLD = None,
     limit: Annotated[Optional[int], number_option(  # noqa: UP045
         "--limit", low=1, high=4096,
-        help="Only the first N combinations of the shuffled raster (a quick look).")] = None,
-    seed: Annotated[int, number_option("--seed", low=0, high=SEED_MAX,
-                                       help="Seed of the raster's shuffled order.")] = 0,
+        help="Only the first N combinations of the shuffled raster (a quick look). Default: "
+        "all 4096; with --resume, the dataset's planned (a larger N extends it).")] = None,
+    seed: Annotated[Optional[int], number_option(  # noqa: UP045
+        "--seed", low=0, high=SEED_MAX,
+        help=f"Seed of the raster's shuffled order. {SEED_HELP}")] = None,
     resume: RESUME = None,
     out: OUT = None,
+    force: FORCE = False,
     payload_kg: PAYLOAD = None,
     json: JsonFlag = False,
 ) -> None:
     """The paper's workspace scan: every combination of 0, 90, 180 and 270 deg over the six
     joints (4096), shuffled, each held, sampled and followed by a return to neutral. Writes the
-    dataset, the workspace tables (bounds; correlation between axes) and the point clouds."""
+    dataset, the workspace tables (bounds; correlation between axes) and the point clouds.
+    Interrupted, it continues with `stewart scan --resume PARQUET` (the dataset's own settings;
+    the command is printed when it starts); a larger --limit extends a limited scan."""
     from stewart_cli.analysis.workspace import (
         axis_correlation,
         plot_point_clouds,
@@ -62,9 +81,9 @@ def scan(
     from stewart_cli.experiments.collect import raster_plan
 
     cli = state(ctx)
-    result = _collect(cli, raster_plan(cli.session.config, seed, limit), hold, resume, out,
-                      payload_kg, "stewart scan", f"stewart scan --seed {seed}",
-                      json)
+    result = _collect(cli, "raster", lambda o: raster_plan(cli.session.config, o.seed or 0,
+                                                           o.size),
+                      _given(cli, seed, limit, hold, payload_kg), resume, out, force, json)
     dataset = result.dataset
     poses = dataset.pose[dataset.seen]
     bounds = workspace_bounds(poses) if len(poses) else None
@@ -96,88 +115,160 @@ def scan(
 
 def collect(
     ctx: typer.Context,
-    random: Annotated[int, number_option(
+    random: Annotated[Optional[int], number_option(  # noqa: UP045
         "--random", low=1, high=1_000_000,
-        help="Number of random joint combinations, uniform over the calibrated range.")],
-    seed: Annotated[int, number_option("--seed", low=0, high=SEED_MAX,
-                                       help="Seed of the random commands.")] = 0,
-    hold: HOLD = 3.0,
+        help="Number of random joint combinations, uniform over the calibrated range. "
+        "Required for a new dataset; with --resume, the dataset's planned (a larger N extends "
+        "it).")] = None,
+    seed: Annotated[Optional[int], number_option(  # noqa: UP045
+        "--seed", low=0, high=SEED_MAX, help=f"Seed of the random commands. {SEED_HELP}")
+    ] = None,
+    hold: HOLD = None,
     resume: RESUME = None,
     out: OUT = None,
+    force: FORCE = False,
     payload_kg: PAYLOAD = None,
     json: JsonFlag = False,
 ) -> None:
     """Random samples of the control space (the paper's 5904 beside the raster): each random
-    joint combination held, sampled and followed by a return to neutral."""
+    joint combination held, sampled and followed by a return to neutral. Interrupted, it
+    continues with `stewart collect --resume PARQUET` (the dataset's own settings)."""
     from stewart_cli.experiments.collect import random_plan
 
+    if random is None and resume is None:
+        raise typer.BadParameter("is required: the number of random samples (or --resume to "
+                                 "continue a dataset)", param_hint="--random")
     cli = state(ctx)
-    result = _collect(cli, random_plan(cli.session.config, random, seed), hold, resume, out,
-                      payload_kg, "stewart collect",
-                      f"stewart collect --random {random} --seed {seed}", json)
+
+    def plan(options: CollectionOptions) -> CollectionPlan:
+        assert options.size is not None  # given, or the resumed file's planned
+        return random_plan(cli.session.config, options.size, options.seed or 0)
+
+    result = _collect(cli, "random", plan, _given(cli, seed, random, hold, payload_kg), resume,
+                      out, force, json)
     emit(json, _summary(result), lambda out: _render_summary(out, result))
 
 
-def _collect(cli: CliState, plan: CollectionPlan, hold: float, resume: Path | None,
-             out: Path | None, payload_kg: float | None, producer: str, again: str,
+def _given(cli: CliState, seed: int | None, size: int | None, hold: float | None,
+           payload_kg: float | None) -> CollectionOptions:
+    """The collection options the command line gave (None: left out), the global
+    --wear-hours included."""
+    from stewart_cli.experiments.collect import CollectionOptions
+
+    return CollectionOptions(seed, size, hold, payload_kg, cli.options.wear_hours)
+
+
+def _collect(cli: CliState, kind: str, make_plan: Callable[[CollectionOptions], CollectionPlan],
+             given: CollectionOptions, resume: Path | None, out: Path | None, force: bool,
              as_json: bool) -> CollectionResult:
-    """Check everything, then run the collection with a progress bar."""
-    from stewart_cli.datasets.dataset import DatasetMeta, now_iso, read_dataset
-    from stewart_cli.experiments.collect import collect, resume_check
+    """Check everything (a resume against its file, a new --out against what is there), then
+    run the collection with a progress bar."""
+    from stewart_cli.experiments.collect import COMMANDS, carrying, collect, dataset_meta
+    from stewart_cli.experiments.raster import HOLD_S
     from stewart_cli.experiments.visits import VisitTiming
     from stewart_cli.identity import calibration_hash, platform_identity
-    from stewart_cli.recording import new_run_path
 
+    if resume is not None and force:
+        raise typer.BadParameter("replaces a dataset, --resume continues one: give one of them",
+                                 param_hint="--force")
+    if resume is not None and out is not None and out != resume:
+        raise typer.BadParameter(f"a resume writes to its own file ({resume}): leave --out out",
+                                 param_hint="--out")
     session = cli.session
     folder = cli.options.calibration_dir
     digest = calibration_hash(folder, session.config)
     identity = platform_identity(session.backend_name, folder, session.options.seed)
-    timing = VisitTiming(hold_s=hold)
-    earlier = None
     if resume is not None:
-        earlier = read_dataset(resume, digest)
-        resume_check(plan, earlier, resume)
-        if earlier.meta.platform != identity:
-            raise typer.BadParameter(f"{resume}: collected on {earlier.meta.platform.describe()}"
-                                     f", this session drives {identity.describe()}",
-                                     param_hint="--resume")
         path = resume
-        meta = earlier.meta
+        earlier, options, plan = _resumed(kind, make_plan, given, resume, digest, identity)
     else:
-        path = out or new_run_path(plan.kind if plan.kind == "random" else "scan",
-                                   cli.runs_dir).with_suffix(".parquet")
-        meta = DatasetMeta(calibration_hash=digest, backend=identity.backend, seed=identity.seed,
-                           twin_hash=identity.twin_hash, created=now_iso(), produced_by=producer,
-                           hold_s=hold, settle_window_s=timing.window_s, details=plan.details)
+        earlier, options, plan = None, given, make_plan(given)
+        path = _new_dataset_path(cli, kind, out, force)
+    timing = VisitTiming(hold_s=HOLD_S if options.hold_s is None else options.hold_s)
     platform = session.platform
-    payload, wear = _platform_state(platform, payload_kg)
-    typer.echo(f"dataset: {path} (if interrupted: {again} --resume {path})", err=True)
-    done = 0 if earlier is None else len(earlier)
-    with recorder_for(cli, "scan" if plan.kind == "raster" else "collect",
-                      dataset=str(path.absolute())) as recorder, \
-            progress_bar(f"{plan.kind} samples", len(plan.samples), as_json) as update:
-        update(completed=done)
-        return collect(platform, plan, path, meta, timing, earlier, payload, wear, recorder,
-                       lambda count, total: update(completed=count))
+    typer.echo(f"dataset: {path} (if interrupted: {_resume_hint(plan, path)})", err=True)
+    with carrying(platform, options.payload_kg, options.wear_hours) as (payload, wear):
+        meta = dataset_meta(plan, timing, payload, wear, None if earlier is None else earlier.meta,
+                            calibration_hash=digest, backend=identity.backend,
+                            seed=identity.seed, twin_hash=identity.twin_hash,
+                            produced_by=COMMANDS[kind])
+        twin_wear = {"wear_hours": wear} if session.backend_name == "sim" else {}
+        with recorder_for(cli, "scan" if kind == "raster" else "collect",
+                          dataset=str(path.absolute()), **twin_wear) as recorder, \
+                progress_bar(f"{kind} samples", len(plan.samples), as_json) as update:
+            update(completed=0 if earlier is None else len(earlier))
+            return collect(platform, plan, path, meta, timing, earlier, payload, wear, recorder,
+                           lambda count, total: update(completed=count))
 
 
-def _platform_state(platform: Any, payload_kg: float | None) -> tuple[float, float]:
-    """The payload and wear to record: the twin's own (its payload set from --payload-kg when
-    given, its wear from the global --wear-hours), or on hardware --payload-kg (0 when not
-    given) and no wear (real struts' hours are not tracked)."""
-    if hasattr(platform, "payload_kg") and hasattr(platform, "wear_hours"):  # the twin
-        if payload_kg is not None:
-            platform.payload_kg = payload_kg
-        return platform.payload_kg, platform.wear_hours
-    return payload_kg or 0.0, 0.0
+def _resumed(kind: str, make_plan: Callable[[CollectionOptions], CollectionPlan],
+             given: CollectionOptions, path: Path, digest: str, identity: PlatformIdentity
+             ) -> tuple[PoseDataset, CollectionOptions, CollectionPlan]:
+    """The dataset being resumed, the options it continues with (its own where none were
+    given) and its plan; any mismatch is a usage error naming --resume."""
+    from stewart_cli.datasets.dataset import read_dataset
+    from stewart_cli.experiments.collect import check_plan, resumed_options
+
+    try:
+        earlier = read_dataset(path, digest)
+        options = resumed_options(kind, given, earlier, path)
+        plan = make_plan(options)
+        check_plan(plan, earlier, path)
+    except ConfigError as exc:
+        raise typer.BadParameter(str(exc), param_hint="--resume") from None
+    theirs = earlier.meta.platform
+    if theirs != identity:
+        seed = (f"; resume with the global --seed {theirs.seed}"
+                if theirs.seed is not None and theirs.seed != identity.seed else "")
+        raise typer.BadParameter(f"{path}: collected on {theirs.describe()}, this session drives "
+                                 f"{identity.describe()}{seed}", param_hint="--resume")
+    return earlier, options, plan
+
+
+def _new_dataset_path(cli: CliState, kind: str, out: Path | None, force: bool) -> Path:
+    """Where a new dataset goes: --out (refused when it exists, unless --force), or a new file
+    in the runs folder."""
+    from stewart_cli.experiments.collect import refuse_existing
+    from stewart_cli.recording import new_run_path
+
+    path = out or new_run_path("random" if kind == "random" else "scan",
+                               cli.runs_dir).with_suffix(".parquet")
+    if not force:
+        try:
+            refuse_existing(path)
+        except ConfigError as exc:
+            raise typer.BadParameter(str(exc), param_hint="--out") from None
+    return path
+
+
+def _resume_hint(plan: CollectionPlan, path: Path) -> str:
+    """The command line that continues ``path``: the global options this one was given (the
+    platform, calibration, wear), then the command with ``--resume PATH`` and the plan's size
+    (so it holds even before the file's metadata has it); the dataset supplies the rest."""
+    import shlex
+
+    from stewart_cli.cli.shell_cmd import leading_global_options
+    from stewart_cli.experiments.collect import COMMANDS, SIZE_OPTIONS
+    from stewart_cli.experiments.raster import RASTER_SIZE
+
+    size = len(plan.samples)
+    words = [COMMANDS[plan.kind].split()[-1], "--resume", shlex.quote(str(path)),
+             *([] if plan.kind == "raster" and size == RASTER_SIZE
+               else [SIZE_OPTIONS[plan.kind], str(size)])]
+    invocation = INVOCATION.get(Invocation())
+    if invocation.in_shell:  # the shell's global options hold for every line
+        return " ".join(words)
+    return " ".join(["stewart", *leading_global_options(list(invocation.argv)), *words])
 
 
 def _summary(result: CollectionResult) -> dict[str, Any]:
+    """The JSON summary: the whole file's counts (resumed samples included), and what this
+    run added."""
     dataset = result.dataset
-    visits = result.visits
     return {"status": "ok", "dataset": str(result.path), "samples": len(dataset),
             "seen": int(dataset.seen.sum()), "new_samples": result.new_samples,
-            "goal_misses": visits.goal_misses, "worst_miss_deg": round(visits.worst_miss_deg, 3),
+            "goal_misses": result.goal_misses, "worst_miss_deg": round(result.worst_miss_deg, 3),
+            "new_goal_misses": result.visits.goal_misses,
             "calibration_hash": dataset.meta.calibration_hash}
 
 
@@ -185,7 +276,7 @@ def _render_summary(out: Any, result: CollectionResult) -> None:
     dataset = result.dataset
     out.print(f"{len(dataset)} samples ({result.new_samples} new, {int(dataset.seen.sum())} with "
               f"a pose) in {result.path}")
-    if result.visits.goal_misses:
-        out.print(f"[yellow]{result.visits.goal_misses} samples held a joint beyond the goal "
-                  f"tolerance (worst {result.visits.worst_miss_deg:.1f} deg): the dataset keeps "
-                  "the measured joints[/]")
+    if result.goal_misses:
+        out.print(f"[yellow]{result.goal_misses} samples of the file ({result.visits.goal_misses}"
+                  f" of this run's) held a joint beyond the goal tolerance (worst "
+                  f"{result.worst_miss_deg:.1f} deg): the dataset keeps the measured joints[/]")
