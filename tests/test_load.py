@@ -3,6 +3,7 @@ and the runner's tolerance of the faults an experiment expects."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import re
@@ -17,7 +18,7 @@ from stewart_cli.control.runner import run
 from stewart_cli.control.sequence import Sequence
 from stewart_cli.datasets.sampling import RASTER_DEG, raster_joints
 from stewart_cli.errors import ConfigError, PlatformFault
-from stewart_cli.experiments.load import TwinPayload
+from stewart_cli.experiments.load import TwinPayload, run_load_test
 from stewart_cli.experiments.raster import RasterScan, wilson_interval
 from stewart_cli.experiments.speed import SpeedParts
 from stewart_cli.recording import Recorder, read_recording
@@ -141,15 +142,16 @@ def test_load_test_reports_sag_speed_and_the_usable_share_per_payload(tmp_path, 
     unloaded, loaded = data["payloads"]
     assert (unloaded["payload_kg"], loaded["payload_kg"]) == (0.0, 5.0)  # reference first
     assert unloaded["sag_mm"] == 0.0
-    # the sag against the twin's own statics at the home joints (hysteresis moves the
-    # measured one by up to a millimetre)
+    # the sag against the twin's own statics at the home joints loaded from rest: read after
+    # the speed moves, the struts' memory of them adds about a millimetre
     sim = SimPlatform(config, load_sim_config(CALIBRATION / "sim.toml"))
     home = kinematics.ik(kinematics.home).joints[None]
     static_z = []
     for payload in (0.0, 5.0):
         sim.plant.payload_kg = payload
         static_z.append(equilibrium(home, sim.plant).poses[0, 2])
-    assert loaded["sag_mm"] == pytest.approx((static_z[0] - static_z[1]) * 1e3, abs=1.0)
+    static_sag = (static_z[0] - static_z[1]) * 1e3
+    assert static_sag < loaded["sag_mm"] < static_sag + 1.5
     for trial in (unloaded, loaded):
         assert trial["visited"] == trial["planned"] == 3
         verdicts = trial["verdicts"]
@@ -161,6 +163,21 @@ def test_load_test_reports_sag_speed_and_the_usable_share_per_payload(tmp_path, 
         assert trial["top_speed_m_s"] > 0.03
         assert read_recording(trial["recording"]).meta["payload_kg"] == trial["payload_kg"]
     assert data["raster_poses"] == 3 and data["hold_s"] == 1.0
+
+
+def test_the_sag_does_not_depend_on_the_raster_before_it(config, kinematics):
+    """The loaded trial's sag is read after the speed moves, which are the same in every trial,
+    not straight after the unloaded trial's raster: read first, it was 1.15 / 0.94 / 0.44 mm
+    after 1 / 4 / 16 raster poses (the struts' memory of them)."""
+    sags = []
+    for poses in (1, 4):
+        with SimPlatform(config, load_sim_config(CALIBRATION / "sim.toml")) as sim:
+            sim.enable_torque()
+            result = run_load_test(sim, kinematics, [2.0], TwinPayload(sim),
+                                   lambda payload: contextlib.nullcontext(None),
+                                   raster_joints(config)[:poses], hold_s=1.0)
+        sags.append(result.trials[1].sag_mm)
+    assert sags[0] == pytest.approx(sags[1], abs=0.1)
 
 
 def test_a_payload_the_twin_cannot_hold_is_refused_before_anything_moves(tmp_path,

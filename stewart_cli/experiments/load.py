@@ -73,7 +73,11 @@ def trial_units(raster: np.ndarray | None) -> int:
 
 
 class PayloadTrial:
-    """One payload's run: home, speed moves, raster visits (if any), home."""
+    """One payload's run: speed moves, home (from above: the sag), raster visits (if any),
+    home. The speed moves come first because they are the same in every trial and wash out
+    the struts' memory of what came before: measured after them, the 2 kg sag is 1.34-1.39 mm
+    whatever the raster before it (after 1, 4 or 16 poses of the unloaded trial's raster; read
+    first it was 1.15, 0.94 or 0.44 mm)."""
 
     def __init__(self, payload_kg: float, kinematics: Kinematics,
                  raster: np.ndarray | None = None, hold_s: float = HOLD_S,
@@ -87,7 +91,7 @@ class PayloadTrial:
         self.scan = None if raster is None else RasterScan(raster, home_joints, hold_s)
         self._home = Move(home_joints, home, settle_s=SAG_SETTLE_S)
         speed_parts = self.speed.controllers()
-        parts: list[Controller] = [Move(above_joints, above), self._home, *speed_parts]
+        parts: list[Controller] = [*speed_parts, Move(above_joints, above), self._home]
         if self.scan is not None:
             parts.append(self.scan)
         parts.append(Move(home_joints, kinematics.home))
