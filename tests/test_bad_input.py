@@ -7,6 +7,7 @@ import json
 import math
 import re
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -194,17 +195,51 @@ def test_a_plausible_fit_shows_before_and_after_and_needs_a_terminal_or_yes(cali
                                                                             monkeypatch):
     path = calibration_copy / "camera.toml"
     before = path.read_text()
+    fits: list[str] = []
+    fit = fake_fit(910.0, 0.3)
     monkeypatch.setattr("stewart_cli.perception.calibration.calibrate_intrinsics",
-                        fake_fit(910.0, 0.3))
+                        lambda *a: fits.append("fit") or fit(*a))
     args = ["--calibration", str(calibration_copy), "calibrate", "camera", "a.png"]
     no_terminal = run_checked(args)
     assert no_terminal.code == 2 and "run it on a terminal to confirm, or pass --yes" in \
         no_terminal.stderr
-    assert "previous" in no_terminal.stdout and "910" in no_terminal.stdout  # before/after
+    assert fits == [] and no_terminal.stdout == ""  # refused before fitting anything
+    assert path.read_text() == before
+    terminal = SimpleNamespace(stdin=SimpleNamespace(isatty=lambda: True))
+    monkeypatch.setattr("stewart_cli.cli.confirm.sys", terminal)  # fit, show, then ask
+    monkeypatch.setattr("typer.confirm", lambda *a, **k: False)
+    declined = run_checked([*args, "--json"])
+    assert fits == ["fit"] and json.loads(declined.stdout)["status"] == "declined"
     assert path.read_text() == before
     written = run_checked([*args, "--yes", "--json"])
     data = json.loads(written.stdout)
     assert data["previous"]["fx_px"] == 900.0 and data["fx_px"] == 910.0 and data["written"]
+
+
+@pytest.mark.parametrize("command", [["camera", "missing.png"], ["extrinsics", "missing.png"]])
+def test_camera_calibration_without_a_terminal_or_yes_refuses_before_reading(calibration_copy,
+                                                                             command):
+    args = ["--calibration", str(calibration_copy), "calibrate", *command]
+    refused = run_checked(args)
+    assert refused.code == 2 and "camera.toml: run it on a terminal" in refused.stderr
+
+
+def test_calibrate_rigid_without_a_terminal_or_yes_refuses_before_it_moves(calibration_copy,
+                                                                           tmp_path,
+                                                                           monkeypatch):
+    """The measured form moves the platform for minutes: without --yes and a terminal to
+    confirm on, it is refused first, and leaves no run behind."""
+    def measured(*args, **kwargs):  # noqa: ANN002, ANN003, ANN202
+        raise AssertionError("the platform was driven")
+
+    monkeypatch.setattr("stewart_cli.experiments.rigid_calibration.calibrate_rigid", measured)
+    runs = tmp_path / "runs"
+    args = ["--calibration", str(calibration_copy), "--runs", str(runs), "calibrate", "rigid",
+            "--poses", "20", "--rounds", "1", "--json"]
+    refused = run_checked(args)
+    assert refused.code == 2 and "this rewrites" in refused.stderr and "--yes" in refused.stderr
+    assert json.loads(refused.stdout)["status"] == "error"
+    assert not list(runs.glob("*.rrd"))
 
 
 def test_the_shipped_calibration_is_a_plausible_fit():

@@ -75,5 +75,8 @@ def test_calibrate_zero_without_a_terminal_asks_for_yes(calibration: Path,
     before = path.read_text()
     result = on_bus(calibration, bus, "calibrate", "zero")
     assert result.code == 2 and "pass --yes" in result.stderr
-    assert "previous (tick)" in result.stdout  # it showed what it would write
+    assert result.stdout == ""  # refused before the servos were read
     assert path.read_text() == before
+    no_port = stewart(["--calibration", str(calibration), "--port", "/nonexistent/tty",
+                       "calibrate", "zero"])
+    assert no_port.code == 2 and "pass --yes" in no_port.stderr  # the bus was never opened

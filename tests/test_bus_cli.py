@@ -116,7 +116,8 @@ def test_calibrate_zero_saves_present_positions(
 def test_calibrate_zero_refuses_a_zero_that_wraps_the_encoder(
         capsys: pytest.CaptureFixture[str], calibration: Path, bus: EmulatedBus) -> None:
     before = (calibration / "platform.toml").read_text()
-    code = run(["--calibration", str(calibration), "--port", bus.port, "calibrate", "zero"])
+    code = run(["--calibration", str(calibration), "--port", bus.port, "calibrate", "zero",
+                "--yes"])
     assert code == 2  # at home (mid-range), the 270 deg range would cross tick 4095
     assert "outside 0..4095" in capsys.readouterr().err
     assert (calibration / "platform.toml").read_text() == before

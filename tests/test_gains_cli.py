@@ -52,6 +52,7 @@ def test_gains_set_applies_to_the_sessions_next_run_only(calibration_copy):
         assert cli.session.control.puck.max_tilt == pytest.approx(0.10472, rel=1e-4)
         assert run_line(cli, "gains save") == 2  # no terminal to ask on, no --yes
         assert "run it on a terminal to confirm, or pass --yes" in err.getvalue().decode()
+        assert "changes to" not in out.getvalue().decode()  # refused before the table
     cli.close()
     assert "max_tilt_deg = 15.0" in (calibration_copy / CONTROL_FILE).read_text()
 

@@ -11,7 +11,13 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
-from stewart_cli.cli.confirm import DECLINED, ForceFlag, YesFlag, confirm_write
+from stewart_cli.cli.confirm import (
+    DECLINED,
+    ForceFlag,
+    YesFlag,
+    confirm_write,
+    require_confirmable,
+)
 from stewart_cli.cli.context import JsonFlag, UnitsCommand, console, emit, state, table
 from stewart_cli.cli.units import number_option
 
@@ -42,6 +48,7 @@ def camera(
     (RMS above 1 px, a field of view outside 20..150 deg, non-square pixels) unless --force."""
     from stewart_cli.perception.calibration import calibrate_intrinsics
 
+    require_confirmable(_camera_file(ctx), yes)  # before the images are read and fitted
     result = calibrate_intrinsics(images, _board(board), square_mm / 1000.0)
     _write_intrinsics(ctx, result, len(images), yes, force, json)
 
@@ -99,6 +106,8 @@ def extrinsics(
     from stewart_cli.perception.camera_config import extrinsics_fields, load_camera_config
     from stewart_cli.perception.frames import read_frame, to_gray8
 
+    path = _camera_file(ctx)
+    require_confirmable(path, yes)  # before the frame is read and solved
     config = load_camera_config(state(ctx).options.calibration_dir)
     frame = read_frame(image, config)
     transform = base_from_camera(to_gray8(frame.image, str(image)), frame.config)
@@ -106,7 +115,6 @@ def extrinsics(
         raise ImageFileError(f"{image}: no base tag seen; nothing was written (the frame must "
                              "show the base plate's tags)")
     fields = extrinsics_fields(transform)
-    path = _camera_file(ctx)
     previous = config.extrinsics.model_dump()
     data = {"file": str(path), **fields, "previous": previous}
     if not json:

@@ -9,7 +9,7 @@ from __future__ import annotations
 import typer
 
 from stewart_cli.cli import calibrate_camera_cmds, calibrate_rigid_cmd
-from stewart_cli.cli.confirm import DECLINED, YesFlag, confirm_write
+from stewart_cli.cli.confirm import DECLINED, YesFlag, confirm_write, require_confirmable
 from stewart_cli.cli.context import JsonFlag, console, emit, state, table
 
 PRODUCER = "stewart calibrate zero"
@@ -38,6 +38,8 @@ def zero(ctx: typer.Context, yes: YesFlag = False, json: JsonFlag = False) -> No
 
     cli = state(ctx)
     config = cli.session.config
+    path = cli.options.calibration_dir / PLATFORM_FILE
+    require_confirmable(path, yes)  # before the bus is opened
     with servo_bus(ctx) as bus:
         ticks = bus.read_present().ticks.tolist()
     try:  # the file's own validation: offsets within the encoder's range
@@ -50,7 +52,6 @@ def zero(ctx: typer.Context, yes: YesFlag = False, json: JsonFlag = False) -> No
                           "was written") from None
     if updated.servos.operating_mode == POSITION_MODE:
         position_limits(updated.servos, config.joint_min, config.joint_max)  # refuse a wrap
-    path = cli.options.calibration_dir / PLATFORM_FILE
     data = {"file": str(path), "previous": config.servos.zero_offset_ticks,
             "zero_offset_ticks": ticks}
 

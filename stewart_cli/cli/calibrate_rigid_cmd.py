@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
-from stewart_cli.cli.confirm import DECLINED, YesFlag, confirm_write
+from stewart_cli.cli.confirm import DECLINED, YesFlag, confirm_write, require_confirmable
 from stewart_cli.cli.context import JsonFlag, UnitsCommand, console, emit, state, table
 from stewart_cli.cli.dataset_args import read_session_datasets
 from stewart_cli.cli.units import SEED_MAX, number_option
@@ -54,6 +54,7 @@ def rigid(
     home (its offsets stepped until the map meets the plate's pose at the home joints) and the
     final model's home error measured. With DATASET it fits those samples by robust least
     squares and prints the strut length error before and after on held-out samples."""
+    require_confirmable(_platform_file(state(ctx)), yes)  # before anything moves or is read
     if not datasets:
         _measure(ctx, poses, rounds, seed, yes, json)
         return
@@ -119,10 +120,8 @@ def _measure(ctx: typer.Context, poses: int, rounds: int, seed: int, yes: bool,
 def _write(cli: CliState, fit: RigidFit, result: dict[str, Any], producer: str, yes: bool,
            as_json: bool, extra: Any) -> None:
     """Show the map before and after, ask, write platform.toml, reload the session."""
-    from stewart_cli.config import PLATFORM_FILE
-
     config = cli.session.config
-    path = cli.options.calibration_dir / PLATFORM_FILE
+    path = _platform_file(cli)
     result = {"file": str(path), "samples": fit.samples,
               "length_at_zero_mm": list(fit.length_at_zero_mm), "mm_per_deg": list(fit.mm_per_deg),
               "previous": {"length_at_zero_mm": config.struts.length_at_zero_mm,
@@ -146,3 +145,9 @@ def _write(cli: CliState, fit: RigidFit, result: dict[str, Any], producer: str, 
     emit(as_json, {"status": "ok", **result, "written": True},
          lambda out: out.print(f"written to {path}; a residual model trained on the old map is "
                                "refused until trained again"))
+
+
+def _platform_file(cli: CliState) -> Path:
+    from stewart_cli.config import PLATFORM_FILE
+
+    return cli.options.calibration_dir / PLATFORM_FILE

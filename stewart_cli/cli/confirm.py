@@ -2,8 +2,10 @@
 
 Calibration commands show the values before and after, then ask on a terminal; ``--yes``
 writes without asking (scripts). With no terminal to ask on and no ``--yes`` they refuse, so a
-script never rewrites a calibration by accident. Declining writes nothing and is not an error
-(exit 0, JSON status ``"declined"``).
+script never rewrites a calibration by accident; and they refuse before they measure
+(:func:`require_confirmable`), so a script that forgot ``--yes`` does not move the platform,
+read the servos or fit images for a result it can only throw away. Declining writes nothing and
+is not an error (exit 0, JSON status ``"declined"``).
 """
 
 from __future__ import annotations
@@ -20,11 +22,19 @@ ForceFlag = Annotated[bool, typer.Option(
 DECLINED = "declined"
 
 
-def confirm_write(path: Path, yes: bool) -> bool:
-    """True to go ahead and write ``path``; False if the operator declined."""
-    if yes:
-        return True
-    if not sys.stdin.isatty():
+def require_confirmable(path: Path, yes: bool) -> None:
+    """Refuse now, before any measuring, if writing ``path`` could not be confirmed later:
+    no ``--yes`` and no terminal to ask on."""
+    if not yes and not sys.stdin.isatty():
         raise typer.BadParameter(f"this rewrites {path}: run it on a terminal to confirm, or "
                                  "pass --yes", param_hint="--yes")
+
+
+def confirm_write(path: Path, yes: bool) -> bool:
+    """True to go ahead and write ``path``; False if the operator declined. The command has
+    called :func:`require_confirmable` before measuring; this checks again (a caller that did
+    not still refuses rather than hangs) and asks."""
+    require_confirmable(path, yes)
+    if yes:
+        return True
     return typer.confirm(f"write these values to {path}?", default=False, err=True)

@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Annotated, Any, Optional
 import typer
 from typer._click.exceptions import UsageError
 
-from stewart_cli.cli.confirm import DECLINED, YesFlag, confirm_write
+from stewart_cli.cli.confirm import DECLINED, YesFlag, confirm_write, require_confirmable
 from stewart_cli.cli.context import INVOCATION, JsonFlag, UnitsCommand, console, emit, state
 
 if TYPE_CHECKING:
@@ -118,6 +118,7 @@ def _save(cli: CliState, yes: bool, as_json: bool, extra: dict[str, Any]) -> Non
         emit(as_json, {**result, "saved": False}, lambda out: out.print(
             f"nothing to save: the session's gains are {path}'s"))
         return
+    require_confirmable(path, yes)  # refused before the table, as the calibrate commands do
     if not as_json:
         from stewart_cli.cli.context import table
 
