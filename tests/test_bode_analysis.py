@@ -9,10 +9,15 @@ import pytest
 from scipy.signal import find_peaks
 
 from stewart_cli.analysis.bode import bode
-from stewart_cli.analysis.crossings import bandwidth, phase_crossing, unwrap_phase
+from stewart_cli.analysis.crossings import (
+    bandwidth,
+    describe_bandwidth,
+    phase_crossing,
+    unwrap_phase,
+)
 from stewart_cli.analysis.figures import plot_bode
 from stewart_cli.analysis.peaks import resonant_peaks
-from stewart_cli.analysis.sweep import Sweep, SweepBlock
+from stewart_cli.analysis.sweep import Sweep, SweepBlock, find_defect
 from stewart_cli.analysis.sweep_csv import load_sweep_csv, write_sweep_csv
 from stewart_cli.analysis.synthetic import PAPER_FREQUENCIES_HZ as FREQUENCIES
 from stewart_cli.analysis.synthetic import (
@@ -126,6 +131,19 @@ def test_bandwidth_interpolates_in_log_frequency():
     assert bandwidth(f, np.array([0.0, -5.0, 1.0, -7.0])) == pytest.approx(2 ** 2.5)
     assert bandwidth(f, np.array([0.0, -5.0, -1.0, -2.0])) is None  # still above at the end
     assert bandwidth(f, np.array([-4.0, -5.0, -6.0, -7.0])) is None  # never reaches -3 dB
+
+
+def test_a_missing_bandwidth_says_which_way_it_is_missing():
+    f = [0.5, 1.0, 2.0, 4.0]
+    assert describe_bandwidth(None, f, [-4.0, -5.0, -6.0, -7.0]) == (
+        "below -3 dB from the lowest frequency (0.5 Hz)")
+    assert describe_bandwidth(None, f, [0.0, -5.0, -1.0, -2.0]) == "not reached in the sweep"
+    assert describe_bandwidth(2.0, f, [0.0, -1.0, -4.0, -6.0]) == "2.000 Hz"
+
+
+def test_a_block_of_one_sample_is_one_sample():
+    block = SweepBlock(20.0, np.array([0.0]), np.array([1.0]), np.array([1.0]))
+    assert "the 20 Hz block has 1 sample; at least" in find_defect(block).problem
 
 
 def test_phase_crossing_is_the_first_below_minus_180():

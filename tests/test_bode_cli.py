@@ -68,7 +68,8 @@ def test_several_sources_are_axes_named_by_stem_on_one_figure(sweeps, tmp_path):
                       "--latency-ms", "8", "--plot", str(figure), "--json"])
     data = one_json(result)
     assert result.code == 0
-    assert set(data) == {"status", "axes", "figure"} and data["figure"] == str(figure)
+    assert set(data) == {"status", "axes", "figure", "skipped"} and data["figure"] == str(figure)
+    assert data["skipped"] == []
     assert list(data["axes"]) == ["roll", "pitch"]
     for name, plant in (("roll", ROLL), ("pitch", PITCH)):
         axis = data["axes"][name]
@@ -197,7 +198,8 @@ def test_unwritable_figure_and_clashing_names_are_one_line(sweeps, tmp_path):
                             str(sweeps["roll"] / "figure.png")])
     assert under_a_file.code == 2 and "not an existing folder" in under_a_file.stderr
     twice = stewart(["bode", str(sweeps["roll"]), str(sweeps["roll"])])
-    assert twice.code == 2 and "two sweeps are named 'roll'" in twice.stderr
+    assert twice.code == 2 and twice.stderr == f"error: {sweeps['roll']}: given twice; give " \
+        "each source once\n"
 
 
 def test_missing_file_and_unknown_type(tmp_path):
@@ -213,3 +215,59 @@ def test_missing_file_and_unknown_type(tmp_path):
         assert (result.code, result.stderr) == (2, f"error: {folder}: is a directory; give a "
                                                 "sweep recording (.rrd) or a sweep CSV file "
                                                 "(.csv)\n")
+
+
+# ------------------------------------------------------------------ below -3 dB throughout
+@pytest.fixture(scope="module")
+def low(tmp_path_factory) -> Path:
+    """A response 20 dB down at every frequency: the gain is low, nothing rolls off."""
+    path = tmp_path_factory.mktemp("low") / "low.csv"
+    def flat(f: np.ndarray) -> np.ndarray:
+        return np.full(np.shape(f), 0.1, dtype=complex)
+
+    write_sweep_csv(sample_sweep("low", flat, FREQUENCIES, SAMPLING), path)
+    return path
+
+
+def test_a_response_below_minus_3_db_throughout_says_so_rather_than_not_reached(low):
+    data = one_json(stewart(["bode", str(low), "--json"]))
+    assert data["bandwidth_hz"] is None  # the issue's format: null, and a note says why
+    assert any(note.startswith("below -3 dB from the lowest frequency (0.5 Hz") for note in
+               data["notes"])
+    text = " ".join(stewart(["bode", str(low)]).stdout.split())
+    assert "low: bandwidth (-3 dB): below -3 dB from the lowest frequency (0.5 Hz)" in text
+    assert "not reached" not in text.split("phase -180")[0]
+
+
+def test_a_response_above_minus_3_db_past_the_sweep_has_no_such_note(sweeps):
+    data = one_json(stewart(["bode", str(sweeps["pitch"]), "--json"]))
+    assert not any("below -3 dB" in note for note in data["notes"])
+
+
+# ------------------------------------------------------------------ several sources
+def test_of_several_sources_one_without_two_frequencies_is_skipped_with_a_note(sweeps,
+                                                                               tmp_path):
+    stub = tmp_path / "stub.csv"
+    stub.write_text(edited({}).split("\n")[0] + "\n")  # the header only: a logger that died
+    argv = ["bode", str(sweeps["roll"]), str(stub), "--json"]
+    result = stewart(argv)
+    data = one_json(result)
+    assert result.code == 0 and list(data["axes"]) == ["roll"]
+    assert data["skipped"] == [{"source": str(stub),
+                                "reason": f"{stub}:2: (file): no data rows after the header"}]
+    assert result.stderr == f"skipped {stub}:2: (file): no data rows after the header\n"
+    text = stewart(argv[:-1])
+    assert text.code == 0 and text.stderr.startswith(f"skipped {stub}:2:")
+    alone = stewart(["bode", str(stub)])  # one source: still the error
+    assert alone.code == 2 and alone.stderr.startswith(f"error: {stub}:2: (file): no data rows")
+    missing = stewart(["bode", str(sweeps["roll"]), str(tmp_path / "missing.csv")])
+    assert missing.code == 2 and "not found" in missing.stderr  # a wrong file is not skipped
+
+
+def test_when_every_source_is_skipped_it_is_one_error(tmp_path):
+    stubs = [tmp_path / "a.csv", tmp_path / "b.csv"]
+    for stub in stubs:
+        stub.write_text(edited({}).split("\n")[0] + "\n")
+    result = stewart(["bode", *map(str, stubs)])
+    assert result.code == 2 and result.stderr.startswith(
+        "error: none of the 2 sources can be analysed: ") and result.stderr.count("\n") == 1

@@ -125,6 +125,22 @@ def test_the_sweep_prints_the_bode_of_its_own_recording_and_draws_it_beside(quic
     assert json.loads(again.stdout)["magnitude_db"] == data["bode"]["magnitude_db"]
 
 
+def test_a_sweep_not_recorded_still_prints_its_bode(quick_sweep):
+    """--no-record: the run keeps the samples a recording would hold, and they give the same
+    Bode as the recorded run of the same sweep; no figure (it is drawn beside a recording)."""
+    argv = ["--no-record", "sweep", "roll", *QUICK, "--json"]
+    result = stewart(argv)
+    data = assert_contract(result, argv)
+    assert result.code == 0 and data["recording"] is None and data["figure"] is None
+    for key in ("freq_hz", "magnitude_db", "phase_deg"):
+        assert data["bode"][key] == pytest.approx(quick_sweep["bode"][key], abs=0.05), key
+    text = stewart(["--no-record", "sweep", "roll", "--freqs", "2:4:2", "--seconds", "1",
+                    "--gap", "0.2"])
+    out = " ".join(text.stdout.split())
+    assert text.code == 0 and "roll: bandwidth (-3 dB)" in out and "no Bode" not in out
+    assert "figure: none (--no-record" in out
+
+
 def test_a_sweep_from_above_the_modes_does_not_blame_its_gain_on_the_ik(tmp_path):
     """The lowest block's gain is the IK's static error only where the plate is quasi-static;
     at 20 Hz it is the resonance's, and the note says only what the bandwidth is against."""
@@ -268,6 +284,42 @@ def test_a_recording_cut_before_its_second_block_is_a_one_line_error(tmp_path):
     result = stewart(argv)
     assert_contract(result, argv)
     assert result.code == 2 and str(cut) in result.stderr
+
+
+def test_bode_of_a_runs_folder_compares_one_axis_twice_and_skips_an_interrupted_run(
+        tmp_path, monkeypatch):
+    """`stewart bode runs/*_sweep.rrd`: two roll sweeps (two wear levels, say) are both shown,
+    named by their run, on the figure too; a run cut before its second block is skipped."""
+    runs = tmp_path / "runs"
+    runs.mkdir()
+    worn, fresh = runs / "20261225T055454_sweep.rrd", runs / "20261226T101010_sweep.rrd"
+    write_sweep_recording(worn, [0.5, 1.0, 2.0], gain=0.5, delay_s=0.0)
+    write_sweep_recording(fresh, [0.5, 1.0, 2.0], gain=1.0, delay_s=0.0)
+    cut = runs / "20261227T000000_sweep.rrd"
+    truncate(worn, cut, 0.05)
+    drawn: list[list[str]] = []
+    monkeypatch.setattr("stewart_cli.analysis.figures.plot_bode",
+                        lambda results, path: drawn.append(list(results)))
+    argv = ["bode", *map(str, sorted(runs.glob("*_sweep.rrd"))), "--plot",
+            str(tmp_path / "b.png"), "--json"]
+    result = stewart(argv)
+    data = assert_contract(result, argv)
+    names = ["roll (20261225T055454)", "roll (20261226T101010)"]
+    assert result.code == 0 and list(data["axes"]) == names and drawn == [names]
+    assert data["axes"][names[0]]["magnitude_db"] == pytest.approx([-6.02] * 3, abs=0.1)
+    assert data["axes"][names[1]]["magnitude_db"] == pytest.approx([0.0] * 3, abs=0.1)
+    assert [s["source"] for s in data["skipped"]] == [str(cut)]
+    assert "holds no sweep block" in data["skipped"][0]["reason"]
+    assert result.stderr.startswith(f"skipped {cut}: ") and result.stderr.count("\n") == 1
+    text = stewart(argv[:-1])
+    assert text.code == 0 and "roll (20261226T101010): bandwidth (-3 dB)" in text.stdout
+
+
+def test_a_recording_below_minus_3_db_throughout_says_so(tmp_path):
+    path = tmp_path / "yaw.rrd"
+    write_sweep_recording(path, [1.0, 2.0, 4.0], gain=0.18, delay_s=0.0)  # -15 dB
+    text = " ".join(stewart(["bode", str(path)]).stdout.split())
+    assert "bandwidth (-3 dB): below -3 dB from the lowest frequency (1 Hz)" in text
 
 
 def test_a_recording_that_is_not_a_sweep_is_refused(tmp_path):

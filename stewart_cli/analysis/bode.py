@@ -17,7 +17,12 @@ from typing import Any
 import numpy as np
 
 from stewart_cli.analysis import paper_method, sine_fit
-from stewart_cli.analysis.crossings import bandwidth, phase_crossing, unwrap_phase
+from stewart_cli.analysis.crossings import (
+    bandwidth,
+    below_throughout,
+    phase_crossing,
+    unwrap_phase,
+)
 from stewart_cli.analysis.peaks import resonant_peaks
 from stewart_cli.analysis.sweep import Sweep
 
@@ -54,6 +59,22 @@ class BodeResult:
             "latency_ms": _rounded(self.latency_s * 1e3),
             "resonances_hz": [_rounded(f) for f in self.resonances_hz],
         }
+
+    @property
+    def notes(self) -> tuple[str, ...]:
+        """What the curve's numbers alone do not say: a null bandwidth because the response is
+        under -3 dB everywhere, not because it holds up past the sweep."""
+        if not below_throughout(self.magnitude_db):
+            return ()
+        return (f"below -3 dB from the lowest frequency ({self.freq_hz[0]:.3g} Hz: "
+                f"{self.magnitude_db[0]:.1f} dB): no -3 dB crossing, so no bandwidth is given; "
+                "the gain is low from the start, not above -3 dB past the sweep",)
+
+
+def summarise(sweep: Sweep, result: BodeResult) -> dict[str, Any]:
+    """The JSON summary of one analysed sweep: the curve and crossings, and every note (the
+    reader's on the source, the analysis's on the curve)."""
+    return {**result.summary(), "notes": [*sweep.notes, *result.notes]}
 
 
 def bode(sweep: Sweep, method: str = "fit", latency: float = 0.0) -> BodeResult:

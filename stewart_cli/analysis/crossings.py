@@ -6,6 +6,8 @@ log frequency, the axis it is plotted and read on.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 BANDWIDTH_DB = -3.0
@@ -35,6 +37,24 @@ def bandwidth(frequency: np.ndarray, magnitude_db: np.ndarray) -> float | None:
         return None
     i = int(above[-1])
     return _log_interpolate(frequency[i:i + 2], magnitude_db[i:i + 2], BANDWIDTH_DB)
+
+
+def below_throughout(magnitude_db: np.ndarray) -> bool:
+    """Whether the magnitude is below -3 dB at every frequency of the sweep. Then
+    :func:`bandwidth` is None too, but not because the response holds up beyond the sweep: it
+    was down before the sweep began, so any bandwidth lies below the lowest frequency (a
+    platform that barely follows the axis, or a gain error of the IK)."""
+    return not bool(np.any(np.asarray(magnitude_db) >= BANDWIDTH_DB))
+
+
+def describe_bandwidth(bandwidth_hz: float | None, freq_hz: Sequence[float] | np.ndarray,
+                       magnitude_db: Sequence[float] | np.ndarray) -> str:
+    """The bandwidth as an operator reads it, telling apart the two ways it can be missing."""
+    if bandwidth_hz is not None:
+        return f"{bandwidth_hz:.3f} Hz"
+    if below_throughout(np.asarray(magnitude_db)):
+        return f"below -3 dB from the lowest frequency ({freq_hz[0]:.3g} Hz)"
+    return "not reached in the sweep"
 
 
 def phase_crossing(frequency: np.ndarray, phase_deg: np.ndarray) -> float | None:

@@ -13,6 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from stewart_cli.errors import ConfigError
+
 # Four parameters per fitted signal (offset, drift, cosine, sine) and a margin for noise.
 MIN_SAMPLES = 8
 
@@ -56,6 +58,12 @@ class Sweep:
         return np.array([block.frequency for block in self.blocks])
 
 
+class UnanalysableSweep(ConfigError):
+    """A source that holds fewer than two analysable frequency blocks: a sweep interrupted
+    before its second block ended, or a file without data. Given with other sources, `stewart
+    bode` skips it with a note rather than failing the sources that can be analysed."""
+
+
 @dataclass(frozen=True)
 class Defect:
     """Why a block cannot be analysed: the sample it concerns, the column, the problem."""
@@ -69,7 +77,8 @@ def find_defect(block: SweepBlock) -> Defect | None:
     """The first reason the analysis would give a wrong or undefined answer for this block."""
     t = block.t
     if len(t) < MIN_SAMPLES:
-        return Defect(0, "t_s", f"the {block.frequency:g} Hz block has {len(t)} samples; "
+        samples = "sample" if len(t) == 1 else "samples"
+        return Defect(0, "t_s", f"the {block.frequency:g} Hz block has {len(t)} {samples}; "
                                 f"at least {MIN_SAMPLES} are needed")
     steps = np.diff(t)
     if (bad := np.flatnonzero(steps <= 0)).size:

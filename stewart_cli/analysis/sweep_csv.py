@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from stewart_cli.analysis.sweep import Sweep, SweepBlock, find_defect
+from stewart_cli.analysis.sweep import Sweep, SweepBlock, UnanalysableSweep, find_defect
 from stewart_cli.errors import ConfigError
 
 if TYPE_CHECKING:
@@ -53,11 +53,13 @@ def load_sweep_csv(path: Path) -> Sweep:
     except csv.Error as exc:
         raise _error(path, reader.line_num, WHOLE_FILE, f"not valid CSV: {exc}") from None
     if not blocks:
-        raise _error(path, reader.line_num + 1, WHOLE_FILE, "no data rows after the header")
+        raise _error(path, reader.line_num + 1, WHOLE_FILE, "no data rows after the header",
+                     UnanalysableSweep)
     if len(blocks) == 1:
         rows = blocks[0]
         raise _error(path, rows.lines[0], "freq_hz", f"only one frequency ({rows.frequency:g} "
-                                                     "Hz); a sweep needs two or more")
+                                                     "Hz); a sweep needs two or more",
+                     UnanalysableSweep)
     checked = []
     for rows in blocks:
         block = rows.block()
@@ -145,5 +147,6 @@ def _line_at(data: bytes, offset: int) -> int:
     return data.count(b"\n", 0, offset) + 1
 
 
-def _error(path: Path, line: int, column: str, problem: str) -> ConfigError:
-    return ConfigError(f"{path}:{line}: {column}: {problem}")
+def _error(path: Path, line: int, column: str, problem: str,
+           kind: type[ConfigError] = ConfigError) -> ConfigError:
+    return kind(f"{path}:{line}: {column}: {problem}")

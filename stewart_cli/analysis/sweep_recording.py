@@ -16,22 +16,39 @@ remain: the incomplete last block of an interrupted or killed run, and frequenci
 the Nyquist frequency of the observations (45 Hz for the camera's 90 Hz frames, so all of the
 paper's 0.1-30 Hz; 22.5 Hz for published observations alone; the paper measured with a 100 Hz
 IMU). Observations that did not see the plate are dropped and counted.
-Anything else wrong is one :class:`ConfigError` line naming the file, the entity and the time.
+Anything else wrong is one :class:`ConfigError` line naming the file, the entity and the time;
+fewer than two analysable blocks is an :class:`UnanalysableSweep`.
+
+A sweep run with nothing recorded (``--no-record``) keeps the same samples in memory
+(:class:`~stewart_cli.experiments.sweep.SweepSamples`); :func:`sweep_from_samples` reads them by
+the same rules, so a recorded and an unrecorded run of one sweep give one analysis.
 """
 
 from __future__ import annotations
 
 import warnings
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from stewart_cli.analysis.sine_fit import sine_basis
-from stewart_cli.analysis.sweep import Defect, Sweep, SweepBlock, find_defect
+from stewart_cli.analysis.sweep import (
+    Defect,
+    Sweep,
+    SweepBlock,
+    UnanalysableSweep,
+    find_defect,
+)
 from stewart_cli.errors import ConfigError
 from stewart_cli.experiments.sweep import BLOCK_EVENT, RECORDING_KIND
 from stewart_cli.recording import TruncatedRecordingWarning, read_recording, schema
-from stewart_cli.recording.reader import Event, Recording, Series
+from stewart_cli.recording.reader import Event, Recording
+
+if TYPE_CHECKING:
+    from stewart_cli.experiments.sweep import SweepSamples
+
+Samples = tuple[np.ndarray, np.ndarray]  # (t in s, the swept axis in deg)
 
 DEFECT_ENTITY = {"command": schema.PLATE_COMMANDED_MM_DEG, "freq_hz": schema.EVENTS}
 
@@ -48,8 +65,8 @@ def load_sweep_recording(path: Path) -> list[Sweep]:
                      f"{recording.result.get('stop_reason')})")
     starts = [e for e in recording.events() if e.data.get("event") == BLOCK_EVENT]
     if not starts:
-        raise ConfigError(f"{path}: holds no sweep block (the run stopped before its first "
-                          "frequency)")
+        raise UnanalysableSweep(f"{path}: holds no sweep block (the run stopped before its "
+                                "first frequency)")
     axes = sorted({str(e.data.get("axis")) for e in starts})
     commanded = recording.series(schema.PLATE_COMMANDED_MM_DEG)
     response = schema.CAMERA_PLATE_FRAMES_MM_DEG
@@ -57,8 +74,27 @@ def load_sweep_recording(path: Path) -> list[Sweep]:
     if not len(measured):  # recorded before every frame's pose was kept
         response = schema.PLATE_MEASURED_MM_DEG
         measured = recording.series(response)
-    return [_sweep(path, axis, [e for e in starts if e.data.get("axis") == axis], commanded,
-                   measured, response, list(notes)) for axis in axes]
+    sweeps = []
+    for axis in axes:
+        column = _column(path, axis)
+        sweeps.append(_sweep(path, axis, [e for e in starts if e.data.get("axis") == axis],
+                             (commanded.t, commanded.values[:, column]),
+                             (measured.t, measured.values[:, column]), response, list(notes)))
+    return sweeps
+
+
+def sweep_from_samples(samples: SweepSamples, source: str) -> Sweep:
+    """The sweep of a run that kept its samples in memory instead of recording them, read as
+    its recording would be; ``source`` names it in messages (there is no file)."""
+    starts = [Event(t, tick, dict(data)) for t, tick, data in samples.events]
+    if not starts:
+        raise UnanalysableSweep(f"{source}: no sweep block ran")
+    response = schema.CAMERA_PLATE_FRAMES_MM_DEG
+    measured = samples.frames()
+    if not len(measured[0]):  # a camera that publishes poses without its frames'
+        response = schema.PLATE_MEASURED_MM_DEG
+        measured = samples.published()
+    return _sweep(source, samples.axis, starts, samples.commanded(), measured, response, [])
 
 
 def _read(path: Path) -> tuple[Recording, list[str]]:
@@ -71,18 +107,21 @@ def _read(path: Path) -> tuple[Recording, list[str]]:
     return recording, notes
 
 
-def _sweep(path: Path, axis: str, starts: list[Event], commanded: Series, measured: Series,
-           response: str, notes: list[str]) -> Sweep:
-    column = _column(path, axis)
+def _sweep(path: Path | str, axis: str, starts: list[Event], commanded: Samples,
+           measured: Samples, response: str, notes: list[str]) -> Sweep:
+    """One axis's blocks: the command at the response's stamps, what cannot be analysed left
+    out with a note; ``path`` names the source in messages."""
     blocks: list[SweepBlock] = []
     unseen = 0
     above_nyquist: list[float] = []
+    commanded_t, commanded_v = commanded
+    measured_t, measured_v = measured
     for event in starts:
         frequency, start, end = _block_event(path, event)
-        cmd = (commanded.t >= start - 1e-9) & (commanded.t <= end + 1e-9)
-        cmd_t, cmd_v = commanded.t[cmd], commanded.values[cmd, column]
-        obs = (measured.t >= start) & (measured.t <= end)
-        resp_t, resp_v = measured.t[obs], measured.values[obs, column]
+        cmd = (commanded_t >= start - 1e-9) & (commanded_t <= end + 1e-9)
+        cmd_t, cmd_v = commanded_t[cmd], commanded_v[cmd]
+        obs = (measured_t >= start) & (measured_t <= end)
+        resp_t, resp_v = measured_t[obs], measured_v[obs]
         seen = np.isfinite(resp_v)
         unseen += int((~seen).sum())
         resp_t, resp_v = resp_t[seen], resp_v[seen]
@@ -105,14 +144,14 @@ def _sweep(path: Path, axis: str, starts: list[Event], commanded: Series, measur
     if unseen:
         notes.append(f"{unseen} observations without the plate left out")
     if above_nyquist:
-        rate = 1.0 / float(np.median(np.diff(measured.t))) if len(measured) > 1 else 0.0
+        rate = 1.0 / float(np.median(np.diff(measured_t))) if len(measured_t) > 1 else 0.0
         notes.append(f"{len(above_nyquist)} frequencies at or above the Nyquist frequency of "
                      f"the {rate:.3g} Hz observations left out: "
                      + ", ".join(f"{f:.4g}" for f in above_nyquist) + " Hz")
     if len(blocks) < 2:
         why = f" ({'; '.join(notes)})" if notes else ""
-        raise ConfigError(f"{path}: {len(blocks)} analysable {axis} frequency block(s) of "
-                          f"{len(starts)}; a sweep needs two or more{why}")
+        raise UnanalysableSweep(f"{path}: {len(blocks)} analysable {axis} frequency block(s) "
+                                f"of {len(starts)}; a sweep needs two or more{why}")
     blocks.sort(key=lambda b: b.frequency)
     return Sweep(axis, tuple(blocks), tuple(notes))
 
@@ -125,7 +164,7 @@ def _column(path: Path, axis: str) -> int:
     return schema.POSE_COLUMNS.index(name)
 
 
-def _block_event(path: Path, event: Event) -> tuple[float, float, float]:
+def _block_event(path: Path | str, event: Event) -> tuple[float, float, float]:
     try:
         frequency, start, end = (float(event.data[key])
                                  for key in ("frequency_hz", "start_s", "end_s"))
@@ -164,7 +203,7 @@ def _resample(frequency: float, cmd_t: np.ndarray, cmd_v: np.ndarray, at: np.nda
     return sine_basis(at - cmd_t[0], omega) @ sine + rest(at)
 
 
-def _defect_error(path: Path, block: SweepBlock, defect: Defect, response: str
+def _defect_error(path: Path | str, block: SweepBlock, defect: Defect, response: str
                   ) -> ConfigError:
     entity = (response if defect.column in ("t_s", "response")
               else DEFECT_ENTITY.get(defect.column, defect.column))

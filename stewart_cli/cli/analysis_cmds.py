@@ -32,7 +32,9 @@ def bode(
              "camera-measured axis), or CSV with columns freq_hz,t_s,command,response (one "
              "block of rows per frequency, time in s, command and response in one unit). "
              "Several files are several axes on one figure, named by the recording's axis or "
-             "the CSV's file stem.", metavar="SOURCE",
+             "the CSV's file stem, and by the run where one axis comes twice; of several, a "
+             "file with nothing to analyse (an interrupted sweep) is skipped with a note.",
+        metavar="SOURCE",
         show_default=False)],
     latency_ms: Annotated[float, number_option(
         "--latency-ms", low=0.0, high=1000.0, unit="ms",
@@ -50,31 +52,30 @@ def bode(
              "file.")] = None,
     json: JsonFlag = False,
 ) -> None:
-    """Frequency response of sweeps: magnitude (dB), phase (deg), -3 dB and -180 deg crossings."""
-    from stewart_cli.analysis.bode import METHODS
+    """Frequency response of sweeps: magnitude (dB), phase (deg), -3 dB and -180 deg crossings.
+    Of several sources, one with nothing to analyse (an interrupted sweep) is skipped with a
+    note; two sweeps of one axis are both shown, named by their run."""
+    from stewart_cli.analysis.bode import METHODS, summarise
     from stewart_cli.analysis.bode import bode as analyse
-    from stewart_cli.analysis.sources import read_sweeps
+    from stewart_cli.analysis.sources import read_sources
 
     if method not in METHODS:
         raise typer.BadParameter(f"choose one of {', '.join(METHODS)} (got {method!r})",
                                  param_hint="--method")
-    sweeps = [sweep for path in sources for sweep in read_sweeps(path)]
-    names = [sweep.name for sweep in sweeps]
-    if len(set(names)) < len(names):
-        twice = next(name for name in names if names.count(name) > 1)
-        raise typer.BadParameter(f"two sweeps are named {twice!r} (a recording's axis or a "
-                                 "CSV's file stem names it); give one axis once",
-                                 param_hint="SOURCE")
-    results = {sweep.name: analyse(sweep, method, latency_ms / 1e3) for sweep in sweeps}
+    read = read_sources(sources)
+    for skipped in read.skipped:
+        note(f"skipped {skipped.reason}", json)
+    results = {sweep.name: analyse(sweep, method, latency_ms / 1e3) for sweep in read.sweeps}
     if plot is not None:
         draw(results, plot, given=True)
-    summaries = {sweep.name: {**results[sweep.name].summary(), "notes": list(sweep.notes)}
-                 for sweep in sweeps}
+    summaries = {sweep.name: summarise(sweep, results[sweep.name]) for sweep in read.sweeps}
     figure = None if plot is None else str(plot)
-    if len(summaries) == 1:
-        data: dict[str, Any] = {"status": "ok", **summaries[names[0]], "figure": figure}
+    if len(sources) == 1 and len(summaries) == 1:
+        data: dict[str, Any] = {"status": "ok", **next(iter(summaries.values())),
+                                "figure": figure}
     else:
-        data = {"status": "ok", "axes": summaries, "figure": figure}
+        data = {"status": "ok", "axes": summaries, "figure": figure,
+                "skipped": [s.summary() for s in read.skipped]}
 
     def render(out: Any) -> None:
         for name, summary in summaries.items():
@@ -85,13 +86,28 @@ def bode(
     emit(json, data, render)
 
 
+def note(text: str, as_json: bool) -> None:
+    """One line on stderr beside the result: yellow for people, plain beside JSON."""
+    if as_json:
+        typer.echo(text, err=True)
+        return
+    from rich.console import Console
+    from rich.text import Text
+
+    Console(stderr=True, highlight=False, soft_wrap=True).print(Text(text, style="yellow"))
+
+
 def render_bode(out: Any, name: str, summary: dict[str, Any]) -> None:
-    """One axis's table, crossings and notes (a BodeResult's summary plus its ``notes``)."""
+    """One axis's table, crossings and notes (:func:`~stewart_cli.analysis.bode.summarise`)."""
+    from stewart_cli.analysis.crossings import describe_bandwidth
+
     rows = [list(row) for row in zip(summary["freq_hz"], summary["magnitude_db"],
                                      summary["phase_deg"], strict=True)]
     out.print(table(f"{name}: method {summary['method']}, latency {summary['latency_ms']:g} ms "
                     "removed", COLUMNS, rows))
-    out.print(f"{name}: bandwidth (-3 dB): {_hz(summary['bandwidth_hz'])}")
+    bandwidth = describe_bandwidth(summary["bandwidth_hz"], summary["freq_hz"],
+                                   summary["magnitude_db"])
+    out.print(f"{name}: bandwidth (-3 dB): {bandwidth}")
     out.print(f"{name}: phase -180 deg: {_hz(summary['phase180_hz'])}")
     for note in summary.get("notes", ()):
         out.print(f"[yellow]{name}: {note}[/]")

@@ -2,7 +2,8 @@
 
 The experiment is :mod:`stewart_cli.experiments.sweep`; the analysis is the one `stewart bode`
 runs, on the recording the sweep just wrote (read back through the one reader), and the figure
-is written beside it. Everything is checked before the backend opens: the options, then every
+is written beside it; with --no-record, on the samples the run kept in memory (no figure).
+Everything is checked before the backend opens: the options, then every
 pose of every block through the IK.
 """
 
@@ -22,7 +23,7 @@ from stewart_cli.cli.units import number_option
 if TYPE_CHECKING:
     from pathlib import Path
 
-    from stewart_cli.experiments.sweep import SweepPlan
+    from stewart_cli.experiments.sweep import SweepPlan, SweepResult
 
 AXES = ("roll", "pitch", "yaw")  # experiments.sweep.AXES, without importing numpy for --help
 MIN_HZ, MAX_HZ = 0.01, 40.0  # 40 Hz: 2.5 ticks a period at the loop's 100 Hz
@@ -85,7 +86,8 @@ def sweep(
 ) -> None:
     """The paper's frequency sweep of one axis (30 log-spaced sines, 0.1 to 30 Hz, 10 % of the
     axis's range about +20 % z, 60 s each with 3 s between; 31 minutes at the defaults),
-    recorded, then its Bode summary and figure (beside the recording). The response is the
+    recorded, then its Bode summary and figure (beside the recording; with --no-record the
+    Bode of what was measured, and no figure). The response is the
     plate pose of every camera frame (90 Hz: all of 0.1-30 Hz resolved), and blocks that ask
     the servos for more than their calibrated speed show the speed limit, not the plate."""
     from stewart_cli.experiments.sweep import check_sweep, log_frequencies, plan_sweep
@@ -112,24 +114,34 @@ def sweep(
                            lambda elapsed, label: update(completed=min(elapsed, plan.duration_s),
                                                          description=label))
     wall_s = time.perf_counter() - started
-    bode, figure = (_analyse(recorder.path) if recorder is not None else (None, None))
+    bode, figure = _analyse(result, recorder.path if recorder is not None else None)
     data = {"status": "ok", **result.summary(), "wall_s": wall_s,
             "recording": str(recorder.path) if recorder else None,
             "figure": str(figure) if figure else None, "bode": bode}
     emit(json, data, lambda out: _render(out, plan, data))
 
 
-def _analyse(recording: Path) -> tuple[dict[str, Any], Path]:
-    """``stewart bode`` on the new recording (fit method, no latency removed) and its figure."""
-    from stewart_cli.analysis.bode import bode
-    from stewart_cli.analysis.sources import read_sweeps
+def _analyse(result: SweepResult, recording: Path | None) -> tuple[dict[str, Any], Path | None]:
+    """``stewart bode`` (fit method, no latency removed) on the new recording, read back
+    through the one reader, and its figure beside it; without a recording (--no-record) on
+    the samples the run kept in memory, and no figure (it is written beside a recording)."""
+    from stewart_cli.analysis.bode import bode, summarise
     from stewart_cli.cli.analysis_cmds import draw
 
+    if recording is None:
+        from stewart_cli.analysis.sweep_recording import sweep_from_samples
+
+        assert result.samples is not None, "an unrecorded sweep keeps its samples"
+        sweep = sweep_from_samples(result.samples, f"the {result.plan.axis} sweep (not "
+                                   "recorded)")
+        return summarise(sweep, bode(sweep)), None
+    from stewart_cli.analysis.sources import read_sweeps
+
     (sweep,) = read_sweeps(recording)
-    result = bode(sweep)
+    analysed = bode(sweep)
     figure = recording.with_name(f"{recording.stem}_bode.png")
-    draw({sweep.name: result}, figure)
-    return {**result.summary(), "notes": list(sweep.notes)}, figure
+    draw({sweep.name: analysed}, figure)
+    return summarise(sweep, analysed), figure
 
 
 def _render(out: Any, plan: SweepPlan, data: dict[str, Any]) -> None:
@@ -143,16 +155,17 @@ def _render(out: Any, plan: SweepPlan, data: dict[str, Any]) -> None:
         out.print(f"[yellow]from {limited:.3g} Hz the sine asks a joint for more than "
                   f"{data['max_joint_speed_deg_s']:.0f} deg/s (the calibrated speed): the "
                   "response there is the servos' speed limit[/]")
-    if data["bode"] is not None:
-        render_bode(out, plan.axis, data["bode"])
-        lowest_hz, static_db = data["bode"]["freq_hz"][0], data["bode"]["magnitude_db"][0]
-        if abs(static_db) >= STATIC_GAIN_NOTE_DB:
-            why = " (the IK's static error)" if lowest_hz <= QUASI_STATIC_HZ else ""
-            out.print(f"the lowest frequency's gain is {static_db:+.2f} dB{why}: the bandwidth "
-                      "above is against 0 dB; the paper normalised to its lowest frequency: "
-                      f"stewart bode {data['recording']} --method paper")
+    render_bode(out, plan.axis, data["bode"])
+    lowest_hz, static_db = data["bode"]["freq_hz"][0], data["bode"]["magnitude_db"][0]
+    if abs(static_db) >= STATIC_GAIN_NOTE_DB:
+        why = " (the IK's static error)" if lowest_hz <= QUASI_STATIC_HZ else ""
+        again = (f"stewart bode {data['recording']} --method paper" if data["recording"] else
+                 "stewart bode --method paper on a recorded sweep")
+        out.print(f"the lowest frequency's gain is {static_db:+.2f} dB{why}: the bandwidth "
+                  f"above is against 0 dB; the paper normalised to its lowest frequency: {again}")
+    if data["figure"]:
         out.print(f"figure: {data['figure']}")
     else:
-        out.print("[yellow]not recorded (--no-record): no Bode analysis[/]")
+        out.print("figure: none (--no-record: the figure is written beside a recording)")
     if data["recording"]:
         out.print(f"recording: {data['recording']}  (again: stewart bode {data['recording']})")

@@ -18,7 +18,7 @@ above the servos' calibrated speed the response is the speed limit's, not the pl
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -230,12 +230,65 @@ class SineBlock:
                        events=events)
 
 
+@dataclass
+class SweepSamples:
+    """What the sweep's analysis reads from its recording, kept in memory instead for a run
+    that records nothing (``--no-record``), so it still has its Bode: the block events, the
+    commanded axis at every tick, and the measured axis at every camera frame and every
+    published observation that saw anything (deg; NaN where the plate was not seen). Kept by
+    the same rules as the recorder keeps them, and read by the same rules
+    (:func:`stewart_cli.analysis.sweep_recording.sweep_from_samples`)."""
+
+    axis: str
+    events: list[tuple[float, int, Mapping[str, Any]]] = field(default_factory=list)
+    _command: list[tuple[float, float]] = field(default_factory=list, repr=False)
+    _frames: list[tuple[float, float]] = field(default_factory=list, repr=False)
+    _published: list[tuple[float, float]] = field(default_factory=list, repr=False)
+    _last_stamp: float | None = field(default=None, repr=False)
+
+    def add(self, tick: Tick, command: Command) -> None:
+        """One tick: what the runner would have recorded of it."""
+        axis, observation = self.axis, tick.observation
+        if observation.stamp != self._last_stamp:
+            self._last_stamp = observation.stamp
+            if observation.saw_anything:
+                self._frames += [(f.stamp, _axis_deg(f.pose, axis))
+                                 for f in observation.plate_frames]
+                self._published.append((observation.stamp,
+                                        _axis_deg(observation.plate_pose, axis)))
+        if command.pose is not None:
+            self._command.append((tick.t, _axis_deg(command.pose, axis)))
+        self.events += [(tick.t, tick.index, event) for event in command.events
+                        if event.get("event") == BLOCK_EVENT]
+
+    def commanded(self) -> tuple[np.ndarray, np.ndarray]:
+        return _columns(self._command)
+
+    def frames(self) -> tuple[np.ndarray, np.ndarray]:
+        return _columns(self._frames)
+
+    def published(self) -> tuple[np.ndarray, np.ndarray]:
+        return _columns(self._published)
+
+
+def _axis_deg(pose: Pose | None, axis: str) -> float:
+    return math.nan if pose is None else math.degrees(getattr(pose, axis))
+
+
+def _columns(rows: list[tuple[float, float]]) -> tuple[np.ndarray, np.ndarray]:
+    """(t, value) rows as two arrays in time order, as the reader returns a timeline."""
+    table = np.array(rows, dtype=float).reshape(-1, 2)
+    table = table[np.argsort(table[:, 0], kind="stable")]
+    return table[:, 0], table[:, 1]
+
+
 @dataclass(frozen=True)
 class SweepResult:
     plan: SweepPlan
     check: SweepCheck
     blocks: tuple[BlockResult, ...]
     moves: tuple[MoveResult, ...] = field(default=())
+    samples: SweepSamples | None = field(default=None, repr=False)  # kept when not recorded
 
     def summary(self) -> dict[str, Any]:
         return {**self.plan.summary(), **self.check.summary(),
@@ -250,8 +303,9 @@ class SweepController:
     """The sweep as one run: to the centre, then each block after a hold, then home."""
 
     def __init__(self, plan: SweepPlan, check: SweepCheck, kinematics: Kinematics,
-                 progress: Progress | None = None):
+                 progress: Progress | None = None, keep_samples: bool = False):
         self.plan = plan
+        self._samples = SweepSamples(plan.axis) if keep_samples else None
         self.check = check
         home = kinematics.home
         home_joints = reachable_joints(kinematics, home)
@@ -271,7 +325,7 @@ class SweepController:
     def result(self) -> SweepResult:
         moves = tuple(p for p in self._sequence.result.parts if isinstance(p, MoveResult))
         blocks = tuple(b.result for b in self._blocks if b.result is not None)
-        return SweepResult(self.plan, self.check, blocks, moves)
+        return SweepResult(self.plan, self.check, blocks, moves, self._samples)
 
     def start(self, platform: Platform, t: float) -> None:
         self._sequence.start(platform, t)
@@ -280,6 +334,8 @@ class SweepController:
         if self._t0 is None:
             self._t0 = tick.t
         command = self._sequence.step(tick)
+        if self._samples is not None:
+            self._samples.add(tick, command)
         if self._progress is not None and (tick.t >= self._next_report or command.done):
             self._next_report = tick.t + PROGRESS_EVERY_S
             self._progress(tick.t - self._t0, self._label())
@@ -299,9 +355,11 @@ def run_sweep(platform: Platform, kinematics: Kinematics, plan: SweepPlan,
               check: SweepCheck | None = None, recorder: Recorder | None = None,
               progress: Progress | None = None) -> SweepResult:
     """Check the whole sweep (UnreachablePoseError, nothing moved) unless ``check`` says it
-    was, then run it."""
+    was, then run it. Without a ``recorder`` the result keeps the samples the analysis needs
+    (``samples``): a sweep not recorded still has its Bode."""
     if check is None:
         check = check_sweep(plan, kinematics, platform.config.max_speed)
-    controller = SweepController(plan, check, kinematics, progress)
+    controller = SweepController(plan, check, kinematics, progress,
+                                 keep_samples=recorder is None)
     run(platform, controller, rate_hz=plan.rate_hz, recorder=recorder)
     return controller.result

@@ -84,6 +84,14 @@ class Observation:
     # at every second frame, and a frequency sweep needs the full rate to see past 22.5 Hz.
     plate_frames: tuple[PlateFrame, ...] = field(default=(), repr=False)
 
+    @property
+    def saw_anything(self) -> bool:
+        """Whether the camera saw anything at all: what is worth keeping of the stream (a
+        recording keeps these, and so does a sweep that is not recorded)."""
+        return (self.plate_pose is not None or self.base_pose is not None
+                or self.ball is not None or bool(self.tags)
+                or any(f.pose is not None for f in self.plate_frames))
+
 
 class ObservationSource(Protocol):
     """A camera (or footage standing in for one) that the hardware platform reads from.

@@ -194,9 +194,7 @@ class Recorder:
         if observation.stamp == self._last_observation_stamp:
             return
         self._last_observation_stamp = observation.stamp
-        if (observation.plate_pose is not None or observation.base_pose is not None
-                or observation.ball is not None or observation.tags
-                or any(f.pose is not None for f in observation.plate_frames)):
+        if observation.saw_anything:
             self._observations.append(observation)
 
     def terms(self, t: float, tick: int, terms: Mapping[str, float]) -> None:

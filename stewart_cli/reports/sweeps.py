@@ -60,22 +60,26 @@ def analyse(path: Path) -> list[tuple[Sweep, BodeResult]]:
 
 
 def metrics(recording: Recording) -> dict[str, Any]:
+    from stewart_cli.analysis.bode import summarise
+
     figures = headline(recording.meta, recording.result)
     try:
         analysed = analyse(recording.path)
     except ConfigError as exc:  # too little to analyse: say why, the summary still shows
         return {"headline": figures, "bode": None, "bode_error": _why(exc, recording.path)}
     return {"headline": figures,
-            "bode": {sweep.name: {**result.summary(), "notes": list(sweep.notes)}
-                     for sweep, result in analysed}}
+            "bode": {sweep.name: summarise(sweep, result) for sweep, result in analysed}}
 
 
 def table(figures: dict[str, Any]) -> tuple[str, list[str], list[list[Any]]] | None:
     """The first swept axis's Bode curve, its crossings in the title."""
     if not figures.get("bode"):
         return None
+    from stewart_cli.analysis.crossings import describe_bandwidth
+
     axis, bode = next(iter(figures["bode"].items()))
-    return (f"{axis} (fit method): bandwidth (-3 dB) {_hz(bode['bandwidth_hz'])}, phase "
+    bandwidth = describe_bandwidth(bode["bandwidth_hz"], bode["freq_hz"], bode["magnitude_db"])
+    return (f"{axis} (fit method): bandwidth (-3 dB) {bandwidth}, phase "
             f"-180 deg {_hz(bode['phase180_hz'])}",
             ["frequency (Hz)", "magnitude (dB)", "phase (deg)"],
             [list(row) for row in zip(bode["freq_hz"], bode["magnitude_db"], bode["phase_deg"],
@@ -83,6 +87,7 @@ def table(figures: dict[str, Any]) -> tuple[str, list[str], list[list[Any]]] | N
 
 
 def section(recordings: Sequence[Recording], out: Path) -> Section:
+    from stewart_cli.analysis.crossings import describe_bandwidth
     from stewart_cli.analysis.figures import plot_bode
 
     results: dict[str, BodeResult] = {}
@@ -97,9 +102,11 @@ def section(recordings: Sequence[Recording], out: Path) -> Section:
             name = sweep.name if sweep.name not in results else (
                 f"{sweep.name} ({recording.path.stem})")
             results[name] = result
-            rows.append([name, recording.path.name, _hz(result.bandwidth_hz),
+            rows.append([name, recording.path.name,
+                         describe_bandwidth(result.bandwidth_hz, result.freq_hz,
+                                            result.magnitude_db),
                          _hz(result.phase180_hz), len(result.freq_hz),
-                         "; ".join(sweep.notes)])
+                         "; ".join([*sweep.notes, *result.notes])])
             curves.append(f"**{name}** ({recording.path.name}):\n\n" + markdown.table(
                 ["frequency (Hz)", "magnitude (dB)", "phase (deg)"],
                 [[float(f), float(m), float(p)] for f, m, p in
