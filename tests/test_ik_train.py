@@ -190,3 +190,10 @@ def test_calibrate_rigid_fits_the_strut_map_and_asks_before_writing(tmp_path, ca
     assert config.struts.mm_per_deg == pytest.approx(info["mm_per_deg"], abs=1e-5)
     assert "# Strut length, anchor to anchor" in toml.read_text()  # comments kept
     assert "stewart calibrate rigid" in config.meta.produced_by
+
+
+def test_eval_seed_help_says_what_the_seed_does_in_eval():
+    train = " ".join(stewart(["ik", "train", "--help"]).stdout.split())
+    evaluate = " ".join(stewart(["ik", "eval", "--help"]).stdout.split())
+    assert "the initial weights" in train and "the initial weights" not in evaluate
+    assert "Seed of the random joint commands whose reached poses are the targets" in evaluate

@@ -332,3 +332,26 @@ def test_raster_visits_sleep_through_their_holds_and_record_a_sample_each(config
     for sample, visit in zip(samples, visits, strict=True):
         np.testing.assert_allclose(sample["pose_mm_deg"][:3], visit.pose[:3] * 1e3, atol=1e-3)
         assert ("goal_miss" in sample) == (visit.failure is not None)
+
+
+@pytest.mark.parametrize("command", ["load-test", "speed-test"])
+def test_yes_says_it_skips_the_payload_prompt_not_that_it_writes(command):
+    result = stewart([command, "--help"])
+    text = " ".join(result.stdout.split())
+    assert result.code == 0 and "Write without asking" not in text
+    assert "do not ask the operator to put each payload on" in text
+
+
+def test_the_speed_test_quotes_the_papers_speeds_not_its_load_capacity():
+    from rich.console import Console
+
+    from stewart_cli.cli.load_cmds import _render_speed
+
+    trial = {"payload_kg": 0.0, "z_up_m_s": 0.1, "z_down_m_s": 0.1, "recording": None,
+             **{f"{axis}_{sign}_deg_s": 50.0 for axis in ("roll", "pitch")
+                for sign in ("plus", "minus")}}
+    out = Console(record=True, width=200)
+    _render_speed(out, {"trials": [trial], "speed_loss_pct": None})
+    text = out.export_text()
+    assert "paper: 0.1 m/s unloaded, 0.09 m/s with 2 kg" in text
+    assert "control space" not in text  # the load test's figure, not this test's

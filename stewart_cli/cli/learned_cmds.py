@@ -21,9 +21,18 @@ KIND = Annotated[str, typer.Option(
     "--kind", metavar="learned|residual",
     help="learned: pose to joints (the paper's network); residual: a correction of the rigid "
     "model's joints.")]
-SEED = Annotated[int, number_option(
-    "--seed", low=0, high=SEED_MAX,
-    help="Seed of the split, the initial weights and the batches: one seed, one file.")]
+
+
+def _seed(what: str) -> Any:
+    """The --seed option of one command, with that command's meaning of it."""
+    return number_option("--seed", low=0, high=SEED_MAX, help=what)
+
+
+TRAIN_SEED = Annotated[int, _seed(
+    "Seed of the split, the initial weights and the batches: one seed, one file.")]
+EVAL_SEED = Annotated[int, _seed(
+    "Seed of the random joint commands whose reached poses are the targets (a stream of its "
+    "own, not collect's: the targets are held out): one seed, one set of targets.")]
 
 
 def register_into(group: typer.Typer) -> None:
@@ -35,7 +44,7 @@ def train(
     ctx: typer.Context,
     datasets: DATASETS,
     kind: KIND = "learned",
-    seed: SEED = 0,
+    seed: TRAIN_SEED = 0,
     epochs: Annotated[int, number_option(
         "--epochs", low=1, high=100_000,
         help="Most epochs (training stops earlier when the validation loss stops "
@@ -101,7 +110,7 @@ def evaluate(
         "calibration folder's learned_ik.npz when --ik is rigid).")] = None,
     poses: Annotated[int, number_option("--poses", low=1, high=100_000,
                                         help="Held-out target poses (the paper: 100).")] = 100,
-    seed: SEED = 0,
+    seed: EVAL_SEED = 0,
     hold: Annotated[float, number_option(
         "--hold", low=0.5, high=600.0, unit="s",
         help="How long each command is held before the camera's pose is taken (averaged over "

@@ -15,7 +15,6 @@ from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
-from stewart_cli.cli.confirm import YesFlag
 from stewart_cli.cli.context import CliState, JsonFlag, emit, state, table
 from stewart_cli.cli.motion_cmds import recorder_for
 from stewart_cli.cli.progress import progress_bar
@@ -26,8 +25,13 @@ if TYPE_CHECKING:
 
 MAX_PAYLOAD_KG = 10.0  # far past the paper's 3.5 kg maximum load; beyond it is a typo
 RASTER_SIZE = 4096  # experiments.raster.RASTER_SIZE, without importing numpy for --help
-PAPER = ("paper: full control space with 2 kg, half with 3.5 kg; 0.1 m/s unloaded, 0.09 m/s "
-         "with 2 kg")
+# The paper's figures (System Characterization): what the load test measures, the raster it
+# holds with a payload and its top speed; what the speed test measures, the top speed alone.
+PAPER_LOAD = "full control space with 2 kg, half with 3.5 kg"
+PAPER_SPEED = "0.1 m/s unloaded, 0.09 m/s with 2 kg"
+YesFlag = Annotated[bool, typer.Option(
+    "--yes", "-y", help="Hardware: do not ask the operator to put each payload on (scripts: "
+    "the payloads are placed without asking). Nothing is written either way.")]
 
 
 def register(app: typer.Typer) -> None:
@@ -187,7 +191,7 @@ def _render_load(out: Any, result: LoadTestResult, poses: int) -> None:
     if poses < RASTER_SIZE:
         out.print("usable: of the combinations visited (95 % interval for the whole raster)")
     out.print("other: not standing still at the end of the hold, a servo error, or not seen")
-    out.print(PAPER)
+    out.print(f"paper: {PAPER_LOAD}; {PAPER_SPEED}")
     for trial in result.trials:
         if trial.recording:
             out.print(f"{trial.payload_kg:g} kg: {trial.recording}")
@@ -208,7 +212,7 @@ def _render_speed(out: Any, data: dict[str, Any]) -> None:
     if loss is not None:
         out.print(f"top speed {abs(loss):.1f} % {'lower' if loss >= 0 else 'higher'} with the "
                   "payload")
-    out.print(PAPER)
+    out.print(f"paper: {PAPER_SPEED}")
     for trial in data["trials"]:
         if trial["recording"]:
             out.print(f"{trial['payload_kg']:g} kg: {trial['recording']}")
