@@ -111,10 +111,14 @@ def _measure(ctx: typer.Context, poses: int, rounds: int, seed: int, yes: bool,
         result = calibrate_rigid(session.platform, targets, rounds, recorder=recorder,
                                  progress=lambda done, total: update(completed=done))
     summary = {**result.summary(), "recording": str(recorder.path) if recorder else None}
+    after = result.home_after_moves_mm_deg()
     _write(cli, result.fit, summary, PRODUCER_MEASURED, yes, as_json, lambda out: out.print(
         "home error of the fitted model (measured at its home joints): "
         + ("not seen" if result.home_error is None else
-           "{:.2f} mm / {:.2f} deg".format(*result.home_error_mm_deg()))))
+           "{:.2f} mm / {:.2f} deg".format(*result.home_error_mm_deg()))
+        + ("" if after is None else
+           "; reached straight after each of {} moves: up to {:.2f} mm / {:.2f} deg (the "
+           "struts' memory)".format(len(result.home_checks), *after))))
 
 
 def _write(cli: CliState, fit: RigidFit, result: dict[str, Any], producer: str, yes: bool,
