@@ -91,29 +91,50 @@ def _start_realtime_demo(runs) -> subprocess.Popen:
                             stderr=subprocess.PIPE, text=True)
 
 
-@pytest.mark.parametrize(("signum", "stopped_by"), [(signal.SIGTERM, "terminated"),
-                                                    (signal.SIGINT, "interrupted")])
-def test_a_signal_stops_a_running_demo_and_the_recording_says_so(tmp_path, signum,
-                                                                 stopped_by):
-    process = _start_realtime_demo(tmp_path)
+def _signal_a_running_demo(runs, signals: list[int], gap_s: float = 0.0):
+    """Start a real-time demo, send ``signals`` (``gap_s`` apart) once its recording exists;
+    returns the recording's path and the process's stderr."""
+    process = _start_realtime_demo(runs)
     try:
         deadline = time.monotonic() + 120.0  # start-up on a loaded machine
-        while not list(tmp_path.glob("*.rrd")) and time.monotonic() < deadline:
+        while not list(runs.glob("*.rrd")) and time.monotonic() < deadline:
             assert process.poll() is None, process.communicate()
             time.sleep(0.05)  # polling for the file, with a deadline
-        (path,) = tmp_path.glob("*.rrd")  # the runner creates it as the first tick starts
-        process.send_signal(signum)
+        (path,) = runs.glob("*.rrd")  # the runner creates it as the first tick starts
+        for n, signum in enumerate(signals):
+            if n:
+                time.sleep(gap_s)
+            process.send_signal(signum)
         _, err = process.communicate(timeout=60)
     finally:
         if process.poll() is None:
             process.kill()
     assert process.returncode == 130, err
+    return path, err
+
+
+@pytest.mark.parametrize(("signum", "stopped_by"), [(signal.SIGTERM, "terminated"),
+                                                    (signal.SIGINT, "interrupted")])
+def test_a_signal_stops_a_running_demo_and_the_recording_says_so(tmp_path, signum,
+                                                                 stopped_by):
+    path, err = _signal_a_running_demo(tmp_path, [signum])
     assert err.strip() == "error: interrupted; the platform was halted"
     recording = read_recording(path)
     assert not recording.truncated
     assert recording.result["stopped_by"] == stopped_by
     assert recording.result["result"]["completed"] < len(TOUR_MM_DEG)
     assert recording.events()[-1].data["stopped_by"] == stopped_by
+
+
+@pytest.mark.parametrize("gap_s", [0.0, 0.2])
+def test_ctrl_c_pressed_three_times_stops_a_demo_once_without_a_traceback(tmp_path, gap_s):
+    """The first stops the run; the others land wherever the shutdown is (the halt, the
+    recording's close, the stream's __del__, the interpreter's teardown) and change nothing:
+    the outcome is the same whichever moment each hits, so this cannot flake."""
+    path, err = _signal_a_running_demo(tmp_path, [signal.SIGINT] * 3, gap_s)
+    assert err == "error: interrupted; the platform was halted\n"
+    recording = read_recording(path)
+    assert not recording.truncated and recording.result["stopped_by"] == "interrupted"
 
 
 @pytest.fixture

@@ -27,4 +27,7 @@ def confirm_write(path: Path, yes: bool) -> bool:
     if not sys.stdin.isatty():
         raise typer.BadParameter(f"this rewrites {path}: run it on a terminal to confirm, or "
                                  "pass --yes", param_hint="--yes")
-    return typer.confirm(f"write these values to {path}?", default=False, err=True)
+    from stewart_cli.interrupts import operator_prompt
+
+    with operator_prompt():  # asked after the run: Ctrl-C here is the operator's answer
+        return typer.confirm(f"write these values to {path}?", default=False, err=True)

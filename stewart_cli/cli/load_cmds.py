@@ -20,6 +20,7 @@ from stewart_cli.cli.context import CliState, JsonFlag, emit, state, table
 from stewart_cli.cli.motion_cmds import recorder_for
 from stewart_cli.cli.progress import progress_bar
 from stewart_cli.cli.units import number_list, number_option
+from stewart_cli.interrupts import operator_prompt
 
 if TYPE_CHECKING:
     from stewart_cli.experiments.load import LoadTestResult, TwinPayload
@@ -153,7 +154,8 @@ def _operator(yes: bool) -> Callable[[float], None]:
             return
         what = ("take every payload off the plate" if payload_kg == 0.0 else
                 f"put {payload_kg:g} kg on the plate, centred (on top of its own 1 kg)")
-        typer.confirm(f"{what}; ready?", default=True, abort=True, err=True)
+        with operator_prompt():  # between runs: Ctrl-C here is the operator's answer
+            typer.confirm(f"{what}; ready?", default=True, abort=True, err=True)
 
     return change
 

@@ -20,6 +20,7 @@ import warnings
 import typer
 from typer._click.exceptions import ClickException, NoArgsIsHelpError, UsageError
 
+from stewart_cli import interrupts
 from stewart_cli.cli.context import INVOCATION, CliState, Invocation, json_line, json_printed
 from stewart_cli.errors import StewartError
 
@@ -27,28 +28,36 @@ EXIT_INTERNAL = 1
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
 INTERRUPTED = "interrupted; the platform was halted"
+INTERRUPTED_FINISHED = "interrupted after the run had ended; its result was kept"
 
 
-def run(args: list[str], cli: CliState | None = None) -> int:
-    """Run one command line; returns its exit code. ``cli`` is the REPL's open state."""
+def run(args: list[str], cli: CliState | None = None, *, last: bool = False) -> int:
+    """Run one command line; returns its exit code. ``cli`` is the REPL's open state; ``last``:
+    the process exits after this command (see :func:`stewart_cli.interrupts.command`).
+
+    A signal that arrived once the command's run had ended waited (the recording, the printed
+    result and the figure are complete); the command then exits 130 all the same."""
     token = json_printed.set(False)
     invocation = INVOCATION.set(Invocation(tuple(args), in_shell=cli is not None))
     try:
-        with warnings.catch_warnings():
+        with warnings.catch_warnings(), interrupts.command(last=last) as interrupted:
             warnings.simplefilter("ignore", RuntimeWarning)
-            return _run(args, cli)
+            code = _run(args, cli)
+            if code == 0 and interrupted():
+                code = _fail(args, INTERRUPTED_FINISHED, EXIT_INTERRUPTED)
+            return code
     finally:
         INVOCATION.reset(invocation)
         json_printed.reset(token)
 
 
 def _run(args: list[str], cli: CliState | None) -> int:
-    from typer.main import get_command
+    try:  # a Ctrl-C during the imports is an interruption like any other, not a traceback
+        from typer.main import get_command
 
-    from stewart_cli.cli.app import app
+        from stewart_cli.cli.app import app
 
-    command = get_command(app)
-    try:
+        command = get_command(app)
         code = command.main(args, prog_name="stewart", standalone_mode=False, obj=cli)
         if code == EXIT_INTERRUPTED:  # typer turns KeyboardInterrupt into a silent Exit(130)
             return _fail(args, INTERRUPTED, EXIT_INTERRUPTED)
@@ -83,4 +92,4 @@ def _fail(args: list[str], message: str, code: int) -> int:
 
 
 def main() -> None:
-    sys.exit(run(sys.argv[1:]))
+    sys.exit(run(sys.argv[1:], last=True))

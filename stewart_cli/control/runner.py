@@ -27,27 +27,28 @@ is latched (a hardware fault latches it: the operator decides, not the experimen
 the platform reports is tolerated (from the clock's advance, or reading the joints or the
 camera): a fault a controller raises from its own step always ends the run.
 
-Stopping. Ctrl-C (SIGINT) and SIGTERM, which is handled the same way (a handler is installed
-for the run's duration, in the main thread only), halt the platform and re-raise, so the CLI
-exits 130; an e-stop raises EStopError (exit 4), a platform fault PlatformFault (exit 5). The
-recording's ``meta/result`` says ``stopped_by`` and why in every case.
+Stopping. Ctrl-C (SIGINT) and SIGTERM, which is handled the same way, halt the platform and
+re-raise, so the CLI exits 130; an e-stop raises EStopError (exit 4), a platform fault
+PlatformFault (exit 5). The recording's ``meta/result`` says ``stopped_by`` and why in every
+case. Signals raise only while the loop runs: from the moment the controller is done, or the
+run was stopped, they wait until the halt and the recording are finished (in a CLI command,
+until the command has printed its result), see :mod:`stewart_cli.interrupts`.
 """
 
 from __future__ import annotations
 
 import logging
 import math
-import signal
-import threading
 from collections.abc import Callable, Mapping
-from dataclasses import asdict, dataclass, field
-from types import FrameType
+from dataclasses import asdict, dataclass
 from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
+from stewart_cli import interrupts
 from stewart_cli.errors import EStopError, PlatformFault, StewartError
 from stewart_cli.geometry import Pose
+from stewart_cli.interrupts import Terminated
 from stewart_cli.platform.shared_state import require_clear
 from stewart_cli.platform.types import JointState, Observation
 
@@ -144,10 +145,6 @@ class RunOutcome:
         return self.ended_s - self.started_s
 
 
-class Terminated(KeyboardInterrupt):
-    """SIGTERM, handled like Ctrl-C: the platform halts and the recording says so."""
-
-
 STOPPED_BY = ("done", "interrupted", "terminated", "estop", "fault", "error")
 
 
@@ -177,23 +174,30 @@ def run(platform: Platform, controller: Controller, *, rate_hz: float = DEFAULT_
     ``start`` has passed its checks, so a refused run leaves no file; it is closed, with
     ``meta/result``, however the run ends. ``tolerate`` is asked about each platform fault
     (the experiment's own note of it, True to go on); see the module's "Expected faults".
+    Outside a CLI command, a signal that arrives after the controller is done is raised once
+    the recording is closed (KeyboardInterrupt instead of the outcome: it was asked for).
     """
-    loop = _Loop(platform, controller, rate_hz, recorder, overrun_fraction, tolerate)
-    with _StopSignals() as signals:
+    scope = interrupts.RunScope()
+    loop = _Loop(platform, controller, rate_hz, recorder, overrun_fraction, tolerate,
+                 finished=scope.finishing)
+    with scope:
         try:
+            scope.moving()
             return loop.run()
         except BaseException as exc:
-            signals.stopping = True  # a second signal must not cut the clean-up short
+            scope.finishing()  # an exception of our own: a signal must not cut the halt short
             loop.stop(exc)
             raise
         finally:
+            scope.finishing()
             loop.close()
 
 
 class _Loop:
     def __init__(self, platform: Platform, controller: Controller, rate_hz: float,
                  recorder: Recorder | None, overrun_fraction: float,
-                 tolerate: Callable[[PlatformFault], bool] | None = None):
+                 tolerate: Callable[[PlatformFault], bool] | None = None,
+                 finished: Callable[[], None] = lambda: None):
         if not rate_hz > 0:
             raise ValueError(f"rate_hz must be > 0 (got {rate_hz})")
         self.platform = platform
@@ -204,6 +208,7 @@ class _Loop:
         self.overrun_s = overrun_fraction * self.period
         self.overrun_fraction = overrun_fraction
         self.tolerate = tolerate
+        self.finished = finished  # called the moment the controller is done: signals wait
         self.stats = LoopStats()
         self.start_s = math.nan
         self.index = 0
@@ -232,6 +237,7 @@ class _Loop:
                 continue
             command = self._tick(k, deadline, lateness, joints, observation)
             if command.done:
+                self.finished()  # from here a signal must not throw the finished run away
                 self.ended_s = clock.now()
                 self.outcome = {"stopped_by": "done", "stop_reason": None}
                 return RunOutcome("done", controller.result, self.stats, self.start_s,
@@ -343,39 +349,3 @@ class _Loop:
                                     result=result.summary() if result is not None else None)
         finally:
             recorder.close()
-
-
-@dataclass
-class _StopSignals:
-    """SIGTERM (and SIGINT) raise for the run's duration; once stopping, further signals are
-    ignored so the clean-up (halt, recording) completes. Main thread only: elsewhere Python
-    cannot install handlers, and the signals go to the main thread anyway."""
-
-    stopping: bool = False
-    _previous: dict[int, Any] = field(default_factory=dict)
-
-    def __enter__(self) -> _StopSignals:
-        if threading.current_thread() is not threading.main_thread():
-            return self
-        for signum in (signal.SIGINT, signal.SIGTERM):
-            current = signal.getsignal(signum)
-            if current is signal.SIG_IGN:
-                continue  # a process started with the signal ignored keeps ignoring it
-            if signum == signal.SIGINT and current is not signal.default_int_handler:
-                continue  # someone else handles Ctrl-C (a REPL, a test runner): leave it
-            self._previous[signum] = current
-            signal.signal(signum, self._handle)
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        for signum, previous in self._previous.items():
-            signal.signal(signum, previous)
-
-    def _handle(self, signum: int, frame: FrameType | None) -> None:
-        if self.stopping:
-            log.info("signal %d during the clean-up: finishing the clean-up first", signum)
-            return
-        self.stopping = True
-        if signum == signal.SIGTERM:
-            raise Terminated("SIGTERM")
-        raise KeyboardInterrupt

@@ -102,6 +102,7 @@ class Recorder:
         self._rr: Any = None
         self._rec: Any = None
         self._closed = False
+        self._began = False
         self._meta_text = ""
         self._meta_written = False
         self._next_flush = -math.inf
@@ -120,7 +121,7 @@ class Recorder:
     # ------------------------------------------------------------------ lifecycle
     @property
     def began(self) -> bool:
-        return self._rec is not None
+        return self._began
 
     def begin(self, **meta: Any) -> None:
         """Create the file and write ``meta/run`` (the constructor's meta plus ``meta``)."""
@@ -139,6 +140,7 @@ class Recorder:
         # Kept before the file exists: a signal handled the moment save() returns (the file is
         # on disk) must find it, so close() completes the file whatever interrupts us.
         self._rec = rec
+        self._began = True
         rec.save(str(self.path))
         self._write_meta()
         rec.flush(timeout_sec=FLUSH_TIMEOUT_S)  # on disk first: a killed run is still ours
@@ -153,11 +155,13 @@ class Recorder:
         self._result.update(fields)
 
     def close(self) -> None:
-        """Send what is buffered, write ``meta/result`` and close the file (once)."""
+        """Send what is buffered, write ``meta/result`` and close the file (once). A close cut
+        short (an exception from rerun, a KeyboardInterrupt where signals are not deferred)
+        is completed by the next call: the ``with`` block's own close after the runner's."""
         if self._closed:
             return
-        self._closed = True
         if self._rec is None:
+            self._closed = True
             return
         self._write_meta()  # an interrupt may have landed between creating the file and this
         self.flush()
@@ -165,6 +169,10 @@ class Recorder:
                       static=True)
         self._rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
         self._rec.disconnect()
+        self._closed = True
+        # Dropped here, while the runner keeps signals waiting: the stream's __del__ flushes
+        # again, and left to the interpreter's teardown a Ctrl-C there prints a traceback.
+        self._rec = None
 
     def __enter__(self) -> Recorder:
         return self
