@@ -278,3 +278,14 @@ def test_ctrl_c_as_the_recording_stream_is_let_go_prints_no_traceback(tmp_path, 
     assert data["status"] == "ok"
     assert read_recording(data["recording"]).result["stopped_by"] == "done"
 
+
+def test_ctrl_c_before_the_trace_saw_a_frame_is_an_interruption_not_an_internal_error(
+        tmp_path, tiny_trace, monkeypatch):
+    """The result so far had a tilt fit (the puck's) of no frames: solving its empty sums
+    divided by zero, an internal error (exit 1) instead of the interruption."""
+    from stewart_cli.experiments.trace import TraceTrial
+
+    interrupt_at(monkeypatch, TraceTrial, "begin")
+    code, data, stderr = _cli(tmp_path, "trace", str(tiny_trace), "--object", "puck")
+    assert code == 130 and stderr == f"error: {INTERRUPTED}\n"
+    assert data["status"] == "interrupted" and data["tilt_fit"] is None

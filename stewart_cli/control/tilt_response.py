@@ -123,6 +123,12 @@ class TiltResponse:
         self._axes[0].update(dt, command[0], roll)
         self._axes[1].update(dt, command[1], pitch)
 
+    @property
+    def fitted(self) -> bool:
+        """Whether any frame was paired with a command (a run interrupted before its first
+        frame has no fit: the sums are empty and cannot be solved)."""
+        return self._last_stamp is not None
+
     def terms(self) -> dict[str, float]:
         """The fit as it stands (the last ``window_s``): recorded with the controller's terms."""
         return _described(self.roll, self.pitch)

@@ -346,7 +346,8 @@ class Tracing:
                          for i, trials in sorted(by_segment.items()))
         return TraceResult(self.trajectory, kind, self.advance, self.trials, segments,
                            duration_s,
-                           None if self.response is None else self.response.summary())
+                           self.response.summary()
+                           if self.response is not None and self.response.fitted else None)
 
 
 def run_trace(platform: Platform, kinematics: Kinematics, trajectory: Trajectory,
