@@ -34,7 +34,10 @@ def confirm_write(path: Path, yes: bool) -> bool:
     """True to go ahead and write ``path``; False if the operator declined. The command has
     called :func:`require_confirmable` before measuring; this checks again (a caller that did
     not still refuses rather than hangs) and asks."""
+    from stewart_cli.interrupts import operator_prompt
+
     require_confirmable(path, yes)
     if yes:
         return True
-    return typer.confirm(f"write these values to {path}?", default=False, err=True)
+    with operator_prompt():  # asked after the run: Ctrl-C here is the operator's answer
+        return typer.confirm(f"write these values to {path}?", default=False, err=True)
