@@ -118,3 +118,16 @@ def test_console_script_help_lists_every_command_and_imports_nothing_heavy():
     assert heavy.strip() == "[]"
     for command in get_command(app).commands:
         assert f"\n  {command} " in help_text, command
+
+
+def test_a_reader_that_stops_reading_is_not_a_bug() -> None:
+    """`stewart runs | head -2`: the pipe closes under the output; the exit is the shell's 141
+    (128 + SIGPIPE), with nothing on stderr, not 1 (which says "a bug")."""
+    import subprocess
+    import sys
+
+    process = subprocess.Popen([sys.executable, "-m", "stewart_cli", "ik", "--x", "10", "--json"],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    process.stdout.close()
+    err = process.stderr.read()
+    assert process.wait(timeout=60) == 141 and err == b""

@@ -27,6 +27,8 @@ from stewart_cli.errors import StewartError
 EXIT_INTERNAL = 1
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
+# 128 + SIGPIPE: what a shell reports for a command whose reader went away (`| head`).
+EXIT_PIPE = 141
 INTERRUPTED = "interrupted; the platform was halted"
 INTERRUPTED_FINISHED = "interrupted after the run had ended; its result was kept"
 
@@ -62,6 +64,12 @@ def _run(args: list[str], cli: CliState | None) -> int:
         if code == EXIT_INTERRUPTED:  # typer turns KeyboardInterrupt into a silent Exit(130)
             return _fail(args, INTERRUPTED, EXIT_INTERRUPTED)
         return code if isinstance(code, int) else 0
+    except SystemExit:
+        from typer._click.utils import PacifyFlushWrapper
+
+        if isinstance(sys.stdout, PacifyFlushWrapper):  # typer's exit when stdout's pipe closed
+            return EXIT_PIPE  # the reader chose to stop reading: not a bug, nothing to say
+        raise
     except NoArgsIsHelpError as exc:
         typer.echo(exc.ctx.get_help() if exc.ctx else str(exc))
         return 0
