@@ -111,6 +111,16 @@ class Session:
         """True once the session set its own gains (they may still equal the file's)."""
         return self._control_overridden
 
+    def unsaved_gains(self) -> dict[str, tuple[float, float]]:
+        """Dotted path -> (control.toml's value, the session's) where the session's gains
+        (``gains set`` in the shell) differ from the file as it is on disk now: what a run
+        uses that its recorded control.toml does not say."""
+        if not self._control_overridden:
+            return {}
+        from stewart_cli.control.control_file import changed, load_control_config
+
+        return changed(self.control, load_control_config(self.options.calibration_dir))
+
     def reload_control(self) -> None:
         """Drop the session's gains, overrides included: the next use reads control.toml
         (after ``gains save`` wrote it, or to discard what ``gains set`` changed)."""

@@ -271,3 +271,19 @@ def test_a_calibration_write_asks_on_a_terminal(calibration_copy, renderer, tmp_
                 proc.kill()
             os.close(master)
         assert (path.read_text() != before) is written
+
+
+def test_gains_set_in_the_shell_are_recorded_with_the_runs_that_use_them(tmp_path):
+    """A run after `gains set` used gains its recorded control.toml does not hold: the
+    recording says which (or it could not be told from a default-gain run), and `replay`
+    shows them."""
+    script = "gains set ball.inner.kp 0.03\nmove --x 2 --json\n"
+    result = stewart_process(["--runs", str(tmp_path), "shell"], cwd=REPO, stdin=script)
+    assert result.code == 0, result.stderr
+    recording = json.loads(result.stdout.splitlines()[-1])["recording"]
+    replay = stewart_process(["replay", recording, "--json"], cwd=REPO)
+    gains = json.loads(replay.stdout)["calibration"]["gains_set"]
+    assert gains["ball.inner.kp"]["used"] == 0.03 and gains["ball.inner.kp"]["file"] != 0.03
+    shown = " ".join(stewart_process(["replay", recording], cwd=REPO).stdout.split())
+    assert "gains set in the session, not in the recorded control.toml: ball.inner.kp 0.03" \
+        in shown

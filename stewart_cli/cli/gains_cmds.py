@@ -57,7 +57,7 @@ def show(ctx: typer.Context, object_: ObjectOption = None, json: JsonFlag = Fals
     cli = state(ctx)
     rows = [row for row in describe(cli.session.control)
             if object_ is None or "." not in row.path or row.path.startswith(f"{object_}.")]
-    unsaved = _unsaved(cli)
+    unsaved = cli.session.unsaved_gains()
     data = {"file": str(_path(cli)), "values": {row.path: row.value for row in rows},
             "units": {row.path: UNITS[row.path] for row in rows},
             "unsaved": {p: {"file": old, "session": new} for p, (old, new) in unsaved.items()
@@ -111,7 +111,7 @@ def _save(cli: CliState, yes: bool, as_json: bool, extra: dict[str, Any]) -> Non
     from stewart_cli.control.control_file import UNITS, save_control_config
 
     path = _path(cli)
-    changes = _unsaved(cli)
+    changes = cli.session.unsaved_gains()
     result = {**extra, "file": str(path),
               "changes": {p: {"old": old, "new": new} for p, (old, new) in changes.items()}}
     if not changes:
@@ -140,15 +140,6 @@ def _path(cli: CliState) -> Path:
     from stewart_cli.control.control_file import CONTROL_FILE
 
     return cli.options.calibration_dir / CONTROL_FILE
-
-
-def _unsaved(cli: CliState) -> dict[str, tuple[float, float]]:
-    """Values the session changed that control.toml (as on disk now) does not hold."""
-    from stewart_cli.control.control_file import changed, load_control_config
-
-    if not cli.session.control_overridden:
-        return {}
-    return changed(cli.session.control, load_control_config(cli.options.calibration_dir))
 
 
 def _render(out: Console, cli: CliState, values: dict[str, float],

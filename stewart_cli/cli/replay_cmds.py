@@ -277,6 +277,10 @@ def _render(out: Any, data: dict[str, Any]) -> None:
                  else f"{calibration['compared_with']}/ not found")
         out.print(f"[yellow]calibration differs from {calibration['compared_with']}/: "
                   f"{where}[/]")
+    if calibration["gains_set"]:
+        out.print("[yellow]gains set in the session, not in the recorded control.toml: "
+                  + ", ".join(f"{path} {v['used']:g} (file {v['file']:g})"
+                              for path, v in calibration["gains_set"].items()) + "[/]")
     if result["stopped_by"] is None:
         out.print("result: none (the run was cut short)")
     else:

@@ -57,4 +57,8 @@ def session_metadata(session: Session) -> dict[str, Any]:
         "port": options.port,
         "calibration": {"folder": str(options.calibration_dir),
                         "files": calibration_files(options.calibration_dir)},
+        # gains set in the shell and not saved: the run used these, not the recorded
+        # control.toml's (dotted path -> {"file", "used"}, file units)
+        "gains_set": {path: {"file": old, "used": new}
+                      for path, (old, new) in session.unsaved_gains().items()},
     }

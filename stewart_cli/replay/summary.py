@@ -82,7 +82,7 @@ def compare_calibration(meta: dict[str, Any], folder: Path) -> dict[str, Any]:
     return {"recorded_folder": (meta.get("calibration") or {}).get("folder"),
             "compared_with": str(folder), "found": folder.is_dir(),
             "differs": not folder.is_dir() or any(s != "same" for s in files.values()),
-            "files": files}
+            "files": files, "gains_set": meta.get("gains_set") or {}}
 
 
 def loop_figures(recording: Recording) -> dict[str, Any] | None:
