@@ -312,7 +312,7 @@ def test_a_truncated_recording_replays_what_it_holds_with_one_warning(
     assert result.stderr.startswith("warning: ") and result.stderr.count("\n") == 1
     assert "stops mid-write" in result.stderr
     assert summary["truncated"] is True and summary["result"]["stopped_by"] is None
-    assert summary["faults"][0].startswith("no result")
+    assert summary["faults"] == []  # cut short is how it stopped, not a platform fault
     assert summary["loop"]["from_rows"] is True and summary["loop"]["ticks"] > 0
     finished = summary["metrics"]["moves"]  # the parts its events say finished
     assert 0 < len(finished) < 10
@@ -534,3 +534,24 @@ def test_a_result_without_its_start_and_end_replays_without_a_duration(tmp_path)
     result = stewart(["--runs", str(tmp_path), "replay", "last"])
     assert result.code == 0, result.stderr
     assert "stopped by error: BackendError: no port\n" in result.stdout
+
+
+@pytest.mark.parametrize(("stopped_by", "reason", "fault"), [
+    ("interrupted", "Ctrl-C (SIGINT)", False), ("terminated", "SIGTERM", False),
+    ("estop", "operator e-stop", False),
+    ("fault", "joint 3 missed its goal by 4.0 deg", True)])
+def test_an_interruption_is_the_stop_reason_and_only_a_platform_fault_is_a_fault(
+        tmp_path: Path, stopped_by: str, reason: str, fault: bool) -> None:
+    """Ctrl-C was listed under "faults:" as well as in the stop line; the platform did nothing
+    wrong, so only a PlatformFault (stopped_by fault) and servo error bits are faults."""
+    path = tmp_path / "20261215T100000_move.rrd"
+    with Recorder(path, "move", {"started_utc": "2026-12-15T10:00:00+00:00"}) as recorder:
+        recorder.begin()
+        recorder.set_result(stopped_by=stopped_by, stop_reason=reason, started_s=0.0,
+                            ended_s=1.0)
+    summary = ok(["--runs", str(tmp_path), "replay", "last", "--json"])
+    assert summary["result"]["stopped_by"] == stopped_by
+    assert summary["faults"] == ([f"stopped by {stopped_by}: {reason}"] if fault else [])
+    text = stewart(["--runs", str(tmp_path), "replay", "last"]).stdout
+    assert f"stopped by {stopped_by}: {reason} after 1.00 s\n" in text
+    assert ("faults: none\n" in text) is not fault

@@ -1,5 +1,6 @@
 """A run in one page: what ran, with which calibration (and whether the present one differs),
-how it ended, its figures of merit, the loop's timing and the faults it met.
+how it ended (its stop reason), its figures of merit, the loop's timing and the platform faults
+it met.
 
 Reads what it shows and no more: the two documents, the servo error bits and, for a run cut
 short (no result), the loop's lateness rows, besides what the run's kind needs for its metrics.
@@ -19,7 +20,8 @@ from stewart_cli.reports.registry import report_for
 RUN_FIELDS = ("kind", "command_line", "in_shell", "started_utc", "package_version", "backend",
               "seed", "ik", "realtime", "sim_camera", "camera", "port", "controller",
               "rate_hz", "schema_version")
-STOPPED_CLEANLY = ("done",)
+# The stopped_by a PlatformFault gives (the runner's stopped_by): the one stop that is a fault.
+STOPPED_BY_FAULT = ("fault",)
 ROWS = {"commands": schema.JOINTS_COMMANDED_DEG, "joint_states": schema.JOINTS_ANGLE_DEG,
         "observations": schema.PLATE_MEASURED_MM_DEG, "ticks": schema.LATENESS_MS}
 
@@ -105,15 +107,15 @@ def loop_figures(recording: Recording) -> dict[str, Any] | None:
 
 
 def faults(recording: Recording) -> list[str]:
-    """Why the run did not end cleanly (a failed move says so in its stop reason), and the
-    servo error bits seen."""
+    """The platform faults the run met: the fault that stopped it (a failed move is one: its
+    stop reason says which joint missed) and the servo error bits seen. How the run stopped
+    otherwise (Ctrl-C, SIGTERM, an e-stop, an error, killed before its result) is its stop
+    reason, shown as such (``result``), not a fault: the platform did nothing wrong."""
     from stewart_cli.dynamixel.control_table import hardware_error_names
 
     found = []
     result = recording.result
-    if result is None:
-        found.append("no result: the run was cut short (killed) before it ended")
-    elif result.get("stopped_by") not in STOPPED_CLEANLY:
+    if result is not None and result.get("stopped_by") in STOPPED_BY_FAULT:
         found.append(f"stopped by {result.get('stopped_by')}: {result.get('stop_reason')}")
     errors = recording.series(schema.JOINTS_HARDWARE_ERROR)
     if len(errors):
@@ -126,4 +128,3 @@ def faults(recording: Recording) -> list[str]:
                              f"({', '.join(hardware_error_names(union))}) from "
                              f"{errors.t[seen[0]]:.3f} s, in {len(seen)} samples")
     return found
-
