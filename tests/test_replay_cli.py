@@ -466,6 +466,27 @@ def test_load_and_speed_tests_list_replay_and_report(characterisation: dict,
     assert summary["metrics"]["headline"]["usable_fraction"] == loaded["usable_fraction"]
 
 
+def test_a_load_trial_replays_with_its_sag_and_usable_share(characterisation: dict) -> None:
+    """`replay` of a trial showed only its top speeds: the sag (which the trial's result did
+    not hold: the command computed it after every trial) and the usable share were missing."""
+    trials = characterisation["printed"]["load_test"]["payloads"]
+    for printed in trials:
+        summary = ok(["replay", printed["recording"], "--json"])
+        assert summary["metrics"]["trial"]["sag_mm"] == printed["sag_mm"]
+        assert summary["metrics"]["headline"]["sag_mm"] == printed["sag_mm"]
+    loaded = next(t for t in trials if t["payload_kg"] == 2.0)
+    text = stewart(["replay", loaded["recording"]]).stdout
+    assert f"sag {loaded['sag_mm']:.2f} mm" in text  # the headline
+    rows = {line.split("\u2502")[1].strip(): line.split("\u2502")[2].strip()
+            for line in text.splitlines() if line.count("\u2502") == 3}
+    assert rows["sag (mm)"] == f"{loaded['sag_mm']:.3f}"
+    low, high = loaded["usable_interval95"]
+    assert rows["usable share (95 % interval)"] == (
+        f"{100 * loaded['usable_fraction']:.0f} % ({100 * low:.0f}-{100 * high:.0f} %)")
+    assert rows["raster poses visited"] == "3/3"
+    assert float(rows["top_speed_m_s"]) == pytest.approx(loaded["top_speed_m_s"], abs=1e-3)
+
+
 def test_a_loaded_run_replays_on_a_twin_carrying_its_payload(characterisation: dict,
                                                              tmp_path: Path) -> None:
     loaded = next(t for t in characterisation["printed"]["load_test"]["payloads"]

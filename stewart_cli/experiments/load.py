@@ -18,8 +18,8 @@ from __future__ import annotations
 
 import contextlib
 import math
-from collections.abc import Callable, Iterator
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -56,7 +56,7 @@ class PayloadResult:
     home: Pose | None  # the camera's pose at home after settling; None if not seen
     speed: SpeedResult | None
     scan: ScanResult | None  # None when the trial visits no raster (the speed test)
-    sag_mm: float | None = None  # unloaded home z minus this one's (set by the load test)
+    sag_mm: float | None = None  # unloaded home z minus this one's (:func:`sag_mm`)
     recording: str | None = None
 
     def summary(self) -> dict[str, Any]:
@@ -64,6 +64,15 @@ class PayloadResult:
                 "home": self.home.to_mm_deg() if self.home else None,
                 **(self.speed.summary() if self.speed else {}),
                 **(self.scan.summary() if self.scan else {}), "recording": self.recording}
+
+
+def sag_mm(unloaded_z_mm: float | None, z_mm: float | None) -> float | None:
+    """How far below the unloaded platform's the plate sits at home (mm), from the two home
+    z's (mm); None when either was not seen. The one definition of the sag: a trial's result
+    and the report of recordings made before trials recorded it both use it."""
+    if unloaded_z_mm is None or z_mm is None:
+        return None
+    return unloaded_z_mm - z_mm
 
 
 def trial_units(raster: np.ndarray | None) -> int:
@@ -83,6 +92,9 @@ class PayloadTrial:
                  raster: np.ndarray | None = None, hold_s: float = HOLD_S,
                  progress: Progress | None = None):
         self.payload_kg = payload_kg
+        # The sag's reference, the unloaded trial's home, set before this trial runs (the
+        # unloaded trial is its own), so the trial's result, and its recording, holds its sag.
+        self.unloaded_home: Pose | None = None
         home = kinematics.home
         home_joints = reachable_joints(kinematics, home)
         above = Pose(home.x, home.y, home.z + APPROACH_DZ_M, home.roll, home.pitch, home.yaw)
@@ -103,9 +115,12 @@ class PayloadTrial:
     @property
     def result(self) -> PayloadResult:
         home = self._home.result
-        return PayloadResult(self.payload_kg, home.reached if home else None,
-                             self.speed.result(),
-                             self.scan.result if self.scan is not None else None)
+        reached = home.reached if home else None
+        reference = reached if self.payload_kg == 0.0 else self.unloaded_home
+        sag = sag_mm(None if reference is None else reference.z * 1000.0,
+                     None if reached is None else reached.z * 1000.0)
+        return PayloadResult(self.payload_kg, reached, self.speed.result(),
+                             self.scan.result if self.scan is not None else None, sag)
 
     def note_fault(self, fault: PlatformFault) -> bool:
         """The runner's ``tolerate``: buckles during the raster visits are what the test
@@ -139,10 +154,7 @@ class PayloadTrial:
 def run_trial(platform: Platform, trial: PayloadTrial,
               recorder: Recorder | None = None) -> PayloadResult:
     run(platform, trial, recorder=recorder, tolerate=trial.note_fault)
-    result = trial.result
-    path = str(recorder.path) if recorder is not None else None
-    return PayloadResult(result.payload_kg, result.home, result.speed, result.scan,
-                         recording=path)
+    return replace(trial.result, recording=str(recorder.path) if recorder is not None else None)
 
 
 class TwinPayload:
@@ -199,8 +211,10 @@ def run_load_test(platform: Platform, kinematics: Kinematics, payloads: list[flo
             lambda units, label, offset=offset: progress(offset + units, total, label))
         trials.append(PayloadTrial(payload, kinematics, raster, hold_s, report))
     total = sum(t.units for t in trials)
-    results = []
+    results: list[PayloadResult] = []
     for trial in trials:
+        if results:  # the unloaded trial ran first: the sag's reference
+            trial.unloaded_home = results[0].home
         change_payload(trial.payload_kg)
         with recorders(trial.payload_kg) as recorder:
             try:
@@ -208,13 +222,4 @@ def run_load_test(platform: Platform, kinematics: Kinematics, payloads: list[flo
             except PlatformFault as fault:  # outside the raster: the test cannot go on
                 raise PlatformFault(f"with {trial.payload_kg:g} kg: {fault}", fault.servo_id,
                                     fault.fault) from None
-    return LoadTestResult(tuple(_with_sag(results)))
-
-
-def _with_sag(results: list[PayloadResult]) -> Iterator[PayloadResult]:
-    unloaded = results[0].home
-    for r in results:
-        sag = None
-        if unloaded is not None and r.home is not None:
-            sag = (unloaded.z - r.home.z) * 1000.0
-        yield PayloadResult(r.payload_kg, r.home, r.speed, r.scan, sag, r.recording)
+    return LoadTestResult(tuple(results))
