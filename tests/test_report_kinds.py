@@ -4,10 +4,14 @@ the figures it links."""
 
 from __future__ import annotations
 
+import signal
 from pathlib import Path
 
 import numpy as np
 import pytest
+
+from stewart_cli.experiments import collect
+from stewart_cli.reports.collects import span
 
 from clirun import assert_contract, stewart
 from conftest import module_state_dir
@@ -28,15 +32,18 @@ def runs(tmp_path_factory: pytest.TempPathFactory) -> dict:
         scan = ok([*options, "scan", "--limit", "16", "--hold", "0.5", "--out",
                    str(folder / "scan.parquet"), "--json"])
         evaluation = ok([*options, "ik", "eval", "--poses", "5", "--hold", "0.5", "--json"])
-    return {"folder": folder, "scan": scan, "ik_eval": evaluation,
-            "scan_run": next(folder.glob("*_scan.rrd")), "ik_run": Path(evaluation["recording"])}
+        collected = ok([*options, "collect", "--random", "3", "--hold", "0.5", "--json"])
+    return {"folder": folder, "scan": scan, "ik_eval": evaluation, "collect": collected,
+            "scan_run": next(folder.glob("*_scan.rrd")), "ik_run": Path(evaluation["recording"]),
+            "collect_run": next(folder.glob("*_collect.rrd"))}
 
 
 def test_runs_show_both_kinds_headlines(runs: dict) -> None:
     listed = {row["kind"]: row for row in ok(["--runs", str(runs["folder"]), "runs",
                                               "--json"])["runs"]}
     scan = listed["scan"]["headline"]
-    assert scan["poses"] == 16 and scan["seen"] == runs["scan"]["seen"]
+    assert scan["visits"] == 16 and scan["seen"] == runs["scan"]["seen"]
+    assert (scan["planned"], scan["samples_before"], scan["resumes"]) == (16, 0, None)
     assert scan["goal_misses"] == runs["scan"]["goal_misses"]
     evaluation = listed["ik_eval"]["headline"]
     printed = runs["ik_eval"]
@@ -47,6 +54,28 @@ def test_runs_show_both_kinds_headlines(runs: dict) -> None:
         np.mean([printed["rigid"][a] for a in ("roll_deg", "pitch_deg", "yaw_deg")]), abs=1e-4)
     text = stewart(["--runs", str(runs["folder"]), "runs"]).stdout
     assert "16 raster poses" in text and "vs rigid" in text
+
+
+def test_a_collect_run_has_a_headline_and_a_section(runs: dict, tmp_path: Path) -> None:
+    """`runs` and `replay` showed nothing for a collect run: it is a collection like the scan,
+    with the same headline (samples of those planned, off their goals, the dataset)."""
+    printed = runs["collect"]
+    listed = {row["kind"]: row for row in ok(["--runs", str(runs["folder"]), "runs",
+                                              "--json"])["runs"]}["collect"]
+    assert listed["headline"] == {"visits": 3, "planned": 3, "samples_before": 0,
+                                  "resumes": None, "seen": printed["seen"],
+                                  "goal_misses": printed["new_goal_misses"],
+                                  "dataset": printed["dataset"]}
+    text = " ".join(stewart(["--runs", str(runs["folder"]), "replay",
+                             str(runs["collect_run"])]).stdout.split())
+    assert (f"headline: 3 random samples (1-3 of 3 planned), {printed['seen']} seen"
+            in text) and f"into {printed['dataset']}" in text
+    assert listed["headline_text"] in text
+    data = ok(["report", str(runs["collect_run"]), "--out", str(tmp_path), "--json"])
+    assert data["sections"] == ["Collected samples"] and data["unreported"] == {}
+    row = next(line for line in (tmp_path / "report.md").read_text().splitlines()
+               if line.startswith(f"| {runs['collect_run'].name} | 3 |"))
+    assert "| 1-3 of 3 planned |" in row and row.endswith(f"| {printed['dataset']} |")
 
 
 def test_replay_summaries_hold_the_tables_the_commands_printed(runs: dict) -> None:
@@ -93,7 +122,56 @@ def test_without_its_dataset_the_scan_reports_its_recorded_samples(runs: dict,
         metrics = ok(["replay", str(runs["scan_run"]), "--json"])["metrics"]
     finally:
         moved.rename(dataset)
-    assert metrics["source"] == "the recording's sample events" and metrics["poses"] == 16
+    assert metrics["source"] == "from the recording's sample events (this run's)"
+    assert metrics["poses"] == 16
     for axis, printed in runs["scan"]["workspace_bounds"].items():
         assert metrics["workspace_bounds"][axis]["min"] == pytest.approx(printed["min"],
                                                                          abs=1e-3)
+
+
+@pytest.fixture(scope="module")
+def resumed(tmp_path_factory: pytest.TempPathFactory) -> dict:
+    """A scan of 12 poses interrupted (Ctrl-C) once its 5th sample is in the dataset, and the
+    run that resumed it."""
+    folder = tmp_path_factory.mktemp("resumed")
+    dataset = folder / "scan.parquet"
+    add = collect._DatasetFile.add
+
+    def add_then_ctrl_c(self: collect._DatasetFile, *args: object) -> None:
+        add(self, *args)
+        if len(self.rows) == 5:
+            signal.raise_signal(signal.SIGINT)
+
+    with module_state_dir(tmp_path_factory), pytest.MonkeyPatch.context() as patch:
+        patch.setattr(collect._DatasetFile, "add", add_then_ctrl_c)
+        cut = stewart(["--runs", str(folder), "scan", "--limit", "12", "--hold", "0.5",
+                       "--out", str(dataset)])
+        patch.undo()
+        ok(["--runs", str(folder), "scan", "--resume", str(dataset), "--json"])
+    assert cut.code == 130, cut.stderr
+    first, second = sorted(folder.glob("*_scan*.rrd"))
+    return {"folder": folder, "dataset": dataset, "cut": first, "resume": second}
+
+
+def test_an_interrupted_scan_and_its_resume_are_two_stages_of_one_dataset(
+        resumed: dict, tmp_path: Path) -> None:
+    """`replay` of an interrupted scan was titled with what its dataset held after the resume
+    (over 12 poses) while its headline said 5, and `report` showed the two runs as the same 12
+    poses twice: each now counts the dataset as it left it, and the resume says what it
+    continued."""
+    cut, again = (ok(["replay", str(resumed[run]), "--json"]) for run in ("cut", "resume"))
+    assert cut["result"]["stopped_by"] == "interrupted" and cut["faults"] == []
+    first, second = cut["metrics"], again["metrics"]
+    assert first["headline"]["visits"] == 5 and span(first["headline"]) == "1-5 of 12 planned"
+    assert first["poses"] == first["headline"]["seen"]
+    assert span(second["headline"]) == (f"6-12 of 12 planned, resuming {resumed['cut'].name}")
+    assert second["poses"] == first["headline"]["seen"] + second["headline"]["seen"]
+    assert stewart(["replay", str(resumed["cut"])]).stdout.count(
+        f"workspace limits over {first['poses']} poses") == 1
+    ok(["report", str(resumed["cut"]), str(resumed["resume"]), "--out", str(tmp_path),
+        "--json"])
+    text = " ".join((tmp_path / "report.md").read_text().split())
+    source = f"from dataset {resumed['dataset']} as the run left it"
+    assert f"**{resumed['cut'].name}**: {first['poses']} poses, {source}." in text
+    assert (f"**{resumed['resume'].name}**: {second['poses']} poses, {source} (6-12 of 12 "
+            f"planned, resuming {resumed['cut'].name}).") in text

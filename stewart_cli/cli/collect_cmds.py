@@ -194,11 +194,26 @@ def _collect(cli: CliState, kind: str, make_plan: Callable[[CollectionOptions], 
                             produced_by=COMMANDS[kind])
         twin_wear = {"wear_hours": wear} if session.backend_name == "sim" else {}
         with recorder_for(cli, "scan" if kind == "raster" else "collect",
-                          dataset=str(path.absolute()), **twin_wear) as recorder, \
+                          **_recorded_span(cli, plan, path, earlier), **twin_wear) as recorder, \
                 progress_bar(f"{kind} samples", len(plan.samples), as_json) as update:
             update(completed=0 if earlier is None else len(earlier))
             return collect(platform, plan, path, meta, timing, earlier, payload, wear, recorder,
                            lambda count, total: update(completed=count))
+
+
+def _recorded_span(cli: CliState, plan: CollectionPlan, path: Path,
+                   earlier: PoseDataset | None) -> dict[str, Any]:
+    """What the run's recording says of its place in the dataset: the file, the samples
+    planned, those it held when the run began (the run's own follow them in the file), and
+    for a resume the run that last wrote it; so `replay` and `report` tell an interrupted run
+    and the run that resumed it apart."""
+    resumes = None
+    if earlier is not None and cli.record:
+        from stewart_cli.replay.runs import last_run_writing
+
+        resumes = last_run_writing(cli.runs_dir, path)
+    return {"dataset": str(path.absolute()), "planned": len(plan.samples),
+            "samples_before": 0 if earlier is None else len(earlier), "resumes": resumes}
 
 
 def _resumed(kind: str, make_plan: Callable[[CollectionOptions], CollectionPlan],

@@ -88,6 +88,25 @@ def entry(path: Path) -> RunEntry:
                     figures, text)
 
 
+def last_run_writing(runs_dir: Path, dataset: Path) -> str | None:
+    """The id of the latest run in ``runs_dir`` that wrote ``dataset`` (its ``meta/run`` names
+    the file): the run a resume of that dataset continues, so its recording can say which.
+    None when no run there did (it was collected into another runs folder, or unrecorded).
+    Reads only each file's documents, like the listing."""
+    wanted = str(dataset.absolute())
+    found = None
+    for path in run_files(runs_dir):  # by name: the start time, so the last match is latest
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", TruncatedRecordingWarning)
+                meta = read_recording(path, entities=()).meta
+        except ConfigError:
+            continue
+        if meta.get("dataset") == wanted:
+            found = path.name
+    return found
+
+
 def _started(meta: dict[str, Any], path: Path) -> dt.datetime:
     try:
         return dt.datetime.fromisoformat(meta["started_utc"]).astimezone(dt.UTC)

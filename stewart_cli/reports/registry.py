@@ -24,6 +24,7 @@ MODULES = (
     "stewart_cli.reports.loads",
     "stewart_cli.reports.replays",
     "stewart_cli.reports.workspace",
+    "stewart_cli.reports.collects",
     "stewart_cli.reports.learned_ik",
     "stewart_cli.reports.traces",
     "stewart_cli.reports.disturbs",

@@ -3,10 +3,13 @@ point clouds of the reached poses (position and orientation), the bounds per axi
 paper's Table "Workspace Limits", and the correlation between the axes (Table "Workspace
 Correlation"), computed by :mod:`stewart_cli.analysis.workspace` as `stewart scan` prints them.
 
-The poses are the scan's dataset (named in ``meta/run`` → ``dataset``) when that file is there:
-it holds every sample, those of earlier runs a ``--resume`` continued included; otherwise the
-recording's own ``sample`` events (this run's samples, to 0.1 um and 0.1 mdeg). The headline,
-from the result alone, counts the poses.
+The poses are the scan's dataset (named in ``meta/run`` → ``dataset``) as the run left it, when
+that file still holds it: the samples of the runs it resumed and its own, not those a later
+resume added (:func:`~stewart_cli.reports.collects.samples_when_ended`); an interrupted scan and
+the run that resumed it are then two stages of one dataset, each titled with its own count and
+its span of the samples. Otherwise they are the recording's own ``sample`` events (this run's
+samples, to 0.1 um and 0.1 mdeg). The headline, from the documents alone, is a collection's
+(:mod:`.collects`).
 """
 
 from __future__ import annotations
@@ -18,10 +21,10 @@ from typing import Any
 
 import numpy as np
 
-from stewart_cli.errors import ConfigError
 from stewart_cli.geometry import POSE_FIELDS_MM_DEG
 from stewart_cli.recording import Recording, schema
 from stewart_cli.reports import markdown
+from stewart_cli.reports.collects import describe_collection, headline, samples_when_ended, span
 from stewart_cli.reports.registry import Headline, KindReport, Section
 
 FROM_DISPLAY = np.array([1e-3] * 3 + [math.pi / 180.0] * 3)
@@ -33,40 +36,24 @@ PAPER_LIMITS = {"x_mm": (-60.0, 60.0), "y_mm": (-56.0, 61.0), "z_mm": (237.0, 31
                 "yaw_deg": (-14.8, 14.4)}
 
 
-def headline(meta: Mapping[str, Any], result: Mapping[str, Any] | None) -> Headline | None:
-    visits = (result or {}).get("result")
-    if not isinstance(visits, dict) or "visits" not in visits:
-        return None
-    return {"poses": visits["visits"], "seen": visits.get("seen"),
-            "goal_misses": visits.get("goal_misses"), "dataset": meta.get("dataset")}
-
-
 def describe(figures: Headline) -> str:
-    text = f"{figures['poses']} raster poses"
-    if figures["seen"] is not None:
-        text += f", {figures['seen']} seen"
-    if figures["goal_misses"]:
-        text += f", {figures['goal_misses']} off their goals"
-    return text
+    return describe_collection(figures, "raster poses")
 
 
 def scan_poses(recording: Recording) -> tuple[np.ndarray, str]:
-    """(N, 6) SI poses the camera measured, and where they come from (the dataset file, or
-    the recording's events)."""
-    dataset = recording.meta.get("dataset")
-    if dataset and Path(dataset).is_file():
-        from stewart_cli.datasets.dataset import read_dataset
-
-        try:
-            data = read_dataset(Path(dataset))
-        except ConfigError:
-            pass  # unreadable now: the recording's own samples
-        else:
-            return data.pose[data.seen], f"dataset {dataset}"
+    """(N, 6) SI poses the camera measured, and where they come from: the dataset as the run
+    left it (with the run's span of it when it resumed one), or the recording's events."""
+    data = samples_when_ended(recording)
+    if data is not None:
+        source = f"from dataset {recording.meta['dataset']} as the run left it"
+        figures = headline(recording.meta, recording.result)
+        if figures is not None and figures["samples_before"]:
+            source += f" ({span(figures)})"
+        return data.pose[data.seen], source
     rows = [event.data["pose_mm_deg"] for event in recording.events()
             if event.data.get("event") == "sample" and event.data.get("pose_mm_deg")]
     poses = np.array(rows, dtype=float).reshape(-1, 6) * FROM_DISPLAY
-    return poses, "the recording's sample events"
+    return poses, "from the recording's sample events (this run's)"
 
 
 def metrics(recording: Recording) -> dict[str, Any]:
@@ -84,7 +71,8 @@ def table(figures: dict[str, Any]) -> tuple[str, list[str], list[list[Any]]] | N
     bounds = figures.get("workspace_bounds")
     if not bounds:
         return None
-    return (f"workspace limits over {figures['poses']} poses", *_bounds_table(bounds))
+    return (f"workspace limits over {figures['poses']} poses, {figures['source']}",
+            *_bounds_table(bounds))
 
 
 def _bounds_table(bounds: Mapping[str, Mapping[str, float]]
@@ -118,7 +106,7 @@ def section(recordings: Sequence[Recording], out: Path) -> Section:
         if not len(poses):
             blocks.append(f"**{name}**: no pose was measured ({markdown.NOT_MEASURED}).")
             continue
-        blocks.append(f"**{name}**: {len(poses)} poses, from {source}.")
+        blocks.append(f"**{name}**: {len(poses)} poses, {source}.")
         columns, rows = _bounds_table(workspace_bounds(poses))
         blocks.append(markdown.table(columns, rows, 1))
         if len(poses) >= MIN_CORRELATION:
