@@ -4,17 +4,19 @@ the figures it links."""
 
 from __future__ import annotations
 
+import shutil
 import signal
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from stewart_cli.cli import calibrate_rigid_cmd
 from stewart_cli.experiments import collect
 from stewart_cli.reports.collects import span
 
 from clirun import assert_contract, stewart
-from conftest import module_state_dir
+from conftest import CALIBRATION, module_state_dir
 
 
 def ok(args: list[str]) -> dict:
@@ -175,3 +177,54 @@ def test_an_interrupted_scan_and_its_resume_are_two_stages_of_one_dataset(
     assert f"**{resumed['cut'].name}**: {first['poses']} poses, {source}." in text
     assert (f"**{resumed['resume'].name}**: {second['poses']} poses, {source} (6-12 of 12 "
             f"planned, resuming {resumed['cut'].name}).") in text
+
+
+@pytest.fixture(scope="module")
+def rigid(tmp_path_factory: pytest.TempPathFactory) -> dict:
+    """Two quick rigid calibrations on the twin: one written (--yes), one the operator
+    declined (the question answered no)."""
+    folder = tmp_path_factory.mktemp("rigid")
+    calibration = folder / "calibration"
+    shutil.copytree(CALIBRATION, calibration)
+    args = ["--calibration", str(calibration), "--runs", str(folder / "runs"), "calibrate",
+            "rigid", "--poses", "10", "--rounds", "1", "--yes", "--json"]
+    with module_state_dir(tmp_path_factory), pytest.MonkeyPatch.context() as patch:
+        written = ok(args)
+        patch.setattr(calibrate_rigid_cmd, "confirm_write", lambda path, yes: False)
+        declined = ok(args)
+    assert (written["written"], declined["written"]) == (True, False)
+    return {"folder": folder / "runs", "written": written, "declined": declined}
+
+
+def test_a_rigid_calibration_has_a_headline_and_a_section(rigid: dict, tmp_path: Path) -> None:
+    """`runs` and `replay` showed nothing for calibrate_rigid: its headline is the fitted
+    model's home error, at home and after moves, the map's slopes and whether it was
+    written (which the command decides after the run: its recording is kept open for it)."""
+    listed = ok(["--runs", str(rigid["folder"]), "runs", "--json"])["runs"]
+    assert [row["kind"] for row in listed] == ["calibrate_rigid"] * 2
+    for row, printed in zip(listed, (rigid["written"], rigid["declined"]), strict=True):
+        assert row["id"] == Path(printed["recording"]).name and row["status"] == "done"
+        figures = row["headline"]
+        assert figures["home_error_mm"] == printed["home_error_mm"]
+        assert figures["home_after_moves_mm"] == printed["home_after_moves_mm"]
+        assert figures["home_after_moves_deg"] == printed["home_after_moves_deg"]
+        assert figures["mm_per_deg"] == printed["mm_per_deg"]
+        assert figures["written"] is printed["written"] and figures["file"] == printed["file"]
+    slopes = rigid["written"]["mm_per_deg"]
+    assert listed[0]["headline_text"] == (
+        f"home {rigid['written']['home_error_mm']:.2f} mm / "
+        f"{rigid['written']['home_error_deg']:.2f} deg, after moves up to "
+        f"{rigid['written']['home_after_moves_mm']:.2f} mm / "
+        f"{rigid['written']['home_after_moves_deg']:.2f} deg; {min(slopes):.3f}-"
+        f"{max(slopes):.3f} mm/deg; written to {rigid['written']['file']}")
+    assert listed[1]["headline_text"].endswith("; not written (declined)")
+    replayed = stewart(["--runs", str(rigid["folder"]), "replay", listed[0]["id"]])
+    assert not replayed.stderr  # the recording kept open for the answer is complete
+    text = " ".join(replayed.stdout.split())
+    assert f"headline: {listed[0]['headline_text']}" in text
+    assert "strut map, round 1" in text
+    data = ok(["report", *(row["path"] for row in listed), "--out", str(tmp_path), "--json"])
+    assert data["sections"] == ["Rigid model calibration"]
+    report = (tmp_path / "report.md").read_text()
+    assert f"| written to {rigid['written']['file']} |" in report
+    assert "| not written (declined) |" in report

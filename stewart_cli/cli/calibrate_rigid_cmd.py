@@ -16,6 +16,7 @@ from stewart_cli.cli.units import SEED_MAX, number_option
 
 if TYPE_CHECKING:
     from stewart_cli.cli.context import CliState
+    from stewart_cli.experiments.rigid_calibration import RigidCalibration
     from stewart_cli.kinematics.fit import RigidFit
 
 PRODUCER = "stewart calibrate rigid (linear strut map, soft-L1 least squares per strut)"
@@ -94,7 +95,10 @@ def rigid(
 
 def _measure(ctx: typer.Context, poses: int, rounds: int, seed: int, yes: bool,
              as_json: bool) -> None:
-    """The IK-consistent protocol on the session's platform, then the write."""
+    """The IK-consistent protocol on the session's platform, then the write; the recording
+    is kept open for the operator's answer, so its result says whether the fit was written."""
+    import contextlib
+
     from stewart_cli.cli.motion_cmds import recorder_for
     from stewart_cli.cli.progress import progress_bar
     from stewart_cli.experiments.rigid_calibration import (
@@ -107,23 +111,32 @@ def _measure(ctx: typer.Context, poses: int, rounds: int, seed: int, yes: bool,
     session = cli.session
     targets = calibration_targets(session.config.home.pose(), poses, seed)
     with recorder_for(cli, "calibrate_rigid", poses=poses, rounds=rounds, seed=seed) as recorder, \
-            progress_bar("rigid calibration", visit_count(rounds, poses), as_json) as update:
-        result = calibrate_rigid(session.platform, targets, rounds, recorder=recorder,
-                                 progress=lambda done, total: update(completed=done))
-    summary = {**result.summary(), "recording": str(recorder.path) if recorder else None}
+            (contextlib.nullcontext() if recorder is None else recorder.kept_open()):
+        with progress_bar("rigid calibration", visit_count(rounds, poses), as_json) as update:
+            result = calibrate_rigid(session.platform, targets, rounds, recorder=recorder,
+                                     progress=lambda done, total: update(completed=done))
+        summary = {**result.summary(), "recording": str(recorder.path) if recorder else None}
+        written = _write(cli, result.fit, summary, PRODUCER_MEASURED, yes, as_json,
+                         lambda out: out.print(_home_errors(result)))
+        if recorder is not None:
+            recorder.set_result(written=written, file=str(_platform_file(cli)))
+
+
+def _home_errors(result: RigidCalibration) -> str:
+    """The fitted model's home error, at its home joints and as reached after moves."""
     after = result.home_after_moves_mm_deg()
-    _write(cli, result.fit, summary, PRODUCER_MEASURED, yes, as_json, lambda out: out.print(
-        "home error of the fitted model (measured at its home joints): "
-        + ("not seen" if result.home_error is None else
-           "{:.2f} mm / {:.2f} deg".format(*result.home_error_mm_deg()))
-        + ("" if after is None else
-           "; reached straight after each of {} moves: up to {:.2f} mm / {:.2f} deg (the "
-           "struts' memory)".format(len(result.home_checks), *after))))
+    return ("home error of the fitted model (measured at its home joints): "
+            + ("not seen" if result.home_error is None else
+               "{:.2f} mm / {:.2f} deg".format(*result.home_error_mm_deg()))
+            + ("" if after is None else
+               "; reached straight after each of {} moves: up to {:.2f} mm / {:.2f} deg (the "
+               "struts' memory)".format(len(result.home_checks), *after)))
 
 
 def _write(cli: CliState, fit: RigidFit, result: dict[str, Any], producer: str, yes: bool,
-           as_json: bool, extra: Any) -> None:
-    """Show the map before and after, ask, write platform.toml, reload the session."""
+           as_json: bool, extra: Any) -> bool:
+    """Show the map before and after, ask, write platform.toml, reload the session; whether
+    it was written (False: the operator declined)."""
     config = cli.session.config
     path = _platform_file(cli)
     result = {"file": str(path), "samples": fit.samples,
@@ -142,13 +155,14 @@ def _write(cli: CliState, fit: RigidFit, result: dict[str, Any], producer: str, 
     if not confirm_write(path, yes):
         emit(as_json, {**result, "status": DECLINED, "written": False},
              lambda out: out.print("nothing written"))
-        return
+        return False
     fit.write(path, producer)
     cli.session.close()
     cli.session.reload_calibration()
     emit(as_json, {"status": "ok", **result, "written": True},
          lambda out: out.print(f"written to {path}; a residual model trained on the old map is "
                                "refused until trained again"))
+    return True
 
 
 def _platform_file(cli: CliState) -> Path:

@@ -11,17 +11,20 @@ The file is created by :meth:`Recorder.begin`, which the runner calls once the r
 its checks and is about to tick: a command refused before anything moves (unreachable pose,
 e-stop latched, joint limit) leaves no file. :meth:`close` writes the rest and ``meta/result``;
 the runner calls it in a ``finally`` block, so Ctrl-C, SIGTERM, an e-stop or a fault still end
-the file with a result. A process killed outright loses at most the last five seconds of rows;
-the reader reads such a file with a warning.
+the file with a result. A command that decides something after the run which the run's result
+should say (`calibrate rigid`: was the fit written?) keeps the file open past the runner's close
+with :meth:`Recorder.kept_open`. A process killed outright loses at most the last five seconds
+of rows; the reader reads such a file with a warning.
 """
 
 from __future__ import annotations
 
+import contextlib
 import datetime as dt
 import math
 import tempfile
 import time
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -102,6 +105,7 @@ class Recorder:
         self._rr: Any = None
         self._rec: Any = None
         self._closed = False
+        self._kept_open = False
         self._began = False
         self._meta_text = ""
         self._meta_written = False
@@ -154,10 +158,25 @@ class Recorder:
         """Fields of ``meta/result`` (written on close)."""
         self._result.update(fields)
 
+    @contextlib.contextmanager
+    def kept_open(self) -> Iterator[Recorder]:
+        """Keep the file open past the run, for what the command decides after it: inside the
+        block :meth:`close` (the runner's) writes ``meta/result`` and puts it on disk but leaves
+        the file open, :meth:`set_result` may add to the result, and the block's end writes it
+        again (a reader takes the last one) and closes the file. A process killed in between
+        leaves the run's own result, without what was to be added."""
+        self._kept_open = True
+        try:
+            yield self
+        finally:
+            self._kept_open = False
+            self.close()
+
     def close(self) -> None:
-        """Send what is buffered, write ``meta/result`` and close the file (once). A close cut
-        short (an exception from rerun, a KeyboardInterrupt where signals are not deferred)
-        is completed by the next call: the ``with`` block's own close after the runner's."""
+        """Send what is buffered, write ``meta/result`` and close the file (once; inside
+        :meth:`kept_open`, write and keep it open). A close cut short (an exception from
+        rerun, a KeyboardInterrupt where signals are not deferred) is completed by the next
+        call: the ``with`` block's own close after the runner's."""
         if self._closed:
             return
         if self._rec is None:
@@ -168,6 +187,8 @@ class Recorder:
         self._rec.log(schema.META_RESULT, self._rr.TextDocument(dumps(self._result)),
                       static=True)
         self._rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
+        if self._kept_open:
+            return
         self._rec.disconnect()
         self._closed = True
         # Dropped here, while the runner keeps signals waiting: the stream's __del__ flushes

@@ -25,6 +25,7 @@ MODULES = (
     "stewart_cli.reports.replays",
     "stewart_cli.reports.workspace",
     "stewart_cli.reports.collects",
+    "stewart_cli.reports.rigid_calibration",
     "stewart_cli.reports.learned_ik",
     "stewart_cli.reports.traces",
     "stewart_cli.reports.disturbs",
