@@ -312,7 +312,7 @@ def test_a_truncated_recording_replays_what_it_holds_with_one_warning(
     assert result.stderr.startswith("warning: ") and result.stderr.count("\n") == 1
     assert "stops mid-write" in result.stderr
     assert summary["truncated"] is True and summary["result"]["stopped_by"] is None
-    assert summary["faults"][0].startswith("no result")
+    assert summary["faults"] == []  # cut short is how it stopped, not a platform fault
     assert summary["loop"]["from_rows"] is True and summary["loop"]["ticks"] > 0
     finished = summary["metrics"]["moves"]  # the parts its events say finished
     assert 0 < len(finished) < 10
@@ -466,6 +466,27 @@ def test_load_and_speed_tests_list_replay_and_report(characterisation: dict,
     assert summary["metrics"]["headline"]["usable_fraction"] == loaded["usable_fraction"]
 
 
+def test_a_load_trial_replays_with_its_sag_and_usable_share(characterisation: dict) -> None:
+    """`replay` of a trial showed only its top speeds: the sag (which the trial's result did
+    not hold: the command computed it after every trial) and the usable share were missing."""
+    trials = characterisation["printed"]["load_test"]["payloads"]
+    for printed in trials:
+        summary = ok(["replay", printed["recording"], "--json"])
+        assert summary["metrics"]["trial"]["sag_mm"] == printed["sag_mm"]
+        assert summary["metrics"]["headline"]["sag_mm"] == printed["sag_mm"]
+    loaded = next(t for t in trials if t["payload_kg"] == 2.0)
+    text = stewart(["replay", loaded["recording"]]).stdout
+    assert f"sag {loaded['sag_mm']:.2f} mm" in text  # the headline
+    rows = {line.split("\u2502")[1].strip(): line.split("\u2502")[2].strip()
+            for line in text.splitlines() if line.count("\u2502") == 3}
+    assert rows["sag (mm)"] == f"{loaded['sag_mm']:.3f}"
+    low, high = loaded["usable_interval95"]
+    assert rows["usable share (95 % interval)"] == (
+        f"{100 * loaded['usable_fraction']:.0f} % ({100 * low:.0f}-{100 * high:.0f} %)")
+    assert rows["raster poses visited"] == "3/3"
+    assert float(rows["top_speed_m_s"]) == pytest.approx(loaded["top_speed_m_s"], abs=1e-3)
+
+
 def test_a_loaded_run_replays_on_a_twin_carrying_its_payload(characterisation: dict,
                                                              tmp_path: Path) -> None:
     loaded = next(t for t in characterisation["printed"]["load_test"]["payloads"]
@@ -534,3 +555,24 @@ def test_a_result_without_its_start_and_end_replays_without_a_duration(tmp_path)
     result = stewart(["--runs", str(tmp_path), "replay", "last"])
     assert result.code == 0, result.stderr
     assert "stopped by error: BackendError: no port\n" in result.stdout
+
+
+@pytest.mark.parametrize(("stopped_by", "reason", "fault"), [
+    ("interrupted", "Ctrl-C (SIGINT)", False), ("terminated", "SIGTERM", False),
+    ("estop", "operator e-stop", False),
+    ("fault", "joint 3 missed its goal by 4.0 deg", True)])
+def test_an_interruption_is_the_stop_reason_and_only_a_platform_fault_is_a_fault(
+        tmp_path: Path, stopped_by: str, reason: str, fault: bool) -> None:
+    """Ctrl-C was listed under "faults:" as well as in the stop line; the platform did nothing
+    wrong, so only a PlatformFault (stopped_by fault) and servo error bits are faults."""
+    path = tmp_path / "20261215T100000_move.rrd"
+    with Recorder(path, "move", {"started_utc": "2026-12-15T10:00:00+00:00"}) as recorder:
+        recorder.begin()
+        recorder.set_result(stopped_by=stopped_by, stop_reason=reason, started_s=0.0,
+                            ended_s=1.0)
+    summary = ok(["--runs", str(tmp_path), "replay", "last", "--json"])
+    assert summary["result"]["stopped_by"] == stopped_by
+    assert summary["faults"] == ([f"stopped by {stopped_by}: {reason}"] if fault else [])
+    text = stewart(["--runs", str(tmp_path), "replay", "last"]).stdout
+    assert f"stopped by {stopped_by}: {reason} after 1.00 s\n" in text
+    assert ("faults: none\n" in text) is not fault
