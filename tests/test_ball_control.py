@@ -5,8 +5,11 @@ twin does not have, a lost ball, an e-stop and Ctrl-C mid-letter)."""
 from __future__ import annotations
 
 import math
+import re
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -14,9 +17,11 @@ import pytest
 from stewart_cli.control.control_file import load_control_config
 from stewart_cli.control.trajectory import Segment, Trajectory
 from stewart_cli.errors import EStopError, ObjectLostError
-from stewart_cli.experiments.balance import Balance, Reference
-from stewart_cli.experiments.ball_control import BallControl, run_levelled
+from stewart_cli.experiments.balance import Balance, BalanceResult, Reference
+from stewart_cli.experiments.ball_control import BallControl, Measurement, run_levelled
+from stewart_cli.experiments.disturb import DisturbTrial
 from stewart_cli.experiments.trace import TraceResult, run_trace
+from stewart_cli.platform.shared_state import STATE_DIR_ENV
 from stewart_cli.recording import Recorder, read_recording
 from stewart_cli.session import Session, SessionOptions
 
@@ -531,3 +536,137 @@ def test_a_puck_settling_near_the_trackers_edge_is_kept_with_the_camera_a_frame_
         result = run_trace(session.platform, session.kinematics, trajectory,
                            load_control_config(calibration_copy).puck, "puck", 1, "time")
     assert result.trials[0].settled and result.mse_cm2 < 0.1
+
+
+# ---------------------------------------------------------------------- a run stopped early
+def _stop_at_begin(monkeypatch: pytest.MonkeyPatch, task: type, starts: Callable[[Any], bool],
+                   how: str) -> None:
+    """As ``task``'s ``begin`` starts a part that ``starts``: the twin loses the ball (taken off
+    the plate: out of view, so lost after lost_s) or the e-stop is pressed."""
+    begin = task.begin
+
+    def stopping(self: Any, platform: Any, t: float) -> None:
+        begin(self, platform, t)
+        if starts(self):
+            if how == "lost":
+                platform.remove_object()
+            else:
+                platform.emergency_stop("test e-stop")
+
+    monkeypatch.setattr(task, "begin", stopping)
+
+
+STOPS = [("lost", 5, "ball lost at"), ("estop", 4, "test e-stop")]
+
+
+@pytest.mark.parametrize(("how", "code", "words"), STOPS, ids=["object-lost", "estop"])
+def test_a_trace_stopped_by_a_fault_prints_and_draws_what_it_did(tmp_path, short_file,
+                                                                 monkeypatch, how, code, words):
+    """Finding 1: a fault after I's trial printed nothing but its error, with --json only
+    {"status": "error", "error": ...}; now the result so far, its figure, then the error."""
+    from stewart_cli.experiments.trace import TraceTrial
+
+    _stop_at_begin(monkeypatch, TraceTrial, lambda task: task.segment.name == "J", how)
+    got, data, stderr = cli(tmp_path, "trace", str(short_file), "--json")
+    assert got == code and words in stderr
+    assert data["status"] == "error" and words in data["error"]
+    assert [s["name"] for s in data["segments"]] == ["I"] and data["mse_cm2"] is not None
+    assert Path(data["figure"]).stat().st_size > 10_000
+    assert read_recording(data["recording"]).result["stopped_by"] in ("fault", "estop")
+    monkeypatch.setenv(STATE_DIR_ENV, str(tmp_path / "unlatched"))
+    out = stewart(["--backend", "sim", "--calibration", str(CALIBRATION), "--runs",
+                   str(tmp_path / "runs"), "trace", str(short_file)])
+    assert out.code == code and out.stderr.count("\n") == 1
+    assert "(stopped early)" in out.stdout and "│ I " in out.stdout and "figure:" in out.stdout
+
+
+@pytest.mark.parametrize(("how", "code", "words"), STOPS[:1], ids=["object-lost"])
+def test_a_disturb_stopped_by_a_fault_prints_and_draws_its_pushes(tmp_path, monkeypatch, how,
+                                                                  code, words):
+    from stewart_cli.experiments.disturb import DisturbTrial
+
+    _stop_at_begin(monkeypatch, DisturbTrial, lambda task: task.direction_deg == 90, how)
+    got, data, stderr = cli(tmp_path, "disturb", "--directions", "0,90", "--trials", "1",
+                            "--settle", "1", "--duration", "2", "--json")
+    assert got == code and words in stderr and words in data["error"]
+    assert data["status"] == "error" and [t["direction_deg"] for t in data["trials"]] == [0]
+    assert Path(data["figure"]).exists()
+
+
+def test_a_balance_stopped_by_a_fault_prints_what_it_held(tmp_path, monkeypatch):
+    """The hold had begun: its RMS so far, then the error line (exit 5)."""
+    update = Balance.update
+    begin = Balance.begin
+
+    def keep_platform(self: Balance, platform: Any, t: float) -> None:
+        self.platform = platform  # type: ignore[attr-defined]
+        begin(self, platform, t)
+
+    def lose_after_a_second(self: Balance, t: float, *args: Any) -> Any:
+        if self._t0 is not None and t - self._t0 > 1.0:
+            self.platform.remove_object()  # type: ignore[attr-defined]
+        return update(self, t, *args)
+
+    monkeypatch.setattr(Balance, "begin", keep_platform)
+    monkeypatch.setattr(Balance, "update", lose_after_a_second)
+    got, data, stderr = cli(tmp_path, "balance", "--duration", "5", "--json")
+    assert got == 5 and "ball lost" in stderr and "ball lost" in data["error"]
+    assert data["status"] == "error" and data["rms_mm"] is not None
+    assert 0.9 < data["duration_s"] < 2.5 and data["recording"] is not None
+    out = stewart(["--backend", "sim", "--calibration", str(CALIBRATION), "--no-record",
+                   "balance", "--duration", "5"])
+    assert out.code == 5 and "of 5 s (stopped early): RMS error" in out.stdout
+
+
+def test_balance_says_when_the_object_had_not_settled(capsys):
+    """Finding 3: a settle that timed out printed only the RMS; the JSON said settled false."""
+    from stewart_cli.cli.ball_cmds import DONE, _print_balance
+    from stewart_cli.experiments.ball_control import Path as BallPath
+
+    result = BalanceResult(Reference(np.zeros(2)), 5.0, False, 6.17, None,
+                           BallPath(np.zeros(0), np.zeros((0, 2))))
+    _print_balance("ball", 5.0, result, None, None, False, DONE)
+    out = capsys.readouterr().out
+    assert "RMS error 6.17 mm" in out and "not settled" in out and "60 s" in out
+    _print_balance("ball", 5.0, replace(result, settled=True), None, None, False, DONE)
+    assert "not settled" not in capsys.readouterr().out
+
+
+# ---------------------------------------------------------------------- a peak out of view
+def test_a_peak_while_the_ball_was_out_of_view_is_flagged_a_lower_bound(tmp_path):
+    """Finding 2: a 1 m/s push takes the ball past the tracked area (out of view for about
+    0.1 s); its peak is the last one seen, so it is said to be a lower bound."""
+    argv = ("disturb", "--directions", "90", "--trials", "1", "--push-speed", "1.0",
+            "--settle", "1", "--duration", "2")
+    got, data, _ = cli(tmp_path, "--no-record", *argv, "--json")
+    (trial,) = data["trials"]
+    assert got == 0 and trial["peak_is_lower_bound"] is True and 0.03 < trial["unseen_s"] < 0.3
+    out = stewart(["--backend", "sim", "--calibration", str(CALIBRATION), "--no-record",
+                   *argv])
+    assert f"≥{trial['peak_mm']:.3f}" in out.stdout and "lower bound" in out.stdout
+    assert re.search(r"│\s+90 │ 1 ", out.stdout), out.stdout  # the direction as typed
+
+
+class NotATwin:
+    """A platform without the twin's truth or impulse (hardware, to a trial)."""
+
+
+def test_a_trial_counts_the_time_the_ball_was_unseen_after_the_push():
+    trial = DisturbTrial(0.0, 1, replace(CONTROL.ball, settle_hold_s=0.0), 0.0, 1.0,
+                         push=lambda direction: None)
+    trial.begin(NotATwin(), 0.0)  # type: ignore[arg-type]
+    seen = Measurement(0.0, np.zeros(2), np.zeros(2))
+    trial.update(0.0, seen, True, (0.0, 0.0))  # settled: pushed
+    for k in range(1, 51):  # 10 ms ticks: seen, then unseen from 0.2 s to 0.3 s
+        t = 0.01 * k
+        trial.update(t, None if 0.2 < t <= 0.3 else replace(seen, stamp=t), True, (0.0, 0.0))
+    result = trial.result
+    assert result is not None and result.unseen_s == pytest.approx(0.1, abs=0.011)
+    assert result.summary()["peak_is_lower_bound"] is True
+
+
+def test_a_run_refused_before_it_did_anything_prints_only_its_error(tmp_path, short_file):
+    """The e-stop latched from before: no empty 'stopped early' table, just the error."""
+    cli(tmp_path, "estop", "--json")
+    got, data, stderr = cli(tmp_path, "trace", str(short_file), "--json")
+    assert got == 4 and "latched" in stderr and set(data) == {"status", "error"}

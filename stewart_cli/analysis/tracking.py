@@ -25,6 +25,10 @@ if TYPE_CHECKING:
     from stewart_cli.recording import Recording
 
 TRACE_ENTITIES = (schema.EVENTS, schema.BALL_POSITION_MM)
+LABEL_SIZE = 8  # pt: every axis label of the tracing and disturbance figures
+LEGEND_ENTRY_IN = 1.05  # a trace legend entry's width: a row holds as many as fit
+ARROW_MM = 40.0  # the push arrow's length in the path panel
+PATH_MARGIN = 0.1  # of the path panel's half-width, beyond the farthest point it shows
 ROLL, PITCH = schema.controller_entity("roll_deg"), schema.controller_entity("pitch_deg")
 DISTURB_ENTITIES = (schema.EVENTS, schema.BALL_POSITION_MM, ROLL, PITCH)
 
@@ -136,27 +140,57 @@ def new_figure(width_in: float, height_in: float) -> Any:
     return figure(width_in, height_in)
 
 
+def trace_title(name: str, kind: str, advance: str | None = None) -> str:
+    """A tracing figure's title: the trajectory and object, and ``advance reached`` when the
+    waypoints moved on once reached (the paper's timed advance goes unsaid), for the two
+    score differently."""
+    reached = ", advance reached" if advance == "reached" else ""
+    return f"{name} ({kind}{reached})"
+
+
 def plot_trace(letters: list[Letter], path: Path, title: str = "") -> Path:
-    """The letters in a row, each trial overlaid (one colour per trial) on its waypoints."""
+    """The letters in a row, each trial overlaid (one colour per trial, as the legend says)
+    on its waypoints (black dots)."""
     count = max(len(letters), 1)
-    figure = new_figure(min(2.2 * count, 24.0), 3.0)
+    width = min(max(2.2 * count, 3.3), 24.0)  # one letter still fits its legend
+    figure = new_figure(width, 3.4)
     axes = np.atleast_1d(figure.subplots(1, count, sharex=True, sharey=True))
+    handles: dict[str, Any] = {}
     for ax, letter in zip(axes, letters, strict=False):
         mm = letter.waypoints * 1e3
         for n, trial in enumerate(letter.trials):
-            ax.plot(trial[:, 0] * 1e3, trial[:, 1] * 1e3, lw=0.8, color=f"C{n}", alpha=0.8)
-        ax.plot(mm[:, 0], mm[:, 1], "k.", ms=3)
+            (line,) = ax.plot(trial[:, 0] * 1e3, trial[:, 1] * 1e3, lw=0.8, color=f"C{n}",
+                              alpha=0.8)
+            handles.setdefault(f"trial {n + 1}", line)
+        (dots,) = ax.plot(mm[:, 0], mm[:, 1], "k.", ms=3)
+        handles.setdefault("waypoints", dots)
         score = "" if letter.mse_cm2 is None else f"\n{letter.mse_cm2:.3f} cm²"
         ax.set_title(f"{letter.name}{score}", fontsize=9)
         ax.set_aspect("equal")
         ax.tick_params(labelsize=7)
-    axes[0].set_ylabel("y (mm)")
-    for ax in axes:
-        ax.set_xlabel("x (mm)", fontsize=8)
+        ax.set_xlabel("x (mm)", fontsize=LABEL_SIZE)
+    axes[0].set_ylabel("y (mm)", fontsize=LABEL_SIZE)
+    if handles:
+        names = sorted(handles, key=lambda name: name == "waypoints")  # the trials first
+        figure.legend([handles[name] for name in names], names, loc="outside lower center",
+                      ncols=max(1, min(len(names), int(width / LEGEND_ENTRY_IN))), fontsize=7,
+                      frameon=False)
     if title:
         figure.suptitle(title, fontsize=10)
     figure.savefig(path, dpi=120)
     return path
+
+
+def _path_limits(ax: Any, mm: np.ndarray) -> None:
+    """Equal axes about the set point, square, wide enough for the path and the push arrow
+    plus a margin: a push along one axis otherwise squashes the other to a sliver whose tick
+    labels run together."""
+    finite = mm[np.all(np.isfinite(mm), axis=1)]
+    reach = max(float(np.max(np.abs(finite))) if len(finite) else 0.0, ARROW_MM)
+    half = reach * (1.0 + PATH_MARGIN)
+    ax.set_xlim(-half, half)
+    ax.set_ylim(-half, half)
+    ax.set_aspect("equal", adjustable="box")
 
 
 def plot_disturb(pushes: list[PushTrace], path: Path, title: str = "") -> Path:
@@ -170,9 +204,10 @@ def plot_disturb(pushes: list[PushTrace], path: Path, title: str = "") -> Path:
         plane.plot(mm[:, 0], mm[:, 1], lw=0.8)
         plane.plot([0.0], [0.0], "k+")
         angle = np.radians(push.direction_deg)
-        plane.annotate("", xy=(40 * np.cos(angle), 40 * np.sin(angle)), xytext=(0, 0),
+        plane.annotate("", xy=(ARROW_MM * np.cos(angle), ARROW_MM * np.sin(angle)),
+                       xytext=(0, 0),
                        arrowprops={"color": "red", "arrowstyle": "->", "lw": 1.5})
-        plane.set_aspect("equal")
+        _path_limits(plane, mm)
         plane.set_xlabel("x (mm)")
         plane.set_ylabel("y (mm)")
         plane.set_title(f"push {push.direction_deg:g} deg, trial {push.trial}", fontsize=9)

@@ -5,7 +5,10 @@ PID Control). The experiments are :mod:`stewart_cli.experiments.trace`, ``.balan
 On the twin the object is placed at the plate centre at the start of the run (and, for
 disturb, pushed by an impulse); on hardware the operator puts it on the plate when asked
 (refused without a terminal unless ``--yes``) and pushes it by hand. Ctrl-C levels the plate
-and prints the result so far before the usual one-line error (exit 130).
+and prints the result so far before the usual one-line error (exit 130); a fault, the object
+lost or the e-stop prints the result so far too (its JSON ``"status": "error"`` with the
+``"error"`` beside the result's fields, as Ctrl-C's is ``"interrupted"``) and draws the figure
+of what was done, before its error line and exit code.
 """
 
 from __future__ import annotations
@@ -13,6 +16,8 @@ from __future__ import annotations
 import math
 import sys
 from collections.abc import Callable
+from dataclasses import dataclass
+from functools import partial as bind
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any, Optional
 
@@ -24,6 +29,7 @@ from stewart_cli.cli.context import (
     UnitsCommand,
     emit,
     given,
+    one_line,
     state,
     table,
 )
@@ -31,11 +37,12 @@ from stewart_cli.cli.figure_option import plot_option, write_figure
 from stewart_cli.cli.motion_cmds import recorder_for
 from stewart_cli.cli.progress import progress_bar
 from stewart_cli.cli.units import number_list, number_option, number_pair_option
-from stewart_cli.errors import ImageFileError
+from stewart_cli.errors import ImageFileError, StewartError
 from stewart_cli.plausible import DWELL_MAX_S, DWELL_MIN_S
 
 if TYPE_CHECKING:
     from stewart_cli.control.gains import ControlConfig, ObjectControl
+    from stewart_cli.experiments.balance import BalanceResult
     from stewart_cli.experiments.disturb import DisturbResult
     from stewart_cli.experiments.trace import TraceResult
 
@@ -46,13 +53,45 @@ PlotFlag = Annotated[Optional[Path], plot_option(  # noqa: UP045 - typer needs O
          "the recording (none with --no-record).")]
 OBJECTS = ("ball", "puck")  # control.gains.OBJECTS, without importing it for --help
 ADVANCES = ("time", "reached")
-PAPER_TRACE = "paper: MSE 0.085 cm2 over 50 trials (HELLO WORLD, five trials per letter, puck)"
+# The paper's one tracing figure is the puck's on HELLO WORLD: said as such whatever was traced.
+PAPER_TRACE = ("for comparison: the paper's puck on HELLO WORLD, MSE 0.085 cm2 over 50 trials, "
+               "five per letter")
 PAPER_DISTURB = "paper: 95 % of each push rejected within 20 s on average (ball)"
+LOWER_BOUND = "≥"  # marks a peak the camera may have missed (the ball out of its view)
 
-ObjectFlag = Annotated[Optional[str], typer.Option(  # noqa: UP045 - typer needs Optional
-    "--object", metavar="ball|puck",
-    help="The object on the plate: a ball, or a puck (a ring over the ball: static friction). "
-         "Default: the file's (trace), ball (balance, disturb).")]
+
+def _object_flag(default: str) -> Any:
+    """``--object``, with the command's own default said in its help."""
+    return typer.Option(
+        "--object", metavar="ball|puck",
+        help="The object on the plate: a ball, or a puck (a ring over the ball: static "
+             f"friction). Default: {default}.")
+
+
+TraceObjectFlag = Annotated[Optional[str], _object_flag("the file's")]  # noqa: UP045
+BalanceObjectFlag = Annotated[Optional[str], _object_flag("ball")]  # noqa: UP045
+
+
+@dataclass(frozen=True)
+class Stop:
+    """How a run ended, for its printed result: done (``ok``), ``interrupted`` (Ctrl-C), or
+    stopped by an ``error`` (a fault, the object lost, the e-stop) whose one line the JSON
+    carries beside the result so far, so a script reading stdout alone learns both."""
+
+    status: str = "ok"
+    error: str | None = None
+
+    def fields(self) -> dict[str, Any]:
+        return {"status": self.status, **({"error": self.error} if self.error else {})}
+
+    @property
+    def note(self) -> str:
+        """For a table's title: the result is of part of the run."""
+        return {"ok": "", "interrupted": " (interrupted)"}.get(self.status, " (stopped early)")
+
+
+DONE = Stop()
+Show = Callable[[Any, Optional[Path], Optional[Path], bool, Stop], None]  # noqa: UP045
 
 
 def register(app: typer.Typer) -> None:
@@ -104,7 +143,7 @@ def trace(
         "file's order). Default: every segment.")] = None,
     trials: Annotated[int, number_option("--trials", low=1, high=100, metavar="N",
                                          help="Trials per segment (paper: 5).")] = 1,
-    object_: ObjectFlag = None,
+    object_: TraceObjectFlag = None,
     dwell: Annotated[Optional[float], number_option(  # noqa: UP045
         "--dwell", low=DWELL_MIN_S, high=DWELL_MAX_S, unit="s",
         help="Time at each waypoint (with --advance reached: at most). Default: the file's "
@@ -151,44 +190,61 @@ def trace(
         json, lambda recorder, progress, partial: run_trace(
             session.platform, session.kinematics, trajectory, control, kind,  # type: ignore[arg-type]
             trials, advance, dwell, recorder, progress, config.rate_hz, partial),  # type: ignore[arg-type]
-        _print_trace, plot, "letters", lambda result, figure: _draw_letters(
-            result, figure, f"{trajectory.name} ({kind})"))
+        _print_trace, plot, "letters", _draw_letters, lambda result: bool(result.segments))
 
 
-def _draw_letters(result: TraceResult, figure: Path, title: str) -> None:
-    from stewart_cli.analysis.tracking import letters_of, plot_trace
+def _draw_letters(result: TraceResult, figure: Path) -> None:
+    from stewart_cli.analysis.tracking import letters_of, plot_trace, trace_title
 
-    plot_trace(letters_of(result), figure, title)
+    plot_trace(letters_of(result), figure,
+               trace_title(result.trajectory.name, result.object, result.advance))
 
 
 def _recorded_run(cli: CliState, kind: str, meta: dict[str, Any], label: str, planned: float,
-                  as_json: bool, run: Callable[[Any, Any, list[Any]], Any],
-                  show: Callable[[Any, Path | None, Path | None, bool, str], None],
-                  plot: Path | None, suffix: str, draw: Callable[[Any, Path], None]) -> None:
+                  as_json: bool, run: Callable[[Any, Any, list[Any]], Any], show: Show,
+                  plot: Path | None = None, suffix: str = "",
+                  draw: Callable[[Any, Path], None] | None = None,
+                  did_anything: Callable[[Any], bool] = lambda result: True) -> None:
     """One recorded run with progress: ``run(recorder, progress, partial)``; Ctrl-C shows the
-    result so far (``partial``) before the interruption goes on up; then the figure (beside the
-    recording unless ``plot``, checked when the command line was parsed) and ``show``. A figure
-    that cannot be written after all still shows the result (without it) before its error."""
+    result so far (``partial``) before the interruption goes on up. Done, or stopped by a
+    StewartError (a fault, the object lost, the e-stop) with a result so far: the figure of
+    what was done (beside the recording unless ``plot``, checked when the command line was
+    parsed; none without ``draw``) and ``show``, then that error goes on up, so nothing the run
+    did is left unsaid (a run stopped before it ``did_anything``, e.g. by a latched e-stop,
+    has only its error to say). A figure that cannot be written after all still shows the result
+    (without it) before the run's error, or else the figure's."""
     partial: list[Any] = []
-    with recorder_for(cli, kind, **meta) as recorder:
-        try:
-            with progress_bar(label, planned, as_json) as update:
-                result = run(recorder, lambda done, total, what: update(
-                    completed=done, total=total, description=what), partial)
-        except KeyboardInterrupt:
-            if partial:
-                show(partial[0], recorder.path if recorder else None, None, as_json,
-                     "interrupted")
+    stopped: StewartError | None = None
+    recorder = None
+    try:
+        with recorder_for(cli, kind, **meta) as recorder:
+            try:
+                with progress_bar(label, planned, as_json) as update:
+                    result = run(recorder, lambda done, total, what: update(
+                        completed=done, total=total, description=what), partial)
+            except KeyboardInterrupt:
+                if partial:
+                    show(partial[0], recorder.path if recorder else None, None, as_json,
+                         Stop("interrupted"))
+                raise
+    except StewartError as exc:  # the recording is closed and says how the run stopped
+        if not partial or not did_anything(partial[0]):
             raise
+        result, stopped = partial[0], exc
+    stop = DONE if stopped is None else Stop("error", one_line(str(stopped)))
     recording = recorder.path if recorder else None
-    figure = _figure_path(plot, recording, suffix)
-    if figure is not None:
+    figure = None if draw is None else _figure_path(plot, recording, suffix)
+    if figure is not None and draw is not None:
         try:
             write_figure(lambda path: draw(result, path), figure, given=plot is not None)
         except ImageFileError:
-            show(result, recording, None, as_json, "ok")
+            show(result, recording, None, as_json, stop)
+            if stopped is not None:
+                raise stopped from None
             raise
-    show(result, recording, figure, as_json, "ok")
+    show(result, recording, figure, as_json, stop)
+    if stopped is not None:
+        raise stopped
 
 
 def _planned(trajectory: Any, trials: int, dwell: float | None) -> float:
@@ -205,9 +261,9 @@ def _check_tilt(cli: CliState, control: ObjectControl) -> None:
 
 
 def trace_json(result: TraceResult, recording: Path | None, figure: Path | None,
-               status: str) -> dict[str, Any]:
+               stop: Stop = DONE) -> dict[str, Any]:
     """The issue's --json shape (plus the twin's true-position figures)."""
-    return {"status": status,
+    return {**stop.fields(),
             "segments": [{"name": s.segment.name, "waypoints": len(s.segment.waypoints),
                           "mse_cm2": s.mse_cm2, "true_mse_cm2": s.true_mse_cm2,
                           "trials": [{"mse_cm2": t.mse_cm2, "true_mse_cm2": t.true_mse_cm2,
@@ -222,14 +278,14 @@ def trace_json(result: TraceResult, recording: Path | None, figure: Path | None,
 
 
 def _print_trace(result: TraceResult, recording: Path | None, figure: Path | None,
-                 as_json: bool, status: str) -> None:
-    data = trace_json(result, recording, figure, status)
+                 as_json: bool, stop: Stop) -> None:
+    data = trace_json(result, recording, figure, stop)
 
     def render(out: Any) -> None:
         rows = [[s["name"], s["waypoints"], len(s["trials"]), s["mse_cm2"], s["true_mse_cm2"],
                  sum(t["duration_s"] for t in s["trials"])] for s in data["segments"]]
         out.print(table(f"{result.trajectory.name}: {result.object}, advance {result.advance}"
-                        + (" (interrupted)" if status != "ok" else ""),
+                        + stop.note,
                         ["segment", "waypoints", "trials", "MSE (cm2)", "true MSE (cm2)",
                          "tracing (s)"], rows))
         shown = "-" if data["mse_cm2"] is None else f"{data['mse_cm2']:.4f}"
@@ -250,7 +306,7 @@ def _print_trace(result: TraceResult, recording: Path | None, figure: Path | Non
 
 def balance(
     ctx: typer.Context,
-    object_: ObjectFlag = None,
+    object_: BalanceObjectFlag = None,
     at: Annotated[tuple[float, float], number_pair_option(
         "--at", low=-200.0, high=200.0, unit="mm", metavar="X Y",
         help="The point to hold (or the circle's centre), plate frame.")] = (0.0, 0.0),
@@ -295,27 +351,51 @@ def balance(
     _operator_places(cli, kind, yes, "")
     reference = Reference(centre, circle / 1000.0, period)
     session = cli.session
-    with recorder_for(cli, "balance", object=kind, reference=reference.summary(),
-                      duration_s=duration) as recorder, \
-            progress_bar("balancing", duration, json) as update:
-        result = run_balance(session.platform, session.kinematics, control, kind,  # type: ignore[arg-type]
-                             reference, duration, recorder,
-                             lambda done: update(completed=done), config.rate_hz)
-    data = {"status": "ok", "object": kind, **(result.summary() if result else {}),
-            "recording": str(recorder.path) if recorder else None}
+    _recorded_run(
+        cli, "balance", {"object": kind, "reference": reference.summary(),
+                         "duration_s": duration}, "balancing", duration, json,
+        lambda recorder, progress, partial: run_balance(
+            session.platform, session.kinematics, control, kind,  # type: ignore[arg-type]
+            reference, duration, recorder, lambda done: progress(done, duration, "balancing"),
+            config.rate_hz, partial),
+        bind(_print_balance, kind, duration))
+
+
+def _print_balance(kind: str, duration: float, result: BalanceResult | None,
+                   recording: Path | None, figure: Path | None, as_json: bool,
+                   stop: Stop) -> None:
+    """The RMS error, and whether the object had settled at the start: a hold that began
+    unsettled (the settle timed out) scores the approach too, so its RMS says little."""
+    from stewart_cli.experiments.ball_control import SETTLE_TIMEOUT_S
+
+    data = {**stop.fields(), "object": kind, **(result.summary() if result else {}),
+            "recording": str(recording) if recording else None}
 
     def render(out: Any) -> None:
-        what = (f"circle of {circle:g} mm about ({at[0]:g}, {at[1]:g}) mm, {period:g} s a turn"
-                if circle else f"hold at ({at[0]:g}, {at[1]:g}) mm")
-        rms = data.get("rms_mm")
-        true = data.get("true_rms_mm")
-        out.print(f"{kind}: {what}, {duration:g} s: RMS error "
-                  f"{'-' if rms is None else f'{rms:.2f}'} mm"
-                  + ("" if true is None else f" (true position: {true:.2f} mm)"))
-        if data["recording"]:
-            out.print(f"recording: {data['recording']}")
+        if result is not None:
+            out.print(_balance_line(kind, result, duration, stop))
+            if not result.settled:
+                out.print(f"[yellow]not settled: the {kind} had not come to rest at the start "
+                          f"within {SETTLE_TIMEOUT_S:g} s; the run started anyway, so the RMS "
+                          "includes the approach[/]")
+        if recording:
+            out.print(f"recording: {recording}")
 
-    emit(json, data, render)
+    emit(as_json, data, render)
+
+
+def _balance_line(kind: str, result: BalanceResult, duration: float, stop: Stop) -> str:
+    """What was held (or followed), for how long of the time asked, and the RMS error."""
+    reference = result.reference
+    x, y = (float(c) * 1e3 for c in reference.centre)
+    what = (f"circle of {reference.radius * 1e3:g} mm about ({x:g}, {y:g}) mm, "
+            f"{reference.period_s:g} s a turn" if reference.radius
+            else f"hold at ({x:g}, {y:g}) mm")
+    held = (f"{duration:g} s" if stop.status == "ok"
+            else f"{result.duration_s:.1f} s of {duration:g} s{stop.note}")
+    rms, true = result.rms_mm, result.true_rms_mm
+    return (f"{kind}: {what}, {held}: RMS error {'-' if rms is None else f'{rms:.2f}'} mm"
+            + ("" if true is None else f" (true position: {true:.2f} mm)"))
 
 
 def _directions(value: str) -> list[float]:
@@ -363,7 +443,7 @@ def disturb(
         lambda recorder, progress, partial: run_disturb(
             session.platform, session.kinematics, control, "ball", angles, trials, push_speed,
             settle, duration, recorder, progress, config.rate_hz, partial),
-        _print_disturb, plot, "pushes", _draw_pushes)
+        _print_disturb, plot, "pushes", _draw_pushes, lambda result: bool(result.trials))
 
 
 def _draw_pushes(result: DisturbResult, figure: Path) -> None:
@@ -373,20 +453,25 @@ def _draw_pushes(result: DisturbResult, figure: Path) -> None:
 
 
 def _print_disturb(result: DisturbResult, recording: Path | None, figure: Path | None,
-                   as_json: bool, status: str) -> None:
+                   as_json: bool, stop: Stop) -> None:
     summary = result.summary()
-    data = {"status": status, "trials": summary["trials"], "t95_mean_s": summary["t95_mean_s"],
+    data = {**stop.fields(), "trials": summary["trials"], "t95_mean_s": summary["t95_mean_s"],
             "t95_max_s": summary["t95_max_s"], "push_speed_m_s": result.push_speed,
             "figure": str(figure) if figure else None,
             "recording": str(recording) if recording else None}
 
     def render(out: Any) -> None:
-        rows = [[t["direction_deg"], t["trial"], t["peak_mm"], t["t95_s"], t["final_offset_mm"]]
-                for t in data["trials"]]
-        out.print(table("disturbance rejection (ball)" + (" (interrupted)"
-                                                          if status != "ok" else ""),
+        rows = [[f"{t['direction_deg']:g}", t["trial"], _peak_cell(t), t["t95_s"],
+                 t["final_offset_mm"]] for t in data["trials"]]
+        out.print(table("disturbance rejection (ball)" + stop.note,
                         ["direction (deg)", "trial", "peak (mm)", "t95 (s)",
                          "final offset (mm)"], rows))
+        unseen = [t for t in data["trials"] if t["peak_is_lower_bound"]]
+        if unseen:
+            which = "; ".join(f"{t['direction_deg']:g} deg trial {t['trial']}: "
+                              f"{t['unseen_s']:.2f} s unseen" for t in unseen)
+            out.print(f"[yellow]{LOWER_BOUND} peak: a lower bound, the ball was out of the "
+                      f"camera's view after the push ({which})[/]")
         mean, worst = data["t95_mean_s"], data["t95_max_s"]
         if mean is not None:
             out.print(f"t95 mean {mean:.2f} s, max {worst:.2f} s ({PAPER_DISTURB})")
@@ -399,3 +484,11 @@ def _print_disturb(result: DisturbResult, recording: Path | None, figure: Path |
             out.print(f"recording: {recording}")
 
     emit(as_json, data, render)
+
+
+def _peak_cell(trial: dict[str, Any]) -> str | None:
+    """A peak as the table shows it: marked when it is only a lower bound."""
+    peak = trial["peak_mm"]
+    if peak is None:
+        return None
+    return f"{LOWER_BOUND}{peak:.3f}" if trial["peak_is_lower_bound"] else f"{peak:.3f}"

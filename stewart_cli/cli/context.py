@@ -124,6 +124,11 @@ def emit(as_json: bool, data: dict[str, Any], render: Callable[[Console], None])
         render(console())
 
 
+def one_line(message: str) -> str:
+    """An error message as its one ``error:`` line says it (and a result's JSON beside it)."""
+    return " ".join(message.split())
+
+
 def json_line(data: dict[str, Any]) -> str:
     return dumps(data, CLI_SIGNIFICANT_DIGITS)
 
@@ -140,6 +145,8 @@ def table(title: str, columns: list[str], rows: list[list[Any]]) -> Any:
 
 
 def fmt(value: Any) -> str:
+    """A table cell: floats to 3 decimals, never "-0.000" (a rounding residue, not a sign)."""
     if isinstance(value, float):
-        return f"{value:.3f}"
+        text = f"{value:.3f}"
+        return text[1:] if text.startswith("-") and not float(text) else text
     return "-" if value is None else str(value)

@@ -15,6 +15,7 @@ from stewart_cli.cli.context import JsonFlag, UnitsCommand, emit, state, table
 from stewart_cli.cli.pose_options import PITCH, ROLL, YAW, X, Y, Z, pose_from_flags
 from stewart_cli.cli.units import number_argument
 from stewart_cli.plausible import JOINT_LIMIT_DEG
+from stewart_cli.wording import plural
 
 
 def register(app: typer.Typer) -> None:
@@ -106,7 +107,7 @@ def fk(
     def render(out) -> None:  # noqa: ANN001
         if not solution.converged:
             return  # the error line on stderr says why
-        out.print(f"{solution.status} in {solution.iterations} iterations")
+        out.print(f"{solution.status} in {plural(solution.iterations, 'iteration')}")
         rows = [[k, v] for k, v in solution.pose.to_mm_deg().items()]
         out.print(table("rigid FK", ["axis", "value (mm | deg)"], rows))
         if outside:

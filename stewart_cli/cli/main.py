@@ -21,7 +21,14 @@ import typer
 from typer._click.exceptions import ClickException, NoArgsIsHelpError, UsageError
 
 from stewart_cli import interrupts
-from stewart_cli.cli.context import INVOCATION, CliState, Invocation, json_line, json_printed
+from stewart_cli.cli.context import (
+    INVOCATION,
+    CliState,
+    Invocation,
+    json_line,
+    json_printed,
+    one_line,
+)
 from stewart_cli.errors import StewartError
 
 EXIT_INTERNAL = 1
@@ -92,7 +99,7 @@ def _run(args: list[str], cli: CliState | None) -> int:
 
 
 def _fail(args: list[str], message: str, code: int) -> int:
-    message = " ".join(message.split())  # one line, whatever the source
+    message = one_line(message)  # whatever the source
     typer.echo(f"error: {message}", err=True)
     if "--json" in args and not json_printed.get():
         typer.echo(json_line({"status": "error", "error": message}))

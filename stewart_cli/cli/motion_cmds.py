@@ -18,6 +18,7 @@ from stewart_cli.cli.context import (
     table,
 )
 from stewart_cli.cli.pose_options import PITCH, ROLL, YAW, X, Y, Z, pose_from_flags
+from stewart_cli.wording import plural
 
 if TYPE_CHECKING:
     from stewart_cli.experiments.move import MoveResult
@@ -62,10 +63,12 @@ def _run_move(ctx: typer.Context, kind: str, pose_target, as_json: bool) -> None
     reachable_joints(session.kinematics, pose_target)  # refuse before the backend is opened
     with recorder_for(cli, kind, target=pose_target.to_mm_deg()) as recorder:
         result = move_to_pose(session.platform, session.kinematics, pose_target, recorder)
-    _print_move(result, recorder, as_json)
+    _print_move(result, recorder, as_json, kind)
 
 
-def _print_move(result: MoveResult, recorder: Recorder | None, as_json: bool) -> None:
+def _print_move(result: MoveResult, recorder: Recorder | None, as_json: bool,
+                kind: str = "move") -> None:
+    """A move's (or `home`'s, titled as such: its target is the home pose) result."""
     data = {"status": "ok", **result.summary(),
             "recording": str(recorder.path) if recorder else None}
 
@@ -74,7 +77,8 @@ def _print_move(result: MoveResult, recorder: Recorder | None, as_json: bool) ->
         target = result.target.to_mm_deg() if result.target else {}
         rows = [[k, v, reached.get(k, NOT_MEASURED), result.error.get(k, NOT_MEASURED)]
                 for k, v in target.items()]
-        out.print(table(f"move ({result.move.duration_s:.2f} s)",
+        title = "home" if kind == "home" else f"move ({result.move.duration_s:.2f} s)"
+        out.print(table(title,
                         ["axis", "commanded (mm|deg)", "reached (mm|deg)", "error (mm|deg)"], rows))
         reached_joints = data["joints_reached_deg"]
         worst = max(abs(a - b) for a, b in zip(reached_joints, data["joints_deg"], strict=True))
@@ -139,7 +143,7 @@ def _run_closed_loop(ctx: typer.Context, target, tolerance_mm: float,  # noqa: A
                                         for k in keys)], rows))
         verdict = ("within" if result.converged else "not within")
         out.print(f"{verdict} {tolerance_mm:g} mm / {tolerance_deg:g} deg after "
-                  f"{len(result.iterations) - 1} corrections ({result.stopped})")
+                  f"{plural(len(result.iterations) - 1, 'correction')} ({result.stopped})")
         if recorder:
             out.print(f"recording: {recorder.path}")
 

@@ -69,8 +69,11 @@ def rms_mm(path: Path, reference: Reference, t0: float, true: bool = False) -> f
     positions = path.true if true else path.measured
     if positions is None or not len(path.t):
         return None
-    targets = np.array([reference.at(t - t0) for t in path.t])
-    return float(np.sqrt(np.mean(np.sum((positions - targets) ** 2, axis=1)))) * 1e3
+    known = np.all(np.isfinite(positions), axis=1)  # the twin's truth can go missing
+    targets = np.array([reference.at(t - t0) for t in path.t[known]])
+    if not len(targets):
+        return None
+    return float(np.sqrt(np.mean(np.sum((positions[known] - targets) ** 2, axis=1)))) * 1e3
 
 
 class Balance:
@@ -130,12 +133,20 @@ def run_balance(platform: Platform, kinematics: Kinematics, control: ObjectContr
                 kind: ObjectKind, reference: Reference, duration_s: float,
                 recorder: Recorder | None = None,
                 progress: Callable[[float], None] | None = None,
-                rate_hz: float = 100.0) -> BalanceResult | None:
+                rate_hz: float = 100.0,
+                partial: list[BalanceResult] | None = None) -> BalanceResult | None:
     """Settle, follow ``reference`` for ``duration_s``, level the plate; on the twin the object
-    is placed at the plate centre first. None if it never settled (an interrupted run)."""
+    is placed at the plate centre first. None if it never settled (an interrupted run).
+    Whatever stops the run once following has begun, ``partial`` (if given) receives the
+    result so far before the error goes on up: the command prints it."""
     task = Balance(reference, duration_s, control)
     place_on_twin(platform, kind)
     watch = None if progress is None else (lambda t, sequence, done: progress(task.progress_s(t)))
-    run_levelled(platform, kinematics, [BallControl(task, kinematics, control)], recorder,
-                 rate_hz, watch)
+    try:
+        run_levelled(platform, kinematics, [BallControl(task, kinematics, control)], recorder,
+                     rate_hz, watch)
+    except BaseException:
+        if partial is not None and task.result is not None:
+            partial.append(task.result)
+        raise
     return task.result

@@ -300,13 +300,16 @@ class PathLog:
         self.true: list[tuple[float, float]] = []
 
     def add(self, t: float, measured: np.ndarray, true: np.ndarray | None) -> None:
+        """A sample; a missing truth (hardware, or the twin's object taken off the plate) is
+        NaN, so the truth stays row for row with the measurements."""
         self.t.append(t)
         self.measured.append((float(measured[0]), float(measured[1])))
-        if true is not None:
-            self.true.append((float(true[0]), float(true[1])))
+        self.true.append((math.nan, math.nan) if true is None
+                         else (float(true[0]), float(true[1])))
 
     def path(self) -> Path:
-        true = np.array(self.true).reshape(-1, 2) if self.true else None
+        true = np.array(self.true).reshape(-1, 2)
+        true = true if np.isfinite(true).any() else None
         return Path(np.array(self.t), np.array(self.measured).reshape(-1, 2), true)
 
 

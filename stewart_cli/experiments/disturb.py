@@ -9,7 +9,9 @@ measurement faster than :data:`DETECT_SPEED` (it waits :data:`PUSH_WAIT_S` at mo
 push it records ``duration_s``. Metrics, from the distance ``d(t)`` to the set point after the
 push: ``peak_mm`` its largest value, ``t95_s`` the time from the push until it falls below 5 % of
 the peak and stays there (None if it never does within the trial), ``final_offset_mm`` its mean
-over the trial's last :data:`FINAL_S`.
+over the trial's last :data:`FINAL_S`. Those are of the measured positions: ``unseen_s`` is the
+time after the push with the object out of the camera's view (beyond the tracked area, against
+the fence), when its peak is only a lower bound (``peak_is_lower_bound``).
 """
 
 from __future__ import annotations
@@ -61,10 +63,17 @@ class DisturbTrialResult:
     tilt_t: np.ndarray  # (M,) s, commanded tilt samples from the push
     tilt: np.ndarray  # (M, 2) rad, (roll, pitch)
     push_t: float | None  # s, platform clock
+    unseen_s: float = 0.0  # s after the push without a sighting
+
+    @property
+    def peak_is_lower_bound(self) -> bool:
+        """The object went unseen after the push: it may have gone farther than measured."""
+        return self.unseen_s > 0.0
 
     def summary(self) -> dict[str, Any]:
         return {"direction_deg": self.direction_deg, "trial": self.trial, "pushed": self.pushed,
-                "peak_mm": self.peak_mm, "t95_s": self.t95_s,
+                "peak_mm": self.peak_mm, "peak_is_lower_bound": self.peak_is_lower_bound,
+                "unseen_s": self.unseen_s, "t95_s": self.t95_s,
                 "final_offset_mm": self.final_offset_mm}
 
 
@@ -100,6 +109,7 @@ class DisturbTrial:
         self._t_now = 0.0
         self._ready_t: float | None = None  # settled: pushing (twin) or waiting for the push
         self._push_t: float | None = None
+        self._unseen_s = 0.0
         self._log = PathLog()
         self._tilts: list[tuple[float, float, float]] = []
         self._done = False
@@ -134,7 +144,8 @@ class DisturbTrial:
             metrics = rejection_metrics(path.t, distance * 1e3, self._push_t)
         tilts = np.array(self._tilts).reshape(-1, 3)
         return DisturbTrialResult(self.direction_deg, self.trial, self._push_t is not None,
-                                  *metrics, path, tilts[:, 0], tilts[:, 1:], self._push_t)
+                                  *metrics, path, tilts[:, 0], tilts[:, 1:], self._push_t,
+                                  self._unseen_s)
 
     def begin(self, platform: Platform, t: float) -> None:
         self._truth = TwinTruth(platform)
@@ -142,6 +153,7 @@ class DisturbTrial:
 
     def update(self, t: float, measurement: Measurement | None, new: bool,
                tilt: tuple[float, float]) -> TaskStep:
+        since_last_tick = t - self._t_now
         self._t_now = t
         if self._ready_t is None:
             settled = self.settle.update(t, CENTRE, measurement)
@@ -167,6 +179,8 @@ class DisturbTrial:
         if new and measurement is not None:
             assert self._truth is not None
             self._log.add(measurement.stamp, measurement.position, self._truth.position())
+        elif measurement is None:  # out of view since the last tick: the peak may be missed
+            self._unseen_s += since_last_tick
         self._tilts.append((t, *tilt))
         if t - self._push_t >= self.duration_s:
             self._done = True

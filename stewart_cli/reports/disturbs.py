@@ -19,6 +19,7 @@ from stewart_cli.analysis.tracking import DISTURB_ENTITIES, plot_disturb, pushes
 from stewart_cli.recording import Recording
 from stewart_cli.reports.parts import parts_in, parts_of, run_blocks
 from stewart_cli.reports.registry import Headline, KindReport, Section
+from stewart_cli.wording import plural
 
 PAPER = "the paper: 95 % of each push rejected within 20 s on average"
 KEYS = ("direction_deg", "trial", "pushed", "peak_mm", "t95_s", "final_offset_mm")
@@ -43,10 +44,11 @@ def headline(meta: Mapping[str, Any], result: Mapping[str, Any] | None) -> Headl
 
 def describe(figures: Headline) -> str:
     if figures["t95_mean_s"] is None:
-        return f"{figures['pushes']} pushes, none rejected"
+        return f"{plural(figures['pushes'], 'push', 'pushes')}, none rejected"
     worst = (f"max {figures['t95_max_s']:.1f} s" if figures["t95_max_s"] is not None
              else f"{figures['pushes'] - figures['rejected']} not rejected")
-    return f"t95 mean {figures['t95_mean_s']:.1f} s, {worst} ({figures['pushes']} pushes)"
+    return (f"t95 mean {figures['t95_mean_s']:.1f} s, {worst} "
+            f"({plural(figures['pushes'], 'push', 'pushes')})")
 
 
 def metrics(recording: Recording) -> dict[str, Any]:

@@ -18,11 +18,12 @@ from typing import Any
 
 import numpy as np
 
-from stewart_cli.analysis.tracking import TRACE_ENTITIES, letters_in, plot_trace
+from stewart_cli.analysis.tracking import TRACE_ENTITIES, letters_in, plot_trace, trace_title
 from stewart_cli.recording import Recording
 from stewart_cli.reports import markdown
 from stewart_cli.reports.parts import parts_in, parts_of, run_blocks
 from stewart_cli.reports.registry import Headline, KindReport, Section
+from stewart_cli.wording import plural
 
 PAPER = "the paper: MSE 0.085 cm2 over its 50 trials (HELLO WORLD, puck)"
 
@@ -59,9 +60,10 @@ def headline(meta: Mapping[str, Any], result: Mapping[str, Any] | None) -> Headl
 
 def describe(figures: Headline) -> str:
     short = f", {figures['cut_short']} cut short" if figures.get("cut_short") else ""
+    trials = plural(figures["trials"], "trial")
     if figures["mse_cm2"] is None:
-        return f"{figures['trials']} trials{short}, not measured"
-    return (f"MSE {figures['mse_cm2']:.3f} cm2 over {figures['trials']} trials{short} (worst "
+        return f"{trials}{short}, not measured"
+    return (f"MSE {figures['mse_cm2']:.3f} cm2 over {trials}{short} (worst "
             f"{figures['worst_segment']} {figures['worst_segment_mse_cm2']:.3f})")
 
 
@@ -106,7 +108,9 @@ def _intro(recording: Recording) -> str:
 def _draw(recording: Recording, path: Path) -> bool:
     letters = letters_in(recording)
     if letters:
-        plot_trace(letters, path, recording.path.stem)
+        meta = recording.meta
+        plot_trace(letters, path, trace_title(recording.path.stem, meta.get("object", "?"),
+                                              meta.get("advance")))
     return bool(letters)
 
 

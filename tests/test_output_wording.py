@@ -1,0 +1,115 @@
+"""How results read: counts in words, no negative zero, a command's own title and help, the
+paper's tracing figure said as the puck's, and the tracing and disturbance figures readable."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from stewart_cli.analysis import tracking
+from stewart_cli.cli.context import fmt
+from stewart_cli.wording import plural
+
+from clirun import stewart
+
+REPO = Path(__file__).resolve().parents[1]
+CALIBRATION = REPO / "calibration"
+
+
+def test_counts_of_one_are_singular():
+    assert plural(1, "trial") == "1 trial" and plural(2, "trial") == "2 trials"
+    assert plural(1, "iteration") == "1 iteration" and plural(1, "push", "pushes") == "1 push"
+    assert plural(3, "push", "pushes") == "3 pushes" and plural(0, "correction") == "0 corrections"
+
+
+def test_a_report_headline_of_one_trial_says_trial():
+    from stewart_cli.reports.traces import describe
+
+    text = describe({"trials": 1, "mse_cm2": 0.1, "worst_segment": "I",  # type: ignore[typeddict-item]
+                     "worst_segment_mse_cm2": 0.1})
+    assert "over 1 trial " in text
+
+
+@pytest.mark.parametrize(("value", "shown"), [(-1e-9, "0.000"), (-0.0, "0.000"),
+                                              (-0.0004, "0.000"), (-0.0006, "-0.001")])
+def test_a_table_never_shows_negative_zero(value, shown):
+    assert fmt(value) == shown
+
+
+def _cli(tmp_path: Path, *args: str) -> Any:
+    return stewart(["--backend", "sim", "--calibration", str(CALIBRATION), "--runs",
+                    str(tmp_path / "runs"), *args])
+
+
+def test_home_is_titled_home(tmp_path):
+    result = _cli(tmp_path, "--no-record", "home")
+    assert result.code == 0 and result.stdout.splitlines()[0].strip() == "home"
+
+
+@pytest.mark.parametrize(("command", "default"), [("balance", "Default: ball."),
+                                                  ("trace", "Default: the file's.")])
+def test_object_help_gives_the_commands_own_default(tmp_path, command, default):
+    text = " ".join(_cli(tmp_path, command, "--help").stdout.split())
+    assert default in text and "(trace)" not in text and "(balance, disturb)" not in text
+
+
+def test_the_paper_line_is_said_as_the_pucks_on_hello_world(tmp_path):
+    path = tmp_path / "one.toml"
+    path.write_text('schema_version = 1\nname = "ONE"\nobject = "ball"\nunits = "mm"\n'
+                    'frame = "plate"\ndwell_s = 0.5\n\n[[segments]]\nname = "I"\n'
+                    "waypoints = [[0.0, 0.0], [0.0, 10.0]]\n")
+    result = _cli(tmp_path, "--no-record", "trace", str(path))
+    text = " ".join(result.stdout.split())
+    assert result.code == 0 and "for comparison: the paper's puck on HELLO WORLD" in text
+    assert "(paper: MSE" not in text
+
+
+def _capture_figures(monkeypatch: pytest.MonkeyPatch) -> list[Any]:
+    figures: list[Any] = []
+    new_figure = tracking.new_figure
+
+    def keep(width: float, height: float) -> Any:
+        figures.append(new_figure(width, height))
+        return figures[-1]
+
+    monkeypatch.setattr(tracking, "new_figure", keep)
+    return figures
+
+
+@pytest.mark.parametrize("direction", [0.0, 90.0])
+def test_a_push_along_an_axis_keeps_its_path_panel_square_and_readable(tmp_path, monkeypatch,
+                                                                       direction):
+    """Finding 4: a push along x squashed the path panel to a sliver (y ticks "-2" and "0"
+    overlapping); along y its x ticks "-5" and "5" ran together."""
+    figures = _capture_figures(monkeypatch)
+    t = np.linspace(0.0, 2.0, 50)
+    along = 0.13 * np.sin(np.pi * t)
+    angle = np.radians(direction)
+    position = np.column_stack([along * np.cos(angle), along * np.sin(angle)])
+    position[:, 1 - int(direction == 90.0)] += 0.002 * np.sin(5 * t)  # a little sideways
+    push = tracking.PushTrace(direction, 1, t, position, t, np.zeros((50, 2)), 1.0)
+    tracking.plot_disturb([push], tmp_path / "pushes.png")
+    plane = figures[0].axes[0]
+    assert plane.get_xlim() == plane.get_ylim()
+    low, high = plane.get_xlim()
+    assert high > 130.0 and low < -130.0  # the excursion with a margin, both ways
+    assert plane.get_aspect() == 1.0
+
+
+def test_the_trace_figure_tells_its_trials_and_waypoints_apart(tmp_path, monkeypatch):
+    figures = _capture_figures(monkeypatch)
+    waypoints = np.array([[0.0, -0.05], [0.0, 0.05]])
+    trial = np.column_stack([np.zeros(10), np.linspace(-0.05, 0.05, 10)])
+    letters = [tracking.Letter(name, waypoints, (trial, trial + 0.001), 0.1) for name in "HE"]
+    title = tracking.trace_title("HELLO WORLD", "ball", "reached")
+    tracking.plot_trace(letters, tmp_path / "letters.png", title)
+    figure = figures[0]
+    (legend,) = figure.legends
+    assert [t.get_text() for t in legend.get_texts()] == ["trial 1", "trial 2", "waypoints"]
+    assert figure.get_suptitle() == "HELLO WORLD (ball, advance reached)"
+    labels = [ax.xaxis.label for ax in figure.axes] + [figure.axes[0].yaxis.label]
+    assert len({label.get_fontsize() for label in labels}) == 1
+    assert tracking.trace_title("HELLO WORLD", "puck", "time") == "HELLO WORLD (puck)"
