@@ -5,6 +5,7 @@ twin does not have, a lost ball, an e-stop and Ctrl-C mid-letter)."""
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import replace
 from pathlib import Path
 
@@ -252,8 +253,9 @@ def test_a_lost_ball_levels_the_plate_then_stops_with_exit_5(twin, tmp_path):
         run_levelled(platform, twin.kinematics, [BallControl(task, twin.kinematics, control)],
                      recorder, watch=watch)
     assert caught.value.exit_code == 5
-    x, y = removed[0] * 1000
-    assert f"ball lost at ({x:.0f}, {y:.0f}) mm" in str(caught.value)
+    seen = re.search(r"ball lost at \((-?\d+), (-?\d+)\) mm", str(caught.value))
+    assert seen is not None  # where it was last seen: where it was taken, to the camera's noise
+    assert np.allclose([float(seen[1]), float(seen[2])], removed[0] * 1000, atol=1.5)
     assert platform.clock.now() == pytest.approx(4.0 + control.lost_s, abs=0.2)
     assert tilt_deg(twin) < 0.5  # levelled before it gave up
     result = read_recording(tmp_path / "lost.rrd").result
@@ -531,3 +533,34 @@ def test_a_puck_settling_near_the_trackers_edge_is_kept_with_the_camera_a_frame_
         result = run_trace(session.platform, session.kinematics, trajectory,
                            load_control_config(calibration_copy).puck, "puck", 1, "time")
     assert result.trials[0].settled and result.mse_cm2 < 0.1
+
+
+@pytest.mark.parametrize("at", [(0.125, 0.0), (0.0, 0.125)])
+def test_the_ball_is_held_125_mm_out_after_approaching_from_the_centre(twin, at):
+    """125 mm out is inside the usable 135 mm. A set point there at once ran the ball at the
+    outer loop's 150 mm/s and it overshot 30-50 mm, past the tracker's 140 mm (exit 5); it
+    approaches at approach_speed and overshoots a few millimetres."""
+    twin.platform.place_object("ball", (0.0, 0.0))
+    task = Balance(Reference(np.array(at)), 1.0, CONTROL.ball)
+    farthest = [0.0]
+
+    def watch(t, sequence, done):  # noqa: ANN001
+        farthest[0] = max(farthest[0], float(np.linalg.norm(twin.platform.object_state.position)))
+
+    run_levelled(twin.platform, twin.kinematics,
+                 [BallControl(task, twin.kinematics, CONTROL.ball)], watch=watch)
+    assert task.result is not None and task.result.settled and task.result.rms_mm < 3.0
+    assert farthest[0] < 0.132
+
+
+def test_a_ball_trial_starts_where_the_last_one_left_the_plate_125_mm_out(calibration_copy):
+    """H ends 125 mm out where E starts. The inner integrals hold the plate's offset from level
+    (seed 1: 1.7 deg); a trial that started them from zero let the ball roll outward past the
+    tracker at E's start. The run's trials share one cascade."""
+    first = Segment("A", np.array([[0.06, -0.09], [0.06, -0.11]]), 3.0)
+    second = Segment("B", np.array([[0.06, -0.11], [0.04, -0.11]]), 1.0)
+    trajectory = Trajectory("AB", "ball", (first, second))
+    with Session(SessionOptions(calibration_dir=calibration_copy, seed=1)) as session:
+        result = run_trace(session.platform, session.kinematics, trajectory, CONTROL.ball,
+                           "ball", 1, "time")
+    assert [(t.settled, t.visited) for t in result.trials] == [(True, 2), (True, 2)]

@@ -1,7 +1,9 @@
 """`stewart balance`: hold the object at a point, or lead it round a circle, and report the RMS
 distance from the set point.
 
-The run settles the object at its start (the point, or the circle's start at angle 0), then
+The run settles the object at its start (the point, or the circle's start at angle 0), its set
+point moving there from where the object was first seen at control.toml's
+``approach_speed_mm_s`` (a ball stepped 125 mm out at once overshot past the tracker), then
 follows the reference for ``duration_s``; the RMS is over that time, from the measured position
 (and on the twin from the true one as well).
 """
@@ -17,6 +19,7 @@ import numpy as np
 
 from stewart_cli.control.gains import ObjectControl, ObjectKind
 from stewart_cli.experiments.ball_control import (
+    Approach,
     BallControl,
     Measurement,
     Path,
@@ -80,6 +83,7 @@ class Balance:
         self.reference = reference
         self.duration_s = duration_s
         self.settle = Settle(control.settle_tolerance, control.settle_hold_s)
+        self._approach = Approach(control.approach_speed)
         self._truth: TwinTruth | None = None
         self._t0: float | None = None  # when following began
         self._settled = False
@@ -102,7 +106,7 @@ class Balance:
         if self._t0 is None:
             start = self.reference.at(0.0)
             if not self.settle.update(t, start, measurement):
-                return TaskStep(start)
+                return TaskStep(self._approach.point(t, start, measurement))
             self._t0 = t
             self._settled = not self.settle.timed_out(t)
             return TaskStep(start, events=({"event": "balance_started",

@@ -14,7 +14,8 @@ the plate already level.
 
 Tasks (the tracing trial, the balance, the disturbance trial) share :class:`Settle`: a trial
 starts once the object has rested within ``settle_tolerance`` of its start for
-``settle_hold_s``.
+``settle_hold_s``; while it settles, the tracing trial's and the balance's set point moves to
+the start at ``approach_speed`` (:class:`Approach`), not in one jump.
 """
 
 from __future__ import annotations
@@ -133,24 +134,33 @@ def tilt_response_for(control: ObjectControl) -> TiltResponse | None:
 
 def trial_controllers(tasks: Iterable[Task], kinematics: Kinematics, control: ObjectControl
                       ) -> list[BallControl]:
-    """One controller per trial of a run, sharing one tilt fit: the plate is the same from one
-    trial to the next, so each starts from what the ones before learnt about it."""
+    """One controller per trial of a run, sharing one tilt fit and one cascade: the plate is
+    the same from one trial to the next, so each starts from what the ones before learnt about
+    it. The cascade's inner integrals hold the tilt that keeps the object still on this plate
+    (the twin's level pose is off by 1-2 deg for some seeds); a trial that started them from
+    zero levelled the plate under an object resting where the last trial ended, and a ball at
+    H's last waypoint, 125 mm out, rolled outward past the tracker before they had it again
+    (seeds 1 and 2, at E's start). An object with static friction (a puck) rests where it is
+    at the handover and its integrals are dropped at breakaway anyway (cascade.py): each of its
+    trials starts with a fresh cascade, as its gains were tuned."""
     response = tilt_response_for(control)
-    return [BallControl(task, kinematics, control, response) for task in tasks]
+    cascade = Cascade(control) if control.friction_static == 0.0 else None
+    return [BallControl(task, kinematics, control, response, cascade) for task in tasks]
 
 
 class BallControl:
     """The Controller: ``task`` says the set point; the cascade tilts the plate (through
     ``response``, the run's tilt fit, when the control has one) about ``level``, the pose
-    the IK model rests the plate at at the home joints (kinematics/level.py)."""
+    the IK model rests the plate at at the home joints (kinematics/level.py). ``cascade``: the
+    run's, carried on from the trial before (None: a fresh one)."""
 
     def __init__(self, task: Task, kinematics: Kinematics, control: ObjectControl,
-                 response: TiltResponse | None = None):
+                 response: TiltResponse | None = None, cascade: Cascade | None = None):
         self.task = task
         self.kinematics = kinematics
         self.level = level_pose(kinematics)
         self.control = control
-        self.cascade = Cascade(control)
+        self.cascade = cascade if cascade is not None else Cascade(control)
         self._tilt = (0.0, 0.0)
         self._last: Measurement | None = None
         self._since = 0.0  # s: when the last fresh measurement was captured (or the start)
@@ -252,6 +262,35 @@ class BallControl:
             self.cascade.reset()
             return level_output(step.setpoint, where if where is not None else step.setpoint)
         return None
+
+
+class Approach:
+    """The set point while the object settles at a start: from where it was first seen toward
+    the start at ``speed`` (m/s; 0: the start itself, at once).
+
+    A set point that jumps far (a letter's start across the plate, a balance point 125 mm out)
+    saturates the outer loop: the object runs at the loop's top speed, the inner integral winds
+    up on the velocity it lags by, and the object overshoots the start (a ball stepped 125 mm at
+    150 mm/s went 20-30 mm past it, out of the tracker's 140 mm). A set point moving at
+    ``speed`` keeps the loops in their linear range, so the object arrives at that speed with
+    next to no overshoot."""
+
+    def __init__(self, speed: float):
+        self.speed = speed
+        self._origin: tuple[np.ndarray, float] | None = None  # where and when first seen
+
+    def point(self, t: float, start: np.ndarray, measurement: Measurement | None) -> np.ndarray:
+        if self.speed <= 0.0:
+            return start
+        if self._origin is None:
+            if measurement is None:
+                return start
+            self._origin = (measurement.position.copy(), t)
+        origin, t0 = self._origin
+        distance = float(np.linalg.norm(start - origin))
+        if distance <= 0.0:
+            return start
+        return origin + min(1.0, (t - t0) * self.speed / distance) * (start - origin)
 
 
 class Settle:

@@ -30,6 +30,7 @@ from stewart_cli.control.gains import ObjectControl, ObjectKind
 from stewart_cli.control.sequence import Sequence
 from stewart_cli.control.trajectory import Segment, Trajectory
 from stewart_cli.experiments.ball_control import (
+    Approach,
     Measurement,
     Path,
     PathLog,
@@ -136,7 +137,10 @@ class TraceTrial:
         self.advance = advance
         self.dwell_s = dwell_s if dwell_s is not None else segment.dwell_s
         self.settle = Settle(control.settle_tolerance, control.settle_hold_s)
-        self._approach: tuple[np.ndarray, float] | None = None  # where and when it was first seen
+        # the settle's set point: from where the object was first seen toward the start, so a
+        # trial that begins across the plate (the last trial ended at the other end of the
+        # letter) does not send the object at the loop's top speed past the tracker's edge
+        self._approach = Approach(control.approach_speed)
         self._truth: TwinTruth | None = None
         self._t_start = 0.0
         self._t_traced: float | None = None  # when the settle ended
@@ -192,7 +196,7 @@ class TraceTrial:
         waypoints = self.segment.waypoints
         if self._t_traced is None:
             if not self.settle.update(t, waypoints[0], measurement):
-                return TaskStep(self._approach_point(t, waypoints[0], measurement),
+                return TaskStep(self._approach.point(t, waypoints[0], measurement),
                                 terms={"waypoint": -1.0})
             self._t_traced = t
             self._settled = not self.settle.timed_out(t)
@@ -214,25 +218,6 @@ class TraceTrial:
                                 terms={"waypoint": float(self._index)})
             return self._next(t)
         return TaskStep(current.target, terms={"waypoint": float(self._index)})
-
-    def _approach_point(self, t: float, start: np.ndarray, measurement: Measurement | None
-                        ) -> np.ndarray:
-        """The set point while the object settles: from where it was first seen toward the
-        segment's start at ``approach_speed``, so a trial that begins across the plate (the
-        last trial ended at the other end of the letter) does not send the object flying at
-        the loop's top speed into a corner near the tracker's edge."""
-        speed = self.control.approach_speed
-        if speed <= 0.0:
-            return start
-        if self._approach is None:
-            if measurement is None:
-                return start
-            self._approach = (measurement.position.copy(), t)
-        origin, t0 = self._approach
-        distance = float(np.linalg.norm(start - origin))
-        if distance <= 0.0:
-            return start
-        return origin + min(1.0, (t - t0) * speed / distance) * (start - origin)
 
     def _leave(self, t: float, current: _Waypoint) -> bool:
         if t - current.t0 >= self.dwell_s - 1e-9:
