@@ -163,7 +163,6 @@ def test_disturb_reports_peak_t95_and_final_offset_and_draws_the_rows(tmp_path):
     assert "pushed" in events
 
 
-
 @pytest.mark.parametrize(("directions", "words"), [
     ("0,400", "-360..360 (got 400)"), ("0,east", "expected degrees values"), ("nan", "finite")])
 def test_bad_directions_are_usage_errors_naming_the_option(tmp_path, directions, words):
