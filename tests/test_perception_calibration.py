@@ -20,11 +20,11 @@ BOARD = (9, 6)
 SQUARE = 0.025
 
 
-def test_calibrate_camera_recovers_focal_length_and_principal_point(camera_config, renderer,
-                                                                    tmp_path) -> None:
+def _boards(renderer, folder: Path, count: int = 8) -> list[Path]:
+    """Rendered checkerboard views at random tilts and distances (seeded)."""
     rng = np.random.default_rng(7)
     paths = []
-    for k in range(8):
+    for k in range(count):
         rotation = Pose(roll=rng.uniform(-0.5, 0.5), pitch=rng.uniform(-0.5, 0.5),
                         yaw=rng.uniform(-0.3, 0.3)).rotation_matrix()
         board = np.eye(4)
@@ -32,10 +32,15 @@ def test_calibrate_camera_recovers_focal_length_and_principal_point(camera_confi
         centre = np.array([(BOARD[0] - 1) / 2, (BOARD[1] - 1) / 2, 0.0]) * SQUARE
         board[:3, 3] = np.array([rng.uniform(-0.1, 0.1), rng.uniform(-0.06, 0.06),
                                  rng.uniform(0.45, 0.6)]) - rotation @ centre
-        path = tmp_path / f"board{k}.png"
+        path = folder / f"board{k}.png"
         cv2.imwrite(str(path), renderer.render_board(board, BOARD, SQUARE, rng=rng))
         paths.append(path)
-    result = calibrate_intrinsics(paths, BOARD, SQUARE)
+    return paths
+
+
+def test_calibrate_camera_recovers_focal_length_and_principal_point(camera_config, renderer,
+                                                                    tmp_path) -> None:
+    result = calibrate_intrinsics(_boards(renderer, tmp_path), BOARD, SQUARE)
     truth = camera_config.camera_matrix
     for (i, j) in ((0, 0), (1, 1), (0, 2), (1, 2)):
         assert result.camera_matrix[i, j] == pytest.approx(truth[i, j], rel=0.01)
@@ -47,6 +52,22 @@ def calibration_copy(tmp_path: Path) -> Path:
     folder = tmp_path / "calibration"
     shutil.copytree(CALIBRATION, folder)
     return folder
+
+
+def test_calibrate_camera_names_the_views_it_skipped_and_keeps_the_distortions_digits(
+        calibration_copy, renderer, tmp_path, capsys) -> None:
+    """A coefficient of 8.3e-06 was written as 8e-06 (rounded to 6 decimals), and the table
+    said "8 of 9 images" without saying which one had no board."""
+    blank = tmp_path / "blank.png"
+    cv2.imwrite(str(blank), np.full((720, 1280), 128, np.uint8))
+    images = [*map(str, _boards(renderer, tmp_path)), str(blank)]
+    code = run(["--calibration", str(calibration_copy), "calibrate", "camera", *images,
+                "--board", f"{BOARD[0]}x{BOARD[1]}", "--square-mm", str(SQUARE * 1e3), "--yes",
+                "--json"])
+    data = json.loads(capsys.readouterr().out)
+    assert code == 0 and data["written"] and data["skipped"] == [str(blank)]
+    written = load_camera_config(calibration_copy).intrinsics.distortion
+    assert written == pytest.approx(data["distortion"], rel=1e-5, abs=1e-9)  # JSON: 9 decimals
 
 
 def test_calibrate_extrinsics_writes_the_camera_pose(calibration_copy, renderer, tmp_path,

@@ -25,6 +25,7 @@ if TYPE_CHECKING:
     from stewart_cli.perception.calibration import Intrinsics
 
 PRODUCER = "stewart calibrate"
+DISTORTION_NAMES = ("k1", "k2", "p1", "p2", "k3")  # OpenCV's order
 
 
 def register_into(group: typer.Typer) -> None:
@@ -50,10 +51,10 @@ def camera(
 
     require_confirmable(_camera_file(ctx), yes)  # before the images are read and fitted
     result = calibrate_intrinsics(images, _board(board), square_mm / 1000.0)
-    _write_intrinsics(ctx, result, len(images), yes, force, json)
+    _write_intrinsics(ctx, result, images, yes, force, json)
 
 
-def _write_intrinsics(ctx: typer.Context, result: Intrinsics, offered: int, yes: bool,
+def _write_intrinsics(ctx: typer.Context, result: Intrinsics, images: list[Path], yes: bool,
                       force: bool, as_json: bool) -> None:
     """The decision after a fit: sanity checks, before and after, confirmation, the write."""
     from stewart_cli.config import update_toml
@@ -72,12 +73,18 @@ def _write_intrinsics(ctx: typer.Context, result: Intrinsics, offered: int, yes:
     previous = {key: getattr(config.intrinsics, key) for key in values}
     data = {"file": str(path), **values, "distortion": result.dist_coeffs.tolist(),
             "reprojection_error_px": result.rms_px, "views": list(result.views),
+            "skipped": [str(image) for image in images if str(image) not in result.views],
             "previous": previous, "problems": problems}
     if not as_json:
         rows = [[key, previous[key], value] for key, value in values.items()]
+        rows += [[name, f"{old:.4g}", f"{new:.4g}"] for name, old, new in
+                 zip(DISTORTION_NAMES, config.intrinsics.distortion, result.dist_coeffs,
+                     strict=False)]
         rows.append(["RMS (px)", config.intrinsics.reprojection_error_px, result.rms_px])
-        console().print(table(f"intrinsics from {len(result.views)} of {offered} images",
+        console().print(table(f"intrinsics from {len(result.views)} of {len(images)} images",
                               ["value", "previous", "new"], rows))
+        if data["skipped"]:
+            console().print(f"no checkerboard found in: {', '.join(data['skipped'])}")
         for problem in problems:
             console().print(f"[yellow]written with --force although {problem}[/]")
     if not confirm_write(path, yes):
@@ -85,7 +92,8 @@ def _write_intrinsics(ctx: typer.Context, result: Intrinsics, offered: int, yes:
              lambda out: out.print("nothing written"))
         return
     updates = {("intrinsics", key): round(v, 4) for key, v in values.items()}
-    updates[("intrinsics", "distortion")] = [round(float(v), 6) for v in result.dist_coeffs]
+    # significant digits, not decimals: a tangential coefficient of 8.3e-06 is not 8e-06
+    updates[("intrinsics", "distortion")] = [float(f"{v:.6g}") for v in result.dist_coeffs]
     updates[("intrinsics", "reprojection_error_px")] = round(result.rms_px, 4)
     update_toml(path, updates, f"{PRODUCER} camera ({len(result.views)} views)")
     emit(as_json, {**data, "written": True}, lambda out: out.print(f"written to {path}"))
