@@ -287,3 +287,15 @@ def test_gains_set_in_the_shell_are_recorded_with_the_runs_that_use_them(tmp_pat
     shown = " ".join(stewart_process(["replay", recording], cwd=REPO).stdout.split())
     assert "gains set in the session, not in the recorded control.toml: ball.inner.kp 0.03" \
         in shown
+
+
+def test_help_alone_lists_the_commands_a_line_may_give():
+    """`help` printed `stewart --help`: global options and `shell`, which a line refuses."""
+    result = stewart_process(["shell"], cwd=REPO, stdin="help\n")
+    assert result.code == 0
+    lines = result.stdout.splitlines()
+    assert lines[0].startswith("Commands ('help COMMAND' for its options)")
+    listed = {line.split()[0] for line in lines[1:-1]}
+    assert {"move", "trace", "estop", "gains"} <= listed and "shell" not in listed
+    assert "--calibration" not in "\n".join(lines[1:-1])  # no global option among commands
+    assert "stewart --backend hardware shell" in lines[-1]

@@ -54,6 +54,9 @@ def run_line(cli: CliState, line: str) -> int | None:
         return 0
     if args[0] in EXIT_WORDS:
         return None
+    if args == ["help"]:
+        typer.echo(shell_help())
+        return 0
     if args[0] == "help":
         args = [*args[1:], "--help"]
     if args[0] == "shell":
@@ -64,6 +67,26 @@ def run_line(cli: CliState, line: str) -> int | None:
                    f"exit and run 'stewart {' '.join(given)} shell'", err=True)
         return EXIT_USAGE
     return run(args, cli)
+
+
+def shell_help() -> str:
+    """What ``help`` alone says in the shell: the commands a line may give, one line each,
+    and where the global options go. Not ``stewart --help``, whose global options and
+    ``shell`` are refused on a line."""
+    from typer.main import get_command
+
+    from stewart_cli.cli.app import app
+
+    commands = getattr(get_command(app), "commands", {})
+    shown = {name: command for name, command in sorted(commands.items())
+             if not command.hidden and name != "shell"}
+    width = max(map(len, shown))
+    lines = [f"  {name.ljust(width)}  {command.get_short_help_str(limit=74 - width)}"
+             for name, command in shown.items()]
+    return "\n".join(["Commands ('help COMMAND' for its options):", *lines,
+                      "Global options (--backend, --calibration, --seed, --no-record, ...) are "
+                      "set when the shell starts, for every line: stewart --backend hardware "
+                      "shell. 'exit', 'quit' or Ctrl-D leave the shell."])
 
 
 def leading_global_options(args: list[str]) -> list[str]:
