@@ -14,12 +14,24 @@ larger than the whole IK budget; ``tests/test_geometry.py`` checks it against sc
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
 
 EULER_SEQUENCE = "xyz"  # scipy lowercase = extrinsic: R = Rz(yaw) Ry(pitch) Rx(roll)
 POSE_FIELDS_MM_DEG = ("x_mm", "y_mm", "z_mm", "roll_deg", "pitch_deg", "yaw_deg")
+
+
+def pose_text(pose_mm_deg: Mapping[str, float]) -> str:
+    """A pose (``Pose.to_mm_deg()``'s fields) in one line, units named once per group:
+    ``(20, 0, 276.5) mm, (0, 5, 0) deg``, to 0.01 (no "-0"). The one way titles and headlines
+    say a pose."""
+    def group(fields: tuple[str, ...]) -> str:
+        return "(" + ", ".join(f"{round(float(pose_mm_deg[k]), 2) + 0.0:g}"
+                               for k in fields) + ")"
+
+    return f"{group(POSE_FIELDS_MM_DEG[:3])} mm, {group(POSE_FIELDS_MM_DEG[3:])} deg"
 
 
 @dataclass(frozen=True, slots=True)

@@ -386,11 +386,9 @@ def _print_balance(kind: str, duration: float, result: BalanceResult | None,
 
 def _balance_line(kind: str, result: BalanceResult, duration: float, stop: Stop) -> str:
     """What was held (or followed), for how long of the time asked, and the RMS error."""
-    reference = result.reference
-    x, y = (float(c) * 1e3 for c in reference.centre)
-    what = (f"circle of {reference.radius * 1e3:g} mm about ({x:g}, {y:g}) mm, "
-            f"{reference.period_s:g} s a turn" if reference.radius
-            else f"hold at ({x:g}, {y:g}) mm")
+    from stewart_cli.reports.balances import reference_text
+
+    what = reference_text(**result.reference.summary())
     held = (f"{duration:g} s" if stop.status == "ok"
             else f"{result.duration_s:.1f} s of {duration:g} s{stop.note}")
     rms, true = result.rms_mm, result.true_rms_mm

@@ -22,6 +22,7 @@ from stewart_cli.wording import plural
 
 if TYPE_CHECKING:
     from stewart_cli.experiments.move import MoveResult
+    from stewart_cli.geometry import Pose
     from stewart_cli.recording import Recorder
     from stewart_cli.session import Session
 
@@ -66,6 +67,19 @@ def _run_move(ctx: typer.Context, kind: str, pose_target, as_json: bool) -> None
     _print_move(result, recorder, as_json, kind)
 
 
+def pose_table(title: str, target: Pose | None, reached: Pose | None,
+               error: dict[str, float] | None) -> Any:
+    """Commanded, reached and error per axis (mm or deg, as the axis's name says): the one
+    table a move and a closed-loop move end with, so both read the same. ``reached`` None: the
+    camera did not see the plate, said in its cells."""
+    commanded = target.to_mm_deg() if target else {}
+    seen = reached.to_mm_deg() if reached else {}
+    rows = [[k, v, seen.get(k, NOT_MEASURED), (error or {}).get(k, NOT_MEASURED)]
+            for k, v in commanded.items()]
+    return table(title, ["axis", "commanded (mm|deg)", "reached (mm|deg)", "error (mm|deg)"],
+                 rows)
+
+
 def _print_move(result: MoveResult, recorder: Recorder | None, as_json: bool,
                 kind: str = "move") -> None:
     """A move's (or `home`'s, titled as such: its target is the home pose) result."""
@@ -73,13 +87,8 @@ def _print_move(result: MoveResult, recorder: Recorder | None, as_json: bool,
             "recording": str(recorder.path) if recorder else None}
 
     def render(out) -> None:  # noqa: ANN001
-        reached = result.reached.to_mm_deg() if result.reached else {}
-        target = result.target.to_mm_deg() if result.target else {}
-        rows = [[k, v, reached.get(k, NOT_MEASURED), result.error.get(k, NOT_MEASURED)]
-                for k, v in target.items()]
         title = "home" if kind == "home" else f"move ({result.move.duration_s:.2f} s)"
-        out.print(table(title,
-                        ["axis", "commanded (mm|deg)", "reached (mm|deg)", "error (mm|deg)"], rows))
+        out.print(pose_table(title, result.target, result.reached, result.error))
         reached_joints = data["joints_reached_deg"]
         worst = max(abs(a - b) for a, b in zip(reached_joints, data["joints_deg"], strict=True))
         out.print(f"joints reached within {worst:.2f} deg of their goals")
@@ -141,6 +150,12 @@ def _run_closed_loop(ctx: typer.Context, target, tolerance_mm: float,  # noqa: A
         out.print(table(f"closed-loop move ({session.kinematics.name} IK): error per iteration",
                         ["iteration", *(f"{k.rsplit('_', 1)[0]} ({k.rsplit('_', 1)[1]})"
                                         for k in keys)], rows))
+        index = result.final_index
+        final = None if index is None else result.iterations[index]
+        out.print(pose_table(f"closed-loop move: after {plural(index, 'correction')}"
+                             if final else "closed-loop move: the plate was never seen",
+                             target, final.reached if final else None,
+                             final.error if final else None))
         verdict = ("within" if result.converged else "not within")
         out.print(f"{verdict} {tolerance_mm:g} mm / {tolerance_deg:g} deg after "
                   f"{plural(len(result.iterations) - 1, 'correction')} ({result.stopped})")

@@ -91,9 +91,16 @@ class ClosedLoopResult:
     stopped: str  # why it stopped: "converged", "iterations" or "not_seen"
 
     @property
-    def final_error(self) -> dict[str, float] | None:
-        seen = [i.error for i in self.iterations if i.error is not None]
+    def final_index(self) -> int | None:
+        """The last iteration the camera measured (0: the IK's own command; None: none was),
+        the one whose pose and error the move ends with."""
+        seen = [n for n, i in enumerate(self.iterations) if i.error is not None]
         return seen[-1] if seen else None
+
+    @property
+    def final_error(self) -> dict[str, float] | None:
+        index = self.final_index
+        return None if index is None else self.iterations[index].error
 
     @property
     def joints(self) -> np.ndarray:

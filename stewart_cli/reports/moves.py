@@ -2,9 +2,13 @@
 target (the rigid IK's error, the paper's accuracy table).
 
 A move's result (``MoveResult.summary()``) holds the target, the reached pose and the error per
-axis in mm and degrees; a demo's holds one per part. A run cut short before its result was
-written still has the finished parts' results in its events, so the metrics and the report use
-those; the headline (read from meta/result alone, for `stewart runs`) has none.
+axis in mm and degrees; a demo's holds one per part. A closed-loop move (``move --closed-loop``,
+kind move too) holds its ``ClosedLoopResult.summary()`` one level deeper, under the runner's
+visit counts: its last measured iteration is its move (target, reached, error), and its
+headline is its own (the final error, the corrections, converged or not). A run cut short
+before its result was written still has the finished parts' results in its events, so the
+metrics and the report use those; the headline (read from meta/result alone, for `stewart
+runs`) has none.
 """
 
 from __future__ import annotations
@@ -15,19 +19,41 @@ from typing import Any
 
 import numpy as np
 
-from stewart_cli.geometry import POSE_FIELDS_MM_DEG
+from stewart_cli.geometry import POSE_FIELDS_MM_DEG, pose_text
 from stewart_cli.recording import Recording, schema
 from stewart_cli.reports import markdown
 from stewart_cli.reports.plots import joint_tracking, new_figure
 from stewart_cli.reports.registry import Headline, KindReport, Section
+from stewart_cli.wording import plural
 
 POSITION = POSE_FIELDS_MM_DEG[:3]
 ROTATION = POSE_FIELDS_MM_DEG[3:]
 ERROR_FIGURE = "moves_error.png"
 
 
+def closed_loop_of(result: Mapping[str, Any] | None) -> dict[str, Any] | None:
+    """A closed-loop move's summary (target, iterations, final error, converged), or None for
+    any other run: the runner wraps it in its visit counts, one level below a move's."""
+    summary = result.get("result") if result else None
+    loop = summary.get("result") if isinstance(summary, dict) else None
+    return loop if isinstance(loop, dict) and "iterations" in loop and "target" in loop else None
+
+
+def _loop_move(loop: Mapping[str, Any]) -> dict[str, Any]:
+    """The closed loop as one move: its target and its last measured iteration (the pose it
+    ended at and the error it reports), so the moves table and section list it like a move."""
+    seen = [i for i in loop.get("iterations") or [] if isinstance(i, dict) and i.get("error")]
+    last = seen[-1] if seen else {}
+    return {"target": loop["target"], "reached": last.get("reached"),
+            "error": last.get("error"), "duration_s": None, "failure": None}
+
+
 def moves_of(result: Mapping[str, Any] | None) -> list[dict[str, Any]]:
-    """The move summaries in a meta/result: one for move/home, every part's for a demo."""
+    """The move summaries in a meta/result: one for move/home (and a closed-loop move), every
+    part's for a demo."""
+    loop = closed_loop_of(result)
+    if loop is not None:
+        return [_loop_move(loop)]
     if not result or not isinstance(result.get("result"), dict):
         return []
     summary = result["result"]
@@ -80,11 +106,44 @@ def figures_of(moves: Sequence[Mapping[str, Any]], result: Mapping[str, Any] | N
             "max_rot_error_deg": _worst(measured, ROTATION)}
 
 
+def loop_figures(loop: Mapping[str, Any]) -> Headline:
+    """A closed-loop move's headline: where it aimed, its final worst errors, the corrections
+    it made and whether it ended within the tolerance (and why it stopped)."""
+    move = _loop_move(loop)
+    measured = [move] if move["error"] else []
+    return {"closed_loop": True, "target": loop["target"],
+            "max_pos_error_mm": _worst(measured, POSITION),
+            "max_rot_error_deg": _worst(measured, ROTATION),
+            "corrections": max(len(loop.get("iterations") or []) - 1, 0),
+            "converged": bool(loop.get("converged")), "stopped": loop.get("stopped")}
+
+
+def _figures(result: Mapping[str, Any] | None, moves: Sequence[Mapping[str, Any]]
+             ) -> Headline | None:
+    """The run's headline, whichever it is: a closed loop's, else its moves'."""
+    loop = closed_loop_of(result)
+    return loop_figures(loop) if loop is not None else figures_of(moves, result)
+
+
 def headline(meta: Mapping[str, Any], result: Mapping[str, Any] | None) -> Headline | None:
-    return figures_of(moves_of(result), result)
+    return _figures(result, moves_of(result))
+
+
+def _describe_loop(figures: Headline) -> str:
+    if figures["max_pos_error_mm"] is None:
+        error = "final error not measured"
+    else:
+        error = (f"final pos err {figures['max_pos_error_mm']:.2f} mm, rot err "
+                 f"{figures['max_rot_error_deg']:.2f} deg")
+    verdict = ("converged" if figures["converged"]
+               else f"not converged (stopped: {figures['stopped']})")
+    return (f"closed loop to {pose_text(figures['target'])}: {error}, "
+            f"{plural(figures['corrections'], 'correction')}, {verdict}")
 
 
 def describe(figures: Headline) -> str:
+    if figures.get("closed_loop"):
+        return _describe_loop(figures)
     if figures["max_pos_error_mm"] is None:
         text = "error not measured"
     else:
@@ -102,7 +161,7 @@ def describe(figures: Headline) -> str:
 
 def metrics(recording: Recording) -> dict[str, Any]:
     moves = moves_in(recording)
-    return {"headline": figures_of(moves, recording.result),
+    return {"headline": _figures(recording.result, moves),
             "moves": [_row(move) for move in moves]}
 
 

@@ -29,6 +29,7 @@ MODULES = (
     "stewart_cli.reports.learned_ik",
     "stewart_cli.reports.traces",
     "stewart_cli.reports.disturbs",
+    "stewart_cli.reports.balances",
 )
 
 Headline = dict[str, Any]  # a kind's figures of merit, named with units (JSON-able)
