@@ -22,6 +22,12 @@ def test_ik_json_has_the_documented_keys():
     assert all(0 <= q <= 270 for q in data["joints_deg"])
 
 
+def test_ik_table_names_the_pose_it_solved_for():
+    result = stewart(["ik", "--x", "10", "--roll", "3"])
+    assert result.code == 0
+    assert "rigid IK: (10, 0, 276.5) mm, (3, 0, 0) deg" in result.stdout
+
+
 def test_unreachable_ik_exits_non_zero_with_reason():
     result = stewart(["ik", "--x", "200", "--json"])
     data = one_json(result)

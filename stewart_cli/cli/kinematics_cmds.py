@@ -54,11 +54,13 @@ def ik(ctx: typer.Context, x: X = 0.0, y: Y = 0.0, z: Z = None, roll: ROLL = 0.0
         data["reason"] = solution.reason
 
     def render(out) -> None:  # noqa: ANN001
+        from stewart_cli.geometry import pose_text
+
         if not solution.ok:
             return  # the error line on stderr says why
         lengths = data["strut_lengths_mm"] or [None] * 6
         rows = [[i + 1, data["joints_deg"][i], lengths[i]] for i in range(6)]
-        out.print(table(f"{session.kinematics.name} IK",
+        out.print(table(f"{session.kinematics.name} IK: {pose_text(data['pose'])}",
                         ["joint", "angle (deg)", "strut length (mm)"], rows))
 
     emit(json, data, render)
