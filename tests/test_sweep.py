@@ -125,6 +125,36 @@ def test_the_sweep_prints_the_bode_of_its_own_recording_and_draws_it_beside(quic
     assert json.loads(again.stdout)["magnitude_db"] == data["bode"]["magnitude_db"]
 
 
+def test_the_sweep_figure_marks_the_frequencies_the_text_warns_are_speed_limited(
+        tmp_path, monkeypatch):
+    """The figure's hollow markers are the list the warning is made from: 4 Hz at 10 % of
+    roll asks a joint for more than its calibrated speed, 2 Hz does not."""
+    marked: list[dict] = []
+    monkeypatch.setattr("stewart_cli.analysis.figures.plot_bode",
+                        lambda results, path, speed_limited=None: marked.append(speed_limited))
+    data = sweep_json(tmp_path, "roll", "--freqs", "2:4:2", "--seconds", "1", "--gap", "0.5")
+    assert data["speed_limited_hz"] == [4.0] and data["speed_limited_from_hz"] == 4.0
+    assert marked == [{"roll": (4.0,)}]
+
+
+def test_the_bode_figure_draws_speed_limited_frequencies_hollow_with_a_legend_entry(
+        tmp_path, monkeypatch):
+    from matplotlib.figure import Figure
+
+    from stewart_cli.analysis.bode import BodeResult
+    from stewart_cli.analysis.figures import SPEED_LIMITED, plot_bode
+
+    saved: list[Figure] = []
+    monkeypatch.setattr(Figure, "savefig", lambda self, *a, **k: saved.append(self))
+    result = BodeResult(np.array([1.0, 2.0, 4.0, 8.0]), np.array([0.0, -1.0, -4.0, -9.0]),
+                        np.array([-10.0, -30.0, -90.0, -170.0]), 3.0, None, "fit", 0.0)
+    plot_bode({"roll": result}, tmp_path / "b.png", {"roll": [4.0, 8.0]})
+    for axes in saved[0].axes:
+        (line,) = [ln for ln in axes.get_lines() if ln.get_label() == SPEED_LIMITED]
+        assert list(line.get_xdata()) == [4.0, 8.0] and line.get_markerfacecolor() == "white"
+        assert SPEED_LIMITED in [t.get_text() for t in axes.get_legend().get_texts()]
+
+
 def test_a_sweep_not_recorded_still_prints_its_bode(quick_sweep):
     """--no-record: the run keeps the samples a recording would hold, and they give the same
     Bode as the recorded run of the same sweep; no figure (it is drawn beside a recording)."""
@@ -299,7 +329,7 @@ def test_bode_of_a_runs_folder_compares_one_axis_twice_and_skips_an_interrupted_
     truncate(worn, cut, 0.05)
     drawn: list[list[str]] = []
     monkeypatch.setattr("stewart_cli.analysis.figures.plot_bode",
-                        lambda results, path: drawn.append(list(results)))
+                        lambda results, path, speed_limited=None: drawn.append(list(results)))
     argv = ["bode", *map(str, sorted(runs.glob("*_sweep.rrd"))), "--plot",
             str(tmp_path / "b.png"), "--json"]
     result = stewart(argv)

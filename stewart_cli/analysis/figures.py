@@ -2,22 +2,29 @@
 
 One line per axis (roll, pitch, yaw) or source, in the same colour on both panels; a vertical
 bar at each line's -3 dB crossing (magnitude panel) and -180 deg crossing (phase panel), as in
-the paper's figure, over dotted -3 dB and -180 deg reference lines. Drawn on an Agg canvas, no
+the paper's figure, over dotted -3 dB and -180 deg reference lines. Frequencies a sweep
+knew to be speed-limited (the servos' speed limit, not the plate, answered there) are hollow
+markers, so the curve past them is not read as the plate's roll-off. Drawn on an Agg canvas, no
 pyplot: no display needed and no global figure state in a long-lived shell. matplotlib is
 imported when a figure is drawn, never before.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 from stewart_cli.analysis.bode import BodeResult
 from stewart_cli.analysis.crossings import BANDWIDTH_DB, PHASE_CROSSING_DEG
 
+SPEED_LIMITED = "speed-limited"  # the legend entry of the hollow markers
 
-def plot_bode(results: Mapping[str, BodeResult], path: Path) -> None:
-    """Write the figure as PNG; an unwritable path raises the OSError from writing it."""
+
+def plot_bode(results: Mapping[str, BodeResult], path: Path,
+              speed_limited: Mapping[str, Sequence[float]] | None = None) -> None:
+    """Write the figure as PNG; an unwritable path raises the OSError from writing it.
+    ``speed_limited``: per result's name, the frequencies (Hz) to mark as speed-limited."""
+    import numpy as np
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -29,6 +36,14 @@ def plot_bode(results: Mapping[str, BodeResult], path: Path) -> None:
         magnitude.semilogx(result.freq_hz, result.magnitude_db, "o-", ms=3, color=colour,
                            label=name)
         phase.semilogx(result.freq_hz, result.phase_deg, "o-", ms=3, color=colour, label=name)
+        limited = np.isin(np.round(result.freq_hz, 9),
+                          np.round((speed_limited or {}).get(name, ()), 9))
+        if limited.any():
+            for axes, values in ((magnitude, result.magnitude_db), (phase, result.phase_deg)):
+                axes.semilogx(np.asarray(result.freq_hz)[limited], np.asarray(values)[limited],
+                              "o", ms=7, mfc="white", mec=colour, mew=1.5,
+                              label=SPEED_LIMITED if len(results) == 1
+                              else f"{name}: {SPEED_LIMITED}")
         for axes, crossing in ((magnitude, result.bandwidth_hz), (phase, result.phase180_hz)):
             if crossing is not None:
                 axes.axvline(crossing, color=colour, lw=1.2, ls="--",

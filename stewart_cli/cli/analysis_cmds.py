@@ -17,6 +17,8 @@ from stewart_cli.cli.figure_option import plot_option, write_figure
 from stewart_cli.cli.units import number_option
 
 if TYPE_CHECKING:
+    from collections.abc import Sequence
+
     from stewart_cli.analysis.bode import BodeResult
 
 COLUMNS = ["frequency (Hz)", "magnitude (dB)", "phase (deg)"]
@@ -113,12 +115,14 @@ def render_bode(out: Any, name: str, summary: dict[str, Any]) -> None:
         out.print(f"[yellow]{name}: {note}[/]")
 
 
-def draw(results: dict[str, BodeResult], path: Path, given: bool = False) -> None:
+def draw(results: dict[str, BodeResult], path: Path, given: bool = False,
+         speed_limited: dict[str, Sequence[float]] | None = None) -> None:
     """The Bode figure as PNG; an unwritable path is one error line naming it (and --plot
-    when ``given`` there; `stewart sweep` names its figure itself)."""
+    when ``given`` there; `stewart sweep` names its figure itself, and marks the frequencies
+    it warned are ``speed_limited``)."""
     from stewart_cli.analysis.figures import plot_bode
 
-    write_figure(lambda figure: plot_bode(results, figure), path, given)
+    write_figure(lambda figure: plot_bode(results, figure, speed_limited), path, given)
 
 
 def _hz(value: float | None) -> str:

@@ -140,7 +140,8 @@ def _analyse(result: SweepResult, recording: Path | None) -> tuple[dict[str, Any
     (sweep,) = read_sweeps(recording)
     analysed = bode(sweep)
     figure = recording.with_name(f"{recording.stem}_bode.png")
-    draw({sweep.name: analysed}, figure)
+    draw({sweep.name: analysed}, figure,
+         speed_limited={sweep.name: result.check.speed_limited_hz})
     return summarise(sweep, analysed), figure
 
 

@@ -129,16 +129,23 @@ class SweepCheck:
     max_speed: float  # rad/s, the calibrated joint speed limit
 
     @property
+    def speed_limited_hz(self) -> tuple[float, ...]:
+        """The frequencies asking a joint for more than the calibrated speed: their response
+        shows the servos' speed limit, not the plate. The text's warning and the figure's
+        marks both come from this one list."""
+        return tuple(f for f, s in zip(self.frequencies_hz, self.peak_joint_speed, strict=True)
+                     if s > self.max_speed)
+
+    @property
     def speed_limited_from_hz(self) -> float | None:
-        """The lowest frequency asking a joint for more than the calibrated speed (None: none
-        does): from there on the response shows the servos' speed limit."""
-        over = [f for f, s in zip(self.frequencies_hz, self.peak_joint_speed, strict=True)
-                if s > self.max_speed]
+        """The lowest speed-limited frequency (None: none is), where the warning starts."""
+        over = self.speed_limited_hz
         return over[0] if over else None
 
     def summary(self) -> dict[str, Any]:
         return {"peak_joint_speed_deg_s": [math.degrees(s) for s in self.peak_joint_speed],
                 "max_joint_speed_deg_s": math.degrees(self.max_speed),
+                "speed_limited_hz": list(self.speed_limited_hz),
                 "speed_limited_from_hz": self.speed_limited_from_hz}
 
 
