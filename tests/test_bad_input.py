@@ -142,7 +142,6 @@ def test_version():
 
 
 TYPE_NAMES = re.compile(r"<(?:float|int|str|path|bool|list\[[a-z]+\])>")
-OTHERS = {("perceive",), ("camera", "snapshot")}  # the perception helper's commands
 
 
 def _leaves(command, path=()):  # noqa: ANN001, ANN202
@@ -156,14 +155,15 @@ def _leaves(command, path=()):  # noqa: ANN001, ANN202
 
 def test_help_shows_units_and_choices_not_python_types():
     for path in [(), *_leaves(get_command(app))]:
-        if path in OTHERS:
-            continue
         result = stewart([*path, "--help"])
         assert result.code == 0, path
         assert not TYPE_NAMES.search(result.stdout), (path, TYPE_NAMES.findall(result.stdout))
     assert "--x MM" in stewart(["ik", "--help"]).stdout
     assert "J1..J6" in stewart(["fk", "--help"]).stdout
     assert "--backend sim|hardware" in stewart(["--help"]).stdout
+    assert "-o, --output IMAGE" in stewart(["camera", "snapshot", "--help"]).stdout
+    assert "--device DEVICE" in stewart(["camera", "snapshot", "--help"]).stdout
+    assert "perceive [OPTIONS] {IMAGE}" in stewart(["perceive", "--help"]).stdout
 
 
 # ------------------------------------------------------- 7. calibration writes are confirmed

@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING, Annotated, Any, Optional
 
 import typer
 
-from stewart_cli.cli.context import JsonFlag, emit, state, table
+from stewart_cli.cli.context import JsonFlag, UnitsCommand, emit, state, table
 
 if TYPE_CHECKING:
     import numpy as np
@@ -18,7 +18,7 @@ if TYPE_CHECKING:
 
 
 def register(app: typer.Typer) -> None:
-    app.command("perceive")(perceive)
+    app.command("perceive", cls=UnitsCommand)(perceive)
     group = typer.Typer(help="The camera: annotated snapshots.", no_args_is_help=True)
     group.command("snapshot")(snapshot)
     app.add_typer(group, name="camera")
@@ -26,7 +26,8 @@ def register(app: typer.Typer) -> None:
 
 def perceive(
     ctx: typer.Context,
-    image: Annotated[Path, typer.Argument(help="A camera frame (PNG, JPEG, ...).")],
+    image: Annotated[Path, typer.Argument(metavar="IMAGE", show_default=False,
+                                          help="A camera frame (PNG, JPEG, ...).")],
     json: JsonFlag = False,
 ) -> None:
     """Plate pose (mm, deg) and ball position (mm, plate frame) seen in one image."""
@@ -54,14 +55,17 @@ def perceive(
 
 def snapshot(
     ctx: typer.Context,
-    output: Annotated[Path, typer.Option("-o", "--output", help="Where to write the image "
+    output: Annotated[Path, typer.Option("-o", "--output", metavar="IMAGE",
+                                         help="Where to write the image "
                                          "(.png, .jpg, .bmp, .tif).")],
     device: Annotated[Optional[str], typer.Option(  # noqa: UP045
+        metavar="DEVICE",
         help="Camera device index or path (default: the backend's camera: --camera on "
              "hardware, else device 0).")] = None,
     image: Annotated[Optional[Path], typer.Option(  # noqa: UP045
-        help="Annotate this image instead of taking a frame.")] = None,
+        metavar="IMAGE", help="Annotate this image instead of taking a frame.")] = None,
     raw: Annotated[Optional[Path], typer.Option(  # noqa: UP045
+        metavar="IMAGE",
         help="Also save the unannotated frame here (for `stewart perceive`).")] = None,
     json: JsonFlag = False,
 ) -> None:
