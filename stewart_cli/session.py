@@ -40,6 +40,15 @@ TWIN_BUS_HINT = ("(this command talks to the real servos; to try it on the twin,
 
 
 @dataclass(frozen=True)
+class EStopped:
+    """What an e-stop did: the latched reason, and whether torque went off (the open platform
+    dropped it, or the broadcast reached the bus on the port)."""
+
+    reason: str
+    torque_off: bool
+
+
+@dataclass(frozen=True)
 class SessionOptions:
     calibration_dir: Path = DEFAULT_CALIBRATION_DIR
     backend: str | None = None  # None: the calibration's `backend`
@@ -207,20 +216,21 @@ class Session:
         finally:
             bus.close()
 
-    def emergency_stop(self) -> str:
+    def emergency_stop(self) -> EStopped:
         """Latch the e-stop for every process and every platform of this session (the twin and
         the servo bus on the port, see ``latches``), stop and drop torque; returns the latched
-        reason.
+        reason and whether the bus's servos were told to drop torque.
 
         The latches are written first: every process driving either platform refuses its next
         command (a control loop checks it every tick). With no platform open in this process
         (another terminal's `stewart move` may hold the port), a torque-off broadcast that needs
         nothing but the port stops the servos now: an error if the backend is the hardware,
-        skipped if the port cannot be opened on the twin (no U2D2 plugged in); an open platform
-        (the REPL's) halts and drops torque itself. Torque is dropped even if a latch cannot be
-        written.
+        skipped if the port cannot be opened on the twin (no U2D2 plugged in: then nothing was
+        sent, and the result says so); an open platform (the REPL's) halts and drops torque
+        itself. Torque is dropped even if a latch cannot be written.
         """
         reason = "operator e-stop"
+        sent = False
         try:
             try:
                 if self._platform is not None:
@@ -231,19 +241,24 @@ class Session:
         finally:
             if self._platform is not None:
                 self._platform.disable_torque()
-            self._drop_torque_on_port()
-        return self.latch.reason() or reason
+            sent = self._drop_torque_on_port()
+        return EStopped(self.latch.reason() or reason,
+                        self._platform is not None or sent)
 
-    def _drop_torque_on_port(self) -> None:
+    def _drop_torque_on_port(self) -> bool:
+        """The torque-off broadcast on the port; False if it could not be sent (the twin's
+        backend with no bus there)."""
         from stewart_cli.platform.hardware import HardwarePlatform, drop_torque_on_port
 
         if isinstance(self._platform, HardwarePlatform):
-            return  # its own bus, torque dropped above
+            return True  # its own bus, torque dropped above
         try:
             drop_torque_on_port(self.config, self.options.port)
         except BackendError:
             if self.backend_name == "hardware":
                 raise
+            return False
+        return True
 
     def reset_emergency_stop(self) -> None:
         """Clear every latch ``emergency_stop`` sets, for every process; needs no backend (the

@@ -26,6 +26,7 @@ def test_an_estop_on_the_twin_holds_for_every_later_process_until_reset(tmp_path
 
     stopped = run("estop", "--json")
     assert stopped.code == 0, stopped.stderr
+    assert json.loads(stopped.stdout)["torque"] == "not sent"  # no U2D2 on this machine
     refused = run("move", "--x", "5")
     assert refused.code == 4
     assert refused.stderr.startswith("error: emergency stop latched: operator e-stop (pid ")
@@ -155,6 +156,7 @@ def test_an_estop_on_the_twin_backend_latches_and_stops_the_bus_on_its_port(
         assert stewart([*hardware, "motors", "torque", "on"]).code == 0
         stopped = stewart([*sim, "estop", "--json"])
         assert stopped.code == 0, stopped.stderr
+        assert json.loads(stopped.stdout)["torque"] == "off"
         assert json.loads(stopped.stdout)["platforms"] == [
             f"the twin of calibration folder {bus_calibration}",
             f"the servo bus on {bus.port}"]

@@ -576,3 +576,13 @@ def test_an_interruption_is_the_stop_reason_and_only_a_platform_fault_is_a_fault
     text = stewart(["--runs", str(tmp_path), "replay", "last"]).stdout
     assert f"stopped by {stopped_by}: {reason} after 1.00 s\n" in text
     assert ("faults: none\n" in text) is not fault
+
+
+def test_the_global_hardware_backend_does_not_silently_replay_on_the_twin(runs: dict) -> None:
+    """`stewart --backend hardware --port P replay RUN --execute --yes` replayed on the twin
+    (the replay's own --backend decides, and says sim by default) and said so only in passing:
+    the operator meant the robot. Refused, naming the flag that chooses it."""
+    err = fails(["--backend", "hardware", "--port", "/dev/nope", "replay", str(runs["move"]),
+                 "--execute", "--yes", "--json"], 2, "the global --backend hardware does not "
+                "choose where a replay runs")
+    assert "--backend hardware --yes" in err

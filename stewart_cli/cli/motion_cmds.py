@@ -219,16 +219,20 @@ def estop(
     (goals cannot move a servo without torque; the plate settles onto its struts). The next
     move after a reset turns torque back on and says so."""
     session = state(ctx).session
+    platforms = list(session.latches)
     if reset:
         session.reset_emergency_stop()
-        reason = None
+        reason, torque = None, "unchanged"
     else:
-        reason = session.emergency_stop()
-    platforms = list(session.latches)
-    data = {"estop": reason, "torque": "unchanged" if reset else "off", "platforms": platforms}
+        stopped = session.emergency_stop()
+        reason, torque = stopped.reason, "off" if stopped.torque_off else "not sent"
+    data = {"estop": reason, "torque": torque, "platforms": platforms}
     emit(json, data, lambda out: out.print(
         f"e-stop: {reason or 'clear'}; " + ("cleared for " if reset else "latched for ")
-        + " and ".join(platforms) + ("" if reset else "; torque off")))
+        + " and ".join(platforms) + {
+            "unchanged": "", "off": "; torque off",
+            "not sent": f"; no servo bus on {session.port} to send torque off to (the twin's "
+                        "processes stop at the latch)"}[torque]))
 
 
 def demo(ctx: typer.Context, json: JsonFlag = False) -> None:

@@ -162,18 +162,24 @@ def replay(
     if backend not in BACKENDS:
         raise typer.BadParameter(f"choose one of {', '.join(BACKENDS)}", param_hint="--backend")
     if not execute:
-        given = [name for name, default in (("--backend", backend == "sim"),
+        typed = [name for name, default in (("--backend", backend == "sim"),
                                             ("--speed", speed == 1.0), ("--yes", not yes))
                  if not default]
-        if given:
-            raise typer.BadParameter(f"{', '.join(given)} only apply to --execute",
-                                     param_hint=given[0])
+        if typed:
+            raise typer.BadParameter(f"{', '.join(typed)} only apply to --execute",
+                                     param_hint=typed[0])
     if export is not None:
         from stewart_cli.replay.export import FORMATS
 
         if export[0] not in FORMATS:
             raise typer.BadParameter(f"format {export[0]!r}: choose one of {', '.join(FORMATS)}",
                                      param_hint="--export")
+    if execute and cli.session.backend_name == "hardware" and not given(ctx, "backend") \
+            and given(ctx.find_root(), "backend"):
+        raise typer.BadParameter(
+            "the global --backend hardware does not choose where a replay runs (the twin, "
+            "unless told): add `--backend hardware --yes` after `replay` to move the real "
+            "platform, or drop the global flag to replay on the twin", param_hint="--backend")
     if execute and backend == "hardware" and not yes:
         raise typer.BadParameter("replaying on the hardware moves the real platform through "
                                  "the recorded commands; add --yes once it is clear to move",
