@@ -142,6 +142,7 @@ def test_the_cli_reports_a_fault_in_one_line_and_keeps_the_recording(
     assert code == 5
     assert err.startswith("error: servo id 4 (joint 4): hardware error: overload")
     assert err.count("\n") == 1 and "Traceback" not in err
+    assert f"the e-stop is latched: 'stewart --port {bus.port} estop --reset'" in err
     (recording,) = (tmp_path / "runs").glob("*.rrd")
     assert len(read_recording(recording).joint_states().t)
 

@@ -103,6 +103,9 @@ class HardwarePlatform(Platform):
             self.emergency_stop(f"fault: {fault}")
         except PlatformFault as secondary:
             fault.args = (f"{fault}; stopping also failed: {secondary}",)
+        else:  # the next command is refused: say so here, and how to clear it
+            fault.args = (f"{fault}; the e-stop is latched: 'stewart --port "
+                          f"{self.bus.port_name} estop --reset' once the platform is safe",)
 
 
 E_STOP_REPEATS = 3  # another process may be talking on the port: repeat the idempotent packet
