@@ -56,8 +56,11 @@ def test_motors_scan_lists_every_servo(
 def test_motors_scan_names_a_missing_servo(
         capsys: pytest.CaptureFixture[str], calibration: Path, bus: EmulatedBus) -> None:
     bus.faults.missing.add(3)
-    _, data = stewart(capsys, calibration, bus, "motors", "scan")
+    code, data = stewart(capsys, calibration, bus, "motors", "scan")
     assert data["missing"] == [3]
+    assert code == 5 and data["status"] == "error"  # like `motors status` and `doctor`
+    code, status = stewart(capsys, calibration, bus, "motors", "status")
+    assert code == 5 and status["status"] == "error" and status["missing"] == [3]
 
 
 def test_motors_torque_status_and_reboot(

@@ -59,8 +59,8 @@ def scan(ctx: typer.Context, json: JsonFlag = False) -> None:
                    "baud_rate": info.baud_rate}
                   for info in bus.scan()]
         missing = sorted(set(bus.ids) - {s["id"] for s in servos})
-        data = {"port": bus.port_name, "port_baud_rate": bus.config.baud_rate,
-                "servos": servos, "missing": missing}
+        data = {"status": "error" if missing else "ok", "port": bus.port_name,
+                "port_baud_rate": bus.config.baud_rate, "servos": servos, "missing": missing}
 
     def render(out: Any) -> None:
         rows = [[s["id"], s["joint"], s["model_number"], s["firmware"], s["baud_rate"]]
@@ -71,6 +71,17 @@ def scan(ctx: typer.Context, json: JsonFlag = False) -> None:
             out.print(f"[red]configured but not answering: ids {missing}[/]")
 
     emit(json, data, render)
+    if missing:
+        _not_answering(missing, data["port"])
+
+
+def _not_answering(missing: list[int], port: str) -> None:
+    """The exit of a bus command some configured servos did not answer (after its table)."""
+    from stewart_cli.errors import PlatformFault
+
+    raise PlatformFault(f"servo ids {', '.join(map(str, missing))} did not answer on {port}; "
+                        "the others are shown. Check power, cabling and ids (stewart motors "
+                        "scan)", missing[0], "no reply")
 
 
 def _read_present(bus: DynamixelBus) -> tuple[PresentState, list[int]]:
@@ -101,6 +112,7 @@ def _status_data(bus: DynamixelBus) -> dict[str, Any]:
         return [None if i in missing else convert(v) for i, v in zip(bus.ids, values, strict=True)]
 
     return {
+        "status": "error" if missing else "ok",
         "ids": bus.ids,
         "missing": missing,
         "ticks": column(present.ticks, int),
@@ -134,7 +146,6 @@ def status(
 ) -> None:
     """Present state of every servo: position, velocity, current, temperature, torque, errors.
     A servo that does not answer is marked and the others shown; then exit 5."""
-    from stewart_cli.errors import PlatformFault
 
     if watch and json:
         raise typer.BadParameter("--watch refreshes a table for people; drop it with --json",
@@ -144,10 +155,7 @@ def status(
             data = _status_data(bus)
             emit(json, data, lambda out: out.print(_status_table(data)))
             if data["missing"]:
-                raise PlatformFault(
-                    f"servo ids {', '.join(map(str, data['missing']))} did not answer on "
-                    f"{bus.port_name}; the others are shown. Check power, cabling and ids "
-                    "(stewart motors scan)", data["missing"][0], "no reply")
+                _not_answering(data["missing"], bus.port_name)
             return
         import time
 
