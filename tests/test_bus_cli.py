@@ -89,6 +89,28 @@ def test_motors_status_refuses_watch_with_json(
     assert "--watch" in capsys.readouterr().err
 
 
+def test_motors_status_watch_into_a_pipe_prints_each_refresh(
+        capsys: pytest.CaptureFixture[str], calibration: Path, bus: EmulatedBus,
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """`motors status --watch > log` wrote nothing: rich's live table draws only on a
+    terminal. Into a pipe each refresh is a table of its own, printed at once."""
+    from stewart_cli.cli import motors_cmds
+
+    reads = []
+    status_data = motors_cmds._status_data
+
+    def three_then_ctrl_c(driver):  # noqa: ANN001, ANN202
+        reads.append(1)
+        if len(reads) > 3:
+            raise KeyboardInterrupt
+        return status_data(driver)
+
+    monkeypatch.setattr(motors_cmds, "_status_data", three_then_ctrl_c)
+    code = run(["--calibration", str(calibration), "--port", bus.port, "motors", "status",
+                "--watch"])
+    assert code == 0 and capsys.readouterr().out.count("┏") == 3  # three tables
+
+
 def _park_at(bus: EmulatedBus, calibration: Path, ticks: list[int]) -> None:
     """Drive the servos to raw positions over the wire, as a person would set the zero."""
     with DynamixelBus(load_platform_config(calibration).servos, bus.port) as driver:

@@ -163,7 +163,16 @@ def status(
 
         from stewart_cli.cli.context import console
 
-        with Live(_status_table(_status_data(bus)), console=console(),
+        out = console()
+        if not out.is_terminal:  # a log or a pipe: a table per refresh, each printed at once
+            try:
+                while True:
+                    out.print(_status_table(_status_data(bus)))
+                    out.file.flush()
+                    time.sleep(WATCH_PERIOD_S)
+            except KeyboardInterrupt:
+                return
+        with Live(_status_table(_status_data(bus)), console=out,
                   refresh_per_second=1 / WATCH_PERIOD_S) as live:
             try:
                 while True:
