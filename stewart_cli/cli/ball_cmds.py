@@ -23,6 +23,7 @@ from typing import TYPE_CHECKING, Annotated, Any, Optional
 
 import typer
 
+from stewart_cli.cli.confirm import yes_needed
 from stewart_cli.cli.context import (
     CliState,
     JsonFlag,
@@ -119,9 +120,8 @@ def _operator_places(cli: CliState, kind: str, yes: bool, what: str) -> None:
     if cli.session.backend_name == "sim" or yes:
         return
     if not sys.stdin.isatty():
-        raise typer.BadParameter(f"the operator puts the {kind} on the plate when asked: run it "
-                                 "on a terminal, or pass --yes (it is on the plate already)",
-                                 param_hint="--yes")
+        raise yes_needed(f"the operator puts the {kind} on the plate when asked: run it on a "
+                         "terminal, or pass --yes (it is on the plate already)")
     typer.confirm(f"put the {kind} on the plate near the centre{what}; ready?", default=True,
                   abort=True, err=True)
 

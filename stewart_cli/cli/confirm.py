@@ -22,12 +22,19 @@ ForceFlag = Annotated[bool, typer.Option(
 DECLINED = "declined"
 
 
+def yes_needed(why: str) -> Exception:
+    """The usage error of a command that must ask the operator and has no terminal to ask on:
+    ``--yes`` was not given, so it is not "an invalid value for --yes"."""
+    from typer._click.exceptions import UsageError
+
+    return UsageError(f"--yes needed: {why}")
+
+
 def require_confirmable(path: Path, yes: bool) -> None:
     """Refuse now, before any measuring, if writing ``path`` could not be confirmed later:
     no ``--yes`` and no terminal to ask on."""
     if not yes and not sys.stdin.isatty():
-        raise typer.BadParameter(f"this rewrites {path}: run it on a terminal to confirm, or "
-                                 "pass --yes", param_hint="--yes")
+        raise yes_needed(f"this rewrites {path}: run it on a terminal to confirm, or pass --yes")
 
 
 def confirm_write(path: Path, yes: bool) -> bool:

@@ -151,9 +151,10 @@ def _twin_payload(cli: CliState) -> TwinPayload:
 def _operator(yes: bool) -> Callable[[float], None]:
     """Asks the operator to put each payload on (checked now: no terminal needs --yes)."""
     if not yes and not sys.stdin.isatty():
-        raise typer.BadParameter("the operator puts each payload on when asked: run it on a "
-                                 "terminal, or pass --yes (the payloads are placed without "
-                                 "asking)", param_hint="--yes")
+        from stewart_cli.cli.confirm import yes_needed
+
+        raise yes_needed("the operator puts each payload on when asked: run it on a terminal, "
+                         "or pass --yes (the payloads are placed without asking)")
 
     def change(payload_kg: float) -> None:
         if yes:

@@ -181,9 +181,10 @@ def replay(
             "unless told): add `--backend hardware --yes` after `replay` to move the real "
             "platform, or drop the global flag to replay on the twin", param_hint="--backend")
     if execute and backend == "hardware" and not yes:
-        raise typer.BadParameter("replaying on the hardware moves the real platform through "
-                                 "the recorded commands; add --yes once it is clear to move",
-                                 param_hint="--yes")
+        from stewart_cli.cli.confirm import yes_needed
+
+        raise yes_needed("replaying on the hardware moves the real platform through the "
+                         "recorded commands; add --yes once it is clear to move")
     path = resolve_run(cli.runs_dir, run)
     with one_line_warnings():
         whole = view or execute or export is not None
