@@ -225,3 +225,29 @@ def test_sim_bus_serves_another_process(calibration: Path) -> None:
     finally:
         process.terminate()
         process.wait(timeout=5)
+
+
+def test_connecting_only_reads_so_status_works_with_torque_on_and_a_latch_writes_nothing(
+        capsys: pytest.CaptureFixture[str], calibration: Path, bus: EmulatedBus) -> None:
+    """Connecting configured the servos (EEPROM and profiles) at once: `status` on servos with
+    torque on and other EEPROM settings failed with "need changing but torque is on", and a
+    command refused by a latched e-stop had written to the bus first. Settings are now written
+    before the first torque-on or goal."""
+    with DynamixelBus(load_platform_config(calibration).servos, bus.port) as driver:
+        driver.write(3, "return_delay_time", 250)  # as shipped: 500 us
+        driver.set_torque(True)
+    hardware = ["--backend", "hardware"]
+    code, status = stewart(capsys, calibration, bus, *hardware, "status")
+    assert code == 0 and status["status"] == "ok"
+    assert stewart(capsys, calibration, bus, *hardware, "estop")[0] == 0
+    with DynamixelBus(load_platform_config(calibration).servos, bus.port) as driver:
+        assert driver.read(3, "return_delay_time") == 250  # nothing written while latched
+    code, refused = stewart(capsys, calibration, bus, *hardware, "move", "--x", "3")
+    assert code == 4 and "estop --reset" in refused["error"]
+    with DynamixelBus(load_platform_config(calibration).servos, bus.port) as driver:
+        assert driver.read(3, "return_delay_time") == 250
+    assert stewart(capsys, calibration, bus, *hardware, "estop", "--reset")[0] == 0
+    code, moved = stewart(capsys, calibration, bus, *hardware, "--no-record", "move", "--x", "3")
+    assert code == 0, moved
+    with DynamixelBus(load_platform_config(calibration).servos, bus.port) as driver:
+        assert driver.read(3, "return_delay_time") == 0  # configured before the first goal

@@ -42,17 +42,28 @@ class HardwarePlatform(Platform):
         self.bus = DynamixelBus(config.servos, port)
         self._last: PresentState | None = None
         self.camera = observation
+        self._configured = False  # the servos' settings written for this connection
 
     def _connect(self) -> None:
+        """Open the bus and check every servo answers: reads only. The settings (EEPROM and
+        profiles) are written before the first torque-on or goal (:meth:`_configure`), so a
+        command that only reads (`status`) writes nothing, and a latched e-stop, which refuses
+        those, keeps every write off the bus."""
         self.bus.open()
+        self._configured = False
         try:
             self.bus.connect()
-            self.bus.configure(self.config.joint_min, self.config.joint_max)
             if self.camera is not None:
                 self.camera.start()
         except BaseException:
             self.bus.close()
             raise
+
+    def _configure(self) -> None:
+        if not self._configured:
+            self._guarded(lambda: self.bus.configure(self.config.joint_min,
+                                                     self.config.joint_max))
+            self._configured = True
 
     def _close(self) -> None:
         if self.camera is not None:
@@ -60,6 +71,8 @@ class HardwarePlatform(Platform):
         self.bus.close()
 
     def _set_torque(self, enabled: bool) -> None:
+        if enabled:
+            self._configure()
         self._guarded(lambda: self.bus.set_torque(enabled))
 
     def _torque_state(self) -> tuple[bool, ...]:
@@ -67,6 +80,7 @@ class HardwarePlatform(Platform):
                      for i in self.bus.ids)
 
     def _write_goal(self, angles: np.ndarray) -> None:
+        self._configure()
         self._guarded(lambda: self.bus.write_goals(angles))
 
     def _read_joints(self) -> JointState:
