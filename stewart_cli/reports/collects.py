@@ -21,7 +21,7 @@ import numpy as np
 
 from stewart_cli.errors import ConfigError
 from stewart_cli.recording import Recording
-from stewart_cli.reports import markdown
+from stewart_cli.reports.parts import headline_blocks
 from stewart_cli.reports.registry import Headline, KindReport, Section
 
 if TYPE_CHECKING:
@@ -110,22 +110,16 @@ def metrics(recording: Recording) -> dict[str, Any]:
 
 
 def section(recordings: Sequence[Recording], out: Path) -> Section:
-    rows, cut = [], []
-    for recording in recordings:
-        figures = headline(recording.meta, recording.result)
-        if figures is None:
-            cut.append(recording.path.name)
-            continue
-        rows.append([recording.path.name, figures["visits"], span(figures) or None,
-                     figures["seen"], figures["goal_misses"], figures["dataset"]])
-    blocks = ["Random samples of the control space (each random joint combination held, then "
-              "sampled by the camera), per run: the samples it measured, which of its "
-              "dataset's they are (of those planned; a resume continues a dataset), how many "
-              "the camera saw, and how many held a joint off its goal.",
-              markdown.table(["run", "samples", "of the dataset", "seen", "off their goals",
-                              "dataset"], rows)]
-    if cut:
-        blocks.append(f"No result (cut short): {', '.join(cut)}.")
+    blocks = headline_blocks(
+        recordings, headline,
+        lambda recording, figures: [recording.path.name, figures["visits"],
+                                    span(figures) or None, figures["seen"],
+                                    figures["goal_misses"], figures["dataset"]],
+        "Random samples of the control space (each random joint combination held, then "
+        "sampled by the camera), per run: the samples it measured, which of its dataset's they "
+        "are (of those planned; a resume continues a dataset), how many the camera saw, and how "
+        "many held a joint off its goal.",
+        ["run", "samples", "of the dataset", "seen", "off their goals", "dataset"])
     return Section(REPORT.title, "\n\n".join(blocks))
 
 

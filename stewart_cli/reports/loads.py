@@ -17,6 +17,7 @@ from typing import Any
 
 from stewart_cli.recording import Recording
 from stewart_cli.reports import markdown
+from stewart_cli.reports.parts import cut_short
 from stewart_cli.reports.registry import Headline, KindReport, Section
 
 NOT_RECORDED = "not recorded"  # a trial recorded before trials kept their sag
@@ -112,9 +113,7 @@ def section(recordings: Sequence[Recording], out: Path) -> Section:
               markdown.table(["run", "kind", "payload (kg)", "home z (mm)", "sag (mm)",
                               "top speed (m/s)", "speed loss (%)", "tilt rate (deg/s)",
                               "usable share", "poses"], rows, 3)]
-    cut = [r.path.name for r, f in trials if f is None]
-    if cut:
-        blocks.append(f"No result (cut short): {', '.join(cut)}.")
+    blocks += cut_short([r.path.name for r, f in trials if f is None])
     return Section(REPORT.title, "\n\n".join(blocks))
 
 

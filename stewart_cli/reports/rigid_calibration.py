@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from stewart_cli.recording import Recording
-from stewart_cli.reports import markdown
+from stewart_cli.reports.parts import headline_blocks
 from stewart_cli.reports.registry import Headline, KindReport, Section
 
 STRUTS = 6
@@ -84,27 +84,20 @@ def table(figures: dict[str, Any]) -> tuple[str, list[str], list[list[Any]]] | N
 
 
 def section(recordings: Sequence[Recording], out: Path) -> Section:
-    rows, cut = [], []
-    for recording in recordings:
-        figures = headline(recording.meta, recording.result)
-        if figures is None:
-            cut.append(recording.path.name)
-            continue
-        rows.append([recording.path.name, figures["rounds"], figures["home_error_mm"],
-                     figures["home_error_deg"], figures["home_after_moves_mm"],
-                     figures["home_after_moves_deg"], *figures["mm_per_deg"],
-                     written(figures)])
-    blocks = ["The rigid model's strut length map fitted to the poses the camera measured at "
-              "targets commanded through the rigid IK, round after round, then anchored at "
-              "home: the fitted model's home error (its largest position and rotation "
-              "component) at its home joints and as reached straight after moves (the "
-              "struts' memory), the map's slope per strut, and whether it was written.",
-              markdown.table(["run", "rounds", "home (mm)", "home (deg)",
-                              "after moves (mm)", "after moves (deg)",
-                              *(f"strut {s + 1} (mm/deg)" for s in range(STRUTS)), "written"],
-                             rows, 3)]
-    if cut:
-        blocks.append(f"No result (cut short): {', '.join(cut)}.")
+    blocks = headline_blocks(
+        recordings, headline,
+        lambda recording, figures: [recording.path.name, figures["rounds"],
+                                    figures["home_error_mm"], figures["home_error_deg"],
+                                    figures["home_after_moves_mm"],
+                                    figures["home_after_moves_deg"], *figures["mm_per_deg"],
+                                    written(figures)],
+        "The rigid model's strut length map fitted to the poses the camera measured at targets "
+        "commanded through the rigid IK, round after round, then anchored at home: the fitted "
+        "model's home error (its largest position and rotation component) at its home joints "
+        "and as reached straight after moves (the struts' memory), the map's slope per strut, "
+        "and whether it was written.",
+        ["run", "rounds", "home (mm)", "home (deg)", "after moves (mm)", "after moves (deg)",
+         *(f"strut {s + 1} (mm/deg)" for s in range(STRUTS)), "written"], 3)
     return Section(REPORT.title, "\n\n".join(blocks))
 
 
