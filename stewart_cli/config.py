@@ -84,6 +84,10 @@ class Meta(_Model):
     created: str = Field(description="date the file was written (ISO 8601)")
     produced_by: str = Field(description="what wrote the file")
     notes: str = ""
+    history: list[str] = Field(
+        default_factory=list,
+        description="earlier writes, oldest first, as 'created: produced_by': a partial update "
+        "(one fit, the changed gains) keeps the provenance of the values it did not touch")
 
 
 @dataclass(frozen=True)
@@ -433,16 +437,25 @@ def config_toml(model: BaseModel) -> str:
     return tomlkit.dumps(model.model_dump(exclude_none=True))
 
 
+META_HISTORY = 20  # stamps kept in [meta] history: enough to trace a file, never a log
+
+
 def update_toml(path: Path, updates: dict[tuple[str, ...], Any], produced_by: str) -> None:
     """Set values in a TOML file in place, keeping comments, and stamp ``[meta]``.
 
     ``updates`` maps a key path such as ``("servos", "zero_offset_ticks")`` to its new value.
-    The file is written to a temporary sibling and renamed, so an interrupted write never leaves
-    a half-written calibration behind.
+    The stamp it replaces moves to ``[meta] history``, because the values not updated still
+    come from that earlier write. The file is written to a temporary sibling and renamed, so an
+    interrupted write never leaves a half-written calibration behind.
     """
     document = tomlkit.parse(read_toml_text(path))
+    meta = document.get("meta", {})
+    history = [str(h) for h in meta.get("history", [])]
+    if "produced_by" in meta:
+        history.append(f"{meta.get('created', '?')}: {meta['produced_by']}")
     for keys, value in {**updates, ("meta", "created"): today(),
-                        ("meta", "produced_by"): produced_by}.items():
+                        ("meta", "produced_by"): produced_by,
+                        ("meta", "history"): history[-META_HISTORY:]}.items():
         table: Any = document
         for key in keys[:-1]:
             if key not in table:

@@ -4,7 +4,7 @@ import re
 
 import pytest
 
-from stewart_cli.config import load_platform_config, update_toml
+from stewart_cli.config import META_HISTORY, load_platform_config, update_toml
 from stewart_cli.errors import ConfigError
 
 from clirun import stewart
@@ -123,6 +123,18 @@ def test_update_keeps_comments_and_stamps_meta(calibration_copy):
     assert "# HSA handedness alternates within a pair" in text
     config = load_platform_config(calibration_copy)
     assert config.servos.zero_offset_ticks[0] == 500 and config.meta.produced_by == "test suite"
+
+
+def test_each_update_keeps_the_stamp_it_replaces_in_a_bounded_history(calibration_copy):
+    path = calibration_copy / "platform.toml"
+    first = load_platform_config(calibration_copy).meta
+    for k in range(META_HISTORY + 5):
+        update_toml(path, {("servos", "zero_offset_ticks"): [k] * 6}, f"write {k}")
+    meta = load_platform_config(calibration_copy).meta
+    assert meta.produced_by == f"write {META_HISTORY + 4}"
+    assert len(meta.history) == META_HISTORY
+    assert meta.history[-1].endswith(f": write {META_HISTORY + 3}")
+    assert f"{first.created}: {first.produced_by}" not in meta.history  # the oldest drop out
 
 
 def test_config_check_validates_every_calibration_file(calibration_copy):

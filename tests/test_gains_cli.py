@@ -1,6 +1,7 @@
 """`stewart gains show|set|save`: a shell session tuning and saving, and the refusals."""
 
 import json
+import tomllib
 
 import pytest
 from typer.testing import CliRunner
@@ -35,10 +36,15 @@ def test_a_shell_session_sets_shows_and_saves_keeping_the_comments(calibration_c
     assert after["unsaved"] == {} and after["values"]["ball.inner.kp"] == 0.8
     text = path.read_text()
     assert "kp = 0.8  # deg/(mm/s): proportional gain" in text
-    assert 'produced_by = "stewart gains save"' in text
+    assert 'produced_by = "stewart gains save: ball.inner.kp"' in text
     kept = [line for line in before.splitlines() if line.lstrip().startswith("#")]
     assert kept and all(line in text.splitlines() for line in kept)  # every comment line kept
-    assert len(text.splitlines()) == len(before.splitlines())
+    assert len(text.splitlines()) == len(before.splitlines()) + 1  # [meta] history
+    # the values not saved still come from the tuning that wrote the file before
+    old = tomllib.loads(text)["meta"]["history"]
+    assert old == ["2026-12-24: ball: tuned on the twin (fast camera) with benchmarks/control.py;"
+                   " puck: random search on the twin over camera latencies 1-3 frames and seeds"
+                   " (docs/NOTES.md)"]
 
 
 def test_gains_set_applies_to_the_sessions_next_run_only(calibration_copy):
@@ -83,7 +89,8 @@ def test_saving_says_what_it_kept_and_stamped(calibration_copy):
             "--save", "--yes"]
     result = stewart(args)
     assert result.code == 0, result.stderr
-    assert "(comments kept, [meta] stamped)" in " ".join(result.stdout.split())
+    assert ("(comments kept, [meta] stamped, the earlier stamp kept in [meta] history)"
+            in " ".join(result.stdout.split()))
 
 
 @pytest.mark.parametrize(("args", "message"), [

@@ -129,11 +129,12 @@ def _save(cli: CliState, yes: bool, as_json: bool, extra: dict[str, Any]) -> Non
         emit(as_json, {**result, "status": DECLINED, "saved": False},
              lambda out: out.print("nothing written"))
         return
-    save_control_config(path, cli.session.control, PRODUCER)
+    save_control_config(path, cli.session.control, f"{PRODUCER}: {', '.join(changes)}")
     cli.session.reload_control()
     # markup off: rich would take "[meta]" (and brackets in a path) for a style tag and drop it
     emit(as_json, {**result, "saved": True}, lambda out: out.print(
-        f"wrote {', '.join(changes)} to {path} (comments kept, [meta] stamped)", markup=False))
+        f"wrote {', '.join(changes)} to {path} (comments kept, [meta] stamped, the earlier "
+        "stamp kept in [meta] history)", markup=False))
 
 
 def _path(cli: CliState) -> Path:
