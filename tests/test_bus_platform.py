@@ -256,5 +256,5 @@ def test_estop_from_another_process_stops_a_running_demo_and_holds(calibration: 
         assert stewart("estop", "--reset").returncode == 0
         moved = stewart("move", "--z", "285", "--json")
         assert moved.returncode == 0, moved.stderr
-        assert json.loads(moved.stdout)["torque_enabled"] is True  # and it says so
+        assert json.loads(moved.stdout)["turned_torque_on"] is True  # and it says so
         assert all(servo.memory.torque_on for servo in bus.servos)

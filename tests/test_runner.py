@@ -138,8 +138,8 @@ def test_a_move_says_when_it_turned_torque_back_on(config):
         again = move_joints(sim, config.home_joints())
         sim.disable_torque()
         after_torque_off = move_joints(sim, config.home_joints())
-    assert first.torque_enabled  # the twin powers up with torque off, like the servos
-    assert not again.torque_enabled and after_torque_off.torque_enabled
+    assert first.turned_torque_on  # the twin powers up with torque off, like the servos
+    assert not again.turned_torque_on and after_torque_off.turned_torque_on
 
 
 def test_a_sequence_starts_each_part_lazily_and_keeps_every_result(platform):

@@ -63,7 +63,7 @@ def test_a_move_reports_torque_it_turned_back_on(tmp_path):
     result = stewart(["--no-record", "--backend", "sim", "shell"], stdin=script)
     assert result.code == 0, result.stderr
     first, second = (json.loads(line) for line in result.stdout.splitlines()[:2])
-    assert first["torque_enabled"] is True and second["torque_enabled"] is False
+    assert first["turned_torque_on"] is True and second["turned_torque_on"] is False
     # the e-stop dropped torque: the third (human) move turns it back on and says so
     assert result.stdout.count("torque was off: re-enabled") == 1
 

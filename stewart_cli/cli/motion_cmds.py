@@ -92,7 +92,7 @@ def _print_move(result: MoveResult, recorder: Recorder | None, as_json: bool,
         reached_joints = data["joints_reached_deg"]
         worst = max(abs(a - b) for a, b in zip(reached_joints, data["joints_deg"], strict=True))
         out.print(f"joints reached within {worst:.2f} deg of their goals")
-        if result.torque_enabled:
+        if result.turned_torque_on:
             out.print(f"[yellow]{TORQUE_REENABLED}[/]")
         if result.reached is None:
             out.print("[yellow]the camera did not see the plate: reached pose unknown[/]")
@@ -247,9 +247,9 @@ def demo(ctx: typer.Context, json: JsonFlag = False) -> None:
     measured = [r.error for r in results if r.error]
     worst = ({key: max(abs(e[key]) for e in measured) for key in measured[0]} if measured
              else None)
-    torque_enabled = any(r.torque_enabled for r in results)
+    turned_torque_on = any(r.turned_torque_on for r in results)
     data = {"status": "ok", "moves": [r.summary() for r in results], "worst_error": worst,
-            "torque_enabled": torque_enabled,
+            "turned_torque_on": turned_torque_on,
             "recording": str(recorder.path) if recorder else None}
 
     def worst_of(error: dict[str, float], keys: list[str]) -> float | str:
@@ -266,7 +266,7 @@ def demo(ctx: typer.Context, json: JsonFlag = False) -> None:
         out.print(table(f"demo on the {session.backend_name} backend",
                         ["move", "x, y, z (mm)", "roll, pitch, yaw (deg)", "max pos err (mm)",
                          "max rot err (deg)"], rows))
-        if torque_enabled:
+        if turned_torque_on:
             out.print(f"[yellow]{TORQUE_REENABLED}[/]")
         if worst is None:
             out.print("[yellow]the camera did not see the plate: errors not measured[/]")

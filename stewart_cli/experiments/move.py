@@ -43,7 +43,7 @@ class JointMove:
     final: JointState  # the last state read, after settling
     duration_s: float  # the trajectory's, without the settle
     loop: LoopStats  # the control ticks of this move
-    torque_enabled: bool = False  # torque was off on some servo and the move turned it on
+    turned_torque_on: bool = False  # torque was off on some servo and the move turned it on
 
 
 @dataclass(frozen=True)
@@ -56,8 +56,8 @@ class MoveResult:
     failure: str | None = None  # why the move failed (a joint missed its goal), if it did
 
     @property
-    def torque_enabled(self) -> bool:
-        return self.move.torque_enabled
+    def turned_torque_on(self) -> bool:
+        return self.move.turned_torque_on
 
     def summary(self) -> dict[str, Any]:
         return {
@@ -69,7 +69,7 @@ class MoveResult:
             "duration_s": round(self.move.duration_s, 3),
             "loop_overruns": self.move.loop.overruns,  # control ticks that started late
             "loop_missed": self.move.loop.missed,  # control ticks lost to a stall
-            "torque_enabled": self.move.torque_enabled,
+            "turned_torque_on": self.move.turned_torque_on,
             "failure": self.failure,
         }
 
@@ -87,7 +87,7 @@ class Move:
         self.settle_s = settle_s
         self.fail_on_miss = fail_on_miss
         self._config: PlatformConfig | None = None
-        self._torque_enabled = False
+        self._turned_torque_on = False
         self._t0: float | None = None
         self._start = self.goal
         self._duration = MIN_DURATION_S
@@ -103,7 +103,7 @@ class Move:
     def start(self, platform: Platform, t: float) -> None:
         check_joint_limits(platform.config, self.goal)  # before torque goes on
         self._config = platform.config
-        self._torque_enabled = platform.ensure_torque()
+        self._turned_torque_on = platform.ensure_torque()
 
     def step(self, tick: Tick) -> Command:
         config = self._config
@@ -135,7 +135,7 @@ class Move:
         config = self._config
         assert config is not None
         move = JointMove(self._start, self.goal, tick.joints, self._duration,
-                         tick.loop.since(self._loop_before), self._torque_enabled)
+                         tick.loop.since(self._loop_before), self._turned_torque_on)
         reached = mean_pose(list(self._observed.values())) if self._observed else None
         error = pose_error(reached, self.target) if reached and self.target else {}
         miss = np.abs(tick.joints.angles - self.goal)
