@@ -208,6 +208,17 @@ def test_latency_timer_check_tells_how_to_set_1_ms(tmp_path: Path) -> None:
     assert latency_timer_check("/dev/ttyUSB0", 1, tmp_path).status == "ok"
 
 
+def test_latency_timer_check_skips_a_pty_without_a_made_up_sysfs_path(tmp_path: Path) -> None:
+    pty = tmp_path / "3"  # as /dev/pts/3 is named
+    pty.touch()
+    check = latency_timer_check(str(pty), 1, tmp_path / "sys")
+    assert check.status == "skip" and "latency_timer" not in check.detail  # no sysfs path
+    assert check.detail.endswith("is not a ttyUSB device; the U2D2 appears as /dev/ttyUSB*)")
+    missing = latency_timer_check("/dev/ttyUSB7", 1, tmp_path)
+    assert missing.status == "skip" and f"{tmp_path}/ttyUSB7/latency_timer not found" in (
+        missing.detail)
+
+
 def test_sim_bus_serves_another_process(calibration: Path) -> None:
     process = subprocess.Popen(
         [sys.executable, "-m", "stewart_cli", "--calibration", str(calibration), "sim", "bus",

@@ -39,11 +39,15 @@ def register(app: typer.Typer) -> None:
 
 def latency_timer_check(port: str, wanted_ms: int, sysfs: Path = USB_SERIAL_SYSFS) -> Check:
     """The FTDI latency timer: 16 ms by default, which makes every reply wait up to 16 ms."""
-    tty = Path(os.path.realpath(port)).name
-    path = sysfs / tty / "latency_timer"
+    device = Path(os.path.realpath(port))
+    path = sysfs / device.name / "latency_timer"
     if not path.exists():
-        return Check("usb latency timer", "skip", f"{port} is not a USB serial device ({path} "
-                     "not found)")
+        # Only a usb-serial driver's ttyUSBn has the file; naming a sysfs path built from
+        # /dev/pts/3 would send the operator looking for something that cannot exist.
+        where = (f"{path} not found" if device.name.startswith("ttyUSB")
+                 else f"{device} is not a ttyUSB device; the U2D2 appears as /dev/ttyUSB*")
+        return Check("usb latency timer", "skip",
+                     f"{port} is not a USB serial device with a latency timer ({where})")
     value = int(path.read_text().strip())
     if value <= wanted_ms:
         return Check("usb latency timer", "ok", f"{value} ms ({path})")
