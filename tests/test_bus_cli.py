@@ -212,7 +212,7 @@ def test_latency_timer_check_skips_a_pty_without_a_made_up_sysfs_path(tmp_path: 
     pty = tmp_path / "3"  # as /dev/pts/3 is named
     pty.touch()
     check = latency_timer_check(str(pty), 1, tmp_path / "sys")
-    assert check.status == "skip" and "latency_timer" not in check.detail  # no sysfs path
+    assert check.status == "skip" and str(tmp_path / "sys") not in check.detail
     assert check.detail.endswith("is not a ttyUSB device; the U2D2 appears as /dev/ttyUSB*)")
     missing = latency_timer_check("/dev/ttyUSB7", 1, tmp_path)
     assert missing.status == "skip" and f"{tmp_path}/ttyUSB7/latency_timer not found" in (
