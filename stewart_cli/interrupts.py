@@ -183,3 +183,23 @@ def operator_prompt() -> Iterator[None]:
         yield
     finally:
         _state.raising = False
+
+
+@contextlib.contextmanager
+def sigterm_as_ctrl_c() -> Iterator[None]:
+    """A command that runs until stopped and moves nothing (a live status table, the emulated
+    bus): SIGTERM stops it as Ctrl-C does, so its ``finally`` blocks run (rich's live display
+    gives the terminal its cursor back, a port is closed) instead of the process dying mid-line.
+    """
+    if not _in_main_thread() or signal.getsignal(signal.SIGTERM) is signal.SIG_IGN:
+        yield
+        return
+
+    def stop(signum: int, frame: FrameType | None) -> None:
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, stop)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)

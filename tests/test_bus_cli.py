@@ -233,9 +233,17 @@ def test_sim_bus_serves_another_process(calibration: Path) -> None:
         assert done.returncode == 0, done.stderr
         assert [s["id"] for s in json.loads(done.stdout)["servos"]] == [1, 2, 3, 4, 5, 6]
         assert process.poll() is None  # still serving
+        watch = subprocess.Popen(
+            [sys.executable, "-m", "stewart_cli", "--calibration", str(calibration),
+             "--port", port, "motors", "status", "--watch"],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        out = watch.stdout.readline() if watch.stdout else ""  # its first table has begun
+        watch.terminate()  # SIGTERM stops a watch as Ctrl-C does: its clean-up runs
+        rest, err = watch.communicate(timeout=10)
+        assert (watch.returncode, err) == (0, "") and "servo" in out + rest
     finally:
         process.terminate()
-        process.wait(timeout=5)
+        assert process.wait(timeout=5) == 0  # SIGTERM: the emulated bus closed, not killed
 
 
 def test_connecting_only_reads_so_status_works_with_torque_on_and_a_latch_writes_nothing(

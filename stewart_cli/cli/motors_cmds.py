@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING, Annotated, Any, Optional
 import typer
 
 from stewart_cli.cli.context import JsonFlag, UnitsCommand, emit, state, table
+from stewart_cli.interrupts import sigterm_as_ctrl_c
 
 if TYPE_CHECKING:
     from stewart_cli.dynamixel.driver import DynamixelBus, PresentState
@@ -141,7 +142,8 @@ def _status_table(data: dict[str, Any]) -> Any:
 
 def status(
     ctx: typer.Context,
-    watch: Annotated[bool, typer.Option("--watch", help="Refresh live until Ctrl-C.")] = False,
+    watch: Annotated[bool, typer.Option(
+        "--watch", help="Refresh live until Ctrl-C (or SIGTERM; exit 0).")] = False,
     json: JsonFlag = False,
 ) -> None:
     """Present state of every servo: position, velocity, current, temperature, torque, errors.
@@ -164,22 +166,17 @@ def status(
         from stewart_cli.cli.context import console
 
         out = console()
-        if not out.is_terminal:  # a log or a pipe: a table per refresh, each printed at once
-            try:
+        with contextlib.suppress(KeyboardInterrupt), sigterm_as_ctrl_c():
+            if not out.is_terminal:  # a log or a pipe: a table per refresh, each printed at once
                 while True:
                     out.print(_status_table(_status_data(bus)))
                     out.file.flush()
                     time.sleep(WATCH_PERIOD_S)
-            except KeyboardInterrupt:
-                return
-        with Live(_status_table(_status_data(bus)), console=out,
-                  refresh_per_second=1 / WATCH_PERIOD_S) as live:
-            try:
+            with Live(_status_table(_status_data(bus)), console=out,
+                      refresh_per_second=1 / WATCH_PERIOD_S) as live:
                 while True:
                     time.sleep(WATCH_PERIOD_S)
                     live.update(_status_table(_status_data(bus)))
-            except KeyboardInterrupt:
-                return
 
 
 def torque(

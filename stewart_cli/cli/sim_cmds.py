@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import contextlib
 from typing import Annotated
 
 import typer
 
 from stewart_cli.cli.context import JsonFlag, emit, state
 from stewart_cli.cli.units import number_option
+from stewart_cli.interrupts import sigterm_as_ctrl_c
 
 
 def register(app: typer.Typer) -> None:
@@ -27,7 +29,8 @@ def bus(
     json: JsonFlag = False,
 ) -> None:
     """Emulate the six servos on a pty backed by the real-time twin; print its port and serve
-    until Ctrl-C. Use it from another shell: stewart --backend hardware --port PORT ..."""
+    until Ctrl-C or SIGTERM. Use it from another shell:
+    stewart --backend hardware --port PORT ..."""
     import time
 
     from stewart_cli.cli.motors_cmds import configured_ids
@@ -40,8 +43,6 @@ def bus(
         emit(json, {"port": emulated.port}, lambda out: out.print(
             f"emulated servo bus on {emulated.port} (ids {cli.session.config.servos.ids}); "
             "Ctrl-C to stop"))
-        try:
+        with contextlib.suppress(KeyboardInterrupt), sigterm_as_ctrl_c():
             while True:
                 time.sleep(0.5)
-        except KeyboardInterrupt:
-            return
