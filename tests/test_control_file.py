@@ -4,6 +4,7 @@ comments kept, and the Session's gains (overrides survive a calibration reload).
 import datetime as dt
 import math
 import re
+import tomllib
 
 import pytest
 
@@ -163,6 +164,10 @@ def test_save_writes_only_the_changes_keeping_comments_and_stamps_meta(tmp_path)
     assert written == ["ball.inner.kp", "puck.max_tilt_deg"]
     assert file_values(load_control_config(tmp_path)) == file_values(config)
     old_lines, new_lines = before.splitlines(), path.read_text().splitlines()
+    history = [line for line in new_lines if line.startswith("history = ")]
+    produced_by = tomllib.loads(before)["meta"]["produced_by"]
+    assert history == [f'history = ["2000-01-01: {produced_by}"]']  # where the rest came from
+    new_lines.remove(history[0])
     assert len(old_lines) == len(new_lines)
     differ = [(a, b) for a, b in zip(old_lines, new_lines, strict=True) if a != b]
     assert [b for _, b in differ] == [
