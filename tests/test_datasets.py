@@ -64,6 +64,22 @@ def test_missing_truncated_and_garbage_files_are_one_line_errors(tmp_path, datas
         assert message.startswith(str(bad)) and phrase in message and "\n" not in message
 
 
+def test_flipped_bytes_in_a_data_page_are_caught_not_read_as_values(tmp_path, dataset):
+    path = write(tmp_path / "d.parquet", dataset)
+    chunk = pq.ParquetFile(path).metadata.row_group(0).column(
+        pq.read_schema(path).get_field_index("commanded_j1_deg"))
+    data = bytearray(path.read_bytes())
+    middle = chunk.data_page_offset + chunk.total_compressed_size // 2
+    data[middle] ^= 0xFF  # inside the values: the file's structure still reads
+    flipped = tmp_path / "flipped.parquet"
+    flipped.write_bytes(bytes(data))
+    with pytest.raises(ConfigError) as info:
+        read_dataset(flipped)
+    message = str(info.value)
+    assert message.startswith(str(flipped)) and "corrupt or truncated" in message
+    assert "\n" not in message
+
+
 def test_parquet_without_our_metadata_or_a_column_is_refused(tmp_path, dataset):
     path = write(tmp_path / "d.parquet", dataset)
     table = pq.read_table(path)

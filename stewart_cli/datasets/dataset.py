@@ -106,7 +106,8 @@ def now_iso() -> str:
 # ---------------------------------------------------------------------------- writing
 def write_dataset(path: Path, dataset: PoseDataset) -> None:
     """Write the dataset as Parquet; atomically (a temporary sibling, then a rename), so an
-    interrupted write never leaves a half-written file under the final name."""
+    interrupted write never leaves a half-written file under the final name. Every page
+    carries its CRC, so reading catches flipped bytes instead of returning altered values."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
@@ -129,7 +130,7 @@ def write_dataset(path: Path, dataset: PoseDataset) -> None:
     table = table.replace_schema_metadata({METADATA_KEY: dataset.meta.model_dump_json()})
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
-    pq.write_table(table, tmp)
+    pq.write_table(table, tmp, write_page_checksum=True)
     tmp.replace(path)
 
 
@@ -149,7 +150,8 @@ def read_dataset(path: Path, calibration_hash: str | None = None) -> PoseDataset
     if not path.is_file():
         raise ConfigError(f"{path}: dataset not found")
     try:
-        table = pq.read_table(path)
+        # a page without a CRC (a file written before they were) is read unchecked
+        table = pq.read_table(path, page_checksum_verification=True)
     except (pa.ArrowException, OSError, ValueError) as exc:
         reason = " ".join(str(exc).split())
         raise ConfigError(f"{path}: not a readable Parquet dataset (corrupt or truncated: "
