@@ -111,6 +111,13 @@ class PlatformIdentity:
             return f"the twin (seed {self.seed}, parameters {self.twin_hash})"
         return f"the {self.backend} platform"
 
+    def seed_hint(self, session: PlatformIdentity) -> str:
+        """What makes ``session`` this platform when only the twin's seed differs ("" else)."""
+        if (self.backend == session.backend == "sim" and self.twin_hash == session.twin_hash
+                and self.seed is not None and self.seed != session.seed):
+            return f"; pass the global --seed {self.seed}"
+        return ""
+
 
 def platform_identity(backend: str, calibration_dir: Path, seed: int) -> PlatformIdentity:
     """The identity of the session's platform: the twin's seed and ``sim.toml`` (its defaults

@@ -148,8 +148,10 @@ def test_ik_eval_refuses_a_model_of_another_twin(trained):
     folder, _ = trained
     result = stewart(["--calibration", str(folder), "--seed", "3", "--no-record", "ik", "eval",
                       "--poses", "2"])
-    assert result.code == 2 and "trained on" in result.stderr
+    assert result.code == 2 and "trained on the twin (seed 0, parameters " in result.stderr
     assert "this session drives the twin (seed 3" in result.stderr
+    assert result.stderr.rstrip().endswith("; pass the global --seed 0")
+    assert "{" not in result.stderr  # words, not a Python dict
 
 
 def test_closed_loop_move_reaches_the_tolerance(trained):

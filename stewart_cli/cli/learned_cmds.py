@@ -176,9 +176,14 @@ def _model_under_test(cli: CliState, model: Path | None):  # noqa: ANN202
     the --ik model's file (learned_ik.npz for --ik rigid). It must belong to the current
     calibration and to this session's platform."""
     from stewart_cli.errors import ConfigError
-    from stewart_cli.identity import calibration_hash, platform_identity, rigid_hash
+    from stewart_cli.identity import (
+        PlatformIdentity,
+        calibration_hash,
+        platform_identity,
+        rigid_hash,
+    )
     from stewart_cli.kinematics.learned import LearnedKinematics, ResidualKinematics
-    from stewart_cli.kinematics.model_file import PlatformMeta, load_model
+    from stewart_cli.kinematics.model_file import load_model
     from stewart_cli.kinematics.registry import model_path
 
     session = cli.session
@@ -189,11 +194,10 @@ def _model_under_test(cli: CliState, model: Path | None):  # noqa: ANN202
     loaded = load_model(path, None if model else kind, calibration_hash(folder, config),
                         rigid_hash(config))
     identity = platform_identity(session.backend_name, folder, session.options.seed)
-    here = PlatformMeta(backend=identity.backend, seed=identity.seed,
-                        twin_hash=identity.twin_hash)
-    if loaded.meta.platform != here:
-        raise ConfigError(f"{path}: trained on {loaded.meta.platform.model_dump()}, but this "
-                          f"session drives {identity.describe()}; evaluate a model on the "
-                          "platform it was trained on")
+    theirs = PlatformIdentity(**loaded.meta.platform.model_dump())
+    if theirs != identity:
+        raise ConfigError(f"{path}: trained on {theirs.describe()}, but this session drives "
+                          f"{identity.describe()}; evaluate a model on the platform it was "
+                          f"trained on{theirs.seed_hint(identity)}")
     model_type = ResidualKinematics if loaded.meta.kind == "residual" else LearnedKinematics
     return model_type(loaded, config), path
