@@ -586,3 +586,18 @@ def test_the_global_hardware_backend_does_not_silently_replay_on_the_twin(runs: 
                  "--execute", "--yes", "--json"], 2, "the global --backend hardware does not "
                 "choose where a replay runs")
     assert "--backend hardware --yes" in err
+
+
+def test_replay_says_the_seed_and_ik_a_shell_line_ran_with(tmp_path: Path) -> None:
+    folder = tmp_path / "runs"
+    shell = stewart(["--runs", str(folder), "--seed", "7", "--ik", "learned", "shell"],
+                    stdin="move --x 5\n")
+    assert shell.code == 0, shell.stderr
+    text = stewart(["--runs", str(folder), "replay", "last"]).stdout
+    assert "move on the sim backend, seed 7, --ik learned, started" in " ".join(text.split())
+    assert "command: stewart move --x 5 (a line of stewart shell)" in text
+    report = stewart(["--runs", str(folder), "report", "last", "--out", str(tmp_path / "r")])
+    assert report.code == 0, report.stderr
+    markdown = (tmp_path / "r" / "report.md").read_text()
+    row = "| `stewart move --x 5` (a line of stewart shell) | sim backend, seed 7, --ik learned |"
+    assert row in markdown

@@ -269,12 +269,14 @@ def _replay_session(ctx: typer.Context, cli: CliState, recording: Recording,
 
 
 def _render(out: Any, data: dict[str, Any]) -> None:
+    from stewart_cli.recording.metadata import ran_with
     from stewart_cli.reports.registry import report_for
 
     run, result, loop = data["run"], data["result"], data["loop"]
-    out.print(f"[bold]{data['id']}[/]: {run['kind']} on the {run['backend']} backend, started "
+    out.print(f"[bold]{data['id']}[/]: {run['kind']} on the {ran_with(run)}, started "
               f"{run['started_utc']}" + (" [yellow](truncated)[/]" if data["truncated"] else ""))
-    out.print(f"command: {run['command_line']}", soft_wrap=True)
+    shell = " (a line of stewart shell)" if run.get("in_shell") else ""
+    out.print(f"command: {run['command_line']}{shell}", soft_wrap=True)
     calibration = data["calibration"]
     if not calibration["differs"]:
         out.print(f"calibration: the same as {calibration['compared_with']}/ now")

@@ -62,3 +62,14 @@ def session_metadata(session: Session) -> dict[str, Any]:
         "gains_set": {path: {"file": old, "used": new}
                       for path, (old, new) in session.unsaved_gains().items()},
     }
+
+
+def ran_with(run: dict[str, Any]) -> str:
+    """What a run ran on, in words: the backend, the twin's seed and the IK model
+    (``sim backend, seed 0, --ik learned``); a shell line's command line holds none of them."""
+    words = [f"{run.get('backend') or 'unknown'} backend"]
+    if run.get("backend") == "sim" and run.get("seed") is not None:
+        words.append(f"seed {run['seed']}")
+    if run.get("ik"):
+        words.append(f"--ik {run['ik']}")
+    return ", ".join(words)

@@ -15,7 +15,7 @@ from typing import Any
 
 from stewart_cli.errors import ConfigError
 from stewart_cli.recording import Recording, read_recording
-from stewart_cli.recording.metadata import package_version
+from stewart_cli.recording.metadata import package_version, ran_with
 from stewart_cli.reports import markdown
 from stewart_cli.reports.registry import KindReport, headline_of, report_for
 
@@ -88,12 +88,13 @@ def _document(recordings: Sequence[Recording], sections: Sequence[Any],
         status = "truncated (what it holds)" if recording.truncated else (
             result or {}).get("stopped_by")
         line = meta.get("command_line")
+        shell = " (a line of stewart shell)" if line and meta.get("in_shell") else ""
         rows.append([recording.path.name, meta.get("kind"), meta.get("started_utc"),
-                     f"`{line}`" if line else None, meta.get("backend"), status, headline])
+                     f"`{line}`{shell}" if line else None, ran_with(meta), status, headline])
     parts = [f"# Report: {len(recordings)} run{'s' if len(recordings) != 1 else ''}",
              f"Generated {now} by stewart-cli {package_version()} from these recordings "
              "(`stewart replay RUN` shows each one; `stewart replay RUN --view` opens it):",
-             markdown.table(["run", "kind", "started (UTC)", "command", "backend",
+             markdown.table(["run", "kind", "started (UTC)", "command", "ran on",
                              "stopped by", "headline"], rows)]
     for section in sections:
         parts += [f"## {section.title}", section.markdown]
