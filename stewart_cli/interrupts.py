@@ -55,6 +55,7 @@ class _State:
         self.pending: int | None = None  # the first signal noted while finishing
         self.commands = 0  # open command scopes
         self.runs = 0  # open run scopes
+        self.moved = False  # a run of the present command has started moving
 
 
 _state = _State()
@@ -123,6 +124,8 @@ def command(*, last: bool = False) -> Iterator[Callable[[], bool]]:
         yield lambda: False
         return
     owner = not _state.previous  # the handlers installed during this scope are its to release
+    if owner:
+        _state.moved = False
     _state.commands += 1
     try:
         yield lambda: _state.pending is not None
@@ -130,6 +133,12 @@ def command(*, last: bool = False) -> Iterator[Callable[[], bool]]:
         _state.commands -= 1
         if owner:
             _release(ignore_sigint=last)
+
+
+def moved() -> bool:
+    """Whether a run of the present command has started moving the platform (an interruption
+    then halted it; before, there was nothing to halt)."""
+    return _state.moved
 
 
 class RunScope:
@@ -149,6 +158,7 @@ class RunScope:
         if self.active and _state.previous:
             _raise_pending()
             _state.raising = True
+            _state.moved = True
 
     def finishing(self) -> None:
         """The run has ended (done, or stopped): signals are noted from here on."""

@@ -289,3 +289,21 @@ def test_ctrl_c_before_the_trace_saw_a_frame_is_an_interruption_not_an_internal_
     code, data, stderr = _cli(tmp_path, "trace", str(tiny_trace), "--object", "puck")
     assert code == 130 and stderr == f"error: {INTERRUPTED}\n"
     assert data["status"] == "interrupted" and data["tilt_fit"] is None
+
+
+def test_ctrl_c_in_a_command_that_moves_nothing_does_not_say_the_platform_halted(
+        tmp_path, monkeypatch):
+    """`ik train` interrupted said 'the platform was halted': nothing had moved, nothing was
+    halted."""
+    from stewart_cli.kinematics import train
+
+    from learned_data import static_samples, write
+
+    dataset = write(tmp_path / "d.parquet", static_samples(210, seed=1))
+    interrupt_at(monkeypatch, train, "train")
+    code, data, stderr = _cli(tmp_path, "ik", "train", str(dataset), "--out",
+                              str(tmp_path / "m.npz"))
+    idle = "interrupted (nothing was moving)"
+    assert code == 130 and stderr == f"error: {idle}\n"
+    assert data == {"status": "error", "error": idle}
+    assert not (tmp_path / "m.npz").exists()

@@ -37,6 +37,7 @@ EXIT_INTERRUPTED = 130
 # 128 + SIGPIPE: what a shell reports for a command whose reader went away (`| head`).
 EXIT_PIPE = 141
 INTERRUPTED = "interrupted; the platform was halted"
+INTERRUPTED_IDLE = "interrupted (nothing was moving)"
 INTERRUPTED_FINISHED = "interrupted after the run had ended; its result was kept"
 
 
@@ -69,7 +70,7 @@ def _run(args: list[str], cli: CliState | None) -> int:
         command = get_command(app)
         code = command.main(args, prog_name="stewart", standalone_mode=False, obj=cli)
         if code == EXIT_INTERRUPTED:  # typer turns KeyboardInterrupt into a silent Exit(130)
-            return _fail(args, INTERRUPTED, EXIT_INTERRUPTED)
+            return _fail(args, _interrupted(), EXIT_INTERRUPTED)
         return code if isinstance(code, int) else 0
     except SystemExit:
         from typer._click.utils import PacifyFlushWrapper
@@ -90,12 +91,17 @@ def _run(args: list[str], cli: CliState | None) -> int:
     except typer.Abort:
         return _fail(args, "aborted", EXIT_INTERRUPTED)
     except KeyboardInterrupt:
-        return _fail(args, INTERRUPTED, EXIT_INTERRUPTED)
+        return _fail(args, _interrupted(), EXIT_INTERRUPTED)
     except Exception as exc:  # the last line of defence against a traceback
         if os.environ.get("STEWART_DEBUG"):
             traceback.print_exc()
         return _fail(args, f"internal error (a bug; please report it with the command line): "
                      f"{type(exc).__name__}: {exc}", EXIT_INTERNAL)
+
+
+def _interrupted() -> str:
+    """The interruption's error: the platform halted if a run was moving it, else no more."""
+    return INTERRUPTED if interrupts.moved() else INTERRUPTED_IDLE
 
 
 def _fail(args: list[str], message: str, code: int) -> int:
