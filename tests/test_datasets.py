@@ -204,3 +204,15 @@ def test_bad_metadata_is_refused(tmp_path, dataset, metadata, phrase):
     pq.write_table(table.replace_schema_metadata({METADATA_KEY: metadata}), tmp_path / "m.parquet")
     with pytest.raises(ConfigError, match=phrase):
         read_dataset(tmp_path / "m.parquet")
+
+
+def test_a_dataset_given_twice_or_copied_is_refused_not_counted_twice(tmp_path, dataset):
+    path = write(tmp_path / "d.parquet", dataset)
+    copy = tmp_path / "copy.parquet"
+    copy.write_bytes(path.read_bytes())
+    with pytest.raises(ConfigError, match=r"d\.parquet: given twice .*pass each dataset once"):
+        read_datasets([path, path], shipped_hash())
+    with pytest.raises(ConfigError, match=r"copy\.parquet: the same file as .*d\.parquet"):
+        read_datasets([path, copy], shipped_hash())
+    other = write(tmp_path / "other.parquet", static_samples(50, seed=4))
+    assert len(read_datasets([path, other], shipped_hash()).data) == 100

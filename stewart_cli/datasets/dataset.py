@@ -258,14 +258,24 @@ class DatasetCollection:
 
 def read_datasets(paths: Sequence[Path], calibration_hash: str, min_samples: int = 1
                   ) -> DatasetCollection:
-    """Read datasets for a fit: one calibration, one platform, at least ``min_samples`` samples
-    with a measured pose between them (samples the camera missed are dropped)."""
+    """Read datasets for a fit: one calibration, one platform, each file once (a file given
+    twice, or a copy of one, would count its samples twice and leak them into the validation
+    split), at least ``min_samples`` samples with a measured pose between them (samples the
+    camera missed are dropped)."""
     if not paths:
         raise ConfigError("no dataset given (pass one or more .parquet files)")
     parts, files = [], []
     first: tuple[Path, PlatformIdentity] | None = None
+    by_hash: dict[str, Path] = {}
     for path in paths:
         dataset = read_dataset(path, calibration_hash)
+        digest = file_hash(path)
+        if digest in by_hash:
+            same = ("given twice" if path.resolve() == by_hash[digest].resolve()
+                    else f"the same file as {by_hash[digest]}")
+            raise ConfigError(f"{path}: {same} (SHA-256 {digest}): its samples would count "
+                              "twice; pass each dataset once")
+        by_hash[digest] = path
         platform = dataset.meta.platform
         if first is None:
             first = (path, platform)
@@ -275,7 +285,7 @@ def read_datasets(paths: Sequence[Path], calibration_hash: str, min_samples: int
                 f"{first[1].describe()}: one model, one platform; pass datasets of one platform")
         seen = dataset.select(dataset.seen)
         parts.append(seen)
-        files.append(DatasetFile(path.name, file_hash(path), len(seen)))
+        files.append(DatasetFile(path.name, digest, len(seen)))
     total = sum(len(p) for p in parts)
     if total < min_samples:
         names = ", ".join(str(p) for p in paths)
