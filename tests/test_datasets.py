@@ -216,3 +216,22 @@ def test_a_dataset_given_twice_or_copied_is_refused_not_counted_twice(tmp_path, 
         read_datasets([path, copy], shipped_hash())
     other = write(tmp_path / "other.parquet", static_samples(50, seed=4))
     assert len(read_datasets([path, other], shipped_hash()).data) == 100
+
+
+def test_datasets_of_another_hold_payload_or_wear_are_not_mixed(tmp_path, dataset):
+    first = write(tmp_path / "a.parquet", dataset)
+    other = static_samples(50, seed=4)
+    longer = dataclasses.replace(other, meta=other.meta.model_copy(update={"hold_s": 1.0}))
+    loaded = dataclasses.replace(other, payload_kg=np.full(len(other), 2.0))
+    worn = dataclasses.replace(other, wear_hours=other.wear_hours + 100.0)
+    for name, changed, phrase in (("hold", longer, "hold_s 1, but"),
+                                  ("payload", loaded, "payload_kg 2, but"),
+                                  ("wear", worn, "wear_hours")):
+        path = write(tmp_path / f"{name}.parquet", changed)
+        with pytest.raises(ConfigError) as info:
+            read_datasets([first, path], shipped_hash())
+        message = str(info.value)
+        assert message.startswith(str(path)) and phrase in message
+        assert "pass datasets collected alike" in message
+    alike = write(tmp_path / "alike.parquet", other)
+    assert len(read_datasets([first, alike], shipped_hash()).data) == 100

@@ -279,10 +279,21 @@ def read_datasets(paths: Sequence[Path], calibration_hash: str, min_samples: int
         platform = dataset.meta.platform
         if first is None:
             first = (path, platform)
+            conditions = _conditions(dataset)
         elif platform != first[1]:
             raise ConfigError(
                 f"{path}: from {platform.describe()}, but {first[0]} is from "
                 f"{first[1].describe()}: one model, one platform; pass datasets of one platform")
+        else:
+            differ = [(name, value, conditions[name])
+                      for name, value in _conditions(dataset).items() if value != conditions[name]]
+            if differ:
+                mine = ", ".join(f"{name} {_values(value)}" for name, value, _ in differ)
+                theirs = ", ".join(f"{name} {_values(value)}" for name, _, value in differ)
+                raise ConfigError(
+                    f"{path}: collected with {mine}, but {first[0]} with {theirs}: their poses "
+                    "mean different states of the platform (a model has no input for the hold, "
+                    "payload or wear); pass datasets collected alike")
         seen = dataset.select(dataset.seen)
         parts.append(seen)
         files.append(DatasetFile(path.name, digest, len(seen)))
@@ -293,3 +304,14 @@ def read_datasets(paths: Sequence[Path], calibration_hash: str, min_samples: int
                           f"{min_samples} are needed (collect more: stewart collect --random N)")
     merged = PoseDataset.concatenate(parts, parts[0].meta)
     return DatasetCollection(merged, tuple(files))
+
+
+def _conditions(dataset: PoseDataset) -> dict[str, tuple[float | None, ...]]:
+    """What a sample's pose depends on besides its joints: the hold, the payload, the wear."""
+    return {"hold_s": (dataset.meta.hold_s,),
+            "payload_kg": tuple(float(v) for v in np.unique(dataset.payload_kg)),
+            "wear_hours": tuple(float(v) for v in np.unique(dataset.wear_hours))}
+
+
+def _values(values: tuple[float | None, ...]) -> str:
+    return ", ".join("unknown" if v is None else f"{v:g}" for v in values) or "none"
