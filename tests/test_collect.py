@@ -298,3 +298,33 @@ def test_carrying_restores_the_twins_payload_and_wear(config):
         with carrying(sim, 2.0, 50.0) as (payload, wear):
             assert (payload, wear) == (sim.payload_kg, sim.wear_hours) == (2.0, 50.0)
         assert (sim.payload_kg, sim.wear_hours) == before
+
+
+def test_an_interrupted_collection_says_what_its_file_holds_and_how_to_continue(
+        tmp_path, monkeypatch):
+    """The resume line was printed only as the run began (hours before, for a full scan); the
+    interruption now says what the file holds and the command that continues it."""
+    import signal
+
+    from stewart_cli.experiments import collect as collect_module
+
+    add = collect_module._DatasetFile.add
+    calls = {"n": 0}
+
+    def ctrl_c_at_the_third(self, *args, **kwargs):  # noqa: ANN001, ANN002, ANN003, ANN202
+        calls["n"] += 1
+        if calls["n"] == 3:
+            signal.raise_signal(signal.SIGINT)
+        return add(self, *args, **kwargs)
+
+    monkeypatch.setattr(collect_module._DatasetFile, "add", ctrl_c_at_the_third)
+    out = tmp_path / "r.parquet"
+    args = ["--no-record", "collect", "--random", "20", "--hold", "1", "--out", str(out),
+            "--json"]
+    result = stewart(args)
+    assert result.code == 130 and "Traceback" not in result.stderr
+    assert json.loads(result.stdout)["status"] == "error"
+    assert result.stderr.splitlines()[-1] == "error: interrupted; the platform was halted"
+    held = len(read_dataset(out))
+    line = f"dataset: {out} holds {held} of 20 planned samples; continue it with: "
+    assert line + f"stewart --no-record collect --resume {out} --random 20" in result.stderr

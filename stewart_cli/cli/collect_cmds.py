@@ -14,7 +14,7 @@ from stewart_cli.cli.context import INVOCATION, Invocation, JsonFlag, emit, stat
 from stewart_cli.cli.motion_cmds import recorder_for
 from stewart_cli.cli.progress import progress_bar
 from stewart_cli.cli.units import SEED_MAX, number_option
-from stewart_cli.errors import ConfigError
+from stewart_cli.errors import ConfigError, StewartError
 
 if TYPE_CHECKING:
     from stewart_cli.cli.context import CliState
@@ -163,7 +163,13 @@ def _collect(cli: CliState, kind: str, make_plan: Callable[[CollectionOptions], 
              as_json: bool) -> CollectionResult:
     """Check everything (a resume against its file, a new --out against what is there), then
     run the collection with a progress bar."""
-    from stewart_cli.experiments.collect import COMMANDS, carrying, collect, dataset_meta
+    from stewart_cli.experiments.collect import (
+        COMMANDS,
+        carrying,
+        collect,
+        dataset_meta,
+        saved_so_far,
+    )
     from stewart_cli.experiments.raster import HOLD_S
     from stewart_cli.experiments.visits import VisitTiming
     from stewart_cli.identity import calibration_hash, platform_identity
@@ -197,8 +203,14 @@ def _collect(cli: CliState, kind: str, make_plan: Callable[[CollectionOptions], 
                           **_recorded_span(cli, plan, path, earlier), **twin_wear) as recorder, \
                 progress_bar(f"{kind} samples", len(plan.samples), as_json) as update:
             update(completed=0 if earlier is None else len(earlier))
-            return collect(platform, plan, path, meta, timing, earlier, payload, wear, recorder,
-                           lambda count, total: update(completed=count))
+            try:
+                return collect(platform, plan, path, meta, timing, earlier, payload, wear,
+                               recorder, lambda count, total: update(completed=count))
+            except (KeyboardInterrupt, StewartError):  # Ctrl-C, SIGTERM, e-stop, fault
+                typer.echo(f"dataset: {saved_so_far(path, len(plan.samples))}"
+                           + (f"; continue it with: {_resume_hint(plan, path)}"
+                              if path.exists() else ""), err=True)
+                raise
 
 
 def _recorded_span(cli: CliState, plan: CollectionPlan, path: Path,

@@ -307,3 +307,15 @@ def collect(platform: Platform, plan: CollectionPlan, path: Path, meta: DatasetM
     dataset = file.dataset()
     return CollectionResult(dataset, path, len(file.rows), controller.result,
                             *goal_misses(dataset, platform.config.goal_tolerance))
+
+
+def saved_so_far(path: Path, planned: int) -> str:
+    """What a collection that ended early left in its file, in words (``x.parquet holds 70 of
+    2000 planned samples``): read back, so it is what a resume will find."""
+    if not path.exists():
+        return f"{path} was not written (no sample was taken)"
+    try:
+        held = len(read_dataset(path))
+    except ConfigError as exc:
+        return f"{path} cannot be read back: {exc}"
+    return f"{path} holds {held} of {planned} planned samples"
