@@ -5,6 +5,7 @@ went wrong, where (file and line, field, servo, joint) and what to do; the CLI p
 traceback and exits non-zero. Anything else escaping is a bug.
 """
 
+import tempfile
 from pathlib import Path
 
 
@@ -75,3 +76,27 @@ def refuse_directory(path: Path, wanted: str) -> None:
     of file ``wanted`` (e.g. "a .parquet file"), rather than as a missing or unreadable file."""
     if path.is_dir():
         raise ConfigError(f"{path}: is a directory; give {wanted}")
+
+
+def refuse_unwritable(path: Path, wanted: str) -> None:
+    """ConfigError when ``path`` cannot be written as ``wanted`` (a directory; the nearest
+    existing folder above it is a file or cannot be written in), checked before the work
+    that produces the file, so minutes or hours of it are never lost to a bad path. The
+    folders a writer would make are not made here."""
+    refuse_directory(path, wanted)
+    folder = path.absolute().parent
+    while not folder.exists() and folder != folder.parent:
+        folder = folder.parent
+    if not folder.is_dir():
+        raise ConfigError(f"{path}: {folder} is not a folder; cannot write {wanted} there")
+    try:
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot write {wanted} in {folder} "
+                          f"({exc.strerror or exc})") from None
+
+
+def write_failed(path: Path, wanted: str, exc: OSError) -> ConfigError:
+    """The one-line error for an OS error writing ``path`` (a full disk, a folder removed)."""
+    return ConfigError(f"{path}: cannot write {wanted} ({exc.strerror or exc})")

@@ -328,3 +328,29 @@ def test_an_interrupted_collection_says_what_its_file_holds_and_how_to_continue(
     held = len(read_dataset(out))
     line = f"dataset: {out} holds {held} of 20 planned samples; continue it with: "
     assert line + f"stewart --no-record collect --resume {out} --random 20" in result.stderr
+
+
+def test_an_out_that_cannot_be_written_is_refused_before_anything_moves(tmp_path):
+    """It was an internal error at the first save (after 50 samples, or at the end), and the
+    samples were lost."""
+    a_file = tmp_path / "notes.txt"
+    a_file.write_text("not a folder")
+    runs = tmp_path / "runs"
+    for args in (["scan", "--limit", "1"], ["collect", "--random", "1"]):
+        for out in (a_file / "x.parquet", tmp_path):
+            refused = stewart(["--runs", str(runs), *args, "--hold", "1", "--out", str(out),
+                               "--json"])
+            assert_contract(refused, args)
+            assert refused.code == 2 and "Invalid value for --out" in refused.stderr
+            assert not runs.exists()  # nothing ran, nothing was recorded
+
+
+def test_a_dataset_that_cannot_be_written_is_one_line_naming_it(tmp_path):
+    from stewart_cli.errors import ConfigError
+
+    from learned_data import static_samples
+
+    (tmp_path / "notes.txt").write_text("not a folder")
+    path = tmp_path / "notes.txt" / "x.parquet"
+    with pytest.raises(ConfigError, match=r"x\.parquet: cannot write the pose dataset"):
+        write_dataset(path, static_samples(5, seed=1))

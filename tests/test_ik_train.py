@@ -112,6 +112,35 @@ def test_too_few_samples_or_another_calibration_is_refused_and_writes_nothing(
     assert bad_kind.code == 2 and "choose one of learned, residual" in bad_kind.stderr
 
 
+def test_an_out_that_cannot_be_written_is_refused_before_training(tmp_path, monkeypatch):
+    """It was an internal error (exit 1) once the training had run, which was thrown away."""
+    from stewart_cli.kinematics import train as training
+
+    def no_training(*args, **kwargs):  # noqa: ANN002, ANN003, ANN202
+        raise AssertionError("trained before checking --out")
+
+    monkeypatch.setattr(training, "train", no_training)
+    enough = write(tmp_path / "enough.parquet", static_samples(210, 14))
+    (tmp_path / "notes.txt").write_text("not a folder")
+    for out, phrase in ((tmp_path, "is a directory"),
+                        (tmp_path / "notes.txt" / "m.npz", "is not a folder")):
+        result = stewart(["ik", "train", str(enough), "--out", str(out), "--json"])
+        assert result.code == 2, result.stderr
+        assert "Invalid value for --out" in result.stderr and phrase in result.stderr
+        assert one_json(result)["status"] == "error"
+
+
+def test_a_model_that_cannot_be_written_is_one_line_naming_it(tmp_path, trained):
+    from stewart_cli.errors import ConfigError
+    from stewart_cli.kinematics.model_file import load_model, save_model
+
+    folder, _ = trained
+    model = load_model(folder / "learned_ik.npz")
+    (tmp_path / "notes.txt").write_text("not a folder")
+    with pytest.raises(ConfigError, match=r"m\.npz: cannot write the model file"):
+        save_model(tmp_path / "notes.txt" / "m.npz", model)
+
+
 def test_learned_ik_on_the_control_path_never_imports_torch(trained):
     folder, _ = trained
     code = (

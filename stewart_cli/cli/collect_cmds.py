@@ -14,7 +14,7 @@ from stewart_cli.cli.context import INVOCATION, Invocation, JsonFlag, emit, stat
 from stewart_cli.cli.motion_cmds import recorder_for
 from stewart_cli.cli.progress import progress_bar
 from stewart_cli.cli.units import SEED_MAX, number_option
-from stewart_cli.errors import ConfigError, StewartError
+from stewart_cli.errors import ConfigError, StewartError, refuse_unwritable
 
 if TYPE_CHECKING:
     from stewart_cli.cli.context import CliState
@@ -238,6 +238,7 @@ def _resumed(kind: str, make_plan: Callable[[CollectionOptions], CollectionPlan]
 
     try:
         earlier = read_dataset(path, digest)
+        refuse_unwritable(path, "a pose dataset (a .parquet file)")
         options = resumed_options(kind, given, earlier, path)
         plan = make_plan(options)
         check_plan(plan, earlier, path)
@@ -260,11 +261,12 @@ def _new_dataset_path(cli: CliState, kind: str, out: Path | None, force: bool) -
 
     path = out or new_run_path("random" if kind == "random" else "scan",
                                cli.runs_dir).with_suffix(".parquet")
-    if not force:
-        try:
+    try:
+        if not force:
             refuse_existing(path)
-        except ConfigError as exc:
-            raise typer.BadParameter(str(exc), param_hint="--out") from None
+        refuse_unwritable(path, "a pose dataset (a .parquet file)")  # before anything moves
+    except ConfigError as exc:
+        raise typer.BadParameter(str(exc), param_hint="--out") from None
     return path
 
 

@@ -56,6 +56,7 @@ def train(
 ) -> None:
     """Train the learned IK (three 128-unit ReLU layers, pose as Euler angles to six joint
     angles) on pose datasets of the current calibration; saves a numpy-loadable model file."""
+    from stewart_cli.errors import ConfigError, refuse_unwritable
     from stewart_cli.kinematics.model_file import KINDS, MIN_TRAIN_SAMPLES, save_model
     from stewart_cli.kinematics.registry import model_path
     from stewart_cli.kinematics.train import TrainingOptions
@@ -67,8 +68,14 @@ def train(
     cli = state(ctx)
     config = cli.session.config
     calibration_dir = cli.options.calibration_dir
-    collection, digest = read_session_datasets(cli, datasets, MIN_TRAIN_SAMPLES)
     path = out or model_path(kind, calibration_dir)
+    try:  # before the training, which a bad path would otherwise throw away
+        refuse_unwritable(path, "a model file (.npz)")
+    except ConfigError as exc:
+        if out is None:
+            raise
+        raise typer.BadParameter(str(exc), param_hint="--out") from None
+    collection, digest = read_session_datasets(cli, datasets, MIN_TRAIN_SAMPLES)
     options = TrainingOptions(kind=kind, seed=seed, max_epochs=epochs)
     stages = {"ik": f"training the {kind} IK", "check": "training the forward check"}
     check_epochs = min(epochs, options.check_epochs)

@@ -14,6 +14,7 @@ calibration's hash, too few samples are each one-line :class:`ConfigError` namin
 
 from __future__ import annotations
 
+import contextlib
 import datetime as dt
 import math
 from collections.abc import Sequence
@@ -25,7 +26,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict
 
 from stewart_cli.config import validate_json_meta
-from stewart_cli.errors import ConfigError, refuse_directory
+from stewart_cli.errors import ConfigError, refuse_directory, write_failed
 from stewart_cli.geometry import POSE_FIELDS_MM_DEG
 from stewart_cli.identity import PlatformIdentity, calibration_change, file_hash
 
@@ -128,10 +129,15 @@ def write_dataset(path: Path, dataset: PoseDataset) -> None:
         [dataset.meta.calibration_hash] * len(dataset), pa.string()).dictionary_encode()
     table = pa.table(columns)
     table = table.replace_schema_metadata({METADATA_KEY: dataset.meta.model_dump_json()})
-    path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
-    pq.write_table(table, tmp, write_page_checksum=True)
-    tmp.replace(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        pq.write_table(table, tmp, write_page_checksum=True)
+        tmp.replace(path)
+    except OSError as exc:
+        with contextlib.suppress(OSError):
+            tmp.unlink(missing_ok=True)
+        raise write_failed(path, "the pose dataset", exc) from None
 
 
 def _block(names: Sequence[str], values: np.ndarray) -> dict[str, Any]:

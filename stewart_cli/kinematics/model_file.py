@@ -16,6 +16,7 @@ without a time), so one seed trains one file.
 
 from __future__ import annotations
 
+import contextlib
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,7 +26,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict
 
 from stewart_cli.config import validate_json_meta
-from stewart_cli.errors import ConfigError, refuse_directory
+from stewart_cli.errors import ConfigError, refuse_directory, write_failed
 from stewart_cli.identity import calibration_change
 from stewart_cli.kinematics.domain import PoseDomain
 from stewart_cli.kinematics.network import MlpWeights
@@ -124,16 +125,21 @@ def save_model(path: Path, model: LearnedModel) -> None:
                    f"{prefix}output_scale": mlp.output_scale}
         for i, (w, b) in enumerate(zip(mlp.weights, mlp.biases, strict=True)):
             arrays[f"{prefix}weight_{i}"], arrays[f"{prefix}bias_{i}"] = w, b
-    path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
-    with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as archive:
-        for name, array in arrays.items():
-            info = zipfile.ZipInfo(f"{name}.npy", date_time=ZIP_DATE)
-            info.compress_type = zipfile.ZIP_DEFLATED
-            with archive.open(info, "w") as handle:
-                np.lib.format.write_array(handle, np.ascontiguousarray(array),
-                                          allow_pickle=False)
-    tmp.replace(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as archive:
+            for name, array in arrays.items():
+                info = zipfile.ZipInfo(f"{name}.npy", date_time=ZIP_DATE)
+                info.compress_type = zipfile.ZIP_DEFLATED
+                with archive.open(info, "w") as handle:
+                    np.lib.format.write_array(handle, np.ascontiguousarray(array),
+                                              allow_pickle=False)
+        tmp.replace(path)
+    except OSError as exc:
+        with contextlib.suppress(OSError):
+            tmp.unlink(missing_ok=True)
+        raise write_failed(path, "the model file", exc) from None
 
 
 def load_model(path: Path, kind: str | None = None, calibration_hash: str | None = None,
