@@ -328,6 +328,11 @@ def test_an_interrupted_collection_says_what_its_file_holds_and_how_to_continue(
     held = len(read_dataset(out))
     line = f"dataset: {out} holds {held} of 20 planned samples; continue it with: "
     assert line + f"stewart --no-record collect --resume {out} --random 20" in result.stderr
+    calls["n"] = 2  # a --force run stopped at its first sample: the old file is as it was
+    forced = stewart([*args[:-1], "--force", "--json"])
+    assert forced.code == 130 and len(read_dataset(out)) == held
+    assert f"dataset: {out} was not written (no sample was taken)\n" in forced.stderr
+    assert "continue it" not in forced.stderr.splitlines()[-2]
 
 
 def test_an_out_that_cannot_be_written_is_refused_before_anything_moves(tmp_path):

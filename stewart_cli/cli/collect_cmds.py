@@ -203,14 +203,20 @@ def _collect(cli: CliState, kind: str, make_plan: Callable[[CollectionOptions], 
                           **_recorded_span(cli, plan, path, earlier), **twin_wear) as recorder, \
                 progress_bar(f"{kind} samples", len(plan.samples), as_json) as update:
             update(completed=0 if earlier is None else len(earlier))
+            before = _modified(path)  # a --force run has not replaced the file until it saves
             try:
                 return collect(platform, plan, path, meta, timing, earlier, payload, wear,
                                recorder, lambda count, total: update(completed=count))
             except (KeyboardInterrupt, StewartError):  # Ctrl-C, SIGTERM, e-stop, fault
-                typer.echo(f"dataset: {saved_so_far(path, len(plan.samples))}"
-                           + (f"; continue it with: {_resume_hint(plan, path)}"
-                              if path.exists() else ""), err=True)
+                ours = earlier is not None or _modified(path) not in (None, before)
+                typer.echo(f"dataset: {saved_so_far(path, len(plan.samples))}; continue it "
+                           f"with: {_resume_hint(plan, path)}" if ours else
+                           f"dataset: {path} was not written (no sample was taken)", err=True)
                 raise
+
+
+def _modified(path: Path) -> int | None:
+    return path.stat().st_mtime_ns if path.exists() else None
 
 
 def _recorded_span(cli: CliState, plan: CollectionPlan, path: Path,

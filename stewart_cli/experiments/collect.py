@@ -312,8 +312,6 @@ def collect(platform: Platform, plan: CollectionPlan, path: Path, meta: DatasetM
 def saved_so_far(path: Path, planned: int) -> str:
     """What a collection that ended early left in its file, in words (``x.parquet holds 70 of
     2000 planned samples``): read back, so it is what a resume will find."""
-    if not path.exists():
-        return f"{path} was not written (no sample was taken)"
     try:
         held = len(read_dataset(path))
     except ConfigError as exc:
