@@ -298,3 +298,64 @@ def test_carrying_restores_the_twins_payload_and_wear(config):
         with carrying(sim, 2.0, 50.0) as (payload, wear):
             assert (payload, wear) == (sim.payload_kg, sim.wear_hours) == (2.0, 50.0)
         assert (sim.payload_kg, sim.wear_hours) == before
+
+
+def test_an_interrupted_collection_says_what_its_file_holds_and_how_to_continue(
+        tmp_path, monkeypatch):
+    """The resume line was printed only as the run began (hours before, for a full scan); the
+    interruption now says what the file holds and the command that continues it."""
+    import signal
+
+    from stewart_cli.experiments import collect as collect_module
+
+    add = collect_module._DatasetFile.add
+    calls = {"n": 0}
+
+    def ctrl_c_at_the_third(self, *args, **kwargs):  # noqa: ANN001, ANN002, ANN003, ANN202
+        calls["n"] += 1
+        if calls["n"] == 3:
+            signal.raise_signal(signal.SIGINT)
+        return add(self, *args, **kwargs)
+
+    monkeypatch.setattr(collect_module._DatasetFile, "add", ctrl_c_at_the_third)
+    out = tmp_path / "r.parquet"
+    args = ["--no-record", "collect", "--random", "20", "--hold", "1", "--out", str(out),
+            "--json"]
+    result = stewart(args)
+    assert result.code == 130 and "Traceback" not in result.stderr
+    assert json.loads(result.stdout)["status"] == "error"
+    assert result.stderr.splitlines()[-1] == "error: interrupted; the platform was halted"
+    held = len(read_dataset(out))
+    line = f"dataset: {out} holds {held} of 20 planned samples; continue it with: "
+    assert line + f"stewart --no-record collect --resume {out} --random 20" in result.stderr
+    calls["n"] = 2  # a --force run stopped at its first sample: the old file is as it was
+    forced = stewart([*args[:-1], "--force", "--json"])
+    assert forced.code == 130 and len(read_dataset(out)) == held
+    assert f"dataset: {out} was not written (no sample was taken)\n" in forced.stderr
+    assert "continue it" not in forced.stderr.splitlines()[-2]
+
+
+def test_an_out_that_cannot_be_written_is_refused_before_anything_moves(tmp_path):
+    """It was an internal error at the first save (after 50 samples, or at the end), and the
+    samples were lost."""
+    a_file = tmp_path / "notes.txt"
+    a_file.write_text("not a folder")
+    runs = tmp_path / "runs"
+    for args in (["scan", "--limit", "1"], ["collect", "--random", "1"]):
+        for out in (a_file / "x.parquet", tmp_path):
+            refused = stewart(["--runs", str(runs), *args, "--hold", "1", "--out", str(out),
+                               "--json"])
+            assert_contract(refused, args)
+            assert refused.code == 2 and "Invalid value for --out" in refused.stderr
+            assert not runs.exists()  # nothing ran, nothing was recorded
+
+
+def test_a_dataset_that_cannot_be_written_is_one_line_naming_it(tmp_path):
+    from stewart_cli.errors import ConfigError
+
+    from learned_data import static_samples
+
+    (tmp_path / "notes.txt").write_text("not a folder")
+    path = tmp_path / "notes.txt" / "x.parquet"
+    with pytest.raises(ConfigError, match=r"x\.parquet: cannot write the pose dataset"):
+        write_dataset(path, static_samples(5, seed=1))

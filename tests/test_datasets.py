@@ -64,6 +64,22 @@ def test_missing_truncated_and_garbage_files_are_one_line_errors(tmp_path, datas
         assert message.startswith(str(bad)) and phrase in message and "\n" not in message
 
 
+def test_flipped_bytes_in_a_data_page_are_caught_not_read_as_values(tmp_path, dataset):
+    path = write(tmp_path / "d.parquet", dataset)
+    chunk = pq.ParquetFile(path).metadata.row_group(0).column(
+        pq.read_schema(path).get_field_index("commanded_j1_deg"))
+    data = bytearray(path.read_bytes())
+    middle = chunk.data_page_offset + chunk.total_compressed_size // 2
+    data[middle] ^= 0xFF  # inside the values: the file's structure still reads
+    flipped = tmp_path / "flipped.parquet"
+    flipped.write_bytes(bytes(data))
+    with pytest.raises(ConfigError) as info:
+        read_dataset(flipped)
+    message = str(info.value)
+    assert message.startswith(str(flipped)) and "corrupt or truncated" in message
+    assert "\n" not in message
+
+
 def test_parquet_without_our_metadata_or_a_column_is_refused(tmp_path, dataset):
     path = write(tmp_path / "d.parquet", dataset)
     table = pq.read_table(path)
@@ -188,3 +204,34 @@ def test_bad_metadata_is_refused(tmp_path, dataset, metadata, phrase):
     pq.write_table(table.replace_schema_metadata({METADATA_KEY: metadata}), tmp_path / "m.parquet")
     with pytest.raises(ConfigError, match=phrase):
         read_dataset(tmp_path / "m.parquet")
+
+
+def test_a_dataset_given_twice_or_copied_is_refused_not_counted_twice(tmp_path, dataset):
+    path = write(tmp_path / "d.parquet", dataset)
+    copy = tmp_path / "copy.parquet"
+    copy.write_bytes(path.read_bytes())
+    with pytest.raises(ConfigError, match=r"d\.parquet: given twice .*pass each dataset once"):
+        read_datasets([path, path], shipped_hash())
+    with pytest.raises(ConfigError, match=r"copy\.parquet: the same file as .*d\.parquet"):
+        read_datasets([path, copy], shipped_hash())
+    other = write(tmp_path / "other.parquet", static_samples(50, seed=4))
+    assert len(read_datasets([path, other], shipped_hash()).data) == 100
+
+
+def test_datasets_of_another_hold_payload_or_wear_are_not_mixed(tmp_path, dataset):
+    first = write(tmp_path / "a.parquet", dataset)
+    other = static_samples(50, seed=4)
+    longer = dataclasses.replace(other, meta=other.meta.model_copy(update={"hold_s": 1.0}))
+    loaded = dataclasses.replace(other, payload_kg=np.full(len(other), 2.0))
+    worn = dataclasses.replace(other, wear_hours=other.wear_hours + 100.0)
+    for name, changed, phrase in (("hold", longer, "hold_s 1, but"),
+                                  ("payload", loaded, "payload_kg 2, but"),
+                                  ("wear", worn, "wear_hours")):
+        path = write(tmp_path / f"{name}.parquet", changed)
+        with pytest.raises(ConfigError) as info:
+            read_datasets([first, path], shipped_hash())
+        message = str(info.value)
+        assert message.startswith(str(path)) and phrase in message
+        assert "pass datasets collected alike" in message
+    alike = write(tmp_path / "alike.parquet", other)
+    assert len(read_datasets([first, alike], shipped_hash()).data) == 100

@@ -14,7 +14,7 @@ from stewart_cli.cli.context import INVOCATION, Invocation, JsonFlag, emit, stat
 from stewart_cli.cli.motion_cmds import recorder_for
 from stewart_cli.cli.progress import progress_bar
 from stewart_cli.cli.units import SEED_MAX, number_option
-from stewart_cli.errors import ConfigError
+from stewart_cli.errors import ConfigError, StewartError, refuse_unwritable
 
 if TYPE_CHECKING:
     from stewart_cli.cli.context import CliState
@@ -163,7 +163,13 @@ def _collect(cli: CliState, kind: str, make_plan: Callable[[CollectionOptions], 
              as_json: bool) -> CollectionResult:
     """Check everything (a resume against its file, a new --out against what is there), then
     run the collection with a progress bar."""
-    from stewart_cli.experiments.collect import COMMANDS, carrying, collect, dataset_meta
+    from stewart_cli.experiments.collect import (
+        COMMANDS,
+        carrying,
+        collect,
+        dataset_meta,
+        saved_so_far,
+    )
     from stewart_cli.experiments.raster import HOLD_S
     from stewart_cli.experiments.visits import VisitTiming
     from stewart_cli.identity import calibration_hash, platform_identity
@@ -197,8 +203,20 @@ def _collect(cli: CliState, kind: str, make_plan: Callable[[CollectionOptions], 
                           **_recorded_span(cli, plan, path, earlier), **twin_wear) as recorder, \
                 progress_bar(f"{kind} samples", len(plan.samples), as_json) as update:
             update(completed=0 if earlier is None else len(earlier))
-            return collect(platform, plan, path, meta, timing, earlier, payload, wear, recorder,
-                           lambda count, total: update(completed=count))
+            before = _modified(path)  # a --force run has not replaced the file until it saves
+            try:
+                return collect(platform, plan, path, meta, timing, earlier, payload, wear,
+                               recorder, lambda count, total: update(completed=count))
+            except (KeyboardInterrupt, StewartError):  # Ctrl-C, SIGTERM, e-stop, fault
+                ours = earlier is not None or _modified(path) not in (None, before)
+                typer.echo(f"dataset: {saved_so_far(path, len(plan.samples))}; continue it "
+                           f"with: {_resume_hint(plan, path)}" if ours else
+                           f"dataset: {path} was not written (no sample was taken)", err=True)
+                raise
+
+
+def _modified(path: Path) -> int | None:
+    return path.stat().st_mtime_ns if path.exists() else None
 
 
 def _recorded_span(cli: CliState, plan: CollectionPlan, path: Path,
@@ -226,6 +244,7 @@ def _resumed(kind: str, make_plan: Callable[[CollectionOptions], CollectionPlan]
 
     try:
         earlier = read_dataset(path, digest)
+        refuse_unwritable(path, "a pose dataset (a .parquet file)")
         options = resumed_options(kind, given, earlier, path)
         plan = make_plan(options)
         check_plan(plan, earlier, path)
@@ -248,11 +267,12 @@ def _new_dataset_path(cli: CliState, kind: str, out: Path | None, force: bool) -
 
     path = out or new_run_path("random" if kind == "random" else "scan",
                                cli.runs_dir).with_suffix(".parquet")
-    if not force:
-        try:
+    try:
+        if not force:
             refuse_existing(path)
-        except ConfigError as exc:
-            raise typer.BadParameter(str(exc), param_hint="--out") from None
+        refuse_unwritable(path, "a pose dataset (a .parquet file)")  # before anything moves
+    except ConfigError as exc:
+        raise typer.BadParameter(str(exc), param_hint="--out") from None
     return path
 
 

@@ -56,6 +56,7 @@ def train(
 ) -> None:
     """Train the learned IK (three 128-unit ReLU layers, pose as Euler angles to six joint
     angles) on pose datasets of the current calibration; saves a numpy-loadable model file."""
+    from stewart_cli.errors import ConfigError, refuse_unwritable
     from stewart_cli.kinematics.model_file import KINDS, MIN_TRAIN_SAMPLES, save_model
     from stewart_cli.kinematics.registry import model_path
     from stewart_cli.kinematics.train import TrainingOptions
@@ -67,8 +68,14 @@ def train(
     cli = state(ctx)
     config = cli.session.config
     calibration_dir = cli.options.calibration_dir
-    collection, digest = read_session_datasets(cli, datasets, MIN_TRAIN_SAMPLES)
     path = out or model_path(kind, calibration_dir)
+    try:  # before the training, which a bad path would otherwise throw away
+        refuse_unwritable(path, "a model file (.npz)")
+    except ConfigError as exc:
+        if out is None:
+            raise
+        raise typer.BadParameter(str(exc), param_hint="--out") from None
+    collection, digest = read_session_datasets(cli, datasets, MIN_TRAIN_SAMPLES)
     options = TrainingOptions(kind=kind, seed=seed, max_epochs=epochs)
     stages = {"ik": f"training the {kind} IK", "check": "training the forward check"}
     check_epochs = min(epochs, options.check_epochs)
@@ -176,9 +183,14 @@ def _model_under_test(cli: CliState, model: Path | None):  # noqa: ANN202
     the --ik model's file (learned_ik.npz for --ik rigid). It must belong to the current
     calibration and to this session's platform."""
     from stewart_cli.errors import ConfigError
-    from stewart_cli.identity import calibration_hash, platform_identity, rigid_hash
+    from stewart_cli.identity import (
+        PlatformIdentity,
+        calibration_hash,
+        platform_identity,
+        rigid_hash,
+    )
     from stewart_cli.kinematics.learned import LearnedKinematics, ResidualKinematics
-    from stewart_cli.kinematics.model_file import PlatformMeta, load_model
+    from stewart_cli.kinematics.model_file import load_model
     from stewart_cli.kinematics.registry import model_path
 
     session = cli.session
@@ -189,11 +201,10 @@ def _model_under_test(cli: CliState, model: Path | None):  # noqa: ANN202
     loaded = load_model(path, None if model else kind, calibration_hash(folder, config),
                         rigid_hash(config))
     identity = platform_identity(session.backend_name, folder, session.options.seed)
-    here = PlatformMeta(backend=identity.backend, seed=identity.seed,
-                        twin_hash=identity.twin_hash)
-    if loaded.meta.platform != here:
-        raise ConfigError(f"{path}: trained on {loaded.meta.platform.model_dump()}, but this "
-                          f"session drives {identity.describe()}; evaluate a model on the "
-                          "platform it was trained on")
+    theirs = PlatformIdentity(**loaded.meta.platform.model_dump())
+    if theirs != identity:
+        raise ConfigError(f"{path}: trained on {theirs.describe()}, but this session drives "
+                          f"{identity.describe()}; evaluate a model on the platform it was "
+                          f"trained on{theirs.seed_hint(identity)}")
     model_type = ResidualKinematics if loaded.meta.kind == "residual" else LearnedKinematics
     return model_type(loaded, config), path

@@ -14,6 +14,7 @@ calibration's hash, too few samples are each one-line :class:`ConfigError` namin
 
 from __future__ import annotations
 
+import contextlib
 import datetime as dt
 import math
 from collections.abc import Sequence
@@ -25,7 +26,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict
 
 from stewart_cli.config import validate_json_meta
-from stewart_cli.errors import ConfigError, refuse_directory
+from stewart_cli.errors import ConfigError, refuse_directory, write_failed
 from stewart_cli.geometry import POSE_FIELDS_MM_DEG
 from stewart_cli.identity import PlatformIdentity, calibration_change, file_hash
 
@@ -106,7 +107,8 @@ def now_iso() -> str:
 # ---------------------------------------------------------------------------- writing
 def write_dataset(path: Path, dataset: PoseDataset) -> None:
     """Write the dataset as Parquet; atomically (a temporary sibling, then a rename), so an
-    interrupted write never leaves a half-written file under the final name."""
+    interrupted write never leaves a half-written file under the final name. Every page
+    carries its CRC, so reading catches flipped bytes instead of returning altered values."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
@@ -127,10 +129,15 @@ def write_dataset(path: Path, dataset: PoseDataset) -> None:
         [dataset.meta.calibration_hash] * len(dataset), pa.string()).dictionary_encode()
     table = pa.table(columns)
     table = table.replace_schema_metadata({METADATA_KEY: dataset.meta.model_dump_json()})
-    path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
-    pq.write_table(table, tmp)
-    tmp.replace(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        pq.write_table(table, tmp, write_page_checksum=True)
+        tmp.replace(path)
+    except OSError as exc:
+        with contextlib.suppress(OSError):
+            tmp.unlink(missing_ok=True)
+        raise write_failed(path, "the pose dataset", exc) from None
 
 
 def _block(names: Sequence[str], values: np.ndarray) -> dict[str, Any]:
@@ -149,7 +156,8 @@ def read_dataset(path: Path, calibration_hash: str | None = None) -> PoseDataset
     if not path.is_file():
         raise ConfigError(f"{path}: dataset not found")
     try:
-        table = pq.read_table(path)
+        # a page without a CRC (a file written before they were) is read unchecked
+        table = pq.read_table(path, page_checksum_verification=True)
     except (pa.ArrowException, OSError, ValueError) as exc:
         reason = " ".join(str(exc).split())
         raise ConfigError(f"{path}: not a readable Parquet dataset (corrupt or truncated: "
@@ -256,24 +264,45 @@ class DatasetCollection:
 
 def read_datasets(paths: Sequence[Path], calibration_hash: str, min_samples: int = 1
                   ) -> DatasetCollection:
-    """Read datasets for a fit: one calibration, one platform, at least ``min_samples`` samples
-    with a measured pose between them (samples the camera missed are dropped)."""
+    """Read datasets for a fit: one calibration, one platform, each file once (a file given
+    twice, or a copy of one, would count its samples twice and leak them into the validation
+    split), at least ``min_samples`` samples with a measured pose between them (samples the
+    camera missed are dropped)."""
     if not paths:
         raise ConfigError("no dataset given (pass one or more .parquet files)")
     parts, files = [], []
     first: tuple[Path, PlatformIdentity] | None = None
+    by_hash: dict[str, Path] = {}
     for path in paths:
         dataset = read_dataset(path, calibration_hash)
+        digest = file_hash(path)
+        if digest in by_hash:
+            same = ("given twice" if path.resolve() == by_hash[digest].resolve()
+                    else f"the same file as {by_hash[digest]}")
+            raise ConfigError(f"{path}: {same} (SHA-256 {digest}): its samples would count "
+                              "twice; pass each dataset once")
+        by_hash[digest] = path
         platform = dataset.meta.platform
         if first is None:
             first = (path, platform)
+            conditions = _conditions(dataset)
         elif platform != first[1]:
             raise ConfigError(
                 f"{path}: from {platform.describe()}, but {first[0]} is from "
                 f"{first[1].describe()}: one model, one platform; pass datasets of one platform")
+        else:
+            differ = [(name, value, conditions[name])
+                      for name, value in _conditions(dataset).items() if value != conditions[name]]
+            if differ:
+                mine = ", ".join(f"{name} {_values(value)}" for name, value, _ in differ)
+                theirs = ", ".join(f"{name} {_values(value)}" for name, _, value in differ)
+                raise ConfigError(
+                    f"{path}: collected with {mine}, but {first[0]} with {theirs}: their poses "
+                    "mean different states of the platform (a model has no input for the hold, "
+                    "payload or wear); pass datasets collected alike")
         seen = dataset.select(dataset.seen)
         parts.append(seen)
-        files.append(DatasetFile(path.name, file_hash(path), len(seen)))
+        files.append(DatasetFile(path.name, digest, len(seen)))
     total = sum(len(p) for p in parts)
     if total < min_samples:
         names = ", ".join(str(p) for p in paths)
@@ -281,3 +310,14 @@ def read_datasets(paths: Sequence[Path], calibration_hash: str, min_samples: int
                           f"{min_samples} are needed (collect more: stewart collect --random N)")
     merged = PoseDataset.concatenate(parts, parts[0].meta)
     return DatasetCollection(merged, tuple(files))
+
+
+def _conditions(dataset: PoseDataset) -> dict[str, tuple[float | None, ...]]:
+    """What a sample's pose depends on besides its joints: the hold, the payload, the wear."""
+    return {"hold_s": (dataset.meta.hold_s,),
+            "payload_kg": tuple(float(v) for v in np.unique(dataset.payload_kg)),
+            "wear_hours": tuple(float(v) for v in np.unique(dataset.wear_hours))}
+
+
+def _values(values: tuple[float | None, ...]) -> str:
+    return ", ".join("unknown" if v is None else f"{v:g}" for v in values) or "none"
