@@ -38,7 +38,7 @@ def trained(tmp_path_factory, dataset_path):
     folder = tmp_path_factory.mktemp("cal") / "calibration"
     shutil.copytree(CALIBRATION, folder)
     results = {kind: stewart(["--calibration", str(folder), "ik", "train", str(dataset_path),
-                              "--kind", kind, "--epochs", EPOCHS, "--json"])
+                              "--kind", kind, "--epochs", EPOCHS, "--yes", "--json"])
                for kind in ("learned", "residual")}
     return folder, results
 
@@ -128,6 +128,41 @@ def test_an_out_that_cannot_be_written_is_refused_before_training(tmp_path, monk
         assert result.code == 2, result.stderr
         assert "Invalid value for --out" in result.stderr and phrase in result.stderr
         assert one_json(result)["status"] == "error"
+
+
+def test_replacing_the_calibrations_model_asks_first(tmp_path, calibration_copy, monkeypatch):
+    """`ik train` replaced the calibration folder's model, the one every --ik run loads,
+    without a word, where the other calibration writes ask."""
+    from types import SimpleNamespace
+
+    import typer
+
+    from stewart_cli.cli import confirm
+    from stewart_cli.kinematics import train as training
+
+    model = calibration_copy / "learned_ik.npz"
+    shipped = model.read_bytes()
+    enough = write(tmp_path / "enough.parquet", static_samples(300, 14))
+    args = ["--calibration", str(calibration_copy), "ik", "train", str(enough), "--epochs", "3"]
+    real_training = training.train
+
+    def no_training(*args, **kwargs):  # noqa: ANN002, ANN003, ANN202
+        raise AssertionError("trained before asking")
+
+    monkeypatch.setattr(training, "train", no_training)
+    refused = stewart([*args, "--json"])  # no terminal, no --yes: refused before training
+    assert refused.code == 2 and f"--yes needed: this rewrites {model}" in refused.stderr
+    assert one_json(refused)["status"] == "error" and model.read_bytes() == shipped
+    monkeypatch.setattr(training, "train", real_training)
+    terminal = SimpleNamespace(stdin=SimpleNamespace(isatty=lambda: True))
+    monkeypatch.setattr(confirm, "sys", terminal)  # an operator at a terminal...
+    questions = []
+    monkeypatch.setattr(typer, "confirm", lambda text, **kw: questions.append(text) or False)
+    declined = stewart(args)  # ...who says no
+    assert declined.code == 0 and questions == [f"write these values to {model}?"]
+    shown = "".join(declined.stdout.split())  # rich wraps long paths
+    assert f"replacing{model}" in shown and "│new│" in shown
+    assert "nothingwritten" in shown and model.read_bytes() == shipped
 
 
 def test_a_model_that_cannot_be_written_is_one_line_naming_it(tmp_path, trained):

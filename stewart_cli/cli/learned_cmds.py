@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING, Annotated, Any, Optional
 import typer
 
 from stewart_cli.cli.closed_loop_options import ITERATIONS, TOLERANCE_DEG, TOLERANCE_MM
+from stewart_cli.cli.confirm import DECLINED, YesFlag, confirm_write, require_confirmable
 from stewart_cli.cli.context import JsonFlag, UnitsCommand, emit, state, table
 from stewart_cli.cli.dataset_args import DATASETS, read_session_datasets
 from stewart_cli.cli.motion_cmds import recorder_for
@@ -16,6 +17,7 @@ from stewart_cli.cli.units import SEED_MAX, number_option
 
 if TYPE_CHECKING:
     from stewart_cli.cli.context import CliState
+    from stewart_cli.kinematics.model_file import LearnedModel, ModelMeta
 
 KIND = Annotated[str, typer.Option(
     "--kind", metavar="learned|residual",
@@ -51,11 +53,15 @@ def train(
         "improving).")] = 300,
     out: Annotated[Optional[Path], typer.Option(  # noqa: UP045 - typer needs Optional on 3.11
         metavar="NPZ", help="Model file. Default: the calibration folder's learned_ik.npz or "
-        "residual_ik.npz (what --ik learned / residual loads).")] = None,
+        "residual_ik.npz (what --ik learned / residual loads; replacing it asks first, as a "
+        "calibration write does).")] = None,
+    yes: YesFlag = False,
     json: JsonFlag = False,
 ) -> None:
     """Train the learned IK (three 128-unit ReLU layers, pose as Euler angles to six joint
-    angles) on pose datasets of the current calibration; saves a numpy-loadable model file."""
+    angles) on pose datasets of the current calibration; saves a numpy-loadable model file.
+    Replacing the calibration folder's model shows the old and new validation and asks first
+    (--yes: don't); an --out file is written as given."""
     from stewart_cli.errors import ConfigError, refuse_unwritable
     from stewart_cli.kinematics.model_file import KINDS, MIN_TRAIN_SAMPLES, save_model
     from stewart_cli.kinematics.registry import model_path
@@ -76,6 +82,9 @@ def train(
             raise
         raise typer.BadParameter(str(exc), param_hint="--out") from None
     collection, digest = read_session_datasets(cli, datasets, MIN_TRAIN_SAMPLES)
+    replacing = out is None and path.exists()  # the model every --ik run loads
+    if replacing:
+        require_confirmable(path, yes)  # before the training, not after it
     options = TrainingOptions(kind=kind, seed=seed, max_epochs=epochs)
     stages = {"ik": f"training the {kind} IK", "check": "training the forward check"}
     check_epochs = min(epochs, options.check_epochs)
@@ -85,9 +94,13 @@ def train(
             update(completed=done, description=stages[stage])
 
         result = train_model(collection, config, digest, options, progress)
-    save_model(path, result.model)
     meta = result.model.meta
     validation = meta.validation
+    if replacing and not _confirm_replace(path, result.model, yes, json):
+        emit(json, {"status": DECLINED, "model": str(path), "kind": kind, "saved": False},
+             lambda out: out.print(f"nothing written; {path} left as it was"))
+        return
+    save_model(path, result.model)
     data: dict[str, Any] = {
         "status": "ok", "model": str(path), "kind": kind, "train_s": round(result.train_s, 2),
         "val_mm": validation.pose_mm, "val_deg": validation.pose_deg,
@@ -108,6 +121,30 @@ def train(
                   f"({result.epochs_run} epochs, best {result.best_epoch}); wrote {path}")
 
     emit(json, data, render)
+
+
+def _confirm_replace(path: Path, model: LearnedModel, yes: bool, as_json: bool) -> bool:
+    """Show the model in ``path`` beside the new one, then ask (``--yes``: don't)."""
+    from stewart_cli.errors import ConfigError
+    from stewart_cli.kinematics.model_file import load_model
+
+    def summary(meta: ModelMeta) -> list[str]:
+        check = meta.validation
+        return [meta.created, f"{meta.samples['train']}", f"{check.pose_mm:.2f}",
+                f"{check.pose_deg:.2f}"]
+
+    try:
+        old = summary(load_model(path).meta)
+    except ConfigError as exc:
+        old = [f"unreadable: {exc}", "", "", ""]
+    if not as_json:
+        from stewart_cli.cli.context import console
+
+        console().print(table(f"replacing {path}",
+                              ["model", "created", "train samples", "val mean |error| (mm)",
+                               "val mean |error| (deg)"],
+                              [["now", *old], ["new", *summary(model.meta)]]))
+    return confirm_write(path, yes)
 
 
 def evaluate(
