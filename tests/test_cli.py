@@ -137,3 +137,16 @@ def test_a_reader_that_stops_reading_is_not_a_bug() -> None:
     process.stdout.close()
     err = process.stderr.read()
     assert process.wait(timeout=60) == 141 and err == b""
+
+
+def test_a_reader_that_stops_reading_a_table_is_not_a_bug() -> None:
+    """`stewart geometry | head -1`: rich, not typer, meets the closed pipe under a table; the
+    exit is still the shell's 141 with nothing on stderr, not rich's 1 (which says "a bug")."""
+    import subprocess
+    import sys
+
+    process = subprocess.Popen([sys.executable, "-m", "stewart_cli", "geometry"],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    process.stdout.close()
+    err = process.stderr.read()
+    assert process.wait(timeout=60) == 141 and err == b""

@@ -104,10 +104,28 @@ def given(ctx: typer.Context, name: str) -> bool:
     return ctx.get_parameter_source(name) not in (None, ParameterSource.DEFAULT)
 
 
+EXIT_PIPE = 141  # 128 + SIGPIPE: what a shell reports for a command whose reader went away
+
+
+class OutputClosed(SystemExit):
+    """Stdout's reader went away (`| head -1`) while a table or text was printed: the exit is
+    the shell's 141 with nothing more said, not rich's ``SystemExit(1)``, which reads as a bug."""
+
+    def __init__(self) -> None:
+        super().__init__(EXIT_PIPE)
+
+
 def console() -> Console:
     from rich.console import Console
 
-    return Console(highlight=False)
+    class _Console(Console):
+        def on_broken_pipe(self) -> None:
+            try:
+                super().on_broken_pipe()  # quiet from now on, stdout onto /dev/null
+            except SystemExit:
+                raise OutputClosed() from None
+
+    return _Console(highlight=False)
 
 
 # Set when the running command has printed its JSON object: an error raised after that (an

@@ -22,9 +22,11 @@ from typer._click.exceptions import ClickException, NoArgsIsHelpError, UsageErro
 
 from stewart_cli import interrupts
 from stewart_cli.cli.context import (
+    EXIT_PIPE,
     INVOCATION,
     CliState,
     Invocation,
+    OutputClosed,
     json_line,
     json_printed,
     one_line,
@@ -34,8 +36,6 @@ from stewart_cli.errors import StewartError
 EXIT_INTERNAL = 1
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
-# 128 + SIGPIPE: what a shell reports for a command whose reader went away (`| head`).
-EXIT_PIPE = 141
 INTERRUPTED = "interrupted; the platform was halted"
 INTERRUPTED_FINISHED = "interrupted after the run had ended; its result was kept"
 
@@ -71,10 +71,11 @@ def _run(args: list[str], cli: CliState | None) -> int:
         if code == EXIT_INTERRUPTED:  # typer turns KeyboardInterrupt into a silent Exit(130)
             return _fail(args, INTERRUPTED, EXIT_INTERRUPTED)
         return code if isinstance(code, int) else 0
-    except SystemExit:
+    except SystemExit as exc:
         from typer._click.utils import PacifyFlushWrapper
 
-        if isinstance(sys.stdout, PacifyFlushWrapper):  # typer's exit when stdout's pipe closed
+        # typer's exit when stdout's pipe closed under an echo, or rich's under a table
+        if isinstance(sys.stdout, PacifyFlushWrapper) or isinstance(exc, OutputClosed):
             return EXIT_PIPE  # the reader chose to stop reading: not a bug, nothing to say
         raise
     except NoArgsIsHelpError as exc:
