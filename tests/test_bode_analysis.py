@@ -159,6 +159,24 @@ def test_unwrap_starts_near_zero_and_follows_the_lag():
     np.testing.assert_allclose(unwrap_phase(wrapped), lag, atol=1e-12)
 
 
+def test_a_coarse_sweep_keeps_a_lag_of_more_than_half_a_turn_between_neighbours():
+    """6 frequencies to 20 Hz behind 60 ms: the lag grows 226 deg from 9.6 to 20 Hz, which the
+    nearest branch turned into a 134 deg lead (a phase of +/-0 at 20 Hz, no -180 crossing)."""
+    coarse = np.geomspace(0.5, 20.0, 6)
+    result = bode(sample_sweep("plant", delay(0.06), coarse, Sampling(), seed=0), "fit",
+                  LATENCY)
+    np.testing.assert_allclose(result.phase_deg, -360.0 * coarse * 0.06, atol=1.0)
+    assert result.phase180_hz is not None and 4.6 < result.phase180_hz < 9.6
+    (note,) = result.notes
+    assert "from 9.56 to 20 Hz, more than half a turn" in note and "taken as lag" in note
+
+
+def test_unwrap_gives_back_at_most_a_quarter_turn_between_neighbours():
+    steps = np.radians([0.0, -200.0, 80.0, 100.0, -260.0])
+    np.testing.assert_allclose(np.degrees(unwrap_phase(np.cumsum(steps))),
+                               np.cumsum([0.0, -200.0, 80.0, -260.0, -260.0]), atol=1e-9)
+
+
 def test_csv_round_trip_sorts_blocks_and_ignores_extra_columns(tmp_path):
     sweep = sample_sweep("roll", second_order(12.0, 0.4), np.array([0.5, 2.0, 8.0]), Sampling())
     path = tmp_path / "roll.csv"

@@ -21,6 +21,7 @@ from stewart_cli.analysis.crossings import (
     bandwidth,
     below_throughout,
     phase_crossing,
+    steep_lag_steps,
     unwrap_phase,
 )
 from stewart_cli.analysis.peaks import resonant_peaks
@@ -63,13 +64,18 @@ class BodeResult:
     @property
     def notes(self) -> tuple[str, ...]:
         """What the curve's numbers alone do not say: a null bandwidth because the response is
-        under -3 dB everywhere, not because it holds up past the sweep."""
-        if not below_throughout(self.magnitude_db):
-            return ()
-        return (f"below -3 dB from the lowest frequency ({self.freq_hz[0]:.3g} Hz: "
-                f"{self.magnitude_db[0]:.1f} dB): no -3 dB crossing, so no bandwidth is given; "
-                "the gain is low from the start, not above -3 dB past the sweep",)
-
+        under -3 dB everywhere, not because it holds up past the sweep; a phase step so large
+        that the sweep cannot tell its lag from a lead (taken as lag)."""
+        notes = [f"the phase falls {-step:.0f} deg from {low:.3g} to {high:.3g} Hz, more than "
+                 "half a turn: taken as lag (a lead of the rest of the turn fits the samples "
+                 "too); sweep more frequencies between them to be sure"
+                 for low, high, step in steep_lag_steps(self.freq_hz, self.phase_deg)]
+        if below_throughout(self.magnitude_db):
+            notes.append(f"below -3 dB from the lowest frequency ({self.freq_hz[0]:.3g} Hz: "
+                         f"{self.magnitude_db[0]:.1f} dB): no -3 dB crossing, so no bandwidth "
+                         "is given; the gain is low from the start, not above -3 dB past the "
+                         "sweep")
+        return tuple(notes)
 
 def summarise(sweep: Sweep, result: BodeResult) -> dict[str, Any]:
     """The JSON summary of one analysed sweep: the curve and crossings, and every note (the

@@ -6,6 +6,7 @@ log frequency, the axis it is plotted and read on.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -14,15 +15,37 @@ BANDWIDTH_DB = -3.0
 PHASE_CROSSING_DEG = -180.0
 
 
+LAG_STEP_MAX_DEG = 270.0  # the most the phase is taken to fall between neighbouring frequencies
+LEAD_STEP_MAX_DEG = 90.0  # ... and to rise: LAG + LEAD is one turn, so the choice is unique
+
+
 def unwrap_phase(phase: np.ndarray) -> np.ndarray:
     """Phase (rad) continuous across increasing frequencies, the lowest one in [-pi, pi).
 
     A sweep starts well below the platform's dynamics, where the phase is near 0; from there the
-    unwrapping follows the lag as it grows. It assumes the phase moves less than half a turn
-    between neighbouring frequencies (a delay under about 90 ms at the paper's 30-point sweep).
+    unwrapping follows the lag as it grows. Between neighbouring frequencies the phase is taken
+    to fall by less than three quarters of a turn or to rise by less than a quarter: the
+    platform is a low-pass structure behind delays, whose lag grows with frequency, and only an
+    antiresonance between two modes gives some of it back. So a coarse sweep whose lag grows by
+    more than half a turn between two frequencies (a 6-point sweep to 20 Hz: ~230 deg) keeps
+    its lag rather than turning into a lead (:func:`steep_lag_steps` names such steps).
     """
-    wrapped = (np.asarray(phase) + np.pi) % (2.0 * np.pi) - np.pi
-    return np.unwrap(wrapped)
+    wrapped = (np.asarray(phase, dtype=float) + np.pi) % (2.0 * np.pi) - np.pi
+    if wrapped.size < 2:
+        return wrapped
+    lead = math.radians(LEAD_STEP_MAX_DEG)
+    steps = (np.diff(wrapped) + (2.0 * np.pi - lead)) % (2.0 * np.pi) - (2.0 * np.pi - lead)
+    return np.concatenate([wrapped[:1], wrapped[0] + np.cumsum(steps)])
+
+
+def steep_lag_steps(frequency: np.ndarray, phase_deg: np.ndarray
+                    ) -> list[tuple[float, float, float]]:
+    """``(from Hz, to Hz, step deg)`` of every step of the unwrapped phase that falls by more
+    than half a turn: there the sweep is too coarse to tell the lag from a lead of the rest of
+    the turn, and :func:`unwrap_phase` took the lag."""
+    steps = np.diff(np.asarray(phase_deg, dtype=float))
+    return [(float(frequency[i]), float(frequency[i + 1]), float(steps[i]))
+            for i in np.flatnonzero(steps < -180.0)]
 
 
 def bandwidth(frequency: np.ndarray, magnitude_db: np.ndarray) -> float | None:
