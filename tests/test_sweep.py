@@ -171,6 +171,17 @@ def test_a_sweep_not_recorded_still_prints_its_bode(quick_sweep):
     assert "figure: none (--no-record" in out
 
 
+def test_a_sweep_without_a_gap_runs_every_block():
+    """--gap 0 (in the help's 0..60 s): the servos still trail the ramp to the centre when the
+    next block begins; that is no stalled servo (it was exit 5 after the first block)."""
+    argv = ["--no-record", "sweep", "roll", "--freqs", "1:10:3", "--seconds", "2", "--gap", "0",
+            "--json"]
+    result = stewart(argv)
+    data = assert_contract(result, argv)
+    assert result.code == 0, result.stderr
+    assert data["completed"] == data["total"] == 3
+
+
 def test_a_sweep_from_above_the_modes_does_not_blame_its_gain_on_the_ik(tmp_path):
     """The lowest block's gain is the IK's static error only where the plate is quasi-static;
     at 20 Hz it is the resonance's, and the note says only what the bandwidth is against."""

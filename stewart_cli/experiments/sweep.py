@@ -27,7 +27,7 @@ import numpy as np
 from stewart_cli.control.runner import DEFAULT_RATE_HZ, Command, Controller, Tick, run
 from stewart_cli.control.sequence import Sequence
 from stewart_cli.errors import UnreachablePoseError
-from stewart_cli.experiments.move import Move, MoveResult, reachable_joints
+from stewart_cli.experiments.move import SETTLE_S, Move, MoveResult, reachable_joints
 from stewart_cli.geometry import Pose
 from stewart_cli.kinematics.base import Kinematics
 
@@ -318,10 +318,15 @@ class SweepController:
         home_joints = reachable_joints(kinematics, home)
         parts: list[Controller] = []
         self._blocks: list[SineBlock] = []
+        # A gap shorter than a move's settle leaves the servos still catching up with the ramp
+        # when the block begins: that is the gap asked for, not a stalled servo, so those moves
+        # do not judge the goals (the move home, with its settle, does).
+        judge = plan.gap_s >= SETTLE_S
         for index in range(len(plan.frequencies_hz)):
             block = SineBlock(plan, index, kinematics)
             self._blocks.append(block)
-            parts += [Move(check.centre_joints, plan.centre, settle_s=plan.gap_s), block]
+            parts += [Move(check.centre_joints, plan.centre, settle_s=plan.gap_s,
+                           fail_on_miss=judge), block]
         parts.append(Move(home_joints, home))
         self._sequence = Sequence(parts)
         self._progress = progress
