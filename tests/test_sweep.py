@@ -443,3 +443,40 @@ def test_an_interrupted_sweep_leaves_a_recording_bode_reads_with_notes(tmp_path,
     assert list(sweep.frequencies) == [1.0, 1.5]
     assert any("interrupted" in note for note in sweep.notes)
     assert any("2 Hz block is incomplete" in note for note in sweep.notes)
+
+
+@pytest.mark.parametrize("as_json", [True, False])
+def test_an_interrupted_sweep_command_shows_its_blocks_so_far_and_its_recording(
+        tmp_path, monkeypatch, as_json):
+    """Ctrl-C in the third block of `stewart sweep`: exit 130, and before the error line the
+    Bode of the two finished blocks and where the (closed) recording is, which it used to
+    leave unsaid ("interrupted; the platform was halted" alone; no path in the JSON)."""
+    import contextlib
+
+    from stewart_cli.cli import sweep_cmd
+
+    @contextlib.contextmanager
+    def interrupting_bar(label: str, total: float, as_json: bool):
+        def update(completed: float, description: str) -> None:
+            if "(3/3)" in description and "Hz" in description:
+                raise KeyboardInterrupt
+        yield update
+
+    monkeypatch.setattr(sweep_cmd, "progress_bar", interrupting_bar)
+    argv = ["--runs", str(tmp_path), "sweep", "roll", "--freqs", "1:2:3", "--seconds", "2",
+            "--gap", "0.5", *(["--json"] if as_json else [])]
+    result = stewart(argv)
+    assert result.code == 130
+    assert result.stderr == "error: interrupted; the platform was halted\n"
+    (recording,) = tmp_path.glob("*_sweep.rrd")
+    assert read_recording(recording).result["stopped_by"] == "interrupted"
+    if as_json:
+        (line,) = result.stdout.splitlines()
+        data = json.loads(line)
+        assert data["status"] == "interrupted" and data["completed"] == 2
+        assert data["recording"] == str(recording)
+        assert data["bode"]["freq_hz"] == pytest.approx([1.0, 1.414], abs=1e-3)
+    else:
+        text = " ".join(result.stdout.split())
+        assert "roll sweep (interrupted): 2 of 3 frequencies" in text
+        assert "recording: " in text and "again: stewart bode" in text and "1.414" in text

@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
-from stewart_cli.cli.context import JsonFlag, UnitsCommand, emit, state
+from stewart_cli.cli.context import JsonFlag, UnitsCommand, emit, one_line, state
 from stewart_cli.cli.motion_cmds import recorder_for
 from stewart_cli.cli.progress import progress_bar
 from stewart_cli.cli.units import number_option
@@ -24,6 +24,7 @@ if TYPE_CHECKING:
     from pathlib import Path
 
     from stewart_cli.experiments.sweep import SweepPlan, SweepResult
+    from stewart_cli.recording.writer import Recorder
 
 AXES = ("roll", "pitch", "yaw")  # experiments.sweep.AXES, without importing numpy for --help
 MIN_HZ, MAX_HZ = 0.01, 40.0  # 40 Hz: 2.5 ticks a period at the loop's 100 Hz
@@ -105,20 +106,46 @@ def sweep(
     plan = plan_sweep(axis, session.kinematics.home, log_frequencies(lo, hi, n), amplitude_pct,
                       z_offset_pct, seconds, gap)
     check = check_sweep(plan, session.kinematics, session.config.max_speed)  # nothing opened yet
+    from stewart_cli.errors import StewartError
     from stewart_cli.experiments.sweep import RECORDING_KIND, run_sweep
 
     started = time.perf_counter()
-    with recorder_for(cli, RECORDING_KIND, sweep=plan.summary()) as recorder, \
-            progress_bar(f"{axis} sweep", plan.duration_s, json) as update:
-        result = run_sweep(session.platform, session.kinematics, plan, check, recorder,
-                           lambda elapsed, label: update(completed=min(elapsed, plan.duration_s),
-                                                         description=label))
-    wall_s = time.perf_counter() - started
-    bode, figure = _analyse(result, recorder.path if recorder is not None else None)
-    data = {"status": "ok", **result.summary(), "wall_s": wall_s,
-            "recording": str(recorder.path) if recorder else None,
-            "figure": str(figure) if figure else None, "bode": bode}
-    emit(json, data, lambda out: _render(out, plan, data))
+    partial: list[SweepResult] = []
+    recorder = None
+    try:
+        with recorder_for(cli, RECORDING_KIND, sweep=plan.summary()) as recorder, \
+                progress_bar(f"{axis} sweep", plan.duration_s, json) as update:
+            result = run_sweep(session.platform, session.kinematics, plan, check, recorder,
+                               lambda elapsed, label: update(
+                                   completed=min(elapsed, plan.duration_s), description=label),
+                               partial)
+    except (KeyboardInterrupt, StewartError) as exc:  # the recording is closed and says why
+        began = recorder is not None and recorder.began  # a run refused at once has no file
+        if partial and (partial[0].blocks or began):  # what it measured, where it is recorded
+            stopped = ({"status": "interrupted"} if isinstance(exc, KeyboardInterrupt) else
+                       {"status": "error", "error": one_line(str(exc))})
+            _show(partial[0], recorder, time.perf_counter() - started, plan, json, stopped)
+        raise
+    _show(result, recorder, time.perf_counter() - started, plan, json, {"status": "ok"})
+
+
+def _show(result: SweepResult, recorder: Recorder | None, wall_s: float, plan: SweepPlan,
+          as_json: bool, stopped: dict[str, str]) -> None:
+    """The sweep's result, whole or up to where it stopped (``stopped``: its JSON status, and
+    the error that stopped it): the Bode of its complete blocks, when there are two or more."""
+    from stewart_cli.analysis.sweep import UnanalysableSweep
+
+    recording = recorder.path if recorder is not None else None
+    try:
+        bode, figure = _analyse(result, recording)
+    except UnanalysableSweep as exc:
+        if stopped["status"] == "ok":
+            raise
+        bode, figure = {"error": one_line(str(exc))}, None
+    data = {**result.summary(), "wall_s": wall_s,
+            "recording": str(recording) if recording else None,
+            "figure": str(figure) if figure else None, "bode": bode, **stopped}
+    emit(as_json, data, lambda out: _render(out, plan, data))
 
 
 def _analyse(result: SweepResult, recording: Path | None) -> tuple[dict[str, Any], Path | None]:
@@ -148,7 +175,9 @@ def _analyse(result: SweepResult, recording: Path | None) -> tuple[dict[str, Any
 def _render(out: Any, plan: SweepPlan, data: dict[str, Any]) -> None:
     from stewart_cli.cli.analysis_cmds import render_bode
 
-    out.print(f"{plan.axis} sweep: {data['completed']} of {data['total']} frequencies, "
+    status = data["status"]
+    stopped = {"ok": "", "interrupted": " (interrupted)"}.get(status, " (stopped early)")
+    out.print(f"{plan.axis} sweep{stopped}: {data['completed']} of {data['total']} frequencies, "
               f"{data['amplitude_deg']:.2f} deg about z {data['centre']['z_mm']:.1f} mm, "
               f"{plan.seconds:g} s each; {data['wall_s']:.1f} s of wall time")
     limited = data["speed_limited_from_hz"]
@@ -156,6 +185,11 @@ def _render(out: Any, plan: SweepPlan, data: dict[str, Any]) -> None:
         out.print(f"[yellow]from {limited:.3g} Hz the sine asks a joint for more than "
                   f"{data['max_joint_speed_deg_s']:.0f} deg/s (the calibrated speed): the "
                   "response there is the servos' speed limit[/]")
+    if "error" in data["bode"]:  # stopped before its second block: nothing to analyse
+        out.print(f"no Bode: {data['bode']['error']}")
+        if data["recording"]:
+            out.print(f"recording: {data['recording']}")
+        return
     render_bode(out, plan.axis, data["bode"])
     lowest_hz, static_db = data["bode"]["freq_hz"][0], data["bode"]["magnitude_db"][0]
     if abs(static_db) >= STATIC_GAIN_NOTE_DB:

@@ -365,13 +365,21 @@ class SweepController:
 
 def run_sweep(platform: Platform, kinematics: Kinematics, plan: SweepPlan,
               check: SweepCheck | None = None, recorder: Recorder | None = None,
-              progress: Progress | None = None) -> SweepResult:
+              progress: Progress | None = None,
+              partial: list[SweepResult] | None = None) -> SweepResult:
     """Check the whole sweep (UnreachablePoseError, nothing moved) unless ``check`` says it
     was, then run it. Without a ``recorder`` the result keeps the samples the analysis needs
-    (``samples``): a sweep not recorded still has its Bode."""
+    (``samples``): a sweep not recorded still has its Bode. Whatever stops the run (Ctrl-C,
+    SIGTERM, a fault, the e-stop), ``partial`` (if given) receives the result so far: the
+    blocks it completed, before the exception goes on up."""
     if check is None:
         check = check_sweep(plan, kinematics, platform.config.max_speed)
     controller = SweepController(plan, check, kinematics, progress,
                                  keep_samples=recorder is None)
-    run(platform, controller, rate_hz=plan.rate_hz, recorder=recorder)
+    try:
+        run(platform, controller, rate_hz=plan.rate_hz, recorder=recorder)
+    except BaseException:
+        if partial is not None:
+            partial.append(controller.result)
+        raise
     return controller.result
