@@ -391,3 +391,30 @@ def test_the_speed_test_quotes_the_papers_speeds_not_its_load_capacity():
     text = out.export_text()
     assert "paper: 0.1 m/s unloaded, 0.09 m/s with 2 kg" in text
     assert "control space" not in text  # the load test's figure, not this test's
+
+
+def test_an_interrupted_load_test_shows_the_trials_so_far_and_every_recording(tmp_path,
+                                                                               monkeypatch):
+    """Ctrl-C in the 2 kg trial: exit 130, and before the error line the unloaded trial's
+    figures and both recordings (closed), which it used to leave unsaid."""
+    from stewart_cli.cli import load_cmds
+
+    @contextlib.contextmanager
+    def interrupting_bar(label: str, total: float, as_json: bool):
+        def update(completed: float, description: str) -> None:
+            if description.startswith("2 kg"):
+                raise KeyboardInterrupt
+        yield update
+
+    monkeypatch.setattr(load_cmds, "progress_bar", interrupting_bar)
+    result = stewart(["--runs", str(tmp_path), "load-test", "--payloads", "2", *QUICK,
+                      "--json"])
+    assert result.code == 130
+    assert result.stderr == "error: interrupted; the platform was halted\n"
+    (line,) = result.stdout.splitlines()
+    data = json.loads(line)
+    assert data["status"] == "interrupted"
+    assert [t["payload_kg"] for t in data["payloads"]] == [0.0]
+    recordings = sorted(tmp_path.glob("*_load_test*.rrd"))
+    assert sorted(data["recordings"]) == [str(p) for p in recordings] and len(recordings) == 2
+    assert read_recording(data["recordings"][-1]).result["stopped_by"] == "interrupted"

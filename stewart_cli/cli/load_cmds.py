@@ -9,13 +9,14 @@ backend opens; on the twin, every payload is tried at rest before anything is co
 
 from __future__ import annotations
 
+import contextlib
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
-from stewart_cli.cli.context import CliState, JsonFlag, emit, state, table
+from stewart_cli.cli.context import CliState, JsonFlag, emit, one_line, state, table
 from stewart_cli.cli.motion_cmds import recorder_for
 from stewart_cli.cli.progress import progress_bar
 from stewart_cli.cli.units import number_list, number_option
@@ -23,6 +24,7 @@ from stewart_cli.interrupts import operator_prompt
 
 if TYPE_CHECKING:
     from stewart_cli.experiments.load import LoadTestResult, TwinPayload
+    from stewart_cli.recording.writer import Recorder
 
 MAX_PAYLOAD_KG = 10.0  # far past the paper's 3.5 kg maximum load; beyond it is a typo
 RASTER_SIZE = 4096  # experiments.raster.RASTER_SIZE, without importing numpy for --help
@@ -78,9 +80,13 @@ def load_test(
     cli = state(ctx)
     order = _order(_payloads(payloads))
     raster = raster_joints(cli.session.config, cli.options.seed)[:poses]
-    result = _run(cli, order, raster, hold, yes, json, "load test")
+    def show(out: Any, result: LoadTestResult) -> None:
+        _render_load(out, result, poses)
+
+    result = _run(cli, order, raster, hold, yes, json, "load test",
+                  lambda done: {**done.summary(), "raster_poses": poses, "hold_s": hold}, show)
     emit(json, {"status": "ok", **result.summary(), "raster_poses": poses, "hold_s": hold},
-         lambda out: _render_load(out, result, poses))
+         lambda out: show(out, result))
 
 
 def speed_test(
@@ -97,12 +103,17 @@ def speed_test(
     On hardware the operator puts the payload on when asked."""
     cli = state(ctx)
     order = _order([payload])
-    result = _run(cli, order, None, 0.0, yes, json, "speed test")
+    result = _run(cli, order, None, 0.0, yes, json, "speed test", _speed_data,
+                  lambda out, done: _render_speed(out, _speed_data(done)))
+    data = {"status": "ok", **_speed_data(result)}
+    emit(json, data, lambda out: _render_speed(out, data))
+
+
+def _speed_data(result: LoadTestResult) -> dict[str, Any]:
     speeds = [t.speed.top_speed_m_s for t in result.trials if t.speed is not None]
     loss = 100.0 * (1.0 - speeds[-1] / speeds[0]) if len(speeds) == 2 and speeds[0] else None
-    data = {"status": "ok", "trials": [_speed_summary(t.summary()) for t in result.trials],
+    return {"trials": [_speed_summary(t.summary()) for t in result.trials],
             "speed_loss_pct": loss}
-    emit(json, data, lambda out: _render_speed(out, data))
 
 
 def _order(payloads: list[float]) -> list[float]:
@@ -112,7 +123,40 @@ def _order(payloads: list[float]) -> list[float]:
 
 
 def _run(cli: CliState, order: list[float], raster: Any, hold_s: float, yes: bool,
-         as_json: bool, what: str) -> LoadTestResult:
+         as_json: bool, what: str, fields: Callable[[LoadTestResult], dict[str, Any]],
+         show: Callable[[Any, LoadTestResult], None]) -> LoadTestResult:
+    """The trials; stopped early (Ctrl-C, SIGTERM, a fault, the e-stop) once a recording
+    began, the trials finished so far (``fields`` for the JSON, ``show`` for the text) and
+    every recording made, each closed, before the error goes on up."""
+    from stewart_cli.errors import StewartError
+
+    partial: list[LoadTestResult] = []
+    made: list[Recorder] = []
+    try:
+        return _trials(cli, order, raster, hold_s, yes, as_json, what, partial, made)
+    except (KeyboardInterrupt, StewartError) as exc:
+        recordings = [str(r.path) for r in made if r.began]
+        if partial and (recordings or partial[0].trials):  # anything measured or recorded
+            stopped = ({"status": "interrupted"} if isinstance(exc, KeyboardInterrupt) else
+                       {"status": "error", "error": one_line(str(exc))})
+            done = partial[0]
+            data = {**fields(done), "recordings": recordings, **stopped}
+
+            def render(out: Any) -> None:
+                if done.trials:
+                    show(out, done)
+                how = "interrupted" if stopped["status"] == "interrupted" else "stopped early"
+                where = f"; recordings (closed): {', '.join(recordings)}" if recordings else ""
+                out.print(f"{what} {how} after {len(done.trials)} of {len(order)} "
+                          f"payloads{where}")
+
+            emit(as_json, data, render)
+        raise
+
+
+def _trials(cli: CliState, order: list[float], raster: Any, hold_s: float, yes: bool,
+            as_json: bool, what: str, partial: list[LoadTestResult],
+            made: list[Recorder]) -> LoadTestResult:
     from stewart_cli.experiments.load import run_load_test, trial_units
     from stewart_cli.experiments.speed import SpeedParts
 
@@ -127,13 +171,21 @@ def _run(cli: CliState, order: list[float], raster: Any, hold_s: float, yes: boo
     else:
         change = _operator(yes)
     total = len(order) * trial_units(raster)
+
+    @contextlib.contextmanager
+    def recorded(kg: float) -> Iterator[Recorder | None]:
+        with recorder_for(cli, what.replace(" ", "_"), payload_kg=kg, trial=order.index(kg),
+                          trials=len(order)) as recorder:
+            if recorder is not None:
+                made.append(recorder)
+            yield recorder
+
     try:
         with progress_bar(what, total, as_json) as update:
             return run_load_test(
-                session.platform, session.kinematics, order, change,
-                lambda kg: recorder_for(cli, what.replace(" ", "_"), payload_kg=kg,
-                                        trial=order.index(kg), trials=len(order)), raster,
-                hold_s, lambda done, _, label: update(completed=done, description=label))
+                session.platform, session.kinematics, order, change, recorded, raster,
+                hold_s, lambda done, _, label: update(completed=done, description=label),
+                partial)
     finally:
         if twin is not None:
             twin.restore()

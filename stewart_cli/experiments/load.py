@@ -200,9 +200,12 @@ class LoadTestResult:
 def run_load_test(platform: Platform, kinematics: Kinematics, payloads: list[float],
                   change_payload: ChangePayload, recorders: Recorders,
                   raster: np.ndarray | None = None, hold_s: float = HOLD_S,
-                  progress: Callable[[int, int, str], None] | None = None) -> LoadTestResult:
+                  progress: Callable[[int, int, str], None] | None = None,
+                  partial: list[LoadTestResult] | None = None) -> LoadTestResult:
     """Every payload's trial (the unloaded one first), each its own run and recording;
-    ``progress(done, total, label)`` in units of moves and raster visits."""
+    ``progress(done, total, label)`` in units of moves and raster visits. Whatever stops it
+    (Ctrl-C, SIGTERM, a fault, the e-stop), ``partial`` (if given) receives the trials
+    finished before, and the exception goes on up."""
     order = with_unloaded_first(payloads)
     trials: list[PayloadTrial] = []
     for payload in order:  # every pose checked before the first payload is put on
@@ -212,14 +215,19 @@ def run_load_test(platform: Platform, kinematics: Kinematics, payloads: list[flo
         trials.append(PayloadTrial(payload, kinematics, raster, hold_s, report))
     total = sum(t.units for t in trials)
     results: list[PayloadResult] = []
-    for trial in trials:
-        if results:  # the unloaded trial ran first: the sag's reference
-            trial.unloaded_home = results[0].home
-        change_payload(trial.payload_kg)
-        with recorders(trial.payload_kg) as recorder:
-            try:
-                results.append(run_trial(platform, trial, recorder))
-            except PlatformFault as fault:  # outside the raster: the test cannot go on
-                raise PlatformFault(f"with {trial.payload_kg:g} kg: {fault}", fault.servo_id,
-                                    fault.fault) from None
+    try:
+        for trial in trials:
+            if results:  # the unloaded trial ran first: the sag's reference
+                trial.unloaded_home = results[0].home
+            change_payload(trial.payload_kg)
+            with recorders(trial.payload_kg) as recorder:
+                try:
+                    results.append(run_trial(platform, trial, recorder))
+                except PlatformFault as fault:  # outside the raster: the test cannot go on
+                    raise PlatformFault(f"with {trial.payload_kg:g} kg: {fault}",
+                                        fault.servo_id, fault.fault) from None
+    except BaseException:
+        if partial is not None:
+            partial.append(LoadTestResult(tuple(results)))
+        raise
     return LoadTestResult(tuple(results))
