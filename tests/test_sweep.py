@@ -356,6 +356,22 @@ def test_bode_of_a_runs_folder_compares_one_axis_twice_and_skips_an_interrupted_
     assert text.code == 0 and "roll (20261226T101010): bandwidth (-3 dB)" in text.stdout
 
 
+def test_a_report_names_one_axis_swept_twice_by_run_as_bode_does(tmp_path):
+    """`stewart report` of two roll sweeps: both rows and curves named by their run, as
+    `stewart bode` names them (it named the first "roll" and the second by its file stem)."""
+    runs = tmp_path / "runs"
+    runs.mkdir()
+    for name, gain in (("20261225T055454_sweep.rrd", 0.5), ("20261226T101010_sweep.rrd", 1.0)):
+        write_sweep_recording(runs / name, [0.5, 1.0, 2.0], gain=gain, delay_s=0.0)
+    result = stewart(["--runs", str(runs), "report", "20261225T055454", "20261226T101010",
+                      "--out", str(tmp_path / "report")])
+    assert result.code == 0, result.stderr
+    text = (tmp_path / "report" / "report.md").read_text()
+    for label in ("roll (20261225T055454)", "roll (20261226T101010)"):
+        assert f"| {label} |" in text and f"**{label}**" in text
+    assert "| roll |" not in text and "**roll**" not in text
+
+
 def test_a_recording_below_minus_3_db_throughout_says_so(tmp_path):
     path = tmp_path / "yaw.rrd"
     write_sweep_recording(path, [1.0, 2.0, 4.0], gain=0.18, delay_s=0.0)  # -15 dB

@@ -83,10 +83,10 @@ def read_sources(paths: Sequence[Path]) -> Sources:
     if not read:
         raise ConfigError(f"none of the {len(paths)} sources can be analysed: "
                           + "; ".join(s.reason for s in skipped))
-    return Sources(tuple(_named_apart(read)), tuple(skipped))
+    return Sources(tuple(named_apart(read)), tuple(skipped))
 
 
-def _named_apart(read: list[tuple[Path, Sweep]]) -> list[Sweep]:
+def named_apart(read: list[tuple[Path, Sweep]]) -> list[Sweep]:
     """Sweeps of one name (one axis in two runs, or two CSVs of one stem) get their source in
     the name: the run's start time, else the file's stem, else its path."""
     out = []

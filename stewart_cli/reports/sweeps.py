@@ -89,28 +89,30 @@ def table(figures: dict[str, Any]) -> tuple[str, list[str], list[list[Any]]] | N
 def section(recordings: Sequence[Recording], out: Path) -> Section:
     from stewart_cli.analysis.crossings import describe_bandwidth
     from stewart_cli.analysis.figures import plot_bode
+    from stewart_cli.analysis.sources import named_apart
 
-    results: dict[str, BodeResult] = {}
-    rows, curves, problems = [], [], []
+    analysed: list[tuple[Recording, Sweep, BodeResult]] = []
+    problems = []
     for recording in recordings:
         try:
-            analysed = analyse(recording.path)
+            analysed += [(recording, *pair) for pair in analyse(recording.path)]
         except ConfigError as exc:
             problems.append(f"- {recording.path.name}: {_why(exc, recording.path)}")
-            continue
-        for sweep, result in analysed:
-            name = sweep.name if sweep.name not in results else (
-                f"{sweep.name} ({recording.path.stem})")
-            results[name] = result
-            rows.append([name, recording.path.name,
-                         describe_bandwidth(result.bandwidth_hz, result.freq_hz,
-                                            result.magnitude_db),
-                         _hz(result.phase180_hz), len(result.freq_hz),
-                         "; ".join([*sweep.notes, *result.notes])])
-            curves.append(f"**{name}** ({recording.path.name}):\n\n" + markdown.table(
-                ["frequency (Hz)", "magnitude (dB)", "phase (deg)"],
-                [[float(f), float(m), float(p)] for f, m, p in
-                 zip(result.freq_hz, result.magnitude_db, result.phase_deg, strict=True)], 3))
+    # one axis swept in two runs: each named by its run, as `stewart bode` names them
+    names = [s.name for s in named_apart([(r.path, s) for r, s, _ in analysed])]
+    results: dict[str, BodeResult] = {}
+    rows, curves = [], []
+    for name, (recording, sweep, result) in zip(names, analysed, strict=True):
+        results[name] = result
+        rows.append([name, recording.path.name,
+                     describe_bandwidth(result.bandwidth_hz, result.freq_hz,
+                                        result.magnitude_db),
+                     _hz(result.phase180_hz), len(result.freq_hz),
+                     "; ".join([*sweep.notes, *result.notes])])
+        curves.append(f"**{name}** ({recording.path.name}):\n\n" + markdown.table(
+            ["frequency (Hz)", "magnitude (dB)", "phase (deg)"],
+            [[float(f), float(m), float(p)] for f, m, p in
+             zip(result.freq_hz, result.magnitude_db, result.phase_deg, strict=True)], 3))
     blocks = ["The frequency response of each swept axis, commanded pose against the camera's "
               "measured pose (fit method, no latency removed; `stewart bode RUN --method "
               "paper --latency-ms 8` gives the paper's procedure)."]
