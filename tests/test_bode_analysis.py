@@ -28,6 +28,7 @@ from stewart_cli.analysis.synthetic import (
     sample_sweep,
     second_order,
 )
+from stewart_cli.errors import ConfigError
 
 LATENCY = 0.008
 PAPER_RANGE = FREQUENCIES <= 15.0
@@ -175,6 +176,19 @@ def test_unwrap_gives_back_at_most_a_quarter_turn_between_neighbours():
     steps = np.radians([0.0, -200.0, 80.0, 100.0, -260.0])
     np.testing.assert_allclose(np.degrees(unwrap_phase(np.cumsum(steps))),
                                np.cumsum([0.0, -200.0, 80.0, -260.0, -260.0]), atol=1e-9)
+
+
+def test_a_csv_with_time_in_milliseconds_says_t_s_is_in_seconds(tmp_path):
+    """Time stamps written in ms read as one sample every 10 s: the Nyquist error says so."""
+    sweep = sample_sweep("roll", second_order(12.0, 0.4), np.array([0.5, 2.0]), Sampling())
+    path = tmp_path / "ms.csv"
+    write_sweep_csv(sweep, path)
+    header, *rows = path.read_text().splitlines()
+    rows = [",".join([f, str(float(t) * 1e3), *rest]) for f, t, *rest in
+            (r.split(",") for r in rows)]
+    path.write_text("\n".join([header, *rows]) + "\n")
+    with pytest.raises(ConfigError, match=r"t_s is in seconds"):
+        load_sweep_csv(path)
 
 
 def test_csv_round_trip_sorts_blocks_and_ignores_extra_columns(tmp_path):

@@ -88,7 +88,8 @@ def find_defect(block: SweepBlock) -> Defect | None:
     nyquist = 0.5 / block.sample_period
     if block.frequency >= nyquist:
         return Defect(0, "freq_hz", f"{block.frequency:g} Hz is not below the Nyquist frequency "
-                                    f"of its samples ({nyquist:.3g} Hz)")
+                                    f"of its samples ({nyquist:.3g} Hz: one every "
+                                    f"{block.sample_period:.3g} s; t_s is in seconds)")
     period = 1.0 / block.frequency
     if t[-1] - t[0] < period:
         return Defect(len(t) - 1, "t_s", f"the {block.frequency:g} Hz block spans "
