@@ -298,3 +298,26 @@ def test_carrying_restores_the_twins_payload_and_wear(config):
         with carrying(sim, 2.0, 50.0) as (payload, wear):
             assert (payload, wear) == (sim.payload_kg, sim.wear_hours) == (2.0, 50.0)
         assert (sim.payload_kg, sim.wear_hours) == before
+
+
+def test_a_scan_interrupted_before_its_first_sample_says_there_is_nothing_to_resume(
+        tmp_path, monkeypatch):
+    """Ctrl-C after `dataset: X (if interrupted: ... --resume X)` but before X is written: the
+    resume hint would fail (dataset not found), so it says to run the command again."""
+    import contextlib
+
+    from stewart_cli.cli import collect_cmds
+
+    @contextlib.contextmanager
+    def interrupted_at_once(label: str, total: float, as_json: bool):
+        def update(completed: float) -> None:
+            raise KeyboardInterrupt
+        yield update
+
+    monkeypatch.setattr(collect_cmds, "progress_bar", interrupted_at_once)
+    result = stewart(["--runs", str(tmp_path), "scan", "--limit", "4"])
+    assert result.code == 130
+    assert not list(tmp_path.glob("*.parquet"))
+    *lines, last = result.stderr.splitlines()
+    assert last == "error: interrupted; the platform was halted"
+    assert "nothing was sampled" in lines[-1] and "run the same command again" in lines[-1]

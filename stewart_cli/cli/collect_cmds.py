@@ -14,7 +14,7 @@ from stewart_cli.cli.context import INVOCATION, Invocation, JsonFlag, emit, stat
 from stewart_cli.cli.motion_cmds import recorder_for
 from stewart_cli.cli.progress import progress_bar
 from stewart_cli.cli.units import SEED_MAX, number_option
-from stewart_cli.errors import ConfigError
+from stewart_cli.errors import ConfigError, StewartError
 
 if TYPE_CHECKING:
     from stewart_cli.cli.context import CliState
@@ -24,6 +24,7 @@ if TYPE_CHECKING:
         CollectionPlan,
         CollectionResult,
     )
+    from stewart_cli.experiments.visits import VisitTiming
     from stewart_cli.identity import PlatformIdentity
 
 HOLD = Annotated[Optional[float], number_option(  # noqa: UP045 - typer needs Optional on 3.11
@@ -163,7 +164,6 @@ def _collect(cli: CliState, kind: str, make_plan: Callable[[CollectionOptions], 
              as_json: bool) -> CollectionResult:
     """Check everything (a resume against its file, a new --out against what is there), then
     run the collection with a progress bar."""
-    from stewart_cli.experiments.collect import COMMANDS, carrying, collect, dataset_meta
     from stewart_cli.experiments.raster import HOLD_S
     from stewart_cli.experiments.visits import VisitTiming
     from stewart_cli.identity import calibration_hash, platform_identity
@@ -185,8 +185,25 @@ def _collect(cli: CliState, kind: str, make_plan: Callable[[CollectionOptions], 
         earlier, options, plan = None, given, make_plan(given)
         path = _new_dataset_path(cli, kind, out, force)
     timing = VisitTiming(hold_s=HOLD_S if options.hold_s is None else options.hold_s)
-    platform = session.platform
     typer.echo(f"dataset: {path} (if interrupted: {_resume_hint(plan, path)})", err=True)
+    try:
+        return _run_collection(cli, kind, plan, path, options, earlier, timing, digest,
+                               identity, as_json)
+    except (KeyboardInterrupt, StewartError):
+        if earlier is None and not path.exists():  # stopped before its first sample was saved
+            typer.echo(f"dataset: nothing was sampled, so {path} was not written: run the same "
+                       "command again (there is nothing to --resume)", err=True)
+        raise
+
+
+def _run_collection(cli: CliState, kind: str, plan: CollectionPlan, path: Path,
+                    options: CollectionOptions, earlier: PoseDataset | None,
+                    timing: VisitTiming, digest: str, identity: PlatformIdentity,
+                    as_json: bool) -> CollectionResult:
+    from stewart_cli.experiments.collect import COMMANDS, carrying, collect, dataset_meta
+
+    session = cli.session
+    platform = session.platform
     with carrying(platform, options.payload_kg, options.wear_hours) as (payload, wear):
         meta = dataset_meta(plan, timing, payload, wear, None if earlier is None else earlier.meta,
                             calibration_hash=digest, backend=identity.backend,
