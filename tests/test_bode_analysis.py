@@ -191,6 +191,23 @@ def test_a_csv_with_time_in_milliseconds_says_t_s_is_in_seconds(tmp_path):
         load_sweep_csv(path)
 
 
+def test_a_csv_sample_not_measured_is_left_out_as_the_error_says(tmp_path):
+    """A NaN response (the sensor missed it) is refused, saying to leave the row out; the file
+    without it (a gap in the time stamps) gives the same curve."""
+    sweep = sample_sweep("roll", second_order(12.0, 0.4), np.array([0.5, 2.0]), Sampling())
+    path = tmp_path / "roll.csv"
+    write_sweep_csv(sweep, path)
+    header, *rows = path.read_text().splitlines()
+    gap = [*rows[:40], *rows[45:]]
+    path.write_text("\n".join([header, *rows[:40], rows[40].rsplit(",", 1)[0] + ",nan",
+                               *rows[41:]]) + "\n")
+    with pytest.raises(ConfigError, match=r":42: response: not a finite number .*leave out"):
+        load_sweep_csv(path)
+    path.write_text("\n".join([header, *gap]) + "\n")
+    np.testing.assert_allclose(bode(load_sweep_csv(path)).magnitude_db,
+                               bode(sweep).magnitude_db, atol=0.05)
+
+
 def test_csv_round_trip_sorts_blocks_and_ignores_extra_columns(tmp_path):
     sweep = sample_sweep("roll", second_order(12.0, 0.4), np.array([0.5, 2.0, 8.0]), Sampling())
     path = tmp_path / "roll.csv"

@@ -23,6 +23,8 @@ if TYPE_CHECKING:
     from _csv import _reader
 
 COLUMNS = ("freq_hz", "t_s", "command", "response")
+# what to do with a sample the sensor missed: the fit reads every row at its own time stamp
+DROP_THE_ROW = "; leave out the rows of samples not measured (the time stamps may have gaps)"
 WHOLE_FILE = "(file)"
 
 
@@ -133,13 +135,13 @@ def _read_blocks(path: Path, reader: _reader, positions: tuple[int, ...]) -> lis
 def _number(path: Path, line: int, row: list[str], column: str, position: int) -> float:
     cell = row[position].strip() if position < len(row) else ""
     if not cell:
-        raise _error(path, line, column, "missing value")
+        raise _error(path, line, column, f"missing value{DROP_THE_ROW}")
     try:
         value = float(cell)
     except ValueError:
         raise _error(path, line, column, f"not a number (got {cell[:40]!r})") from None
     if not math.isfinite(value):
-        raise _error(path, line, column, f"not a finite number (got {cell!r})")
+        raise _error(path, line, column, f"not a finite number (got {cell!r}){DROP_THE_ROW}")
     return value
 
 
