@@ -3,9 +3,10 @@
 The runner hands it what crossed the Platform boundary (joint commands, joint states,
 observations) and the controller's terms; each goes on the ``time`` timeline at its own stamp
 (docs/RECORDING.md lists every entity). Rows are buffered in Python lists and sent in columns
-(``send_columns``) every five seconds of platform time: one ``rr.log`` costs ~30 us, a
-buffered row ~1 us, and each send ~0.1 ms of CPU (more in waiting on rerun's threads) whatever
-its length, which keeps the recorder's share of a tick small (benchmarks/loop.py).
+(``send_columns``) every two seconds of wall time (:data:`FLUSH_EVERY_S`): one ``rr.log``
+costs ~30 us, a buffered row ~1 us, and each send ~0.1 ms of CPU (more in waiting on rerun's
+threads) whatever its length, which keeps the recorder's share of a tick small
+(benchmarks/loop.py).
 
 The file is created by :meth:`Recorder.begin`, which the runner calls once the run has passed
 its checks and is about to tick: a command refused before anything moves (unreachable pose,
@@ -13,8 +14,9 @@ e-stop latched, joint limit) leaves no file. :meth:`close` writes the rest and `
 the runner calls it in a ``finally`` block, so Ctrl-C, SIGTERM, an e-stop or a fault still end
 the file with a result. A command that decides something after the run which the run's result
 should say (`calibrate rigid`: was the fit written?) keeps the file open past the runner's close
-with :meth:`Recorder.kept_open`. A process killed outright loses at most the last five seconds
-of rows; the reader reads such a file with a warning.
+with :meth:`Recorder.kept_open`. A process killed outright loses at most the rows of its last
+two seconds of wall time (on the twin, tens of times faster than real time, that is tens of
+seconds of the run); the reader reads such a file with a warning.
 """
 
 from __future__ import annotations
