@@ -28,6 +28,7 @@ from stewart_cli.analysis.synthetic import (
     sample_sweep,
     second_order,
 )
+from stewart_cli.errors import ConfigError
 
 LATENCY = 0.008
 PAPER_RANGE = FREQUENCIES <= 15.0
@@ -157,6 +158,54 @@ def test_unwrap_starts_near_zero_and_follows_the_lag():
     lag = -2 * np.pi * f * 0.04
     wrapped = np.angle(np.exp(1j * lag)) + 4 * np.pi  # any branch
     np.testing.assert_allclose(unwrap_phase(wrapped), lag, atol=1e-12)
+
+
+def test_a_coarse_sweep_keeps_a_lag_of_more_than_half_a_turn_between_neighbours():
+    """6 frequencies to 20 Hz behind 60 ms: the lag grows 226 deg from 9.6 to 20 Hz, which the
+    nearest branch turned into a 134 deg lead (a phase of +/-0 at 20 Hz, no -180 crossing)."""
+    coarse = np.geomspace(0.5, 20.0, 6)
+    result = bode(sample_sweep("plant", delay(0.06), coarse, Sampling(), seed=0), "fit",
+                  LATENCY)
+    np.testing.assert_allclose(result.phase_deg, -360.0 * coarse * 0.06, atol=1.0)
+    assert result.phase180_hz is not None and 4.6 < result.phase180_hz < 9.6
+    (note,) = result.notes
+    assert "from 9.56 to 20 Hz, more than half a turn" in note and "taken as lag" in note
+
+
+def test_unwrap_gives_back_at_most_a_quarter_turn_between_neighbours():
+    steps = np.radians([0.0, -200.0, 80.0, 100.0, -260.0])
+    np.testing.assert_allclose(np.degrees(unwrap_phase(np.cumsum(steps))),
+                               np.cumsum([0.0, -200.0, 80.0, -260.0, -260.0]), atol=1e-9)
+
+
+def test_a_csv_with_time_in_milliseconds_says_t_s_is_in_seconds(tmp_path):
+    """Time stamps written in ms read as one sample every 10 s: the Nyquist error says so."""
+    sweep = sample_sweep("roll", second_order(12.0, 0.4), np.array([0.5, 2.0]), Sampling())
+    path = tmp_path / "ms.csv"
+    write_sweep_csv(sweep, path)
+    header, *rows = path.read_text().splitlines()
+    rows = [",".join([f, str(float(t) * 1e3), *rest]) for f, t, *rest in
+            (r.split(",") for r in rows)]
+    path.write_text("\n".join([header, *rows]) + "\n")
+    with pytest.raises(ConfigError, match=r"t_s is in seconds"):
+        load_sweep_csv(path)
+
+
+def test_a_csv_sample_not_measured_is_left_out_as_the_error_says(tmp_path):
+    """A NaN response (the sensor missed it) is refused, saying to leave the row out; the file
+    without it (a gap in the time stamps) gives the same curve."""
+    sweep = sample_sweep("roll", second_order(12.0, 0.4), np.array([0.5, 2.0]), Sampling())
+    path = tmp_path / "roll.csv"
+    write_sweep_csv(sweep, path)
+    header, *rows = path.read_text().splitlines()
+    gap = [*rows[:40], *rows[45:]]
+    path.write_text("\n".join([header, *rows[:40], rows[40].rsplit(",", 1)[0] + ",nan",
+                               *rows[41:]]) + "\n")
+    with pytest.raises(ConfigError, match=r":42: response: not a finite number .*leave out"):
+        load_sweep_csv(path)
+    path.write_text("\n".join([header, *gap]) + "\n")
+    np.testing.assert_allclose(bode(load_sweep_csv(path)).magnitude_db,
+                               bode(sweep).magnitude_db, atol=0.05)
 
 
 def test_csv_round_trip_sorts_blocks_and_ignores_extra_columns(tmp_path):

@@ -171,6 +171,17 @@ def test_a_sweep_not_recorded_still_prints_its_bode(quick_sweep):
     assert "figure: none (--no-record" in out
 
 
+def test_a_sweep_without_a_gap_runs_every_block():
+    """--gap 0 (in the help's 0..60 s): the servos still trail the ramp to the centre when the
+    next block begins; that is no stalled servo (it was exit 5 after the first block)."""
+    argv = ["--no-record", "sweep", "roll", "--freqs", "1:10:3", "--seconds", "2", "--gap", "0",
+            "--json"]
+    result = stewart(argv)
+    data = assert_contract(result, argv)
+    assert result.code == 0, result.stderr
+    assert data["completed"] == data["total"] == 3
+
+
 def test_a_sweep_from_above_the_modes_does_not_blame_its_gain_on_the_ik(tmp_path):
     """The lowest block's gain is the IK's static error only where the plate is quasi-static;
     at 20 Hz it is the resonance's, and the note says only what the bandwidth is against."""
@@ -345,6 +356,22 @@ def test_bode_of_a_runs_folder_compares_one_axis_twice_and_skips_an_interrupted_
     assert text.code == 0 and "roll (20261226T101010): bandwidth (-3 dB)" in text.stdout
 
 
+def test_a_report_names_one_axis_swept_twice_by_run_as_bode_does(tmp_path):
+    """`stewart report` of two roll sweeps: both rows and curves named by their run, as
+    `stewart bode` names them (it named the first "roll" and the second by its file stem)."""
+    runs = tmp_path / "runs"
+    runs.mkdir()
+    for name, gain in (("20261225T055454_sweep.rrd", 0.5), ("20261226T101010_sweep.rrd", 1.0)):
+        write_sweep_recording(runs / name, [0.5, 1.0, 2.0], gain=gain, delay_s=0.0)
+    result = stewart(["--runs", str(runs), "report", "20261225T055454", "20261226T101010",
+                      "--out", str(tmp_path / "report")])
+    assert result.code == 0, result.stderr
+    text = (tmp_path / "report" / "report.md").read_text()
+    for label in ("roll (20261225T055454)", "roll (20261226T101010)"):
+        assert f"| {label} |" in text and f"**{label}**" in text
+    assert "| roll |" not in text and "**roll**" not in text
+
+
 def test_a_recording_below_minus_3_db_throughout_says_so(tmp_path):
     path = tmp_path / "yaw.rrd"
     write_sweep_recording(path, [1.0, 2.0, 4.0], gain=0.18, delay_s=0.0)  # -15 dB
@@ -432,3 +459,40 @@ def test_an_interrupted_sweep_leaves_a_recording_bode_reads_with_notes(tmp_path,
     assert list(sweep.frequencies) == [1.0, 1.5]
     assert any("interrupted" in note for note in sweep.notes)
     assert any("2 Hz block is incomplete" in note for note in sweep.notes)
+
+
+@pytest.mark.parametrize("as_json", [True, False])
+def test_an_interrupted_sweep_command_shows_its_blocks_so_far_and_its_recording(
+        tmp_path, monkeypatch, as_json):
+    """Ctrl-C in the third block of `stewart sweep`: exit 130, and before the error line the
+    Bode of the two finished blocks and where the (closed) recording is, which it used to
+    leave unsaid ("interrupted; the platform was halted" alone; no path in the JSON)."""
+    import contextlib
+
+    from stewart_cli.cli import sweep_cmd
+
+    @contextlib.contextmanager
+    def interrupting_bar(label: str, total: float, as_json: bool):
+        def update(completed: float, description: str) -> None:
+            if "(3/3)" in description and "Hz" in description:
+                raise KeyboardInterrupt
+        yield update
+
+    monkeypatch.setattr(sweep_cmd, "progress_bar", interrupting_bar)
+    argv = ["--runs", str(tmp_path), "sweep", "roll", "--freqs", "1:2:3", "--seconds", "2",
+            "--gap", "0.5", *(["--json"] if as_json else [])]
+    result = stewart(argv)
+    assert result.code == 130
+    assert result.stderr == "error: interrupted; the platform was halted\n"
+    (recording,) = tmp_path.glob("*_sweep.rrd")
+    assert read_recording(recording).result["stopped_by"] == "interrupted"
+    if as_json:
+        (line,) = result.stdout.splitlines()
+        data = json.loads(line)
+        assert data["status"] == "interrupted" and data["completed"] == 2
+        assert data["recording"] == str(recording)
+        assert data["bode"]["freq_hz"] == pytest.approx([1.0, 1.414], abs=1e-3)
+    else:
+        text = " ".join(result.stdout.split())
+        assert "roll sweep (interrupted): 2 of 3 frequencies" in text
+        assert "recording: " in text and "again: stewart bode" in text and "1.414" in text
