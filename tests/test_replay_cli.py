@@ -82,6 +82,10 @@ def test_runs_lists_every_run_with_its_headline(runs: dict) -> None:
     fails(["--runs", str(runs["folder"]), "runs", "--since", "soon"], 2, "--since")
     text = stewart(["--runs", str(runs["folder"]), "runs"]).stdout
     assert runs["demo"].stem in text and "demo" in text
+    absent = stewart(["--runs", str(runs["folder"] / "typo"), "runs"])
+    assert absent.code == 0 and "the folder does not exist" in " ".join(absent.stdout.split())
+    assert "does not exist" not in stewart(["--runs", str(runs["folder"]), "runs", "--since",
+                                            "2999-01-01"]).stdout
 
 
 @pytest.mark.parametrize("kind", ["move", "home", "demo"])

@@ -83,7 +83,11 @@ def runs(
 
     def render(out: Any) -> None:
         if not entries:
-            out.print(f"no runs in {cli.runs_dir}/" + (" match" if since or command else ""))
+            absent = "" if cli.runs_dir.is_dir() else (
+                " (the folder does not exist: nothing was recorded there; --runs DIR before the "
+                "command names another)")
+            out.print(f"no runs in {cli.runs_dir}/" + (" match" if since or command else "")
+                      + absent, markup=False)
             return
         rows = [[e.id.removesuffix(RECORDING_SUFFIX),
                  e.started_utc.strftime("%Y-%m-%d %H:%M:%S") if e.started_utc else "-",
@@ -93,7 +97,7 @@ def runs(
         title = f"runs in {cli.runs_dir}/ (--json for full command lines)"
         if out.width >= WIDE_TABLE:
             out.print(table(title, ["id", "started (UTC)", "command", "backend",
-                                    "duration (s)", "stopped by", "headline"], rows))
+                                    "duration (platform s)", "stopped by", "headline"], rows))
             return
         out.print(title)  # narrow: a run in three lines, so nothing is cut
         for run_id, started, line, backend, duration, status, headline in rows:
