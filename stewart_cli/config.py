@@ -304,7 +304,7 @@ def load_toml_model(path: Path, model: type[M], what: str = "file",
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+        raise ConfigError(toml_syntax_error(path, text, exc)) from None
     if not data:
         try:
             return model.model_validate(data)  # a file whose every field has a default
@@ -313,6 +313,54 @@ def load_toml_model(path: Path, model: type[M], what: str = "file",
             raise ConfigError(f"{path}: the file is empty{comments}, not a {what} "
                               f"({missing})") from None
     return validate_model(data, model, path, text, describe)
+
+
+_TOML_AT = re.compile(r"\s*\((?:at line (\d+), column (\d+)|at end of document)\)$")
+_CLOSE_WITH = {"Unclosed array": ("']'", "','"), "Unclosed inline table": ("'}'", "','"),
+               "Unterminated string": ("its quotes", None)}
+
+
+def toml_syntax_error(path: Path, text: str, exc: tomllib.TOMLDecodeError) -> str:
+    """``file:line: not valid TOML: problem; what to do``, the line where the operator's edit
+    went wrong: tomllib's position, except where tomllib gave up only at the end of the file or
+    at the start of the next statement (a value never closed): then the line of the statement
+    it could not finish."""
+    message = str(exc)
+    at = _TOML_AT.search(message)
+    problem = message[:at.start()] if at else message
+    line = int(at.group(1)) if at and at.group(1) else None
+    column = int(at.group(2)) if at and at.group(2) else None
+    close = next((hint for start, hint in _CLOSE_WITH.items() if problem.startswith(start)),
+                 None)
+    at_end = bool(at) and line is None
+    if at and (at_end or (close and column == 1)):
+        line, column = _statement_line(text, line), None
+    if at_end and not close:
+        fix = "the file ends before this statement does (a ']', '}' or quote missing?)"
+    elif close and column is None:
+        fix = f"close it with {close[0]}"
+    elif close and close[1]:
+        fix = f"at column {column}: separate its items with {close[1]} or close it with {close[0]}"
+    else:
+        fix = "fix the syntax" + (f" at column {column}" if column else " on that line")
+    return f"{path}:{line}: not valid TOML: {problem}; {fix}" if line else \
+        f"{path}: not valid TOML: {problem}; {fix}"
+
+
+def _statement_line(text: str, before: int | None) -> int | None:
+    """1-based line of the statement tomllib could not finish: the first line with content
+    after the longest run of lines (ending before line ``before``) that is valid TOML."""
+    lines = text.splitlines()
+    end = len(lines) if before is None else min(before - 1, len(lines))
+    for kept in range(end, -1, -1):
+        try:
+            tomllib.loads("\n".join(lines[:kept]))
+        except tomllib.TOMLDecodeError:
+            continue
+        rest = (n for n in range(kept, len(lines))
+                if lines[n].split("#", 1)[0].strip())
+        return next(rest, kept) + 1
+    return None
 
 
 def read_toml_text(path: Path) -> str:

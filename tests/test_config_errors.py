@@ -31,7 +31,7 @@ def edit(path, old, new):
          r"limits: joint_min_deg .* must be below"),
         ("z_mm = 276.5", "", r"home\.z_mm: required field is missing"),
         ("[struts]", "[struts]\nstiffness = 3", r":\d+: struts\.stiffness: unknown field"),
-        ("[geometry]", "[geometry", r"platform\.toml: not valid TOML: .*line \d+"),
+        ("[geometry]", "[geometry", r"platform\.toml:\d+: not valid TOML: .*; fix the syntax"),
         # values a servo cannot have, and NaN, which would silently disable a limit
         ("joint_min_deg = 0.0", "joint_min_deg = nan",
          r":\d+: limits\.joint_min_deg: Input should be a finite number"),

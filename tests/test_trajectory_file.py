@@ -67,6 +67,16 @@ def test_loads_into_si_with_per_segment_dwell(tmp_path):
 
 
 CASES = [  # (old, new, exit code, expected message after "error: FILE")
+    # TOML syntax: the line where the edit went wrong, not only tomllib's position (a missing
+    # ']' was reported "at end of document", or at the next [[segments]], with no line)
+    ("[30.0, 5.0],\n]", "[30.0, 5.0],\n", 2,
+     ":14: not valid TOML: Invalid value; the file ends before this statement does (a ']', "
+     "'}' or quote missing?)"),
+    ("[10.0, 0.0]]", "[10.0, 0.0]", 2, ":10: not valid TOML: Unclosed array; close it with ']'"),
+    ("[10.0, 0.0]]", "[10.0 0.0]]", 2, ":10: not valid TOML: Unclosed array; at column 32: "
+     "separate its items with ',' or close it with ']'"),
+    ('name = "A"', 'name = "A', 2, ":9: not valid TOML: Illegal character '\\n'; fix the syntax "
+     "at column 10"),
     ("schema_version = 1", "schema_version = 2", 2,
      ":1: schema_version: this file was written for a newer stewart-cli (this one reads "
      "schema_version 1); upgrade stewart-cli (got 2)"),
@@ -134,7 +144,7 @@ def test_bad_file_is_one_line_naming_file_line_and_field(tmp_path, old, new, cod
 
 def test_not_toml_not_text_and_missing_files(tmp_path):
     broken = write(tmp_path, BASE.replace('name = "T"', 'name = '))
-    with pytest.raises(ConfigError, match=rf"^{broken}: not valid TOML: "):
+    with pytest.raises(ConfigError, match=rf"^{broken}:2: not valid TOML: "):
         load_trajectory(broken)
     binary = tmp_path / "b.toml"
     binary.write_bytes(b"schema_version = 1\n\xff\xfe\x00")
