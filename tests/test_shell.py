@@ -18,7 +18,7 @@ from stewart_cli.cli.shell_cmd import command_completer, run_line
 from stewart_cli.session import SessionOptions
 from stewart_cli.sim.clock import SimClock
 
-from clirun import stewart_process
+from clirun import stewart, stewart_process
 from conftest import REPO
 
 
@@ -40,6 +40,20 @@ def test_script_stops_at_the_first_failing_command(tmp_path):
     assert len(result.stdout.splitlines()) == 2  # the failing ik still printed its object
     assert "script stopped at line 2" in result.stderr
     assert not list(tmp_path.glob("*.rrd"))  # the move after the failure never ran
+
+
+def test_a_script_interrupted_says_so_once(tmp_path, monkeypatch):
+    """`stewart shell < script` stopped by Ctrl-C printed 'interrupted; the platform was
+    halted' twice: the line's, then the shell's exit 130 taken for a Ctrl-C of its own."""
+    def interrupted(*args, **kwargs):  # noqa: ANN002, ANN003, ANN202
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr("stewart_cli.kinematics.rigid.RigidKinematics.ik", interrupted)
+    result = stewart(["--runs", str(tmp_path), "shell"], stdin="ik --x 3\nik --x 4\n")
+    assert result.code == 130
+    assert result.stderr.splitlines() == ["stewart> ik --x 3",
+                                          "error: interrupted; the platform was halted",
+                                          "error: script stopped at line 1 (exit 130)"]
 
 
 def test_a_leading_stewart_word_is_dropped_as_pasted_from_the_readme(tmp_path):

@@ -41,6 +41,16 @@ INTERRUPTED_IDLE = "interrupted (nothing was moving)"
 INTERRUPTED_FINISHED = "interrupted after the run had ended; its result was kept"
 
 
+class Reported(Exception):  # noqa: N818 - not an error: how a command ends with its code
+    """A command that has already said why it failed ends with its exit code and nothing more
+    (`stewart shell < script` after the line that stopped it): not even the interruption's
+    line, which an exit code of 130 would otherwise print as for a Ctrl-C typer swallowed."""
+
+    def __init__(self, code: int):
+        super().__init__(code)
+        self.code = code
+
+
 def run(args: list[str], cli: CliState | None = None, *, last: bool = False) -> int:
     """Run one command line; returns its exit code. ``cli`` is the REPL's open state; ``last``:
     the process exits after this command (see :func:`stewart_cli.interrupts.command`).
@@ -79,6 +89,8 @@ def _run(args: list[str], cli: CliState | None) -> int:
         if isinstance(sys.stdout, PacifyFlushWrapper) or isinstance(exc, OutputClosed):
             return EXIT_PIPE  # the reader chose to stop reading: not a bug, nothing to say
         raise
+    except Reported as exc:
+        return exc.code
     except NoArgsIsHelpError as exc:
         typer.echo(exc.ctx.get_help() if exc.ctx else str(exc))
         return 0

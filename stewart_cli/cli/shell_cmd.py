@@ -33,10 +33,12 @@ def register(app: typer.Typer) -> None:
 
 def shell(ctx: typer.Context) -> None:
     """Interactive shell (or run a script from stdin) over the same commands."""
+    from stewart_cli.cli.main import Reported
+
     cli = state(ctx)
     code = interactive(cli) if sys.stdin.isatty() else run_script(cli, sys.stdin)
     if code:
-        raise typer.Exit(code)
+        raise Reported(code)  # the line that stopped the script said why
 
 
 def run_line(cli: CliState, line: str) -> int | None:
