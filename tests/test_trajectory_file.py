@@ -240,6 +240,13 @@ def test_config_check_summarizes_a_trajectory():
     human = stewart(["--calibration", str(CALIBRATION), "config", "check", "--trajectory",
                      str(path)])
     assert human.code == 0 and "10 segments" in " ".join(human.stdout.split())
+    one = stewart(["--calibration", str(CALIBRATION), "config", "check", "--trajectory",
+                   str(path), "--segment", "E"])  # 35 waypoints, 8 s each
+    assert "1 segment (E 35 waypoints)" in " ".join(one.stdout.split())
+    assert "one trial 4.7 min at its dwell" in " ".join(one.stdout.split())
+    square = stewart(["--calibration", str(CALIBRATION), "config", "check", "--trajectory",
+                      str(TRAJECTORIES / "square.toml")])  # 8 waypoints, 3 s each: not "0.4 min"
+    assert "one trial 24 s at its dwell" in " ".join(square.stdout.split())
 
 
 def test_segment_line_finds_items_across_lines_strings_and_comments():

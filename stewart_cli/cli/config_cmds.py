@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING, Annotated, Any, Optional
 import typer
 
 from stewart_cli.cli.context import JsonFlag, emit, state
+from stewart_cli.wording import plural
 
 if TYPE_CHECKING:
     from stewart_cli.control.gains import ControlConfig
@@ -104,7 +105,9 @@ def _check_trajectory(path: Path, names: list[str], control: ControlConfig) -> d
 
 def _trajectory_lines(summary: dict[str, Any]) -> str:
     letters = ", ".join(f"{s['name']} {s['waypoints']}" for s in summary["segments"])
+    seconds = summary["duration_s"]
+    trial = f"{seconds:.0f} s" if seconds < 120.0 else f"{seconds / 60.0:.1f} min"
     return (f"[green]ok[/]: {summary['file']}: {summary['name']!r} for the {summary['object']}, "
-            f"{len(summary['segments'])} segments ({letters} waypoints), farthest waypoint "
-            f"{summary['max_radius_mm']:.1f} mm of {summary['usable_radius_mm']:.0f} mm usable, "
-            f"one trial {summary['duration_s'] / 60.0:.1f} min at its dwell")
+            f"{plural(len(summary['segments']), 'segment')} ({letters} waypoints), farthest "
+            f"waypoint {summary['max_radius_mm']:.1f} mm of {summary['usable_radius_mm']:.0f} mm "
+            f"usable, one trial {trial} at its dwell")
