@@ -194,6 +194,18 @@ def test_unreachable_in_other_units_names_position_in_mm(tmp_path):
     assert raised.value.exit_code == 3
 
 
+def test_waypoints_in_a_smaller_unit_than_the_file_says_are_named(tmp_path):
+    """mm written under units = "m": 10 m off the plate, and the error says what to change."""
+    path = write(tmp_path, BASE.replace('"mm"', '"m"'))
+    with pytest.raises(UnreachablePoseError) as raised:
+        check_reachable(load_trajectory(path), 0.135)
+    assert str(raised.value).endswith("nothing moved (units = 'm': if the numbers are in mm, "
+                                      "write units = 'mm')")
+    far = write(tmp_path, BASE.replace("[30.0, 5.0]", "[300.0, 5.0]"))  # off the plate in mm
+    with pytest.raises(UnreachablePoseError, match="nothing moved$"):
+        check_reachable(load_trajectory(far), 0.135)
+
+
 def test_reachability_of_a_built_trajectory_has_no_file():
     far = Trajectory("built", "puck", (Segment("x", np.array([[0.0, 0.0], [0.2, 0.0]]), 1.0),))
     with pytest.raises(UnreachablePoseError, match=r"^trajectory 'built': segment 1 \('x'\) "

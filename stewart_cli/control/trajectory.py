@@ -27,3 +27,4 @@ class Trajectory:
     object: ObjectKind  # what the file was written for (a command may override it)
     segments: tuple[Segment, ...]
     source: Path | None = None  # the file it was read from
+    units: str | None = None  # the file's waypoint unit ("mm", "cm", "m"), for its messages

@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 import re
 import tomllib
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -74,7 +74,7 @@ class TrajectoryFile(_Model):
         segments = tuple(Segment(s.name, np.asarray(s.waypoints, dtype=float) * scale,
                                  s.dwell_s if s.dwell_s is not None else self.dwell_s)
                          for s in self.segments)
-        return Trajectory(self.name, self.object, segments, source)
+        return Trajectory(self.name, self.object, segments, source, self.units)
 
 
 def load_trajectory(path: Path) -> Trajectory:
@@ -97,7 +97,7 @@ def select_segments(trajectory: Trajectory, names: list[str]) -> Trajectory:
             raise ConfigError(f"{_where(trajectory)}: no segment named {name!r}; it has "
                               f"{', '.join(available)}")
     kept = tuple(s for s in trajectory.segments if s.name in names)
-    return Trajectory(trajectory.name, trajectory.object, kept, trajectory.source)
+    return replace(trajectory, segments=kept)
 
 
 def check_reachable(trajectory: Trajectory, usable_radius_m: float) -> None:
@@ -115,7 +115,21 @@ def check_reachable(trajectory: Trajectory, usable_radius_m: float) -> None:
             f"{_where(trajectory, line)}: segment {s_index + 1} ({segment.name!r}) waypoint "
             f"{w_index + 1} at ({x:.1f}, {y:.1f}) mm is {radii[w_index] * 1000.0:.1f} mm from "
             f"the plate centre, beyond the usable radius of {usable_radius_m * 1000.0:.1f} mm "
-            f"({USABLE_RADIUS_SOURCE}); nothing moved")
+            f"({USABLE_RADIUS_SOURCE}); nothing moved{_units_hint(trajectory, usable_radius_m)}")
+
+
+def _units_hint(trajectory: Trajectory, usable_radius_m: float) -> str:
+    """`` (units = "m": ...)`` when every waypoint would be on the plate in a smaller unit: the
+    numbers were most likely written in that one (mm under ``units = "m"``)."""
+    if trajectory.units not in UNITS_TO_M:
+        return ""
+    farthest = max(float(np.linalg.norm(s.waypoints, axis=1).max()) for s in trajectory.segments)
+    scale = UNITS_TO_M[trajectory.units]
+    for unit, smaller in sorted(UNITS_TO_M.items(), key=lambda item: -item[1]):
+        if smaller < scale and farthest * smaller / scale <= usable_radius_m:
+            return (f" (units = {trajectory.units!r}: if the numbers are in {unit}, write "
+                    f"units = {unit!r})")
+    return ""
 
 
 @dataclass(frozen=True)
