@@ -100,6 +100,9 @@ def test_saving_says_what_it_kept_and_stamped(calibration_copy):
      "error: ball.inner.kp = nan: Input should be a finite number (got nan)"),
     (["gains", "set", "ball.inner.kp", "--save", "--", "-1"],
      "error: ball.inner.kp = -1.0: Input should be greater than 0 (got -1.0)"),
+    # typed as an operator would, without '--': the value's range, not "No such option: -1"
+    (["gains", "set", "puck.plate_tilt_gain", "-0.5", "--save"],
+     "error: puck.plate_tilt_gain = -0.5: Input should be greater than or equal to 0"),
     (["gains", "set", "ball.inner.kp", "fast"], "error: Invalid value for 'VALUE': Input should "
      "be a valid number"),
     (["gains", "show", "--object", "cube"], "error: Invalid value for '--object': choose one of "

@@ -30,7 +30,9 @@ def register(app: typer.Typer) -> None:
     group = typer.Typer(help="Show, set (in the shell) or save the ball and puck controllers' "
                         "gains and limits (calibration/control.toml).", no_args_is_help=True)
     group.command("show")(show)
-    group.command("set", cls=UnitsCommand)(set_gain)
+    # a negative value is a value (refused by its range), not an option: `gains set x.kp -1`
+    group.command("set", cls=UnitsCommand, context_settings={"ignore_unknown_options": True})(
+        set_gain)
     group.command("save")(save)
     app.add_typer(group, name="gains")
 
