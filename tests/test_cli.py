@@ -150,3 +150,17 @@ def test_a_reader_that_stops_reading_a_table_is_not_a_bug() -> None:
     process.stdout.close()
     err = process.stderr.read()
     assert process.wait(timeout=60) == 141 and err == b""
+
+
+def test_a_global_option_after_the_command_says_where_it_goes(tmp_path):
+    """`trace FILE --no-record` (trace --help: "none with --no-record") said only "No such
+    option: --no-record"; now it says the option is a global one and where it goes."""
+    result = stewart(["move", "--x", "5", "--no-record"])
+    assert (result.code, result.stderr) == (2, "error: --no-record is a global option: give it "
+                                               "before the command: 'stewart --no-record move "
+                                               "...'\n")
+    result = stewart(["--runs", str(tmp_path), "shell"], stdin="gains show --seed 3\n")
+    assert result.code == 2 and ("error: --seed is a global option, set when the shell starts "
+                                 "for every line: exit and run 'stewart --seed N shell'"
+                                 in result.stderr)
+    assert "No such option: --bogus" in stewart(["move", "--bogus"]).stderr

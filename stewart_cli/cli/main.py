@@ -18,7 +18,7 @@ import traceback
 import warnings
 
 import typer
-from typer._click.exceptions import ClickException, NoArgsIsHelpError, UsageError
+from typer._click.exceptions import ClickException, NoArgsIsHelpError, NoSuchOption, UsageError
 
 from stewart_cli import interrupts
 from stewart_cli.cli.context import (
@@ -95,6 +95,8 @@ def _run(args: list[str], cli: CliState | None) -> int:
         typer.echo(exc.ctx.get_help() if exc.ctx else str(exc))
         return 0
     except UsageError as exc:
+        if message := _global_option_misplaced(exc, in_shell=cli is not None):
+            return _fail(args, message, EXIT_USAGE)
         hint = f" (try '{exc.ctx.command_path} --help')" if exc.ctx else ""
         return _fail(args, f"{exc.format_message()}{hint}", EXIT_USAGE)
     except ClickException as exc:
@@ -115,6 +117,25 @@ def _run(args: list[str], cli: CliState | None) -> int:
 def _interrupted() -> str:
     """The interruption's error: the platform halted if a run was moving it, else no more."""
     return INTERRUPTED if interrupts.moved() else INTERRUPTED_IDLE
+
+
+def _global_option_misplaced(exc: UsageError, in_shell: bool) -> str | None:
+    """For a global option given after the command (`trace FILE --no-record`, as --help's
+    "none with --no-record" reads): where it goes instead of "No such option"."""
+    if not (isinstance(exc, NoSuchOption) and exc.ctx and exc.ctx.parent):
+        return None
+    option = exc.option_name
+    param = next((p for p in exc.ctx.find_root().command.params
+                  if option in (*p.opts, *getattr(p, "secondary_opts", ()))), None)
+    if param is None or option in ("--help", "-h", "--version"):
+        return None
+    value = "" if getattr(param, "is_flag", False) else f" {param.metavar or 'VALUE'}"
+    if in_shell:
+        return (f"{option} is a global option, set when the shell starts for every line: exit "
+                f"and run 'stewart {option}{value} shell'")
+    command = exc.ctx.command_path.removeprefix("stewart ")
+    return (f"{option} is a global option: give it before the command: "
+            f"'stewart {option}{value} {command} ...'")
 
 
 def _fail(args: list[str], message: str, code: int) -> int:
