@@ -335,7 +335,10 @@ def toml_syntax_error(path: Path, text: str, exc: tomllib.TOMLDecodeError) -> st
     at_end = bool(at) and line is None
     if at and (at_end or (close and column == 1)):
         line, column = _statement_line(text, line), None
-    if at_end and not close:
+    if problem.startswith("Cannot overwrite a value"):
+        fix = ("this key is already set in its table: keep one (a key below a [table] or "
+               "[[table]] header belongs to that table)")
+    elif at_end and not close:
         fix = "the file ends before this statement does (a ']', '}' or quote missing?)"
     elif close and column is None:
         fix = f"close it with {close[0]}"

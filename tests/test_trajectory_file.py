@@ -75,6 +75,10 @@ CASES = [  # (old, new, exit code, expected message after "error: FILE")
     ("[10.0, 0.0]]", "[10.0, 0.0]", 2, ":10: not valid TOML: Unclosed array; close it with ']'"),
     ("[10.0, 0.0]]", "[10.0 0.0]]", 2, ":10: not valid TOML: Unclosed array; at column 32: "
      "separate its items with ',' or close it with ']'"),
+    # the header's dwell written after the segments: it lands in the last one, which has it
+    ('    [20.0, 0.0], [30.0, 5.0],\n]\n', '    [20.0, 0.0], [30.0, 5.0],\n]\ndwell_s = 1.0\n'
+     'dwell_s = 3.0\n', 2, ":19: not valid TOML: Cannot overwrite a value; this key is already set "
+     "in its table: keep one (a key below a [table] or [[table]] header belongs to that table)"),
     ('name = "A"', 'name = "A', 2, ":9: not valid TOML: Illegal character '\\n'; fix the syntax "
      "at column 10"),
     ("schema_version = 1", "schema_version = 2", 2,
