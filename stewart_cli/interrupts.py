@@ -39,11 +39,14 @@ from typing import Any
 
 log = logging.getLogger(__name__)
 
-SIGNALS = (signal.SIGINT, signal.SIGTERM)
+# SIGHUP: the operator's terminal or ssh session went away mid-run; without it the process
+# died with the platform tilted where the last goal left it and the recording cut short
+SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
 
 class Terminated(KeyboardInterrupt):
-    """SIGTERM, handled like Ctrl-C: the platform halts and the recording says so."""
+    """SIGTERM (or SIGHUP), handled like Ctrl-C: the platform halts and the recording says so;
+    its message is the signal's name."""
 
 
 class _State:
@@ -66,7 +69,9 @@ def _in_main_thread() -> bool:
 
 
 def _exception(signum: int) -> KeyboardInterrupt:
-    return Terminated("SIGTERM") if signum == signal.SIGTERM else KeyboardInterrupt()
+    if signum == signal.SIGINT:
+        return KeyboardInterrupt()
+    return Terminated(signal.Signals(signum).name)
 
 
 def _handle(signum: int, frame: FrameType | None) -> None:

@@ -114,14 +114,19 @@ def _signal_a_running_demo(runs, signals: list[int], gap_s: float = 0.0):
 
 
 @pytest.mark.parametrize(("signum", "stopped_by"), [(signal.SIGTERM, "terminated"),
-                                                    (signal.SIGINT, "interrupted")])
+                                                    (signal.SIGINT, "interrupted"),
+                                                    (signal.SIGHUP, "terminated")])
 def test_a_signal_stops_a_running_demo_and_the_recording_says_so(tmp_path, signum,
                                                                  stopped_by):
+    """SIGHUP (the terminal or ssh session closed) killed the run mid-motion: no halt, and a
+    recording cut short with no result; now it stops as SIGTERM does."""
     path, err = _signal_a_running_demo(tmp_path, [signum])
     assert err.strip() == "error: interrupted; the platform was halted"
     recording = read_recording(path)
     assert not recording.truncated
     assert recording.result["stopped_by"] == stopped_by
+    if stopped_by == "terminated":
+        assert recording.result["stop_reason"] == signal.Signals(signum).name
     assert recording.result["result"]["completed"] < len(TOUR_MM_DEG)
     assert recording.events()[-1].data["stopped_by"] == stopped_by
 

@@ -320,7 +320,8 @@ class _Loop:
         """Halt after an abnormal end and note why (the exception is re-raised by run)."""
         self.ended_s = self.platform.clock.now()
         why = stopped_by(exc)
-        reason = {"interrupted": "Ctrl-C (SIGINT)", "terminated": "SIGTERM"}.get(why, str(exc))
+        reason = {"interrupted": "Ctrl-C (SIGINT)",
+                  "terminated": str(exc) or "SIGTERM"}.get(why, str(exc))
         self.outcome = {"stopped_by": why, "stop_reason": reason}
         log.info("run stopped by %s: %s", why, reason)
         # A run refused by its checks commanded nothing; a latched e-stop (and a hardware
