@@ -164,3 +164,20 @@ def test_a_global_option_after_the_command_says_where_it_goes(tmp_path):
                                  "for every line: exit and run 'stewart --seed N shell'"
                                  in result.stderr)
     assert "No such option: --bogus" in stewart(["move", "--bogus"]).stderr
+
+
+def test_a_terminal_gone_mid_command_exits_130_not_as_a_bug(monkeypatch):
+    """SIGHUP stops a run as SIGTERM does; printing its result to the closed terminal then
+    failed with EIO, reported as an internal error (exit 1, the code of a bug)."""
+    import errno
+
+    from stewart_cli.kinematics.rigid import RigidKinematics
+
+    def hung_up(*args: object) -> None:
+        raise OSError(errno.EIO, "Input/output error")
+
+    monkeypatch.setattr(RigidKinematics, "ik", hung_up)
+    result = stewart(["ik", "--x", "3"])
+    assert (result.code, result.stderr) == (130, "")
+    monkeypatch.setattr(RigidKinematics, "ik", lambda *a: open("/nonexistent/x"))  # noqa: SIM115
+    assert "internal error" in stewart(["ik", "--x", "3"]).stderr  # other OSErrors: a bug

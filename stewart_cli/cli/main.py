@@ -12,6 +12,7 @@ error`` line and exit 1 (``STEWART_DEBUG=1`` shows the traceback).
 
 from __future__ import annotations
 
+import errno
 import os
 import sys
 import traceback
@@ -107,11 +108,19 @@ def _run(args: list[str], cli: CliState | None) -> int:
         return _fail(args, "aborted", EXIT_INTERRUPTED)
     except KeyboardInterrupt:
         return _fail(args, _interrupted(), EXIT_INTERRUPTED)
+    except OSError as exc:
+        if exc.errno == errno.EIO:  # the terminal went away (SIGHUP): nothing can be printed
+            return EXIT_INTERRUPTED
+        return _internal_error(args, exc)
     except Exception as exc:  # the last line of defence against a traceback
-        if os.environ.get("STEWART_DEBUG"):
-            traceback.print_exc()
-        return _fail(args, f"internal error (a bug; please report it with the command line): "
-                     f"{type(exc).__name__}: {exc}", EXIT_INTERNAL)
+        return _internal_error(args, exc)
+
+
+def _internal_error(args: list[str], exc: Exception) -> int:
+    if os.environ.get("STEWART_DEBUG"):
+        traceback.print_exception(exc)
+    return _fail(args, f"internal error (a bug; please report it with the command line): "
+                 f"{type(exc).__name__}: {exc}", EXIT_INTERNAL)
 
 
 def _interrupted() -> str:

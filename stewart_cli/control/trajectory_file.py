@@ -175,6 +175,12 @@ def _describe(exc: ValidationError, path: Path, text: str) -> str:
             field += f" waypoint {item + 1}"
         elif rest:
             field += " " + ".".join(str(p) for p in rest)
+        if (err["type"] == "extra_forbidden" and len(rest) == 1
+                and key in TrajectoryFile.model_fields):
+            where = f"{path}:{line}" if line else str(path)
+            return (f"{where}: {field}: a top-level field, not a segment's: move it above the "
+                    "first [[segments]] (every key below a [[segments]] header belongs to that "
+                    "segment)")
     else:
         line = line_of(text, loc)
         field = ".".join(str(p) for p in loc)
@@ -204,14 +210,31 @@ def segment_line(text: str, index: int, key: str | None = None,
     start = headers[index]
     if key is None:
         return start + 1
+    depth = 0  # inside a multi-line array, whose "[0.0, 1.0]," lines are not table headers
     for number in range(start + 1, len(lines)):
         code = lines[number].split("#", 1)[0]
-        if _TABLE.match(code):
+        if depth == 0 and _TABLE.match(code):
             break  # the next table: the key is not in this segment
-        if re.match(rf'^\s*"?{re.escape(key)}"?\s*=', code):
+        if depth == 0 and re.match(rf'^\s*"?{re.escape(key)}"?\s*=', code):
             found = _item_line(lines, number, item) if item is not None else None
             return (found or number) + 1
+        depth = max(depth + _bracket_balance(code), 0)
     return start + 1
+
+
+def _bracket_balance(code: str) -> int:
+    """Opened minus closed brackets on a line (comment removed), outside strings."""
+    balance, quote = 0, None
+    for char in code:
+        if quote:
+            quote = None if char == quote else quote
+        elif char in "\"'":
+            quote = char
+        elif char in "[{":
+            balance += 1
+        elif char in "]}":
+            balance -= 1
+    return balance
 
 
 def _item_line(lines: list[str], first: int, item: int) -> int | None:
