@@ -75,6 +75,14 @@ CASES = [  # (old, new, exit code, expected message after "error: FILE")
     ("[10.0, 0.0]]", "[10.0, 0.0]", 2, ":10: not valid TOML: Unclosed array; close it with ']'"),
     ("[10.0, 0.0]]", "[10.0 0.0]]", 2, ":10: not valid TOML: Unclosed array; at column 32: "
      "separate its items with ',' or close it with ']'"),
+    # a key after a multi-line waypoints array: its own line, not the segment's header (the
+    # array's "[20.0, 0.0]," lines were taken for the next table)
+    ('    [20.0, 0.0], [30.0, 5.0],\n]\n', '    [20.0, 0.0], [30.0, 5.0],\n]\ndwell_s = -1\n', 2,
+     ":18: segment 2 ('B') dwell_s: Input should be greater than or equal to 0.1 (got -1)"),
+    # a header field written at the end of the file: it lands in the last segment
+    ('    [20.0, 0.0], [30.0, 5.0],\n]\n', '    [20.0, 0.0], [30.0, 5.0],\n]\nunits = "cm"\n', 2,
+     ":18: segment 2 ('B') units: a top-level field, not a segment's: move it above the first "
+     "[[segments]] (every key below a [[segments]] header belongs to that segment)"),
     # the header's dwell written after the segments: it lands in the last one, which has it
     ('    [20.0, 0.0], [30.0, 5.0],\n]\n', '    [20.0, 0.0], [30.0, 5.0],\n]\ndwell_s = 1.0\n'
      'dwell_s = 3.0\n', 2, ":19: not valid TOML: Cannot overwrite a value; this key is already set "
@@ -101,7 +109,8 @@ CASES = [  # (old, new, exit code, expected message after "error: FILE")
      "at least 1 item after validation, not 0 (got [])"),
     (BASE[BASE.index("[[segments]]"):], "segments = []\n", 2,
      ":8: segments: List should have at least 1 item after validation, not 0 (got [])"),
-    (BASE[BASE.index("[[segments]]"):], "", 2, ": segments: required field is missing"),
+    (BASE[BASE.index("[[segments]]"):], "", 2, ": segments: required field is missing; add a "
+     "[[segments]] table with its name and waypoints (trajectories/README.md)"),
     ('name = "T"\n', 'name = "T"\ncolour = "red"\n', 2,
      ":3: colour: unknown field (check the spelling) (got 'red')"),
     ('name = "B"\n', 'name = "B"\nspeed = 3.0\n', 2,
@@ -124,8 +133,10 @@ CASES = [  # (old, new, exit code, expected message after "error: FILE")
      "(got inf)"),
     ('name = "A"\n', 'name = "A"\ndwell_s = -1.0\n', 2,
      ":10: segment 1 ('A') dwell_s: Input should be greater than or equal to 0.1 (got -1.0)"),
-    ('name = "T"\n', "", 2, ": name: required field is missing"),
-    ('name = "A"\n', "", 2, ":8: segment 1 name: required field is missing"),
+    ('name = "T"\n', "", 2, ": name: required field is missing; add it above the first "
+     "[[segments]] (the fields: trajectories/README.md)"),
+    ('name = "A"\n', "", 2, ":8: segment 1 name: required field is missing; "
+     "add it below this segment's [[segments]] header"),
     # a misspelt required key: the unknown key the operator typed, not the missing one
     ('name = "A"\n', 'nme = "A"\n', 2,
      ":9: segment 1 nme: unknown field (did you mean 'name'?) (got 'A')"),

@@ -185,7 +185,18 @@ def _describe(exc: ValidationError, path: Path, text: str) -> str:
         line = line_of(text, loc)
         field = ".".join(str(p) for p in loc)
     where = f"{path}:{line}" if line else str(path)
-    return f"{where}: {field + ': ' if field else ''}{validation_problem(err)}"
+    return f"{where}: {field + ': ' if field else ''}{validation_problem(err)}{_add(err, loc)}"
+
+
+def _add(err: Any, loc: tuple[Any, ...]) -> str:
+    """Where a missing field goes: what was missing is a line to write, not only a name."""
+    if err["type"] != "missing":
+        return ""
+    if loc == ("segments",):
+        return "; add a [[segments]] table with its name and waypoints (trajectories/README.md)"
+    if len(loc) == 1:
+        return "; add it above the first [[segments]] (the fields: trajectories/README.md)"
+    return "; add it below this segment's [[segments]] header"
 
 
 def _segment_name(text: str, index: int) -> str:
