@@ -580,6 +580,37 @@ def test_a_trace_stopped_by_a_fault_prints_and_draws_what_it_did(tmp_path, short
     assert "(stopped early)" in out.stdout and "│ I " in out.stdout and "figure:" in out.stdout
 
 
+def test_a_trace_stopped_mid_trial_marks_that_trial_cut_short(tmp_path, short_file,
+                                                             monkeypatch):
+    """The live result said I had its 3 waypoints when the e-stop came at the second (only
+    `stewart replay` said '1/3'): the table and the JSON now say the trial was cut short."""
+    from stewart_cli.experiments.trace import TraceTrial
+
+    begin, update = TraceTrial.begin, TraceTrial.update
+    platforms: list[Any] = []
+
+    def keeping(self: Any, platform: Any, t: float) -> None:
+        platforms.append(platform)
+        begin(self, platform, t)
+
+    def stopping(self: Any, *args: Any) -> Any:
+        if self.segment.name == "I" and self.waypoint_index == 1:
+            platforms[-1].emergency_stop("test e-stop")
+        return update(self, *args)
+
+    monkeypatch.setattr(TraceTrial, "begin", keeping)
+    monkeypatch.setattr(TraceTrial, "update", stopping)
+    got, data, _ = cli(tmp_path, "trace", str(short_file), "--json")
+    assert got == 4
+    (segment,) = data["segments"]
+    (trial,) = segment["trials"]
+    assert (trial["visited"], trial["complete"], segment["waypoints"]) == (1, False, 3)
+    monkeypatch.setenv(STATE_DIR_ENV, str(tmp_path / "unlatched"))
+    out = stewart(["--backend", "sim", "--calibration", str(CALIBRATION), "--runs",
+                   str(tmp_path / "runs"), "trace", str(short_file)])
+    assert out.code == 4 and "│ I       │ 1/3, cut short │" in out.stdout
+
+
 @pytest.mark.parametrize(("how", "code", "words"), STOPS[:1], ids=["object-lost"])
 def test_a_disturb_stopped_by_a_fault_prints_and_draws_its_pushes(tmp_path, monkeypatch, how,
                                                                   code, words):

@@ -267,7 +267,8 @@ def trace_json(result: TraceResult, recording: Path | None, figure: Path | None,
             "segments": [{"name": s.segment.name, "waypoints": len(s.segment.waypoints),
                           "mse_cm2": s.mse_cm2, "true_mse_cm2": s.true_mse_cm2,
                           "trials": [{"mse_cm2": t.mse_cm2, "true_mse_cm2": t.true_mse_cm2,
-                                      "duration_s": t.duration_s, "settle_s": t.settle_s}
+                                      "duration_s": t.duration_s, "settle_s": t.settle_s,
+                                      "visited": t.visited, "complete": t.complete}
                                      for t in s.trials]}
                          for s in result.segments],
             "mse_cm2": result.mse_cm2, "true_mse_cm2": result.true_mse_cm2,
@@ -277,13 +278,24 @@ def trace_json(result: TraceResult, recording: Path | None, figure: Path | None,
             "recording": str(recording) if recording else None}
 
 
+def _waypoints_cell(segment: dict[str, Any], stop: Stop) -> str:
+    """The segment's waypoints; where the run's stop cut its last trial short, as `stewart
+    replay` and the report mark it: 'visited/waypoints, why' (its MSE is over those)."""
+    short = [t for t in segment["trials"] if not t["complete"]]
+    if not short:
+        return str(segment["waypoints"])
+    why = "interrupted" if stop.status == "interrupted" else "cut short"
+    return f"{short[-1]['visited']}/{segment['waypoints']}, {why}"
+
+
 def _print_trace(result: TraceResult, recording: Path | None, figure: Path | None,
                  as_json: bool, stop: Stop) -> None:
     data = trace_json(result, recording, figure, stop)
 
     def render(out: Any) -> None:
-        rows = [[s["name"], s["waypoints"], len(s["trials"]), s["mse_cm2"], s["true_mse_cm2"],
-                 sum(t["duration_s"] for t in s["trials"])] for s in data["segments"]]
+        rows = [[s["name"], _waypoints_cell(s, stop), len(s["trials"]), s["mse_cm2"],
+                 s["true_mse_cm2"], sum(t["duration_s"] for t in s["trials"])]
+                for s in data["segments"]]
         out.print(table(f"{result.trajectory.name}: {result.object}, advance {result.advance}"
                         + stop.note,
                         ["segment", "waypoints", "trials", "MSE (cm2)", "true MSE (cm2)",

@@ -68,6 +68,11 @@ class TrialResult:
     path: Path  # the object while tracing
 
     @property
+    def complete(self) -> bool:
+        """False for the trial a stop cut short: its MSE is over the waypoints it reached."""
+        return self.visited >= self.waypoints
+
+    @property
     def mse_cm2(self) -> float | None:
         return _mean(self.waypoint_mse_cm2)
 
@@ -77,7 +82,7 @@ class TrialResult:
 
     def summary(self) -> dict[str, Any]:
         return {"segment": self.segment, "trial": self.trial, "waypoints": self.waypoints,
-                "visited": self.visited, "mse_cm2": self.mse_cm2,
+                "visited": self.visited, "complete": self.complete, "mse_cm2": self.mse_cm2,
                 "true_mse_cm2": self.true_mse_cm2, "duration_s": self.duration_s,
                 "settle_s": self.settle_s, "settled": self.settled,
                 "waypoint_mse_cm2": list(self.waypoint_mse_cm2)}
