@@ -52,7 +52,7 @@ def test_a_script_interrupted_says_so_once(tmp_path, monkeypatch):
     result = stewart(["--runs", str(tmp_path), "shell"], stdin="ik --x 3\nik --x 4\n")
     assert result.code == 130
     assert result.stderr.splitlines() == ["stewart> ik --x 3",
-                                          "error: interrupted; the platform was halted",
+                                          "error: interrupted (nothing was moving)",
                                           "error: script stopped at line 1 (exit 130)"]
 
 
