@@ -67,6 +67,28 @@ def test_loads_into_si_with_per_segment_dwell(tmp_path):
 
 
 CASES = [  # (old, new, exit code, expected message after "error: FILE")
+    # TOML syntax: the line where the edit went wrong, not only tomllib's position (a missing
+    # ']' was reported "at end of document", or at the next [[segments]], with no line)
+    ("[30.0, 5.0],\n]", "[30.0, 5.0],\n", 2,
+     ":14: not valid TOML: Invalid value; the file ends before this statement does (a ']', "
+     "'}' or quote missing?)"),
+    ("[10.0, 0.0]]", "[10.0, 0.0]", 2, ":10: not valid TOML: Unclosed array; close it with ']'"),
+    ("[10.0, 0.0]]", "[10.0 0.0]]", 2, ":10: not valid TOML: Unclosed array; at column 32: "
+     "separate its items with ',' or close it with ']'"),
+    # a key after a multi-line waypoints array: its own line, not the segment's header (the
+    # array's "[20.0, 0.0]," lines were taken for the next table)
+    ('    [20.0, 0.0], [30.0, 5.0],\n]\n', '    [20.0, 0.0], [30.0, 5.0],\n]\ndwell_s = -1\n', 2,
+     ":18: segment 2 ('B') dwell_s: Input should be greater than or equal to 0.1 (got -1)"),
+    # a header field written at the end of the file: it lands in the last segment
+    ('    [20.0, 0.0], [30.0, 5.0],\n]\n', '    [20.0, 0.0], [30.0, 5.0],\n]\nunits = "cm"\n', 2,
+     ":18: segment 2 ('B') units: a top-level field, not a segment's: move it above the first "
+     "[[segments]] (every key below a [[segments]] header belongs to that segment)"),
+    # the header's dwell written after the segments: it lands in the last one, which has it
+    ('    [20.0, 0.0], [30.0, 5.0],\n]\n', '    [20.0, 0.0], [30.0, 5.0],\n]\ndwell_s = 1.0\n'
+     'dwell_s = 3.0\n', 2, ":19: not valid TOML: Cannot overwrite a value; this key is already set "
+     "in its table: keep one (a key below a [table] or [[table]] header belongs to that table)"),
+    ('name = "A"', 'name = "A', 2, ":9: not valid TOML: Illegal character '\\n'; fix the syntax "
+     "at column 10"),
     ("schema_version = 1", "schema_version = 2", 2,
      ":1: schema_version: this file was written for a newer stewart-cli (this one reads "
      "schema_version 1); upgrade stewart-cli (got 2)"),
@@ -87,7 +109,8 @@ CASES = [  # (old, new, exit code, expected message after "error: FILE")
      "at least 1 item after validation, not 0 (got [])"),
     (BASE[BASE.index("[[segments]]"):], "segments = []\n", 2,
      ":8: segments: List should have at least 1 item after validation, not 0 (got [])"),
-    (BASE[BASE.index("[[segments]]"):], "", 2, ": segments: required field is missing"),
+    (BASE[BASE.index("[[segments]]"):], "", 2, ": segments: required field is missing; add a "
+     "[[segments]] table with its name and waypoints (trajectories/README.md)"),
     ('name = "T"\n', 'name = "T"\ncolour = "red"\n', 2,
      ":3: colour: unknown field (check the spelling) (got 'red')"),
     ('name = "B"\n', 'name = "B"\nspeed = 3.0\n', 2,
@@ -110,8 +133,10 @@ CASES = [  # (old, new, exit code, expected message after "error: FILE")
      "(got inf)"),
     ('name = "A"\n', 'name = "A"\ndwell_s = -1.0\n', 2,
      ":10: segment 1 ('A') dwell_s: Input should be greater than or equal to 0.1 (got -1.0)"),
-    ('name = "T"\n', "", 2, ": name: required field is missing"),
-    ('name = "A"\n', "", 2, ":8: segment 1 name: required field is missing"),
+    ('name = "T"\n', "", 2, ": name: required field is missing; add it above the first "
+     "[[segments]] (the fields: trajectories/README.md)"),
+    ('name = "A"\n', "", 2, ":8: segment 1 name: required field is missing; "
+     "add it below this segment's [[segments]] header"),
     # a misspelt required key: the unknown key the operator typed, not the missing one
     ('name = "A"\n', 'nme = "A"\n', 2,
      ":9: segment 1 nme: unknown field (did you mean 'name'?) (got 'A')"),
@@ -134,7 +159,7 @@ def test_bad_file_is_one_line_naming_file_line_and_field(tmp_path, old, new, cod
 
 def test_not_toml_not_text_and_missing_files(tmp_path):
     broken = write(tmp_path, BASE.replace('name = "T"', 'name = '))
-    with pytest.raises(ConfigError, match=rf"^{broken}: not valid TOML: "):
+    with pytest.raises(ConfigError, match=rf"^{broken}:2: not valid TOML: "):
         load_trajectory(broken)
     binary = tmp_path / "b.toml"
     binary.write_bytes(b"schema_version = 1\n\xff\xfe\x00")
@@ -184,6 +209,18 @@ def test_unreachable_in_other_units_names_position_in_mm(tmp_path):
     assert raised.value.exit_code == 3
 
 
+def test_waypoints_in_a_smaller_unit_than_the_file_says_are_named(tmp_path):
+    """mm written under units = "m": 10 m off the plate, and the error says what to change."""
+    path = write(tmp_path, BASE.replace('"mm"', '"m"'))
+    with pytest.raises(UnreachablePoseError) as raised:
+        check_reachable(load_trajectory(path), 0.135)
+    assert str(raised.value).endswith("nothing moved (units = 'm': if the numbers are in mm, "
+                                      "write units = 'mm')")
+    far = write(tmp_path, BASE.replace("[30.0, 5.0]", "[300.0, 5.0]"))  # off the plate in mm
+    with pytest.raises(UnreachablePoseError, match="nothing moved$"):
+        check_reachable(load_trajectory(far), 0.135)
+
+
 def test_reachability_of_a_built_trajectory_has_no_file():
     far = Trajectory("built", "puck", (Segment("x", np.array([[0.0, 0.0], [0.2, 0.0]]), 1.0),))
     with pytest.raises(UnreachablePoseError, match=r"^trajectory 'built': segment 1 \('x'\) "
@@ -230,6 +267,13 @@ def test_config_check_summarizes_a_trajectory():
     human = stewart(["--calibration", str(CALIBRATION), "config", "check", "--trajectory",
                      str(path)])
     assert human.code == 0 and "10 segments" in " ".join(human.stdout.split())
+    one = stewart(["--calibration", str(CALIBRATION), "config", "check", "--trajectory",
+                   str(path), "--segment", "E"])  # 35 waypoints, 8 s each
+    assert "1 segment (E 35 waypoints)" in " ".join(one.stdout.split())
+    assert "one trial 4.7 min at its dwell" in " ".join(one.stdout.split())
+    square = stewart(["--calibration", str(CALIBRATION), "config", "check", "--trajectory",
+                      str(TRAJECTORIES / "square.toml")])  # 8 waypoints, 3 s each: not "0.4 min"
+    assert "one trial 24 s at its dwell" in " ".join(square.stdout.split())
 
 
 def test_segment_line_finds_items_across_lines_strings_and_comments():

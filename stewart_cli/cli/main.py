@@ -12,13 +12,14 @@ error`` line and exit 1 (``STEWART_DEBUG=1`` shows the traceback).
 
 from __future__ import annotations
 
+import errno
 import os
 import sys
 import traceback
 import warnings
 
 import typer
-from typer._click.exceptions import ClickException, NoArgsIsHelpError, UsageError
+from typer._click.exceptions import ClickException, NoArgsIsHelpError, NoSuchOption, UsageError
 
 from stewart_cli import interrupts
 from stewart_cli.cli.context import (
@@ -39,6 +40,16 @@ EXIT_INTERRUPTED = 130
 INTERRUPTED = "interrupted; the platform was halted"
 INTERRUPTED_IDLE = "interrupted (nothing was moving)"
 INTERRUPTED_FINISHED = "interrupted after the run had ended; its result was kept"
+
+
+class Reported(Exception):  # noqa: N818 - not an error: how a command ends with its code
+    """A command that has already said why it failed ends with its exit code and nothing more
+    (`stewart shell < script` after the line that stopped it): not even the interruption's
+    line, which an exit code of 130 would otherwise print as for a Ctrl-C typer swallowed."""
+
+    def __init__(self, code: int):
+        super().__init__(code)
+        self.code = code
 
 
 def run(args: list[str], cli: CliState | None = None, *, last: bool = False) -> int:
@@ -79,10 +90,14 @@ def _run(args: list[str], cli: CliState | None) -> int:
         if isinstance(sys.stdout, PacifyFlushWrapper) or isinstance(exc, OutputClosed):
             return EXIT_PIPE  # the reader chose to stop reading: not a bug, nothing to say
         raise
+    except Reported as exc:
+        return exc.code
     except NoArgsIsHelpError as exc:
         typer.echo(exc.ctx.get_help() if exc.ctx else str(exc))
         return 0
     except UsageError as exc:
+        if message := _global_option_misplaced(exc, in_shell=cli is not None):
+            return _fail(args, message, EXIT_USAGE)
         hint = f" (try '{exc.ctx.command_path} --help')" if exc.ctx else ""
         return _fail(args, f"{exc.format_message()}{hint}", EXIT_USAGE)
     except ClickException as exc:
@@ -93,16 +108,43 @@ def _run(args: list[str], cli: CliState | None) -> int:
         return _fail(args, "aborted", EXIT_INTERRUPTED)
     except KeyboardInterrupt:
         return _fail(args, _interrupted(), EXIT_INTERRUPTED)
+    except OSError as exc:
+        if exc.errno == errno.EIO:  # the terminal went away (SIGHUP): nothing can be printed
+            return EXIT_INTERRUPTED
+        return _internal_error(args, exc)
     except Exception as exc:  # the last line of defence against a traceback
-        if os.environ.get("STEWART_DEBUG"):
-            traceback.print_exc()
-        return _fail(args, f"internal error (a bug; please report it with the command line): "
-                     f"{type(exc).__name__}: {exc}", EXIT_INTERNAL)
+        return _internal_error(args, exc)
+
+
+def _internal_error(args: list[str], exc: Exception) -> int:
+    if os.environ.get("STEWART_DEBUG"):
+        traceback.print_exception(exc)
+    return _fail(args, f"internal error (a bug; please report it with the command line): "
+                 f"{type(exc).__name__}: {exc}", EXIT_INTERNAL)
 
 
 def _interrupted() -> str:
     """The interruption's error: the platform halted if a run was moving it, else no more."""
     return INTERRUPTED if interrupts.moved() else INTERRUPTED_IDLE
+
+
+def _global_option_misplaced(exc: UsageError, in_shell: bool) -> str | None:
+    """For a global option given after the command (`trace FILE --no-record`, as --help's
+    "none with --no-record" reads): where it goes instead of "No such option"."""
+    if not (isinstance(exc, NoSuchOption) and exc.ctx and exc.ctx.parent):
+        return None
+    option = exc.option_name
+    param = next((p for p in exc.ctx.find_root().command.params
+                  if option in (*p.opts, *getattr(p, "secondary_opts", ()))), None)
+    if param is None or option in ("--help", "-h", "--version"):
+        return None
+    value = "" if getattr(param, "is_flag", False) else f" {param.metavar or 'VALUE'}"
+    if in_shell:
+        return (f"{option} is a global option, set when the shell starts for every line: exit "
+                f"and run 'stewart {option}{value} shell'")
+    command = exc.ctx.command_path.removeprefix("stewart ")
+    return (f"{option} is a global option: give it before the command: "
+            f"'stewart {option}{value} {command} ...'")
 
 
 def _fail(args: list[str], message: str, code: int) -> int:

@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 import re
 import tomllib
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -74,7 +74,7 @@ class TrajectoryFile(_Model):
         segments = tuple(Segment(s.name, np.asarray(s.waypoints, dtype=float) * scale,
                                  s.dwell_s if s.dwell_s is not None else self.dwell_s)
                          for s in self.segments)
-        return Trajectory(self.name, self.object, segments, source)
+        return Trajectory(self.name, self.object, segments, source, self.units)
 
 
 def load_trajectory(path: Path) -> Trajectory:
@@ -97,7 +97,7 @@ def select_segments(trajectory: Trajectory, names: list[str]) -> Trajectory:
             raise ConfigError(f"{_where(trajectory)}: no segment named {name!r}; it has "
                               f"{', '.join(available)}")
     kept = tuple(s for s in trajectory.segments if s.name in names)
-    return Trajectory(trajectory.name, trajectory.object, kept, trajectory.source)
+    return replace(trajectory, segments=kept)
 
 
 def check_reachable(trajectory: Trajectory, usable_radius_m: float) -> None:
@@ -115,7 +115,21 @@ def check_reachable(trajectory: Trajectory, usable_radius_m: float) -> None:
             f"{_where(trajectory, line)}: segment {s_index + 1} ({segment.name!r}) waypoint "
             f"{w_index + 1} at ({x:.1f}, {y:.1f}) mm is {radii[w_index] * 1000.0:.1f} mm from "
             f"the plate centre, beyond the usable radius of {usable_radius_m * 1000.0:.1f} mm "
-            f"({USABLE_RADIUS_SOURCE}); nothing moved")
+            f"({USABLE_RADIUS_SOURCE}); nothing moved{_units_hint(trajectory, usable_radius_m)}")
+
+
+def _units_hint(trajectory: Trajectory, usable_radius_m: float) -> str:
+    """`` (units = "m": ...)`` when every waypoint would be on the plate in a smaller unit: the
+    numbers were most likely written in that one (mm under ``units = "m"``)."""
+    if trajectory.units not in UNITS_TO_M:
+        return ""
+    farthest = max(float(np.linalg.norm(s.waypoints, axis=1).max()) for s in trajectory.segments)
+    scale = UNITS_TO_M[trajectory.units]
+    for unit, smaller in sorted(UNITS_TO_M.items(), key=lambda item: -item[1]):
+        if smaller < scale and farthest * smaller / scale <= usable_radius_m:
+            return (f" (units = {trajectory.units!r}: if the numbers are in {unit}, write "
+                    f"units = {unit!r})")
+    return ""
 
 
 @dataclass(frozen=True)
@@ -161,11 +175,28 @@ def _describe(exc: ValidationError, path: Path, text: str) -> str:
             field += f" waypoint {item + 1}"
         elif rest:
             field += " " + ".".join(str(p) for p in rest)
+        if (err["type"] == "extra_forbidden" and len(rest) == 1
+                and key in TrajectoryFile.model_fields):
+            where = f"{path}:{line}" if line else str(path)
+            return (f"{where}: {field}: a top-level field, not a segment's: move it above the "
+                    "first [[segments]] (every key below a [[segments]] header belongs to that "
+                    "segment)")
     else:
         line = line_of(text, loc)
         field = ".".join(str(p) for p in loc)
     where = f"{path}:{line}" if line else str(path)
-    return f"{where}: {field + ': ' if field else ''}{validation_problem(err)}"
+    return f"{where}: {field + ': ' if field else ''}{validation_problem(err)}{_add(err, loc)}"
+
+
+def _add(err: Any, loc: tuple[Any, ...]) -> str:
+    """Where a missing field goes: what was missing is a line to write, not only a name."""
+    if err["type"] != "missing":
+        return ""
+    if loc == ("segments",):
+        return "; add a [[segments]] table with its name and waypoints (trajectories/README.md)"
+    if len(loc) == 1:
+        return "; add it above the first [[segments]] (the fields: trajectories/README.md)"
+    return "; add it below this segment's [[segments]] header"
 
 
 def _segment_name(text: str, index: int) -> str:
@@ -190,14 +221,31 @@ def segment_line(text: str, index: int, key: str | None = None,
     start = headers[index]
     if key is None:
         return start + 1
+    depth = 0  # inside a multi-line array, whose "[0.0, 1.0]," lines are not table headers
     for number in range(start + 1, len(lines)):
         code = lines[number].split("#", 1)[0]
-        if _TABLE.match(code):
+        if depth == 0 and _TABLE.match(code):
             break  # the next table: the key is not in this segment
-        if re.match(rf'^\s*"?{re.escape(key)}"?\s*=', code):
+        if depth == 0 and re.match(rf'^\s*"?{re.escape(key)}"?\s*=', code):
             found = _item_line(lines, number, item) if item is not None else None
             return (found or number) + 1
+        depth = max(depth + _bracket_balance(code), 0)
     return start + 1
+
+
+def _bracket_balance(code: str) -> int:
+    """Opened minus closed brackets on a line (comment removed), outside strings."""
+    balance, quote = 0, None
+    for char in code:
+        if quote:
+            quote = None if char == quote else quote
+        elif char in "\"'":
+            quote = char
+        elif char in "[{":
+            balance += 1
+        elif char in "]}":
+            balance -= 1
+    return balance
 
 
 def _item_line(lines: list[str], first: int, item: int) -> int | None:
