@@ -22,9 +22,13 @@ main thread (the only one Python delivers signals to):
   Outside a command (a library caller of the runner) finishing ends with the run, and a noted
   signal is raised then, unless the run is raising something already.
 
-Handlers are installed only when a run begins (so, before any run, Ctrl-C is Python's plain
-KeyboardInterrupt and SIGTERM still kills), and never over someone else's SIGINT handler (a
-REPL, a test runner) or a signal the process was started with ignored.
+These handlers are installed only when a run begins, and never over someone else's SIGINT
+handler (a REPL, a test runner) or a signal the process was started with ignored. Outside a
+run, in a command line, SIGTERM and SIGHUP raise :class:`Terminated` wherever Python is, as
+Ctrl-C raises KeyboardInterrupt: nothing moves there, and a command stopped that way (``timeout
+60 stewart ik train ...``, a closed ssh session) still says "interrupted", prints its JSON line
+and exits 130, its clean-up run, instead of dying mid-line; :func:`terminated` then tells the
+shell to end too.
 """
 
 from __future__ import annotations
@@ -59,6 +63,8 @@ class _State:
         self.commands = 0  # open command scopes
         self.runs = 0  # open run scopes
         self.moved = False  # a run of the present command has started moving
+        self.terminated = False  # a SIGTERM or SIGHUP has been raised: the process must end
+        self.stops: dict[int, Any] = {}  # the handlers the command-line policy replaced
 
 
 _state = _State()
@@ -71,7 +77,20 @@ def _in_main_thread() -> bool:
 def _exception(signum: int) -> KeyboardInterrupt:
     if signum == signal.SIGINT:
         return KeyboardInterrupt()
+    _state.terminated = True
     return Terminated(signal.Signals(signum).name)
+
+
+def _stop(signum: int, frame: FrameType | None) -> None:
+    """SIGTERM or SIGHUP outside a run: the command stops as for Ctrl-C (its clean-up runs, it
+    says "interrupted" and exits 130, its JSON line printed) instead of dying mid-line."""
+    raise _exception(signum)
+
+
+def terminated() -> bool:
+    """Whether the present command line was stopped by SIGTERM or SIGHUP, which end the
+    process (a shell that outlived a line's Ctrl-C must not outlive those)."""
+    return _state.terminated
 
 
 def _handle(signum: int, frame: FrameType | None) -> None:
@@ -131,6 +150,12 @@ def command(*, last: bool = False) -> Iterator[Callable[[], bool]]:
     owner = not _state.previous  # the handlers installed during this scope are its to release
     if owner:
         _state.moved = False
+    outermost = _state.commands == 0
+    if outermost:
+        _state.terminated = False
+        for signum in SIGNALS[1:]:  # SIGINT is already KeyboardInterrupt
+            if signal.getsignal(signum) is signal.SIG_DFL:
+                _state.stops[signum] = signal.signal(signum, _stop)
     _state.commands += 1
     try:
         yield lambda: _state.pending is not None
@@ -138,6 +163,10 @@ def command(*, last: bool = False) -> Iterator[Callable[[], bool]]:
         _state.commands -= 1
         if owner:
             _release(ignore_sigint=last)
+        if outermost:
+            stops, _state.stops = _state.stops, {}
+            for signum, handler in stops.items():
+                signal.signal(signum, handler)
 
 
 def moved() -> bool:
@@ -199,22 +228,3 @@ def operator_prompt() -> Iterator[None]:
     finally:
         _state.raising = False
 
-
-@contextlib.contextmanager
-def sigterm_as_ctrl_c() -> Iterator[None]:
-    """A command that runs until stopped and moves nothing (a live status table, the emulated
-    bus): SIGTERM stops it as Ctrl-C does, so its ``finally`` blocks run (rich's live display
-    gives the terminal its cursor back, a port is closed) instead of the process dying mid-line.
-    """
-    if not _in_main_thread() or signal.getsignal(signal.SIGTERM) is signal.SIG_IGN:
-        yield
-        return
-
-    def stop(signum: int, frame: FrameType | None) -> None:
-        raise KeyboardInterrupt
-
-    previous = signal.signal(signal.SIGTERM, stop)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, previous)

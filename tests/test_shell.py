@@ -150,6 +150,38 @@ def test_interactive_shell_on_a_terminal(tmp_path):
     assert (tmp_path / ".stewart_history").read_text().count("ik --x 4 --json") == 1
 
 
+def test_sigterm_ends_a_shell_as_an_interruption_at_the_prompt_and_between_lines(tmp_path):
+    """SIGTERM killed a command that moved nothing mid-line (exit -15, no JSON line, no
+    clean-up), and a shell that caught it as Ctrl-C would have kept running."""
+    env = {**os.environ, "PROMPT_TOOLKIT_NO_CPR": "1", "HOME": str(tmp_path), "TERM": "xterm"}
+    script = subprocess.Popen([sys.executable, "-m", "stewart_cli", "--no-record", "shell"],
+                              stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, text=True, cwd=REPO, env=env)
+    assert script.stdin and script.stdout
+    script.stdin.write("ik --x 3 --json\n")
+    script.stdin.flush()
+    assert json.loads(script.stdout.readline())["status"] == "ok"  # inside the shell's command
+    script.terminate()  # while it waits for the next line
+    _, err = script.communicate(timeout=30)
+    assert script.returncode == 130  # (the line, if it was still ending, says it stopped)
+    assert "error: interrupted (nothing was moving)\n" in err and "Traceback" not in err
+    master, slave = pty.openpty()
+    proc = subprocess.Popen([sys.executable, "-m", "stewart_cli", "--no-record", "shell"],
+                            stdin=slave, stdout=slave, stderr=slave, cwd=REPO, env=env,
+                            close_fds=True, preexec_fn=_controlling_terminal)
+    os.close(slave)
+    term = Terminal(master)
+    try:
+        term.expect(b"stewart>", timeout=90.0)
+        proc.terminate()  # at the prompt: the shell ends, not only the line
+        assert proc.wait(timeout=20) == 130
+        term.expect(b"error: interrupted (nothing was moving)")
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        os.close(master)
+
+
 def test_the_estop_hint_is_a_command_that_clears_it(tmp_path):
     """Follow the error's own advice: it must name a command that works."""
     script = "estop\nmove --x 5\n"

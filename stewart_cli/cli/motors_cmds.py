@@ -15,7 +15,6 @@ from typing import TYPE_CHECKING, Annotated, Any, Optional
 import typer
 
 from stewart_cli.cli.context import JsonFlag, UnitsCommand, emit, state, table
-from stewart_cli.interrupts import sigterm_as_ctrl_c
 
 if TYPE_CHECKING:
     from stewart_cli.dynamixel.driver import DynamixelBus, PresentState
@@ -166,7 +165,7 @@ def status(
         from stewart_cli.cli.context import console
 
         out = console()
-        with contextlib.suppress(KeyboardInterrupt), sigterm_as_ctrl_c():
+        with contextlib.suppress(KeyboardInterrupt):  # Ctrl-C, SIGTERM: stop watching
             if not out.is_terminal:  # a log or a pipe: a table per refresh, each printed at once
                 while True:
                     out.print(_status_table(_status_data(bus)))

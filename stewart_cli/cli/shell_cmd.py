@@ -19,6 +19,7 @@ from pathlib import Path
 
 import typer
 
+from stewart_cli import interrupts
 from stewart_cli.cli.context import CliState, state
 
 HISTORY_FILE = Path.home() / ".stewart_history"
@@ -139,11 +140,16 @@ def interactive(cli: CliState) -> int:
         try:
             line = session.prompt(PROMPT)
         except KeyboardInterrupt:
+            if interrupts.terminated():  # SIGTERM or SIGHUP at the prompt: the shell ends
+                raise
             continue
         except EOFError:
             return 0
-        if run_line(cli, line) is None:
+        code = run_line(cli, line)
+        if code is None:
             return 0
+        if interrupts.terminated():  # a line stopped by SIGTERM: it said so; the shell ends
+            return code
 
 
 def command_completer():  # noqa: ANN201 - prompt_toolkit imported lazily

@@ -9,7 +9,6 @@ import typer
 
 from stewart_cli.cli.context import JsonFlag, emit, state
 from stewart_cli.cli.units import number_option
-from stewart_cli.interrupts import sigterm_as_ctrl_c
 
 
 def register(app: typer.Typer) -> None:
@@ -43,6 +42,6 @@ def bus(
         emit(json, {"port": emulated.port}, lambda out: out.print(
             f"emulated servo bus on {emulated.port} (ids {cli.session.config.servos.ids}); "
             "Ctrl-C to stop"))
-        with contextlib.suppress(KeyboardInterrupt), sigterm_as_ctrl_c():
+        with contextlib.suppress(KeyboardInterrupt):  # Ctrl-C, SIGTERM: stop serving
             while True:
                 time.sleep(0.5)
