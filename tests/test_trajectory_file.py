@@ -14,6 +14,7 @@ from stewart_cli.control.trajectory import Segment, Trajectory
 from stewart_cli.control.trajectory_file import (
     check_reachable,
     load_trajectory,
+    scale_warnings,
     segment_line,
     select_segments,
     summarize,
@@ -219,6 +220,32 @@ def test_waypoints_in_a_smaller_unit_than_the_file_says_are_named(tmp_path):
     far = write(tmp_path, BASE.replace("[30.0, 5.0]", "[300.0, 5.0]"))  # off the plate in mm
     with pytest.raises(UnreachablePoseError, match="nothing moved$"):
         check_reachable(load_trajectory(far), 0.135)
+
+
+def test_a_picked_segment_off_the_plate_is_named_by_its_place_in_the_file(tmp_path):
+    """With --segment B the check counted segments of the selection: 'segment 1', and the line
+    of segment A's waypoint."""
+    path = write(tmp_path, BASE.replace("[30.0, 5.0]", "[300.0, 5.0]"))
+    with pytest.raises(UnreachablePoseError, match=rf"^{path}:16: segment 2 \('B'\) waypoint 4"):
+        check_reachable(select_segments(load_trajectory(path), ["B"]), 0.135)
+
+
+def test_a_segment_smaller_than_the_object_can_trace_is_warned_with_the_likely_unit(tmp_path):
+    """Metres written under units = "mm" traced a dot at the centre without a word."""
+    metres = BASE.replace("[10.0, 0.0]", "[0.01, 0.0]").replace("[20.0, 0.0]", "[0.02, 0.0]")
+    metres = metres.replace("[30.0, 5.0]", "[0.03, 0.005]")
+    loaded = load_trajectory(write(tmp_path, metres))
+    warnings = scale_warnings(loaded)
+    assert warnings == [
+        f"{tmp_path / 't.toml'}:8: segment 'A': its 2 waypoints lie within 0.01 mm, less than the "
+        "object can be placed (units = 'mm'); if the numbers are in m, write units = 'm'",
+        f"{tmp_path / 't.toml'}:12: segment 'B': its 4 waypoints lie within 0.03 mm, less than "
+        "the object can be placed (units = 'mm'); if the numbers are in m, write units = 'm'"]
+    assert scale_warnings(select_segments(loaded, ["B"])) == warnings[1:]
+    checked = stewart(["config", "check", "--trajectory", str(tmp_path / "t.toml"), "--json"])
+    assert checked.code == 0 and json.loads(checked.stdout)["trajectory"]["warnings"] == warnings
+    assert scale_warnings(load_trajectory(write(tmp_path, BASE))) == []
+    assert scale_warnings(load_trajectory(TRAJECTORIES / "hello_world.toml")) == []
 
 
 def test_reachability_of_a_built_trajectory_has_no_file():

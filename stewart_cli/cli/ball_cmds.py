@@ -165,6 +165,7 @@ def trace(
     from stewart_cli.control.trajectory_file import (
         check_reachable,
         load_trajectory,
+        scale_warnings,
         select_segments,
     )
 
@@ -176,6 +177,8 @@ def trace(
     kind = _object(object_, trajectory.object)
     config = _control(cli)
     check_reachable(trajectory, config.usable_radius)  # nothing opened or moved yet
+    for warning in scale_warnings(trajectory):
+        typer.echo(f"warning: {warning}", err=True)
     control = config.for_object(kind)  # type: ignore[arg-type]
     _check_tilt(cli, control)
     _operator_places(cli, kind, yes, "")

@@ -86,6 +86,7 @@ def _check_trajectory(path: Path, names: list[str], control: ControlConfig) -> d
     from stewart_cli.control.trajectory_file import (
         check_reachable,
         load_trajectory,
+        scale_warnings,
         select_segments,
         summarize,
     )
@@ -100,14 +101,17 @@ def _check_trajectory(path: Path, names: list[str], control: ControlConfig) -> d
             "waypoints": sum(r.waypoints for r in rows),
             "max_radius_mm": max(r.max_radius for r in rows) * 1000.0,
             "usable_radius_mm": control.usable_radius * 1000.0,
-            "duration_s": sum(r.duration_s for r in rows)}
+            "duration_s": sum(r.duration_s for r in rows), "warnings": scale_warnings(loaded)}
 
 
 def _trajectory_lines(summary: dict[str, Any]) -> str:
+    from rich.markup import escape
+
     letters = ", ".join(f"{s['name']} {s['waypoints']}" for s in summary["segments"])
     seconds = summary["duration_s"]
     trial = f"{seconds:.0f} s" if seconds < 120.0 else f"{seconds / 60.0:.1f} min"
     return (f"[green]ok[/]: {summary['file']}: {summary['name']!r} for the {summary['object']}, "
             f"{plural(len(summary['segments']), 'segment')} ({letters} waypoints), farthest "
             f"waypoint {summary['max_radius_mm']:.1f} mm of {summary['usable_radius_mm']:.0f} mm "
-            f"usable, one trial {trial} at its dwell")
+            f"usable, one trial {trial} at its dwell"
+            + "".join(f"\n[yellow]warning[/]: {escape(w)}" for w in summary["warnings"]))

@@ -19,6 +19,8 @@ class Segment:
     name: str  # e.g. "H"
     waypoints: np.ndarray  # (N, 2) m, plate frame x, y, traced in order
     dwell_s: float  # s at each waypoint before the next (with --advance time)
+    file_index: int | None = None  # its place among the file's [[segments]] (0-based), for
+    # messages that name its line once --segment has picked some
 
 
 @dataclass(frozen=True)

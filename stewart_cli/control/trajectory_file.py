@@ -72,8 +72,8 @@ class TrajectoryFile(_Model):
     def trajectory(self, source: Path | None) -> Trajectory:
         scale = UNITS_TO_M[self.units]
         segments = tuple(Segment(s.name, np.asarray(s.waypoints, dtype=float) * scale,
-                                 s.dwell_s if s.dwell_s is not None else self.dwell_s)
-                         for s in self.segments)
+                                 s.dwell_s if s.dwell_s is not None else self.dwell_s, index)
+                         for index, s in enumerate(self.segments))
         return Trajectory(self.name, self.object, segments, source, self.units)
 
 
@@ -103,13 +103,14 @@ def select_segments(trajectory: Trajectory, names: list[str]) -> Trajectory:
 def check_reachable(trajectory: Trajectory, usable_radius_m: float) -> None:
     """UnreachablePoseError (exit 3) for the first waypoint farther than ``usable_radius_m``
     from the plate centre; called before the platform is opened, so nothing has moved."""
-    for s_index, segment in enumerate(trajectory.segments):
+    for position, segment in enumerate(trajectory.segments):
         radii = np.linalg.norm(segment.waypoints, axis=1)
         beyond = np.flatnonzero(radii > usable_radius_m)
         if not len(beyond):
             continue
         w_index = int(beyond[0])
         x, y = segment.waypoints[w_index] * 1000.0
+        s_index = _in_file(segment, position)
         line = _waypoint_line(trajectory.source, s_index, w_index)
         raise UnreachablePoseError(
             f"{_where(trajectory, line)}: segment {s_index + 1} ({segment.name!r}) waypoint "
@@ -130,6 +131,31 @@ def _units_hint(trajectory: Trajectory, usable_radius_m: float) -> str:
             return (f" (units = {trajectory.units!r}: if the numbers are in {unit}, write "
                     f"units = {unit!r})")
     return ""
+
+
+TRACEABLE_SPAN_M = 2e-3  # a segment smaller than this is within the ball tracker's noise
+
+
+def scale_warnings(trajectory: Trajectory) -> list[str]:
+    """A segment of several waypoints all within a couple of millimetres: nothing the object
+    can trace (the camera resolves about a millimetre), most likely numbers written in a larger
+    unit than ``units`` says (metres under ``units = "mm"``). Warned, not refused: it is a
+    trajectory, only not the one meant."""
+    larger = [u for u, scale in UNITS_TO_M.items()
+              if trajectory.units in UNITS_TO_M and scale > UNITS_TO_M[trajectory.units]]
+    hint = (f"; if the numbers are in {larger[-1]}, write units = {larger[-1]!r}"
+            if larger else "")
+    warnings = []
+    for position, segment in enumerate(trajectory.segments):
+        points = segment.waypoints
+        span = float(np.ptp(points, axis=0).max()) if len(points) > 1 else math.inf
+        if span < TRACEABLE_SPAN_M:
+            line = _waypoint_line(trajectory.source, _in_file(segment, position))
+            warnings.append(
+                f"{_where(trajectory, line)}: segment "
+                f"{segment.name!r}: its {len(points)} waypoints lie within {span * 1e3:.2f} mm, "
+                f"less than the object can be placed (units = {trajectory.units!r}){hint}")
+    return warnings
 
 
 @dataclass(frozen=True)
@@ -154,11 +180,20 @@ def _where(trajectory: Trajectory, line: int | None = None) -> str:
     return f"{source}:{line}" if line else source
 
 
-def _waypoint_line(source: Path | None, segment: int, waypoint: int) -> int | None:
+def _in_file(segment: Segment, position: int) -> int:
+    """The segment's index among the file's (its position in the trajectory if it has none)."""
+    return position if segment.file_index is None else segment.file_index
+
+
+def _waypoint_line(source: Path | None, segment: int, waypoint: int | None = None
+                   ) -> int | None:
+    """The line of a segment's header, or of one of its waypoints (None: no file to read)."""
     try:
         text = read_toml_text(source) if source else ""
     except (OSError, UnicodeDecodeError):
         return None  # the message still names segment and waypoint
+    if waypoint is None:
+        return segment_line(text, segment) if text else None
     return segment_line(text, segment, "waypoints", waypoint)
 
 
