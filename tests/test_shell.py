@@ -1,5 +1,6 @@
 """`stewart shell`: one Session across lines; scripts from stdin; a real terminal session."""
 
+import contextlib
 import fcntl
 import json
 import os
@@ -9,6 +10,7 @@ import subprocess
 import sys
 import termios
 import time
+from collections.abc import Iterator
 
 import pytest
 from typer.testing import CliRunner
@@ -111,24 +113,39 @@ def _controlling_terminal() -> None:
     fcntl.ioctl(0, termios.TIOCSCTTY, 0)
 
 
-def test_interactive_shell_on_a_terminal(tmp_path):
+@contextlib.contextmanager
+def stewart_on_terminal(args: list[str], env: dict[str, str]
+                        ) -> Iterator[tuple[subprocess.Popen, Terminal]]:
+    """``stewart ARGS`` on a pty of its own, as in a terminal emulator; killed if still running
+    at the end."""
     master, slave = pty.openpty()
-    env = {**os.environ, "PROMPT_TOOLKIT_NO_CPR": "1", "HOME": str(tmp_path), "TERM": "xterm"}
-    # --realtime: the twin runs at wall-clock speed, so a demo lasts long enough to interrupt
-    proc = subprocess.Popen([sys.executable, "-m", "stewart_cli", "--realtime", "--runs",
-                             str(tmp_path), "shell"], stdin=slave, stdout=slave,
-                            stderr=slave, cwd=REPO, env=env, close_fds=True,
+    proc = subprocess.Popen([sys.executable, "-m", "stewart_cli", *args], stdin=slave,
+                            stdout=slave, stderr=slave, cwd=REPO, env=env, close_fds=True,
                             preexec_fn=_controlling_terminal)
     os.close(slave)
-    term = Terminal(master)
     try:
+        yield proc, Terminal(master)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        os.close(master)
+
+
+def test_interactive_shell_on_a_terminal(tmp_path):
+    env = {**os.environ, "PROMPT_TOOLKIT_NO_CPR": "1", "HOME": str(tmp_path), "TERM": "xterm"}
+    # --realtime: the twin runs at wall-clock speed, so a demo lasts long enough to interrupt
+    with stewart_on_terminal(["--realtime", "--runs", str(tmp_path), "shell"], env) as (
+            proc, term):
         term.expect(b"stewart>", timeout=90.0)  # start-up on a loaded machine
         term.send(b"ik --x 4 --json\r")
         term.expect(b'"status":"ok"')
         term.expect(b"stewart>")
-        term.send(b"geo\t")  # completion of a command name
+        term.send(b"geo\t")  # completion of a command name, inserted on the line
         term.expect(b"geometry")
-        term.send(b"\x03")  # Ctrl-C drops the line and keeps the shell
+        term.send(b" --json\r")
+        term.expect(b'"base_anchors_mm"')
+        term.expect(b"stewart>")
+        term.send(b"move --x 3\x03")  # Ctrl-C drops the line and keeps the shell
         term.expect(b"stewart>")
         term.send(b"bogus\r")
         term.expect(b"No such command")
@@ -143,10 +160,6 @@ def test_interactive_shell_on_a_terminal(tmp_path):
         term.expect(b"stewart>")
         term.send(b"\x04")  # Ctrl-D leaves
         assert proc.wait(timeout=20) == 0
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-        os.close(master)
     assert (tmp_path / ".stewart_history").read_text().count("ik --x 4 --json") == 1
 
 
@@ -165,21 +178,11 @@ def test_sigterm_ends_a_shell_as_an_interruption_at_the_prompt_and_between_lines
     _, err = script.communicate(timeout=30)
     assert script.returncode == 130  # (the line, if it was still ending, says it stopped)
     assert "error: interrupted (nothing was moving)\n" in err and "Traceback" not in err
-    master, slave = pty.openpty()
-    proc = subprocess.Popen([sys.executable, "-m", "stewart_cli", "--no-record", "shell"],
-                            stdin=slave, stdout=slave, stderr=slave, cwd=REPO, env=env,
-                            close_fds=True, preexec_fn=_controlling_terminal)
-    os.close(slave)
-    term = Terminal(master)
-    try:
+    with stewart_on_terminal(["--no-record", "shell"], env) as (proc, term):
         term.expect(b"stewart>", timeout=90.0)
         proc.terminate()  # at the prompt: the shell ends, not only the line
         assert proc.wait(timeout=20) == 130
         term.expect(b"error: interrupted (nothing was moving)")
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-        os.close(master)
 
 
 def test_the_estop_hint_is_a_command_that_clears_it(tmp_path):
@@ -240,6 +243,10 @@ def test_completion_of_prefixes_and_unused_options():
     assert "shell" not in completions("") and "exit" in completions("")
     assert completions("sim bus --missing 3 --m") == ["--missing"]  # repeatable: still offered
     assert completions("ik --x 3 --json --json") == []  # nothing starts with a used option
+    # a group that runs as a command too: its options beside its sub-commands
+    assert completions("ik --ro") == ["--roll"] and completions("ik e") == ["eval"]
+    assert "--roll" in completions("ik ") and "train" in completions("ik ")
+    assert completions("motors --") == []  # a group that only holds sub-commands
 
 
 class FakeWall:
@@ -299,23 +306,13 @@ def test_a_calibration_write_asks_on_a_terminal(calibration_copy, renderer, tmp_
     before = path.read_text()
     env = {**os.environ, "PROMPT_TOOLKIT_NO_CPR": "1", "HOME": str(tmp_path), "TERM": "xterm"}
     for answer, written in ((b"n", False), (b"y", True)):
-        master, slave = pty.openpty()
-        proc = subprocess.Popen([sys.executable, "-m", "stewart_cli", "--calibration",
-                                 str(calibration_copy), "calibrate", "extrinsics", str(image)],
-                                stdin=slave, stdout=slave, stderr=slave, cwd=REPO, env=env,
-                                close_fds=True, preexec_fn=_controlling_terminal)
-        os.close(slave)
-        term = Terminal(master)
-        try:
+        with stewart_on_terminal(["--calibration", str(calibration_copy), "calibrate",
+                                  "extrinsics", str(image)], env) as (proc, term):
             term.expect(b"previous", timeout=90.0)
             term.expect(b"write these values to")
             term.send(answer + b"\r")
             term.expect(b"written to" if written else b"nothing written")
             assert proc.wait(timeout=20) == 0
-        finally:
-            if proc.poll() is None:
-                proc.kill()
-            os.close(master)
         assert (path.read_text() != before) is written
 
 

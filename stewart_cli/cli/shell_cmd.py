@@ -132,9 +132,12 @@ def interactive(cli: CliState) -> int:
     from prompt_toolkit import PromptSession
     from prompt_toolkit.history import FileHistory
 
+    from stewart_cli.cli.shell_completion import tab_completes
+
+    completer = command_completer()
     session: PromptSession[str] = PromptSession(
-        history=FileHistory(str(HISTORY_FILE)), completer=command_completer()
-    )
+        history=FileHistory(str(HISTORY_FILE)), completer=completer,
+        key_bindings=tab_completes(completer))
     typer.echo("stewart shell: 'help' lists commands, Ctrl-C cancels, Ctrl-D exits.")
     while True:
         try:

@@ -13,6 +13,7 @@ from collections.abc import Iterable, Iterator
 
 from prompt_toolkit.completion import CompleteEvent, Completer, Completion
 from prompt_toolkit.document import Document
+from prompt_toolkit.key_binding import KeyBindings, KeyPressEvent
 from typer._click import Command
 
 SHELL_WORDS = ("help", "exit", "quit")  # the shell's own words beside the commands
@@ -42,13 +43,16 @@ class CommandCompleter(Completer):
         while rest and rest[0] in getattr(command, "commands", {}):
             command = command.commands[rest.pop(0)]
         children = getattr(command, "commands", None)
+        offered: list[str] = []
         if children is not None:  # a group: its sub-commands, if nothing else was typed
-            if rest:
-                return []
-            names = [n for n, c in children.items() if not c.hidden and n not in NOT_IN_SHELL]
-            return [*names, *SHELL_WORDS] if first_word else names
+            if not rest:
+                names = [n for n, c in children.items()
+                         if not c.hidden and n not in NOT_IN_SHELL]
+                offered = [*names, *SHELL_WORDS] if first_word else names
+            if first_word or not any(p.param_type_name == "option" for p in command.params):
+                return offered  # and its options, when it runs as a command too (`ik --x 5`)
         used = {word.split("=", 1)[0] for word in rest if word.startswith("-")}
-        offered = ["--help"] if "--help" not in used else []
+        offered += ["--help"] if "--help" not in used else []
         for param in command.params:
             if param.param_type_name != "option":
                 continue
@@ -56,3 +60,30 @@ class CommandCompleter(Completer):
             if param.multiple or not used & names:
                 offered += [name for name in names if name.startswith("--")]
         return offered
+
+
+def tab_completes(completer: Completer) -> KeyBindings:
+    """Tab inserts the one completion there is at once. prompt-toolkit's own Tab starts an
+    asynchronous completion, which it drops while the completion started by the typing is still
+    running: ``geo`` and Tab read in one go showed a menu of one ("geometry") and left ``geo``
+    on the line. With several completions (or a menu already stepped through) it is prompt-
+    toolkit's Tab: the common part, then the menu."""
+    bindings = KeyBindings()
+
+    @bindings.add("tab")
+    def _complete(event: KeyPressEvent) -> None:
+        buffer = event.current_buffer
+        state = buffer.complete_state
+        if state is None or state.current_completion is None:
+            found = list(completer.get_completions(
+                buffer.document, CompleteEvent(completion_requested=True)))
+            if len(found) == 1:
+                buffer.apply_completion(found[0])
+                return
+        if state is not None:
+            buffer.complete_next()
+        else:
+            buffer.start_completion(insert_common_part=True)
+
+    return bindings
+
