@@ -168,7 +168,7 @@ def test_help_shows_units_and_choices_not_python_types():
 
 # ------------------------------------------------------- 7. calibration writes are confirmed
 def fake_fit(fx: float, rms: float):  # noqa: ANN201
-    def fit(images, inner_corners, square) -> Intrinsics:  # noqa: ANN001
+    def fit(images, inner_corners, square, image_size=None) -> Intrinsics:  # noqa: ANN001
         return Intrinsics(np.array([[fx, 0.0, 639.5], [0.0, fx, 359.5], [0.0, 0.0, 1.0]]),
                           np.zeros(5), rms, ("a.png", "b.png", "c.png"))
     return fit
@@ -198,7 +198,7 @@ def test_a_plausible_fit_shows_before_and_after_and_needs_a_terminal_or_yes(cali
     fits: list[str] = []
     fit = fake_fit(910.0, 0.3)
     monkeypatch.setattr("stewart_cli.perception.calibration.calibrate_intrinsics",
-                        lambda *a: fits.append("fit") or fit(*a))
+                        lambda *a, **k: fits.append("fit") or fit(*a, **k))
     args = ["--calibration", str(calibration_copy), "calibrate", "camera", "a.png"]
     no_terminal = run_checked(args)
     assert no_terminal.code == 2 and "run it on a terminal to confirm, or pass --yes" in \

@@ -121,3 +121,53 @@ def test_snapshot_annotates_an_image(renderer, tmp_path, capsys) -> None:
     assert len(data["tag_ids"]) == 11 and data["ball_mm"] is not None
     annotated = cv2.imread(str(out))
     assert annotated.shape == (720, 1280, 3) and annotated[..., 2].max() == 255  # red marks
+
+
+@pytest.mark.parametrize("board", ["0x6", "1x1", "-9x6", "2x6"])
+def test_a_board_too_small_to_detect_is_a_usage_error(calibration_copy, board, capsys) -> None:
+    """OpenCV's detector refuses fewer than 3 inner corners a side: that was an internal
+    error (exit 1) with OpenCV's message, or numpy's for a negative count."""
+    code = run(["--calibration", str(calibration_copy), "calibrate", "camera", "a.png",
+                "--board", board, "--yes"])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and "--board" in err and "at least 3" in err and "\n" not in err
+    assert "internal error" not in err
+
+
+def test_views_of_another_size_than_the_camera_are_refused(calibration_copy, renderer,
+                                                           tmp_path, capsys) -> None:
+    """Half-size views fitted fx = 450 px into a camera.toml of 1280x720 frames, and passed
+    every sanity check: the camera's frames were then read with half the focal length."""
+    before = (calibration_copy / "camera.toml").read_text()
+    images = []
+    for path in _boards(renderer, tmp_path):
+        small = tmp_path / f"small_{path.name}"
+        cv2.imwrite(str(small), cv2.resize(cv2.imread(str(path)), (640, 360),
+                                           interpolation=cv2.INTER_AREA))
+        images.append(str(small))
+    code = run(["--calibration", str(calibration_copy), "calibrate", "camera", *images, "--yes"])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and images[0] in err and "640x360" in err and "1280x720" in err
+    assert "nothing was written" in err and "\n" not in err
+    assert (calibration_copy / "camera.toml").read_text() == before
+
+
+def test_repeated_views_are_not_counted_as_views(calibration_copy, renderer, tmp_path,
+                                                 capsys) -> None:
+    """One view given three times was "intrinsics from 3 of 3 images": fx 640 px against the
+    camera's 900, written with an RMS of 0.02 px."""
+    first = _boards(renderer, tmp_path, count=1)[0]
+    copy = tmp_path / "copy.png"
+    shutil.copy(first, copy)
+    before = (calibration_copy / "camera.toml").read_text()
+    code = run(["--calibration", str(calibration_copy), "calibrate", "camera", str(first),
+                str(first), str(copy), "--yes"])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and "found in 3 of 3 images, 2 of them repeating" in err
+    assert (calibration_copy / "camera.toml").read_text() == before
+    images = [str(p) for p in _boards(renderer, tmp_path)] + [str(copy)]
+    assert run(["--calibration", str(calibration_copy), "calibrate", "camera", *images,
+                "--yes", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert str(copy) in data["skipped"] and len(data["views"]) == 8
+    assert data["skipped_why"][str(copy)] == f"the same view as {tmp_path / 'board0.png'}"

@@ -48,9 +48,12 @@ def camera(
     old and new values and asks before writing (--yes: don't ask); refuses an implausible fit
     (RMS above 1 px, a field of view outside 20..150 deg, non-square pixels) unless --force."""
     from stewart_cli.perception.calibration import calibrate_intrinsics
+    from stewart_cli.perception.camera_config import load_camera_config
 
+    inner_corners = _board(board)
     require_confirmable(_camera_file(ctx), yes)  # before the images are read and fitted
-    result = calibrate_intrinsics(images, _board(board), square_mm / 1000.0)
+    size = load_camera_config(state(ctx).options.calibration_dir).image_size
+    result = calibrate_intrinsics(images, inner_corners, square_mm / 1000.0, image_size=size)
     _write_intrinsics(ctx, result, images, yes, force, json)
 
 
@@ -73,7 +76,8 @@ def _write_intrinsics(ctx: typer.Context, result: Intrinsics, images: list[Path]
     previous = {key: getattr(config.intrinsics, key) for key in values}
     data = {"file": str(path), **values, "distortion": result.dist_coeffs.tolist(),
             "reprojection_error_px": result.rms_px, "views": list(result.views),
-            "skipped": [str(image) for image in images if str(image) not in result.views],
+            "skipped": [image for image, _ in result.skipped],
+            "skipped_why": dict(result.skipped),
             "previous": previous, "problems": problems}
     if not as_json:
         rows = [[key, previous[key], value] for key, value in values.items()]
@@ -83,8 +87,9 @@ def _write_intrinsics(ctx: typer.Context, result: Intrinsics, images: list[Path]
         rows.append(["RMS (px)", config.intrinsics.reprojection_error_px, result.rms_px])
         console().print(table(f"intrinsics from {len(result.views)} of {len(images)} images",
                               ["value", "previous", "new"], rows))
-        if data["skipped"]:
-            console().print(f"no checkerboard found in: {', '.join(data['skipped'])}")
+        for why in dict.fromkeys(why for _, why in result.skipped):
+            names = ", ".join(image for image, reason in result.skipped if reason == why)
+            console().print(f"skipped ({why}): {names}")
         for problem in problems:
             console().print(f"[yellow]written with --force although {problem}[/]")
     if not confirm_write(path, yes):
@@ -147,9 +152,15 @@ def _camera_file(ctx: typer.Context) -> Path:
 
 
 def _board(text: str) -> tuple[int, int]:
+    from stewart_cli.perception.calibration import MIN_BOARD_CORNERS
+
     try:
         cols, rows = (int(v) for v in text.lower().split("x"))
     except ValueError:
         message = "write it as COLUMNSxROWS, e.g. 9x6"
         raise typer.BadParameter(message, param_hint="--board") from None
+    if min(cols, rows) < MIN_BOARD_CORNERS:
+        raise typer.BadParameter(f"{text}: the inner corners (where four squares meet) must be "
+                                 f"at least {MIN_BOARD_CORNERS} each way, e.g. 9x6 for a board "
+                                 "of 10x7 squares", param_hint="--board")
     return cols, rows

@@ -14,6 +14,8 @@ from stewart_cli.perception.frames import to_gray8
 from stewart_cli.perception.tags import MIN_TAG_IMAGE_PX, TagDetector, fit_plate
 
 MIN_VIEWS = 3
+MIN_BOARD_CORNERS = 3  # per side: OpenCV's detector needs more than 2 inner corners each way
+SAME_VIEW_PX = 0.5  # a view whose every corner is within this of an earlier one's adds nothing
 
 
 @dataclass(frozen=True, slots=True)
@@ -22,6 +24,7 @@ class Intrinsics:
     dist_coeffs: np.ndarray  # (5,) k1, k2, p1, p2, k3
     rms_px: float  # reprojection error over all views
     views: tuple[str, ...]  # the images the board was found in
+    skipped: tuple[tuple[str, str], ...] = ()  # (image, why it was not used)
 
 
 def read_gray(path: Path) -> np.ndarray:
@@ -31,14 +34,20 @@ def read_gray(path: Path) -> np.ndarray:
     return to_gray8(read_image(path), str(path))
 
 
-def calibrate_intrinsics(images: list[Path], inner_corners: tuple[int, int],
-                         square: float) -> Intrinsics:
-    """OpenCV's calibrateCamera on the views where the whole board is found."""
+def calibrate_intrinsics(images: list[Path], inner_corners: tuple[int, int], square: float,
+                         image_size: tuple[int, int] | None = None) -> Intrinsics:
+    """OpenCV's calibrateCamera on the views where the whole board is found. ``image_size``
+    (width, height px: the camera calibration's) refuses views of another size, whose
+    intrinsics would be wrong for the camera's frames. A view that repeats an earlier one (the
+    same file twice, or a copy) is skipped: three copies of one view fit nonsense."""
     cols, rows = inner_corners
+    if min(cols, rows) < MIN_BOARD_CORNERS:
+        raise ValueError(f"a board needs at least {MIN_BOARD_CORNERS} inner corners each way")
     board = np.zeros((cols * rows, 3), np.float32)
     board[:, :2] = np.mgrid[0:cols, 0:rows].T.reshape(-1, 2) * square
     found: list[np.ndarray] = []
     names: list[str] = []
+    skipped: list[tuple[str, str]] = []
     size: tuple[int, int] | None = None
     for path in images:
         gray = read_gray(path)
@@ -48,20 +57,38 @@ def calibrate_intrinsics(images: list[Path], inner_corners: tuple[int, int],
         size = gray.shape[::-1]
         if min(size) < MIN_TAG_IMAGE_PX:
             raise ImageFileError(f"{path}: {size[0]}x{size[1]} px is not a camera frame")
+        if image_size is not None and size != tuple(image_size):
+            raise ImageFileError(
+                f"{path}: {size[0]}x{size[1]} px, but the camera is calibrated for "
+                f"{image_size[0]}x{image_size[1]} px frames (camera.toml [image]); nothing was "
+                "written: take the views at that size, or set [image] width_px and height_px "
+                "to the size the camera delivers")
         ok, corners = cv2.findChessboardCornersSB(gray, inner_corners,
                                                   flags=cv2.CALIB_CB_ACCURACY)
-        if ok:
-            found.append(corners.reshape(-1, 2).astype(np.float32))
-            names.append(str(path))
+        if not ok:
+            skipped.append((str(path), "no checkerboard found"))
+            continue
+        corners = corners.reshape(-1, 2).astype(np.float32)
+        same = next((name for name, seen in zip(names, found, strict=True)
+                     if np.abs(seen - corners).max() < SAME_VIEW_PX), None)
+        if same is not None:
+            skipped.append((str(path), f"the same view as {same}"))
+            continue
+        found.append(corners)
+        names.append(str(path))
     if len(found) < MIN_VIEWS:
-        raise ImageFileError(f"the {cols}x{rows} board was found in {len(found)} of {len(images)} "
-                           f"images; need at least {MIN_VIEWS} (check --board and the lighting)")
+        repeats = sum(why.startswith("the same view") for _, why in skipped)
+        repeated = f", {repeats} of them repeating an earlier view" if repeats else ""
+        raise ImageFileError(f"the {cols}x{rows} board was found in {len(found) + repeats} of "
+                             f"{len(images)} images{repeated}; need at least {MIN_VIEWS} "
+                             "different views (check --board and the lighting, and move or "
+                             "tilt the board between views)")
     rms, matrix, dist, _, _ = cv2.calibrateCamera([board] * len(found), found, size, None, None)
     if not (np.all(np.isfinite(matrix)) and np.all(np.isfinite(dist)) and np.isfinite(rms)):
         raise ImageFileError(f"the calibration from {len(found)} views diverged (not finite); "
                            "nothing was written: add views with the board tilted and near the "
                            "frame's corners")
-    return Intrinsics(matrix, dist.ravel()[:5], float(rms), tuple(names))
+    return Intrinsics(matrix, dist.ravel()[:5], float(rms), tuple(names), tuple(skipped))
 
 
 def base_from_camera(gray: np.ndarray, config: CameraConfig) -> np.ndarray | None:

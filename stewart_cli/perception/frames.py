@@ -74,7 +74,8 @@ def fit_frame(image: np.ndarray, config: CameraConfig, source: str) -> FittedFra
     if abs(height - width * cal_h / cal_w) > 0.5 and abs(width - height * cal_w / cal_h) > 0.5:
         raise ImageFileError(f"{source}: {width}x{height} px does not have the calibrated "
                              f"{cal_w}x{cal_h} px frame's aspect ratio (cropped?); give a full "
-                             "camera frame, or calibrate the camera at this size "
+                             "camera frame, or set camera.toml's [image] width_px and "
+                             "height_px to this size and calibrate the camera at it "
                              "(`stewart calibrate camera`)")
     return FittedFrame(image, config.scaled_to(width, height), width / cal_w)
 
