@@ -171,3 +171,33 @@ def test_repeated_views_are_not_counted_as_views(calibration_copy, renderer, tmp
     data = json.loads(capsys.readouterr().out)
     assert str(copy) in data["skipped"] and len(data["views"]) == 8
     assert data["skipped_why"][str(copy)] == f"the same view as {tmp_path / 'board0.png'}"
+
+
+@pytest.mark.parametrize("seen", [(), (2,), (1, 3)])
+def test_extrinsics_from_too_few_base_tags_are_refused(calibration_copy, renderer, tmp_path,
+                                                      seen, capsys) -> None:
+    """One base tag (2) was enough: the camera pose was written 7 mm and 0.6 deg off."""
+    image = tmp_path / "frame.png"
+    hidden = frozenset({0, 1, 2, 3, 4} - set(seen))
+    cv2.imwrite(str(image), renderer.render(Scene(Pose.from_mm_deg(z_mm=276.5),
+                                                  hidden_tags=hidden),
+                                            rng=np.random.default_rng(0)))
+    before = (calibration_copy / "camera.toml").read_text()
+    code = run(["--calibration", str(calibration_copy), "calibrate", "extrinsics", str(image),
+                "--yes"])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and str(image) in err and f"only {len(seen)}" in err
+    assert "at least 3" in err and "nothing was written" in err and "\n" not in err
+    assert (calibration_copy / "camera.toml").read_text() == before
+
+
+def test_extrinsics_say_which_base_tags_they_were_solved_from(calibration_copy, renderer,
+                                                              tmp_path, capsys) -> None:
+    image = tmp_path / "frame.png"
+    cv2.imwrite(str(image), renderer.render(Scene(Pose.from_mm_deg(z_mm=276.5),
+                                                  hidden_tags=frozenset({0})),
+                                            rng=np.random.default_rng(0)))
+    assert run(["--calibration", str(calibration_copy), "calibrate", "extrinsics", str(image),
+                "--yes", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["tags"] == [1, 2, 3, 4] and data["rejected_tags"] == []

@@ -114,8 +114,7 @@ def extrinsics(
     """The camera pose relative to the base, from the base tags in one frame. Shows the old and
     new pose and asks before writing (--yes: don't ask)."""
     from stewart_cli.config import update_toml
-    from stewart_cli.errors import ImageFileError
-    from stewart_cli.perception.calibration import base_from_camera
+    from stewart_cli.perception.calibration import camera_extrinsics
     from stewart_cli.perception.camera_config import extrinsics_fields, load_camera_config
     from stewart_cli.perception.frames import read_frame, to_gray8
 
@@ -123,16 +122,17 @@ def extrinsics(
     require_confirmable(path, yes)  # before the frame is read and solved
     config = load_camera_config(state(ctx).options.calibration_dir)
     frame = read_frame(image, config)
-    transform = base_from_camera(to_gray8(frame.image, str(image)), frame.config)
-    if transform is None:
-        raise ImageFileError(f"{image}: no base tag seen; nothing was written (the frame must "
-                             "show the base plate's tags)")
-    fields = extrinsics_fields(transform)
+    solved = camera_extrinsics(to_gray8(frame.image, str(image)), frame.config, str(image))
+    fields = extrinsics_fields(solved.base_from_camera)
     previous = config.extrinsics.model_dump()
-    data = {"file": str(path), **fields, "previous": previous}
+    data = {"file": str(path), **fields, "previous": previous, "tags": list(solved.tags),
+            "rejected_tags": list(solved.rejected)}
     if not json:
         console().print(table("camera pose in the base frame", ["value", "previous", "new"],
                               [[key, previous[key], value] for key, value in fields.items()]))
+        rejected = (f"; left out as outliers: {' '.join(map(str, solved.rejected))}"
+                    if solved.rejected else "")
+        console().print(f"from base tags {' '.join(map(str, solved.tags))}{rejected}")
     if not confirm_write(path, yes):
         emit(json, {**data, "status": DECLINED, "written": False},
              lambda out: out.print("nothing written"))

@@ -15,6 +15,7 @@ from stewart_cli.perception.tags import MIN_TAG_IMAGE_PX, TagDetector, fit_plate
 
 MIN_VIEWS = 3
 MIN_BOARD_CORNERS = 3  # per side: OpenCV's detector needs more than 2 inner corners each way
+MIN_EXTRINSICS_TAGS = 3  # base tags; one or two leave the camera pose millimetres off
 SAME_VIEW_PX = 0.5  # a view whose every corner is within this of an earlier one's adds nothing
 
 
@@ -91,9 +92,27 @@ def calibrate_intrinsics(images: list[Path], inner_corners: tuple[int, int], squ
     return Intrinsics(matrix, dist.ravel()[:5], float(rms), tuple(names), tuple(skipped))
 
 
-def base_from_camera(gray: np.ndarray, config: CameraConfig) -> np.ndarray | None:
-    """T_L_C from the base tags in one frame; None when no base tag is seen."""
+@dataclass(frozen=True, slots=True)
+class Extrinsics:
+    base_from_camera: np.ndarray  # T_L_C, 4x4, m
+    tags: tuple[int, ...]  # the base tags the pose was solved from
+    rejected: tuple[int, ...]  # base tags seen but left out as outliers
+
+
+def camera_extrinsics(gray: np.ndarray, config: CameraConfig, source: str) -> Extrinsics:
+    """T_L_C from the base tags in one frame. Fewer than ``MIN_EXTRINSICS_TAGS`` is refused: a
+    single 40 mm tag put the camera 7 mm and 0.6 deg off, and every plate pose with it."""
     sightings = TagDetector(config).detect(gray)
     fix = fit_plate("base", sightings, config.placements(), config.camera_matrix,
                     config.dist_coeffs, config.detector.max_tag_error_px)
-    return None if fix is None else np.linalg.inv(fix.camera_from_plate)
+    tags = () if fix is None else fix.tag_ids
+    if len(tags) < MIN_EXTRINSICS_TAGS:
+        base = sorted(i for i, placement in config.placements().items()
+                      if placement.plate == "base")
+        seen = f"only {len(tags)} ({' '.join(map(str, tags)) or 'none'})"
+        raise ImageFileError(f"{source}: {seen} of the base tags {' '.join(map(str, base))} "
+                             f"seen; nothing was written: the camera pose needs at least "
+                             f"{MIN_EXTRINSICS_TAGS}, so take the frame with the base plate's "
+                             "tags in view and uncovered")
+    assert fix is not None
+    return Extrinsics(np.linalg.inv(fix.camera_from_plate), fix.tag_ids, fix.rejected_ids)
