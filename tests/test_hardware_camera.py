@@ -151,3 +151,53 @@ def test_a_camera_that_cannot_open_is_one_line(calibration: Path,
                 str(calibration / "x.png"), "--device", "/dev/video97"]) == 6
     err = capfd.readouterr().err
     assert err == "error: camera /dev/video97: cannot open (no such device)\n"
+
+
+def test_a_truncated_video_is_one_line_and_nothing_native(calibration: Path, footage: Path,
+                                                          tmp_path: Path,
+                                                          capfd: pytest.CaptureFixture[str]
+                                                          ) -> None:
+    """OpenCV's AVI parser printed "Unexpected element. Expected: LIST. Got: ..." with the
+    file's raw bytes on fd 2, above the error line."""
+    video = tmp_path / "run.avi"
+    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), 30, (1280, 720))
+    for frame in sorted(footage.iterdir())[:3]:
+        writer.write(cv2.imread(str(frame)))
+    writer.release()
+    video.write_bytes(video.read_bytes()[:3000])
+    code = run(["--calibration", str(calibration), "camera", "snapshot", "-o",
+                str(tmp_path / "x.png"), "--device", str(video)])
+    err = capfd.readouterr().err
+    assert code == 6 and err == f"error: {video}: not a video OpenCV can read\n"
+
+
+def test_one_image_file_is_footage_of_one_frame(calibration: Path, footage: Path,
+                                                tmp_path: Path,
+                                                capfd: pytest.CaptureFixture[str]) -> None:
+    """A damaged image given as the camera said "delivered no frame" (exit 6), as if a device
+    had failed, rather than what was wrong with the file."""
+    frame = sorted(footage.iterdir())[0]
+    out = tmp_path / "x.png"
+    assert run(["--calibration", str(calibration), "camera", "snapshot", "-o", str(out),
+                "--device", str(frame), "--json"]) == 0
+    assert json.loads(capfd.readouterr().out)["plate_pose"] is not None
+    broken = tmp_path / "broken.png"
+    broken.write_bytes(frame.read_bytes()[:2000])
+    code = run(["--calibration", str(calibration), "camera", "snapshot", "-o", str(out),
+                "--device", str(broken)])
+    err = capfd.readouterr().err
+    assert code == 2 and err.startswith(f"error: {broken}: damaged or truncated image")
+    assert err.count("\n") == 1
+
+
+def test_a_camera_index_without_a_device_names_the_device_node(
+        calibration: Path, capfd: pytest.CaptureFixture[str]) -> None:
+    """`--camera 7` said "unplugged, in use by another program, or no permission" when there
+    is no /dev/video7 at all."""
+    if not Path("/dev").is_dir() or Path("/dev/video97").exists():
+        pytest.skip("needs Linux without a /dev/video97")
+    code = run(["--calibration", str(calibration), "camera", "snapshot", "-o",
+                str(calibration / "x.png"), "--device", "97"])
+    err = capfd.readouterr().err
+    assert code == 6 and err.count("\n") == 1
+    assert "camera 97: cannot open (no such device: /dev/video97 does not exist" in err

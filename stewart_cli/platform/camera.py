@@ -10,6 +10,7 @@ image_files.quiet_opencv`): what goes wrong is raised as one line naming the sou
 
 from __future__ import annotations
 
+import sys
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -19,7 +20,12 @@ from typing import Any, Self
 import numpy as np
 
 from stewart_cli.errors import BackendError
-from stewart_cli.platform.image_files import IMAGE_SUFFIXES, quiet_opencv, read_image
+from stewart_cli.platform.image_files import (
+    IMAGE_SUFFIXES,
+    native_stderr_silenced,
+    quiet_opencv,
+    read_image,
+)
 
 
 @dataclass(frozen=True, slots=True)
@@ -47,6 +53,8 @@ class FrameSource:
             self._files = sorted(p for p in path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
             if not self._files:
                 raise BackendError(f"{path}: no images ({', '.join(IMAGE_SUFFIXES)}) in folder")
+        elif path.is_file() and path.suffix.lower() in IMAGE_SUFFIXES:
+            self._files = [path]  # one frame: read as images are, a damaged one said so
         else:
             self._capture = _open_capture(source, width, height, fps)
         self.live = self._capture is not None and not path.is_file()
@@ -109,16 +117,29 @@ def _open_capture(source: int | str | Path, width: int, height: int, fps: float)
 
     device = int(source) if isinstance(source, int) or str(source).isdigit() else str(source)
     is_file = isinstance(device, str) and Path(device).is_file()
-    capture = cv2.VideoCapture(device)
+    with native_stderr_silenced():
+        capture = cv2.VideoCapture(device)
     if not capture.isOpened():
         if is_file:
             raise BackendError(f"{device}: not a video OpenCV can read")
-        cause = ("no such device" if isinstance(device, str) and not Path(device).exists()
-                 else "unplugged, in use by another program, or no permission (video group?)")
-        raise BackendError(f"camera {device}: cannot open ({cause})")
+        raise BackendError(f"camera {device}: cannot open ({_why_not_open(device)})")
     if not is_file:
         capture.set(cv2.CAP_PROP_FOURCC, cv2.VideoWriter_fourcc(*"MJPG"))
         capture.set(cv2.CAP_PROP_FRAME_WIDTH, width)
         capture.set(cv2.CAP_PROP_FRAME_HEIGHT, height)
         capture.set(cv2.CAP_PROP_FPS, fps)
     return capture
+
+
+def _why_not_open(device: int | str) -> str:
+    """Why a camera did not open, as far as the file system tells: a missing device node (an
+    index is /dev/videoN on Linux) or a path that is neither device, video nor folder."""
+    if isinstance(device, int):
+        node = Path(f"/dev/video{device}")
+        if sys.platform.startswith("linux") and not node.exists():
+            return f"no such device: {node} does not exist; `ls /dev/video*` lists the cameras"
+    elif not Path(device).exists():
+        if device.startswith("/dev/"):
+            return "no such device"
+        return "no such device, video file or folder of frames"
+    return "unplugged, in use by another program, or no permission (video group?)"
