@@ -201,3 +201,28 @@ def test_extrinsics_say_which_base_tags_they_were_solved_from(calibration_copy, 
                 "--yes", "--json"]) == 0
     data = json.loads(capsys.readouterr().out)
     assert data["tags"] == [1, 2, 3, 4] and data["rejected_tags"] == []
+
+
+def test_snapshot_labels_its_axes_and_gives_the_pose_with_units(renderer, tmp_path,
+                                                                monkeypatch) -> None:
+    """The frame said only "base seen / plate seen / ball seen", and the two sets of axes
+    (one drawn over the top plate, where the hidden base's origin projects) had no names."""
+    import stewart_cli.perception.annotate as annotate_module
+
+    written: list[str] = []
+    put_text = cv2.putText
+    monkeypatch.setattr(annotate_module.cv2, "putText",
+                        lambda image, text, *a, **k: written.append(text)
+                        or put_text(image, text, *a, **k))
+    image, out = tmp_path / "frame.png", tmp_path / "annotated.png"
+    truth = Pose.from_mm_deg(20, -10, 290, 5, -3, 8)
+    cv2.imwrite(str(image), renderer.render(Scene(truth, np.array([0.03, -0.02])),
+                                            rng=np.random.default_rng(0)))
+    assert run(["--calibration", str(CALIBRATION), "camera", "snapshot", "-o", str(out),
+                "--image", str(image)]) == 0
+    assert {"base", "plate", "x", "y", "z"} <= set(written)
+    plate = next(text for text in written if text.startswith("plate x "))
+    assert " mm, roll " in plate and plate.endswith(" deg") and "z 290." in plate
+    assert "ball x 30.0 y -20.0 mm (plate frame)" in written
+    assert "base tags 0 1 2 3 4" in written
+    assert "axes 80 mm: x red, y green, z blue" in written

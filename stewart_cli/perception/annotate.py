@@ -1,4 +1,8 @@
-"""Draw what the pipeline saw onto a frame: tag outlines and ids, plate axes, the ball circle."""
+"""Draw what the pipeline saw onto a frame: tag outlines and ids, plate axes, the ball circle.
+
+Each set of axes is named (``base``, ``plate``) and its ends lettered; the legend in the corner
+gives the numbers, with units: the plate pose (mm, deg), the ball (mm, plate frame), the base
+tags the camera pose came from, and what the axes' colours and length are."""
 
 from __future__ import annotations
 
@@ -21,22 +25,40 @@ def annotate(image: np.ndarray, result: FrameResult, config: CameraConfig) -> np
         cv2.circle(out, tuple(np.round(s.corners[0]).astype(int)), 4, RED, -1)
         cv2.putText(out, str(s.id), tuple(np.round(s.corners.mean(axis=0)).astype(int)),
                     cv2.FONT_HERSHEY_SIMPLEX, 0.6, YELLOW, 2)
-    for fix in (result.base, result.top):
+    for name, fix in (("base", result.base), ("plate", result.top)):
         if fix is not None:
-            _axes(out, fix.camera_from_plate, config)
+            _axes(out, fix.camera_from_plate, config, name)
     if result.ball is not None:
         centre = tuple(np.round(result.ball.centre_px).astype(int))
         cv2.circle(out, centre, round(result.ball.radius_px), CYAN, 2)
         cv2.drawMarker(out, centre, CYAN, cv2.MARKER_CROSS, 10, 1)
-    lines = [f"base {'seen' if result.base else 'not seen'}",
-             f"plate {'seen' if result.plate_pose else 'not seen'}",
-             f"ball {'seen' if result.ball is not None else 'not seen'}"]
-    for row, text in enumerate(lines):
-        cv2.putText(out, text, (10, 25 + 25 * row), cv2.FONT_HERSHEY_SIMPLEX, 0.7, YELLOW, 2)
+    scale = max(0.4, 0.6 * out.shape[1] / 1280)  # the legend fits a scaled-down frame too
+    for row, text in enumerate(legend(result)):
+        cv2.putText(out, text, (10, round((25 + 25 * row) * scale / 0.6)),
+                    cv2.FONT_HERSHEY_SIMPLEX, scale, YELLOW, 2)
     return out
 
 
-def _axes(out: np.ndarray, camera_from_plate: np.ndarray, config: CameraConfig) -> None:
+def legend(result: FrameResult) -> list[str]:
+    """The lines written in the frame's corner: what was seen, in numbers with units."""
+    pose = result.plate_pose
+    if pose is None:
+        plate = "plate not seen"
+    else:
+        v = pose.to_mm_deg()
+        plate = (f"plate x {v['x_mm']:.1f} y {v['y_mm']:.1f} z {v['z_mm']:.1f} mm, "
+                 f"roll {v['roll_deg']:.2f} pitch {v['pitch_deg']:.2f} "
+                 f"yaw {v['yaw_deg']:.2f} deg")
+    ball = ("ball not seen" if result.ball is None else
+            "ball x {:.1f} y {:.1f} mm (plate frame)".format(*result.ball.position * 1000.0))
+    base = ("base not seen: camera pose from camera.toml" if result.base is None else
+            f"base tags {' '.join(map(str, result.base.tag_ids))}")
+    return [plate, ball, base,
+            f"axes {AXIS_LENGTH * 1000:.0f} mm: x red, y green, z blue"]
+
+
+def _axes(out: np.ndarray, camera_from_plate: np.ndarray, config: CameraConfig,
+          name: str) -> None:
     points = np.vstack([np.zeros(3), np.eye(3) * AXIS_LENGTH])
     rvec = cv2.Rodrigues(camera_from_plate[:3, :3])[0]
     image, _ = cv2.projectPoints(points, rvec, camera_from_plate[:3, 3], config.camera_matrix,
@@ -45,5 +67,10 @@ def _axes(out: np.ndarray, camera_from_plate: np.ndarray, config: CameraConfig) 
     if not np.all(np.isfinite(image)) or np.abs(image).max() > MAX_DRAW_PX:
         return  # a plate pose the axes cannot be drawn for (behind or beside the camera)
     origin, *ends = np.round(image).astype(int)
-    for end, colour in zip(ends, (RED, GREEN, BLUE), strict=True):
+    for end, colour, letter in zip(ends, (RED, GREEN, BLUE), "xyz", strict=True):
         cv2.line(out, tuple(origin), tuple(end), colour, 2)
+        cv2.putText(out, letter, (int(end[0]) + 4, int(end[1]) - 4), cv2.FONT_HERSHEY_SIMPLEX,
+                    0.5, colour, 2)
+    z_end = ends[2]
+    cv2.putText(out, name, (int(z_end[0]) + 16, int(z_end[1]) - 4), cv2.FONT_HERSHEY_SIMPLEX,
+                0.6, YELLOW, 2)
