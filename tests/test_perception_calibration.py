@@ -226,3 +226,25 @@ def test_snapshot_labels_its_axes_and_gives_the_pose_with_units(renderer, tmp_pa
     assert "ball x 30.0 y -20.0 mm (plate frame)" in written
     assert "base tags 0 1 2 3 4" in written
     assert "axes 80 mm: x red, y green, z blue" in written
+
+
+def test_blurred_views_are_skipped_and_named(calibration_copy, renderer, tmp_path,
+                                             capsys) -> None:
+    """Six views blurred out of focus (sigma 12 px) were all used: fx 932 px against the
+    camera's 900, cx 15 px off, an RMS of 0.29 px that passed, and written."""
+    sharp = _boards(renderer, tmp_path)
+    blurred = []
+    for path in sharp[:6]:
+        out = tmp_path / f"blurred_{path.name}"
+        cv2.imwrite(str(out), cv2.GaussianBlur(cv2.imread(str(path)), (0, 0), 12))
+        blurred.append(str(out))
+    before = (calibration_copy / "camera.toml").read_text()
+    code = run(["--calibration", str(calibration_copy), "calibrate", "camera", *blurred, "--yes"])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and "found in 6 of 6 images, 6 of them blurred" in err and "\n" not in err
+    assert (calibration_copy / "camera.toml").read_text() == before
+    assert run(["--calibration", str(calibration_copy), "calibrate", "camera",
+                *map(str, sharp), blurred[0], "--yes", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["skipped"] == [blurred[0]] and len(data["views"]) == 8
+    assert data["skipped_why"][blurred[0]].startswith("blurred: edges ")

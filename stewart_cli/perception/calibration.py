@@ -17,6 +17,7 @@ MIN_VIEWS = 3
 MIN_BOARD_CORNERS = 3  # per side: OpenCV's detector needs more than 2 inner corners each way
 MIN_EXTRINSICS_TAGS = 3  # base tags; one or two leave the camera pose millimetres off
 SAME_VIEW_PX = 0.5  # a view whose every corner is within this of an earlier one's adds nothing
+MAX_EDGE_WIDTH_PX = 12.0  # black-to-white transition (OpenCV's sharpness); sharp views: 2-4 px
 
 
 @dataclass(frozen=True, slots=True)
@@ -40,7 +41,8 @@ def calibrate_intrinsics(images: list[Path], inner_corners: tuple[int, int], squ
     """OpenCV's calibrateCamera on the views where the whole board is found. ``image_size``
     (width, height px: the camera calibration's) refuses views of another size, whose
     intrinsics would be wrong for the camera's frames. A view that repeats an earlier one (the
-    same file twice, or a copy) is skipped: three copies of one view fit nonsense."""
+    same file twice, or a copy) is skipped: three copies of one view fit nonsense; so is a
+    blurred one (edges wider than ``MAX_EDGE_WIDTH_PX``): six put fx 3.5 % and cx 15 px off."""
     cols, rows = inner_corners
     if min(cols, rows) < MIN_BOARD_CORNERS:
         raise ValueError(f"a board needs at least {MIN_BOARD_CORNERS} inner corners each way")
@@ -70,6 +72,11 @@ def calibrate_intrinsics(images: list[Path], inner_corners: tuple[int, int], squ
             skipped.append((str(path), "no checkerboard found"))
             continue
         corners = corners.reshape(-1, 2).astype(np.float32)
+        edge_px = float(cv2.estimateChessboardSharpness(gray, inner_corners, corners)[0][0])
+        if not edge_px <= MAX_EDGE_WIDTH_PX:
+            skipped.append((str(path), f"blurred: edges {edge_px:.1f} px wide, above "
+                                       f"{MAX_EDGE_WIDTH_PX:g} px"))
+            continue
         same = next((name for name, seen in zip(names, found, strict=True)
                      if np.abs(seen - corners).max() < SAME_VIEW_PX), None)
         if same is not None:
@@ -78,12 +85,15 @@ def calibrate_intrinsics(images: list[Path], inner_corners: tuple[int, int], squ
         found.append(corners)
         names.append(str(path))
     if len(found) < MIN_VIEWS:
-        repeats = sum(why.startswith("the same view") for _, why in skipped)
-        repeated = f", {repeats} of them repeating an earlier view" if repeats else ""
-        raise ImageFileError(f"the {cols}x{rows} board was found in {len(found) + repeats} of "
-                             f"{len(images)} images{repeated}; need at least {MIN_VIEWS} "
-                             "different views (check --board and the lighting, and move or "
-                             "tilt the board between views)")
+        kinds = {"repeating an earlier view": "the same view", "blurred": "blurred"}
+        counts = {kind: sum(why.startswith(start) for _, why in skipped)
+                  for kind, start in kinds.items()}
+        unused = "".join(f", {n} of them {kind}" for kind, n in counts.items() if n)
+        raise ImageFileError(f"the {cols}x{rows} board was found in "
+                             f"{len(found) + sum(counts.values())} of {len(images)} "
+                             f"images{unused}; need at least {MIN_VIEWS} different sharp views "
+                             "(check --board, the focus and the lighting, and move or tilt the "
+                             "board between views)")
     rms, matrix, dist, _, _ = cv2.calibrateCamera([board] * len(found), found, size, None, None)
     if not (np.all(np.isfinite(matrix)) and np.all(np.isfinite(dist)) and np.isfinite(rms)):
         raise ImageFileError(f"the calibration from {len(found)} views diverged (not finite); "
