@@ -221,3 +221,19 @@ def test_other_pixel_formats_are_read(frame_file: Path, tmp_path: Path, kind: st
     captured = capfd.readouterr()
     assert captured.err == ""
     assert json.loads(captured.out)["ball_mm"] == pytest.approx([30.0, -20.0], abs=1.0)
+
+
+@pytest.mark.parametrize("flag", ["--raw", "--image"])
+def test_snapshot_refuses_to_write_the_annotated_frame_over_another_image(
+        frame_file: Path, tmp_path: Path, flag: str, capfd: pytest.CaptureFixture[str]) -> None:
+    """`-o a.png --raw a.png` wrote the raw frame over the annotated one and still printed
+    "a.png: annotated frame"; `--image a.png -o a.png` replaced the frame with its drawing."""
+    target = tmp_path / "a.png"
+    target.write_bytes(frame_file.read_bytes())
+    args = ["--calibration", str(CALIBRATION), "camera", "snapshot", "-o", str(target),
+            flag, str(target)]
+    if flag == "--raw":
+        args += ["--image", str(frame_file)]
+    assert run(args) == 2
+    assert one_error_line(capfd.readouterr().err, str(target), f"also the {flag} image")
+    assert target.read_bytes() == frame_file.read_bytes()

@@ -77,6 +77,11 @@ def snapshot(
     for path in (output, raw):  # before taking a frame: a bad name fails at once
         if path is not None:
             check_writable(path)
+    for other, flag in ((raw, "--raw"), (image, "--image")):
+        if other is not None and other.resolve() == output.resolve():
+            raise typer.BadParameter(f"{output} is also the {flag} image: the annotated frame "
+                                     "would replace it; give -o another name",
+                                     param_hint="-o")
     config = _config(ctx)
     cli = state(ctx)
     if image is not None:
