@@ -235,5 +235,5 @@ def test_snapshot_refuses_to_write_the_annotated_frame_over_another_image(
     if flag == "--raw":
         args += ["--image", str(frame_file)]
     assert run(args) == 2
-    assert one_error_line(capfd.readouterr().err, str(target), f"also the {flag} image")
+    assert one_error_line(capfd.readouterr().err, str(target), f"also the {flag} file")
     assert target.read_bytes() == frame_file.read_bytes()

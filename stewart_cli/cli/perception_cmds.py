@@ -79,7 +79,7 @@ def snapshot(
             check_writable(path)
     for other, flag in ((raw, "--raw"), (image, "--image")):
         if other is not None and other.resolve() == output.resolve():
-            raise typer.BadParameter(f"{output} is also the {flag} image: the annotated frame "
+            raise typer.BadParameter(f"{output} is also the {flag} file: the annotated frame "
                                      "would replace it; give -o another name",
                                      param_hint="-o")
     config = _config(ctx)
