@@ -237,3 +237,14 @@ def test_snapshot_refuses_to_write_the_annotated_frame_over_another_image(
     assert run(args) == 2
     assert one_error_line(capfd.readouterr().err, str(target), f"also the {flag} file")
     assert target.read_bytes() == frame_file.read_bytes()
+
+
+def test_snapshot_help_says_the_twin_is_rendered_without_a_device() -> None:
+    """The help said "else device 0": on the twin a snapshot without --device renders the
+    plate, and opens no device."""
+    from typer.testing import CliRunner
+
+    from stewart_cli.cli.app import app
+
+    text = " ".join(CliRunner().invoke(app, ["camera", "snapshot", "--help"]).output.split())
+    assert "on sim the twin's plate, rendered" in text and "else device 0" not in text

@@ -60,8 +60,9 @@ def snapshot(
                                          "(.png, .jpg, .bmp, .tif).")],
     device: Annotated[Optional[str], typer.Option(  # noqa: UP045
         metavar="DEVICE",
-        help="Camera device index or path (default: the backend's camera: --camera on "
-             "hardware, else device 0).")] = None,
+        help="Camera device index or path, or recorded footage (default: the backend's "
+             "camera: --camera on hardware, device 0 without it; on sim the twin's plate, "
+             "rendered).")] = None,
     image: Annotated[Optional[Path], typer.Option(  # noqa: UP045
         metavar="IMAGE", help="Annotate this image instead of taking a frame.")] = None,
     raw: Annotated[Optional[Path], typer.Option(  # noqa: UP045
