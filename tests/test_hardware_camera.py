@@ -201,3 +201,18 @@ def test_a_camera_index_without_a_device_names_the_device_node(
     err = capfd.readouterr().err
     assert code == 6 and err.count("\n") == 1
     assert "camera 97: cannot open (no such device: /dev/video97 does not exist" in err
+
+
+def test_a_camera_from_the_environment_on_the_twin_names_the_variable(
+        calibration: Path, monkeypatch: pytest.MonkeyPatch,
+        capfd: pytest.CaptureFixture[str]) -> None:
+    """With STEWART_CAMERA exported, every twin command said "Invalid value for --camera ...
+    drop --camera", an option nobody had typed."""
+    monkeypatch.setenv("STEWART_CAMERA", "0")
+    assert run(["--calibration", str(calibration), "status"]) == 2
+    err = capfd.readouterr().err
+    assert err.startswith("error: Invalid value for STEWART_CAMERA: is for the hardware backend")
+    assert "unset STEWART_CAMERA, or add --backend hardware" in err and err.count("\n") == 1
+    monkeypatch.delenv("STEWART_CAMERA")
+    assert run(["--calibration", str(calibration), "--camera", "0", "status"]) == 2
+    assert "drop --camera" in capfd.readouterr().err

@@ -120,6 +120,8 @@ def main_options(
         enable_verbose_logging()
     if ctx.obj is not None:  # inside `stewart shell`: the Session is already open
         return
+    from typer._click.core import ParameterSource
+
     from stewart_cli.kinematics.registry import IK_MODELS
     from stewart_cli.session import BACKENDS, SIM_CAMERAS, SessionOptions
 
@@ -141,6 +143,7 @@ def main_options(
         SessionOptions(calibration, backend, port, seed, realtime, sim_camera, camera, ik,
                        wear_hours),
         runs_dir=runs, record=record,
+        camera_from_env=ctx.get_parameter_source("camera") == ParameterSource.ENVIRONMENT,
     )
     ctx.call_on_close(ctx.obj.close)
 

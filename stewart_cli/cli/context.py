@@ -47,6 +47,7 @@ class CliState:
     options: SessionOptions
     runs_dir: Path = Path("runs")
     record: bool = True
+    camera_from_env: bool = False  # --camera came from STEWART_CAMERA, not the command line
     _session: Session | None = field(default=None, repr=False)
 
     @property
@@ -56,9 +57,11 @@ class CliState:
 
             session = Session(self.options)
             if self.options.camera is not None and session.backend_name == "sim":
+                given, drop = (("STEWART_CAMERA", "unset STEWART_CAMERA") if self.camera_from_env
+                               else ("--camera", "drop --camera"))
                 raise typer.BadParameter(
-                    "is for the hardware backend; the twin's camera is --sim-camera fast|render "
-                    "(drop --camera, or add --backend hardware)", param_hint="--camera")
+                    f"is for the hardware backend; the twin's camera is --sim-camera fast|render "
+                    f"({drop}, or add --backend hardware)", param_hint=given)
             if self.options.wear_hours is not None and session.backend_name == "hardware":
                 raise typer.BadParameter(
                     "is the twin's: real struts wear as they are used (drop --wear-hours, or "
