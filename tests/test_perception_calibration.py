@@ -248,3 +248,14 @@ def test_blurred_views_are_skipped_and_named(calibration_copy, renderer, tmp_pat
     data = json.loads(capsys.readouterr().out)
     assert data["skipped"] == [blurred[0]] and len(data["views"]) == 8
     assert data["skipped_why"][blurred[0]].startswith("blurred: edges ")
+
+
+def test_the_snapshot_legend_writes_no_negative_zero() -> None:
+    """A pitch of -0.0025 deg was written "pitch -0.00 deg"."""
+    from stewart_cli.perception.annotate import legend
+    from stewart_cli.perception.pipeline import FrameResult
+
+    result = FrameResult(0.0, (), None, None, Pose.from_mm_deg(0.0, -0.04, 270.0, 0.0, -0.0025,
+                                                               0.001), None)
+    plate = legend(result)[0]
+    assert plate == "plate x 0.0 y 0.0 z 270.0 mm, roll 0.00 pitch 0.00 yaw 0.00 deg"

@@ -46,15 +46,21 @@ def legend(result: FrameResult) -> list[str]:
         plate = "plate not seen"
     else:
         v = pose.to_mm_deg()
-        plate = (f"plate x {v['x_mm']:.1f} y {v['y_mm']:.1f} z {v['z_mm']:.1f} mm, "
-                 f"roll {v['roll_deg']:.2f} pitch {v['pitch_deg']:.2f} "
-                 f"yaw {v['yaw_deg']:.2f} deg")
+        plate = (f"plate x {_num(v['x_mm'], 1)} y {_num(v['y_mm'], 1)} z {_num(v['z_mm'], 1)} "
+                 f"mm, roll {_num(v['roll_deg'], 2)} pitch {_num(v['pitch_deg'], 2)} "
+                 f"yaw {_num(v['yaw_deg'], 2)} deg")
+    ball_mm = [] if result.ball is None else [float(c) * 1000.0 for c in result.ball.position]
     ball = ("ball not seen" if result.ball is None else
-            "ball x {:.1f} y {:.1f} mm (plate frame)".format(*result.ball.position * 1000.0))
+            f"ball x {_num(ball_mm[0], 1)} y {_num(ball_mm[1], 1)} mm (plate frame)")
     base = ("base not seen: camera pose from camera.toml" if result.base is None else
             f"base tags {' '.join(map(str, result.base.tag_ids))}")
     return [plate, ball, base,
             f"axes {AXIS_LENGTH * 1000:.0f} mm: x red, y green, z blue"]
+
+
+def _num(value: float, decimals: int) -> str:
+    """``value`` to ``decimals`` places, without the "-0.00" of a small negative number."""
+    return f"{round(value, decimals) + 0.0:.{decimals}f}"
 
 
 def _axes(out: np.ndarray, camera_from_plate: np.ndarray, config: CameraConfig,
