@@ -259,3 +259,14 @@ def test_the_snapshot_legend_writes_no_negative_zero() -> None:
                                                                0.001), None)
     plate = legend(result)[0]
     assert plate == "plate x 0.0 y 0.0 z 270.0 mm, roll 0.00 pitch 0.00 yaw 0.00 deg"
+
+
+def test_an_uncalibrated_file_shows_no_previous_rms(calibration_copy, renderer, tmp_path,
+                                                    capsys) -> None:
+    """The table's previous RMS read "0.000" px, a perfect fit, for a file never calibrated
+    (camera.toml: "0: not calibrated")."""
+    images = [str(p) for p in _boards(renderer, tmp_path)]
+    assert run(["--calibration", str(calibration_copy), "calibrate", "camera", *images,
+                "--yes"]) == 0
+    rms_row = next(line for line in capsys.readouterr().out.splitlines() if "RMS (px)" in line)
+    assert "none (not calibrated)" in rms_row and "0.000" not in rms_row

@@ -84,7 +84,8 @@ def _write_intrinsics(ctx: typer.Context, result: Intrinsics, images: list[Path]
         rows += [[name, f"{old:.4g}", f"{new:.4g}"] for name, old, new in
                  zip(DISTORTION_NAMES, config.intrinsics.distortion, result.dist_coeffs,
                      strict=False)]
-        rows.append(["RMS (px)", config.intrinsics.reprojection_error_px, result.rms_px])
+        old_rms = config.intrinsics.reprojection_error_px  # 0: the file's, never calibrated
+        rows.append(["RMS (px)", old_rms or "none (not calibrated)", result.rms_px])
         console().print(table(f"intrinsics from {len(result.views)} of {len(images)} images",
                               ["value", "previous", "new"], rows))
         for why in dict.fromkeys(why for _, why in result.skipped):
