@@ -48,9 +48,12 @@ def camera(
     old and new values and asks before writing (--yes: don't ask); refuses an implausible fit
     (RMS above 1 px, a field of view outside 20..150 deg, non-square pixels) unless --force."""
     from stewart_cli.perception.calibration import calibrate_intrinsics
+    from stewart_cli.perception.camera_config import load_camera_config
 
+    inner_corners = _board(board)
     require_confirmable(_camera_file(ctx), yes)  # before the images are read and fitted
-    result = calibrate_intrinsics(images, _board(board), square_mm / 1000.0)
+    size = load_camera_config(state(ctx).options.calibration_dir).image_size
+    result = calibrate_intrinsics(images, inner_corners, square_mm / 1000.0, image_size=size)
     _write_intrinsics(ctx, result, images, yes, force, json)
 
 
@@ -73,18 +76,21 @@ def _write_intrinsics(ctx: typer.Context, result: Intrinsics, images: list[Path]
     previous = {key: getattr(config.intrinsics, key) for key in values}
     data = {"file": str(path), **values, "distortion": result.dist_coeffs.tolist(),
             "reprojection_error_px": result.rms_px, "views": list(result.views),
-            "skipped": [str(image) for image in images if str(image) not in result.views],
+            "skipped": [image for image, _ in result.skipped],
+            "skipped_why": dict(result.skipped),
             "previous": previous, "problems": problems}
     if not as_json:
         rows = [[key, previous[key], value] for key, value in values.items()]
         rows += [[name, f"{old:.4g}", f"{new:.4g}"] for name, old, new in
                  zip(DISTORTION_NAMES, config.intrinsics.distortion, result.dist_coeffs,
                      strict=False)]
-        rows.append(["RMS (px)", config.intrinsics.reprojection_error_px, result.rms_px])
+        old_rms = config.intrinsics.reprojection_error_px  # 0: the file's, never calibrated
+        rows.append(["RMS (px)", old_rms or "none (not calibrated)", result.rms_px])
         console().print(table(f"intrinsics from {len(result.views)} of {len(images)} images",
                               ["value", "previous", "new"], rows))
-        if data["skipped"]:
-            console().print(f"no checkerboard found in: {', '.join(data['skipped'])}")
+        for why in dict.fromkeys(why for _, why in result.skipped):
+            names = ", ".join(image for image, reason in result.skipped if reason == why)
+            console().print(f"skipped ({why}): {names}")
         for problem in problems:
             console().print(f"[yellow]written with --force although {problem}[/]")
     if not confirm_write(path, yes):
@@ -109,8 +115,7 @@ def extrinsics(
     """The camera pose relative to the base, from the base tags in one frame. Shows the old and
     new pose and asks before writing (--yes: don't ask)."""
     from stewart_cli.config import update_toml
-    from stewart_cli.errors import ImageFileError
-    from stewart_cli.perception.calibration import base_from_camera
+    from stewart_cli.perception.calibration import camera_extrinsics
     from stewart_cli.perception.camera_config import extrinsics_fields, load_camera_config
     from stewart_cli.perception.frames import read_frame, to_gray8
 
@@ -118,16 +123,17 @@ def extrinsics(
     require_confirmable(path, yes)  # before the frame is read and solved
     config = load_camera_config(state(ctx).options.calibration_dir)
     frame = read_frame(image, config)
-    transform = base_from_camera(to_gray8(frame.image, str(image)), frame.config)
-    if transform is None:
-        raise ImageFileError(f"{image}: no base tag seen; nothing was written (the frame must "
-                             "show the base plate's tags)")
-    fields = extrinsics_fields(transform)
+    solved = camera_extrinsics(to_gray8(frame.image, str(image)), frame.config, str(image))
+    fields = extrinsics_fields(solved.base_from_camera)
     previous = config.extrinsics.model_dump()
-    data = {"file": str(path), **fields, "previous": previous}
+    data = {"file": str(path), **fields, "previous": previous, "tags": list(solved.tags),
+            "rejected_tags": list(solved.rejected)}
     if not json:
         console().print(table("camera pose in the base frame", ["value", "previous", "new"],
                               [[key, previous[key], value] for key, value in fields.items()]))
+        rejected = (f"; left out as outliers: {' '.join(map(str, solved.rejected))}"
+                    if solved.rejected else "")
+        console().print(f"from base tags {' '.join(map(str, solved.tags))}{rejected}")
     if not confirm_write(path, yes):
         emit(json, {**data, "status": DECLINED, "written": False},
              lambda out: out.print("nothing written"))
@@ -147,9 +153,15 @@ def _camera_file(ctx: typer.Context) -> Path:
 
 
 def _board(text: str) -> tuple[int, int]:
+    from stewart_cli.perception.calibration import MIN_BOARD_CORNERS
+
     try:
         cols, rows = (int(v) for v in text.lower().split("x"))
     except ValueError:
         message = "write it as COLUMNSxROWS, e.g. 9x6"
         raise typer.BadParameter(message, param_hint="--board") from None
+    if min(cols, rows) < MIN_BOARD_CORNERS:
+        raise typer.BadParameter(f"{text}: the inner corners (where four squares meet) must be "
+                                 f"at least {MIN_BOARD_CORNERS} each way, e.g. 9x6 for a board "
+                                 "of 10x7 squares", param_hint="--board")
     return cols, rows
