@@ -224,12 +224,15 @@ def test_closed_loop_move_reaches_the_tolerance(trained):
                       "-10", "--roll", "3", "--closed-loop", "--json"])
     data = one_json(result)
     assert result.code == 0, result.stderr
-    assert data["converged"] and data["stopped"] == "converged"
+    assert data["converged"] and data["stopped"] == "converged" and data["status"] == "ok"
     final = data["error"]
     assert all(abs(final[k]) <= 0.5 for k in ("x_mm", "y_mm", "z_mm"))
     assert all(abs(final[k]) <= 0.1 for k in ("roll_deg", "pitch_deg", "yaw_deg"))
     first = data["iterations"][0]["error"]
     assert max(abs(first[k]) for k in ("x_mm", "y_mm", "z_mm")) > 2.0  # rigid alone misses
+    short = stewart(["--calibration", str(folder), "--no-record", "move", "--x", "15",
+                     "--closed-loop", "--iterations", "1", "--tolerance-mm", "0.01", "--json"])
+    assert short.code == 0 and one_json(short)["status"] == "did_not_converge"  # not "ok"
 
 
 def test_closed_loop_without_a_learned_model_says_how_to_get_one(calibration_copy):

@@ -139,7 +139,9 @@ def _run_closed_loop(ctx: typer.Context, target, tolerance_mm: float,  # noqa: A
         result = closed_loop_move(session.platform, session.kinematics, forward, target,
                                   tolerance_mm, tolerance_deg, iterations,
                                   VisitTiming(hold_s=settle), recorder)
-    data = {"status": "ok", **result.summary(),
+    # not within the tolerance is an outcome, not a failure (the plate is where the last
+    # correction left it): exit 0, but a script reading the status is not told "ok"
+    data = {"status": "ok" if result.converged else "did_not_converge", **result.summary(),
             "joints_deg": [math.degrees(q) for q in result.joints],
             "recording": str(recorder.path) if recorder else None}
 
