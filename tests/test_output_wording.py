@@ -113,3 +113,47 @@ def test_the_trace_figure_tells_its_trials_and_waypoints_apart(tmp_path, monkeyp
     labels = [ax.xaxis.label for ax in figure.axes] + [figure.axes[0].yaxis.label]
     assert len({label.get_fontsize() for label in labels}) == 1
     assert tracking.trace_title("HELLO WORLD", "puck", "time") == "HELLO WORLD (puck)"
+
+
+def test_a_letter_cut_short_after_a_straight_stroke_keeps_a_readable_panel(tmp_path,
+                                                                           monkeypatch):
+    """`stewart report` on a trace interrupted in the H's first stroke drew its panel a sliver
+    wide: every waypoint it had reached shares x = -62.5 mm, the x ticks ran together."""
+    figures = _capture_figures(monkeypatch)
+    y = np.linspace(-0.11, 0.09, 10)
+    stroke = np.column_stack([np.full(10, -0.0625), y])
+    tracking.plot_trace([tracking.Letter("H", stroke, (stroke + 0.001,), 0.012)],
+                        tmp_path / "letters.png")
+    ax = figures[0].axes[0]
+    (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
+    assert x1 - x0 >= 0.5 * (y1 - y0) and x0 < -62.5 < x1 and y0 < -110.0 and y1 > 90.0
+
+
+class _CutShortTrace:
+    """A trace recording interrupted in its first trial: the trial has no part_done; its
+    score is in meta/result's parts."""
+
+    result = {"stopped_by": "interrupted", "result": {"parts": [
+        {"segment": "H", "trial": 1, "waypoints": 41, "visited": 2, "mse_cm2": 0.0125}]}}
+
+    def events(self) -> list[Any]:
+        from stewart_cli.recording.reader import Event
+
+        return [Event(0.0, 0, {"event": "trace_started", "segment": "H", "trial": 1}),
+                Event(0.0, 0, {"event": "waypoint", "segment": "H", "index": 0,
+                               "x_mm": -62.5, "y_mm": -110.0}),
+                Event(1.0, 100, {"event": "waypoint", "segment": "H", "index": 1,
+                                 "x_mm": -62.5, "y_mm": -90.0})]
+
+    def series(self, entity: str) -> Any:
+        from stewart_cli.recording.reader import Series
+
+        t = np.linspace(0.0, 2.0, 5)
+        return Series(t, np.column_stack([np.full(5, -62.5), np.linspace(-110, -90, 5)]))
+
+
+def test_the_report_figure_scores_a_trial_cut_short_as_its_table_does():
+    """The table said H 0.0125 cm2 (10/41, interrupted) but the figure's panel had no score:
+    a trial without part_done was drawn unscored."""
+    (letter,) = tracking.letters_in(_CutShortTrace())  # type: ignore[arg-type]
+    assert letter.mse_cm2 == pytest.approx(0.0125) and len(letter.trials[0]) == 3

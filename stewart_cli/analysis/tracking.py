@@ -29,6 +29,8 @@ LABEL_SIZE = 8  # pt: every axis label of the tracing and disturbance figures
 LEGEND_ENTRY_IN = 1.05  # a trace legend entry's width: a row holds as many as fit
 ARROW_MM = 40.0  # the push arrow's length in the path panel
 PATH_MARGIN = 0.1  # of the path panel's half-width, beyond the farthest point it shows
+LETTER_MIN_ASPECT = 0.5  # a letter panel's narrower side, at least this share of the wider
+LETTER_MIN_HALF_MM = 10.0  # and at least this half-width: a single waypoint still has axes
 ROLL, PITCH = schema.controller_entity("roll_deg"), schema.controller_entity("pitch_deg")
 DISTURB_ENTITIES = (schema.EVENTS, schema.BALL_POSITION_MM, ROLL, PITCH)
 
@@ -98,10 +100,17 @@ def letters_in(recording: Recording) -> list[Letter]:
         if data.get("event") == "waypoint":
             waypoints.setdefault(data["segment"], {})[int(data["index"])] = (
                 data["x_mm"] / 1000.0, data["y_mm"] / 1000.0)
+    # A trial the run's stop cut short has no part_done: its score is in meta/result's parts
+    # (over the waypoints it reached), as the report's table shows it.
+    summary = (recording.result or {}).get("result")
+    parts = summary.get("parts", []) if isinstance(summary, dict) else []
+    scored = {(p.get("segment"), p.get("trial")): p.get("mse_cm2") for p in parts
+              if isinstance(p, dict)}
     trials: dict[str, list[tuple[np.ndarray, float | None]]] = {}
     for start, t0, t1, result in _windows(recording, "trace_started"):
         inside = (t >= t0) & (t <= t1) & np.all(np.isfinite(ball), axis=1)
-        trials.setdefault(start["segment"], []).append((ball[inside], result.get("mse_cm2")))
+        mse = result.get("mse_cm2", scored.get((start["segment"], start.get("trial"))))
+        trials.setdefault(start["segment"], []).append((ball[inside], mse))
     letters = []
     for name, points in waypoints.items():
         runs = trials.get(name, [])
@@ -169,6 +178,7 @@ def plot_trace(letters: list[Letter], path: Path, title: str = "") -> Path:
         ax.set_aspect("equal")
         ax.tick_params(labelsize=7)
         ax.set_xlabel("x (mm)", fontsize=LABEL_SIZE)
+    _letter_limits(axes[0], letters)
     axes[0].set_ylabel("y (mm)", fontsize=LABEL_SIZE)
     if handles:
         names = sorted(handles, key=lambda name: name == "waypoints")  # the trials first
@@ -179,6 +189,23 @@ def plot_trace(letters: list[Letter], path: Path, title: str = "") -> Path:
         figure.suptitle(title, fontsize=10)
     figure.savefig(path, dpi=120)
     return path
+
+
+def _letter_limits(ax: Any, letters: list[Letter]) -> None:
+    """Shared limits (mm) over every letter's waypoints and trials, neither axis narrower than
+    ``LETTER_MIN_ASPECT`` of the other: a letter cut short after a straight stroke (the first
+    ten waypoints of an H) otherwise squashes its panel to a sliver whose ticks run together."""
+    points = [p for letter in letters for p in (letter.waypoints, *letter.trials) if len(p)]
+    finite = np.concatenate(points) * 1e3 if points else np.zeros((0, 2))
+    finite = finite[np.all(np.isfinite(finite), axis=1)]
+    if not len(finite):
+        return
+    low, high = finite.min(axis=0), finite.max(axis=0)
+    half = np.maximum((high - low) / 2.0, LETTER_MIN_HALF_MM)
+    half = np.maximum(half, LETTER_MIN_ASPECT * half.max()) * (1.0 + PATH_MARGIN)
+    centre = (low + high) / 2.0
+    ax.set_xlim(centre[0] - half[0], centre[0] + half[0])
+    ax.set_ylim(centre[1] - half[1], centre[1] + half[1])
 
 
 def _path_limits(ax: Any, mm: np.ndarray) -> None:
