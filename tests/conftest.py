@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import os
 import shutil
 from collections.abc import Iterator
 from pathlib import Path
@@ -17,6 +18,10 @@ from stewart_cli.sim.render import Renderer
 
 REPO = Path(__file__).resolve().parents[1]
 CALIBRATION = REPO / "calibration"
+# Subprocesses (`python -m stewart_cli`, the emulated bus) import this checkout's package, as
+# the tests in-process do, not the editable install's, which may be another worktree's.
+os.environ["PYTHONPATH"] = os.pathsep.join(filter(None, [str(REPO),
+                                                         os.environ.get("PYTHONPATH")]))
 
 
 
