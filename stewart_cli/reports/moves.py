@@ -205,10 +205,14 @@ def section(recordings: Sequence[Recording], out: Path) -> Section:
     units = [f"{axis.rsplit('_', 1)[0]} ({axis.rsplit('_', 1)[1]})" for axis in POSE_FIELDS_MM_DEG]
     columns = (["run", "move"] + [f"commanded {u}" for u in units]
                + [f"reached {u}" for u in units] + [f"error {u}" for u in units] + ["failure"])
-    blocks.append("Every move: the pose commanded through the IK model, the pose the camera "
-                  "measured at the end of the settle, and their difference (reached - "
-                  "commanded).\n\n" + markdown.table(columns, rows))
-    if measured:
+    if rows:
+        blocks.append("Every move: the pose commanded through the IK model, the pose the camera "
+                      "measured at the end of the settle, and their difference (reached - "
+                      "commanded).\n\n" + markdown.table(columns, rows))
+    if not rows:
+        blocks.append(f"Moves: none finished in what {_names(recordings)} "
+                      f"{'holds' if len(recordings) == 1 else 'hold'}, so no error to give.")
+    elif measured:
         blocks.append(_error_table(measured))
         _error_figure([label for label, _ in measured], [e for _, e in measured],
                       out / ERROR_FIGURE)
@@ -224,6 +228,10 @@ def section(recordings: Sequence[Recording], out: Path) -> Section:
             blocks.append(markdown.figure(name, f"{recording.path.name}: joints commanded and "
                                           "measured"))
     return Section(REPORT.title, "\n\n".join(blocks), tuple(figures))
+
+
+def _names(recordings: Sequence[Recording]) -> str:
+    return ", ".join(recording.path.name for recording in recordings)
 
 
 def _error_table(measured: Sequence[tuple[str, Mapping[str, float]]]) -> str:
