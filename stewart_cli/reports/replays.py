@@ -62,12 +62,18 @@ def metrics(recording: Recording) -> dict[str, Any]:
 
 
 def table(figures: dict[str, Any]) -> tuple[str, list[str], list[list[Any]]] | None:
-    """The new measured joints minus the recorded ones."""
-    joints = (figures.get("replay") or {}).get("joints")
-    if not joints:
+    """The new measured joints and plate pose minus the recorded ones, as the replay printed
+    them (the joints in deg, then the pose's axes in the unit each name says)."""
+    replay = figures.get("replay") or {}
+    joints, pose = replay.get("joints"), replay.get("pose")
+    rows = [[f"{j}_deg", joints["rms_deg"][j], joints["max_deg"][j]] for j in JOINTS
+            ] if joints else []
+    rows += [[a, pose["rms"][a], pose["max"][a]] for a in POSE_FIELDS_MM_DEG] if pose else []
+    if not rows:
         return None
-    return ("joints, replayed - recorded", ["joint", "RMS diff (deg)", "max diff (deg)"],
-            [[j, joints["rms_deg"][j], joints["max_deg"][j]] for j in JOINTS])
+    measured = "joints and plate pose" if joints and pose else "joints" if joints else "plate pose"
+    return (f"measured {measured}, replayed - recorded",
+            ["joint or axis", "RMS diff (deg|mm)", "max diff (deg|mm)"], rows)
 
 
 def section(recordings: Sequence[Recording], out: Path) -> Section:
