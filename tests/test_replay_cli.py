@@ -179,7 +179,7 @@ def test_replay_checks_every_command_and_the_speed_before_anything_moves(
     fails(["--runs", str(folder), "replay", str(runs["demo"]), "--execute", "--speed", "2"], 3,
           "above the calibrated")
     assert not folder.exists() or not list(folder.glob("*.rrd"))
-    fails(["replay", str(runs["demo"]), "--speed", "0.5"], 2, "only apply to --execute")
+    fails(["replay", str(runs["demo"]), "--speed", "0.5"], 2, "only applies to --execute")
     fails(["replay", str(runs["demo"]), "--execute", "--backend", "hardware"], 2, "--yes")
     fails(["replay", str(runs["demo"]), "--execute", "--speed", "9"], 2, "--speed")
     changed = ok(["--calibration", str(calibration_copy), "replay", str(runs["demo"]),
@@ -401,6 +401,7 @@ def test_a_hardware_run_replays_on_the_twin_and_a_twin_run_on_the_hardware(
     assert on_hardware.code == 0, on_hardware.stderr
     execute = json.loads(on_hardware.stdout)["execute"]
     assert execute["backend"] == "hardware" and execute["sent"] > 0
+    assert execute["seed"] is None and execute["wear_hours"] is None  # the twin's, not its
     # on the wall clock a stall skips ticks: the latest command due is sent, the others counted
     assert execute["sent"] + execute["skipped"] == execute["commands"]
     assert _final_difference_deg(twin_run, execute["recording"]) < 0.3
@@ -605,3 +606,36 @@ def test_replay_says_the_seed_and_ik_a_shell_line_ran_with(tmp_path: Path) -> No
     markdown = (tmp_path / "r" / "report.md").read_text()
     row = "| `stewart move --x 5` (a line of stewart shell) | sim backend, seed 7, --ik learned |"
     assert row in markdown
+
+
+def test_a_demo_with_no_move_finished_reports_that_not_an_unseen_plate(tmp_path: Path) -> None:
+    """A demo recording cut short before its first move's result reported an empty moves table
+    and 'Errors: not measured (the camera did not see the plate)': the camera was not why."""
+    path = tmp_path / "20261225T000000_demo.rrd"
+    recorder = Recorder(path, "demo", {"command_line": "stewart demo"})
+    recorder.begin()
+    recorder.set_result(stopped_by="error", stop_reason="refused", started_s=0.0, ended_s=0.0)
+    recorder.close()
+    ok(["report", str(path), "--out", str(tmp_path / "out"), "--json"])
+    text = (tmp_path / "out" / "report.md").read_text()
+    assert "Moves: none finished in what 20261225T000000_demo.rrd holds" in text
+    assert "did not see the plate" not in text and "| run | move |" not in text
+
+
+def test_a_replays_summary_shows_the_pose_difference_as_well_as_the_joints() -> None:
+    """`stewart replay REPLAY_RUN` showed only the joints' table; its headline and the report
+    gave the plate pose's difference too."""
+    from stewart_cli.geometry import POSE_FIELDS_MM_DEG
+    from stewart_cli.reports.replays import table
+
+    joints = {"rms_deg": dict.fromkeys(schema.JOINT_NAMES, 0.01),
+              "max_deg": dict.fromkeys(schema.JOINT_NAMES, 0.088)}
+    pose = {"rms": dict.fromkeys(POSE_FIELDS_MM_DEG, 0.1),
+            "max": dict.fromkeys(POSE_FIELDS_MM_DEG, 0.3)}
+    shown = table({"replay": {"joints": joints, "pose": pose}})
+    assert shown is not None
+    title, _, rows = shown
+    assert [row[0] for row in rows] == [f"{j}_deg" for j in schema.JOINT_NAMES] + list(
+        POSE_FIELDS_MM_DEG)
+    assert rows[-1][1:] == [0.1, 0.3] and "plate pose" in title
+    assert table({"replay": {"joints": None, "pose": None}}) is None

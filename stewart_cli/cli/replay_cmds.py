@@ -170,7 +170,8 @@ def replay(
                                             ("--speed", speed == 1.0), ("--yes", not yes))
                  if not default]
         if typed:
-            raise typer.BadParameter(f"{', '.join(typed)} only apply to --execute",
+            verb = "applies" if len(typed) == 1 else "apply"
+            raise typer.BadParameter(f"{', '.join(typed)} only {verb} to --execute",
                                      param_hint=typed[0])
     if export is not None:
         from stewart_cli.replay.export import FORMATS
@@ -240,8 +241,9 @@ def _execute(ctx: typer.Context, cli: CliState, recording: Recording, backend: s
     finally:
         if own:
             session.close()
-    return {"backend": session.backend_name, "seed": session.options.seed,
-            "wear_hours": session.options.wear_hours, "payload_kg": payload,
+    twin = session.backend_name == "sim"  # a seed and a wear are the twin's alone
+    return {"backend": session.backend_name, "seed": session.options.seed if twin else None,
+            "wear_hours": session.options.wear_hours if twin else None, "payload_kg": payload,
             "note": history_note(recording) if session.backend_name == "sim" else None,
             "calibration": str(session.options.calibration_dir), "approach": approached,
             "recording": str(recorder.path) if recorder else None,
@@ -334,8 +336,9 @@ def _render_execute(out: Any, execute: dict[str, Any]) -> None:
     if "of" not in execute:
         out.print("replay: no result")
         return
+    seed = "" if execute["seed"] is None else f" (seed {execute['seed']})"
     out.print(f"replayed {execute['sent']} of {execute['commands']} commands on the "
-              f"{execute['backend']} backend (seed {execute['seed']}) at speed "
+              f"{execute['backend']} backend{seed} at speed "
               f"{execute['speed']:g}" + (", after a move to the recorded start"
                                          if execute["approach"] else ""))
     if execute.get("note"):
