@@ -235,6 +235,7 @@ def test_export_writes_every_timeline_with_units(runs: dict, tmp_path: Path) -> 
         assert "lateness_ms" in ticks.column_names
         run = json.loads((tmp_path / fmt / "run.json").read_text())
         assert run["meta"] == recording.meta and run["result"] == recording.result
+        assert run["truncated"] is False
     fails(["replay", str(runs["demo"]), "--export", "xlsx", str(tmp_path)], 2, "csv, parquet")
 
 
@@ -326,6 +327,9 @@ def test_a_truncated_recording_replays_what_it_holds_with_one_warning(
     assert listed[0]["status"] == "truncated"
     report = stewart(["report", str(cut), "--out", str(tmp_path / "out")])
     assert report.code == 0 and report.stderr.count("warning: ") == 1
+    ok(["replay", str(cut), "--export", "csv", str(tmp_path / "tables"), "--json"])
+    exported = json.loads((tmp_path / "tables" / "run.json").read_text())
+    assert exported["truncated"] is True and exported["result"] is None
     execute = ok(["--runs", str(tmp_path / "runs"), "replay", str(cut), "--execute",
                   "--json"])["execute"]
     assert max(execute["joints"]["max_deg"].values()) <= SERVO_TICK_DEG

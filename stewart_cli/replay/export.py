@@ -5,7 +5,8 @@ Entities written at the same stamps become one table: ``joint_states`` (the serv
 terms, joined on the tick), ``commands`` (joint goals as sent), ``commanded_poses`` and
 ``plate_frames`` (the plate pose of every camera frame, 90 Hz); ``events`` holds the event
 log. Any other scalar entity (a later experiment's) gets a table of its own named after its
-path. ``run.json`` holds ``meta/run`` and ``meta/result``, and
+path. ``run.json`` holds ``meta/run``, ``meta/result`` and ``truncated`` (the file stops
+early: a killed run, whose tables stop there too), and
 ``calibration/`` the calibration files the run recorded, as they were. Times are ``t_s`` (the
 platform clock, s) and ``tick`` (the loop grid's index).
 """
@@ -155,8 +156,10 @@ def export(recording: Recording, fmt: str, folder: Path) -> list[Path]:
         written = [_write(table, fmt, folder / f"{name}.{fmt}")
                    for name, table in tables(recording).items()]
         run = folder / "run.json"
-        run.write_text(json.dumps({"meta": recording.meta, "result": recording.result},
-                                  indent=1) + "\n", encoding="utf-8")
+        # truncated: a killed run's tables stop where its file does, and it has no result
+        run.write_text(json.dumps({"meta": recording.meta, "result": recording.result,
+                                   "truncated": recording.truncated}, indent=1) + "\n",
+                       encoding="utf-8")
         calibration = write_calibration(recording, folder / CALIBRATION_FOLDER)
     except OSError as exc:
         raise ConfigError(f"--export {folder}: cannot write there "
