@@ -11,6 +11,7 @@ import subprocess
 import sys
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pyarrow.csv as pacsv
@@ -643,3 +644,32 @@ def test_a_replays_summary_shows_the_pose_difference_as_well_as_the_joints() -> 
         POSE_FIELDS_MM_DEG)
     assert rows[-1][1:] == [0.1, 0.3] and "plate pose" in title
     assert table({"replay": {"joints": None, "pose": None}}) is None
+
+
+def test_a_replay_stopped_mid_run_prints_its_comparison_so_far_and_its_recording(
+        runs: dict, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Ctrl-C during `replay --execute` printed only 'error: interrupted': not how far it got
+    nor where its recording (kept, `stopped_by: interrupted`) was; with --json, no result."""
+    from stewart_cli.replay.execute import Replay
+
+    step = Replay.step
+
+    def interrupted(self: Replay, tick: Any) -> Any:
+        if self._first is not None and tick.index - self._first == 200:
+            raise KeyboardInterrupt
+        return step(self, tick)
+
+    monkeypatch.setattr(Replay, "step", interrupted)
+    args = ["--runs", str(tmp_path / "runs"), "replay", str(runs["demo"]), "--execute",
+            "--json"]
+    result = stewart(args)
+    data = json.loads(result.stdout)  # one line: the comparison so far
+    assert result.code == 130 and result.stdout.count("\n") == 1
+    assert data["status"] == "interrupted" and data["execute"]["stopped"] == "interrupted"
+    execute = data["execute"]
+    assert 0 < execute["sent"] < execute["commands"]
+    assert max(execute["joints"]["max_deg"].values()) <= SERVO_TICK_DEG
+    assert read_recording(execute["recording"]).result["stopped_by"] == "interrupted"
+    text = stewart(args[:-1])
+    assert text.code == 130 and "stopped early (interrupted)" in " ".join(text.stdout.split())
+    assert "recording: " in text.stdout and text.stderr.startswith("error: interrupted")

@@ -17,8 +17,18 @@ from typing import TYPE_CHECKING, Annotated, Any, Optional
 
 import typer
 
-from stewart_cli.cli.context import JsonFlag, UnitsCommand, emit, fmt, given, state, table
+from stewart_cli.cli.context import (
+    JsonFlag,
+    UnitsCommand,
+    emit,
+    fmt,
+    given,
+    one_line,
+    state,
+    table,
+)
 from stewart_cli.cli.units import number_option
+from stewart_cli.errors import StewartError
 
 if TYPE_CHECKING:
     from stewart_cli.cli.context import CliState
@@ -204,7 +214,7 @@ def replay(
         data["export"] = {"format": export[0], "folder": str(export[1]),
                           "files": [str(f) for f in files]}
     if execute:
-        data["execute"] = _execute(ctx, cli, recording, backend, speed)
+        data["execute"] = _execute(ctx, cli, recording, backend, speed, data, json)
     emit(json, data, lambda out: _render(out, data))
 
 
@@ -218,7 +228,11 @@ def _view(recording: Recording) -> dict[str, Any]:
 
 
 def _execute(ctx: typer.Context, cli: CliState, recording: Recording, backend: str,
-             speed: float) -> dict[str, Any]:
+             speed: float, data: dict[str, Any], as_json: bool) -> dict[str, Any]:
+    """Replay ``recording``: the comparison. Stopped once it moved (Ctrl-C, SIGTERM, a fault,
+    the e-stop), it prints ``data`` with the comparison so far and where its recording is
+    (``"status"`` ``"interrupted"``, or ``"error"`` with the error), then the stop goes on
+    up: its error line and exit code."""
     from stewart_cli.cli.motion_cmds import recorder_for
     from stewart_cli.replay.execute import (
         history_note,
@@ -230,24 +244,40 @@ def _execute(ctx: typer.Context, cli: CliState, recording: Recording, backend: s
 
     session, own = _replay_session(ctx, cli, recording, backend)
     payload = recorded_payload(recording)
+    recorder = None
+    partial: list[Any] = []
+
+    def outcome(result: Any, approached: bool) -> dict[str, Any]:
+        twin = session.backend_name == "sim"  # a seed and a wear are the twin's alone
+        return {"backend": session.backend_name,
+                "seed": session.options.seed if twin else None,
+                "wear_hours": session.options.wear_hours if twin else None,
+                "payload_kg": payload, "note": history_note(recording) if twin else None,
+                "calibration": str(session.options.calibration_dir), "approach": approached,
+                "recording": str(recorder.path) if recorder else None,
+                **(result.summary() if result else {})}
+
     try:
         steps = plan(recording, session.config, speed)  # limits: refused before anything opens
         if payload is not None and session.backend_name == "sim":
             load_twin(session.platform, payload)
         extra = {} if payload is None else {"payload_kg": payload}
-        with recorder_for(cli, "replay", session=session, replay_of=recording.path.name,
-                          speed=speed, **extra) as recorder:
-            result, approached = replay(session.platform, steps, recorder)
+        try:
+            with recorder_for(cli, "replay", session=session, replay_of=recording.path.name,
+                              speed=speed, **extra) as recorder:
+                result, approached = replay(session.platform, steps, recorder, partial)
+        except (KeyboardInterrupt, StewartError) as exc:
+            if partial:  # it moved: the comparison so far and where its recording is
+                stopped = ({"status": "interrupted"} if isinstance(exc, KeyboardInterrupt)
+                           else {"status": "error", "error": one_line(str(exc))})
+                data["execute"] = {**outcome(partial[0].result, partial[0].approached),
+                                   "stopped": stopped.get("error", "interrupted")}
+                emit(as_json, {**data, **stopped}, lambda out: _render(out, data))
+            raise
     finally:
         if own:
             session.close()
-    twin = session.backend_name == "sim"  # a seed and a wear are the twin's alone
-    return {"backend": session.backend_name, "seed": session.options.seed if twin else None,
-            "wear_hours": session.options.wear_hours if twin else None, "payload_kg": payload,
-            "note": history_note(recording) if session.backend_name == "sim" else None,
-            "calibration": str(session.options.calibration_dir), "approach": approached,
-            "recording": str(recorder.path) if recorder else None,
-            **(result.summary() if result else {})}
+    return outcome(result, approached)
 
 
 def _replay_session(ctx: typer.Context, cli: CliState, recording: Recording,
@@ -340,7 +370,8 @@ def _render_execute(out: Any, execute: dict[str, Any]) -> None:
     out.print(f"replayed {execute['sent']} of {execute['commands']} commands on the "
               f"{execute['backend']} backend{seed} at speed "
               f"{execute['speed']:g}" + (", after a move to the recorded start"
-                                         if execute["approach"] else ""))
+                                         if execute["approach"] else "")
+              + (f"; stopped early ({execute['stopped']})" if execute.get("stopped") else ""))
     if execute.get("note"):
         out.print(f"[yellow]{execute['note']}[/]")
     if execute["payload_kg"] is not None:

@@ -196,6 +196,7 @@ class Replay:
     the recorded run's end, and gathers the new samples for the comparison."""
 
     plan: Plan
+    approached: bool = False  # a move took the platform to the recorded start first
     _first: int | None = None
     _t0: float | None = None
     _next: int = 0
@@ -278,14 +279,17 @@ def needs_approach(plan: Plan, present: np.ndarray, config: PlatformConfig) -> b
         np.max(np.abs(present - plan.initial)) > config.goal_tolerance)
 
 
-def replay(platform: Platform, plan: Plan, recorder: Recorder | None = None
-           ) -> tuple[ReplayResult | None, bool]:
+def replay(platform: Platform, plan: Plan, recorder: Recorder | None = None,
+           partial: list[Replay] | None = None) -> tuple[ReplayResult | None, bool]:
     """Run ``plan`` on ``platform`` (moving to the recorded start first if needed); returns
-    the result and whether it approached. Raises what stopped the run, like :func:`run`."""
+    the result and whether it approached. Raises what stopped the run, like :func:`run`;
+    ``partial`` is given the controller first, whose ``result`` is then the comparison so far."""
     from stewart_cli.experiments.move import Move
 
-    controller = Replay(plan)
     approach = needs_approach(plan, platform.read_joints().angles, platform.config)
+    controller = Replay(plan, approached=approach)
+    if partial is not None:
+        partial.append(controller)
     assert plan.initial is not None or not approach
     top = (Sequence([Move(np.clip(plan.initial, platform.config.joint_min,
                                   platform.config.joint_max)), controller])
