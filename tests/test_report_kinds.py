@@ -228,3 +228,15 @@ def test_a_rigid_calibration_has_a_headline_and_a_section(rigid: dict, tmp_path:
     report = (tmp_path / "report.md").read_text()
     assert f"| written to {rigid['written']['file']} |" in report
     assert "| not written (declined) |" in report
+
+
+def test_a_scan_too_small_for_point_clouds_says_why_it_has_none(tmp_path: Path) -> None:
+    """`report` on `scan --limit 4`: the section's intro promised point clouds and none came,
+    with no word why (a hull needs five poses)."""
+    folder = tmp_path / "runs"
+    ok(["--runs", str(folder), "scan", "--limit", "4", "--hold", "0.5", "--json"])
+    data = ok(["report", str(next(folder.glob("*_scan.rrd"))), "--out", str(tmp_path / "out"),
+               "--json"])
+    text = (tmp_path / "out" / "report.md").read_text()
+    assert not any(f.endswith("_workspace.png") for f in data["figures"])
+    assert "No point clouds for" in text and "4 poses, fewer than the 5" in text

@@ -121,6 +121,9 @@ def section(recordings: Sequence[Recording], out: Path) -> Section:
             figures.append(out / figure)
             blocks.append(markdown.figure(figure, f"{name}: the reached positions (mm) and "
                                           "orientations (deg), with their convex hulls"))
+        else:
+            blocks.append(f"No point clouds for {name}: {len(poses)} poses, fewer than the "
+                          f"{MIN_CLOUD} a cloud's hull needs.")
     return Section(REPORT.title, "\n\n".join(blocks), tuple(figures))
 
 
