@@ -673,3 +673,19 @@ def test_a_replay_stopped_mid_run_prints_its_comparison_so_far_and_its_recording
     text = stewart(args[:-1])
     assert text.code == 130 and "stopped early (interrupted)" in " ".join(text.stdout.split())
     assert "recording: " in text.stdout and text.stderr.startswith("error: interrupted")
+
+
+def test_a_recording_cut_short_after_one_tick_gets_no_empty_joints_figure(tmp_path: Path) -> None:
+    """`report` on a demo file cut after its first tick drew a joints figure with axes and a
+    legend but no line (one sample each)."""
+    from types import SimpleNamespace
+
+    from stewart_cli.recording.reader import Series
+    from stewart_cli.reports.plots import joint_tracking
+
+    one = np.full((1, 6), 2.35)
+    recording = SimpleNamespace(
+        joint_commands=lambda: Series(np.zeros(1), one),
+        joint_states=lambda: SimpleNamespace(t=np.zeros(1), angles=one), result=None)
+    assert not joint_tracking(recording, tmp_path / "joints.png", "cut")  # type: ignore[arg-type]
+    assert not (tmp_path / "joints.png").exists()

@@ -24,10 +24,11 @@ def new_figure(width_in: float, height_in: float) -> Any:
 
 def joint_tracking(recording: Recording, path: Path, title: str) -> bool:
     """Commanded (dashed, held between commands) and measured (solid) joint angles against
-    time, one colour per joint; False (nothing written) if the run has neither."""
+    time, one colour per joint; False (nothing written) if the run has fewer than two of
+    each (a file cut short after its first tick: one point draws no line, an empty figure)."""
     commands = recording.joint_commands()
     states = recording.joint_states()
-    if not len(commands) and not len(states.t):
+    if len(commands) < 2 and len(states.t) < 2:
         return False
     start = float(recording.result["started_s"]) if recording.result else 0.0
     figure = new_figure(8.0, 4.0)
