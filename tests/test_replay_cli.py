@@ -385,6 +385,10 @@ def test_a_hardware_run_replays_on_the_twin_and_a_twin_run_on_the_hardware(
                              "--pitch", "4", "--json"], cwd=tmp_path)
     assert moved.code == 0, moved.stderr
     recording = json.loads(moved.stdout)["recording"]
+    # no camera on this hardware: the report says so, not that the camera missed the plate
+    ok(["report", recording, "--out", str(tmp_path / "report"), "--json"])
+    text = (tmp_path / "report" / "report.md").read_text()
+    assert "the run had no camera" in text and "did not see the plate" not in text
     # the documented use: a hardware run replayed on the twin (the default backend)
     on_twin = ok(["--calibration", str(calibration), "--runs", str(tmp_path / "twin"),
                   "replay", recording, "--execute", "--json"])

@@ -220,7 +220,7 @@ def section(recordings: Sequence[Recording], out: Path) -> Section:
         blocks.append(markdown.figure(ERROR_FIGURE, "Error per axis of every measured move "
                                       "(reached - commanded)"))
     else:
-        blocks.append(f"Errors: {markdown.NOT_MEASURED} (the camera did not see the plate).")
+        blocks.append(f"Errors: {markdown.NOT_MEASURED} ({_why_unmeasured(recordings)}).")
     for recording in recordings:
         name = f"{recording.path.stem}_joints.png"
         if joint_tracking(recording, out / name, recording.path.stem):
@@ -228,6 +228,17 @@ def section(recordings: Sequence[Recording], out: Path) -> Section:
             blocks.append(markdown.figure(name, f"{recording.path.name}: joints commanded and "
                                           "measured"))
     return Section(REPORT.title, "\n\n".join(blocks), tuple(figures))
+
+
+def _why_unmeasured(recordings: Sequence[Recording]) -> str:
+    """Why no move has a reached pose: a hardware run without ``--camera`` had no camera to see
+    the plate with, else the camera did not see it."""
+    blind = [r for r in recordings
+             if r.meta.get("backend") == "hardware" and not r.meta.get("camera")]
+    if len(blind) == len(recordings):
+        return (f"the run{'' if len(recordings) == 1 else 's'} had no camera; "
+                "`stewart --camera SOURCE` gives one")
+    return "the camera did not see the plate"
 
 
 def _names(recordings: Sequence[Recording]) -> str:
