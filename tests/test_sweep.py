@@ -207,14 +207,17 @@ def test_the_twin_follows_a_slow_roll_and_lags_a_fast_one(quick_sweep):
 # ------------------------------------------------------------------ reading recordings
 def write_sweep_recording(path: Path, frequencies: list[float], gain: float, delay_s: float,
                           seconds: float = 3.0, camera_hz: float = 45.0, jitter_s: float = 0.002,
-                          seed: int = 0, publish_every: int = 0) -> None:
+                          seed: int = 0, publish_every: int = 0,
+                          planned: list[float] | None = None) -> None:
     """A sweep recording of a known plant: measured roll = gain x commanded roll, delayed.
+    ``planned``: the plan's frequencies in meta/run when the run stopped before them all.
     ``publish_every`` > 0: the camera's frames come at ``camera_hz`` and every
     ``publish_every``-th is published carrying the plate poses of the frames before it, as the
     pipeline publishes (0: observations at ``camera_hz`` without them, as recorded before)."""
     rng = np.random.default_rng(seed)
     amplitude = 3.4
-    recorder = Recorder(path, RECORDING_KIND, {"sweep": {"axis": "roll"}})
+    recorder = Recorder(path, RECORDING_KIND, {"sweep": {
+        "axis": "roll", "frequencies_hz": planned if planned is not None else frequencies}})
     recorder.begin()
     t0, tick = 1.0, 0
     for frequency in frequencies:
@@ -325,6 +328,15 @@ def test_a_recording_cut_before_its_second_block_is_a_one_line_error(tmp_path):
     result = stewart(argv)
     assert_contract(result, argv)
     assert result.code == 2 and str(cut) in result.stderr
+
+
+def test_a_sweep_stopped_after_one_block_says_how_many_it_planned(tmp_path):
+    """A killed 4-frequency sweep's bode error said '1 analysable pitch frequency block(s) of
+    1', as if the run had planned one."""
+    path = tmp_path / "stopped.rrd"
+    write_sweep_recording(path, [1.0], gain=1.0, delay_s=0.0, planned=[1.0, 2.0, 4.0, 8.0])
+    result = stewart(["bode", str(path)])
+    assert result.code == 2 and "block(s) of 4 planned (1 started)" in result.stderr
 
 
 def test_bode_of_a_runs_folder_compares_one_axis_twice_and_skips_an_interrupted_run(

@@ -79,7 +79,8 @@ def load_sweep_recording(path: Path) -> list[Sweep]:
         column = _column(path, axis)
         sweeps.append(_sweep(path, axis, [e for e in starts if e.data.get("axis") == axis],
                              (commanded.t, commanded.values[:, column]),
-                             (measured.t, measured.values[:, column]), response, list(notes)))
+                             (measured.t, measured.values[:, column]), response, list(notes),
+                             _planned(recording, axis)))
     return sweeps
 
 
@@ -107,10 +108,21 @@ def _read(path: Path) -> tuple[Recording, list[str]]:
     return recording, notes
 
 
+def _planned(recording: Recording, axis: str) -> int | None:
+    """The blocks the run planned for ``axis`` (meta/run's sweep plan), if it says."""
+    plan = recording.meta.get("sweep")
+    if not isinstance(plan, dict) or plan.get("axis") != axis:
+        return None
+    frequencies = plan.get("frequencies_hz")
+    return len(frequencies) if isinstance(frequencies, list) else None
+
+
 def _sweep(path: Path | str, axis: str, starts: list[Event], commanded: Samples,
-           measured: Samples, response: str, notes: list[str]) -> Sweep:
+           measured: Samples, response: str, notes: list[str],
+           planned: int | None = None) -> Sweep:
     """One axis's blocks: the command at the response's stamps, what cannot be analysed left
-    out with a note; ``path`` names the source in messages."""
+    out with a note; ``path`` names the source in messages, ``planned`` the blocks the run
+    planned (a run stopped early started fewer)."""
     blocks: list[SweepBlock] = []
     unseen = 0
     above_nyquist: list[float] = []
@@ -150,8 +162,10 @@ def _sweep(path: Path | str, axis: str, starts: list[Event], commanded: Samples,
                      + ", ".join(f"{f:.4g}" for f in above_nyquist) + " Hz")
     if len(blocks) < 2:
         why = f" ({'; '.join(notes)})" if notes else ""
+        started = (f"{planned} planned ({len(starts)} started)"
+                   if planned is not None and planned != len(starts) else f"{len(starts)}")
         raise UnanalysableSweep(f"{path}: {len(blocks)} analysable {axis} frequency block(s) "
-                                f"of {len(starts)}; a sweep needs two or more{why}")
+                                f"of {started}; a sweep needs two or more{why}")
     blocks.sort(key=lambda b: b.frequency)
     return Sweep(axis, tuple(blocks), tuple(notes))
 
