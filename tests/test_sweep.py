@@ -508,3 +508,13 @@ def test_an_interrupted_sweep_command_shows_its_blocks_so_far_and_its_recording(
         text = " ".join(result.stdout.split())
         assert "roll sweep (interrupted): 2 of 3 frequencies" in text
         assert "recording: " in text and "again: stewart bode" in text and "1.414" in text
+
+
+def test_replay_of_a_sweep_too_short_to_analyse_says_why_it_has_no_bode(tmp_path):
+    """`stewart replay` of a killed sweep showed no Bode and no reason (only --json had its
+    bode_error)."""
+    path = tmp_path / "stopped.rrd"
+    write_sweep_recording(path, [1.0], gain=1.0, delay_s=0.0, planned=[1.0, 2.0, 4.0, 8.0])
+    result = stewart(["replay", str(path)])
+    text = " ".join(result.stdout.split())
+    assert result.code == 0 and "Bode: not analysed:" in text and "4 planned" in text

@@ -340,6 +340,8 @@ def _render(out: Any, data: dict[str, Any]) -> None:
         shown = report.table(metrics) if report.table else None
         if shown:
             out.print(table(*shown))
+    if metrics and metrics.get("bode_error"):  # a sweep too short to analyse: say why
+        out.print(f"[yellow]Bode: not analysed: {metrics['bode_error']}[/]")
     if loop:
         counts = (f"{loop['missed']} missed, {loop['slept']} slept" if not loop["from_rows"]
                   else f"{loop['missed_or_slept']} missed or slept (from its rows)")
