@@ -693,3 +693,24 @@ def test_a_recording_cut_short_after_one_tick_gets_no_empty_joints_figure(tmp_pa
         joint_states=lambda: SimpleNamespace(t=np.zeros(1), angles=one), result=None)
     assert not joint_tracking(recording, tmp_path / "joints.png", "cut")  # type: ignore[arg-type]
     assert not (tmp_path / "joints.png").exists()
+
+
+def test_two_reports_in_one_second_get_a_folder_each(runs: dict, tmp_path: Path,
+                                                     monkeypatch: pytest.MonkeyPatch) -> None:
+    """Two `stewart report` without --out in the same second wrote one reports/<time>/: the
+    second's report.md replaced the first's, and both printed the same path."""
+    import datetime as dt
+
+    from stewart_cli.reports import build
+
+    monkeypatch.chdir(tmp_path)
+    now = dt.datetime(2026, 12, 25, 9, 0, 0, tzinfo=dt.UTC)
+    assert [build.claim_default_folder(now).name for _ in range(2)] == [
+        "20261225T090000", "20261225T090000-2"]
+    monkeypatch.setattr(build, "default_folder",
+                        lambda now=None: build.DEFAULT_REPORTS_DIR / "same")
+    first = ok(["report", str(runs["move"]), "--json"])["report"]
+    second = ok(["report", str(runs["home"]), "--json"])["report"]
+    assert first != second and Path(second).parent.name == "same-2"
+    assert runs["move"].name in Path(first).read_text()
+    assert runs["home"].name in Path(second).read_text()

@@ -409,17 +409,19 @@ def report(
     """The paper's tables and figures from recordings: one report.md, a section per kind of
     run, figures linked beside it."""
     from stewart_cli.replay.runs import resolve_run
-    from stewart_cli.reports.build import build_report, default_folder
+    from stewart_cli.reports.build import build_report
+    from stewart_cli.wording import plural
 
     cli = state(ctx)
     paths = [resolve_run(cli.runs_dir, ref) for ref in run]
     with one_line_warnings():
-        result = build_report(paths, out or default_folder())
+        result = build_report(paths, out)  # None: a new reports/<UTC time>/
     data = result.summary()
 
     def render(console: Any) -> None:
-        console.print(f"report: {result.path} ({len(result.runs)} runs, "
-                      f"{len(result.sections)} sections, {len(result.figures)} figures)")
+        console.print(f"report: {result.path} ({plural(len(result.runs), 'run')}, "
+                      f"{plural(len(result.sections), 'section')}, "
+                      f"{plural(len(result.figures), 'figure')})")
         for kind, ids in result.unreported.items():
             console.print(f"[yellow]kind {kind}: no report section yet ({', '.join(ids)})[/]")
 

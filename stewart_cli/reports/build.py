@@ -8,6 +8,7 @@ what its kind's section needs. Kinds no module reports are listed as such, not g
 from __future__ import annotations
 
 import datetime as dt
+import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -42,8 +43,24 @@ def default_folder(now: dt.datetime | None = None) -> Path:
     return DEFAULT_REPORTS_DIR / stamp
 
 
-def build_report(paths: Sequence[Path], out: Path) -> Report:
-    """Write ``out``/report.md and its figures from the recordings at ``paths``."""
+def claim_default_folder(now: dt.datetime | None = None) -> Path:
+    """A new ``reports/<UTC time>/``, created here: ``-2``, ``-3``... after the time when a
+    report of the same second has it (two reports in one second wrote into one folder, the
+    second's report.md over the first's)."""
+    base = default_folder(now)
+    for n in itertools.count(1):
+        folder = base if n == 1 else base.with_name(f"{base.name}-{n}")
+        try:
+            folder.mkdir(parents=True)
+        except FileExistsError:
+            continue
+        return folder
+    raise AssertionError("unreachable")
+
+
+def build_report(paths: Sequence[Path], out: Path | None = None) -> Report:
+    """Write ``out``/report.md and its figures from the recordings at ``paths`` (``out``
+    None: a new folder, :func:`claim_default_folder`)."""
     unique = list(dict.fromkeys(Path(p) for p in paths))
     recordings = [_read(path) for path in unique]
     groups: dict[int, tuple[KindReport, list[Recording]]] = {}
@@ -55,15 +72,18 @@ def build_report(paths: Sequence[Path], out: Path) -> Report:
             unreported.setdefault(str(kind), []).append(recording.path.name)
         else:
             groups.setdefault(id(report), (report, []))[1].append(recording)
-    if out.exists() and not out.is_dir():
+    if out is not None and out.exists() and not out.is_dir():
         raise ConfigError(f"--out {out}: is a file; give a folder for the report")
     try:
+        if out is None:
+            out = claim_default_folder()
         out.mkdir(parents=True, exist_ok=True)
         sections = [report.section(members, out) for report, members in groups.values()]
         text = _document(recordings, sections, unreported)
         (out / REPORT_FILE).write_text(text, encoding="utf-8")
     except OSError as exc:
-        raise ConfigError(f"--out {out}: cannot write the report there "
+        where = out or DEFAULT_REPORTS_DIR
+        raise ConfigError(f"--out {where}: cannot write the report there "
                           f"({(exc.strerror or str(exc)).lower()})") from None
     return Report(out / REPORT_FILE, tuple(r.path.name for r in recordings),
                   tuple(s.title for s in sections),
