@@ -139,6 +139,22 @@ def test_the_display_check() -> None:
         assert not has_display({})
 
 
+@pytest.mark.parametrize(("script", "why"), [
+    ("exit 1", "the viewer ended at once (exit 1)"), ("sleep 5", None)])
+def test_a_viewer_that_ends_at_once_with_an_error_is_not_said_to_be_open(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, script: str, why: str | None) -> None:
+    """`replay --view` with a DISPLAY and no X server behind it said 'opened in the rerun
+    viewer': rerun had ended at once (exit 1, 'Failed to open connection to X server')."""
+    from stewart_cli.replay import view
+
+    viewer = tmp_path / "rerun"
+    viewer.write_text(f"#!/bin/sh\n{script}\n")
+    viewer.chmod(0o755)
+    monkeypatch.setattr(shutil, "which", lambda name: str(viewer))
+    files = view.ViewFiles(tmp_path / "a.rrd", tmp_path / "a.rbl", tmp_path / "a.view.rrd")
+    assert view.open_viewer(files, wait_s=1.0) == why
+
+
 def test_listing_a_folder_with_a_killed_run_warns_nothing(recorded: Path) -> None:
     data = recorded.read_bytes()
     (recorded.parent / "killed.rrd").write_bytes(data[: len(data) // 2])

@@ -222,9 +222,9 @@ def _view(recording: Recording) -> dict[str, Any]:
     from stewart_cli.replay.view import has_display, open_viewer, write_view
 
     files = write_view(recording)
-    opened = has_display() and open_viewer(files)
+    why = open_viewer(files) if has_display() else "no display here"
     return {"blueprint": str(files.blueprint), "scene": str(files.scene),
-            "command": files.command(), "opened": opened}
+            "command": files.command(), "opened": why is None, "not_opened": why}
 
 
 def _execute(ctx: typer.Context, cli: CliState, recording: Recording, backend: str,
@@ -356,7 +356,7 @@ def _render(out: Any, data: dict[str, Any]) -> None:
     if "view" in data:
         view = data["view"]
         out.print("opened in the rerun viewer" if view["opened"] else
-                  f"no display here: open it with {view['command']}", soft_wrap=True)
+                  f"{view['not_opened']}: open it with {view['command']}", soft_wrap=True)
     if "export" in data:
         out.print(f"exported {len(data['export']['files'])} files ({data['export']['format']}) "
                   f"to {data['export']['folder']}/", soft_wrap=True)

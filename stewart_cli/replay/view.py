@@ -85,15 +85,25 @@ def write_view(recording: Recording) -> ViewFiles:
     return files
 
 
-def open_viewer(files: ViewFiles) -> bool:
-    """Start the viewer on the files, detached; False if no rerun executable is found."""
+VIEWER_START_S = 2.0  # a viewer that cannot open its window (no X server) fails within this
+
+
+def open_viewer(files: ViewFiles, wait_s: float = VIEWER_START_S) -> str | None:
+    """Start the viewer on the files, detached: None once it is running, else why not (no
+    rerun executable, or it ended with an error within ``wait_s``: a DISPLAY with no server
+    behind it, say; it was said to be open while nothing showed)."""
     executable = shutil.which("rerun") or str(Path(sys.executable).with_name("rerun"))
     if not Path(executable).exists():
-        return False
-    subprocess.Popen([executable, str(files.recording), str(files.scene), str(files.blueprint)],
-                     stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                     stderr=subprocess.DEVNULL, start_new_session=True)
-    return True
+        return "no rerun executable found"
+    process = subprocess.Popen(
+        [executable, str(files.recording), str(files.scene), str(files.blueprint)],
+        stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        start_new_session=True)
+    try:
+        code = process.wait(timeout=wait_s)
+    except subprocess.TimeoutExpired:
+        return None
+    return None if code == 0 else f"the viewer ended at once (exit {code})"
 
 
 def blueprint(recording: Recording) -> Any:
