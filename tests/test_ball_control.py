@@ -317,6 +317,31 @@ def test_ctrl_c_mid_letter_levels_the_plate_and_keeps_what_was_done(twin, tmp_pa
     assert trial.visited == 2 and trial.mse_cm2 is not None
 
 
+def test_a_push_cut_short_by_ctrl_c_is_not_judged_not_rejected(twin, tmp_path):
+    """Ctrl-C just after the push: the command said 'some pushes were not rejected within the
+    trial', `stewart runs` '1 push, none rejected': the ball was not given the time to be."""
+    from stewart_cli.experiments.disturb import run_disturb
+
+    def progress(done, total, what):  # noqa: ANN001
+        if "rejecting" in what:
+            raise KeyboardInterrupt
+
+    path = tmp_path / "runs" / "stop.rrd"
+    path.parent.mkdir()
+    partial: list[Any] = []
+    with pytest.raises(KeyboardInterrupt):
+        run_disturb(twin.platform, twin.kinematics, CONTROL.ball, "ball", [0.0], 1, 0.3, 2.0,
+                    8.0, recorder=Recorder(path, "disturb"), progress=progress,
+                    partial=partial)
+    (trial,) = partial[0].trials
+    assert trial.pushed and not trial.complete and trial.summary()["complete"] is False
+    code, listing, _ = cli(tmp_path, "runs", "--json")
+    assert listing["runs"][0]["headline_text"] == "1 push, 1 cut short"
+    code, report, _ = cli(tmp_path, "report", str(path), "--out", str(tmp_path / "report"),
+                          "--json")
+    assert code == 0 and "| cut short |" in (tmp_path / "report" / "report.md").read_text()
+
+
 def test_the_report_marks_a_trial_cut_short_by_ctrl_c(twin, tmp_path):
     def progress(done, total, what):  # noqa: ANN001
         if "waypoint 3" in what:

@@ -40,6 +40,7 @@ from stewart_cli.cli.progress import progress_bar
 from stewart_cli.cli.units import number_list, number_option, number_pair_option
 from stewart_cli.errors import ImageFileError, StewartError
 from stewart_cli.plausible import DWELL_MAX_S, DWELL_MIN_S
+from stewart_cli.wording import plural
 
 if TYPE_CHECKING:
     from stewart_cli.control.gains import ControlConfig, ObjectControl
@@ -471,7 +472,7 @@ def _print_disturb(result: DisturbResult, recording: Path | None, figure: Path |
             "recording": str(recording) if recording else None}
 
     def render(out: Any) -> None:
-        rows = [[f"{t['direction_deg']:g}", t["trial"], _peak_cell(t), t["t95_s"],
+        rows = [[f"{t['direction_deg']:g}", t["trial"], _peak_cell(t), _t95_cell(t),
                  t["final_offset_mm"]] for t in data["trials"]]
         out.print(table("disturbance rejection (ball)" + stop.note,
                         ["direction (deg)", "trial", "peak (mm)", "t95 (s)",
@@ -486,14 +487,24 @@ def _print_disturb(result: DisturbResult, recording: Path | None, figure: Path |
         if mean is not None:
             out.print(f"t95 mean {mean:.2f} s, max {worst:.2f} s ({PAPER_DISTURB})")
         else:
-            out.print(f"[yellow]some pushes were not rejected within the trial[/] "
-                      f"({PAPER_DISTURB})")
+            short = sum(not t["complete"] for t in data["trials"])
+            if any(t["t95_s"] is None and t["complete"] for t in data["trials"]):
+                out.print(f"[yellow]some pushes were not rejected within the trial[/] "
+                          f"({PAPER_DISTURB})")
+            if short:
+                out.print(f"[yellow]{plural(short, 'push', 'pushes')} cut short by the run's "
+                          f"stop: not judged[/] ({PAPER_DISTURB})")
         if figure:
             out.print(f"figure: {figure}")
         if recording:
             out.print(f"recording: {recording}")
 
     emit(as_json, data, render)
+
+
+def _t95_cell(trial: dict[str, Any]) -> Any:
+    """A push's t95; 'cut short' where the run's stop came before its trial's end."""
+    return trial["t95_s"] if trial.get("complete", True) else "cut short"
 
 
 def _peak_cell(trial: dict[str, Any]) -> str | None:

@@ -64,6 +64,7 @@ class DisturbTrialResult:
     tilt: np.ndarray  # (M, 2) rad, (roll, pitch)
     push_t: float | None  # s, platform clock
     unseen_s: float = 0.0  # s after the push without a sighting
+    complete: bool = True  # False: the run's stop came before the trial's end (not judged)
 
     @property
     def peak_is_lower_bound(self) -> bool:
@@ -74,7 +75,7 @@ class DisturbTrialResult:
         return {"direction_deg": self.direction_deg, "trial": self.trial, "pushed": self.pushed,
                 "peak_mm": self.peak_mm, "peak_is_lower_bound": self.peak_is_lower_bound,
                 "unseen_s": self.unseen_s, "t95_s": self.t95_s,
-                "final_offset_mm": self.final_offset_mm}
+                "final_offset_mm": self.final_offset_mm, "complete": self.complete}
 
 
 def rejection_metrics(t: np.ndarray, distance: np.ndarray, push_t: float
@@ -145,7 +146,7 @@ class DisturbTrial:
         tilts = np.array(self._tilts).reshape(-1, 3)
         return DisturbTrialResult(self.direction_deg, self.trial, self._push_t is not None,
                                   *metrics, path, tilts[:, 0], tilts[:, 1:], self._push_t,
-                                  self._unseen_s)
+                                  self._unseen_s, self._done)
 
     def begin(self, platform: Platform, t: float) -> None:
         self._truth = TwinTruth(platform)

@@ -22,17 +22,23 @@ from stewart_cli.reports.registry import Headline, KindReport, Section
 from stewart_cli.wording import plural
 
 PAPER = "the paper: 95 % of each push rejected within 20 s on average"
-KEYS = ("direction_deg", "trial", "pushed", "peak_mm", "t95_s", "final_offset_mm")
+KEYS = ("direction_deg", "trial", "pushed", "peak_mm", "t95_s", "final_offset_mm", "complete")
 
 
 def _is_push(part: Mapping[str, Any]) -> bool:
     return "direction_deg" in part and "t95_s" in part
 
 
+def _judged(push: Mapping[str, Any]) -> bool:
+    """False for the push the run's stop cut short (recordings before ``complete``: True)."""
+    return push.get("complete", True) is not False
+
+
 def _figures(pushes: Sequence[Mapping[str, Any]]) -> Headline:
-    t95 = [p["t95_s"] for p in pushes]
+    t95 = [p["t95_s"] for p in pushes if _judged(p)]
     done = [v for v in t95 if v is not None]
     return {"pushes": len(pushes), "rejected": len(done),
+            "cut_short": sum(not _judged(p) for p in pushes),
             "t95_mean_s": float(np.mean(done)) if done else None,
             "t95_max_s": float(max(done)) if done and len(done) == len(t95) else None}
 
@@ -43,12 +49,15 @@ def headline(meta: Mapping[str, Any], result: Mapping[str, Any] | None) -> Headl
 
 
 def describe(figures: Headline) -> str:
+    cut = figures.get("cut_short") or 0
+    short = f", {cut} cut short" if cut else ""
+    unrejected = figures["pushes"] - figures["rejected"] - cut
+    pushes = plural(figures["pushes"], "push", "pushes")
     if figures["t95_mean_s"] is None:
-        return f"{plural(figures['pushes'], 'push', 'pushes')}, none rejected"
+        return f"{pushes}{short}" + (", none rejected" if unrejected else "")
     worst = (f"max {figures['t95_max_s']:.1f} s" if figures["t95_max_s"] is not None
-             else f"{figures['pushes'] - figures['rejected']} not rejected")
-    return (f"t95 mean {figures['t95_mean_s']:.1f} s, {worst} "
-            f"({plural(figures['pushes'], 'push', 'pushes')})")
+             else f"{unrejected} not rejected")
+    return f"t95 mean {figures['t95_mean_s']:.1f} s, {worst} ({pushes}{short})"
 
 
 def metrics(recording: Recording) -> dict[str, Any]:
@@ -58,7 +67,8 @@ def metrics(recording: Recording) -> dict[str, Any]:
 
 
 def table(figures: dict[str, Any]) -> tuple[str, list[str], list[list[Any]]] | None:
-    rows = [[p["direction_deg"], p["trial"], p["peak_mm"], p["t95_s"], p["final_offset_mm"]]
+    rows = [[p["direction_deg"], p["trial"], p["peak_mm"],
+             p["t95_s"] if _judged(p) else "cut short", p["final_offset_mm"]]
             for p in figures["pushes"]]
     if not rows:
         return None
