@@ -513,6 +513,10 @@ def test_a_loaded_run_replays_on_a_twin_carrying_its_payload(characterisation: d
     # not identical (a single tick is 0.088 deg), and the replay says why
     assert max(execute["joints"]["max_deg"].values()) < 1.0
     assert execute["note"].startswith("trial 2 of 2: the recorded twin had run the trials")
+    # the report says it too, beside the differences it explains (it showed them bare)
+    ok(["report", execute["recording"], "--out", str(tmp_path / "report"), "--json"])
+    assert "Note: trial 2 of 2: the recorded twin" in (tmp_path / "report" / "report.md"
+                                                       ).read_text()
 
 
 def test_the_first_trial_of_a_load_test_replays_exactly(characterisation: dict,

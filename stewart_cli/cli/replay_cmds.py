@@ -261,7 +261,10 @@ def _execute(ctx: typer.Context, cli: CliState, recording: Recording, backend: s
         steps = plan(recording, session.config, speed)  # limits: refused before anything opens
         if payload is not None and session.backend_name == "sim":
             load_twin(session.platform, payload)
-        extra = {} if payload is None else {"payload_kg": payload}
+        extra: dict[str, Any] = {} if payload is None else {"payload_kg": payload}
+        note = history_note(recording) if session.backend_name == "sim" else None
+        if note:  # the report says it beside the differences it explains
+            extra["note"] = note
         try:
             with recorder_for(cli, "replay", session=session, replay_of=recording.path.name,
                               speed=speed, **extra) as recorder:

@@ -86,9 +86,11 @@ def section(recordings: Sequence[Recording], out: Path) -> Section:
         if replay is None:
             blocks.append(f"**{recording.path.name}**: no result (the replay was cut short).")
             continue
+        note = recording.meta.get("note")
         blocks.append(f"**{recording.path.name}**: replay of {replay['of']} on the {backend} "
                       f"backend at speed {replay['speed']:g} ({replay['sent']} of "
-                      f"{replay['commands']} commands sent).")
+                      f"{replay['commands']} commands sent)."
+                      + (f" Note: {note}." if isinstance(note, str) and note else ""))
         joints = replay.get("joints")
         if joints:
             blocks.append(markdown.table(
