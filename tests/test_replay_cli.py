@@ -11,6 +11,7 @@ import subprocess
 import sys
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pyarrow.csv as pacsv
@@ -179,7 +180,7 @@ def test_replay_checks_every_command_and_the_speed_before_anything_moves(
     fails(["--runs", str(folder), "replay", str(runs["demo"]), "--execute", "--speed", "2"], 3,
           "above the calibrated")
     assert not folder.exists() or not list(folder.glob("*.rrd"))
-    fails(["replay", str(runs["demo"]), "--speed", "0.5"], 2, "only apply to --execute")
+    fails(["replay", str(runs["demo"]), "--speed", "0.5"], 2, "only applies to --execute")
     fails(["replay", str(runs["demo"]), "--execute", "--backend", "hardware"], 2, "--yes")
     fails(["replay", str(runs["demo"]), "--execute", "--speed", "9"], 2, "--speed")
     changed = ok(["--calibration", str(calibration_copy), "replay", str(runs["demo"]),
@@ -235,6 +236,7 @@ def test_export_writes_every_timeline_with_units(runs: dict, tmp_path: Path) -> 
         assert "lateness_ms" in ticks.column_names
         run = json.loads((tmp_path / fmt / "run.json").read_text())
         assert run["meta"] == recording.meta and run["result"] == recording.result
+        assert run["truncated"] is False
     fails(["replay", str(runs["demo"]), "--export", "xlsx", str(tmp_path)], 2, "csv, parquet")
 
 
@@ -326,6 +328,9 @@ def test_a_truncated_recording_replays_what_it_holds_with_one_warning(
     assert listed[0]["status"] == "truncated"
     report = stewart(["report", str(cut), "--out", str(tmp_path / "out")])
     assert report.code == 0 and report.stderr.count("warning: ") == 1
+    ok(["replay", str(cut), "--export", "csv", str(tmp_path / "tables"), "--json"])
+    exported = json.loads((tmp_path / "tables" / "run.json").read_text())
+    assert exported["truncated"] is True and exported["result"] is None
     execute = ok(["--runs", str(tmp_path / "runs"), "replay", str(cut), "--execute",
                   "--json"])["execute"]
     assert max(execute["joints"]["max_deg"].values()) <= SERVO_TICK_DEG
@@ -380,6 +385,10 @@ def test_a_hardware_run_replays_on_the_twin_and_a_twin_run_on_the_hardware(
                              "--pitch", "4", "--json"], cwd=tmp_path)
     assert moved.code == 0, moved.stderr
     recording = json.loads(moved.stdout)["recording"]
+    # no camera on this hardware: the report says so, not that the camera missed the plate
+    ok(["report", recording, "--out", str(tmp_path / "report"), "--json"])
+    text = (tmp_path / "report" / "report.md").read_text()
+    assert "the run had no camera" in text and "did not see the plate" not in text
     # the documented use: a hardware run replayed on the twin (the default backend)
     on_twin = ok(["--calibration", str(calibration), "--runs", str(tmp_path / "twin"),
                   "replay", recording, "--execute", "--json"])
@@ -401,6 +410,7 @@ def test_a_hardware_run_replays_on_the_twin_and_a_twin_run_on_the_hardware(
     assert on_hardware.code == 0, on_hardware.stderr
     execute = json.loads(on_hardware.stdout)["execute"]
     assert execute["backend"] == "hardware" and execute["sent"] > 0
+    assert execute["seed"] is None and execute["wear_hours"] is None  # the twin's, not its
     # on the wall clock a stall skips ticks: the latest command due is sent, the others counted
     assert execute["sent"] + execute["skipped"] == execute["commands"]
     assert _final_difference_deg(twin_run, execute["recording"]) < 0.3
@@ -503,6 +513,10 @@ def test_a_loaded_run_replays_on_a_twin_carrying_its_payload(characterisation: d
     # not identical (a single tick is 0.088 deg), and the replay says why
     assert max(execute["joints"]["max_deg"].values()) < 1.0
     assert execute["note"].startswith("trial 2 of 2: the recorded twin had run the trials")
+    # the report says it too, beside the differences it explains (it showed them bare)
+    ok(["report", execute["recording"], "--out", str(tmp_path / "report"), "--json"])
+    assert "Note: trial 2 of 2: the recorded twin" in (tmp_path / "report" / "report.md"
+                                                       ).read_text()
 
 
 def test_the_first_trial_of_a_load_test_replays_exactly(characterisation: dict,
@@ -605,3 +619,102 @@ def test_replay_says_the_seed_and_ik_a_shell_line_ran_with(tmp_path: Path) -> No
     markdown = (tmp_path / "r" / "report.md").read_text()
     row = "| `stewart move --x 5` (a line of stewart shell) | sim backend, seed 7, --ik learned |"
     assert row in markdown
+
+
+def test_a_demo_with_no_move_finished_reports_that_not_an_unseen_plate(tmp_path: Path) -> None:
+    """A demo recording cut short before its first move's result reported an empty moves table
+    and 'Errors: not measured (the camera did not see the plate)': the camera was not why."""
+    path = tmp_path / "20261225T000000_demo.rrd"
+    recorder = Recorder(path, "demo", {"command_line": "stewart demo"})
+    recorder.begin()
+    recorder.set_result(stopped_by="error", stop_reason="refused", started_s=0.0, ended_s=0.0)
+    recorder.close()
+    ok(["report", str(path), "--out", str(tmp_path / "out"), "--json"])
+    text = (tmp_path / "out" / "report.md").read_text()
+    assert "Moves: none finished in what 20261225T000000_demo.rrd holds" in text
+    assert "did not see the plate" not in text and "| run | move |" not in text
+
+
+def test_a_replays_summary_shows_the_pose_difference_as_well_as_the_joints() -> None:
+    """`stewart replay REPLAY_RUN` showed only the joints' table; its headline and the report
+    gave the plate pose's difference too."""
+    from stewart_cli.geometry import POSE_FIELDS_MM_DEG
+    from stewart_cli.reports.replays import table
+
+    joints = {"rms_deg": dict.fromkeys(schema.JOINT_NAMES, 0.01),
+              "max_deg": dict.fromkeys(schema.JOINT_NAMES, 0.088)}
+    pose = {"rms": dict.fromkeys(POSE_FIELDS_MM_DEG, 0.1),
+            "max": dict.fromkeys(POSE_FIELDS_MM_DEG, 0.3)}
+    shown = table({"replay": {"joints": joints, "pose": pose}})
+    assert shown is not None
+    title, _, rows = shown
+    assert [row[0] for row in rows] == [f"{j}_deg" for j in schema.JOINT_NAMES] + list(
+        POSE_FIELDS_MM_DEG)
+    assert rows[-1][1:] == [0.1, 0.3] and "plate pose" in title
+    assert table({"replay": {"joints": None, "pose": None}}) is None
+
+
+def test_a_replay_stopped_mid_run_prints_its_comparison_so_far_and_its_recording(
+        runs: dict, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Ctrl-C during `replay --execute` printed only 'error: interrupted': not how far it got
+    nor where its recording (kept, `stopped_by: interrupted`) was; with --json, no result."""
+    from stewart_cli.replay.execute import Replay
+
+    step = Replay.step
+
+    def interrupted(self: Replay, tick: Any) -> Any:
+        if self._first is not None and tick.index - self._first == 200:
+            raise KeyboardInterrupt
+        return step(self, tick)
+
+    monkeypatch.setattr(Replay, "step", interrupted)
+    args = ["--runs", str(tmp_path / "runs"), "replay", str(runs["demo"]), "--execute",
+            "--json"]
+    result = stewart(args)
+    data = json.loads(result.stdout)  # one line: the comparison so far
+    assert result.code == 130 and result.stdout.count("\n") == 1
+    assert data["status"] == "interrupted" and data["execute"]["stopped"] == "interrupted"
+    execute = data["execute"]
+    assert 0 < execute["sent"] < execute["commands"]
+    assert max(execute["joints"]["max_deg"].values()) <= SERVO_TICK_DEG
+    assert read_recording(execute["recording"]).result["stopped_by"] == "interrupted"
+    text = stewart(args[:-1])
+    assert text.code == 130 and "stopped early (interrupted)" in " ".join(text.stdout.split())
+    assert "recording: " in text.stdout and text.stderr.startswith("error: interrupted")
+
+
+def test_a_recording_cut_short_after_one_tick_gets_no_empty_joints_figure(tmp_path: Path) -> None:
+    """`report` on a demo file cut after its first tick drew a joints figure with axes and a
+    legend but no line (one sample each)."""
+    from types import SimpleNamespace
+
+    from stewart_cli.recording.reader import Series
+    from stewart_cli.reports.plots import joint_tracking
+
+    one = np.full((1, 6), 2.35)
+    recording = SimpleNamespace(
+        joint_commands=lambda: Series(np.zeros(1), one),
+        joint_states=lambda: SimpleNamespace(t=np.zeros(1), angles=one), result=None)
+    assert not joint_tracking(recording, tmp_path / "joints.png", "cut")  # type: ignore[arg-type]
+    assert not (tmp_path / "joints.png").exists()
+
+
+def test_two_reports_in_one_second_get_a_folder_each(runs: dict, tmp_path: Path,
+                                                     monkeypatch: pytest.MonkeyPatch) -> None:
+    """Two `stewart report` without --out in the same second wrote one reports/<time>/: the
+    second's report.md replaced the first's, and both printed the same path."""
+    import datetime as dt
+
+    from stewart_cli.reports import build
+
+    monkeypatch.chdir(tmp_path)
+    now = dt.datetime(2026, 12, 25, 9, 0, 0, tzinfo=dt.UTC)
+    assert [build.claim_default_folder(now).name for _ in range(2)] == [
+        "20261225T090000", "20261225T090000-2"]
+    monkeypatch.setattr(build, "default_folder",
+                        lambda now=None: build.DEFAULT_REPORTS_DIR / "same")
+    first = ok(["report", str(runs["move"]), "--json"])["report"]
+    second = ok(["report", str(runs["home"]), "--json"])["report"]
+    assert first != second and Path(second).parent.name == "same-2"
+    assert runs["move"].name in Path(first).read_text()
+    assert runs["home"].name in Path(second).read_text()

@@ -17,8 +17,18 @@ from typing import TYPE_CHECKING, Annotated, Any, Optional
 
 import typer
 
-from stewart_cli.cli.context import JsonFlag, UnitsCommand, emit, fmt, given, state, table
+from stewart_cli.cli.context import (
+    JsonFlag,
+    UnitsCommand,
+    emit,
+    fmt,
+    given,
+    one_line,
+    state,
+    table,
+)
 from stewart_cli.cli.units import number_option
+from stewart_cli.errors import StewartError
 
 if TYPE_CHECKING:
     from stewart_cli.cli.context import CliState
@@ -170,7 +180,8 @@ def replay(
                                             ("--speed", speed == 1.0), ("--yes", not yes))
                  if not default]
         if typed:
-            raise typer.BadParameter(f"{', '.join(typed)} only apply to --execute",
+            verb = "applies" if len(typed) == 1 else "apply"
+            raise typer.BadParameter(f"{', '.join(typed)} only {verb} to --execute",
                                      param_hint=typed[0])
     if export is not None:
         from stewart_cli.replay.export import FORMATS
@@ -203,7 +214,7 @@ def replay(
         data["export"] = {"format": export[0], "folder": str(export[1]),
                           "files": [str(f) for f in files]}
     if execute:
-        data["execute"] = _execute(ctx, cli, recording, backend, speed)
+        data["execute"] = _execute(ctx, cli, recording, backend, speed, data, json)
     emit(json, data, lambda out: _render(out, data))
 
 
@@ -211,13 +222,17 @@ def _view(recording: Recording) -> dict[str, Any]:
     from stewart_cli.replay.view import has_display, open_viewer, write_view
 
     files = write_view(recording)
-    opened = has_display() and open_viewer(files)
+    why = open_viewer(files) if has_display() else "no display here"
     return {"blueprint": str(files.blueprint), "scene": str(files.scene),
-            "command": files.command(), "opened": opened}
+            "command": files.command(), "opened": why is None, "not_opened": why}
 
 
 def _execute(ctx: typer.Context, cli: CliState, recording: Recording, backend: str,
-             speed: float) -> dict[str, Any]:
+             speed: float, data: dict[str, Any], as_json: bool) -> dict[str, Any]:
+    """Replay ``recording``: the comparison. Stopped once it moved (Ctrl-C, SIGTERM, a fault,
+    the e-stop), it prints ``data`` with the comparison so far and where its recording is
+    (``"status"`` ``"interrupted"``, or ``"error"`` with the error), then the stop goes on
+    up: its error line and exit code."""
     from stewart_cli.cli.motion_cmds import recorder_for
     from stewart_cli.replay.execute import (
         history_note,
@@ -229,23 +244,43 @@ def _execute(ctx: typer.Context, cli: CliState, recording: Recording, backend: s
 
     session, own = _replay_session(ctx, cli, recording, backend)
     payload = recorded_payload(recording)
+    recorder = None
+    partial: list[Any] = []
+
+    def outcome(result: Any, approached: bool) -> dict[str, Any]:
+        twin = session.backend_name == "sim"  # a seed and a wear are the twin's alone
+        return {"backend": session.backend_name,
+                "seed": session.options.seed if twin else None,
+                "wear_hours": session.options.wear_hours if twin else None,
+                "payload_kg": payload, "note": history_note(recording) if twin else None,
+                "calibration": str(session.options.calibration_dir), "approach": approached,
+                "recording": str(recorder.path) if recorder else None,
+                **(result.summary() if result else {})}
+
     try:
         steps = plan(recording, session.config, speed)  # limits: refused before anything opens
         if payload is not None and session.backend_name == "sim":
             load_twin(session.platform, payload)
-        extra = {} if payload is None else {"payload_kg": payload}
-        with recorder_for(cli, "replay", session=session, replay_of=recording.path.name,
-                          speed=speed, **extra) as recorder:
-            result, approached = replay(session.platform, steps, recorder)
+        extra: dict[str, Any] = {} if payload is None else {"payload_kg": payload}
+        note = history_note(recording) if session.backend_name == "sim" else None
+        if note:  # the report says it beside the differences it explains
+            extra["note"] = note
+        try:
+            with recorder_for(cli, "replay", session=session, replay_of=recording.path.name,
+                              speed=speed, **extra) as recorder:
+                result, approached = replay(session.platform, steps, recorder, partial)
+        except (KeyboardInterrupt, StewartError) as exc:
+            if partial:  # it moved: the comparison so far and where its recording is
+                stopped = ({"status": "interrupted"} if isinstance(exc, KeyboardInterrupt)
+                           else {"status": "error", "error": one_line(str(exc))})
+                data["execute"] = {**outcome(partial[0].result, partial[0].approached),
+                                   "stopped": stopped.get("error", "interrupted")}
+                emit(as_json, {**data, **stopped}, lambda out: _render(out, data))
+            raise
     finally:
         if own:
             session.close()
-    return {"backend": session.backend_name, "seed": session.options.seed,
-            "wear_hours": session.options.wear_hours, "payload_kg": payload,
-            "note": history_note(recording) if session.backend_name == "sim" else None,
-            "calibration": str(session.options.calibration_dir), "approach": approached,
-            "recording": str(recorder.path) if recorder else None,
-            **(result.summary() if result else {})}
+    return outcome(result, approached)
 
 
 def _replay_session(ctx: typer.Context, cli: CliState, recording: Recording,
@@ -308,6 +343,8 @@ def _render(out: Any, data: dict[str, Any]) -> None:
         shown = report.table(metrics) if report.table else None
         if shown:
             out.print(table(*shown))
+    if metrics and metrics.get("bode_error"):  # a sweep too short to analyse: say why
+        out.print(f"[yellow]Bode: not analysed: {metrics['bode_error']}[/]")
     if loop:
         counts = (f"{loop['missed']} missed, {loop['slept']} slept" if not loop["from_rows"]
                   else f"{loop['missed_or_slept']} missed or slept (from its rows)")
@@ -322,7 +359,7 @@ def _render(out: Any, data: dict[str, Any]) -> None:
     if "view" in data:
         view = data["view"]
         out.print("opened in the rerun viewer" if view["opened"] else
-                  f"no display here: open it with {view['command']}", soft_wrap=True)
+                  f"{view['not_opened']}: open it with {view['command']}", soft_wrap=True)
     if "export" in data:
         out.print(f"exported {len(data['export']['files'])} files ({data['export']['format']}) "
                   f"to {data['export']['folder']}/", soft_wrap=True)
@@ -334,10 +371,12 @@ def _render_execute(out: Any, execute: dict[str, Any]) -> None:
     if "of" not in execute:
         out.print("replay: no result")
         return
+    seed = "" if execute["seed"] is None else f" (seed {execute['seed']})"
     out.print(f"replayed {execute['sent']} of {execute['commands']} commands on the "
-              f"{execute['backend']} backend (seed {execute['seed']}) at speed "
+              f"{execute['backend']} backend{seed} at speed "
               f"{execute['speed']:g}" + (", after a move to the recorded start"
-                                         if execute["approach"] else ""))
+                                         if execute["approach"] else "")
+              + (f"; stopped early ({execute['stopped']})" if execute.get("stopped") else ""))
     if execute.get("note"):
         out.print(f"[yellow]{execute['note']}[/]")
     if execute["payload_kg"] is not None:
@@ -373,17 +412,19 @@ def report(
     """The paper's tables and figures from recordings: one report.md, a section per kind of
     run, figures linked beside it."""
     from stewart_cli.replay.runs import resolve_run
-    from stewart_cli.reports.build import build_report, default_folder
+    from stewart_cli.reports.build import build_report
+    from stewart_cli.wording import plural
 
     cli = state(ctx)
     paths = [resolve_run(cli.runs_dir, ref) for ref in run]
     with one_line_warnings():
-        result = build_report(paths, out or default_folder())
+        result = build_report(paths, out)  # None: a new reports/<UTC time>/
     data = result.summary()
 
     def render(console: Any) -> None:
-        console.print(f"report: {result.path} ({len(result.runs)} runs, "
-                      f"{len(result.sections)} sections, {len(result.figures)} figures)")
+        console.print(f"report: {result.path} ({plural(len(result.runs), 'run')}, "
+                      f"{plural(len(result.sections), 'section')}, "
+                      f"{plural(len(result.figures), 'figure')})")
         for kind, ids in result.unreported.items():
             console.print(f"[yellow]kind {kind}: no report section yet ({', '.join(ids)})[/]")
 
