@@ -240,6 +240,32 @@ def test_export_writes_every_timeline_with_units(runs: dict, tmp_path: Path) -> 
     fails(["replay", str(runs["demo"]), "--export", "xlsx", str(tmp_path)], 2, "csv, parquet")
 
 
+def test_export_never_mixes_with_what_its_folder_holds(runs: dict, tmp_path: Path) -> None:
+    """A second export into the same folder would leave the first run's tables beside the
+    second's (a move has no table a demo's ball filled): refused unless --force, which removes
+    only what the earlier export wrote."""
+    out = tmp_path / "tables"
+    ok(["replay", str(runs["demo"]), "--export", "csv", str(out)])
+    (out / "notes.txt").write_text("mine", encoding="utf-8")
+    fails(["replay", str(runs["move"]), "--export", "csv", str(out)], 2, "pass --force")
+    demo = read_recording(runs["demo"]).meta
+    assert json.loads((out / "run.json").read_text())["meta"] == demo
+    data = ok(["replay", str(runs["move"]), "--export", "parquet", str(out), "--force",
+               "--json"])
+    assert not list(out.glob("*.csv"))
+    assert {p.name for p in out.iterdir()} == {
+        Path(f).relative_to(out).parts[0] for f in data["export"]["files"]} | {"notes.txt"}
+    assert (out / "notes.txt").read_text() == "mine"
+    assert json.loads((out / "run.json").read_text())["meta"] == read_recording(runs["move"]).meta
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "x.csv").write_text("1\n", encoding="utf-8")
+    fails(["replay", str(runs["move"]), "--export", "csv", str(other), "--force"], 2,
+          "not an export")
+    assert (other / "x.csv").read_text() == "1\n"
+    fails(["replay", str(runs["move"]), "--force"], 2, "--force only applies to --export")
+
+
 def test_view_without_a_display_says_how_to_open_it(runs: dict, tmp_path: Path,
                                                     monkeypatch: pytest.MonkeyPatch) -> None:
     from rerun.chunk import RrdReader

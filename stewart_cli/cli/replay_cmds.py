@@ -162,7 +162,10 @@ def replay(
     export: Annotated[Optional[tuple[str, Path]], typer.Option(  # noqa: UP045
         metavar="csv|parquet DIR", help="Write every timeline as tables (units in the column "
         "names), run.json and the recorded calibration files (DIR/calibration/) into "
-        "DIR.")] = None,
+        "DIR: a new or empty folder, or an earlier export with --force.")] = None,
+    force: Annotated[bool, typer.Option(
+        "--force", help="With --export: replace an earlier export in DIR (its tables, run.json "
+        "and calibration files).")] = False,
     json: JsonFlag = False,
 ) -> None:
     """What a run did: command, calibration (and whether the present one differs), result and
@@ -183,6 +186,8 @@ def replay(
             verb = "applies" if len(typed) == 1 else "apply"
             raise typer.BadParameter(f"{', '.join(typed)} only {verb} to --execute",
                                      param_hint=typed[0])
+    if force and export is None:
+        raise typer.BadParameter("--force only applies to --export", param_hint="--force")
     if export is not None:
         from stewart_cli.replay.export import FORMATS
 
@@ -210,7 +215,7 @@ def replay(
     if export is not None:
         from stewart_cli.replay.export import export as write_tables
 
-        files = write_tables(recording, export[0], export[1])
+        files = write_tables(recording, export[0], export[1], replace=force)
         data["export"] = {"format": export[0], "folder": str(export[1]),
                           "files": [str(f) for f in files]}
     if execute:

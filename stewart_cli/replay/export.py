@@ -145,13 +145,17 @@ def _same_stamps(recording: Recording, entities: dict[str, Sequence[str]]) -> pa
     return None if first is None else _table(first.t, None, columns)
 
 
-def export(recording: Recording, fmt: str, folder: Path) -> list[Path]:
-    """Write every table and run.json into ``folder`` (created); the files written."""
+def export(recording: Recording, fmt: str, folder: Path, replace: bool = False) -> list[Path]:
+    """Write every table and run.json into ``folder`` (created); the files written.
+
+    ``folder`` must be new or empty, or, with ``replace``, hold an earlier export, whose files
+    go first: an export mixed with another's tables would read as one run."""
     if fmt not in FORMATS:
         raise ValueError(f"format {fmt!r}: choose one of {', '.join(FORMATS)}")
     if folder.exists() and not folder.is_dir():
         raise ConfigError(f"--export {folder}: is a file; give a folder for the tables")
     try:
+        _make_room(folder, replace)
         folder.mkdir(parents=True, exist_ok=True)
         written = [_write(table, fmt, folder / f"{name}.{fmt}")
                    for name, table in tables(recording).items()]
@@ -165,6 +169,24 @@ def export(recording: Recording, fmt: str, folder: Path) -> list[Path]:
         raise ConfigError(f"--export {folder}: cannot write there "
                           f"({(exc.strerror or str(exc)).lower()})") from None
     return [*written, run, *calibration]
+
+
+def _make_room(folder: Path, replace: bool) -> None:
+    """Refuse a folder in use; with ``replace``, remove an earlier export's files (tables,
+    run.json, calibration/*.toml) and leave anything else an operator put there."""
+    held = sorted(folder.iterdir()) if folder.is_dir() else []
+    if not held:
+        return
+    if not (folder / "run.json").is_file():
+        raise ConfigError(f"--export {folder}: is not empty and holds no run.json (not an "
+                          "export); give a new or empty folder")
+    if not replace:
+        raise ConfigError(f"--export {folder}: holds an earlier export; give a new folder, or "
+                          "pass --force to replace it")
+    earlier = [path for path in held if path.suffix[1:] in FORMATS or path.name == "run.json"]
+    for path in [*earlier, *(folder / CALIBRATION_FOLDER).glob("*.toml")]:
+        if path.is_file():
+            path.unlink()
 
 
 def write_calibration(recording: Recording, folder: Path) -> list[Path]:
