@@ -62,6 +62,22 @@ def test_fit_recovers_a_second_order_system_and_its_bandwidth():
     assert result.phase180_hz is None  # tends to -180 deg, never passes it
 
 
+def test_bumps_within_the_gains_noise_are_not_resonances():
+    """A sine of 2 % of the default amplitude through the same noise: the flat curve of a pure
+    delay picks up 1-2 dB bumps that the peak finder alone calls resonances, the two modes'
+    real peaks still stand out."""
+    faint = {"amplitude": 0.02, "noise": 0.02}
+    flat = bode(sweep_of(delay(0.01), **faint), "fit", LATENCY)
+    bumps = resonant_peaks(flat.freq_hz, flat.magnitude_db)
+    assert bumps and flat.resonances_hz == ()
+    assert [p.freq_hz for p in flat.noise_peaks] == [p.freq_hz for p in bumps]
+    assert all(0.3 < p.stderr_db < 1.0 for p in flat.noise_peaks)
+    assert sum("within the gain's noise" in note for note in flat.notes) == len(bumps)
+    ringing = bode(sweep_of(TWO_MODES, **faint), "fit", LATENCY)
+    np.testing.assert_allclose(ringing.resonances_hz, [4.0, 20.0], rtol=0.25)
+    assert bode(sweep_of(delay(0.01)), "fit", LATENCY).noise_peaks == ()
+
+
 def test_two_resonances_bandwidth_is_the_last_downward_crossing():
     result = bode(sweep_of(TWO_MODES), "fit", LATENCY)
     truth = analytic_bode(TWO_MODES, FREQUENCIES)

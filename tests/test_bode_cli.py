@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -92,6 +93,10 @@ def test_table_for_people(sweeps):
                   "pitch: bandwidth (-3 dB)", "roll: phase -180 deg: not reached in the sweep"):
         assert label in result.stdout
     assert f"{FREQUENCIES[-1]:.3f}" in result.stdout
+    # the paper reads its resonances off the curve: the roll's second order (damping 0.4)
+    # peaks near 12 sqrt(1 - 2 0.4^2) = 9.8 Hz, the pitch's two modes near 4 and 20 Hz
+    assert re.search(r"roll: resonant peaks: (9|10)\.\d{3} Hz\n", result.stdout)
+    assert re.search(r"pitch: resonant peaks: 3\.\d{3}, 17\.\d{3} Hz\n", result.stdout)
 
 
 def test_the_library_is_imported_only_when_the_command_runs():

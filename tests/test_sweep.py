@@ -382,6 +382,8 @@ def test_a_report_names_one_axis_swept_twice_by_run_as_bode_does(tmp_path):
     for label in ("roll (20261225T055454)", "roll (20261226T101010)"):
         assert f"| {label} |" in text and f"**{label}**" in text
     assert "| roll |" not in text and "**roll**" not in text
+    assert "| phase -180 deg | resonant peaks |" in text
+    assert text.count("none (no peak 1 dB above the trend beside it)") == 2  # a flat gain
 
 
 def test_a_recording_below_minus_3_db_throughout_says_so(tmp_path):

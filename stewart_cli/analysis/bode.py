@@ -35,6 +35,18 @@ METHODS: dict[str, Method] = {
 DECIMALS = 3
 
 
+NOISE_STDERRS = 4.0  # a resonance stands this many standard errors of a difference above
+
+
+@dataclass(frozen=True)
+class NoisePeak:
+    """A bump of the curve that its neighbours' noise could make: not counted as a resonance."""
+
+    freq_hz: float
+    prominence_db: float
+    stderr_db: float  # the largest standard error of the gain at the bump and beside it
+
+
 @dataclass(frozen=True)
 class BodeResult:
     """A Bode curve and its crossings (None: not reached within the sweep)."""
@@ -47,6 +59,7 @@ class BodeResult:
     method: str
     latency_s: float
     resonances_hz: tuple[float, ...] = ()  # peaks >= 1 dB above the trend beside them
+    noise_peaks: tuple[NoisePeak, ...] = ()  # peaks no larger than the gain's noise there
 
     def summary(self) -> dict[str, Any]:
         """JSON-ready, every number rounded to the same :data:`DECIMALS` (of Hz, dB, deg, ms)."""
@@ -75,6 +88,10 @@ class BodeResult:
                          f"{self.magnitude_db[0]:.1f} dB): no -3 dB crossing, so no bandwidth "
                          "is given; the gain is low from the start, not above -3 dB past the "
                          "sweep")
+        notes.extend(f"a {peak.prominence_db:.1f} dB bump at {peak.freq_hz:.3g} Hz is within the "
+                     f"gain's noise there (standard error {peak.stderr_db:.2f} dB): not counted "
+                     "as a resonance; a larger --amplitude-pct or longer --seconds tells"
+                     for peak in self.noise_peaks)
         return tuple(notes)
 
 def summarise(sweep: Sweep, result: BodeResult) -> dict[str, Any]:
@@ -97,9 +114,26 @@ def bode(sweep: Sweep, method: str = "fit", latency: float = 0.0) -> BodeResult:
     frequency = sweep.frequencies
     magnitude_db = 20.0 * np.log10(gain)
     phase_deg = np.degrees(unwrap_phase(phase))
-    peaks = tuple(peak.freq_hz for peak in resonant_peaks(frequency, magnitude_db))
+    resonances, noise = _heard_peaks(frequency, magnitude_db, sine_fit.gain_stderr_db(sweep))
     return BodeResult(frequency, magnitude_db, phase_deg, bandwidth(frequency, magnitude_db),
-                      phase_crossing(frequency, phase_deg), method, latency, peaks)
+                      phase_crossing(frequency, phase_deg), method, latency, resonances, noise)
+
+
+def _heard_peaks(frequency: np.ndarray, magnitude_db: np.ndarray, stderr_db: np.ndarray
+                 ) -> tuple[tuple[float, ...], tuple[NoisePeak, ...]]:
+    """The resonant peaks that stand above the noise (frequencies), and those that do not: a
+    bump counts when its prominence is at least :data:`NOISE_STDERRS` standard errors of the
+    difference between two gains, taken at the noisiest of the bump and its neighbours (at a
+    tiny amplitude the camera's noise alone draws 1-2 dB bumps)."""
+    resonances, noise = [], []
+    for peak in resonant_peaks(frequency, magnitude_db):
+        i = int(np.searchsorted(frequency, peak.freq_hz))
+        stderr = float(np.max(stderr_db[max(i - 1, 0):i + 2]))
+        if peak.prominence_db >= NOISE_STDERRS * math.sqrt(2.0) * stderr:
+            resonances.append(peak.freq_hz)
+        else:
+            noise.append(NoisePeak(peak.freq_hz, peak.prominence_db, stderr))
+    return tuple(resonances), tuple(noise)
 
 
 def _rounded(value: np.ndarray | float | None) -> list[float] | float | None:

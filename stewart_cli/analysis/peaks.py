@@ -10,6 +10,7 @@ small bump on a large resonance's flank counts only by its own height.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -35,3 +36,10 @@ def resonant_peaks(frequency: np.ndarray, magnitude_db: np.ndarray,
     found, properties = find_peaks(magnitude, prominence=prominence_db)
     return [Peak(float(frequency[i]), float(magnitude[i]), float(p))
             for i, p in zip(found, properties["prominences"], strict=True)]
+
+
+def describe_resonances(resonances_hz: Sequence[float]) -> str:
+    """The resonant peaks as people read them beside a Bode table."""
+    if not resonances_hz:
+        return f"none (no peak {PROMINENCE_DB:g} dB above the trend beside it)"
+    return ", ".join(f"{f:.3f}" for f in resonances_hz) + " Hz"

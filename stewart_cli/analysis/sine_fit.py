@@ -22,13 +22,34 @@ def sine_basis(tau: np.ndarray, omega: float) -> np.ndarray:
 
 def phasors(block: SweepBlock) -> tuple[complex, complex]:
     """Complex amplitudes X of command and response, each signal ~ Re(X exp(j w t))."""
-    tau = block.t - block.t[0]  # the same origin for both keeps their phases
-    coefficients = np.linalg.lstsq(sine_basis(tau, block.omega),
-                                   np.column_stack([block.command, block.response]),
-                                   rcond=None)[0]
+    coefficients, _ = _fit(block)
     cosine, sine = coefficients[2], coefficients[3]
     command, response = cosine - 1j * sine
     return complex(command), complex(response)
+
+
+def gain_stderr_db(sweep: Sweep) -> np.ndarray:
+    """The standard error of each block's gain in dB, from what the fit leaves of command and
+    response (noise, and whatever is not a sine at the block's frequency): a bump in the curve
+    no larger than a few of these is the camera's noise, not the platform ringing. With N
+    samples of residual deviation s, a fitted amplitude A is known to about s sqrt(2 / N)."""
+    errors = []
+    for block in sweep.blocks:
+        coefficients, residual = _fit(block)
+        amplitude = np.hypot(coefficients[2], coefficients[3])
+        spread = residual.std(axis=0, ddof=coefficients.shape[0]) * np.sqrt(2.0 / len(block.t))
+        relative = np.hypot(*(spread / amplitude)) if np.all(amplitude > 0) else np.inf
+        errors.append(20.0 / np.log(10.0) * relative)
+    return np.array(errors)
+
+
+def _fit(block: SweepBlock) -> tuple[np.ndarray, np.ndarray]:
+    """The least-squares coefficients (4 x 2: command, response) and residuals (N x 2)."""
+    tau = block.t - block.t[0]  # the same origin for both keeps their phases
+    basis = sine_basis(tau, block.omega)
+    signals = np.column_stack([block.command, block.response])
+    coefficients = np.linalg.lstsq(basis, signals, rcond=None)[0]
+    return coefficients, signals - basis @ coefficients
 
 
 def frequency_response(sweep: Sweep, latency: float) -> tuple[np.ndarray, np.ndarray]:

@@ -102,6 +102,7 @@ def note(text: str, as_json: bool) -> None:
 def render_bode(out: Any, name: str, summary: dict[str, Any]) -> None:
     """One axis's table, crossings and notes (:func:`~stewart_cli.analysis.bode.summarise`)."""
     from stewart_cli.analysis.crossings import describe_bandwidth
+    from stewart_cli.analysis.peaks import describe_resonances
 
     rows = [list(row) for row in zip(summary["freq_hz"], summary["magnitude_db"],
                                      summary["phase_deg"], strict=True)]
@@ -111,6 +112,7 @@ def render_bode(out: Any, name: str, summary: dict[str, Any]) -> None:
                                    summary["magnitude_db"])
     out.print(f"{name}: bandwidth (-3 dB): {bandwidth}")
     out.print(f"{name}: phase -180 deg: {_hz(summary['phase180_hz'])}")
+    out.print(f"{name}: resonant peaks: {describe_resonances(summary['resonances_hz'])}")
     for note in summary.get("notes", ()):
         out.print(f"[yellow]{name}: {note}[/]")
 

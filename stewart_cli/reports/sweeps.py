@@ -89,6 +89,7 @@ def table(figures: dict[str, Any]) -> tuple[str, list[str], list[list[Any]]] | N
 def section(recordings: Sequence[Recording], out: Path) -> Section:
     from stewart_cli.analysis.crossings import describe_bandwidth
     from stewart_cli.analysis.figures import plot_bode
+    from stewart_cli.analysis.peaks import describe_resonances
     from stewart_cli.analysis.sources import named_apart
 
     analysed: list[tuple[Recording, Sweep, BodeResult]] = []
@@ -107,7 +108,8 @@ def section(recordings: Sequence[Recording], out: Path) -> Section:
         rows.append([name, recording.path.name,
                      describe_bandwidth(result.bandwidth_hz, result.freq_hz,
                                         result.magnitude_db),
-                     _hz(result.phase180_hz), len(result.freq_hz),
+                     _hz(result.phase180_hz), describe_resonances(result.resonances_hz),
+                     len(result.freq_hz),
                      "; ".join([*sweep.notes, *result.notes])])
         curves.append(f"**{name}** ({recording.path.name}):\n\n" + markdown.table(
             ["frequency (Hz)", "magnitude (dB)", "phase (deg)"],
@@ -119,7 +121,7 @@ def section(recordings: Sequence[Recording], out: Path) -> Section:
     figures: tuple[Path, ...] = ()
     if results:
         blocks.append(markdown.table(["axis", "run", "bandwidth (-3 dB)", "phase -180 deg",
-                                      "frequencies", "notes"], rows))
+                                      "resonant peaks", "frequencies", "notes"], rows))
         plot_bode(results, out / FIGURE)
         figures = (out / FIGURE,)
         blocks.append(markdown.figure(FIGURE, "Bode plot: magnitude and phase of every swept "
