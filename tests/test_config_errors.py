@@ -1,5 +1,6 @@
 """Bad calibration files give one line naming the file, line and field; nothing moves."""
 
+import json
 import re
 
 import pytest
@@ -151,6 +152,23 @@ def test_config_check_validates_every_calibration_file(calibration_copy):
         assert result.code == 2 and f"{name}:" in result.stderr, result.stderr
         assert result.stderr.count("\n") == 1
         path.write_text(original)
+
+
+def test_config_check_warns_of_a_lens_no_camera_has(calibration_copy):
+    """A focal length typed in mm (3.6, a 179 deg lens) reads as a valid file; the check says
+    what `calibrate camera` would have refused, and still exits 0 (a file written with --force
+    is the operator's choice)."""
+    args = ["--calibration", str(calibration_copy), "config", "check", "--json"]
+    assert json.loads(stewart(args).stdout)["warnings"] == []
+    edit(calibration_copy / "camera.toml", "fx_px = 900.0", "fx_px = 3.6")
+    result = stewart(args)
+    assert result.code == 0, result.stderr
+    warnings = json.loads(result.stdout)["warnings"]
+    assert len(warnings) == 2 and all(w.startswith("camera.toml: ") for w in warnings)
+    assert "fx 3.6 px gives a 179.4 deg field of view" in warnings[0]
+    assert all(w.endswith("run `stewart calibrate camera` again") for w in warnings)
+    shown = stewart(args[:-1])
+    assert shown.code == 0 and "warning: camera.toml: fx 3.6 px" in shown.stdout
 
 
 @pytest.mark.parametrize(

@@ -51,7 +51,11 @@ def check(
     trajectory waypoint beyond the usable radius)."""
     from stewart_cli.config import PLATFORM_FILE
     from stewart_cli.control.control_file import CONTROL_FILE, load_control_config
-    from stewart_cli.perception.camera_config import CAMERA_FILE, load_camera_config
+    from stewart_cli.perception.camera_config import (
+        CAMERA_FILE,
+        camera_problems,
+        load_camera_config,
+    )
     from stewart_cli.session import Session
     from stewart_cli.sim.params import SIM_FILE, load_sim_config
 
@@ -61,9 +65,10 @@ def check(
         raise typer.BadParameter("needs --trajectory FILE", param_hint="--segment")
     # not the shell's Session: it loaded the files when it opened
     config = Session(options).config  # ConfigError: file:line: field: problem, or home
-    checked = [PLATFORM_FILE]
+    checked, warnings = [PLATFORM_FILE], []
     if (folder / CAMERA_FILE).exists():
-        load_camera_config(folder)
+        warnings += [f"{CAMERA_FILE}: {problem}; run `stewart calibrate camera` again"
+                     for problem in camera_problems(load_camera_config(folder))]
         checked.append(CAMERA_FILE)
     if (folder / SIM_FILE).exists():
         load_sim_config(folder / SIM_FILE)
@@ -72,9 +77,11 @@ def check(
         control = load_control_config(folder)
         checked.append(CONTROL_FILE)
     data = {"ok": True, "calibration": str(folder), "files": checked,
-            "created": config.meta.created, "produced_by": config.meta.produced_by}
+            "created": config.meta.created, "produced_by": config.meta.produced_by,
+            "warnings": warnings}
     lines = [f"[green]ok[/]: {folder}: {', '.join(checked)} (platform.toml written "
-             f"{config.meta.created} by {config.meta.produced_by})"]
+             f"{config.meta.created} by {config.meta.produced_by})",
+             *(f"[yellow]warning: {warning}[/]" for warning in warnings)]
     if trajectory is not None:
         data["trajectory"] = _check_trajectory(trajectory, segments or [], control)
         lines.append(_trajectory_lines(data["trajectory"]))

@@ -236,6 +236,14 @@ def fit_problems(fx: float, fy: float, cx: float, cy: float, rms: float, width: 
     return problems
 
 
+def camera_problems(camera: CameraConfig) -> list[str]:
+    """What :func:`fit_problems` finds in a file as it stands (a hand edit, or a fit written
+    with --force): a file that reads is not yet a lens that can be."""
+    i = camera.intrinsics
+    return fit_problems(i.fx_px, i.fy_px, i.cx_px, i.cy_px, i.reprojection_error_px,
+                        *camera.image_size)
+
+
 def extrinsics_fields(base_from_camera: np.ndarray) -> dict[str, float]:
     """T_L_C as the [extrinsics] keys of the file (mm, deg), rounded to what is meaningful."""
     values = Pose.from_matrix(base_from_camera).to_mm_deg()
