@@ -122,6 +122,23 @@ def test_fk_takes_negative_angles_and_names_joints_outside_the_limits():
     assert inside["joints_outside_limits"] == []
 
 
+def test_a_mistyped_option_beside_negative_numbers_is_named_as_elsewhere(calibration_copy):
+    """fk and gains set take negative numbers, so they let unknown options through; a typo was
+    "unexpected extra argument(s)" or "J1..J6: ... unable to parse". Numbers still pass."""
+    for args, typed, nearest in (
+            (["fk", "0", "0", "0", "0", "0", "0", "--jsn"], "--jsn", "--json"),
+            (["gains", "set", "ball.inner.kp", "0.1", "--sav"], "--sav", "--save")):
+        result = run_checked(["--calibration", str(calibration_copy), *args])
+        assert result.code == 2 and result.stderr.count("\n") == 1, result.stderr
+        assert f"No such option: {typed} (Possible options: {nearest}" in result.stderr
+    negative = run_checked(["--calibration", str(calibration_copy), "gains", "set",
+                            "ball.inner.kp", "-0.1"])
+    assert negative.code == 2 and "ball.inner.kp = -0.1: Input should be greater than 0" \
+        in negative.stderr
+    after = run_checked(["fk", "-5", "5", "5", "5", "5", "-5", "--", "-1e-3"])
+    assert after.code == 2 and "No such option" not in after.stderr  # seven angles: a count
+
+
 def test_empty_port_and_a_camera_on_the_sim_are_refused():
     empty = run_checked(["--port", "", "status"])
     assert empty.code == 2 and "--port" in empty.stderr

@@ -94,6 +94,43 @@ class UnitsCommand(TyperCommand):
                 formatter.write_dl(options)
 
 
+class NumbersCommand(UnitsCommand):
+    """A command whose arguments are numbers that may be negative (`stewart fk -10 20 ...`,
+    `gains set ball.inner.kp -0.1`): click reads ``-10`` as an option, so unknown options are let
+    through to the arguments, and a mistyped option that is not a number is refused here as
+    click refuses one elsewhere (``No such option: --sav (Possible options: --save)``), not
+    reported as an extra argument or a number that does not parse."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs["context_settings"] = {**(kwargs.get("context_settings") or {}),
+                                      "ignore_unknown_options": True}
+        super().__init__(*args, **kwargs)
+
+    def parse_args(self, ctx: typer.Context, args: list[str]) -> list[str]:
+        from difflib import get_close_matches
+
+        from typer._click.exceptions import NoSuchOption
+
+        known = [name for param in self.get_params(ctx) if param.param_type_name == "option"
+                 for name in (*param.opts, *param.secondary_opts)]
+        for arg in args:
+            if arg == "--":
+                break
+            name = arg.split("=", 1)[0]
+            if arg.startswith("-") and name not in known and not _is_number(arg):
+                long = [option for option in known if option.startswith("--")]
+                raise NoSuchOption(name, possibilities=get_close_matches(name, long), ctx=ctx)
+        return super().parse_args(ctx, args)
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
 def state(ctx: typer.Context) -> CliState:
     return ctx.find_root().obj
 

@@ -15,7 +15,7 @@ import typer
 from typer._click.exceptions import UsageError
 
 from stewart_cli.cli.confirm import DECLINED, YesFlag, confirm_write, require_confirmable
-from stewart_cli.cli.context import INVOCATION, JsonFlag, UnitsCommand, console, emit, state
+from stewart_cli.cli.context import INVOCATION, JsonFlag, NumbersCommand, console, emit, state
 
 if TYPE_CHECKING:
     from rich.console import Console
@@ -31,8 +31,7 @@ def register(app: typer.Typer) -> None:
                         "gains and limits (calibration/control.toml).", no_args_is_help=True)
     group.command("show")(show)
     # a negative value is a value (refused by its range), not an option: `gains set x.kp -1`
-    group.command("set", cls=UnitsCommand, context_settings={"ignore_unknown_options": True})(
-        set_gain)
+    group.command("set", cls=NumbersCommand)(set_gain)
     group.command("save")(save)
     app.add_typer(group, name="gains")
 

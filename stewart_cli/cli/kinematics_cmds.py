@@ -11,7 +11,7 @@ from typing import Annotated
 import typer
 
 from stewart_cli.cli import learned_cmds
-from stewart_cli.cli.context import JsonFlag, UnitsCommand, emit, state, table
+from stewart_cli.cli.context import JsonFlag, NumbersCommand, emit, state, table
 from stewart_cli.cli.pose_options import PITCH, ROLL, YAW, X, Y, Z, pose_from_flags
 from stewart_cli.cli.units import number_argument
 from stewart_cli.plausible import JOINT_LIMIT_DEG
@@ -24,8 +24,7 @@ def register(app: typer.Typer) -> None:
     group.callback(invoke_without_command=True)(ik)
     learned_cmds.register_into(group)
     app.add_typer(group, name="ik")
-    # negative angles are angles, not options: `stewart fk -10 20 ...`
-    app.command("fk", cls=UnitsCommand, context_settings={"ignore_unknown_options": True})(fk)
+    app.command("fk", cls=NumbersCommand)(fk)  # `stewart fk -10 20 ...`: -10 is an angle
     app.command("geometry")(geometry)
 
 
