@@ -15,7 +15,7 @@ from stewart_cli.analysis.crossings import (
     phase_crossing,
     unwrap_phase,
 )
-from stewart_cli.analysis.figures import plot_bode
+from stewart_cli.analysis.figures import bode_figure, plot_bode
 from stewart_cli.analysis.peaks import resonant_peaks
 from stewart_cli.analysis.sweep import Sweep, SweepBlock, find_defect
 from stewart_cli.analysis.sweep_csv import load_sweep_csv, write_sweep_csv
@@ -276,3 +276,11 @@ def test_figure_is_a_png(tmp_path):
     path = tmp_path / "bode.png"
     plot_bode(results, path)
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and path.stat().st_size > 20_000
+    # what people read off it: the peaks marked and named, frequencies as numbers (not 10^1)
+    figure = bode_figure(results)
+    magnitude, phase = figure.axes
+    labels = [text.get_text() for text in magnitude.get_legend().get_texts()]
+    assert "roll: peak 9.2 Hz" in labels and "pitch: peaks 3.4, 20.2 Hz" in labels
+    figure.canvas.draw()
+    ticks = [label.get_text() for label in phase.get_xticklabels() if label.get_visible()]
+    assert {"0.1", "0.2", "0.5", "1", "2", "5", "10", "20"} <= set(ticks)
