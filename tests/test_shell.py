@@ -342,3 +342,16 @@ def test_help_alone_lists_the_commands_a_line_may_give():
     assert {"move", "trace", "estop", "gains"} <= listed and "shell" not in listed
     assert "--calibration" not in "\n".join(lines[1:-1])  # no global option among commands
     assert "stewart --backend hardware shell" in lines[-1]
+
+
+def test_a_long_run_shows_its_progress_with_its_unit_on_a_terminal(tmp_path):
+    """The bar's count says what it counts: a sweep's platform seconds, not a bare 1/4."""
+    env = {**os.environ, "HOME": str(tmp_path), "TERM": "xterm", "COLUMNS": "120"}
+    args = ["--realtime", "--no-record", "sweep", "roll", "--freqs", "1:2:2", "--seconds", "2",
+            "--gap", "0"]
+    with stewart_on_terminal(args, env) as (proc, term):
+        term.expect(b"roll sweep", timeout=90.0)
+        term.expect(b"platform s")
+        term.expect(b"ETA")
+        term.expect(b"bandwidth (-3 dB)", timeout=60.0)
+        assert proc.wait(timeout=30.0) == 0

@@ -223,7 +223,7 @@ def _recorded_run(cli: CliState, kind: str, meta: dict[str, Any], label: str, pl
     try:
         with recorder_for(cli, kind, **meta) as recorder:
             try:
-                with progress_bar(label, planned, as_json) as update:
+                with progress_bar(label, planned, as_json, "platform s") as update:
                     result = run(recorder, lambda done, total, what: update(
                         completed=done, total=total, description=what), partial)
             except KeyboardInterrupt:

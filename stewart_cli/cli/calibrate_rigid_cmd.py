@@ -112,7 +112,8 @@ def _measure(ctx: typer.Context, poses: int, rounds: int, seed: int, yes: bool,
     targets = calibration_targets(session.config.home.pose(), poses, seed)
     with recorder_for(cli, "calibrate_rigid", poses=poses, rounds=rounds, seed=seed) as recorder, \
             (contextlib.nullcontext() if recorder is None else recorder.kept_open()):
-        with progress_bar("rigid calibration", visit_count(rounds, poses), as_json) as update:
+        with progress_bar("rigid calibration", visit_count(rounds, poses), as_json,
+                          "poses") as update:
             result = calibrate_rigid(session.platform, targets, rounds, recorder=recorder,
                                      progress=lambda done, total: update(completed=done))
         summary = {**result.summary(), "recording": str(recorder.path) if recorder else None}

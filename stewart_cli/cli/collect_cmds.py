@@ -201,7 +201,7 @@ def _collect(cli: CliState, kind: str, make_plan: Callable[[CollectionOptions], 
         twin_wear = {"wear_hours": wear} if session.backend_name == "sim" else {}
         with recorder_for(cli, "scan" if kind == "raster" else "collect",
                           **_recorded_span(cli, plan, path, earlier), **twin_wear) as recorder, \
-                progress_bar(f"{kind} samples", len(plan.samples), as_json) as update:
+                progress_bar(f"{kind} samples", len(plan.samples), as_json, "samples") as update:
             update(completed=0 if earlier is None else len(earlier))
             before = _modified(path)  # a --force run has not replaced the file until it saves
             try:

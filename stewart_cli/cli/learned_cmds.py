@@ -88,7 +88,7 @@ def train(
     options = TrainingOptions(kind=kind, seed=seed, max_epochs=epochs)
     stages = {"ik": f"training the {kind} IK", "check": "training the forward check"}
     check_epochs = min(epochs, options.check_epochs)
-    with progress_bar(stages["ik"], epochs + check_epochs, json) as update:
+    with progress_bar(stages["ik"], epochs + check_epochs, json, "epochs") as update:
         def progress(stage: str, epoch: int) -> None:
             done = epoch if stage == "ik" else epochs + epoch
             update(completed=done, description=stages[stage])
@@ -182,7 +182,7 @@ def evaluate(
     if closed_loop:
         closed = ClosedLoopSpec(kinematics.model.forward, tolerance_mm, tolerance_deg, iterations)
     with recorder_for(cli, "ik_eval", model=str(path)) as recorder, \
-            progress_bar(f"{kinematics.name} vs rigid", poses, json) as update:
+            progress_bar(f"{kinematics.name} vs rigid", poses, json, "poses") as update:
         result = run_evaluation(session.platform, kinematics, session.rigid, poses, seed,
                                 VisitTiming(hold_s=hold), closed, recorder,
                                 lambda done, total: update(completed=done))

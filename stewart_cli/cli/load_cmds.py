@@ -181,7 +181,7 @@ def _trials(cli: CliState, order: list[float], raster: Any, hold_s: float, yes: 
             yield recorder
 
     try:
-        with progress_bar(what, total, as_json) as update:
+        with progress_bar(what, total, as_json, "steps") as update:
             return run_load_test(
                 session.platform, session.kinematics, order, change, recorded, raster,
                 hold_s, lambda done, _, label: update(completed=done, description=label),

@@ -11,8 +11,11 @@ Update = Callable[..., None]  # update(completed=..., total=..., description=...
 
 
 @contextlib.contextmanager
-def progress_bar(description: str, total: float, as_json: bool) -> Iterator[Update]:
-    """Yields ``update(**fields)`` for the one task (rich's ``Progress.update`` fields)."""
+def progress_bar(description: str, total: float, as_json: bool, unit: str
+                 ) -> Iterator[Update]:
+    """Yields ``update(**fields)`` for the one task (rich's ``Progress.update`` fields).
+    ``unit`` labels the count (``platform s``, ``poses``, ``epochs``): 1234/1890 alone does
+    not say whether it is seconds of the sweep or frequencies."""
     if as_json or not sys.stderr.isatty():
         yield lambda **_: None
         return
@@ -27,7 +30,7 @@ def progress_bar(description: str, total: float, as_json: bool) -> Iterator[Upda
     )
 
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-               TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn())
+               TextColumn(unit), TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn())
     with Progress(*columns, console=Console(stderr=True), transient=True) as progress:
         task = progress.add_task(description, total=total)
         yield lambda **fields: progress.update(task, **fields)

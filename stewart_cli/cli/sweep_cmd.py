@@ -114,7 +114,7 @@ def sweep(
     recorder = None
     try:
         with recorder_for(cli, RECORDING_KIND, sweep=plan.summary()) as recorder, \
-                progress_bar(f"{axis} sweep", plan.duration_s, json) as update:
+                progress_bar(f"{axis} sweep", plan.duration_s, json, "platform s") as update:
             result = run_sweep(session.platform, session.kinematics, plan, check, recorder,
                                lambda elapsed, label: update(
                                    completed=min(elapsed, plan.duration_s), description=label),
