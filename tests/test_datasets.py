@@ -218,6 +218,29 @@ def test_a_dataset_given_twice_or_copied_is_refused_not_counted_twice(tmp_path, 
     assert len(read_datasets([path, other], shipped_hash()).data) == 100
 
 
+def test_datasets_that_share_samples_are_refused_naming_the_one_to_keep(tmp_path, dataset):
+    """A copy that was resumed (or a file cut from another) hashes differently but holds the
+    other's samples: they would count twice, as a copy would."""
+    first = write(tmp_path / "d.parquet", dataset)
+    more = static_samples(50, seed=4)
+    resumed = write(tmp_path / "resumed.parquet",
+                    PoseDataset.concatenate([dataset, more], dataset.meta))
+    cut = write(tmp_path / "cut.parquet", dataset.select(np.arange(20)))
+    mixed = write(tmp_path / "mixed.parquet", PoseDataset.concatenate(
+        [dataset.select(np.arange(10)), static_samples(30, seed=5)], dataset.meta))
+    for paths, message in (
+            ([first, resumed], r"resumed\.parquet: 50 of its 100 samples are also in "
+                               r".*d\.parquet .*count twice; pass only .*resumed\.parquet"),
+            ([resumed, first], r"d\.parquet: 50 of its 50 samples are also in "
+                               r".*resumed\.parquet .*pass only .*resumed\.parquet"),
+            ([first, cut], r"cut\.parquet: 20 of its 20 .*pass only .*d\.parquet"),
+            ([first, mixed], r"mixed\.parquet: 10 of its 40 .*pass datasets that do not share")):
+        with pytest.raises(ConfigError, match=message):
+            read_datasets(paths, shipped_hash())
+    other = write(tmp_path / "other.parquet", more)
+    assert len(read_datasets([first, other], shipped_hash()).data) == 100
+
+
 def test_datasets_of_another_hold_payload_or_wear_are_not_mixed(tmp_path, dataset):
     first = write(tmp_path / "a.parquet", dataset)
     other = static_samples(50, seed=4)

@@ -273,6 +273,7 @@ def read_datasets(paths: Sequence[Path], calibration_hash: str, min_samples: int
     parts, files = [], []
     first: tuple[Path, PlatformIdentity] | None = None
     by_hash: dict[str, Path] = {}
+    held: dict[bytes, Path] = {}  # each sample read so far, by its identity
     for path in paths:
         dataset = read_dataset(path, calibration_hash)
         digest = file_hash(path)
@@ -301,6 +302,7 @@ def read_datasets(paths: Sequence[Path], calibration_hash: str, min_samples: int
                     "mean different states of the platform (a model has no input for the hold, "
                     "payload or wear); pass datasets collected alike")
         seen = dataset.select(dataset.seen)
+        _refuse_shared(path, _identities(seen), held)
         parts.append(seen)
         files.append(DatasetFile(path.name, digest, len(seen)))
     total = sum(len(p) for p in parts)
@@ -310,6 +312,33 @@ def read_datasets(paths: Sequence[Path], calibration_hash: str, min_samples: int
                           f"{min_samples} are needed (collect more: stewart collect --random N)")
     merged = PoseDataset.concatenate(parts, parts[0].meta)
     return DatasetCollection(merged, tuple(files))
+
+
+def _identities(dataset: PoseDataset) -> list[bytes]:
+    """What makes a sample one measurement: when it was taken and what the servos and camera
+    read then (two measurements never agree to the bit; a copied file's samples do)."""
+    rows = np.column_stack([dataset.unix_time_s, dataset.time_s, dataset.measured, dataset.pose])
+    return [row.tobytes() for row in np.ascontiguousarray(rows, dtype=np.float64)]
+
+
+def _refuse_shared(path: Path, identities: list[bytes], held: dict[bytes, Path]) -> None:
+    """Refuse a dataset holding samples of one read before it (a copy that was resumed, or a
+    file cut from another): they would count twice and leak into the validation split. The
+    files differ, so their hashes do not tell. Adds ``path``'s samples to ``held``."""
+    shared = [held[i] for i in identities if i in held]
+    if shared:
+        other = max(set(shared), key=shared.count)
+        count = shared.count(other)
+        theirs = sum(1 for owner in held.values() if owner == other)
+        if count == len(identities):
+            what = f"pass only {other}"
+        elif count == theirs:
+            what = f"pass only {path}"
+        else:
+            what = "pass datasets that do not share samples"
+        raise ConfigError(f"{path}: {count} of its {len(identities)} samples are also in "
+                          f"{other} (a copy resumed or cut?): they would count twice; {what}")
+    held.update(dict.fromkeys(identities, path))
 
 
 def _conditions(dataset: PoseDataset) -> dict[str, tuple[float | None, ...]]:
