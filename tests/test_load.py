@@ -400,7 +400,7 @@ def test_an_interrupted_load_test_shows_the_trials_so_far_and_every_recording(tm
     from stewart_cli.cli import load_cmds
 
     @contextlib.contextmanager
-    def interrupting_bar(label: str, total: float, as_json: bool):
+    def interrupting_bar(label: str, total: float, as_json: bool, unit: str):
         def update(completed: float, description: str) -> None:
             if description.startswith("2 kg"):
                 raise KeyboardInterrupt

@@ -486,7 +486,7 @@ def test_an_interrupted_sweep_command_shows_its_blocks_so_far_and_its_recording(
     from stewart_cli.cli import sweep_cmd
 
     @contextlib.contextmanager
-    def interrupting_bar(label: str, total: float, as_json: bool):
+    def interrupting_bar(label: str, total: float, as_json: bool, unit: str):
         def update(completed: float, description: str) -> None:
             if "(3/3)" in description and "Hz" in description:
                 raise KeyboardInterrupt
