@@ -96,8 +96,11 @@ def test_an_interrupted_scan_resumes_without_repeats_or_gaps(tmp_path, config):
 def test_resuming_with_other_options_or_another_calibration_is_refused(tmp_path,
                                                                        calibration_copy):
     out = tmp_path / "scan.parquet"
-    assert stewart(["--no-record", "scan", "--limit", "2", "--hold", "1", "--out",
-                    str(out)]).code == 0
+    first = stewart(["--no-record", "scan", "--limit", "2", "--hold", "1", "--out", str(out)])
+    assert first.code == 0
+    # the range per axis beside the paper's Table "Workspace Limits", as the report shows it
+    assert "paper" in first.stdout and "│ roll_deg " in first.stdout
+    assert "-15.500" in first.stdout and "18.600" in first.stdout and "34.100" in first.stdout
     other_seed = stewart(["--no-record", "scan", "--seed", "2", "--hold", "1", "--resume",
                           str(out)])
     assert other_seed.code == 2 and other_seed.stderr.startswith(
@@ -236,8 +239,11 @@ def test_an_existing_out_is_refused_before_anything_moves(tmp_path):
     """A new collection never replaces a dataset silently: it says what the file holds and
     how to continue or replace it; --force replaces it."""
     out = tmp_path / "x.parquet"
-    assert stewart(["--no-record", "scan", "--limit", "2", "--hold", "1", "--out",
-                    str(out)]).code == 0
+    first = stewart(["--no-record", "scan", "--limit", "2", "--hold", "1", "--out", str(out)])
+    assert first.code == 0
+    # the range per axis beside the paper's Table "Workspace Limits", as the report shows it
+    assert "paper" in first.stdout and "│ roll_deg " in first.stdout
+    assert "-15.500" in first.stdout and "18.600" in first.stdout and "34.100" in first.stdout
     runs = tmp_path / "runs"
     for args in (["scan", "--limit", "1"], ["collect", "--random", "1"]):
         refused = stewart(["--runs", str(runs), *args, "--hold", "1", "--out", str(out)])
@@ -263,8 +269,11 @@ def test_a_resume_that_adds_nothing_counts_the_files_goal_misses(tmp_path, confi
     """The summary is the dataset's: the goal misses of every sample in the file, beside this
     run's."""
     out = tmp_path / "m.parquet"
-    assert stewart(["--no-record", "scan", "--limit", "2", "--hold", "1", "--out",
-                    str(out)]).code == 0
+    first = stewart(["--no-record", "scan", "--limit", "2", "--hold", "1", "--out", str(out)])
+    assert first.code == 0
+    # the range per axis beside the paper's Table "Workspace Limits", as the report shows it
+    assert "paper" in first.stdout and "│ roll_deg " in first.stdout
+    assert "-15.500" in first.stdout and "18.600" in first.stdout and "34.100" in first.stdout
     dataset = read_dataset(out)
     measured = dataset.commanded.copy()
     measured[:, 0] += 2 * config.goal_tolerance  # both samples held joint 1 off its goal
@@ -279,8 +288,11 @@ def test_a_resume_that_adds_nothing_counts_the_files_goal_misses(tmp_path, confi
 
 def test_a_file_that_already_mixes_payloads_is_not_resumed(tmp_path):
     out = tmp_path / "mixed.parquet"
-    assert stewart(["--no-record", "scan", "--limit", "2", "--hold", "1", "--out",
-                    str(out)]).code == 0
+    first = stewart(["--no-record", "scan", "--limit", "2", "--hold", "1", "--out", str(out)])
+    assert first.code == 0
+    # the range per axis beside the paper's Table "Workspace Limits", as the report shows it
+    assert "paper" in first.stdout and "│ roll_deg " in first.stdout
+    assert "-15.500" in first.stdout and "18.600" in first.stdout and "34.100" in first.stdout
     dataset = read_dataset(out)
     write_dataset(out, dataclasses.replace(dataset, payload_kg=np.array([0.0, 1.0])))
     result = stewart(["--no-record", "scan", "--resume", str(out), "--limit", "3"])

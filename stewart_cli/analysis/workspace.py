@@ -16,6 +16,12 @@ import numpy as np
 from stewart_cli.analysis.ik_error import AXES, UNITS
 
 TO_DISPLAY = np.array([1000.0] * 3 + [180.0 / math.pi] * 3)
+# The paper's Table "Workspace Limits", in mm and degrees: axis -> (minimum, maximum).
+PAPER_LIMITS = {"x_mm": (-60.0, 60.0), "y_mm": (-56.0, 61.0), "z_mm": (237.0, 316.0),
+                "roll_deg": (-15.5, 18.6), "pitch_deg": (-18.2, 16.0),
+                "yaw_deg": (-14.8, 14.4)}
+BOUNDS_COLUMNS = ["axis", "minimum", "maximum", "total", "paper minimum", "paper maximum",
+                  "paper total"]
 
 
 def workspace_bounds(poses: np.ndarray) -> dict[str, dict[str, float]]:
@@ -25,6 +31,16 @@ def workspace_bounds(poses: np.ndarray) -> dict[str, dict[str, float]]:
     return {f"{axis}_{unit}": {"min": round(float(lo), 3), "max": round(float(hi), 3),
                                "total": round(float(hi - lo), 3)}
             for axis, unit, lo, hi in zip(AXES, UNITS, low, high, strict=True)}
+
+
+def bounds_beside_paper(bounds: dict[str, dict[str, float]]) -> list[list[str | float]]:
+    """Rows of :data:`BOUNDS_COLUMNS`: each axis's range beside the paper's (its scan of all
+    4096 combinations), as `stewart scan` prints them and the report tabulates them."""
+    rows: list[list[str | float]] = []
+    for axis, b in bounds.items():
+        low, high = PAPER_LIMITS[axis]
+        rows.append([axis, b["min"], b["max"], b["total"], low, high, round(high - low, 3)])
+    return rows
 
 
 def axis_correlation(poses: np.ndarray) -> dict[str, dict[str, float]]:

@@ -74,7 +74,9 @@ def scan(
     Interrupted, it continues with `stewart scan --resume PARQUET` (the dataset's own settings;
     the command is printed when it starts); a larger --limit extends a limited scan."""
     from stewart_cli.analysis.workspace import (
+        BOUNDS_COLUMNS,
         axis_correlation,
+        bounds_beside_paper,
         plot_point_clouds,
         workspace_bounds,
     )
@@ -102,8 +104,8 @@ def scan(
     def render(out: Any) -> None:
         _render_summary(out, result)
         if bounds is not None:
-            rows = [[axis, b["min"], b["max"], b["total"]] for axis, b in bounds.items()]
-            out.print(table("workspace limits", ["axis", "minimum", "maximum", "total"], rows))
+            out.print(table("workspace limits (mm, deg; the paper's: all 4096 combinations)",
+                            BOUNDS_COLUMNS, bounds_beside_paper(bounds)))
         if correlation is not None:
             axes = list(correlation)
             out.print(table("workspace correlation", ["", *axes],

@@ -15,13 +15,12 @@ samples, to 0.1 um and 0.1 mdeg). The headline, from the documents alone, is a c
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from stewart_cli.geometry import POSE_FIELDS_MM_DEG
 from stewart_cli.recording import Recording, schema
 from stewart_cli.reports import markdown
 from stewart_cli.reports.collects import describe_collection, headline, samples_when_ended, span
@@ -30,10 +29,6 @@ from stewart_cli.reports.registry import Headline, KindReport, Section
 FROM_DISPLAY = np.array([1e-3] * 3 + [math.pi / 180.0] * 3)
 MIN_CLOUD = 5  # poses for a point cloud (its hull needs four that are not coplanar)
 MIN_CORRELATION = 3
-# The paper's Table "Workspace Limits", in mm and degrees: axis -> (minimum, maximum).
-PAPER_LIMITS = {"x_mm": (-60.0, 60.0), "y_mm": (-56.0, 61.0), "z_mm": (237.0, 316.0),
-                "roll_deg": (-15.5, 18.6), "pitch_deg": (-18.2, 16.0),
-                "yaw_deg": (-14.8, 14.4)}
 
 
 def describe(figures: Headline) -> str:
@@ -68,28 +63,20 @@ def metrics(recording: Recording) -> dict[str, Any]:
 
 
 def table(figures: dict[str, Any]) -> tuple[str, list[str], list[list[Any]]] | None:
+    from stewart_cli.analysis.workspace import BOUNDS_COLUMNS, bounds_beside_paper
+
     bounds = figures.get("workspace_bounds")
     if not bounds:
         return None
     return (f"workspace limits over {figures['poses']} poses, {figures['source']}",
-            *_bounds_table(bounds))
-
-
-def _bounds_table(bounds: Mapping[str, Mapping[str, float]]
-                  ) -> tuple[list[str], list[list[Any]]]:
-    columns = ["axis", "minimum", "maximum", "total", "paper minimum", "paper maximum",
-               "paper total"]
-    rows = []
-    for axis in POSE_FIELDS_MM_DEG:
-        low, high = PAPER_LIMITS[axis]
-        b = bounds[axis]
-        rows.append([axis, b["min"], b["max"], b["total"], low, high, high - low])
-    return columns, rows
+            BOUNDS_COLUMNS, bounds_beside_paper(bounds))
 
 
 def section(recordings: Sequence[Recording], out: Path) -> Section:
     from stewart_cli.analysis.workspace import (
+        BOUNDS_COLUMNS,
         axis_correlation,
+        bounds_beside_paper,
         plot_point_clouds,
         workspace_bounds,
     )
@@ -107,8 +94,8 @@ def section(recordings: Sequence[Recording], out: Path) -> Section:
             blocks.append(f"**{name}**: no pose was measured ({markdown.NOT_MEASURED}).")
             continue
         blocks.append(f"**{name}**: {len(poses)} poses, {source}.")
-        columns, rows = _bounds_table(workspace_bounds(poses))
-        blocks.append(markdown.table(columns, rows, 1))
+        blocks.append(markdown.table(BOUNDS_COLUMNS, bounds_beside_paper(
+            workspace_bounds(poses)), 1))
         if len(poses) >= MIN_CORRELATION:
             correlation = axis_correlation(poses)
             axes = list(correlation)
