@@ -100,7 +100,7 @@ def test_resuming_with_other_options_or_another_calibration_is_refused(tmp_path,
     assert first.code == 0
     # the range per axis beside the paper's Table "Workspace Limits", as the report shows it
     assert "paper" in first.stdout and "│ roll_deg " in first.stdout
-    assert "-15.500" in first.stdout and "18.600" in first.stdout and "34.100" in first.stdout
+    assert "-15.500" in first.stdout and "18.600" in first.stdout and "34.000" in first.stdout
     other_seed = stewart(["--no-record", "scan", "--seed", "2", "--hold", "1", "--resume",
                           str(out)])
     assert other_seed.code == 2 and other_seed.stderr.startswith(
@@ -243,7 +243,7 @@ def test_an_existing_out_is_refused_before_anything_moves(tmp_path):
     assert first.code == 0
     # the range per axis beside the paper's Table "Workspace Limits", as the report shows it
     assert "paper" in first.stdout and "│ roll_deg " in first.stdout
-    assert "-15.500" in first.stdout and "18.600" in first.stdout and "34.100" in first.stdout
+    assert "-15.500" in first.stdout and "18.600" in first.stdout and "34.000" in first.stdout
     runs = tmp_path / "runs"
     for args in (["scan", "--limit", "1"], ["collect", "--random", "1"]):
         refused = stewart(["--runs", str(runs), *args, "--hold", "1", "--out", str(out)])
@@ -273,7 +273,7 @@ def test_a_resume_that_adds_nothing_counts_the_files_goal_misses(tmp_path, confi
     assert first.code == 0
     # the range per axis beside the paper's Table "Workspace Limits", as the report shows it
     assert "paper" in first.stdout and "│ roll_deg " in first.stdout
-    assert "-15.500" in first.stdout and "18.600" in first.stdout and "34.100" in first.stdout
+    assert "-15.500" in first.stdout and "18.600" in first.stdout and "34.000" in first.stdout
     dataset = read_dataset(out)
     measured = dataset.commanded.copy()
     measured[:, 0] += 2 * config.goal_tolerance  # both samples held joint 1 off its goal
@@ -292,7 +292,7 @@ def test_a_file_that_already_mixes_payloads_is_not_resumed(tmp_path):
     assert first.code == 0
     # the range per axis beside the paper's Table "Workspace Limits", as the report shows it
     assert "paper" in first.stdout and "│ roll_deg " in first.stdout
-    assert "-15.500" in first.stdout and "18.600" in first.stdout and "34.100" in first.stdout
+    assert "-15.500" in first.stdout and "18.600" in first.stdout and "34.000" in first.stdout
     dataset = read_dataset(out)
     write_dataset(out, dataclasses.replace(dataset, payload_kg=np.array([0.0, 1.0])))
     result = stewart(["--no-record", "scan", "--resume", str(out), "--limit", "3"])

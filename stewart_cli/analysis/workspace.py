@@ -16,10 +16,12 @@ import numpy as np
 from stewart_cli.analysis.ik_error import AXES, UNITS
 
 TO_DISPLAY = np.array([1000.0] * 3 + [180.0 / math.pi] * 3)
-# The paper's Table "Workspace Limits", in mm and degrees: axis -> (minimum, maximum).
-PAPER_LIMITS = {"x_mm": (-60.0, 60.0), "y_mm": (-56.0, 61.0), "z_mm": (237.0, 316.0),
-                "roll_deg": (-15.5, 18.6), "pitch_deg": (-18.2, 16.0),
-                "yaw_deg": (-14.8, 14.4)}
+# The paper's Table "Workspace Limits", in mm and degrees: axis -> (minimum, maximum, total),
+# as printed: its totals of roll, pitch and yaw (34.0, 34.3, 29.7) are not its maximum minus
+# its minimum (34.1, 34.2, 29.2), and the sweep's amplitudes are percentages of those totals.
+PAPER_LIMITS = {"x_mm": (-60.0, 60.0, 120.0), "y_mm": (-56.0, 61.0, 117.0),
+                "z_mm": (237.0, 316.0, 79.0), "roll_deg": (-15.5, 18.6, 34.0),
+                "pitch_deg": (-18.2, 16.0, 34.3), "yaw_deg": (-14.8, 14.4, 29.7)}
 BOUNDS_COLUMNS = ["axis", "minimum", "maximum", "total", "paper minimum", "paper maximum",
                   "paper total"]
 
@@ -38,8 +40,7 @@ def bounds_beside_paper(bounds: dict[str, dict[str, float]]) -> list[list[str | 
     4096 combinations), as `stewart scan` prints them and the report tabulates them."""
     rows: list[list[str | float]] = []
     for axis, b in bounds.items():
-        low, high = PAPER_LIMITS[axis]
-        rows.append([axis, b["min"], b["max"], b["total"], low, high, round(high - low, 3)])
+        rows.append([axis, b["min"], b["max"], b["total"], *PAPER_LIMITS[axis]])
     return rows
 
 

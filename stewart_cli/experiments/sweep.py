@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from stewart_cli.analysis.workspace import PAPER_LIMITS
 from stewart_cli.control.runner import DEFAULT_RATE_HZ, Command, Controller, Tick, run
 from stewart_cli.control.sequence import Sequence
 from stewart_cli.errors import UnreachablePoseError
@@ -37,10 +38,10 @@ if TYPE_CHECKING:
 
 AXES = ("roll", "pitch", "yaw")
 AXIS_INDEX = {"roll": 3, "pitch": 4, "yaw": 5}  # in (x, y, z, roll, pitch, yaw)
-# Working range of each rotation axis, max - min (paper, Table "Workspace Limits", degrees),
-# and of z (m): the sweep's amplitude and z offset are percentages of these.
-WORKING_RANGE_DEG = {"roll": 34.0, "pitch": 34.3, "yaw": 29.7}
-Z_WORKING_RANGE_M = 0.079
+# Working range of each rotation axis (the paper's Table "Workspace Limits", its total column,
+# degrees) and of z (m): the sweep's amplitude and z offset are percentages of these.
+WORKING_RANGE_DEG = {axis: PAPER_LIMITS[f"{axis}_deg"][2] for axis in AXES}
+Z_WORKING_RANGE_M = PAPER_LIMITS["z_mm"][2] / 1000.0
 # The paper's protocol.
 LOWEST_HZ = 0.1
 HIGHEST_HZ = 30.0
