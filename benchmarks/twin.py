@@ -38,6 +38,7 @@ import numpy as np
 from stewart_cli.analysis.bode import BodeResult, bode
 from stewart_cli.analysis.crossings import bandwidth
 from stewart_cli.analysis.sources import read_sweeps
+from stewart_cli.analysis.workspace import PAPER_LIMITS
 from stewart_cli.config import load_platform_config
 from stewart_cli.datasets.sampling import raster_joints
 from stewart_cli.errors import PlatformFault
@@ -53,8 +54,9 @@ from stewart_cli.sim.platform import SimPlatform
 
 CALIBRATION = Path(__file__).resolve().parents[1] / "calibration"
 AXES = ("x", "y", "z", "roll", "pitch", "yaw")
-PAPER_BOUNDS = {"x": (-0.06, 0.06), "y": (-0.056, 0.061), "z": (0.237, 0.316),
-                "roll": (-15.5, 18.6), "pitch": (-18.2, 16.0), "yaw": (-14.8, 14.4)}
+# the paper's Table "Workspace Limits" in to_display's units (m, deg)
+PAPER_BOUNDS = {name.split("_")[0]: (low / 1e3, high / 1e3) if name.endswith("_mm") else (low, high)
+                for name, (low, high, _) in PAPER_LIMITS.items()}
 PAPER_IK_ERROR = (13.0, 15.0, 17.0, 3.58, 2.86, 2.55)  # mm, mm, mm, deg, deg, deg
 PAPER_ROLL_BANDWIDTH_HZ = 16.0
 MM_DEG = np.array([1e3] * 3 + [1.0] * 3)  # to_display's m to mm
