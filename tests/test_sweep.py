@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -84,6 +85,13 @@ def test_the_check_reports_where_the_sine_asks_for_more_than_the_servos_speed(ki
     assert check.speed_limited_from_hz == next(f for f, s in zip(plan.frequencies_hz, speeds,
                                                                  strict=True)
                                                if s > config.limits.max_speed_deg_s)
+    # a -3 dB crossing where the speed limit answers is the servos', and the note says what
+    # the paper's 16 Hz would ask of a joint: what the 16 Hz block asks
+    assert check.bandwidth_note(None) is None
+    assert check.bandwidth_note(check.speed_limited_from_hz - 0.1) is None
+    note = check.bandwidth_note(check.speed_limited_from_hz + 0.5)
+    asked = float(re.search(r"about (\d+) deg/s", note).group(1))
+    assert asked == pytest.approx(speeds[3], rel=0.05) and "not the plate's" in note
 
 
 # ------------------------------------------------------------------ on the twin
@@ -128,13 +136,17 @@ def test_the_sweep_prints_the_bode_of_its_own_recording_and_draws_it_beside(quic
 def test_the_sweep_figure_marks_the_frequencies_the_text_warns_are_speed_limited(
         tmp_path, monkeypatch):
     """The figure's hollow markers are the list the warning is made from: 4 Hz at 10 % of
-    roll asks a joint for more than its calibrated speed, 2 Hz does not."""
+    roll asks a joint for more than its calibrated speed (8 Hz too), 2 Hz does not."""
     marked: list[dict] = []
     monkeypatch.setattr("stewart_cli.analysis.figures.plot_bode",
                         lambda results, path, speed_limited=None: marked.append(speed_limited))
-    data = sweep_json(tmp_path, "roll", "--freqs", "2:4:2", "--seconds", "1", "--gap", "0.5")
-    assert data["speed_limited_hz"] == [4.0] and data["speed_limited_from_hz"] == 4.0
-    assert marked == [{"roll": (4.0,)}]
+    data = sweep_json(tmp_path, "roll", "--freqs", "2:8:3", "--seconds", "1", "--gap", "0.5")
+    assert data["speed_limited_hz"] == [4.0, 8.0] and data["speed_limited_from_hz"] == 4.0
+    assert len(marked) == 1 and list(marked[0]) == ["roll"]
+    assert marked[0]["roll"] == pytest.approx((4.0, 8.0))
+    # its -3 dB crossing (about 4.2 Hz) is the servos': the note says so beside it
+    assert data["bode"]["bandwidth_hz"] >= 4.0
+    assert any("not the plate's" in note for note in data["bode"]["notes"])
 
 
 def test_the_bode_figure_draws_speed_limited_frequencies_hollow_with_a_legend_entry(

@@ -161,7 +161,7 @@ def _analyse(result: SweepResult, recording: Path | None) -> tuple[dict[str, Any
         assert result.samples is not None, "an unrecorded sweep keeps its samples"
         sweep = sweep_from_samples(result.samples, f"the {result.plan.axis} sweep (not "
                                    "recorded)")
-        return summarise(sweep, bode(sweep)), None
+        return _with_speed_note(summarise(sweep, bode(sweep)), result), None
     from stewart_cli.analysis.sources import read_sweeps
 
     (sweep,) = read_sweeps(recording)
@@ -169,7 +169,12 @@ def _analyse(result: SweepResult, recording: Path | None) -> tuple[dict[str, Any
     figure = recording.with_name(f"{recording.stem}_bode.png")
     draw({sweep.name: analysed}, figure,
          speed_limited={sweep.name: result.check.speed_limited_hz})
-    return summarise(sweep, analysed), figure
+    return _with_speed_note(summarise(sweep, analysed), result), figure
+
+
+def _with_speed_note(summary: dict[str, Any], result: SweepResult) -> dict[str, Any]:
+    note = result.check.bandwidth_note(summary["bandwidth_hz"])
+    return summary if note is None else {**summary, "notes": [*summary["notes"], note]}
 
 
 def _render(out: Any, plan: SweepPlan, data: dict[str, Any]) -> None:

@@ -12,7 +12,7 @@ Every pose of every block is checked through the IK before anything moves
 (:func:`check_sweep`): a sweep that leaves the workspace is refused with the frequency, the time
 into its block and the joint. The check also reports the peak joint speed each block asks for:
 above the servos' calibrated speed the response is the speed limit's, not the plate's dynamics
-(at 10 % of the roll range, 16 Hz asks for about 1450 deg/s; an XM430-W350 turns about 276).
+(at 10 % of the roll range, 16 Hz asks for about 1500 deg/s; an XM430-W350 turns about 276).
 """
 
 from __future__ import annotations
@@ -49,6 +49,7 @@ FREQUENCIES = 30
 AMPLITUDE_PCT = 10.0
 Z_OFFSET_PCT = 20.0
 BLOCK_S = 60.0
+PAPER_ROLL_BANDWIDTH_HZ = 16.0  # the paper's open-loop roll bandwidth at this protocol
 GAP_S = 3.0
 PROGRESS_EVERY_S = 0.5  # platform seconds between progress reports
 RECORDING_KIND = "sweep"  # meta/run "kind" of a sweep's recording
@@ -142,6 +143,22 @@ class SweepCheck:
         """The lowest speed-limited frequency (None: none is), where the warning starts."""
         over = self.speed_limited_hz
         return over[0] if over else None
+
+    def bandwidth_note(self, bandwidth_hz: float | None) -> str | None:
+        """What to say beside a -3 dB crossing that falls where the servos' speed answers (the
+        paper's 10 % amplitude: about 5 Hz on the twin): it is the servos' bandwidth at this
+        amplitude, not the plate's, and the paper's 16 Hz would ask more than they turn. The
+        speed a sine asks grows with its frequency, so it is scaled from the first block."""
+        limited = self.speed_limited_from_hz
+        if bandwidth_hz is None or limited is None or bandwidth_hz < limited:
+            return None
+        per_hz = self.peak_joint_speed[0] / self.frequencies_hz[0]
+        return (f"the -3 dB crossing at {bandwidth_hz:.3g} Hz is past {limited:.3g} Hz, where "
+                "the servos' speed limit answers: it is their bandwidth at this amplitude, not "
+                f"the plate's; the paper's {PAPER_ROLL_BANDWIDTH_HZ:g} Hz would ask a joint "
+                f"for about {math.degrees(per_hz * PAPER_ROLL_BANDWIDTH_HZ):.0f} deg/s (the "
+                f"calibrated limit: {math.degrees(self.max_speed):.0f}); a smaller "
+                "--amplitude-pct measures the plate")
 
     def summary(self) -> dict[str, Any]:
         return {"peak_joint_speed_deg_s": [math.degrees(s) for s in self.peak_joint_speed],
