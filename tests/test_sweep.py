@@ -147,6 +147,9 @@ def test_the_sweep_figure_marks_the_frequencies_the_text_warns_are_speed_limited
     # its -3 dB crossing (about 4.2 Hz) is the servos': the note says so beside it
     assert data["bode"]["bandwidth_hz"] >= 4.0
     assert any("not the plate's" in note for note in data["bode"]["notes"])
+    report = stewart(["report", data["recording"], "--out", str(tmp_path / "report")])
+    assert report.code == 0, report.stderr
+    assert "not the plate's" in (tmp_path / "report" / "report.md").read_text()  # as it said
 
 
 def test_the_bode_figure_draws_speed_limited_frequencies_hollow_with_a_legend_entry(

@@ -121,6 +121,28 @@ def plan_sweep(axis: str, home: Pose, frequencies_hz: tuple[float, ...] | None =
                      rate_hz)
 
 
+Floats = tuple[float, ...] | list[float]
+
+
+def bandwidth_note(frequencies_hz: Floats, peak_joint_speed: Floats, max_speed: float,
+                   bandwidth_hz: float | None) -> str | None:
+    """What to say beside a -3 dB crossing that falls where the servos' speed answers (the
+    paper's 10 % amplitude: about 5 Hz on the twin): it is the servos' bandwidth at this
+    amplitude, not the plate's, and the paper's 16 Hz would ask more than they turn. Speeds in
+    rad/s per block; the speed a sine asks grows with its frequency, so it is scaled from the
+    first block."""
+    limited = [f for f, s in zip(frequencies_hz, peak_joint_speed, strict=True) if s > max_speed]
+    if bandwidth_hz is None or not limited or bandwidth_hz < limited[0]:
+        return None
+    per_hz = peak_joint_speed[0] / frequencies_hz[0]
+    return (f"the -3 dB crossing at {bandwidth_hz:.3g} Hz is past {limited[0]:.3g} Hz, where "
+            "the servos' speed limit answers: it is their bandwidth at this amplitude, not "
+            f"the plate's; the paper's {PAPER_ROLL_BANDWIDTH_HZ:g} Hz would ask a joint "
+            f"for about {math.degrees(per_hz * PAPER_ROLL_BANDWIDTH_HZ):.0f} deg/s (the "
+            f"calibrated limit: {math.degrees(max_speed):.0f}); a smaller --amplitude-pct "
+            "measures the plate")
+
+
 @dataclass(frozen=True)
 class SweepCheck:
     """The IK's verdict on a whole sweep: joints of the centre and each block's peak speed."""
@@ -145,20 +167,9 @@ class SweepCheck:
         return over[0] if over else None
 
     def bandwidth_note(self, bandwidth_hz: float | None) -> str | None:
-        """What to say beside a -3 dB crossing that falls where the servos' speed answers (the
-        paper's 10 % amplitude: about 5 Hz on the twin): it is the servos' bandwidth at this
-        amplitude, not the plate's, and the paper's 16 Hz would ask more than they turn. The
-        speed a sine asks grows with its frequency, so it is scaled from the first block."""
-        limited = self.speed_limited_from_hz
-        if bandwidth_hz is None or limited is None or bandwidth_hz < limited:
-            return None
-        per_hz = self.peak_joint_speed[0] / self.frequencies_hz[0]
-        return (f"the -3 dB crossing at {bandwidth_hz:.3g} Hz is past {limited:.3g} Hz, where "
-                "the servos' speed limit answers: it is their bandwidth at this amplitude, not "
-                f"the plate's; the paper's {PAPER_ROLL_BANDWIDTH_HZ:g} Hz would ask a joint "
-                f"for about {math.degrees(per_hz * PAPER_ROLL_BANDWIDTH_HZ):.0f} deg/s (the "
-                f"calibrated limit: {math.degrees(self.max_speed):.0f}); a smaller "
-                "--amplitude-pct measures the plate")
+        """What to say beside this sweep's -3 dB crossing (:func:`bandwidth_note`)."""
+        return bandwidth_note(self.frequencies_hz, self.peak_joint_speed, self.max_speed,
+                              bandwidth_hz)
 
     def summary(self) -> dict[str, Any]:
         return {"peak_joint_speed_deg_s": [math.degrees(s) for s in self.peak_joint_speed],

@@ -51,6 +51,23 @@ def describe(figures: Headline) -> str:
     return text
 
 
+def speed_note(result: Mapping[str, Any] | None, bode: BodeResult) -> list[str]:
+    """The sweep command's note on a -3 dB crossing past its speed-limited frequencies, from
+    what its result recorded (peak joint speed per block, the calibrated limit)."""
+    import math
+
+    from stewart_cli.experiments.sweep import bandwidth_note
+
+    summary = (result or {}).get("result") or {}
+    speeds, limit = summary.get("peak_joint_speed_deg_s"), summary.get("max_joint_speed_deg_s")
+    frequencies = summary.get("frequencies_hz") or []
+    if not speeds or limit is None or len(frequencies) != len(speeds):
+        return []  # a recording cut before its result: nothing to say
+    note = bandwidth_note(frequencies, [math.radians(s) for s in speeds], math.radians(limit),
+                          bode.bandwidth_hz)
+    return [] if note is None else [note]
+
+
 def analyse(path: Path) -> list[tuple[Sweep, BodeResult]]:
     """`stewart bode` on the recording: each swept axis and its Bode result."""
     from stewart_cli.analysis.bode import bode
@@ -110,7 +127,8 @@ def section(recordings: Sequence[Recording], out: Path) -> Section:
                                         result.magnitude_db),
                      _hz(result.phase180_hz), describe_resonances(result.resonances_hz),
                      len(result.freq_hz),
-                     "; ".join([*sweep.notes, *result.notes])])
+                     "; ".join([*sweep.notes, *result.notes,
+                                *speed_note(recording.result, result)])])
         curves.append(f"**{name}** ({recording.path.name}):\n\n" + markdown.table(
             ["frequency (Hz)", "magnitude (dB)", "phase (deg)"],
             [[float(f), float(m), float(p)] for f, m, p in
