@@ -87,6 +87,13 @@ def test_runs_lists_every_run_with_its_headline(runs: dict) -> None:
     assert absent.code == 0 and "the folder does not exist" in " ".join(absent.stdout.split())
     assert "does not exist" not in stewart(["--runs", str(runs["folder"]), "runs", "--since",
                                             "2999-01-01"]).stdout
+    # a command no run is of (a typo, or a command that records nothing) names what they are
+    typo = stewart(["--runs", str(runs["folder"]), "runs", "--command", "dmeo"])
+    assert typo.code == 0
+    assert "(no dmeo run; its runs are of: demo, home, move)" in " ".join(typo.stdout.split())
+    later = stewart(["--runs", str(runs["folder"]), "runs", "--command", "demo", "--since",
+                     "2999-01-01"])
+    assert "its runs are of" not in later.stdout  # there are demos, only not since then
 
 
 @pytest.mark.parametrize("kind", ["move", "home", "demo"])

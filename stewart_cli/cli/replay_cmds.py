@@ -97,7 +97,7 @@ def runs(
                 " (the folder does not exist: nothing was recorded there; --runs DIR before the "
                 "command names another)")
             out.print(f"no runs in {cli.runs_dir}/" + (" match" if since or command else "")
-                      + absent, markup=False)
+                      + absent + _kinds_held(cli.runs_dir, command), markup=False)
             return
         rows = [[e.id.removesuffix(RECORDING_SUFFIX),
                  e.started_utc.strftime("%Y-%m-%d %H:%M:%S") if e.started_utc else "-",
@@ -221,6 +221,17 @@ def replay(
     if execute:
         data["execute"] = _execute(ctx, cli, recording, backend, speed, data, json)
     emit(json, data, lambda out: _render(out, data))
+
+
+def _kinds_held(runs_dir: Path, command: str | None) -> str:
+    """With a --command no run has: the commands the folder's runs are of (a typo, or the
+    name of a command that records under another, reads at once)."""
+    from stewart_cli.replay.runs import list_runs
+
+    if command is None or list_runs(runs_dir, command=command):
+        return ""  # its runs are there, only not since --since
+    kinds = sorted({e.kind for e in list_runs(runs_dir) if e.kind})
+    return f" (no {command} run; its runs are of: {', '.join(kinds)})" if kinds else ""
 
 
 def _view(recording: Recording) -> dict[str, Any]:
