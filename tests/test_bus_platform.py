@@ -131,6 +131,25 @@ def test_a_fault_with_on_fault_torque_off_drops_torque(calibration: Path, tmp_pa
         assert not any(servo.memory.torque_on for servo in bus.servos)
 
 
+@pytest.mark.parametrize("on_fault", ["hold", "torque_off"])
+def test_the_bus_going_away_mid_move_is_a_fault_that_latches(
+        calibration: Path, tmp_path: Path, on_fault: str) -> None:
+    """The U2D2 unplugged mid-move: the run stops with a fault naming the port (not an
+    internal error), the e-stop latches although no stop packet can be sent, and the recording
+    is closed with the fault."""
+    config = _config(calibration, on_fault)
+    with EmulatedBus(config) as bus:
+        platform, fault, _, _ = _move_with_fault(bus, config, EmulatedBus.stop,
+                                                 tmp_path / "run.rrd")
+        platform.close()
+    assert fault.fault == "port lost" and "\n" not in str(fault)
+    assert f"lost port {bus.port}" in str(fault)
+    assert "no stop could be sent" in str(fault)
+    assert f"the e-stop is latched: 'stewart --port {bus.port} estop --reset'" in str(fault)
+    assert platform.estop_reason is not None and "lost port" in platform.estop_reason
+    assert read_recording(tmp_path / "run.rrd").result["stopped_by"] == "fault"
+
+
 def test_the_cli_reports_a_fault_in_one_line_and_keeps_the_recording(
         calibration: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     with EmulatedBus(load_platform_config(calibration)) as bus:

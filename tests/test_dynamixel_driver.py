@@ -177,6 +177,20 @@ def test_a_servo_missing_from_the_sync_read_is_named(
         configured.read_present()
 
 
+def test_a_port_that_goes_away_is_a_bus_fault_naming_it(
+        emulated: EmulatedBus, configured: DynamixelBus) -> None:
+    """The U2D2 unplugged (here: the emulator's pty closed) makes pyserial raise from read,
+    write and flush; each is a PlatformFault naming the port, not an internal error."""
+    emulated.stop()
+    for action in (configured.read_present, lambda: configured.write_goals(np.zeros(6)),
+                   lambda: configured.read(1, "torque_enable")):
+        with pytest.raises(PlatformFault, match=rf"the bus: lost port {emulated.port} during "
+                           r".*the U2D2 was unplugged or lost power") as caught:
+            action()
+        assert (caught.value.servo_id, caught.value.fault) == (None, "port lost")
+    configured.close()  # closing a port that went away is not an error either
+
+
 @pytest.mark.parametrize(("bits", "name"), [(HardwareError.OVERLOAD, "overload"),
                                             (HardwareError.OVERHEATING, "overheating")])
 def test_hardware_errors_become_named_faults(

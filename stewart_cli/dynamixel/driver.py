@@ -13,12 +13,14 @@ habits are handled on purpose:
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
 import os
+import termios
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Any, Self
 
@@ -45,6 +47,10 @@ log = logging.getLogger(__name__)
 
 READ_BLOCK_S = 0.0005  # longest a single serial read blocks inside the SDK's wait loop
 DRAIN_MARGIN_MS = 5  # after a lost reply, how much longer than the latency a late one may take
+# What pyserial raises when the port itself goes away mid-run (the U2D2 unplugged or unpowered,
+# `sim bus` ended): SerialException (an OSError) from read and write, termios.error from a flush.
+PORT_GONE = (OSError, termios.error)
+PORT_LOST = "port lost"  # the fault's name then
 
 
 @dataclass(frozen=True, slots=True)
@@ -161,7 +167,8 @@ class DynamixelBus:
     def close(self) -> None:
         with self.lock:
             if self._port is not None:
-                self._port.closePort()
+                with contextlib.suppress(*PORT_GONE):  # a port that went away closes as well
+                    self._port.closePort()
                 self._port = None
             self._release()
 
@@ -198,7 +205,7 @@ class DynamixelBus:
 
         The status error byte, when there is one, is left to the caller.
         """
-        with self.lock:
+        with self.lock, self._port_lost(what):
             if self._port is None:
                 raise BackendError("the servo bus is not open")
             for attempt in range(self.config.retries + 1):
@@ -215,6 +222,21 @@ class DynamixelBus:
             self._drain()
             self._last_failure = result
             raise self._comm_fault(what, servo_id, result)
+
+    @contextlib.contextmanager
+    def _port_lost(self, what: str) -> Iterator[None]:
+        """The port failing under the SDK (not a servo's silence: the device itself is gone) as
+        a bus fault naming the port, so a run stops and latches as on any fault; pyserial's own
+        words ("device reports readiness to read but returned no data") say neither."""
+        try:
+            yield
+        except PORT_GONE as exc:
+            errno = getattr(exc, "errno", None) or (exc.args[0] if exc.args else None)
+            why = os.strerror(errno) if isinstance(errno, int) else "the device went away"
+            raise PlatformFault(
+                f"the bus: lost port {self.port_name} during {what} ({why}): the U2D2 was "
+                "unplugged or lost power; check its USB cable, then 'stewart doctor'",
+                fault=PORT_LOST) from None
 
     def _drain(self) -> None:
         """Wait out a reply that may still be on its way, then flush it.
@@ -293,7 +315,8 @@ class DynamixelBus:
         with self.lock:
             if self._port is None:
                 raise BackendError("the servo bus is not open")
-            found, result = self._packets.broadcastPing(self._port)
+            with self._port_lost("broadcast ping"):
+                found, result = self._packets.broadcastPing(self._port)
         if result not in (self._sdk.COMM_SUCCESS, self._sdk.COMM_RX_TIMEOUT):
             raise PlatformFault(f"broadcast ping on {self.port_name} failed: "
                                 f"{self._packets.getTxRxResult(result)}", fault="bus error")
@@ -389,7 +412,9 @@ class DynamixelBus:
         with self.lock:
             try:
                 self._transact("sync read of the present state", None, reader.txRxPacket)
-            except PlatformFault:
+            except PlatformFault as fault:
+                if fault.fault == PORT_LOST:
+                    raise  # no servo to blame: the port itself went away
                 # The SDK stops at the first servo that fails and leaves its data empty.
                 culprit = next((i for i in self.ids if not reader.data_dict.get(i)), None)
                 raise self._comm_fault("sync read of the present state", culprit,

@@ -135,6 +135,10 @@ class EmulatedBus:
         return self
 
     def stop(self) -> None:
+        """Stop serving and close the pty (the driver's port then fails as an unplugged U2D2's
+        does); a second call does nothing, so a test may pull the bus mid-run."""
+        if self._stop.is_set():
+            return
         self._stop.set()
         self.twin.stop()
         sys.setswitchinterval(self._switch_interval)

@@ -22,7 +22,7 @@ from typing import TypeVar
 import numpy as np
 
 from stewart_cli.config import PlatformConfig
-from stewart_cli.dynamixel.driver import DynamixelBus, PresentState
+from stewart_cli.dynamixel.driver import PORT_LOST, DynamixelBus, PresentState
 from stewart_cli.errors import PlatformFault
 from stewart_cli.platform.base import Platform
 from stewart_cli.platform.shared_state import EStopLatch
@@ -110,16 +110,27 @@ class HardwarePlatform(Platform):
 
     def _stop_on_fault(self, fault: PlatformFault) -> None:
         """Apply ``on_fault`` with packets that need no reply and latch the e-stop (which
-        holds). If the bus is too broken even for that, the fault's message says so."""
-        try:
-            if self.config.servos.on_fault == "torque_off":
+        holds). The latch is written even when the bus is too broken for the packets, since
+        the next command must be refused either way; the fault's message says what happened."""
+        failed: PlatformFault | None = None
+        if self.config.servos.on_fault == "torque_off":
+            try:
                 self.bus.torque_off_now()
+            except PlatformFault as secondary:
+                failed = secondary
+        try:
             self.emergency_stop(f"fault: {fault}")
         except PlatformFault as secondary:
-            fault.args = (f"{fault}; stopping also failed: {secondary}",)
-        else:  # the next command is refused: say so here, and how to clear it
-            fault.args = (f"{fault}; the e-stop is latched: 'stewart --port "
-                          f"{self.bus.port_name} estop --reset' once the platform is safe",)
+            failed = failed or secondary
+        notes = [str(fault)]
+        if failed is not None and failed.fault == PORT_LOST == fault.fault:
+            notes.append("no stop could be sent: the servos keep their last goal while powered")
+        elif failed is not None:
+            notes.append(f"stopping also failed: {failed}")
+        if self.latch.reason() is not None:  # the next command is refused: say how to clear it
+            notes.append(f"the e-stop is latched: 'stewart --port {self.bus.port_name} estop "
+                         "--reset' once the platform is safe")
+        fault.args = ("; ".join(notes),)
 
 
 E_STOP_REPEATS = 3  # another process may be talking on the port: repeat the idempotent packet
