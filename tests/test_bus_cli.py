@@ -81,6 +81,25 @@ def test_motors_torque_status_and_reboot(
     assert not any(servo.memory.torque_on for servo in bus.servos)
 
 
+def test_torque_with_a_silent_servo_enables_none_and_disables_the_rest(
+        capsys: pytest.CaptureFixture[str], calibration: Path, bus: EmulatedBus) -> None:
+    """A servo that does not answer: `torque on` enables none (not the ones before it), and
+    `torque off` still drops the ones after it, naming the silent one and those now off."""
+    bus.faults.missing.add(3)
+    code, data = stewart(capsys, calibration, bus, "motors", "torque", "on")
+    assert (code, data["status"]) == (5, "error")
+    assert "servo id 3 (joint 3) did not answer" in data["error"]
+    assert not any(servo.memory.torque_on for servo in bus.servos)
+    for servo in bus.servos:
+        if servo.id != 3:
+            servo.memory.set("torque_enable", 1)  # on from before the servo fell silent
+    code, data = stewart(capsys, calibration, bus, "motors", "torque", "off")
+    assert (code, data["status"]) == (5, "error")
+    assert "servo id 3 (joint 3)" in data["error"]
+    assert "torque is off on ids 1, 2, 4, 5, 6" in data["error"]
+    assert not any(servo.memory.torque_on for servo in bus.servos if servo.id != 3)
+
+
 def test_motors_status_refuses_watch_with_json(
         capsys: pytest.CaptureFixture[str], calibration: Path, bus: EmulatedBus) -> None:
     code = run(["--calibration", str(calibration), "--port", bus.port, "motors", "status",

@@ -373,9 +373,42 @@ class DynamixelBus:
                        round(math.radians(cfg.profile_velocity_deg_s) / VELOCITY_UNIT))
 
     def set_torque(self, enabled: bool, ids: list[int] | None = None) -> None:
-        """Torque on or off, servo by servo, so a refusal (a shut-down servo) is named."""
-        for servo_id in ids or self.ids:
-            self.write(servo_id, "torque_enable", int(enabled))
+        """Torque on or off, servo by servo, so a refusal (a shut-down servo) is named.
+
+        On: every servo is pinged first and none is enabled unless all answer, since some
+        struts stiff and others limp tilt the plate. Off: every servo is tried even when one
+        fails, so one silent servo does not leave the ones after it holding; the fault names
+        the servos that failed and those now off.
+        """
+        chosen = list(ids or self.ids)
+        if enabled:
+            silent = []
+            for servo_id in chosen:
+                try:
+                    self.ping(servo_id)
+                except PlatformFault as fault:
+                    if fault.fault == PORT_LOST:
+                        raise
+                    silent.append(servo_id)
+            if silent:
+                raise PlatformFault(
+                    f"{', '.join(self._who(i) for i in silent)} did not answer on "
+                    f"{self.port_name}; torque left as it was on every servo. Check power, cabling "
+                    "and ids (stewart motors scan)", silent[0], "no reply")
+        failures: list[PlatformFault] = []
+        for servo_id in chosen:
+            try:
+                self.write(servo_id, "torque_enable", int(enabled))
+            except PlatformFault as fault:
+                if enabled or fault.fault == PORT_LOST:
+                    raise
+                failures.append(fault)
+        if failures:
+            off = [i for i in chosen if i not in {f.servo_id for f in failures}]
+            raise PlatformFault(
+                f"{'; '.join(str(f) for f in failures)}; torque is off on "
+                f"{'ids ' + ', '.join(map(str, off)) if off else 'no servo'}; support the "
+                "platform before powering it down", failures[0].servo_id, failures[0].fault)
 
     def torque_off_now(self) -> None:
         """Drop torque on every servo with one broadcast packet (no reply to wait for)."""
