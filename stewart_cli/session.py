@@ -254,10 +254,17 @@ class Session:
             return True  # its own bus, torque dropped above
         try:
             drop_torque_on_port(self.config, self.options.port)
-        except BackendError:
-            if self.backend_name == "hardware":
+        except BackendError as exc:
+            if self.backend_name != "hardware":
+                return False
+            # The latches are already written: say so, or an operator reading only "cannot
+            # open" would not know the stop holds for every process (nor that torque is on).
+            latched = [name for name, latch in self.latches.items()
+                       if latch.reason() is not None]
+            if not latched:
                 raise
-            return False
+            raise BackendError(f"e-stop latched for {' and '.join(latched)}, but torque off "
+                               f"was not sent: {exc}") from None
         return True
 
     def reset_emergency_stop(self) -> None:

@@ -14,7 +14,7 @@ import pytest
 from stewart_cli.config import load_platform_config, update_toml
 from stewart_cli.dynamixel.emulator import EmulatedBus
 from stewart_cli.errors import BackendError
-from stewart_cli.platform.shared_state import FileLatch, PortLock
+from stewart_cli.platform.shared_state import FileLatch, PortLock, port_key
 
 from clirun import stewart, stewart_process
 from conftest import REPO
@@ -63,6 +63,21 @@ def test_an_estop_that_cannot_be_latched_is_one_line(tmp_path: Path,
     result = stewart(["estop"])
     assert result.code == 6 and result.stderr.count("\n") == 1
     assert "cannot write the e-stop latch" in result.stderr and "STEWART_STATE_DIR" in result.stderr
+
+
+def test_an_estop_whose_port_cannot_be_opened_says_it_latched_but_sent_nothing(
+        tmp_path: Path) -> None:
+    """`--backend hardware estop` on a wrong port: exit 6, but the latches are written, and
+    the one line says so as well as that no torque off reached the servos."""
+    port = str(tmp_path / "ttyUSB9")
+    base = ["--calibration", str(REPO / "calibration"), "--backend", "hardware", "--port", port]
+    stopped = stewart([*base, "estop"])
+    assert stopped.code == 6 and stopped.stderr.count("\n") == 1
+    assert stopped.stderr.startswith(f"error: e-stop latched for the twin of calibration "
+                                     f"folder {REPO / 'calibration'} and the servo bus on {port}"
+                                     ", but torque off was not sent: cannot open servo bus port")
+    assert FileLatch(port_key(port)).reason() is not None
+    assert stewart([*base, "estop", "--reset"]).code == 0
 
 
 def test_a_port_has_one_owner_and_the_refusal_names_it(tmp_path: Path) -> None:
