@@ -73,6 +73,17 @@ def test_a_wrong_port_is_one_backend_error() -> None:
     assert "\n" not in str(caught.value)
 
 
+def test_a_port_that_is_a_file_is_named_as_not_a_serial_port(tmp_path: Path) -> None:
+    """Not pyserial's "Could not configure port: (25, 'Inappropriate ioctl for device')"."""
+    (tmp_path / "ttyUSB0").write_text("")
+    for port in (str(tmp_path / "ttyUSB0"), "/dev/null"):
+        with pytest.raises(BackendError) as caught:
+            HardwarePlatform(CONFIG, port=port).connect()
+        assert str(caught.value) == (f"cannot open servo bus port {port}: it is not a serial "
+                                     "port; pass the U2D2's device with --port (ls "
+                                     "/dev/serial/by-id/)")
+
+
 def test_connect_names_a_servo_shut_down_by_a_hardware_error(
         emulated: EmulatedBus, driver: DynamixelBus) -> None:
     emulated.inject_hardware_error(6, HardwareError.ELECTRICAL_SHOCK | HardwareError.OVERLOAD)

@@ -14,6 +14,7 @@ habits are handled on purpose:
 from __future__ import annotations
 
 import contextlib
+import errno
 import logging
 import math
 import os
@@ -144,7 +145,16 @@ class DynamixelBus:
             port.openPort()
         except (serial.SerialException, OSError) as exc:
             self._release()
-            why = os.strerror(exc.errno) if exc.errno else str(exc)  # pyserial nests the OSError
+            # pyserial nests the OSError, or (configuring a non-tty) a termios.error it words
+            # as "Could not configure port: (25, 'Inappropriate ioctl for device')"
+            cause = exc.__context__
+            number = exc.errno or (cause.args[0] if isinstance(cause, termios.error)
+                                   and cause.args else None)
+            if number == errno.ENOTTY:
+                raise BackendError(
+                    f"cannot open servo bus port {self.port_name}: it is not a serial port; "
+                    "pass the U2D2's device with --port (ls /dev/serial/by-id/)") from None
+            why = os.strerror(number) if isinstance(number, int) else str(exc)
             raise BackendError(f"cannot open servo bus port {self.port_name} ({why}); check the "
                                "U2D2 cable or pass --port") from None
         if not port.setBaudRate(self.config.baud_rate):
@@ -231,8 +241,8 @@ class DynamixelBus:
         try:
             yield
         except PORT_GONE as exc:
-            errno = getattr(exc, "errno", None) or (exc.args[0] if exc.args else None)
-            why = os.strerror(errno) if isinstance(errno, int) else "the device went away"
+            number = getattr(exc, "errno", None) or (exc.args[0] if exc.args else None)
+            why = os.strerror(number) if isinstance(number, int) else "the device went away"
             raise PlatformFault(
                 f"the bus: lost port {self.port_name} during {what} ({why}): the U2D2 was "
                 "unplugged or lost power; check its USB cable, then 'stewart doctor'",
