@@ -163,7 +163,9 @@ def test_calibrate_zero_refuses_a_zero_that_wraps_the_encoder(
     code = run(["--calibration", str(calibration), "--port", bus.port, "calibrate", "zero",
                 "--yes"])
     assert code == 2  # at home (mid-range), the 270 deg range would cross tick 4095
-    assert "outside 0..4095" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "outside 0..4095" in err and "recalibrate the zero" not in err  # it is calibrating
+    assert "is the platform at its mechanical zero" in err and "nothing was written" in err
     assert (calibration / "platform.toml").read_text() == before
 
 

@@ -51,7 +51,10 @@ def zero(ctx: typer.Context, yes: YesFlag = False, json: JsonFlag = False) -> No
         raise ConfigError(f"the present positions {ticks} are not a zero: {problem}; nothing "
                           "was written") from None
     if updated.servos.operating_mode == POSITION_MODE:
-        position_limits(updated.servos, config.joint_min, config.joint_max)  # refuse a wrap
+        position_limits(  # refuse a wrap
+            updated.servos, config.joint_min, config.joint_max,
+            remedy="is the platform at its mechanical zero (every joint at 0 deg)? Put it "
+                   "there and retry, or use servos.operating_mode = 4; nothing was written")
     data = {"file": str(path), "previous": config.servos.zero_offset_ticks,
             "zero_offset_ticks": ticks}
 

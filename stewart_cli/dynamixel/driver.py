@@ -84,10 +84,14 @@ def joint_ticks(servos: ServoConfig, angles: np.ndarray) -> np.ndarray:
                    ).astype(int)
 
 
-def position_limits(servos: ServoConfig, joint_min: float, joint_max: float
-                    ) -> tuple[np.ndarray, np.ndarray]:
+RECALIBRATE = "recalibrate the zero (stewart calibrate zero) or use servos.operating_mode = 4"
+
+
+def position_limits(servos: ServoConfig, joint_min: float, joint_max: float,
+                    remedy: str = RECALIBRATE) -> tuple[np.ndarray, np.ndarray]:
     """Min and max Position Limit ticks of the joint range; ConfigError if position mode's
-    0..4095 cannot hold it (the zero offsets put the range across the encoder's wrap)."""
+    0..4095 cannot hold it (the zero offsets put the range across the encoder's wrap), ending
+    with ``remedy``: what to do depends on who asks (connecting, or `calibrate zero` itself)."""
     ends = joint_ticks(servos, np.full(6, joint_min)), joint_ticks(servos, np.full(6, joint_max))
     low, high = np.minimum(*ends), np.maximum(*ends)
     bad = (low < 0) | (high > 4095)
@@ -95,8 +99,7 @@ def position_limits(servos: ServoConfig, joint_min: float, joint_max: float
         i = int(np.argmax(bad))
         raise ConfigError(
             f"joint {i + 1}: the joint range maps to ticks {low[i]}..{high[i]} with zero offset "
-            f"{servos.zero_offset_ticks[i]}, outside 0..4095 of position mode; recalibrate the "
-            "zero or use servos.operating_mode = 4")
+            f"{servos.zero_offset_ticks[i]}, outside 0..4095 of position mode; {remedy}")
     return low, high
 
 
