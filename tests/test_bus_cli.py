@@ -130,6 +130,32 @@ def test_motors_status_watch_into_a_pipe_prints_each_refresh(
     assert code == 0 and capsys.readouterr().out.count("┏") == 3  # three tables
 
 
+def test_motors_status_watch_stops_when_the_port_goes_away(
+        capsys: pytest.CaptureFixture[str], calibration: Path, bus: EmulatedBus,
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """The U2D2 unplugged under `motors status --watch`: it showed all six servos missing for
+    ever (the port cannot come back in that process); now it ends with the fault, exit 5."""
+    from stewart_cli.cli import motors_cmds
+
+    reads = []
+    status_data = motors_cmds._status_data
+
+    def unplug_after_one(driver):  # noqa: ANN001, ANN202
+        reads.append(1)
+        if len(reads) > 3:
+            raise KeyboardInterrupt  # the bug: still watching; stop it here
+        data = status_data(driver)
+        bus.stop()
+        return data
+
+    monkeypatch.setattr(motors_cmds, "_status_data", unplug_after_one)
+    code = run(["--calibration", str(calibration), "--port", bus.port, "motors", "status",
+                "--watch"])
+    captured = capsys.readouterr()
+    assert code == 5 and captured.out.count("┏") == 1
+    assert captured.err.startswith(f"error: the bus: lost port {bus.port} during")
+
+
 def _park_at(bus: EmulatedBus, calibration: Path, ticks: list[int]) -> None:
     """Drive the servos to raw positions over the wire, as a person would set the zero."""
     with DynamixelBus(load_platform_config(calibration).servos, bus.port) as driver:
