@@ -216,6 +216,22 @@ class Session:
         finally:
             bus.close()
 
+    def servo_torque(self, enabled: bool, ids: list[int] | None = None) -> list[int]:
+        """`motors torque on|off` on ``ids`` (default every servo); returns the ids. On is
+        refused while the e-stop is latched; it checks every servo answers (the right model,
+        no hardware error) and writes the servos' settings first, as the platform does before
+        its first torque-on: torque on over factory EEPROM (no position limits, 500 us return
+        delay) would skip them, and the next move, unable to change EEPROM with torque on,
+        would refuse."""
+        if enabled:
+            self.require_not_stopped()
+        with self.servo_bus() as bus:
+            if enabled:
+                bus.connect()
+                bus.configure(self.config.joint_min, self.config.joint_max)
+            bus.set_torque(enabled, ids)
+            return list(ids or bus.ids)
+
     def emergency_stop(self) -> EStopped:
         """Latch the e-stop for every process and every platform of this session (the twin and
         the servo bus on the port, see ``latches``), stop and drop torque; returns the latched

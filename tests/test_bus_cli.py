@@ -16,7 +16,7 @@ from stewart_cli.cli.doctor_cmd import latency_timer_check
 from stewart_cli.cli.main import run
 from stewart_cli.config import load_platform_config, today
 from stewart_cli.dynamixel.control_table import HardwareError
-from stewart_cli.dynamixel.driver import DynamixelBus
+from stewart_cli.dynamixel.driver import DynamixelBus, position_limits
 from stewart_cli.dynamixel.emulator import EmulatedBus
 
 from conftest import sdk_latency_calibration
@@ -79,6 +79,23 @@ def test_motors_torque_status_and_reboot(
     assert (code, rebooted["hardware_error_status"]) == (0, 0)
     assert stewart(capsys, calibration, bus, "motors", "torque", "off")[0] == 0
     assert not any(servo.memory.torque_on for servo in bus.servos)
+
+
+def test_torque_on_first_writes_the_settings_so_the_next_move_runs(
+        capsys: pytest.CaptureFixture[str], calibration: Path, bus: EmulatedBus,
+        tmp_path: Path) -> None:
+    """Fresh servos (factory EEPROM): `motors torque on` then `move` refused the move with
+    'EEPROM settings ... need changing but torque is on' and latched the e-stop; torque on
+    now writes the settings first, as the platform does."""
+    assert bus.servo(1).memory.get("return_delay_time") != 0  # factory default
+    assert stewart(capsys, calibration, bus, "motors", "torque", "on")[0] == 0
+    limits = load_platform_config(calibration)
+    assert all(servo.memory.get("return_delay_time") == 0 for servo in bus.servos)
+    low, _ = position_limits(limits.servos, limits.joint_min, limits.joint_max)
+    assert [s.memory.get("min_position_limit") for s in bus.servos] == low.tolist()
+    code, moved = stewart(capsys, calibration, bus, "--backend", "hardware", "--runs",
+                          str(tmp_path / "runs"), "move", "--x", "5")
+    assert (code, moved["status"]) == (0, "ok"), moved
 
 
 def test_torque_with_a_silent_servo_enables_none_and_disables_the_rest(

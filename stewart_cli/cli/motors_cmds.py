@@ -194,11 +194,7 @@ def torque(
     if enabled not in ("on", "off"):
         raise typer.BadParameter(f"expected on or off (got {enabled!r})", param_hint="on|off")
     chosen = configured_ids(ctx, ids, "--id") if ids else None
-    if enabled == "on":
-        state(ctx).session.require_not_stopped()
-    with servo_bus(ctx) as bus:
-        bus.set_torque(enabled == "on", chosen)
-        data = {"torque": enabled, "ids": chosen or bus.ids}
+    data = {"torque": enabled, "ids": state(ctx).session.servo_torque(enabled == "on", chosen)}
     emit(json, data, lambda out: out.print(f"torque {enabled} on ids {data['ids']}"))
 
 
