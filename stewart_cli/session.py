@@ -186,7 +186,8 @@ class Session:
 
     @property
     def platform(self) -> Platform:
-        """The connected backend, opened on first use."""
+        """The connected backend, opened on first use (and again after its port went away)."""
+        self._forget_lost_bus()
         if self._platform is None:
             platform = open_platform(self.backend_name, self.config, self.options, self.latch)
             platform.connect()
@@ -199,6 +200,7 @@ class Session:
         platform's own (the REPL holds the port), or the configured port opened for now."""
         from stewart_cli.platform.hardware import HardwarePlatform
 
+        self._forget_lost_bus()
         if isinstance(self._platform, HardwarePlatform):
             yield self._platform.bus
             return
@@ -295,6 +297,15 @@ class Session:
         from stewart_cli.platform.shared_state import require_clear
 
         require_clear(self.bus_latch)
+
+    def _forget_lost_bus(self) -> None:
+        """Close an open hardware platform whose port went away (the U2D2 unplugged): its file
+        descriptor is dead for good, so in `stewart shell` every later command would fail the
+        same way even after the U2D2 is plugged back in; the next use opens the port afresh."""
+        from stewart_cli.platform.hardware import HardwarePlatform
+
+        if isinstance(self._platform, HardwarePlatform) and self._platform.bus.lost:
+            self.close()
 
     def close(self) -> None:
         if self._platform is not None:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterator
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -128,3 +129,45 @@ def test_the_estop_broadcast_is_one_packet_to_every_servo(
     assert sent(driver) == [Instruction.SYNC_WRITE] and len(driver._port.written) == 1
     assert not any(s.memory.torque_on for s in emulated.servos)
     assert BY_NAME["torque_enable"].address == 64
+
+
+def test_a_session_reopens_a_port_that_went_away(
+        tmp_path: Path, emulated: EmulatedBus, monkeypatch: pytest.MonkeyPatch) -> None:
+    """`stewart shell` after the U2D2 was unplugged and plugged back in: the open platform's
+    port is dead for good, so the next command opens the port afresh instead of failing on it
+    again with 'lost port'."""
+    import serial
+    from stub_port import StubPort
+
+    from stewart_cli.errors import EStopError
+    from stewart_cli.session import Session, SessionOptions
+
+    from conftest import sdk_latency_calibration
+
+    unplugged = [False]
+    read_port = StubPort.readPort
+
+    def read_or_fail(port: StubPort, length: int) -> list[int]:
+        if unplugged[0]:
+            raise serial.SerialException("device reports readiness to read but returned no data")
+        return read_port(port, length)
+
+    monkeypatch.setattr(StubPort, "readPort", read_or_fail)
+    options = SessionOptions(calibration_dir=sdk_latency_calibration(tmp_path),
+                             backend="hardware", port="/dev/ttyStub0")
+    with Session(options) as session:
+        first = session.platform
+        first.read_joints()
+        unplugged[0] = True
+        with pytest.raises(PlatformFault, match="lost port /dev/ttyStub0") as caught:
+            first.read_joints()
+        assert caught.value.fault == "port lost"
+        unplugged[0] = False  # plugged back in
+        with session.servo_bus() as bus:
+            assert bus is not first.bus  # not the dead one
+            assert len(bus.read_present().ticks) == 6
+        again = session.platform
+        assert again is not first and again.connected
+        assert len(again.read_joints().angles) == 6
+        with pytest.raises(EStopError):  # the fault latched: moving waits for a reset
+            again.enable_torque()

@@ -133,6 +133,7 @@ class DynamixelBus:
         self._present_reader: Any = None
         self._last_failure = 0  # COMM result of the last transaction that gave up
         self.retried = 0  # tries repeated after a lost or corrupt reply (diagnostics)
+        self.lost = False  # the port went away under this open (only reopening can help)
 
     # ------------------------------------------------------------------ port
     def open(self) -> None:
@@ -143,6 +144,7 @@ class DynamixelBus:
         if self._owner is not None:
             self._owner.acquire()
         sdk.port_handler.LATENCY_TIMER = self.config.latency_timer_ms  # module constant
+        self.lost = False
         port = sdk.PortHandler(self.port_name)
         try:
             port.openPort()
@@ -244,6 +246,7 @@ class DynamixelBus:
         try:
             yield
         except PORT_GONE as exc:
+            self.lost = True
             number = getattr(exc, "errno", None) or (exc.args[0] if exc.args else None)
             why = os.strerror(number) if isinstance(number, int) else "the device went away"
             raise PlatformFault(
