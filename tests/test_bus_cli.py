@@ -63,6 +63,16 @@ def test_motors_scan_names_a_missing_servo(
     assert code == 5 and status["status"] == "error" and status["missing"] == [3]
 
 
+def test_motors_scan_does_not_call_a_servo_missing_for_one_lost_reply(
+        capsys: pytest.CaptureFixture[str], calibration: Path, bus: EmulatedBus) -> None:
+    """The broadcast ping has no retries: a servo whose one reply was lost is asked again."""
+    bus.faults.drop, bus.faults.target = 1, 5
+    code, data = stewart(capsys, calibration, bus, "motors", "scan")
+    assert bus.faults.drop == 0  # the broadcast's reply of servo 5 was lost
+    assert (code, data["missing"]) == (0, [])
+    assert [s["id"] for s in data["servos"]] == [1, 2, 3, 4, 5, 6]
+
+
 def test_motors_torque_status_and_reboot(
         capsys: pytest.CaptureFixture[str], calibration: Path, bus: EmulatedBus) -> None:
     assert stewart(capsys, calibration, bus, "motors", "torque", "on") == (

@@ -327,7 +327,11 @@ class DynamixelBus:
 
     # ------------------------------------------------------------------ the bus
     def scan(self) -> list[ServoInfo]:
-        """Every servo that answers a broadcast ping (any id), with model and firmware."""
+        """Every servo that answers a broadcast ping (any id), with model and firmware.
+
+        A configured servo missing from the broadcast is pinged on its own (with the retries),
+        since the broadcast has none: one lost reply on a noisy bus must not show a servo as
+        not answering."""
         with self.lock:
             if self._port is None:
                 raise BackendError("the servo bus is not open")
@@ -336,8 +340,16 @@ class DynamixelBus:
         if result not in (self._sdk.COMM_SUCCESS, self._sdk.COMM_RX_TIMEOUT):
             raise PlatformFault(f"broadcast ping on {self.port_name} failed: "
                                 f"{self._packets.getTxRxResult(result)}", fault="bus error")
-        return [ServoInfo(i, model, firmware, self.config.baud_rate)
-                for i, (model, firmware) in sorted(found.items())]
+        infos = {i: ServoInfo(i, model, firmware, self.config.baud_rate)
+                 for i, (model, firmware) in found.items()}
+        for servo_id in self.ids:
+            if servo_id not in infos:
+                try:
+                    infos[servo_id] = self.ping(servo_id)
+                except PlatformFault as fault:
+                    if fault.fault == PORT_LOST:
+                        raise
+        return [infos[i] for i in sorted(infos)]
 
     def connect(self) -> list[ServoInfo]:
         """Ping every configured id and check its model; name every servo that fails."""
