@@ -43,7 +43,8 @@ def test_motors_status_shows_the_servos_that_answer_and_exits_5(calibration: Pat
     assert data["joints_deg"][2] is None and data["torque"][2] is None
     assert all(v == pytest.approx(134.6, abs=0.3) for i, v in enumerate(data["joints_deg"])
                if i != 2)
-    assert result.stderr.startswith("error: servo ids 3 did not answer on ")
+    assert result.stderr.startswith("error: servo id 3 (joint 3) did not answer on ")
+    assert "stewart motors scan" not in result.stderr  # it is `motors status` itself
     human = on_bus(calibration, bus, "motors", "status")
     assert human.code == 5 and "missing" in human.stdout
 

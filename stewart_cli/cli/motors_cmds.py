@@ -72,16 +72,18 @@ def scan(ctx: typer.Context, json: JsonFlag = False) -> None:
 
     emit(json, data, render)
     if missing:
-        _not_answering(missing, data["port"])
+        _not_answering(missing, data["port"], bus.ids)
 
 
-def _not_answering(missing: list[int], port: str) -> None:
-    """The exit of a bus command some configured servos did not answer (after its table)."""
+def _not_answering(missing: list[int], port: str, ids: list[int]) -> None:
+    """The exit of a bus command some configured servos did not answer (after its table),
+    each named as everywhere else ("servo id 3 (joint 3)"); it is `motors scan` or `status`
+    itself, so it does not send the operator to `motors scan`."""
     from stewart_cli.errors import PlatformFault
 
-    raise PlatformFault(f"servo ids {', '.join(map(str, missing))} did not answer on {port}; "
-                        "the others are shown. Check power, cabling and ids (stewart motors "
-                        "scan)", missing[0], "no reply")
+    names = ", ".join(f"servo id {i} (joint {ids.index(i) + 1})" for i in missing)
+    raise PlatformFault(f"{names} did not answer on {port}; the others are shown. Check the "
+                        "power, the cabling and the ids", missing[0], "no reply")
 
 
 def _read_present(bus: DynamixelBus) -> tuple[PresentState, list[int]]:
@@ -161,7 +163,7 @@ def status(
             data = _status_data(bus)
             emit(json, data, lambda out: out.print(_status_table(data)))
             if data["missing"]:
-                _not_answering(data["missing"], bus.port_name)
+                _not_answering(data["missing"], bus.port_name, bus.ids)
             return
         import time
 
