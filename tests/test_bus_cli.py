@@ -239,6 +239,21 @@ def test_doctor_names_a_missing_servo_and_fails(
     assert "servo id 6 (joint 6) did not answer" in data["checks"][-1]["detail"]
 
 
+def test_doctor_names_the_check_that_failed(
+        capsys: pytest.CaptureFixture[str], calibration: Path, bus: EmulatedBus) -> None:
+    """A port another process drives is the port's failure (exit 6), not the servos'."""
+    from stewart_cli.platform.shared_state import PortLock
+
+    owner = PortLock(bus.port)
+    owner.acquire()
+    try:
+        code, data = stewart(capsys, calibration, bus, "doctor")
+    finally:
+        owner.release()
+    assert code == 6 and data["checks"][-1]["name"] == "port"
+    assert "is in use by pid" in data["checks"][-1]["detail"]
+
+
 def test_doctor_without_a_port(capsys: pytest.CaptureFixture[str], calibration: Path) -> None:
     base = ["--calibration", str(calibration), "--port", "/dev/nope"]
     code = run([*base, "--backend", "hardware", "doctor", "--json"])

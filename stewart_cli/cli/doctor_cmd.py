@@ -86,17 +86,20 @@ def _checks(ctx: typer.Context) -> list[Check]:
     checks.append(latency_timer_check(port, servos.latency_timer_ms))
     from stewart_cli.cli.motors_cmds import servo_bus
 
+    stage = "port"  # the check a failure belongs to: opening (in use, not a tty), then ...
     try:
         with servo_bus(ctx) as bus:
             checks.append(Check("baud rate", "ok", f"{servos.baud_rate} bps opens"))
+            stage = "servos"
             infos = bus.connect()
             checks.append(Check("servos", "ok", "ids " + ", ".join(
                 f"{i.id} (model {i.model_number}, fw {i.firmware})" for i in infos)))
+            stage = "hardware errors"
             present = bus.read_present()
             bus.raise_hardware_errors(present)
             checks.append(Check("hardware errors", "ok", "none"))
     except StewartError as exc:
-        checks.append(Check("servos", "fail", str(exc), exc.exit_code))
+        checks.append(Check(stage, "fail", str(exc), exc.exit_code))
     return checks
 
 
