@@ -311,16 +311,18 @@ def test_latency_timer_check_skips_a_pty_without_a_made_up_sysfs_path(tmp_path: 
 def test_sim_bus_serves_another_process(calibration: Path) -> None:
     process = subprocess.Popen(
         [sys.executable, "-m", "stewart_cli", "--calibration", str(calibration), "sim", "bus",
-         "--json"], stdout=subprocess.PIPE, text=True)
+         "--json", "--missing", "6"], stdout=subprocess.PIPE, text=True)
     try:
         line = process.stdout.readline() if process.stdout else ""
-        port = json.loads(line)["port"]
+        served = json.loads(line)
+        port = served["port"]
+        assert (served["ids"], served["missing"]) == ([1, 2, 3, 4, 5, 6], [6])  # says so
         done = subprocess.run(
             [sys.executable, "-m", "stewart_cli", "--calibration", str(calibration),
              "--backend", "hardware", "--port", port, "motors", "scan", "--json"],
             capture_output=True, text=True, timeout=30, check=False)
-        assert done.returncode == 0, done.stderr
-        assert [s["id"] for s in json.loads(done.stdout)["servos"]] == [1, 2, 3, 4, 5, 6]
+        assert done.returncode == 5, done.stderr
+        assert [s["id"] for s in json.loads(done.stdout)["servos"]] == [1, 2, 3, 4, 5]
         assert process.poll() is None  # still serving
         watch = subprocess.Popen(
             [sys.executable, "-m", "stewart_cli", "--calibration", str(calibration),

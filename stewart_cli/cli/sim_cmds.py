@@ -39,9 +39,14 @@ def bus(
     configured_ids(ctx, missing or [], "--missing")
     faults = FaultPlan(missing=set(missing or ()), drop_probability=drop_rate)
     with EmulatedBus(cli.session.config, seed=cli.options.seed, faults=faults) as emulated:
-        emit(json, {"port": emulated.port}, lambda out: out.print(
-            f"emulated servo bus on {emulated.port} (ids {cli.session.config.servos.ids}); "
-            "Ctrl-C to stop"))
+        ids = cli.session.config.servos.ids
+        silent = sorted(faults.missing)
+        data = {"port": emulated.port, "ids": ids, "missing": silent, "drop_rate": drop_rate}
+        emit(json, data, lambda out: out.print(
+            f"emulated servo bus on {emulated.port} (ids {ids}"
+            + (f"; not answering: {silent}" if silent else "")
+            + (f"; dropping {drop_rate:.0%} of replies" if drop_rate else "")
+            + "); Ctrl-C to stop"))
         with contextlib.suppress(KeyboardInterrupt):  # Ctrl-C, SIGTERM: stop serving
             while True:
                 time.sleep(0.5)
