@@ -194,7 +194,8 @@ def test_a_port_that_goes_away_is_a_bus_fault_naming_it(
     write and flush; each is a PlatformFault naming the port, not an internal error."""
     emulated.stop()
     for action in (configured.read_present, lambda: configured.write_goals(np.zeros(6)),
-                   lambda: configured.read(1, "torque_enable")):
+                   lambda: configured.read(1, "torque_enable"), configured.connect,
+                   configured.scan):
         with pytest.raises(PlatformFault, match=rf"the bus: lost port {emulated.port} during "
                            r".*the U2D2 was unplugged or lost power") as caught:
             action()

@@ -243,16 +243,21 @@ class DynamixelBus:
         """The port failing under the SDK (not a servo's silence: the device itself is gone) as
         a bus fault naming the port, so a run stops and latches as on any fault; pyserial's own
         words ("device reports readiness to read but returned no data") say neither."""
+        if self.lost:  # the SDK, interrupted mid-packet, would say "Port is in use!"
+            raise self._lost(what, "it went away earlier")
         try:
             yield
         except PORT_GONE as exc:
             self.lost = True
             number = getattr(exc, "errno", None) or (exc.args[0] if exc.args else None)
             why = os.strerror(number) if isinstance(number, int) else "the device went away"
-            raise PlatformFault(
-                f"the bus: lost port {self.port_name} during {what} ({why}): the U2D2 was "
-                "unplugged or lost power; check its USB cable, then 'stewart doctor'",
-                fault=PORT_LOST) from None
+            raise self._lost(what, why) from None
+
+    def _lost(self, what: str, why: str) -> PlatformFault:
+        return PlatformFault(
+            f"the bus: lost port {self.port_name} during {what} ({why}): the U2D2 was "
+            "unplugged or lost power; check its USB cable, then 'stewart doctor'",
+            fault=PORT_LOST)
 
     def _drain(self) -> None:
         """Wait out a reply that may still be on its way, then flush it.
@@ -357,7 +362,9 @@ class DynamixelBus:
         for servo_id in self.ids:
             try:
                 infos.append(self.ping(servo_id))
-            except PlatformFault:
+            except PlatformFault as fault:
+                if fault.fault == PORT_LOST:
+                    raise  # not six silent servos: the port itself is gone
                 missing.append(servo_id)
         if missing:
             names = ", ".join(self._who(i) for i in missing)
