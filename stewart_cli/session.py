@@ -234,6 +234,22 @@ class Session:
             bus.set_torque(enabled, ids)
             return list(ids or bus.ids)
 
+    def reboot_servo(self, servo_id: int) -> tuple[int, int]:
+        """`motors reboot`: reboot one servo (clears a hardware-error shutdown; torque comes
+        back off) and ping it again; returns its model number and Hardware Error Status. An
+        open platform (the REPL's) writes its settings again before it next drives."""
+        import time
+
+        from stewart_cli.platform.hardware import HardwarePlatform
+
+        with self.servo_bus() as bus:
+            bus.reboot(servo_id)
+            if isinstance(self._platform, HardwarePlatform):
+                self._platform.forget_settings()
+            time.sleep(0.05)  # a real XM430 takes a moment before it answers again
+            info = bus.ping(servo_id)
+            return info.model_number, bus.read(servo_id, "hardware_error_status")
+
     def emergency_stop(self) -> EStopped:
         """Latch the e-stop for every process and every platform of this session (the twin and
         the servo bus on the port, see ``latches``), stop and drop torque; returns the latched

@@ -171,3 +171,28 @@ def test_a_session_reopens_a_port_that_went_away(
         assert len(again.read_joints().angles) == 6
         with pytest.raises(EStopError):  # the fault latched: moving waits for a reset
             again.enable_torque()
+
+
+def test_a_reboot_in_the_shell_has_the_platform_write_its_settings_again(
+        tmp_path: Path, emulated: EmulatedBus) -> None:
+    """`motors reboot 3` in `stewart shell` with the platform open: the reboot puts the servo's
+    RAM profiles back to 0, and the next move must write them again, not drive without them."""
+    from stewart_cli.config import update_toml
+    from stewart_cli.session import Session, SessionOptions
+
+    from conftest import sdk_latency_calibration
+
+    calibration = sdk_latency_calibration(tmp_path)
+    update_toml(calibration / "platform.toml",
+                {("servos", "profile_velocity_deg_s"): 200.0}, "tests")
+    options = SessionOptions(calibration_dir=calibration, backend="hardware",
+                             port="/dev/ttyStub0")
+    with Session(options) as session:
+        platform = session.platform
+        platform.ensure_torque()  # writes the settings
+        configured = emulated.servo(3).memory.get("profile_velocity")
+        assert configured > 0
+        session.reboot_servo(3)
+        assert emulated.servo(3).memory.get("profile_velocity") == 0  # RAM defaults
+        assert platform.ensure_torque()  # the reboot dropped its torque: turned on again
+        assert emulated.servo(3).memory.get("profile_velocity") == configured

@@ -207,15 +207,8 @@ def reboot(
     json: JsonFlag = False,
 ) -> None:
     """Reboot one servo: clears a hardware-error shutdown (torque comes back off)."""
-    import time
-
     configured_ids(ctx, [servo_id], "ID")
-    with servo_bus(ctx) as bus:
-        bus.reboot(servo_id)
-        time.sleep(0.05)  # a real XM430 takes a moment before it answers again
-        info = bus.ping(servo_id)
-        errors = bus.read(servo_id, "hardware_error_status")
-    data = {"rebooted": servo_id, "model_number": info.model_number,
-            "hardware_error_status": errors}
+    model, errors = state(ctx).session.reboot_servo(servo_id)
+    data = {"rebooted": servo_id, "model_number": model, "hardware_error_status": errors}
     emit(json, data, lambda out: out.print(
         f"servo id {servo_id} rebooted; hardware error status {errors}"))

@@ -59,6 +59,12 @@ class HardwarePlatform(Platform):
             self.bus.close()
             raise
 
+    def forget_settings(self) -> None:
+        """A servo was rebooted under this open platform (`motors reboot` in `stewart shell`):
+        its RAM settings (the speed and acceleration profiles) are back to their defaults, so
+        they are written again before the next torque-on or goal."""
+        self._configured = False
+
     def _configure(self) -> None:
         if not self._configured:
             self._guarded(lambda: self.bus.configure(self.config.joint_min,
