@@ -186,7 +186,8 @@ class Session:
 
     @property
     def platform(self) -> Platform:
-        """The connected backend, opened on first use."""
+        """The connected backend, opened on first use (and again after its port went away)."""
+        self._forget_lost_bus()
         if self._platform is None:
             platform = open_platform(self.backend_name, self.config, self.options, self.latch)
             platform.connect()
@@ -199,6 +200,7 @@ class Session:
         platform's own (the REPL holds the port), or the configured port opened for now."""
         from stewart_cli.platform.hardware import HardwarePlatform
 
+        self._forget_lost_bus()
         if isinstance(self._platform, HardwarePlatform):
             yield self._platform.bus
             return
@@ -215,6 +217,38 @@ class Session:
             yield bus
         finally:
             bus.close()
+
+    def servo_torque(self, enabled: bool, ids: list[int] | None = None) -> list[int]:
+        """`motors torque on|off` on ``ids`` (default every servo); returns the ids. On is
+        refused while the e-stop is latched; it checks every servo answers (the right model,
+        no hardware error) and writes the servos' settings first, as the platform does before
+        its first torque-on: torque on over factory EEPROM (no position limits, 500 us return
+        delay) would skip them, and the next move, unable to change EEPROM with torque on,
+        would refuse."""
+        if enabled:
+            self.require_not_stopped()
+        with self.servo_bus() as bus:
+            if enabled:
+                bus.connect()
+                bus.configure(self.config.joint_min, self.config.joint_max)
+            bus.set_torque(enabled, ids)
+            return list(ids or bus.ids)
+
+    def reboot_servo(self, servo_id: int) -> tuple[int, int]:
+        """`motors reboot`: reboot one servo (clears a hardware-error shutdown; torque comes
+        back off) and ping it again; returns its model number and Hardware Error Status. An
+        open platform (the REPL's) writes its settings again before it next drives."""
+        import time
+
+        from stewart_cli.platform.hardware import HardwarePlatform
+
+        with self.servo_bus() as bus:
+            bus.reboot(servo_id)
+            if isinstance(self._platform, HardwarePlatform):
+                self._platform.forget_settings()
+            time.sleep(0.05)  # a real XM430 takes a moment before it answers again
+            info = bus.ping(servo_id)
+            return info.model_number, bus.read(servo_id, "hardware_error_status")
 
     def emergency_stop(self) -> EStopped:
         """Latch the e-stop for every process and every platform of this session (the twin and
@@ -254,10 +288,17 @@ class Session:
             return True  # its own bus, torque dropped above
         try:
             drop_torque_on_port(self.config, self.options.port)
-        except BackendError:
-            if self.backend_name == "hardware":
+        except BackendError as exc:
+            if self.backend_name != "hardware":
+                return False
+            # The latches are already written: say so, or an operator reading only "cannot
+            # open" would not know the stop holds for every process (nor that torque is on).
+            latched = [name for name, latch in self.latches.items()
+                       if latch.reason() is not None]
+            if not latched:
                 raise
-            return False
+            raise BackendError(f"e-stop latched for {' and '.join(latched)}, but torque off "
+                               f"was not sent: {exc}") from None
         return True
 
     def reset_emergency_stop(self) -> None:
@@ -272,6 +313,15 @@ class Session:
         from stewart_cli.platform.shared_state import require_clear
 
         require_clear(self.bus_latch)
+
+    def _forget_lost_bus(self) -> None:
+        """Close an open hardware platform whose port went away (the U2D2 unplugged): its file
+        descriptor is dead for good, so in `stewart shell` every later command would fail the
+        same way even after the U2D2 is plugged back in; the next use opens the port afresh."""
+        from stewart_cli.platform.hardware import HardwarePlatform
+
+        if isinstance(self._platform, HardwarePlatform) and self._platform.bus.lost:
+            self.close()
 
     def close(self) -> None:
         if self._platform is not None:

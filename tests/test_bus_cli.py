@@ -16,7 +16,7 @@ from stewart_cli.cli.doctor_cmd import latency_timer_check
 from stewart_cli.cli.main import run
 from stewart_cli.config import load_platform_config, today
 from stewart_cli.dynamixel.control_table import HardwareError
-from stewart_cli.dynamixel.driver import DynamixelBus
+from stewart_cli.dynamixel.driver import DynamixelBus, position_limits
 from stewart_cli.dynamixel.emulator import EmulatedBus
 
 from conftest import sdk_latency_calibration
@@ -63,6 +63,16 @@ def test_motors_scan_names_a_missing_servo(
     assert code == 5 and status["status"] == "error" and status["missing"] == [3]
 
 
+def test_motors_scan_does_not_call_a_servo_missing_for_one_lost_reply(
+        capsys: pytest.CaptureFixture[str], calibration: Path, bus: EmulatedBus) -> None:
+    """The broadcast ping has no retries: a servo whose one reply was lost is asked again."""
+    bus.faults.drop, bus.faults.target = 1, 5
+    code, data = stewart(capsys, calibration, bus, "motors", "scan")
+    assert bus.faults.drop == 0  # the broadcast's reply of servo 5 was lost
+    assert (code, data["missing"]) == (0, [])
+    assert [s["id"] for s in data["servos"]] == [1, 2, 3, 4, 5, 6]
+
+
 def test_motors_torque_status_and_reboot(
         capsys: pytest.CaptureFixture[str], calibration: Path, bus: EmulatedBus) -> None:
     assert stewart(capsys, calibration, bus, "motors", "torque", "on") == (
@@ -79,6 +89,42 @@ def test_motors_torque_status_and_reboot(
     assert (code, rebooted["hardware_error_status"]) == (0, 0)
     assert stewart(capsys, calibration, bus, "motors", "torque", "off")[0] == 0
     assert not any(servo.memory.torque_on for servo in bus.servos)
+
+
+def test_torque_on_first_writes_the_settings_so_the_next_move_runs(
+        capsys: pytest.CaptureFixture[str], calibration: Path, bus: EmulatedBus,
+        tmp_path: Path) -> None:
+    """Fresh servos (factory EEPROM): `motors torque on` then `move` refused the move with
+    'EEPROM settings ... need changing but torque is on' and latched the e-stop; torque on
+    now writes the settings first, as the platform does."""
+    assert bus.servo(1).memory.get("return_delay_time") != 0  # factory default
+    assert stewart(capsys, calibration, bus, "motors", "torque", "on")[0] == 0
+    limits = load_platform_config(calibration)
+    assert all(servo.memory.get("return_delay_time") == 0 for servo in bus.servos)
+    low, _ = position_limits(limits.servos, limits.joint_min, limits.joint_max)
+    assert [s.memory.get("min_position_limit") for s in bus.servos] == low.tolist()
+    code, moved = stewart(capsys, calibration, bus, "--backend", "hardware", "--runs",
+                          str(tmp_path / "runs"), "move", "--x", "5")
+    assert (code, moved["status"]) == (0, "ok"), moved
+
+
+def test_torque_with_a_silent_servo_enables_none_and_disables_the_rest(
+        capsys: pytest.CaptureFixture[str], calibration: Path, bus: EmulatedBus) -> None:
+    """A servo that does not answer: `torque on` enables none (not the ones before it), and
+    `torque off` still drops the ones after it, naming the silent one and those now off."""
+    bus.faults.missing.add(3)
+    code, data = stewart(capsys, calibration, bus, "motors", "torque", "on")
+    assert (code, data["status"]) == (5, "error")
+    assert "servo id 3 (joint 3) did not answer" in data["error"]
+    assert not any(servo.memory.torque_on for servo in bus.servos)
+    for servo in bus.servos:
+        if servo.id != 3:
+            servo.memory.set("torque_enable", 1)  # on from before the servo fell silent
+    code, data = stewart(capsys, calibration, bus, "motors", "torque", "off")
+    assert (code, data["status"]) == (5, "error")
+    assert "servo id 3 (joint 3)" in data["error"]
+    assert "torque is off on ids 1, 2, 4, 5, 6" in data["error"]
+    assert not any(servo.memory.torque_on for servo in bus.servos if servo.id != 3)
 
 
 def test_motors_status_refuses_watch_with_json(
@@ -109,6 +155,32 @@ def test_motors_status_watch_into_a_pipe_prints_each_refresh(
     code = run(["--calibration", str(calibration), "--port", bus.port, "motors", "status",
                 "--watch"])
     assert code == 0 and capsys.readouterr().out.count("┏") == 3  # three tables
+
+
+def test_motors_status_watch_stops_when_the_port_goes_away(
+        capsys: pytest.CaptureFixture[str], calibration: Path, bus: EmulatedBus,
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """The U2D2 unplugged under `motors status --watch`: it showed all six servos missing for
+    ever (the port cannot come back in that process); now it ends with the fault, exit 5."""
+    from stewart_cli.cli import motors_cmds
+
+    reads = []
+    status_data = motors_cmds._status_data
+
+    def unplug_after_one(driver):  # noqa: ANN001, ANN202
+        reads.append(1)
+        if len(reads) > 3:
+            raise KeyboardInterrupt  # the bug: still watching; stop it here
+        data = status_data(driver)
+        bus.stop()
+        return data
+
+    monkeypatch.setattr(motors_cmds, "_status_data", unplug_after_one)
+    code = run(["--calibration", str(calibration), "--port", bus.port, "motors", "status",
+                "--watch"])
+    captured = capsys.readouterr()
+    assert code == 5 and captured.out.count("┏") == 1
+    assert captured.err.startswith(f"error: the bus: lost port {bus.port} during")
 
 
 def _park_at(bus: EmulatedBus, calibration: Path, ticks: list[int]) -> None:
@@ -144,7 +216,9 @@ def test_calibrate_zero_refuses_a_zero_that_wraps_the_encoder(
     code = run(["--calibration", str(calibration), "--port", bus.port, "calibrate", "zero",
                 "--yes"])
     assert code == 2  # at home (mid-range), the 270 deg range would cross tick 4095
-    assert "outside 0..4095" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "outside 0..4095" in err and "recalibrate the zero" not in err  # it is calibrating
+    assert "is the platform at its mechanical zero" in err and "nothing was written" in err
     assert (calibration / "platform.toml").read_text() == before
 
 
@@ -163,6 +237,21 @@ def test_doctor_names_a_missing_servo_and_fails(
     code, data = stewart(capsys, calibration, bus, "doctor")
     assert code == 5 and not data["ok"] and data["status"] == "error"
     assert "servo id 6 (joint 6) did not answer" in data["checks"][-1]["detail"]
+
+
+def test_doctor_names_the_check_that_failed(
+        capsys: pytest.CaptureFixture[str], calibration: Path, bus: EmulatedBus) -> None:
+    """A port another process drives is the port's failure (exit 6), not the servos'."""
+    from stewart_cli.platform.shared_state import PortLock
+
+    owner = PortLock(bus.port)
+    owner.acquire()
+    try:
+        code, data = stewart(capsys, calibration, bus, "doctor")
+    finally:
+        owner.release()
+    assert code == 6 and data["checks"][-1]["name"] == "port"
+    assert "is in use by pid" in data["checks"][-1]["detail"]
 
 
 def test_doctor_without_a_port(capsys: pytest.CaptureFixture[str], calibration: Path) -> None:
@@ -222,16 +311,18 @@ def test_latency_timer_check_skips_a_pty_without_a_made_up_sysfs_path(tmp_path: 
 def test_sim_bus_serves_another_process(calibration: Path) -> None:
     process = subprocess.Popen(
         [sys.executable, "-m", "stewart_cli", "--calibration", str(calibration), "sim", "bus",
-         "--json"], stdout=subprocess.PIPE, text=True)
+         "--json", "--missing", "6"], stdout=subprocess.PIPE, text=True)
     try:
         line = process.stdout.readline() if process.stdout else ""
-        port = json.loads(line)["port"]
+        served = json.loads(line)
+        port = served["port"]
+        assert (served["ids"], served["missing"]) == ([1, 2, 3, 4, 5, 6], [6])  # says so
         done = subprocess.run(
             [sys.executable, "-m", "stewart_cli", "--calibration", str(calibration),
              "--backend", "hardware", "--port", port, "motors", "scan", "--json"],
             capture_output=True, text=True, timeout=30, check=False)
-        assert done.returncode == 0, done.stderr
-        assert [s["id"] for s in json.loads(done.stdout)["servos"]] == [1, 2, 3, 4, 5, 6]
+        assert done.returncode == 5, done.stderr
+        assert [s["id"] for s in json.loads(done.stdout)["servos"]] == [1, 2, 3, 4, 5]
         assert process.poll() is None  # still serving
         watch = subprocess.Popen(
             [sys.executable, "-m", "stewart_cli", "--calibration", str(calibration),

@@ -73,6 +73,17 @@ def test_a_wrong_port_is_one_backend_error() -> None:
     assert "\n" not in str(caught.value)
 
 
+def test_a_port_that_is_a_file_is_named_as_not_a_serial_port(tmp_path: Path) -> None:
+    """Not pyserial's "Could not configure port: (25, 'Inappropriate ioctl for device')"."""
+    (tmp_path / "ttyUSB0").write_text("")
+    for port in (str(tmp_path / "ttyUSB0"), "/dev/null"):
+        with pytest.raises(BackendError) as caught:
+            HardwarePlatform(CONFIG, port=port).connect()
+        assert str(caught.value) == (f"cannot open servo bus port {port}: it is not a serial "
+                                     "port; pass the U2D2's device with --port (ls "
+                                     "/dev/serial/by-id/)")
+
+
 def test_connect_names_a_servo_shut_down_by_a_hardware_error(
         emulated: EmulatedBus, driver: DynamixelBus) -> None:
     emulated.inject_hardware_error(6, HardwareError.ELECTRICAL_SHOCK | HardwareError.OVERLOAD)
@@ -175,6 +186,21 @@ def test_a_servo_missing_from_the_sync_read_is_named(
     emulated.faults.missing.add(5)
     with pytest.raises(PlatformFault, match=r"servo id 5 \(joint 5\): no reply to sync read"):
         configured.read_present()
+
+
+def test_a_port_that_goes_away_is_a_bus_fault_naming_it(
+        emulated: EmulatedBus, configured: DynamixelBus) -> None:
+    """The U2D2 unplugged (here: the emulator's pty closed) makes pyserial raise from read,
+    write and flush; each is a PlatformFault naming the port, not an internal error."""
+    emulated.stop()
+    for action in (configured.read_present, lambda: configured.write_goals(np.zeros(6)),
+                   lambda: configured.read(1, "torque_enable"), configured.connect,
+                   configured.scan):
+        with pytest.raises(PlatformFault, match=rf"the bus: lost port {emulated.port} during "
+                           r".*the U2D2 was unplugged or lost power") as caught:
+            action()
+        assert (caught.value.servo_id, caught.value.fault) == (None, "port lost")
+    configured.close()  # closing a port that went away is not an error either
 
 
 @pytest.mark.parametrize(("bits", "name"), [(HardwareError.OVERLOAD, "overload"),

@@ -72,32 +72,39 @@ def scan(ctx: typer.Context, json: JsonFlag = False) -> None:
 
     emit(json, data, render)
     if missing:
-        _not_answering(missing, data["port"])
+        _not_answering(missing, data["port"], bus.ids)
 
 
-def _not_answering(missing: list[int], port: str) -> None:
-    """The exit of a bus command some configured servos did not answer (after its table)."""
+def _not_answering(missing: list[int], port: str, ids: list[int]) -> None:
+    """The exit of a bus command some configured servos did not answer (after its table),
+    each named as everywhere else ("servo id 3 (joint 3)"); it is `motors scan` or `status`
+    itself, so it does not send the operator to `motors scan`."""
     from stewart_cli.errors import PlatformFault
 
-    raise PlatformFault(f"servo ids {', '.join(map(str, missing))} did not answer on {port}; "
-                        "the others are shown. Check power, cabling and ids (stewart motors "
-                        "scan)", missing[0], "no reply")
+    names = ", ".join(f"servo id {i} (joint {ids.index(i) + 1})" for i in missing)
+    raise PlatformFault(f"{names} did not answer on {port}; the others are shown. Check the "
+                        "power, the cabling and the ids", missing[0], "no reply")
 
 
 def _read_present(bus: DynamixelBus) -> tuple[PresentState, list[int]]:
     """One sync read; if a servo does not answer, each servo on its own, so the ones that do
     still show (the missing ones are listed, their values meaningless)."""
     from stewart_cli.dynamixel.control_table import PRESENT_BLOCK_SIZE
+    from stewart_cli.dynamixel.driver import PORT_LOST
     from stewart_cli.errors import PlatformFault
 
     try:
         return bus.read_present(), []
-    except PlatformFault:
+    except PlatformFault as fault:
+        if fault.fault == PORT_LOST:  # not six missing servos: `--watch` would show them
+            raise                     # missing for ever, on a port that cannot come back
         blocks, missing = [], []
         for servo_id in bus.ids:
             try:
                 blocks.append(bus.read_present_block(servo_id))
-            except PlatformFault:
+            except PlatformFault as fault:
+                if fault.fault == PORT_LOST:
+                    raise
                 blocks.append(bytes(PRESENT_BLOCK_SIZE))
                 missing.append(servo_id)
         return bus.decode_present(blocks), missing
@@ -156,7 +163,7 @@ def status(
             data = _status_data(bus)
             emit(json, data, lambda out: out.print(_status_table(data)))
             if data["missing"]:
-                _not_answering(data["missing"], bus.port_name)
+                _not_answering(data["missing"], bus.port_name, bus.ids)
             return
         import time
 
@@ -189,11 +196,7 @@ def torque(
     if enabled not in ("on", "off"):
         raise typer.BadParameter(f"expected on or off (got {enabled!r})", param_hint="on|off")
     chosen = configured_ids(ctx, ids, "--id") if ids else None
-    if enabled == "on":
-        state(ctx).session.require_not_stopped()
-    with servo_bus(ctx) as bus:
-        bus.set_torque(enabled == "on", chosen)
-        data = {"torque": enabled, "ids": chosen or bus.ids}
+    data = {"torque": enabled, "ids": state(ctx).session.servo_torque(enabled == "on", chosen)}
     emit(json, data, lambda out: out.print(f"torque {enabled} on ids {data['ids']}"))
 
 
@@ -204,15 +207,8 @@ def reboot(
     json: JsonFlag = False,
 ) -> None:
     """Reboot one servo: clears a hardware-error shutdown (torque comes back off)."""
-    import time
-
     configured_ids(ctx, [servo_id], "ID")
-    with servo_bus(ctx) as bus:
-        bus.reboot(servo_id)
-        time.sleep(0.05)  # a real XM430 takes a moment before it answers again
-        info = bus.ping(servo_id)
-        errors = bus.read(servo_id, "hardware_error_status")
-    data = {"rebooted": servo_id, "model_number": info.model_number,
-            "hardware_error_status": errors}
+    model, errors = state(ctx).session.reboot_servo(servo_id)
+    data = {"rebooted": servo_id, "model_number": model, "hardware_error_status": errors}
     emit(json, data, lambda out: out.print(
         f"servo id {servo_id} rebooted; hardware error status {errors}"))

@@ -13,12 +13,15 @@ habits are handled on purpose:
 
 from __future__ import annotations
 
+import contextlib
+import errno
 import logging
 import math
 import os
+import termios
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Any, Self
 
@@ -45,6 +48,10 @@ log = logging.getLogger(__name__)
 
 READ_BLOCK_S = 0.0005  # longest a single serial read blocks inside the SDK's wait loop
 DRAIN_MARGIN_MS = 5  # after a lost reply, how much longer than the latency a late one may take
+# What pyserial raises when the port itself goes away mid-run (the U2D2 unplugged or unpowered,
+# `sim bus` ended): SerialException (an OSError) from read and write, termios.error from a flush.
+PORT_GONE = (OSError, termios.error)
+PORT_LOST = "port lost"  # the fault's name then
 
 
 @dataclass(frozen=True, slots=True)
@@ -77,10 +84,14 @@ def joint_ticks(servos: ServoConfig, angles: np.ndarray) -> np.ndarray:
                    ).astype(int)
 
 
-def position_limits(servos: ServoConfig, joint_min: float, joint_max: float
-                    ) -> tuple[np.ndarray, np.ndarray]:
+RECALIBRATE = "recalibrate the zero (stewart calibrate zero) or use servos.operating_mode = 4"
+
+
+def position_limits(servos: ServoConfig, joint_min: float, joint_max: float,
+                    remedy: str = RECALIBRATE) -> tuple[np.ndarray, np.ndarray]:
     """Min and max Position Limit ticks of the joint range; ConfigError if position mode's
-    0..4095 cannot hold it (the zero offsets put the range across the encoder's wrap)."""
+    0..4095 cannot hold it (the zero offsets put the range across the encoder's wrap), ending
+    with ``remedy``: what to do depends on who asks (connecting, or `calibrate zero` itself)."""
     ends = joint_ticks(servos, np.full(6, joint_min)), joint_ticks(servos, np.full(6, joint_max))
     low, high = np.minimum(*ends), np.maximum(*ends)
     bad = (low < 0) | (high > 4095)
@@ -88,8 +99,7 @@ def position_limits(servos: ServoConfig, joint_min: float, joint_max: float
         i = int(np.argmax(bad))
         raise ConfigError(
             f"joint {i + 1}: the joint range maps to ticks {low[i]}..{high[i]} with zero offset "
-            f"{servos.zero_offset_ticks[i]}, outside 0..4095 of position mode; recalibrate the "
-            "zero or use servos.operating_mode = 4")
+            f"{servos.zero_offset_ticks[i]}, outside 0..4095 of position mode; {remedy}")
     return low, high
 
 
@@ -123,6 +133,7 @@ class DynamixelBus:
         self._present_reader: Any = None
         self._last_failure = 0  # COMM result of the last transaction that gave up
         self.retried = 0  # tries repeated after a lost or corrupt reply (diagnostics)
+        self.lost = False  # the port went away under this open (only reopening can help)
 
     # ------------------------------------------------------------------ port
     def open(self) -> None:
@@ -133,12 +144,22 @@ class DynamixelBus:
         if self._owner is not None:
             self._owner.acquire()
         sdk.port_handler.LATENCY_TIMER = self.config.latency_timer_ms  # module constant
+        self.lost = False
         port = sdk.PortHandler(self.port_name)
         try:
             port.openPort()
         except (serial.SerialException, OSError) as exc:
             self._release()
-            why = os.strerror(exc.errno) if exc.errno else str(exc)  # pyserial nests the OSError
+            # pyserial nests the OSError, or (configuring a non-tty) a termios.error it words
+            # as "Could not configure port: (25, 'Inappropriate ioctl for device')"
+            cause = exc.__context__
+            number = exc.errno or (cause.args[0] if isinstance(cause, termios.error)
+                                   and cause.args else None)
+            if number == errno.ENOTTY:
+                raise BackendError(
+                    f"cannot open servo bus port {self.port_name}: it is not a serial port; "
+                    "pass the U2D2's device with --port (ls /dev/serial/by-id/)") from None
+            why = os.strerror(number) if isinstance(number, int) else str(exc)
             raise BackendError(f"cannot open servo bus port {self.port_name} ({why}); check the "
                                "U2D2 cable or pass --port") from None
         if not port.setBaudRate(self.config.baud_rate):
@@ -161,7 +182,8 @@ class DynamixelBus:
     def close(self) -> None:
         with self.lock:
             if self._port is not None:
-                self._port.closePort()
+                with contextlib.suppress(*PORT_GONE):  # a port that went away closes as well
+                    self._port.closePort()
                 self._port = None
             self._release()
 
@@ -198,7 +220,7 @@ class DynamixelBus:
 
         The status error byte, when there is one, is left to the caller.
         """
-        with self.lock:
+        with self.lock, self._port_lost(what):
             if self._port is None:
                 raise BackendError("the servo bus is not open")
             for attempt in range(self.config.retries + 1):
@@ -215,6 +237,27 @@ class DynamixelBus:
             self._drain()
             self._last_failure = result
             raise self._comm_fault(what, servo_id, result)
+
+    @contextlib.contextmanager
+    def _port_lost(self, what: str) -> Iterator[None]:
+        """The port failing under the SDK (not a servo's silence: the device itself is gone) as
+        a bus fault naming the port, so a run stops and latches as on any fault; pyserial's own
+        words ("device reports readiness to read but returned no data") say neither."""
+        if self.lost:  # the SDK, interrupted mid-packet, would say "Port is in use!"
+            raise self._lost(what, "it went away earlier")
+        try:
+            yield
+        except PORT_GONE as exc:
+            self.lost = True
+            number = getattr(exc, "errno", None) or (exc.args[0] if exc.args else None)
+            why = os.strerror(number) if isinstance(number, int) else "the device went away"
+            raise self._lost(what, why) from None
+
+    def _lost(self, what: str, why: str) -> PlatformFault:
+        return PlatformFault(
+            f"the bus: lost port {self.port_name} during {what} ({why}): the U2D2 was "
+            "unplugged or lost power; check its USB cable, then 'stewart doctor'",
+            fault=PORT_LOST)
 
     def _drain(self) -> None:
         """Wait out a reply that may still be on its way, then flush it.
@@ -289,16 +332,29 @@ class DynamixelBus:
 
     # ------------------------------------------------------------------ the bus
     def scan(self) -> list[ServoInfo]:
-        """Every servo that answers a broadcast ping (any id), with model and firmware."""
+        """Every servo that answers a broadcast ping (any id), with model and firmware.
+
+        A configured servo missing from the broadcast is pinged on its own (with the retries),
+        since the broadcast has none: one lost reply on a noisy bus must not show a servo as
+        not answering."""
         with self.lock:
             if self._port is None:
                 raise BackendError("the servo bus is not open")
-            found, result = self._packets.broadcastPing(self._port)
+            with self._port_lost("broadcast ping"):
+                found, result = self._packets.broadcastPing(self._port)
         if result not in (self._sdk.COMM_SUCCESS, self._sdk.COMM_RX_TIMEOUT):
             raise PlatformFault(f"broadcast ping on {self.port_name} failed: "
                                 f"{self._packets.getTxRxResult(result)}", fault="bus error")
-        return [ServoInfo(i, model, firmware, self.config.baud_rate)
-                for i, (model, firmware) in sorted(found.items())]
+        infos = {i: ServoInfo(i, model, firmware, self.config.baud_rate)
+                 for i, (model, firmware) in found.items()}
+        for servo_id in self.ids:
+            if servo_id not in infos:
+                try:
+                    infos[servo_id] = self.ping(servo_id)
+                except PlatformFault as fault:
+                    if fault.fault == PORT_LOST:
+                        raise
+        return [infos[i] for i in sorted(infos)]
 
     def connect(self) -> list[ServoInfo]:
         """Ping every configured id and check its model; name every servo that fails."""
@@ -306,7 +362,9 @@ class DynamixelBus:
         for servo_id in self.ids:
             try:
                 infos.append(self.ping(servo_id))
-            except PlatformFault:
+            except PlatformFault as fault:
+                if fault.fault == PORT_LOST:
+                    raise  # not six silent servos: the port itself is gone
                 missing.append(servo_id)
         if missing:
             names = ", ".join(self._who(i) for i in missing)
@@ -350,9 +408,42 @@ class DynamixelBus:
                        round(math.radians(cfg.profile_velocity_deg_s) / VELOCITY_UNIT))
 
     def set_torque(self, enabled: bool, ids: list[int] | None = None) -> None:
-        """Torque on or off, servo by servo, so a refusal (a shut-down servo) is named."""
-        for servo_id in ids or self.ids:
-            self.write(servo_id, "torque_enable", int(enabled))
+        """Torque on or off, servo by servo, so a refusal (a shut-down servo) is named.
+
+        On: every servo is pinged first and none is enabled unless all answer, since some
+        struts stiff and others limp tilt the plate. Off: every servo is tried even when one
+        fails, so one silent servo does not leave the ones after it holding; the fault names
+        the servos that failed and those now off.
+        """
+        chosen = list(ids or self.ids)
+        if enabled:
+            silent = []
+            for servo_id in chosen:
+                try:
+                    self.ping(servo_id)
+                except PlatformFault as fault:
+                    if fault.fault == PORT_LOST:
+                        raise
+                    silent.append(servo_id)
+            if silent:
+                raise PlatformFault(
+                    f"{', '.join(self._who(i) for i in silent)} did not answer on "
+                    f"{self.port_name}; torque left as it was on every servo. Check power, cabling "
+                    "and ids (stewart motors scan)", silent[0], "no reply")
+        failures: list[PlatformFault] = []
+        for servo_id in chosen:
+            try:
+                self.write(servo_id, "torque_enable", int(enabled))
+            except PlatformFault as fault:
+                if enabled or fault.fault == PORT_LOST:
+                    raise
+                failures.append(fault)
+        if failures:
+            off = [i for i in chosen if i not in {f.servo_id for f in failures}]
+            raise PlatformFault(
+                f"{'; '.join(str(f) for f in failures)}; torque is off on "
+                f"{'ids ' + ', '.join(map(str, off)) if off else 'no servo'}; support the "
+                "platform before powering it down", failures[0].servo_id, failures[0].fault)
 
     def torque_off_now(self) -> None:
         """Drop torque on every servo with one broadcast packet (no reply to wait for)."""
@@ -389,7 +480,9 @@ class DynamixelBus:
         with self.lock:
             try:
                 self._transact("sync read of the present state", None, reader.txRxPacket)
-            except PlatformFault:
+            except PlatformFault as fault:
+                if fault.fault == PORT_LOST:
+                    raise  # no servo to blame: the port itself went away
                 # The SDK stops at the first servo that fails and leaves its data empty.
                 culprit = next((i for i in self.ids if not reader.data_dict.get(i)), None)
                 raise self._comm_fault("sync read of the present state", culprit,
