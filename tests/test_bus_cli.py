@@ -227,8 +227,26 @@ def test_doctor_passes_on_a_healthy_bus(
     code, data = stewart(capsys, calibration, bus, "doctor")
     assert code == 0 and data["ok"]
     statuses = {c["name"]: c["status"] for c in data["checks"]}
-    assert statuses == {"calibration": "ok", "port": "ok", "usb latency timer": "skip",
-                        "baud rate": "ok", "servos": "ok", "hardware errors": "ok"}
+    assert statuses == {"calibration": "ok", "e-stop": "ok", "port": "ok",
+                        "usb latency timer": "skip", "baud rate": "ok", "servos": "ok",
+                        "hardware errors": "ok"}
+
+
+def test_doctor_says_the_estop_is_latched_though_the_rest_is_ready(
+        capsys: pytest.CaptureFixture[str], calibration: Path, bus: EmulatedBus) -> None:
+    """It said all was well, and the next move was refused."""
+    base = ["--calibration", str(calibration), "--backend", "hardware", "--port", bus.port]
+    assert run([*base, "estop"]) == 0
+    capsys.readouterr()
+    code, data = stewart(capsys, calibration, bus, "doctor")
+    assert code == 4 and data["status"] == "error"
+    (estop,) = [c for c in data["checks"] if c["name"] == "e-stop"]
+    assert estop["status"] == "fail" and estop["detail"].startswith("latched: operator e-stop")
+    assert "stewart estop --reset" in estop["detail"]
+    assert all(c["status"] != "fail" for c in data["checks"] if c["name"] != "e-stop")
+    assert run([*base, "estop", "--reset"]) == 0
+    capsys.readouterr()
+    assert stewart(capsys, calibration, bus, "doctor")[0] == 0
 
 
 def test_doctor_names_a_missing_servo_and_fails(

@@ -4,7 +4,8 @@ Checks run in order and stop at the first that makes the rest meaningless (no ca
 port). When a check fails, the table (or the JSON, with status "error") is still printed, the
 first failure is the one error line on stderr, and the exit code is that check's: 2 the
 calibration, 6 the port or the bus settings (port, USB latency timer, baud rate), 5 a servo
-(missing, wrong model, hardware error).
+(missing, wrong model, hardware error), 4 the e-stop latched on that port (checked after the
+calibration: it refuses the next move however well the rest is set up).
 """
 
 from __future__ import annotations
@@ -13,11 +14,14 @@ import os
 import stat
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import typer
 
 from stewart_cli.cli.context import JsonFlag, emit, state, table
+
+if TYPE_CHECKING:
+    from stewart_cli.platform.shared_state import EStopLatch
 
 USB_SERIAL_SYSFS = Path("/sys/bus/usb-serial/devices")
 
@@ -67,7 +71,8 @@ def _checks(ctx: typer.Context) -> list[Check]:
         return [Check("calibration", "fail", str(exc), exc.exit_code)]
     servos = config.servos
     checks = [Check("calibration", "ok", f"{cli.options.calibration_dir}: written "
-                    f"{config.meta.created} by {config.meta.produced_by}")]
+                    f"{config.meta.created} by {config.meta.produced_by}"),
+              _estop_check(cli.session.bus_latch, cli.session.port)]
     port = cli.options.port or servos.port
     if not os.path.exists(port):
         from stewart_cli.session import TWIN_BUS_HINT
@@ -103,9 +108,19 @@ def _checks(ctx: typer.Context) -> list[Check]:
     return checks
 
 
+def _estop_check(latch: EStopLatch, port: str) -> Check:
+    """The e-stop latch of the bus on the port: a latched one refuses the next move however
+    well the rest is set up, so "all ok" would mislead."""
+    if (reason := latch.reason()) is None:
+        return Check("e-stop", "ok", f"clear for the servo bus on {port}")
+    return Check("e-stop", "fail", f"latched: {reason}; run 'stewart estop --reset' once the "
+                 "platform is safe", 4)
+
+
 def doctor(ctx: typer.Context, json: JsonFlag = False) -> None:
-    """Check the calibration, the port, the USB latency timer, the baud rate and every servo."""
-    from stewart_cli.errors import BackendError, ConfigError, PlatformFault
+    """Check the calibration, the port, the USB latency timer, the baud rate, every servo and
+    the e-stop."""
+    from stewart_cli.errors import BackendError, ConfigError, EStopError, PlatformFault
 
     checks = _checks(ctx)
     failed = [c for c in checks if c.status == "fail"]
@@ -120,5 +135,6 @@ def doctor(ctx: typer.Context, json: JsonFlag = False) -> None:
 
     emit(json, data, render)
     if failed:
-        error = {2: ConfigError, 5: PlatformFault}.get(failed[0].exit_code, BackendError)
+        error = {2: ConfigError, 4: EStopError, 5: PlatformFault}.get(failed[0].exit_code,
+                                                                       BackendError)
         raise error(f"doctor: {failed[0].name}: {failed[0].detail}")
