@@ -84,17 +84,17 @@ def test_runs_at_a_file_is_a_one_line_error_before_anything_moves(tmp_path, wher
     assert one_json(result)["status"] == "error"
 
 
-def _start_realtime_demo(runs) -> subprocess.Popen:
+def _start_realtime_demo(runs, *extra: str) -> subprocess.Popen:
     env = {**os.environ, "PROMPT_TOOLKIT_NO_CPR": "1"}
     return subprocess.Popen([sys.executable, "-m", "stewart_cli", "--realtime", "--runs",
-                             str(runs), "demo"], cwd=REPO, env=env, stdout=subprocess.PIPE,
+                             str(runs), "demo", *extra], cwd=REPO, env=env, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
 
 
-def _signal_a_running_demo(runs, signals: list[int], gap_s: float = 0.0):
-    """Start a real-time demo, send ``signals`` (``gap_s`` apart) once its recording exists;
-    returns the recording's path and the process's stderr."""
-    process = _start_realtime_demo(runs)
+def _signal_a_running_demo(runs, signals: list[int], gap_s: float = 0.0, *extra: str):
+    """Start a real-time demo (``extra`` its options), send ``signals`` (``gap_s`` apart) once
+    its recording exists; returns the recording's path and the process's stderr."""
+    process = _start_realtime_demo(runs, *extra)
     try:
         deadline = time.monotonic() + 120.0  # start-up on a loaded machine
         while not list(runs.glob("*.rrd")) and time.monotonic() < deadline:
@@ -105,11 +105,14 @@ def _signal_a_running_demo(runs, signals: list[int], gap_s: float = 0.0):
             if n:
                 time.sleep(gap_s)
             process.send_signal(signum)
-        _, err = process.communicate(timeout=60)
+        out, err = process.communicate(timeout=60)
     finally:
         if process.poll() is None:
             process.kill()
     assert process.returncode == 130, err
+    if "--json" in extra:
+        assert json.loads(out) == {"status": "error", "recording": str(path),
+                                   "error": "interrupted; the platform was halted"}
     return path, err
 
 
@@ -121,7 +124,8 @@ def test_a_signal_stops_a_running_demo_and_the_recording_says_so(tmp_path, signu
     """SIGHUP (the terminal or ssh session closed) killed the run mid-motion: no halt, and a
     recording cut short with no result; now it stops as SIGTERM does."""
     path, err = _signal_a_running_demo(tmp_path, [signum])
-    assert err.strip() == "error: interrupted; the platform was halted"
+    # where the run stopped is where to look: its recording, named in the one line
+    assert err.strip() == f"error: interrupted; the platform was halted; its recording: {path}"
     recording = read_recording(path)
     assert not recording.truncated
     assert recording.result["stopped_by"] == stopped_by
@@ -131,13 +135,19 @@ def test_a_signal_stops_a_running_demo_and_the_recording_says_so(tmp_path, signu
     assert recording.events()[-1].data["stopped_by"] == stopped_by
 
 
+def test_a_stopped_demos_json_names_its_recording(tmp_path):
+    """Nothing printed said where the stopped run's recording was (`replay last` found it)."""
+    path, _ = _signal_a_running_demo(tmp_path, [signal.SIGTERM], 0.0, "--json")
+    assert read_recording(path).result["stopped_by"] == "terminated"
+
+
 @pytest.mark.parametrize("gap_s", [0.0, 0.2])
 def test_ctrl_c_pressed_three_times_stops_a_demo_once_without_a_traceback(tmp_path, gap_s):
     """The first stops the run; the others land wherever the shutdown is (the halt, the
     recording's close, the stream's __del__, the interpreter's teardown) and change nothing:
     the outcome is the same whichever moment each hits, so this cannot flake."""
     path, err = _signal_a_running_demo(tmp_path, [signal.SIGINT] * 3, gap_s)
-    assert err == "error: interrupted; the platform was halted\n"
+    assert err == f"error: interrupted; the platform was halted; its recording: {path}\n"
     recording = read_recording(path)
     assert not recording.truncated and recording.result["stopped_by"] == "interrupted"
 

@@ -171,10 +171,17 @@ def console() -> Console:
 # Set when the running command has printed its JSON object: an error raised after that (an
 # unreachable pose, a missing servo) adds its line on stderr but no second object on stdout.
 json_printed: ContextVar[bool] = ContextVar("json_printed", default=False)
+# Set when it has printed its result either way (a stopped sweep's or trace's result so far
+# names its recordings itself).
+result_printed: ContextVar[bool] = ContextVar("result_printed", default=False)
+# The recordings the running command opened (motion_cmds.recorder_for): a run stopped before
+# it printed anything (Ctrl-C, the e-stop, a fault) names its recording in its error line.
+run_recorders: ContextVar[list[Any] | None] = ContextVar("run_recorders", default=None)
 
 
 def emit(as_json: bool, data: dict[str, Any], render: Callable[[Console], None]) -> None:
     """Print a command's result: one JSON line, or the human rendering."""
+    result_printed.set(True)
     if as_json:
         typer.echo(json_line({"status": "ok", **data}))
         json_printed.set(True)

@@ -17,6 +17,7 @@ import os
 import sys
 import traceback
 import warnings
+from pathlib import Path
 
 import typer
 from typer._click.exceptions import ClickException, NoArgsIsHelpError, NoSuchOption, UsageError
@@ -31,6 +32,8 @@ from stewart_cli.cli.context import (
     json_line,
     json_printed,
     one_line,
+    result_printed,
+    run_recorders,
 )
 from stewart_cli.errors import StewartError
 
@@ -59,6 +62,7 @@ def run(args: list[str], cli: CliState | None = None, *, last: bool = False) -> 
     A signal that arrived once the command's run had ended waited (the recording, the printed
     result and the figure are complete); the command then exits 130 all the same."""
     token = json_printed.set(False)
+    printed, recorders = result_printed.set(False), run_recorders.set([])
     invocation = INVOCATION.set(Invocation(tuple(args), in_shell=cli is not None))
     try:
         with warnings.catch_warnings(), interrupts.command(last=last) as interrupted:
@@ -70,6 +74,8 @@ def run(args: list[str], cli: CliState | None = None, *, last: bool = False) -> 
     finally:
         INVOCATION.reset(invocation)
         json_printed.reset(token)
+        result_printed.reset(printed)
+        run_recorders.reset(recorders)
 
 
 def _run(args: list[str], cli: CliState | None) -> int:
@@ -149,10 +155,23 @@ def _global_option_misplaced(exc: UsageError, in_shell: bool) -> str | None:
 
 def _fail(args: list[str], message: str, code: int) -> int:
     message = one_line(message)  # whatever the source
-    typer.echo(f"error: {message}", err=True)
+    recording = _untold_recording()
+    typer.echo(f"error: {message}" + (f"; its recording: {recording}" if recording else ""),
+               err=True)
     if "--json" in args and not json_printed.get():
-        typer.echo(json_line({"status": "error", "error": message}))
+        typer.echo(json_line({"status": "error", "error": message,
+                              **({"recording": str(recording)} if recording else {})}))
     return code
+
+
+def _untold_recording() -> Path | None:
+    """The recording of a run stopped before it printed anything (Ctrl-C, the e-stop, a fault
+    in a move or demo): the operator replays it from here; a result printed so far names its
+    own."""
+    if result_printed.get():
+        return None
+    begun = [r.path for r in run_recorders.get() or () if r.began]
+    return begun[-1] if begun else None
 
 
 def main() -> None:

@@ -14,6 +14,7 @@ from stewart_cli.cli.context import (
     Invocation,
     JsonFlag,
     emit,
+    run_recorders,
     state,
     table,
 )
@@ -52,8 +53,11 @@ def recorder_for(cli: CliState, kind: str, session: Session | None = None,
 
     path = new_run_path(kind, cli.runs_dir)
     invocation = INVOCATION.get(Invocation())
-    return Recorder(path, kind, {**command_line(invocation.argv, invocation.in_shell),
-                                 **session_metadata(session or cli.session), **meta})
+    recorder = Recorder(path, kind, {**command_line(invocation.argv, invocation.in_shell),
+                                     **session_metadata(session or cli.session), **meta})
+    if (opened := run_recorders.get()) is not None:
+        opened.append(recorder)
+    return recorder
 
 
 def _run_move(ctx: typer.Context, kind: str, pose_target, as_json: bool) -> None:  # noqa: ANN001
