@@ -87,6 +87,9 @@ def test_motors_torque_status_and_reboot(
     assert status["joints_deg"] == pytest.approx([134.6] * 6, abs=0.3)
     code, rebooted = stewart(capsys, calibration, bus, "motors", "reboot", "3")
     assert (code, rebooted["hardware_error_status"]) == (0, 0)
+    assert run(["--calibration", str(calibration), "--port", bus.port, "motors", "torque",
+                "off", "--id", "2", "--id", "5"]) == 0
+    assert capsys.readouterr().out == "torque off: servo ids 2, 5\n"  # not "off on ids [2, 5]"
     assert stewart(capsys, calibration, bus, "motors", "torque", "off")[0] == 0
     assert not any(servo.memory.torque_on for servo in bus.servos)
 

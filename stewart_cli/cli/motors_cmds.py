@@ -197,7 +197,8 @@ def torque(
         raise typer.BadParameter(f"expected on or off (got {enabled!r})", param_hint="on|off")
     chosen = configured_ids(ctx, ids, "--id") if ids else None
     data = {"torque": enabled, "ids": state(ctx).session.servo_torque(enabled == "on", chosen)}
-    emit(json, data, lambda out: out.print(f"torque {enabled} on ids {data['ids']}"))
+    emit(json, data, lambda out: out.print(
+        f"torque {enabled}: servo ids {', '.join(map(str, data['ids']))}"))
 
 
 def reboot(
