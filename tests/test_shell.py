@@ -5,6 +5,7 @@ import fcntl
 import json
 import os
 import pty
+import re
 import select
 import subprocess
 import sys
@@ -33,6 +34,16 @@ def test_script_runs_lines_in_one_session_and_prints_json_lines(tmp_path):
     # the status after the move sees the moved platform: the session stayed open
     assert lines[1]["plate_pose"]["pitch_deg"] > 2.0
     assert "stewart> move --pitch 4 --json" in result.stderr
+
+
+def test_status_says_what_its_clock_counts(tmp_path):
+    """It said "t = 0.009 s": the platform's clock since the session opened it (a move's
+    seconds later in the same shell), not a time of day or of the run."""
+    result = stewart_process(["--no-record", "shell"], cwd=REPO, stdin="status\nhome\nstatus\n")
+    assert result.code == 0, result.stderr
+    clocks = [float(c) for c in re.findall(
+        r"platform clock (\d+\.\d+) s \(since this session opened it\)", result.stdout)]
+    assert len(clocks) == 2 and clocks[1] > clocks[0]
 
 
 def test_script_stops_at_the_first_failing_command(tmp_path):

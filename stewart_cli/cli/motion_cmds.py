@@ -198,7 +198,8 @@ def status(ctx: typer.Context, json: JsonFlag = False) -> None:
 
     def render(out) -> None:  # noqa: ANN001
         out.print(f"backend {session.backend_name}; e-stop "
-                  f"{platform.estop_reason or 'clear'}; t = {joints.stamp:.3f} s")
+                  f"{platform.estop_reason or 'clear'}; platform clock {joints.stamp:.3f} s "
+                  "(since this session opened it)")
         rows = [[i + 1, data["joints_deg"][i], data["velocities_deg_s"][i],
                  data["currents_a"][i], data["temperatures_c"][i], data["hardware_errors"][i]]
                 for i in range(6)]
