@@ -90,21 +90,21 @@ def _read_present(bus: DynamixelBus) -> tuple[PresentState, list[int]]:
     """One sync read; if a servo does not answer, each servo on its own, so the ones that do
     still show (the missing ones are listed, their values meaningless)."""
     from stewart_cli.dynamixel.control_table import PRESENT_BLOCK_SIZE
-    from stewart_cli.dynamixel.driver import PORT_LOST
+    from stewart_cli.dynamixel.driver import PortLost
     from stewart_cli.errors import PlatformFault
 
     try:
         return bus.read_present(), []
-    except PlatformFault as fault:
-        if fault.fault == PORT_LOST:  # not six missing servos: `--watch` would show them
-            raise                     # missing for ever, on a port that cannot come back
+    except PortLost:  # not six missing servos: `--watch` would show them missing for ever,
+        raise         # on a port that cannot come back
+    except PlatformFault:
         blocks, missing = [], []
         for servo_id in bus.ids:
             try:
                 blocks.append(bus.read_present_block(servo_id))
-            except PlatformFault as fault:
-                if fault.fault == PORT_LOST:
-                    raise
+            except PortLost:
+                raise
+            except PlatformFault:
                 blocks.append(bytes(PRESENT_BLOCK_SIZE))
                 missing.append(servo_id)
         return bus.decode_present(blocks), missing

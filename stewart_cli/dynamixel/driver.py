@@ -54,6 +54,14 @@ PORT_GONE = (OSError, termios.error)
 PORT_LOST = "port lost"  # the fault's name then
 
 
+class PortLost(PlatformFault):
+    """The port itself went away (not a servo's silence): no servo is to blame, so code that
+    carries on past a silent servo lets this one through."""
+
+    def __init__(self, message: str):
+        super().__init__(message, fault=PORT_LOST)
+
+
 @dataclass(frozen=True, slots=True)
 class ServoInfo:
     """What a ping says about one servo."""
@@ -253,11 +261,20 @@ class DynamixelBus:
             why = os.strerror(number) if isinstance(number, int) else "the device went away"
             raise self._lost(what, why) from None
 
-    def _lost(self, what: str, why: str) -> PlatformFault:
-        return PlatformFault(
-            f"the bus: lost port {self.port_name} during {what} ({why}): the U2D2 was "
-            "unplugged or lost power; check its USB cable, then 'stewart doctor'",
-            fault=PORT_LOST)
+    def _lost(self, what: str, why: str) -> PortLost:
+        return PortLost(f"the bus: lost port {self.port_name} during {what} ({why}): the U2D2 "
+                        "was unplugged or lost power; check its USB cable, then 'stewart "
+                        "doctor'")
+
+    def _answers(self, servo_id: int) -> ServoInfo | None:
+        """A ping with its retries; None for a servo that does not answer (the port's own loss
+        is raised)."""
+        try:
+            return self.ping(servo_id)
+        except PortLost:
+            raise
+        except PlatformFault:
+            return None
 
     def _drain(self) -> None:
         """Wait out a reply that may still be on its way, then flush it.
@@ -348,24 +365,15 @@ class DynamixelBus:
         infos = {i: ServoInfo(i, model, firmware, self.config.baud_rate)
                  for i, (model, firmware) in found.items()}
         for servo_id in self.ids:
-            if servo_id not in infos:
-                try:
-                    infos[servo_id] = self.ping(servo_id)
-                except PlatformFault as fault:
-                    if fault.fault == PORT_LOST:
-                        raise
+            if servo_id not in infos and (info := self._answers(servo_id)) is not None:
+                infos[servo_id] = info
         return [infos[i] for i in sorted(infos)]
 
     def connect(self) -> list[ServoInfo]:
         """Ping every configured id and check its model; name every servo that fails."""
-        infos, missing = [], []
-        for servo_id in self.ids:
-            try:
-                infos.append(self.ping(servo_id))
-            except PlatformFault as fault:
-                if fault.fault == PORT_LOST:
-                    raise  # not six silent servos: the port itself is gone
-                missing.append(servo_id)
+        answers = {servo_id: self._answers(servo_id) for servo_id in self.ids}
+        infos = [info for info in answers.values() if info is not None]
+        missing = [servo_id for servo_id, info in answers.items() if info is None]
         if missing:
             names = ", ".join(self._who(i) for i in missing)
             raise PlatformFault(
@@ -417,14 +425,7 @@ class DynamixelBus:
         """
         chosen = list(ids or self.ids)
         if enabled:
-            silent = []
-            for servo_id in chosen:
-                try:
-                    self.ping(servo_id)
-                except PlatformFault as fault:
-                    if fault.fault == PORT_LOST:
-                        raise
-                    silent.append(servo_id)
+            silent = [servo_id for servo_id in chosen if self._answers(servo_id) is None]
             if silent:
                 raise PlatformFault(
                     f"{', '.join(self._who(i) for i in silent)} did not answer on "
@@ -434,8 +435,10 @@ class DynamixelBus:
         for servo_id in chosen:
             try:
                 self.write(servo_id, "torque_enable", int(enabled))
+            except PortLost:
+                raise
             except PlatformFault as fault:
-                if enabled or fault.fault == PORT_LOST:
+                if enabled:
                     raise
                 failures.append(fault)
         if failures:
@@ -480,9 +483,9 @@ class DynamixelBus:
         with self.lock:
             try:
                 self._transact("sync read of the present state", None, reader.txRxPacket)
-            except PlatformFault as fault:
-                if fault.fault == PORT_LOST:
-                    raise  # no servo to blame: the port itself went away
+            except PortLost:
+                raise  # no servo to blame: the port itself went away
+            except PlatformFault:
                 # The SDK stops at the first servo that fails and leaves its data empty.
                 culprit = next((i for i in self.ids if not reader.data_dict.get(i)), None)
                 raise self._comm_fault("sync read of the present state", culprit,

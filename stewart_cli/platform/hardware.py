@@ -22,7 +22,7 @@ from typing import TypeVar
 import numpy as np
 
 from stewart_cli.config import PlatformConfig
-from stewart_cli.dynamixel.driver import PORT_LOST, DynamixelBus, PresentState
+from stewart_cli.dynamixel.driver import DynamixelBus, PortLost, PresentState
 from stewart_cli.errors import PlatformFault
 from stewart_cli.platform.base import Platform
 from stewart_cli.platform.shared_state import EStopLatch
@@ -129,7 +129,7 @@ class HardwarePlatform(Platform):
         except PlatformFault as secondary:
             failed = failed or secondary
         notes = [str(fault)]
-        if failed is not None and failed.fault == PORT_LOST == fault.fault:
+        if isinstance(failed, PortLost) and isinstance(fault, PortLost):
             notes.append("no stop could be sent: the servos keep their last goal while powered")
         elif failed is not None:
             notes.append(f"stopping also failed: {failed}")
