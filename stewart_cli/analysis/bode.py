@@ -127,7 +127,7 @@ def _heard_peaks(frequency: np.ndarray, magnitude_db: np.ndarray, stderr_db: np.
     tiny amplitude the camera's noise alone draws 1-2 dB bumps)."""
     resonances, noise = [], []
     for peak in resonant_peaks(frequency, magnitude_db):
-        i = int(np.searchsorted(frequency, peak.freq_hz))
+        i = peak.index
         stderr = float(np.max(stderr_db[max(i - 1, 0):i + 2]))
         if peak.prominence_db >= NOISE_STDERRS * math.sqrt(2.0) * stderr:
             resonances.append(peak.freq_hz)

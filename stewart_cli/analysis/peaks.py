@@ -23,6 +23,7 @@ class Peak:
     freq_hz: float
     magnitude_db: float
     prominence_db: float  # above the trend beside it
+    index: int  # of the sample in the curve
 
 
 def resonant_peaks(frequency: np.ndarray, magnitude_db: np.ndarray,
@@ -34,7 +35,7 @@ def resonant_peaks(frequency: np.ndarray, magnitude_db: np.ndarray,
     if not np.isfinite(magnitude).all():
         raise ValueError("magnitudes must be finite")
     found, properties = find_peaks(magnitude, prominence=prominence_db)
-    return [Peak(float(frequency[i]), float(magnitude[i]), float(p))
+    return [Peak(float(frequency[i]), float(magnitude[i]), float(p), int(i))
             for i, p in zip(found, properties["prominences"], strict=True)]
 
 
