@@ -226,11 +226,14 @@ def replay(
 def _kinds_held(runs_dir: Path, command: str | None) -> str:
     """With a --command no run has: the commands the folder's runs are of (a typo, or the
     name of a command that records under another, reads at once)."""
-    from stewart_cli.replay.runs import list_runs
+    from stewart_cli.replay.runs import list_runs, of_command
 
-    if command is None or list_runs(runs_dir, command=command):
+    if command is None:
+        return ""
+    every = list_runs(runs_dir)
+    if of_command(every, command):
         return ""  # its runs are there, only not since --since
-    kinds = sorted({e.kind for e in list_runs(runs_dir) if e.kind})
+    kinds = sorted({e.kind for e in every if e.kind})
     return f" (no {command} run; its runs are of: {', '.join(kinds)})" if kinds else ""
 
 

@@ -123,9 +123,14 @@ def list_runs(runs_dir: Path, since: dt.datetime | None = None,
     if since is not None:
         entries = [e for e in entries if e.started_utc is not None and e.started_utc >= since]
     if command is not None:
-        wanted = _kind(command)
-        entries = [e for e in entries if e.kind is not None and _kind(e.kind) == wanted]
+        entries = of_command(entries, command)
     return sorted(entries, key=_order)
+
+
+def of_command(entries: list[RunEntry], command: str) -> list[RunEntry]:
+    """The entries of runs of ``command`` (``ik eval`` and ``ik_eval`` alike)."""
+    wanted = _kind(command)
+    return [e for e in entries if e.kind is not None and _kind(e.kind) == wanted]
 
 
 def _kind(name: str) -> str:
