@@ -124,6 +124,14 @@ def plan_sweep(axis: str, home: Pose, frequencies_hz: tuple[float, ...] | None =
 Floats = tuple[float, ...] | list[float]
 
 
+def speed_limited(frequencies_hz: Floats, peak_joint_speed: Floats, max_speed: float
+                  ) -> tuple[float, ...]:
+    """The frequencies asking a joint for more than ``max_speed`` (rad/s): their response
+    shows the servos' speed limit, not the plate."""
+    return tuple(f for f, s in zip(frequencies_hz, peak_joint_speed, strict=True)
+                 if s > max_speed)
+
+
 def bandwidth_note(frequencies_hz: Floats, peak_joint_speed: Floats, max_speed: float,
                    bandwidth_hz: float | None) -> str | None:
     """What to say beside a -3 dB crossing that falls where the servos' speed answers (the
@@ -131,7 +139,7 @@ def bandwidth_note(frequencies_hz: Floats, peak_joint_speed: Floats, max_speed: 
     amplitude, not the plate's, and the paper's 16 Hz would ask more than they turn. Speeds in
     rad/s per block; the speed a sine asks grows with its frequency, so it is scaled from the
     first block."""
-    limited = [f for f, s in zip(frequencies_hz, peak_joint_speed, strict=True) if s > max_speed]
+    limited = speed_limited(frequencies_hz, peak_joint_speed, max_speed)
     if bandwidth_hz is None or not limited or bandwidth_hz < limited[0]:
         return None
     per_hz = peak_joint_speed[0] / frequencies_hz[0]
@@ -154,11 +162,9 @@ class SweepCheck:
 
     @property
     def speed_limited_hz(self) -> tuple[float, ...]:
-        """The frequencies asking a joint for more than the calibrated speed: their response
-        shows the servos' speed limit, not the plate. The text's warning and the figure's
+        """:func:`speed_limited` at the calibrated speed: the text's warning and the figure's
         marks both come from this one list."""
-        return tuple(f for f, s in zip(self.frequencies_hz, self.peak_joint_speed, strict=True)
-                     if s > self.max_speed)
+        return speed_limited(self.frequencies_hz, self.peak_joint_speed, self.max_speed)
 
     @property
     def speed_limited_from_hz(self) -> float | None:
