@@ -121,6 +121,29 @@ def test_a_fault_during_motion_stops_and_holds(calibration: Path, tmp_path: Path
     assert recording.result["stopped_by"] == "fault"
 
 
+@pytest.mark.parametrize("name", ["dropped replies", "overload"])
+def test_a_fault_while_only_reading_latches_nothing(calibration: Path, name: str) -> None:
+    """`status` on a bus that drops a reply: nothing of this process moves the platform, so
+    the fault is raised (exit 5 in the CLI) but no e-stop refuses the next operator's move;
+    once the process has sent a goal, the same fault latches."""
+    inject, kind = FAULTS[name]
+    config = _config(calibration)
+    with EmulatedBus(config) as bus, HardwarePlatform(config, port=bus.port) as platform:
+        present = platform.read_joints().angles
+        inject(bus)
+        with pytest.raises(PlatformFault) as caught:
+            platform.read_joints()
+        assert caught.value.fault == kind and "latched" not in str(caught.value)
+        assert platform.estop_reason is None
+        bus.faults.drop = 0
+        bus.servo(2).memory.set("hardware_error_status", 0)
+        platform.command_joints(present)
+        inject(bus)
+        with pytest.raises(PlatformFault):
+            platform.read_joints()
+        assert platform.estop_reason is not None and kind in platform.estop_reason
+
+
 def test_a_fault_with_on_fault_torque_off_drops_torque(calibration: Path, tmp_path: Path) -> None:
     config = _config(calibration, "torque_off")
     with EmulatedBus(config) as bus:

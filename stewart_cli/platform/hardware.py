@@ -1,9 +1,12 @@
 """HardwarePlatform: the Platform contract over the real servo bus and, if given, the camera.
 
-Faults stop motion here, inside the cycle that sees them, whatever loop is running: a bus fault
-or a servo's hardware error applies the calibration's ``on_fault`` policy at once (hold the last
-present position, or drop torque, each one broadcast packet that needs no reply), latches the
-emergency stop, and raises :class:`PlatformFault` naming the servo and the fault.
+Faults stop motion here, inside the cycle that sees them, whatever loop is running: once this
+connection has switched torque or sent a goal, a bus fault or a servo's hardware error applies
+the calibration's ``on_fault`` policy at once (hold the last present position, or drop torque,
+each one broadcast packet that needs no reply), latches the emergency stop, and raises
+:class:`PlatformFault` naming the servo and the fault. Before that (a `status` that only reads)
+nothing of this process moves the platform, so the fault is raised and nothing is latched: a
+reply lost to a read must not refuse the next operator's move.
 
 Observations come from the :class:`~stewart_cli.platform.types.ObservationSource` it is given
 (the session passes a camera stream; the platform never imports perception); without one,
@@ -43,6 +46,7 @@ class HardwarePlatform(Platform):
         self._last: PresentState | None = None
         self.camera = observation
         self._configured = False  # the servos' settings written for this connection
+        self._commanded = False  # this connection sent a torque change or a goal
 
     def _connect(self) -> None:
         """Open the bus and check every servo answers: reads only. The settings (EEPROM and
@@ -50,7 +54,7 @@ class HardwarePlatform(Platform):
         command that only reads (`status`) writes nothing, and a latched e-stop, which refuses
         those, keeps every write off the bus."""
         self.bus.open()
-        self._configured = False
+        self._configured = self._commanded = False
         try:
             self.bus.connect()
             if self.camera is not None:
@@ -77,6 +81,7 @@ class HardwarePlatform(Platform):
         self.bus.close()
 
     def _set_torque(self, enabled: bool) -> None:
+        self._commanded = True
         if enabled:
             self._configure()
         self._guarded(lambda: self.bus.set_torque(enabled))
@@ -86,6 +91,7 @@ class HardwarePlatform(Platform):
                      for i in self.bus.ids)
 
     def _write_goal(self, angles: np.ndarray) -> None:
+        self._commanded = True
         self._configure()
         self._guarded(lambda: self.bus.write_goals(angles))
 
@@ -111,7 +117,8 @@ class HardwarePlatform(Platform):
         try:
             return action()
         except PlatformFault as fault:
-            self._stop_on_fault(fault)
+            if self._commanded:
+                self._stop_on_fault(fault)
             raise
 
     def _stop_on_fault(self, fault: PlatformFault) -> None:
