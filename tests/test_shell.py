@@ -55,6 +55,16 @@ def test_script_stops_at_the_first_failing_command(tmp_path):
     assert not list(tmp_path.glob("*.rrd"))  # the move after the failure never ran
 
 
+def test_a_script_refuses_a_watch_it_could_not_stop():
+    """`motors status --watch` refreshes until Ctrl-C: in a script it held every later line
+    until the shell was killed."""
+    result = stewart_process(["--no-record", "shell"], cwd=REPO,
+                             stdin="motors status --watch\nstatus\n", timeout=60)
+    assert result.code == 2
+    assert "use 'motors status' (one read) in scripts" in result.stderr
+    assert "script stopped at line 1" in result.stderr
+
+
 def test_a_script_interrupted_says_so_once(tmp_path, monkeypatch):
     """`stewart shell < script` stopped by Ctrl-C printed 'interrupted; the platform was
     halted' twice: the line's, then the shell's exit 130 taken for a Ctrl-C of its own."""

@@ -48,6 +48,7 @@ class CliState:
     runs_dir: Path = Path("runs")
     record: bool = True
     camera_from_env: bool = False  # --camera came from STEWART_CAMERA, not the command line
+    in_script: bool = False  # `stewart shell` runs lines from stdin: no Ctrl-C ends a line
     _session: Session | None = field(default=None, repr=False)
 
     @property

@@ -158,6 +158,9 @@ def status(
     if watch and json:
         raise typer.BadParameter("--watch refreshes a table for people; drop it with --json",
                                  param_hint="--watch")
+    if watch and state(ctx).in_script:  # it would hold every later line of the script
+        raise typer.BadParameter("refreshes until Ctrl-C, which a shell script cannot type; "
+                                 "use 'motors status' (one read) in scripts", param_hint="--watch")
     with servo_bus(ctx) as bus:
         if not watch:
             data = _status_data(bus)

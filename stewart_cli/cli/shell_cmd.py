@@ -114,6 +114,7 @@ def leading_global_options(args: list[str]) -> list[str]:
 
 
 def run_script(cli: CliState, lines) -> int:  # noqa: ANN001 - any iterable of str
+    cli.in_script = True
     for number, raw in enumerate(lines, start=1):
         line = raw.strip()
         if not line or line.startswith("#"):
