@@ -6,6 +6,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -142,3 +143,32 @@ def test_an_interrupt_the_moment_the_file_appears_still_leaves_a_complete_record
     recording = read_recording(path)
     assert recording.meta["command"] == "demo"
     assert recording.result["stopped_by"] == "interrupted"
+
+
+
+def _runs_dir(tmp_path, kind):
+    """A --runs folder of each kind that cannot take recordings."""
+    if kind == "virtual":
+        return Path("/proc")
+    (tmp_path / "f").write_text("x")
+    return tmp_path / "f" if kind == "file" else tmp_path / "f" / "runs"
+
+
+@pytest.mark.parametrize(("kind", "reason"), [
+    ("file", "is a file, not a folder"),
+    ("under a file", "cannot write recordings there (not a directory)"),
+    ("virtual", "cannot write recordings there (the file system there takes no new files)"),
+])
+def test_a_runs_folder_that_cannot_take_recordings_is_one_line(tmp_path, kind, reason):
+    """/proc said "no such file or directory" of a folder that is plainly there."""
+    from stewart_cli.recording.writer import check_runs_dir
+
+    runs = _runs_dir(tmp_path, kind)
+    if kind == "virtual" and not runs.is_dir():
+        pytest.skip("no /proc on this system")
+    if kind == "virtual" and os.geteuid() != 0:  # a user is refused before the file system
+        reason = "cannot write recordings there (permission denied)"
+    with pytest.raises(ConfigError) as caught:
+        check_runs_dir(runs)
+    assert str(caught.value).startswith(f"--runs {runs}: {reason}")
+    assert "--no-record" in str(caught.value)

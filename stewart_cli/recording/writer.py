@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import contextlib
 import datetime as dt
+import errno
 import math
 import tempfile
 import time
@@ -70,9 +71,12 @@ def check_runs_dir(runs_dir: Path) -> None:
         with tempfile.TemporaryFile(dir=runs_dir):
             pass
     except OSError as exc:
-        raise ConfigError(f"--runs {runs_dir}: cannot write recordings there "
-                          f"({(exc.strerror or str(exc)).lower()}); pass a writable folder, "
-                          "or --no-record") from None
+        # creating in a folder that exists can only be "no such file" on a virtual file
+        # system (/proc, /sys), where the bare strerror would contradict what the user sees
+        why = ("the file system there takes no new files" if exc.errno == errno.ENOENT
+               else (exc.strerror or str(exc)).lower())
+        raise ConfigError(f"--runs {runs_dir}: cannot write recordings there ({why}); pass a "
+                          "writable folder, or --no-record") from None
 
 
 @dataclass
