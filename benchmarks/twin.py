@@ -38,6 +38,7 @@ import numpy as np
 from stewart_cli.analysis.bode import BodeResult, bode
 from stewart_cli.analysis.crossings import bandwidth
 from stewart_cli.analysis.sources import read_sweeps
+from stewart_cli.analysis.speed_demand import PAPER_ROLL_BANDWIDTH_HZ
 from stewart_cli.analysis.workspace import PAPER_LIMITS
 from stewart_cli.config import load_platform_config
 from stewart_cli.datasets.sampling import raster_joints
@@ -58,7 +59,6 @@ AXES = ("x", "y", "z", "roll", "pitch", "yaw")
 PAPER_BOUNDS = {name.split("_")[0]: (low / 1e3, high / 1e3) if name.endswith("_mm") else (low, high)
                 for name, (low, high, _) in PAPER_LIMITS.items()}
 PAPER_IK_ERROR = (13.0, 15.0, 17.0, 3.58, 2.86, 2.55)  # mm, mm, mm, deg, deg, deg
-PAPER_ROLL_BANDWIDTH_HZ = 16.0
 MM_DEG = np.array([1e3] * 3 + [1.0] * 3)  # to_display's m to mm
 # Teleoperation: minimum-jerk moves between random poses this far from home (m, m, m, rad x3).
 TELEOP_SPAN = np.array([0.03, 0.03, 0.025, math.radians(8.0), math.radians(8.0),

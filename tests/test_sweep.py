@@ -77,19 +77,19 @@ def test_the_check_names_the_frequency_the_time_and_the_joint(kinematics, config
 def test_the_check_reports_where_the_sine_asks_for_more_than_the_servos_speed(kinematics,
                                                                               config):
     plan = plan_sweep("roll", kinematics.home, (0.5, 2.0, 8.0, 16.0), seconds=1.0)
-    check = check_sweep(plan, kinematics, config.max_speed)
-    speeds = np.degrees(check.peak_joint_speed)
+    demand = check_sweep(plan, kinematics, config.max_speed).demand
+    speeds = np.degrees(demand.peak_joint_speed)
     assert np.all(np.diff(speeds) > 0)  # the demand grows with frequency
     # a sine of amplitude A at f asks up to 2 pi f A of the joint: proportional to f
     assert speeds[3] / speeds[1] == pytest.approx(8.0, rel=0.05)
-    assert check.speed_limited_from_hz == next(f for f, s in zip(plan.frequencies_hz, speeds,
-                                                                 strict=True)
-                                               if s > config.limits.max_speed_deg_s)
+    assert demand.limited_from_hz == next(f for f, s in zip(plan.frequencies_hz, speeds,
+                                                            strict=True)
+                                          if s > config.limits.max_speed_deg_s)
     # a -3 dB crossing where the speed limit answers is the servos', and the note says what
     # the paper's 16 Hz would ask of a joint: what the 16 Hz block asks
-    assert check.bandwidth_note(None) is None
-    assert check.bandwidth_note(check.speed_limited_from_hz - 0.1) is None
-    note = check.bandwidth_note(check.speed_limited_from_hz + 0.5)
+    assert demand.bandwidth_note(None) is None
+    assert demand.bandwidth_note(demand.limited_from_hz - 0.1) is None
+    note = demand.bandwidth_note(demand.limited_from_hz + 0.5)
     asked = float(re.search(r"about (\d+) deg/s", note).group(1))
     assert asked == pytest.approx(speeds[3], rel=0.05) and "not the plate's" in note
 
@@ -150,6 +150,12 @@ def test_the_sweep_figure_marks_the_frequencies_the_text_warns_are_speed_limited
     report = stewart(["report", data["recording"], "--out", str(tmp_path / "report")])
     assert report.code == 0, report.stderr
     assert "not the plate's" in (tmp_path / "report" / "report.md").read_text()  # as it said
+    # and `stewart bode` on the recording says it too, and marks the same frequencies
+    again = stewart(["bode", data["recording"], "--plot", str(tmp_path / "again.png"),
+                     "--json"])
+    assert again.code == 0, again.stderr
+    assert json.loads(again.stdout)["notes"] == data["bode"]["notes"]
+    assert len(marked) == 3 and marked[1] == marked[2] == marked[0]
 
 
 def test_the_bode_figure_draws_speed_limited_frequencies_hollow_with_a_legend_entry(

@@ -10,7 +10,7 @@ reads 4, 6, 9 and 20 Hz off its sweeps to choose a control frequency that does n
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import Any
 
@@ -96,8 +96,20 @@ class BodeResult:
 
 def summarise(sweep: Sweep, result: BodeResult) -> dict[str, Any]:
     """The JSON summary of one analysed sweep: the curve and crossings, and every note (the
-    reader's on the source, the analysis's on the curve)."""
-    return {**result.summary(), "notes": [*sweep.notes, *result.notes]}
+    reader's on the source, the analysis's on the curve, the servos' speed limit's on the
+    -3 dB crossing)."""
+    return {**result.summary(), "notes": notes(sweep, result)}
+
+
+def notes(sweep: Sweep, result: BodeResult) -> list[str]:
+    """Every note on one analysed sweep, as :func:`summarise` lists them."""
+    speed = None if sweep.demand is None else sweep.demand.bandwidth_note(result.bandwidth_hz)
+    return [*sweep.notes, *result.notes, *([speed] if speed else [])]
+
+
+def speed_limited(sweeps: Iterable[Sweep]) -> dict[str, tuple[float, ...]]:
+    """Per sweep's name, the frequencies its figure marks as speed-limited."""
+    return {sweep.name: sweep.demand.limited_hz for sweep in sweeps if sweep.demand}
 
 
 def bode(sweep: Sweep, method: str = "fit", latency: float = 0.0) -> BodeResult:

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from stewart_cli.analysis.speed_demand import JointSpeedDemand
 from stewart_cli.errors import ConfigError
 
 # Four parameters per fitted signal (offset, drift, cosine, sine) and a margin for noise.
@@ -43,11 +44,13 @@ class SweepBlock:
 class Sweep:
     """A named sweep (the name labels its axis in tables and plots); blocks by frequency.
     ``notes`` are what a reader left out or noticed on the way (an incomplete block of a
-    truncated recording, frequencies its samples cannot resolve), for the operator to read."""
+    truncated recording, frequencies its samples cannot resolve), for the operator to read;
+    ``demand``, when the source says, what the command asked of the servos' speed."""
 
     name: str
     blocks: tuple[SweepBlock, ...]
     notes: tuple[str, ...] = ()
+    demand: JointSpeedDemand | None = None
 
     def __post_init__(self) -> None:
         if len(self.blocks) < 2 or np.any(np.diff(self.frequencies) <= 0):

@@ -33,6 +33,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from stewart_cli.analysis.sine_fit import sine_basis
+from stewart_cli.analysis.speed_demand import JointSpeedDemand
 from stewart_cli.analysis.sweep import (
     Defect,
     Sweep,
@@ -80,13 +81,15 @@ def load_sweep_recording(path: Path) -> list[Sweep]:
         sweeps.append(_sweep(path, axis, [e for e in starts if e.data.get("axis") == axis],
                              (commanded.t, commanded.values[:, column]),
                              (measured.t, measured.values[:, column]), response, list(notes),
-                             _planned(recording, axis)))
+                             _planned(recording, axis), _demand(recording, axis)))
     return sweeps
 
 
-def sweep_from_samples(samples: SweepSamples, source: str) -> Sweep:
+def sweep_from_samples(samples: SweepSamples, source: str,
+                       demand: JointSpeedDemand | None = None) -> Sweep:
     """The sweep of a run that kept its samples in memory instead of recording them, read as
-    its recording would be; ``source`` names it in messages (there is no file)."""
+    its recording would be; ``source`` names it in messages (there is no file), ``demand`` is
+    what its check found it asks of the servos (a recording keeps it in its result)."""
     starts = [Event(t, tick, dict(data)) for t, tick, data in samples.events]
     if not starts:
         raise UnanalysableSweep(f"{source}: no sweep block ran")
@@ -95,7 +98,8 @@ def sweep_from_samples(samples: SweepSamples, source: str) -> Sweep:
     if not len(measured[0]):  # a camera that publishes poses without its frames'
         response = schema.PLATE_MEASURED_MM_DEG
         measured = samples.published()
-    return _sweep(source, samples.axis, starts, samples.commanded(), measured, response, [])
+    return _sweep(source, samples.axis, starts, samples.commanded(), measured, response, [],
+                  demand=demand)
 
 
 def _read(path: Path) -> tuple[Recording, list[str]]:
@@ -117,12 +121,20 @@ def _planned(recording: Recording, axis: str) -> int | None:
     return len(frequencies) if isinstance(frequencies, list) else None
 
 
+def _demand(recording: Recording, axis: str) -> JointSpeedDemand | None:
+    """What the run's check found the sweep of ``axis`` asks of the servos, from its result."""
+    summary = (recording.result or {}).get("result")
+    if not isinstance(summary, dict) or summary.get("axis") != axis:
+        return None
+    return JointSpeedDemand.from_summary(summary)
+
+
 def _sweep(path: Path | str, axis: str, starts: list[Event], commanded: Samples,
            measured: Samples, response: str, notes: list[str],
-           planned: int | None = None) -> Sweep:
+           planned: int | None = None, demand: JointSpeedDemand | None = None) -> Sweep:
     """One axis's blocks: the command at the response's stamps, what cannot be analysed left
     out with a note; ``path`` names the source in messages, ``planned`` the blocks the run
-    planned (a run stopped early started fewer)."""
+    planned (a run stopped early started fewer), ``demand`` what it asks of the servos."""
     blocks: list[SweepBlock] = []
     unseen = 0
     above_nyquist: list[float] = []
@@ -167,7 +179,7 @@ def _sweep(path: Path | str, axis: str, starts: list[Event], commanded: Samples,
         raise UnanalysableSweep(f"{path}: {len(blocks)} analysable {axis} frequency block(s) "
                                 f"of {started}; a sweep needs two or more{why}")
     blocks.sort(key=lambda b: b.frequency)
-    return Sweep(axis, tuple(blocks), tuple(notes))
+    return Sweep(axis, tuple(blocks), tuple(notes), demand)
 
 
 def _column(path: Path, axis: str) -> int:

@@ -57,7 +57,7 @@ def bode(
     """Frequency response of sweeps: magnitude (dB), phase (deg), -3 dB and -180 deg crossings.
     Of several sources, one with nothing to analyse (an interrupted sweep) is skipped with a
     note; two sweeps of one axis are both shown, named by their run."""
-    from stewart_cli.analysis.bode import METHODS, summarise
+    from stewart_cli.analysis.bode import METHODS, speed_limited, summarise
     from stewart_cli.analysis.bode import bode as analyse
     from stewart_cli.analysis.sources import read_sources
 
@@ -69,7 +69,7 @@ def bode(
         note(f"skipped {skipped.reason}", json)
     results = {sweep.name: analyse(sweep, method, latency_ms / 1e3) for sweep in read.sweeps}
     if plot is not None:
-        draw(results, plot, given=True)
+        draw(results, plot, given=True, speed_limited=speed_limited(read.sweeps))
     summaries = {sweep.name: summarise(sweep, results[sweep.name]) for sweep in read.sweeps}
     figure = None if plot is None else str(plot)
     if len(sources) == 1 and len(summaries) == 1:
@@ -120,8 +120,8 @@ def render_bode(out: Any, name: str, summary: dict[str, Any]) -> None:
 def draw(results: dict[str, BodeResult], path: Path, given: bool = False,
          speed_limited: dict[str, Sequence[float]] | None = None) -> None:
     """The Bode figure as PNG; an unwritable path is one error line naming it (and --plot
-    when ``given`` there; `stewart sweep` names its figure itself, and marks the frequencies
-    it warned are ``speed_limited``)."""
+    when ``given`` there; `stewart sweep` names its figure itself), marking the frequencies a
+    sweep's recording says are ``speed_limited``."""
     from stewart_cli.analysis.figures import plot_bode
 
     write_figure(lambda figure: plot_bode(results, figure, speed_limited), path, given)

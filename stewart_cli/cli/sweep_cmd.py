@@ -152,7 +152,7 @@ def _analyse(result: SweepResult, recording: Path | None) -> tuple[dict[str, Any
     """``stewart bode`` (fit method, no latency removed) on the new recording, read back
     through the one reader, and its figure beside it; without a recording (--no-record) on
     the samples the run kept in memory, and no figure (it is written beside a recording)."""
-    from stewart_cli.analysis.bode import bode, summarise
+    from stewart_cli.analysis.bode import bode, speed_limited, summarise
     from stewart_cli.cli.analysis_cmds import draw
 
     if recording is None:
@@ -160,21 +160,15 @@ def _analyse(result: SweepResult, recording: Path | None) -> tuple[dict[str, Any
 
         assert result.samples is not None, "an unrecorded sweep keeps its samples"
         sweep = sweep_from_samples(result.samples, f"the {result.plan.axis} sweep (not "
-                                   "recorded)")
-        return _with_speed_note(summarise(sweep, bode(sweep)), result), None
+                                   "recorded)", result.check.demand)
+        return summarise(sweep, bode(sweep)), None
     from stewart_cli.analysis.sources import read_sweeps
 
     (sweep,) = read_sweeps(recording)
     analysed = bode(sweep)
     figure = recording.with_name(f"{recording.stem}_bode.png")
-    draw({sweep.name: analysed}, figure,
-         speed_limited={sweep.name: result.check.speed_limited_hz})
-    return _with_speed_note(summarise(sweep, analysed), result), figure
-
-
-def _with_speed_note(summary: dict[str, Any], result: SweepResult) -> dict[str, Any]:
-    note = result.check.bandwidth_note(summary["bandwidth_hz"])
-    return summary if note is None else {**summary, "notes": [*summary["notes"], note]}
+    draw({sweep.name: analysed}, figure, speed_limited=speed_limited([sweep]))
+    return summarise(sweep, analysed), figure
 
 
 def _render(out: Any, plan: SweepPlan, data: dict[str, Any]) -> None:

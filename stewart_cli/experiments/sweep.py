@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from stewart_cli.analysis.speed_demand import JointSpeedDemand
 from stewart_cli.analysis.workspace import PAPER_LIMITS
 from stewart_cli.control.runner import DEFAULT_RATE_HZ, Command, Controller, Tick, run
 from stewart_cli.control.sequence import Sequence
@@ -49,7 +50,6 @@ FREQUENCIES = 30
 AMPLITUDE_PCT = 10.0
 Z_OFFSET_PCT = 20.0
 BLOCK_S = 60.0
-PAPER_ROLL_BANDWIDTH_HZ = 16.0  # the paper's open-loop roll bandwidth at this protocol
 GAP_S = 3.0
 PROGRESS_EVERY_S = 0.5  # platform seconds between progress reports
 RECORDING_KIND = "sweep"  # meta/run "kind" of a sweep's recording
@@ -121,67 +121,16 @@ def plan_sweep(axis: str, home: Pose, frequencies_hz: tuple[float, ...] | None =
                      rate_hz)
 
 
-Floats = tuple[float, ...] | list[float]
-
-
-def speed_limited(frequencies_hz: Floats, peak_joint_speed: Floats, max_speed: float
-                  ) -> tuple[float, ...]:
-    """The frequencies asking a joint for more than ``max_speed`` (rad/s): their response
-    shows the servos' speed limit, not the plate."""
-    return tuple(f for f, s in zip(frequencies_hz, peak_joint_speed, strict=True)
-                 if s > max_speed)
-
-
-def bandwidth_note(frequencies_hz: Floats, peak_joint_speed: Floats, max_speed: float,
-                   bandwidth_hz: float | None) -> str | None:
-    """What to say beside a -3 dB crossing that falls where the servos' speed answers (the
-    paper's 10 % amplitude: about 5 Hz on the twin): it is the servos' bandwidth at this
-    amplitude, not the plate's, and the paper's 16 Hz would ask more than they turn. Speeds in
-    rad/s per block; the speed a sine asks grows with its frequency, so it is scaled from the
-    first block."""
-    limited = speed_limited(frequencies_hz, peak_joint_speed, max_speed)
-    if bandwidth_hz is None or not limited or bandwidth_hz < limited[0]:
-        return None
-    per_hz = peak_joint_speed[0] / frequencies_hz[0]
-    return (f"the -3 dB crossing at {bandwidth_hz:.3g} Hz is past {limited[0]:.3g} Hz, where "
-            "the servos' speed limit answers: it is their bandwidth at this amplitude, not "
-            f"the plate's; the paper's {PAPER_ROLL_BANDWIDTH_HZ:g} Hz would ask a joint "
-            f"for about {math.degrees(per_hz * PAPER_ROLL_BANDWIDTH_HZ):.0f} deg/s (the "
-            f"calibrated limit: {math.degrees(max_speed):.0f}); a smaller --amplitude-pct "
-            "measures the plate")
-
-
 @dataclass(frozen=True)
 class SweepCheck:
-    """The IK's verdict on a whole sweep: joints of the centre and each block's peak speed."""
+    """The IK's verdict on a whole sweep: joints of the centre and what each block asks of the
+    servos' speed."""
 
-    frequencies_hz: tuple[float, ...]
     centre_joints: np.ndarray  # rad
-    peak_joint_speed: tuple[float, ...]  # rad/s per block, what the command asks of a servo
-    max_speed: float  # rad/s, the calibrated joint speed limit
-
-    @property
-    def speed_limited_hz(self) -> tuple[float, ...]:
-        """:func:`speed_limited` at the calibrated speed: the text's warning and the figure's
-        marks both come from this one list."""
-        return speed_limited(self.frequencies_hz, self.peak_joint_speed, self.max_speed)
-
-    @property
-    def speed_limited_from_hz(self) -> float | None:
-        """The lowest speed-limited frequency (None: none is), where the warning starts."""
-        over = self.speed_limited_hz
-        return over[0] if over else None
-
-    def bandwidth_note(self, bandwidth_hz: float | None) -> str | None:
-        """What to say beside this sweep's -3 dB crossing (:func:`bandwidth_note`)."""
-        return bandwidth_note(self.frequencies_hz, self.peak_joint_speed, self.max_speed,
-                              bandwidth_hz)
+    demand: JointSpeedDemand
 
     def summary(self) -> dict[str, Any]:
-        return {"peak_joint_speed_deg_s": [math.degrees(s) for s in self.peak_joint_speed],
-                "max_joint_speed_deg_s": math.degrees(self.max_speed),
-                "speed_limited_hz": list(self.speed_limited_hz),
-                "speed_limited_from_hz": self.speed_limited_from_hz}
+        return self.demand.summary()
 
 
 def check_sweep(plan: SweepPlan, kinematics: Kinematics, max_speed: float) -> SweepCheck:
@@ -208,7 +157,8 @@ def check_sweep(plan: SweepPlan, kinematics: Kinematics, max_speed: float) -> Sw
                 f"{reason}; lower --amplitude-pct or --z-offset-pct; nothing moved")
         joints = np.vstack([centre_joints, solution.joints])
         speeds.append(float(np.abs(np.diff(joints, axis=0)).max() * plan.rate_hz))
-    return SweepCheck(plan.frequencies_hz, centre_joints, tuple(speeds), max_speed)
+    return SweepCheck(centre_joints, JointSpeedDemand(plan.frequencies_hz, tuple(speeds),
+                                                      max_speed))
 
 
 @dataclass(frozen=True)

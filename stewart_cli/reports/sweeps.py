@@ -51,23 +51,6 @@ def describe(figures: Headline) -> str:
     return text
 
 
-def speed_note(result: Mapping[str, Any] | None, bode: BodeResult) -> list[str]:
-    """The sweep command's note on a -3 dB crossing past its speed-limited frequencies, from
-    what its result recorded (peak joint speed per block, the calibrated limit)."""
-    import math
-
-    from stewart_cli.experiments.sweep import bandwidth_note
-
-    summary = (result or {}).get("result") or {}
-    speeds, limit = summary.get("peak_joint_speed_deg_s"), summary.get("max_joint_speed_deg_s")
-    frequencies = summary.get("frequencies_hz") or []
-    if not speeds or limit is None or len(frequencies) != len(speeds):
-        return []  # a recording cut before its result: nothing to say
-    note = bandwidth_note(frequencies, [math.radians(s) for s in speeds], math.radians(limit),
-                          bode.bandwidth_hz)
-    return [] if note is None else [note]
-
-
 def analyse(path: Path) -> list[tuple[Sweep, BodeResult]]:
     """`stewart bode` on the recording: each swept axis and its Bode result."""
     from stewart_cli.analysis.bode import bode
@@ -104,6 +87,7 @@ def table(figures: dict[str, Any]) -> tuple[str, list[str], list[list[Any]]] | N
 
 
 def section(recordings: Sequence[Recording], out: Path) -> Section:
+    from stewart_cli.analysis.bode import notes
     from stewart_cli.analysis.crossings import describe_bandwidth
     from stewart_cli.analysis.figures import plot_bode
     from stewart_cli.analysis.peaks import describe_resonances
@@ -119,16 +103,18 @@ def section(recordings: Sequence[Recording], out: Path) -> Section:
     # one axis swept in two runs: each named by its run, as `stewart bode` names them
     names = [s.name for s in named_apart([(r.path, s) for r, s, _ in analysed])]
     results: dict[str, BodeResult] = {}
+    marks: dict[str, tuple[float, ...]] = {}
     rows, curves = [], []
     for name, (recording, sweep, result) in zip(names, analysed, strict=True):
         results[name] = result
+        if sweep.demand is not None:  # renamed apart: the figure's name, not the axis
+            marks[name] = sweep.demand.limited_hz
         rows.append([name, recording.path.name,
                      describe_bandwidth(result.bandwidth_hz, result.freq_hz,
                                         result.magnitude_db),
                      _hz(result.phase180_hz), describe_resonances(result.resonances_hz),
                      len(result.freq_hz),
-                     "; ".join([*sweep.notes, *result.notes,
-                                *speed_note(recording.result, result)])])
+                     "; ".join(notes(sweep, result))])
         curves.append(f"**{name}** ({recording.path.name}):\n\n" + markdown.table(
             ["frequency (Hz)", "magnitude (dB)", "phase (deg)"],
             [[float(f), float(m), float(p)] for f, m, p in
@@ -140,7 +126,7 @@ def section(recordings: Sequence[Recording], out: Path) -> Section:
     if results:
         blocks.append(markdown.table(["axis", "run", "bandwidth (-3 dB)", "phase -180 deg",
                                       "resonant peaks", "frequencies", "notes"], rows))
-        plot_bode(results, out / FIGURE)
+        plot_bode(results, out / FIGURE, marks)
         figures = (out / FIGURE,)
         blocks.append(markdown.figure(FIGURE, "Bode plot: magnitude and phase of every swept "
                                       "axis, crossings marked"))
