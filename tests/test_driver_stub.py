@@ -157,7 +157,7 @@ def test_a_session_reopens_a_port_that_went_away(
                              backend="hardware", port="/dev/ttyStub0")
     with Session(options) as session:
         first = session.platform
-        first.read_joints()
+        first.command_joints(first.read_joints().angles)  # driving: a fault latches
         unplugged[0] = True
         with pytest.raises(PlatformFault, match="lost port /dev/ttyStub0") as caught:
             first.read_joints()
