@@ -9,10 +9,12 @@ line and the field, and what is allowed. Updates (calibration commands) go throu
 
 from __future__ import annotations
 
+import contextlib
 import datetime as dt
 import difflib
 import json
 import math
+import os
 import re
 import tomllib
 from collections.abc import Callable
@@ -284,6 +286,21 @@ def load_toml_model(path: Path, model: type[M], what: str = "file",
     ``missing`` is the hint when the file does not exist; ``describe`` turns a validation
     error into the one line (default :func:`describe_validation_error`), for files whose
     layout needs its own locator (arrays of tables)."""
+    text, data = read_toml_file(path, what, missing)
+    if not data:
+        try:
+            return model.model_validate(data)  # a file whose every field has a default
+        except ValidationError:
+            comments = " (only comments)" if text.strip() else ""
+            raise ConfigError(f"{path}: the file is empty{comments}, not a {what} "
+                              f"({missing})") from None
+    return validate_model(data, model, path, text, describe)
+
+
+def read_toml_file(path: Path, what: str = "file", missing: str = "create it or pass "
+                   "--calibration DIR") -> tuple[str, dict[str, Any]]:
+    """A TOML file's text and what it parses to; every failure to read or parse it (a folder,
+    not UTF-8, missing, unreadable, bad syntax) is a one-line :class:`ConfigError` naming it."""
     refuse_directory(path, f"a {what} (a .toml file)")
     try:
         text = read_toml_text(path)
@@ -302,17 +319,9 @@ def load_toml_model(path: Path, model: type[M], what: str = "file",
     except OSError as exc:
         raise ConfigError(f"{path}: cannot read {what}: {exc.strerror}") from None
     try:
-        data = tomllib.loads(text)
+        return text, tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(toml_syntax_error(path, text, exc)) from None
-    if not data:
-        try:
-            return model.model_validate(data)  # a file whose every field has a default
-        except ValidationError:
-            comments = " (only comments)" if text.strip() else ""
-            raise ConfigError(f"{path}: the file is empty{comments}, not a {what} "
-                              f"({missing})") from None
-    return validate_model(data, model, path, text, describe)
 
 
 _TOML_AT = re.compile(r"\s*\((?:at line (\d+), column (\d+)|at end of document)\)$")
@@ -496,10 +505,14 @@ def update_toml(path: Path, updates: dict[tuple[str, ...], Any], produced_by: st
 
     ``updates`` maps a key path such as ``("servos", "zero_offset_ticks")`` to its new value.
     The stamp it replaces moves to ``[meta] history``, because the values not updated still
-    come from that earlier write. The file is written to a temporary sibling and renamed, so an
-    interrupted write never leaves a half-written calibration behind.
+    come from that earlier write. The file is read afresh, since it may have been edited since
+    it was loaded (in `stewart shell`); one that no longer reads as TOML, or cannot be written
+    (a read-only folder, a full disk), is a one-line :class:`ConfigError` and stays as it was.
+    The file is written to a temporary sibling, flushed to disk and renamed, so an interrupted
+    write or a power cut never leaves a half-written calibration behind.
     """
-    document = tomlkit.parse(read_toml_text(path))
+    text, _ = read_toml_file(path, missing="nothing was written")
+    document = tomlkit.parse(text)
     meta = document.get("meta", {})
     history = [str(h) for h in meta.get("history", [])]
     if "produced_by" in meta:
@@ -514,8 +527,17 @@ def update_toml(path: Path, updates: dict[tuple[str, ...], Any], produced_by: st
             table = table[key]
         table[keys[-1]] = value
     tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(tomlkit.dumps(document), encoding="utf-8")
-    tmp.replace(path)
+    try:
+        with tmp.open("w", encoding="utf-8") as handle:
+            handle.write(tomlkit.dumps(document))
+            handle.flush()
+            os.fsync(handle.fileno())
+        tmp.replace(path)
+    except OSError as exc:
+        with contextlib.suppress(OSError):
+            tmp.unlink(missing_ok=True)
+        raise ConfigError(f"{path}: cannot write it ({exc.strerror or exc}); the file is as it "
+                          "was") from None
 
 
 def today() -> str:

@@ -138,6 +138,32 @@ def test_each_update_keeps_the_stamp_it_replaces_in_a_bounded_history(calibratio
     assert f"{first.created}: {first.produced_by}" not in meta.history  # the oldest drop out
 
 
+def test_an_update_of_a_file_broken_since_it_was_loaded_names_it_and_writes_nothing(
+        calibration_copy):
+    """A shell session loaded the file, then an editor left it unparsable: the calibration
+    command's write says where, as loading would, and leaves the operator's text alone."""
+    path = calibration_copy / "platform.toml"
+    edit(path, "[geometry]", "[geometry")
+    broken = path.read_bytes()
+    with pytest.raises(ConfigError, match=rf"^{path}:\d+: not valid TOML: "):
+        update_toml(path, {("servos", "retries"): 3}, "test suite")
+    assert path.read_bytes() == broken
+
+
+def test_a_calibration_write_that_fails_is_one_line_and_keeps_the_file(calibration_copy):
+    """A folder that takes no new file (read-only, full, or here the temporary's name taken by
+    a folder) is a usage error naming the file, exit 2, and the file is as it was."""
+    path = calibration_copy / "control.toml"
+    before = path.read_bytes()
+    (calibration_copy / "control.toml.tmp").mkdir()
+    result = stewart(["--calibration", str(calibration_copy), "gains", "set", "ball.inner.kp",
+                      "0.03", "--save", "--yes"])
+    assert result.code == 2, result.stderr
+    assert result.stderr.startswith(f"error: {path}: cannot write it (") and (
+        result.stderr.count("\n") == 1), result.stderr
+    assert path.read_bytes() == before
+
+
 def test_config_check_validates_every_calibration_file(calibration_copy):
     ok = stewart(["--calibration", str(calibration_copy), "config", "check", "--json"])
     assert ok.code == 0 and ('"files":["platform.toml","camera.toml","sim.toml",'
