@@ -509,7 +509,9 @@ def update_toml(path: Path, updates: dict[tuple[str, ...], Any], produced_by: st
     it was loaded (in `stewart shell`); one that no longer reads as TOML, or cannot be written
     (a read-only folder, a full disk), is a one-line :class:`ConfigError` and stays as it was.
     The file is written to a temporary sibling, flushed to disk and renamed, so an interrupted
-    write or a power cut never leaves a half-written calibration behind.
+    write or a power cut never leaves a half-written calibration behind. A symlink is followed:
+    the file it points to is rewritten, not replaced by a copy that the link's other users never
+    see.
     """
     text, _ = read_toml_file(path, missing="nothing was written")
     document = tomlkit.parse(text)
@@ -526,13 +528,14 @@ def update_toml(path: Path, updates: dict[tuple[str, ...], Any], produced_by: st
                 table[key] = tomlkit.table()
             table = table[key]
         table[keys[-1]] = value
-    tmp = path.with_suffix(path.suffix + ".tmp")
+    target = path.resolve()  # a symlinked file (a lab's shared calibration) stays linked
+    tmp = target.with_suffix(target.suffix + ".tmp")
     try:
         with tmp.open("w", encoding="utf-8") as handle:
             handle.write(tomlkit.dumps(document))
             handle.flush()
             os.fsync(handle.fileno())
-        tmp.replace(path)
+        tmp.replace(target)
     except OSError as exc:
         with contextlib.suppress(OSError):
             tmp.unlink(missing_ok=True)

@@ -164,6 +164,17 @@ def test_a_calibration_write_that_fails_is_one_line_and_keeps_the_file(calibrati
     assert path.read_bytes() == before
 
 
+def test_an_update_of_a_symlinked_file_rewrites_the_file_it_points_to(calibration_copy,
+                                                                       tmp_path):
+    shared = tmp_path / "shared.toml"
+    path = calibration_copy / "platform.toml"
+    path.replace(shared)
+    path.symlink_to(shared)
+    update_toml(path, {("servos", "retries"): 3}, "test suite")
+    assert path.is_symlink() and path.resolve() == shared
+    assert load_platform_config(calibration_copy).servos.retries == 3
+
+
 def test_config_check_validates_every_calibration_file(calibration_copy):
     ok = stewart(["--calibration", str(calibration_copy), "config", "check", "--json"])
     assert ok.code == 0 and ('"files":["platform.toml","camera.toml","sim.toml",'
