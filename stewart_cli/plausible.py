@@ -12,3 +12,8 @@ JOINT_LIMIT_DEG = 256 * 360.0
 # per waypoint is a typo (a 40-waypoint letter would take hours).
 DWELL_MIN_S = 0.1
 DWELL_MAX_S = 600.0
+# A checkerboard's inner corners per side (calibrate camera's --board): OpenCV's detector needs
+# more than 2; above 100 is more than any printed board has and than a camera frame resolves (a
+# typo of 100000x100000 asked numpy for the board's 1e10 corners, 112 GiB).
+MIN_BOARD_CORNERS = 3
+MAX_BOARD_CORNERS = 100

@@ -123,14 +123,17 @@ def test_snapshot_annotates_an_image(renderer, tmp_path, capsys) -> None:
     assert annotated.shape == (720, 1280, 3) and annotated[..., 2].max() == 255  # red marks
 
 
-@pytest.mark.parametrize("board", ["0x6", "1x1", "-9x6", "2x6"])
-def test_a_board_too_small_to_detect_is_a_usage_error(calibration_copy, board, capsys) -> None:
+@pytest.mark.parametrize("board", ["0x6", "1x1", "-9x6", "2x6", "9x101", "100000x100000"])
+def test_a_board_no_camera_could_detect_is_a_usage_error(calibration_copy, board,
+                                                         capsys) -> None:
     """OpenCV's detector refuses fewer than 3 inner corners a side: that was an internal
-    error (exit 1) with OpenCV's message, or numpy's for a negative count."""
+    error (exit 1) with OpenCV's message, or numpy's for a negative count; a typo of a huge
+    board was numpy's MemoryError for its 1e10 corners."""
     code = run(["--calibration", str(calibration_copy), "calibrate", "camera", "a.png",
                 "--board", board, "--yes"])
     err = capsys.readouterr().err.strip()
-    assert code == 2 and "--board" in err and "at least 3" in err and "\n" not in err
+    assert code == 2 and "--board" in err and "at least 3 and at most 100" in err
+    assert "\n" not in err
     assert "internal error" not in err
 
 

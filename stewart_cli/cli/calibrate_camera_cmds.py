@@ -20,6 +20,7 @@ from stewart_cli.cli.confirm import (
 )
 from stewart_cli.cli.context import JsonFlag, UnitsCommand, console, emit, state, table
 from stewart_cli.cli.units import number_option
+from stewart_cli.plausible import MAX_BOARD_CORNERS, MIN_BOARD_CORNERS
 
 if TYPE_CHECKING:
     from stewart_cli.perception.calibration import Intrinsics
@@ -37,7 +38,9 @@ def camera(
     ctx: typer.Context,
     images: Annotated[list[Path], typer.Argument(metavar="IMAGE...", help="Checkerboard images "
                                                  "(at least 3 views).")],
-    board: Annotated[str, typer.Option(metavar="COLSxROWS", help="Inner corners.")] = "9x6",
+    board: Annotated[str, typer.Option(metavar="COLSxROWS", help="Inner corners (where four "
+                                       f"squares meet), {MIN_BOARD_CORNERS}.."
+                                       f"{MAX_BOARD_CORNERS} each way.")] = "9x6",
     square_mm: Annotated[float, number_option("--square-mm", help="Checkerboard square edge.",
                                               low=1.0, high=1000.0, unit="mm")] = 25.0,
     yes: YesFlag = False,
@@ -153,15 +156,14 @@ def _camera_file(ctx: typer.Context) -> Path:
 
 
 def _board(text: str) -> tuple[int, int]:
-    from stewart_cli.perception.calibration import MIN_BOARD_CORNERS
-
     try:
         cols, rows = (int(v) for v in text.lower().split("x"))
     except ValueError:
         message = "write it as COLUMNSxROWS, e.g. 9x6"
         raise typer.BadParameter(message, param_hint="--board") from None
-    if min(cols, rows) < MIN_BOARD_CORNERS:
+    if not MIN_BOARD_CORNERS <= min(cols, rows) <= max(cols, rows) <= MAX_BOARD_CORNERS:
         raise typer.BadParameter(f"{text}: the inner corners (where four squares meet) must be "
-                                 f"at least {MIN_BOARD_CORNERS} each way, e.g. 9x6 for a board "
-                                 "of 10x7 squares", param_hint="--board")
+                                 f"at least {MIN_BOARD_CORNERS} and at most "
+                                 f"{MAX_BOARD_CORNERS} each way, e.g. 9x6 for a board of 10x7 "
+                                 "squares", param_hint="--board")
     return cols, rows

@@ -12,9 +12,9 @@ from stewart_cli.errors import ImageFileError
 from stewart_cli.perception.camera_config import CameraConfig
 from stewart_cli.perception.frames import to_gray8
 from stewart_cli.perception.tags import MIN_TAG_IMAGE_PX, TagDetector, fit_plate
+from stewart_cli.plausible import MAX_BOARD_CORNERS, MIN_BOARD_CORNERS
 
 MIN_VIEWS = 3
-MIN_BOARD_CORNERS = 3  # per side: OpenCV's detector needs more than 2 inner corners each way
 MIN_EXTRINSICS_TAGS = 3  # base tags; one or two leave the camera pose millimetres off
 SAME_VIEW_PX = 0.5  # a view whose every corner is within this of an earlier one's adds nothing
 MAX_EDGE_WIDTH_PX = 12.0  # black-to-white transition (OpenCV's sharpness); sharp views: 2-4 px
@@ -44,8 +44,9 @@ def calibrate_intrinsics(images: list[Path], inner_corners: tuple[int, int], squ
     same file twice, or a copy) is skipped: three copies of one view fit nonsense; so is a
     blurred one (edges wider than ``MAX_EDGE_WIDTH_PX``): six put fx 3.5 % and cx 15 px off."""
     cols, rows = inner_corners
-    if min(cols, rows) < MIN_BOARD_CORNERS:
-        raise ValueError(f"a board needs at least {MIN_BOARD_CORNERS} inner corners each way")
+    if not MIN_BOARD_CORNERS <= min(cols, rows) <= max(cols, rows) <= MAX_BOARD_CORNERS:
+        raise ValueError(f"a board has {MIN_BOARD_CORNERS}..{MAX_BOARD_CORNERS} inner corners "
+                         "each way")
     board = np.zeros((cols * rows, 3), np.float32)
     board[:, :2] = np.mgrid[0:cols, 0:rows].T.reshape(-1, 2) * square
     found: list[np.ndarray] = []
