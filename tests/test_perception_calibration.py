@@ -194,6 +194,30 @@ def test_extrinsics_from_too_few_base_tags_are_refused(calibration_copy, rendere
     assert (calibration_copy / "camera.toml").read_text() == before
 
 
+@pytest.mark.parametrize(("old", "new"), [("fx_px = 900.0", "fx_px = 3.6"),
+                                          ("size_mm = 40.0", "size_mm = 0.04")])
+def test_a_camera_file_no_pose_fits_is_a_calibration_error_not_opencvs(
+        calibration_copy, renderer, tmp_path, old, new, capsys) -> None:
+    """A focal length in mm (a 179 deg lens, which config check only warns of) or the tags'
+    size in metres made OpenCV's SQPnP assert: an internal error (exit 1) from `calibrate
+    extrinsics` and `perceive`. The extrinsics now say the tags were seen and what to check;
+    `perceive` reports the plate as not seen."""
+    image = tmp_path / "frame.png"
+    cv2.imwrite(str(image), renderer.render(Scene(Pose.from_mm_deg(z_mm=276.5)),
+                                            rng=np.random.default_rng(0)))
+    path = calibration_copy / "camera.toml"
+    path.write_text(path.read_text().replace(old, new))
+    before = path.read_text()
+    code = run(["--calibration", str(calibration_copy), "calibrate", "extrinsics", str(image),
+                "--yes"])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and "\n" not in err, err
+    assert "base tags 0 1 2 3 4 were detected, but no camera pose fits" in err
+    assert "nothing was written" in err and path.read_text() == before
+    assert run(["--calibration", str(calibration_copy), "perceive", str(image), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["base_seen"] is False
+
+
 def test_extrinsics_say_which_base_tags_they_were_solved_from(calibration_copy, renderer,
                                                               tmp_path, capsys) -> None:
     image = tmp_path / "frame.png"

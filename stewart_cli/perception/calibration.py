@@ -8,8 +8,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from stewart_cli.errors import ImageFileError
-from stewart_cli.perception.camera_config import CameraConfig
+from stewart_cli.errors import ConfigError, ImageFileError
+from stewart_cli.perception.camera_config import CAMERA_FILE, CameraConfig
 from stewart_cli.perception.frames import to_gray8
 from stewart_cli.perception.tags import MIN_TAG_IMAGE_PX, TagDetector, fit_plate
 from stewart_cli.plausible import MAX_BOARD_CORNERS, MIN_BOARD_CORNERS
@@ -117,6 +117,13 @@ def camera_extrinsics(gray: np.ndarray, config: CameraConfig, source: str) -> Ex
     fix = fit_plate("base", sightings, config.placements(), config.camera_matrix,
                     config.dist_coeffs, config.detector.max_tag_error_px)
     tags = () if fix is None else fix.tag_ids
+    detected = sorted(s.id for s in sightings if config.placements()[s.id].plate == "base")
+    if fix is None and len(detected) >= MIN_EXTRINSICS_TAGS:
+        raise ConfigError(f"{source}: base tags {' '.join(map(str, detected))} were detected, "
+                          f"but no camera pose fits their corners; nothing was written: check "
+                          f"{CAMERA_FILE}'s [intrinsics] (`stewart config check` warns of a "
+                          "lens no camera has), the base tags' size_mm and places, and "
+                          "[detector] max_tag_error_px")
     if len(tags) < MIN_EXTRINSICS_TAGS:
         base = sorted(i for i, placement in config.placements().items()
                       if placement.plate == "base")

@@ -142,8 +142,11 @@ def fit_plate(plate: PlateName, sightings: list[TagSighting],
     while mine:
         objects = np.concatenate([corner_points(placements[s.id]) for s in mine])
         images = np.concatenate([s.corners for s in mine])
-        ok, rvec, tvec = cv2.solvePnP(objects, images, camera_matrix, dist_coeffs,
-                                      flags=cv2.SOLVEPNP_SQPNP)
+        try:
+            ok, rvec, tvec = cv2.solvePnP(objects, images, camera_matrix, dist_coeffs,
+                                          flags=cv2.SOLVEPNP_SQPNP)
+        except cv2.error:  # SQPnP asserts on a camera or tags no pose fits (fx 3.6 px, tags
+            return None    # 0.04 mm: metres in a mm field), as on corners it cannot place
         if not ok:
             return None
         rvec, tvec = cv2.solvePnPRefineLM(objects, images, camera_matrix, dist_coeffs, rvec, tvec)
