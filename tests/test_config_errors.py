@@ -219,6 +219,13 @@ def test_config_check_warns_of_a_lens_no_camera_has(calibration_copy):
          r"camera\.toml: intrinsics: the principal point \(5000\.0, 359\.5\) px "
          r"is outside the 1280x720 image"),
         ("camera.toml", "fps = 90", "fps = nan", r"camera\.toml:\d+: image\.fps: .*finite"),
+        # huge values: the renderer's 47 TiB frame, pthread_create aborting the process
+        ("camera.toml", "width_px = 1280", "width_px = 1000000000",
+         r"camera\.toml:\d+: image\.width_px: Input should be less than or equal to 16384"),
+        ("camera.toml", "fps = 90", "fps = 1e-9",
+         r"camera\.toml:\d+: image\.fps: Input should be greater than or equal to 1"),
+        ("camera.toml", "nthreads = 1 ", "nthreads = 100000 ",
+         r"camera\.toml:\d+: detector\.nthreads: Input should be less than or equal to 64"),
         ("sim.toml", "mass_kg = 1.0 ", "mass_kg = nan ",
          r"sim\.toml:\d+: plate\.mass_kg: Input should be a finite number"),
         ("sim.toml", "ticks_per_rev = 4096", "ticks_per_rev = 4096.5",

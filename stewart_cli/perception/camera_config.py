@@ -29,10 +29,19 @@ class _Finite(_Model):
     model_config = ConfigDict(allow_inf_nan=False)
 
 
+# Beyond these a value is a typo, not a camera: a 16K sensor is 15360 px wide, and a width of
+# 1e9 px made the twin's renderer ask for a 47 TiB frame; sim.toml's frame rate has the same
+# 1..1000 Hz; a detector thread per core of the largest workstation is far below 64 (100000
+# threads aborted the process in pthread_create).
+MAX_IMAGE_SIDE_PX = 16384
+MAX_FPS = 1000.0
+MAX_DETECTOR_THREADS = 64
+
+
 class ImageConfig(_Finite):
-    width_px: int = Field(gt=0)
-    height_px: int = Field(gt=0)
-    fps: float = Field(gt=0)
+    width_px: int = Field(gt=0, le=MAX_IMAGE_SIDE_PX)
+    height_px: int = Field(gt=0, le=MAX_IMAGE_SIDE_PX)
+    fps: float = Field(ge=1.0, le=MAX_FPS)
 
 
 class IntrinsicsConfig(_Finite):
@@ -79,7 +88,7 @@ class DetectorConfig(_Finite):
     quad_decimate: float = Field(default=2.0, ge=1.0)
     quad_sigma: float = Field(default=0.8, ge=0.0)
     decode_sharpening: float = Field(default=0.25, ge=0.0)
-    nthreads: int = Field(default=1, ge=1)
+    nthreads: int = Field(default=1, ge=1, le=MAX_DETECTOR_THREADS)
     max_tag_error_px: float = Field(default=1.5, gt=0)
 
 
