@@ -37,7 +37,7 @@ from pydantic import (
 from stewart_cli.dynamixel.control_table import BAUD_RATES, POSITION_MODE, TICKS_PER_REV
 from stewart_cli.errors import ConfigError, refuse_directory
 from stewart_cli.geometry import Pose
-from stewart_cli.plausible import ANGLE_LIMIT_DEG, POSITION_LIMIT_MM
+from stewart_cli.plausible import ANGLE_LIMIT_DEG, JOINT_LIMIT_DEG, POSITION_LIMIT_MM
 
 PLATFORM_FILE = "platform.toml"
 DEFAULT_CALIBRATION_DIR = Path("calibration")
@@ -203,9 +203,14 @@ class ServoConfig(_Model):
         return self
 
 
+# A joint limit beyond the XM430's +-256 turns is no limit: no servo can reach it, and in
+# extended position mode (where the servo enforces none) nothing else would stop a goal there.
+JointLimit = Annotated[float, Field(ge=-JOINT_LIMIT_DEG, le=JOINT_LIMIT_DEG)]
+
+
 class LimitsConfig(_Model):
-    joint_min_deg: float = 0.0
-    joint_max_deg: float = 270.0
+    joint_min_deg: JointLimit = 0.0
+    joint_max_deg: JointLimit = 270.0
     max_speed_deg_s: float = Field(default=240.0, ge=1, le=276,
                                    description="the XM430-W350's no-load speed is 276 deg/s")
     goal_tolerance_deg: float = Field(

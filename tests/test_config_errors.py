@@ -52,6 +52,12 @@ def edit(path, old, new):
          r":\d+: geometry\.base_radius_mm: Input should be a valid number"),
         ("yaw_deg = 0.0", "yaw_deg = 720.0",
          r":\d+: home\.yaw_deg: Input should be less than or equal to 180"),
+        # no servo has a joint beyond +-256 turns; in extended position mode nothing else
+        # would stop a goal there
+        ("joint_max_deg = 270.0", "joint_max_deg = 1e30",
+         r":\d+: limits\.joint_max_deg: Input should be less than or equal to 92160"),
+        ("joint_min_deg = 0.0", "joint_min_deg = -1e9",
+         r":\d+: limits\.joint_min_deg: Input should be greater than or equal to -92160"),
         ("max_speed_deg_s = 240.0", "max_speed_deg_s = 1e-300",
          r":\d+: limits\.max_speed_deg_s: Input should be greater than or equal to 1"),
         ('port = "/dev/ttyUSB0"', 'port = ""', r":\d+: servos\.port: String should have"),
