@@ -104,9 +104,14 @@ class Anchors:
         return pose.translation + self.plate @ pose.rotation_matrix().T - self.base
 
 
+# An anchor circle's radius: under 10 mm it is one written in metres (0.0875) or centimetres
+# (8.75), which the rigid model would take, home reachable, and drive the platform by.
+AnchorRadius = Annotated[float, Field(ge=10.0, le=POSITION_LIMIT_MM)]
+
+
 class GeometryConfig(_Model):
-    base_radius_mm: float = Field(gt=0, description="radius of the bottom anchor circle")
-    plate_radius_mm: float = Field(gt=0, description="radius of the top anchor circle")
+    base_radius_mm: AnchorRadius = Field(description="radius of the bottom anchor circle")
+    plate_radius_mm: AnchorRadius = Field(description="radius of the top anchor circle")
     anchor_offset_deg: float = Field(gt=0, lt=60, description="anchor angle from its corner")
     plate_rotation_deg: float = Field(ge=0, le=120, description="top corners vs bottom corners")
     base_first_corner_deg: float = 0.0

@@ -22,7 +22,12 @@ def edit(path, old, new):
     ("old", "new", "expected"),
     [
         ("base_radius_mm = 87.5", "base_radius_mm = -3",
-         r"platform\.toml:\d+: geometry\.base_radius_mm: .*greater than 0"),
+         r"platform\.toml:\d+: geometry\.base_radius_mm: .*greater than or equal to 10"),
+        # a radius in metres or cm: the rigid model took it, home reachable
+        ("base_radius_mm = 87.5", "base_radius_mm = 0.0875",
+         r":\d+: geometry\.base_radius_mm: Input should be greater than or equal to 10"),
+        ("plate_radius_mm = 76.0", "plate_radius_mm = 7.6",
+         r":\d+: geometry\.plate_radius_mm: Input should be greater than or equal to 10"),
         ("base_radius_mm = 87.5", "base_radius_mm = \"wide\"",
          r":\d+: geometry\.base_radius_mm: .*valid number"),
         ("ids = [1, 2, 3, 4, 5, 6]", "ids = [1, 2, 3]", r":\d+: servos\.ids: .*at least 6"),
