@@ -297,3 +297,13 @@ def test_an_uncalibrated_file_shows_no_previous_rms(calibration_copy, renderer, 
                 "--yes"]) == 0
     rms_row = next(line for line in capsys.readouterr().out.splitlines() if "RMS (px)" in line)
     assert "none (not calibrated)" in rms_row and "0.000" not in rms_row
+
+
+def test_calibrate_camera_help_names_every_check_it_refuses_a_fit_by(capsys) -> None:
+    """The README names four checks; the help named three (not the principal point)."""
+    from stewart_cli.perception.camera_config import fit_problems
+
+    assert any("principal point" in p for p in fit_problems(900, 900, 5000, 360, 0.1, 1280, 720))
+    assert run(["calibrate", "camera", "--help"]) == 0
+    text = " ".join(capsys.readouterr().out.split())
+    assert "non-square pixels, the principal point off the image" in text

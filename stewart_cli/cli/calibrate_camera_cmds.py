@@ -49,7 +49,8 @@ def camera(
 ) -> None:
     """Intrinsics and distortion from checkerboard views (OpenCV calibrateCamera). Shows the
     old and new values and asks before writing (--yes: don't ask); refuses an implausible fit
-    (RMS above 1 px, a field of view outside 20..150 deg, non-square pixels) unless --force."""
+    (RMS above 1 px, a field of view outside 20..150 deg, non-square pixels, the principal point
+    off the image) unless --force."""
     from stewart_cli.perception.calibration import calibrate_intrinsics
     from stewart_cli.perception.camera_config import load_camera_config
 
