@@ -9,12 +9,10 @@ line and the field, and what is allowed. Updates (calibration commands) go throu
 
 from __future__ import annotations
 
-import contextlib
 import datetime as dt
 import difflib
 import json
 import math
-import os
 import re
 import tomllib
 from collections.abc import Callable
@@ -34,6 +32,7 @@ from pydantic import (
     model_validator,
 )
 
+from stewart_cli.atomic import write_atomically
 from stewart_cli.dynamixel.control_table import BAUD_RATES, POSITION_MODE, TICKS_PER_REV
 from stewart_cli.errors import ConfigError, refuse_directory
 from stewart_cli.geometry import Pose
@@ -538,17 +537,9 @@ def update_toml(path: Path, updates: dict[tuple[str, ...], Any], produced_by: st
                 table[key] = tomlkit.table()
             table = table[key]
         table[keys[-1]] = value
-    target = path.resolve()  # a symlinked file (a lab's shared calibration) stays linked
-    tmp = target.with_suffix(target.suffix + ".tmp")
     try:
-        with tmp.open("w", encoding="utf-8") as handle:
-            handle.write(tomlkit.dumps(document))
-            handle.flush()
-            os.fsync(handle.fileno())
-        tmp.replace(target)
+        write_atomically(path, tomlkit.dumps(document).encode("utf-8"))
     except OSError as exc:
-        with contextlib.suppress(OSError):
-            tmp.unlink(missing_ok=True)
         raise ConfigError(f"{path}: cannot write it ({exc.strerror or exc}); the file is as it "
                           "was") from None
 

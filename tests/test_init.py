@@ -54,6 +54,18 @@ def test_init_adds_only_the_missing_files_to_a_calibrated_folder(tmp_path):
     assert (folder / "control.toml").read_bytes() == (CALIBRATION / "control.toml").read_bytes()
 
 
+@pytest.mark.parametrize("force", [[], ["--force"]])
+def test_init_refuses_a_folder_where_a_calibration_file_goes(tmp_path, force):
+    """A folder named platform.toml was "kept" (exit 0), leaving a calibration folder no
+    command could read; with --force the error named the folder, not the file in the way."""
+    (tmp_path / "platform.toml").mkdir()
+    result = stewart(["init", str(tmp_path), *force])
+    assert result.code == 2 and result.stderr.count("\n") == 1, result.stderr
+    assert result.stderr.startswith(f"error: {tmp_path / 'platform.toml'}: is a folder, not a "
+                                    "calibration file; nothing was written")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["platform.toml"]
+
+
 def test_init_writes_into_the_calibration_option_by_default(tmp_path):
     folder = tmp_path / "elsewhere"
     result = stewart(["--calibration", str(folder), "init"])

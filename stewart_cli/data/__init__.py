@@ -9,6 +9,7 @@ from __future__ import annotations
 from importlib import resources
 from pathlib import Path
 
+from stewart_cli.atomic import write_atomically
 from stewart_cli.errors import ConfigError
 
 CALIBRATION_FILES = ("platform.toml", "camera.toml", "sim.toml", "control.toml",
@@ -29,6 +30,10 @@ def write_default_calibration(folder: Path, force: bool = False) -> list[Path]:
     if folder.exists() and not folder.is_dir():
         raise ConfigError(f"{folder}: is a file, not a folder; choose another DIR")
     files = default_calibration()
+    in_the_way = [name for name in files if (folder / name).is_dir()]
+    if in_the_way:  # kept as if a file, it left a folder no command could read
+        raise ConfigError(f"{folder / in_the_way[0]}: is a folder, not a calibration file; "
+                          "nothing was written: move it away and run init again")
     existing = [name for name in files if (folder / name).exists()]
     if not force:
         files = {name: data for name, data in files.items() if name not in existing}
@@ -40,7 +45,7 @@ def write_default_calibration(folder: Path, force: bool = False) -> list[Path]:
         folder.mkdir(parents=True, exist_ok=True)
         written = []
         for name, data in files.items():
-            (folder / name).write_bytes(data)
+            write_atomically(folder / name, data)  # --force over a calibrated file
             written.append(folder / name)
     except OSError as exc:
         raise ConfigError(f"{folder}: cannot write the calibration there "
