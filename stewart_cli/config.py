@@ -32,10 +32,11 @@ from pydantic import (
     model_validator,
 )
 
+from stewart_cli.atomic import write_atomically
 from stewart_cli.dynamixel.control_table import BAUD_RATES, POSITION_MODE, TICKS_PER_REV
 from stewart_cli.errors import ConfigError, refuse_directory
 from stewart_cli.geometry import Pose
-from stewart_cli.plausible import ANGLE_LIMIT_DEG, POSITION_LIMIT_MM
+from stewart_cli.plausible import ANGLE_LIMIT_DEG, JOINT_LIMIT_DEG, POSITION_LIMIT_MM
 
 PLATFORM_FILE = "platform.toml"
 DEFAULT_CALIBRATION_DIR = Path("calibration")
@@ -102,9 +103,14 @@ class Anchors:
         return pose.translation + self.plate @ pose.rotation_matrix().T - self.base
 
 
+# An anchor circle's radius: under 10 mm it is one written in metres (0.0875) or centimetres
+# (8.75), which the rigid model would take, home reachable, and drive the platform by.
+AnchorRadius = Annotated[float, Field(ge=10.0, le=POSITION_LIMIT_MM)]
+
+
 class GeometryConfig(_Model):
-    base_radius_mm: float = Field(gt=0, description="radius of the bottom anchor circle")
-    plate_radius_mm: float = Field(gt=0, description="radius of the top anchor circle")
+    base_radius_mm: AnchorRadius = Field(description="radius of the bottom anchor circle")
+    plate_radius_mm: AnchorRadius = Field(description="radius of the top anchor circle")
     anchor_offset_deg: float = Field(gt=0, lt=60, description="anchor angle from its corner")
     plate_rotation_deg: float = Field(ge=0, le=120, description="top corners vs bottom corners")
     base_first_corner_deg: float = 0.0
@@ -201,9 +207,14 @@ class ServoConfig(_Model):
         return self
 
 
+# A joint limit beyond the XM430's +-256 turns is no limit: no servo can reach it, and in
+# extended position mode (where the servo enforces none) nothing else would stop a goal there.
+JointLimit = Annotated[float, Field(ge=-JOINT_LIMIT_DEG, le=JOINT_LIMIT_DEG)]
+
+
 class LimitsConfig(_Model):
-    joint_min_deg: float = 0.0
-    joint_max_deg: float = 270.0
+    joint_min_deg: JointLimit = 0.0
+    joint_max_deg: JointLimit = 270.0
     max_speed_deg_s: float = Field(default=240.0, ge=1, le=276,
                                    description="the XM430-W350's no-load speed is 276 deg/s")
     goal_tolerance_deg: float = Field(
@@ -284,6 +295,21 @@ def load_toml_model(path: Path, model: type[M], what: str = "file",
     ``missing`` is the hint when the file does not exist; ``describe`` turns a validation
     error into the one line (default :func:`describe_validation_error`), for files whose
     layout needs its own locator (arrays of tables)."""
+    text, data = read_toml_file(path, what, missing)
+    if not data:
+        try:
+            return model.model_validate(data)  # a file whose every field has a default
+        except ValidationError:
+            comments = " (only comments)" if text.strip() else ""
+            raise ConfigError(f"{path}: the file is empty{comments}, not a {what} "
+                              f"({missing})") from None
+    return validate_model(data, model, path, text, describe)
+
+
+def read_toml_file(path: Path, what: str = "file", missing: str = "create it or pass "
+                   "--calibration DIR") -> tuple[str, dict[str, Any]]:
+    """A TOML file's text and what it parses to; every failure to read or parse it (a folder,
+    not UTF-8, missing, unreadable, bad syntax) is a one-line :class:`ConfigError` naming it."""
     refuse_directory(path, f"a {what} (a .toml file)")
     try:
         text = read_toml_text(path)
@@ -302,17 +328,9 @@ def load_toml_model(path: Path, model: type[M], what: str = "file",
     except OSError as exc:
         raise ConfigError(f"{path}: cannot read {what}: {exc.strerror}") from None
     try:
-        data = tomllib.loads(text)
+        return text, tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(toml_syntax_error(path, text, exc)) from None
-    if not data:
-        try:
-            return model.model_validate(data)  # a file whose every field has a default
-        except ValidationError:
-            comments = " (only comments)" if text.strip() else ""
-            raise ConfigError(f"{path}: the file is empty{comments}, not a {what} "
-                              f"({missing})") from None
-    return validate_model(data, model, path, text, describe)
 
 
 _TOML_AT = re.compile(r"\s*\((?:at line (\d+), column (\d+)|at end of document)\)$")
@@ -496,10 +514,16 @@ def update_toml(path: Path, updates: dict[tuple[str, ...], Any], produced_by: st
 
     ``updates`` maps a key path such as ``("servos", "zero_offset_ticks")`` to its new value.
     The stamp it replaces moves to ``[meta] history``, because the values not updated still
-    come from that earlier write. The file is written to a temporary sibling and renamed, so an
-    interrupted write never leaves a half-written calibration behind.
+    come from that earlier write. The file is read afresh, since it may have been edited since
+    it was loaded (in `stewart shell`); one that no longer reads as TOML, or cannot be written
+    (a read-only folder, a full disk), is a one-line :class:`ConfigError` and stays as it was.
+    The file is written to a temporary sibling, flushed to disk and renamed, so an interrupted
+    write or a power cut never leaves a half-written calibration behind. A symlink is followed:
+    the file it points to is rewritten, not replaced by a copy that the link's other users never
+    see.
     """
-    document = tomlkit.parse(read_toml_text(path))
+    text, _ = read_toml_file(path, missing="nothing was written")
+    document = tomlkit.parse(text)
     meta = document.get("meta", {})
     history = [str(h) for h in meta.get("history", [])]
     if "produced_by" in meta:
@@ -513,9 +537,11 @@ def update_toml(path: Path, updates: dict[tuple[str, ...], Any], produced_by: st
                 table[key] = tomlkit.table()
             table = table[key]
         table[keys[-1]] = value
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(tomlkit.dumps(document), encoding="utf-8")
-    tmp.replace(path)
+    try:
+        write_atomically(path, tomlkit.dumps(document).encode("utf-8"))
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot write it ({exc.strerror or exc}); the file is as it "
+                          "was") from None
 
 
 def today() -> str:

@@ -22,7 +22,12 @@ def edit(path, old, new):
     ("old", "new", "expected"),
     [
         ("base_radius_mm = 87.5", "base_radius_mm = -3",
-         r"platform\.toml:\d+: geometry\.base_radius_mm: .*greater than 0"),
+         r"platform\.toml:\d+: geometry\.base_radius_mm: .*greater than or equal to 10"),
+        # a radius in metres or cm: the rigid model took it, home reachable
+        ("base_radius_mm = 87.5", "base_radius_mm = 0.0875",
+         r":\d+: geometry\.base_radius_mm: Input should be greater than or equal to 10"),
+        ("plate_radius_mm = 76.0", "plate_radius_mm = 7.6",
+         r":\d+: geometry\.plate_radius_mm: Input should be greater than or equal to 10"),
         ("base_radius_mm = 87.5", "base_radius_mm = \"wide\"",
          r":\d+: geometry\.base_radius_mm: .*valid number"),
         ("ids = [1, 2, 3, 4, 5, 6]", "ids = [1, 2, 3]", r":\d+: servos\.ids: .*at least 6"),
@@ -52,6 +57,12 @@ def edit(path, old, new):
          r":\d+: geometry\.base_radius_mm: Input should be a valid number"),
         ("yaw_deg = 0.0", "yaw_deg = 720.0",
          r":\d+: home\.yaw_deg: Input should be less than or equal to 180"),
+        # no servo has a joint beyond +-256 turns; in extended position mode nothing else
+        # would stop a goal there
+        ("joint_max_deg = 270.0", "joint_max_deg = 1e30",
+         r":\d+: limits\.joint_max_deg: Input should be less than or equal to 92160"),
+        ("joint_min_deg = 0.0", "joint_min_deg = -1e9",
+         r":\d+: limits\.joint_min_deg: Input should be greater than or equal to -92160"),
         ("max_speed_deg_s = 240.0", "max_speed_deg_s = 1e-300",
          r":\d+: limits\.max_speed_deg_s: Input should be greater than or equal to 1"),
         ('port = "/dev/ttyUSB0"', 'port = ""', r":\d+: servos\.port: String should have"),
@@ -138,6 +149,43 @@ def test_each_update_keeps_the_stamp_it_replaces_in_a_bounded_history(calibratio
     assert f"{first.created}: {first.produced_by}" not in meta.history  # the oldest drop out
 
 
+def test_an_update_of_a_file_broken_since_it_was_loaded_names_it_and_writes_nothing(
+        calibration_copy):
+    """A shell session loaded the file, then an editor left it unparsable: the calibration
+    command's write says where, as loading would, and leaves the operator's text alone."""
+    path = calibration_copy / "platform.toml"
+    edit(path, "[geometry]", "[geometry")
+    broken = path.read_bytes()
+    with pytest.raises(ConfigError, match=rf"^{path}:\d+: not valid TOML: "):
+        update_toml(path, {("servos", "retries"): 3}, "test suite")
+    assert path.read_bytes() == broken
+
+
+def test_a_calibration_write_that_fails_is_one_line_and_keeps_the_file(calibration_copy):
+    """A folder that takes no new file (read-only, full, or here the temporary's name taken by
+    a folder) is a usage error naming the file, exit 2, and the file is as it was."""
+    path = calibration_copy / "control.toml"
+    before = path.read_bytes()
+    (calibration_copy / "control.toml.tmp").mkdir()
+    result = stewart(["--calibration", str(calibration_copy), "gains", "set", "ball.inner.kp",
+                      "0.03", "--save", "--yes"])
+    assert result.code == 2, result.stderr
+    assert result.stderr.startswith(f"error: {path}: cannot write it (") and (
+        result.stderr.count("\n") == 1), result.stderr
+    assert path.read_bytes() == before
+
+
+def test_an_update_of_a_symlinked_file_rewrites_the_file_it_points_to(calibration_copy,
+                                                                       tmp_path):
+    shared = tmp_path / "shared.toml"
+    path = calibration_copy / "platform.toml"
+    path.replace(shared)
+    path.symlink_to(shared)
+    update_toml(path, {("servos", "retries"): 3}, "test suite")
+    assert path.is_symlink() and path.resolve() == shared
+    assert load_platform_config(calibration_copy).servos.retries == 3
+
+
 def test_config_check_validates_every_calibration_file(calibration_copy):
     ok = stewart(["--calibration", str(calibration_copy), "config", "check", "--json"])
     assert ok.code == 0 and ('"files":["platform.toml","camera.toml","sim.toml",'
@@ -182,6 +230,13 @@ def test_config_check_warns_of_a_lens_no_camera_has(calibration_copy):
          r"camera\.toml: intrinsics: the principal point \(5000\.0, 359\.5\) px "
          r"is outside the 1280x720 image"),
         ("camera.toml", "fps = 90", "fps = nan", r"camera\.toml:\d+: image\.fps: .*finite"),
+        # huge values: the renderer's 47 TiB frame, pthread_create aborting the process
+        ("camera.toml", "width_px = 1280", "width_px = 1000000000",
+         r"camera\.toml:\d+: image\.width_px: Input should be less than or equal to 16384"),
+        ("camera.toml", "fps = 90", "fps = 1e-9",
+         r"camera\.toml:\d+: image\.fps: Input should be greater than or equal to 1"),
+        ("camera.toml", "nthreads = 1 ", "nthreads = 100000 ",
+         r"camera\.toml:\d+: detector\.nthreads: Input should be less than or equal to 64"),
         ("sim.toml", "mass_kg = 1.0 ", "mass_kg = nan ",
          r"sim\.toml:\d+: plate\.mass_kg: Input should be a finite number"),
         ("sim.toml", "ticks_per_rev = 4096", "ticks_per_rev = 4096.5",

@@ -123,14 +123,17 @@ def test_snapshot_annotates_an_image(renderer, tmp_path, capsys) -> None:
     assert annotated.shape == (720, 1280, 3) and annotated[..., 2].max() == 255  # red marks
 
 
-@pytest.mark.parametrize("board", ["0x6", "1x1", "-9x6", "2x6"])
-def test_a_board_too_small_to_detect_is_a_usage_error(calibration_copy, board, capsys) -> None:
+@pytest.mark.parametrize("board", ["0x6", "1x1", "-9x6", "2x6", "9x101", "100000x100000"])
+def test_a_board_no_camera_could_detect_is_a_usage_error(calibration_copy, board,
+                                                         capsys) -> None:
     """OpenCV's detector refuses fewer than 3 inner corners a side: that was an internal
-    error (exit 1) with OpenCV's message, or numpy's for a negative count."""
+    error (exit 1) with OpenCV's message, or numpy's for a negative count; a typo of a huge
+    board was numpy's MemoryError for its 1e10 corners."""
     code = run(["--calibration", str(calibration_copy), "calibrate", "camera", "a.png",
                 "--board", board, "--yes"])
     err = capsys.readouterr().err.strip()
-    assert code == 2 and "--board" in err and "at least 3" in err and "\n" not in err
+    assert code == 2 and "--board" in err and "at least 3 and at most 100" in err
+    assert "\n" not in err
     assert "internal error" not in err
 
 
@@ -189,6 +192,30 @@ def test_extrinsics_from_too_few_base_tags_are_refused(calibration_copy, rendere
     assert code == 2 and str(image) in err and f"only {len(seen)}" in err
     assert "at least 3" in err and "nothing was written" in err and "\n" not in err
     assert (calibration_copy / "camera.toml").read_text() == before
+
+
+@pytest.mark.parametrize(("old", "new"), [("fx_px = 900.0", "fx_px = 3.6"),
+                                          ("size_mm = 40.0", "size_mm = 0.04")])
+def test_a_camera_file_no_pose_fits_is_a_calibration_error_not_opencvs(
+        calibration_copy, renderer, tmp_path, old, new, capsys) -> None:
+    """A focal length in mm (a 179 deg lens, which config check only warns of) or the tags'
+    size in metres made OpenCV's SQPnP assert: an internal error (exit 1) from `calibrate
+    extrinsics` and `perceive`. The extrinsics now say the tags were seen and what to check;
+    `perceive` reports the plate as not seen."""
+    image = tmp_path / "frame.png"
+    cv2.imwrite(str(image), renderer.render(Scene(Pose.from_mm_deg(z_mm=276.5)),
+                                            rng=np.random.default_rng(0)))
+    path = calibration_copy / "camera.toml"
+    path.write_text(path.read_text().replace(old, new))
+    before = path.read_text()
+    code = run(["--calibration", str(calibration_copy), "calibrate", "extrinsics", str(image),
+                "--yes"])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and "\n" not in err, err
+    assert "base tags 0 1 2 3 4 were detected, but no camera pose fits" in err
+    assert "nothing was written" in err and path.read_text() == before
+    assert run(["--calibration", str(calibration_copy), "perceive", str(image), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["base_seen"] is False
 
 
 def test_extrinsics_say_which_base_tags_they_were_solved_from(calibration_copy, renderer,
@@ -270,3 +297,13 @@ def test_an_uncalibrated_file_shows_no_previous_rms(calibration_copy, renderer, 
                 "--yes"]) == 0
     rms_row = next(line for line in capsys.readouterr().out.splitlines() if "RMS (px)" in line)
     assert "none (not calibrated)" in rms_row and "0.000" not in rms_row
+
+
+def test_calibrate_camera_help_names_every_check_it_refuses_a_fit_by(capsys) -> None:
+    """The README names four checks; the help named three (not the principal point)."""
+    from stewart_cli.perception.camera_config import fit_problems
+
+    assert any("principal point" in p for p in fit_problems(900, 900, 5000, 360, 0.1, 1280, 720))
+    assert run(["calibrate", "camera", "--help"]) == 0
+    text = " ".join(capsys.readouterr().out.split())
+    assert "non-square pixels, the principal point off the image" in text
