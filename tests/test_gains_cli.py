@@ -103,6 +103,9 @@ def test_saving_says_what_it_kept_and_stamped(calibration_copy):
     # typed as an operator would, without '--': the value's range, not "No such option: -1"
     (["gains", "set", "puck.plate_tilt_gain", "-0.5", "--save"],
      "error: puck.plate_tilt_gain = -0.5: Input should be greater than or equal to 0"),
+    # a ball off the plate stops the run: never, with a lost_s of 1e9
+    (["gains", "set", "ball.lost_s", "1e9", "--save"],
+     "error: ball.lost_s = 1000000000.0: Input should be less than or equal to 60"),
     (["gains", "set", "ball.inner.kp", "fast"], "error: Invalid value for 'VALUE': Input should "
      "be a valid number"),
     (["gains", "show", "--object", "cube"], "error: Invalid value for '--object': choose one of "

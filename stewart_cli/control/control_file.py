@@ -23,6 +23,9 @@ from stewart_cli.errors import ConfigError
 CONTROL_FILE = "control.toml"
 TRACKER_REACH_MM = 140.0  # the ball tracker finds the ball up to this far from the centre
 MAX_TILT_LIMIT_DEG = 15.0  # the platform's smallest tilt bound (paper: -15.5 deg roll)
+# An object unseen this long is off the plate, not behind a hand: a longer lost_s (1e9, a typo)
+# would keep a run going for ever once the ball fell off.
+MAX_LOST_S = 60.0
 
 _DEG = math.pi / 180.0
 _DEG_PER_MM = _DEG * 1000.0  # deg per mm-based unit -> rad per m-based unit
@@ -85,8 +88,8 @@ class ObjectFile(_Model):
     outer: PidFile
     inner: PidFile
     max_tilt_deg: float = Field(gt=0, le=MAX_TILT_LIMIT_DEG)
-    hold_lost_s: float = Field(ge=0)
-    lost_s: float = Field(gt=0)
+    hold_lost_s: float = Field(ge=0, le=MAX_LOST_S)
+    lost_s: float = Field(gt=0, le=MAX_LOST_S)
     reached_tolerance_mm: float = Field(gt=0)
     reached_hold_s: float = Field(ge=0)
     settle_tolerance_mm: float = Field(gt=0)
