@@ -151,6 +151,13 @@ class Session:
         return self.options.backend or self.config.backend
 
     @property
+    def has_camera(self) -> bool:
+        """Whether the platform can measure the plate: the twin always has its camera model;
+        the hardware only with a camera source (``camera``), without which every observation
+        reports the plate as not seen."""
+        return self.backend_name == "sim" or self.options.camera is not None
+
+    @property
     def port(self) -> str:
         """The servo bus port: ``--port``, else the calibration's."""
         return self.options.port or self.config.servos.port

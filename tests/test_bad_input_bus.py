@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -12,7 +13,7 @@ from stewart_cli.config import load_platform_config
 from stewart_cli.dynamixel.emulator import EmulatedBus
 
 from clirun import assert_contract, stewart
-from conftest import sdk_latency_calibration
+from conftest import CALIBRATION, sdk_latency_calibration
 
 
 @pytest.fixture
@@ -81,3 +82,27 @@ def test_calibrate_zero_without_a_terminal_asks_for_yes(calibration: Path,
     no_port = stewart(["--calibration", str(calibration), "--port", "/nonexistent/tty",
                        "calibrate", "zero"])
     assert no_port.code == 2 and "pass --yes" in no_port.stderr  # the bus was never opened
+
+
+@pytest.mark.parametrize("command", [
+    ["move", "--x", "5", "--closed-loop"],
+    ["sweep", "roll", "--freqs", "1:2:2", "--seconds", "2", "--gap", "0"],
+    ["scan", "--limit", "2"],
+    ["collect", "--random", "2"],
+    ["speed-test", "--payload", "0", "--yes"],
+    ["load-test", "--payloads", "0", "--poses", "1", "--hold", "0.5", "--yes"],
+])
+def test_a_measuring_command_without_a_camera_is_refused_before_it_moves(
+        calibration: Path, bus: EmulatedBus, tmp_path: Path, command: list[str]) -> None:
+    """On hardware started without --camera every observation is "not seen": these ran the
+    robot through their whole motion and measured nothing (the sweep then ended in an internal
+    error); now a usage error naming --camera, and the servos untouched."""
+    shutil.copy(CALIBRATION / "learned_ik.npz", calibration)  # what the closed loop steers by
+    runs = tmp_path / "runs"
+    result = on_bus(calibration, bus, "--backend", "hardware", "--runs", str(runs), *command,
+                    "--json")
+    assert result.code == 2, result.stderr
+    assert "measures the plate with the camera" in result.stderr
+    assert "--camera SOURCE" in result.stderr and "nothing moved" in result.stderr
+    assert not any(servo.memory.torque_on for servo in bus.servos)
+    assert not list(runs.glob("*.rrd"))

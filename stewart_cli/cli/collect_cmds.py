@@ -182,6 +182,7 @@ def _collect(cli: CliState, kind: str, make_plan: Callable[[CollectionOptions], 
     if resume is not None and out is not None and out != resume:
         raise typer.BadParameter(f"a resume writes to its own file ({resume}): leave --out out",
                                  param_hint="--out")
+    cli.require_camera(COMMANDS[kind].removeprefix("stewart "))
     session = cli.session
     folder = cli.options.calibration_dir
     digest = calibration_hash(folder, session.config)

@@ -178,6 +178,7 @@ def evaluate(
     cli = state(ctx)
     session = cli.session
     kinematics, path = _model_under_test(cli, model)
+    cli.require_camera("ik eval")
     closed = None
     if closed_loop:
         closed = ClosedLoopSpec(kinematics.model.forward, tolerance_mm, tolerance_deg, iterations)

@@ -170,6 +170,7 @@ def _trials(cli: CliState, order: list[float], raster: Any, hold_s: float, yes: 
         change = twin
     else:
         change = _operator(yes)
+        cli.require_camera(f"the {what}")
     total = len(order) * trial_units(raster)
 
     @contextlib.contextmanager

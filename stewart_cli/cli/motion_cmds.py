@@ -134,6 +134,7 @@ def _run_closed_loop(ctx: typer.Context, target, tolerance_mm: float,  # noqa: A
     from stewart_cli.identity import calibration_hash
 
     cli = state(ctx)
+    cli.require_camera("move --closed-loop")
     session = cli.session
     reachable_joints(session.kinematics, target)  # refuse before the backend is opened
     folder = cli.options.calibration_dir

@@ -102,6 +102,7 @@ def sweep(
                                  f"lowest frequency ({lo:g} Hz: {MIN_PERIODS / lo:g} s); raise "
                                  "--seconds or LO of --freqs", param_hint="--seconds")
     cli = state(ctx)
+    cli.require_camera("sweep")
     session = cli.session
     plan = plan_sweep(axis, session.kinematics.home, log_frequencies(lo, hi, n), amplitude_pct,
                       z_offset_pct, seconds, gap)
