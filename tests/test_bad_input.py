@@ -146,6 +146,20 @@ def test_empty_port_and_a_camera_on_the_sim_are_refused():
     assert camera.code == 2 and "--sim-camera" in camera.stderr
 
 
+@pytest.mark.parametrize(("args", "option"), [
+    (["move", "--x", "10", "--tolerance-mm", "1"], "--tolerance-mm"),
+    (["move", "--settle", "2", "--iterations", "3"], "--iterations"),
+    (["ik", "eval", "--poses", "1", "--tolerance-deg", "0.5"], "--tolerance-deg"),
+])
+def test_a_closed_loop_option_without_closed_loop_is_refused_not_ignored(tmp_path, args,
+                                                                         option):
+    """`move --tolerance-mm 1` ran an open-loop move (17 mm off on the twin) and said nothing
+    of the tolerance it was given."""
+    result = run_checked(["--runs", str(tmp_path), *args, "--json"])
+    assert result.code == 2 and f"Invalid value for {option}: " in result.stderr
+    assert "add --closed-loop" in result.stderr and not list(tmp_path.glob("*.rrd"))
+
+
 def test_servo_ids_outside_the_configuration_are_refused_before_the_bus():
     for args in (["motors", "reboot", "254"], ["motors", "reboot", "3000"],
                  ["motors", "torque", "off", "--id", "0"], ["sim", "bus", "--missing", "9"]):

@@ -7,7 +7,12 @@ from typing import TYPE_CHECKING, Annotated, Any, Optional
 
 import typer
 
-from stewart_cli.cli.closed_loop_options import ITERATIONS, TOLERANCE_DEG, TOLERANCE_MM
+from stewart_cli.cli.closed_loop_options import (
+    ITERATIONS,
+    TOLERANCE_DEG,
+    TOLERANCE_MM,
+    refuse_without_closed_loop,
+)
 from stewart_cli.cli.confirm import DECLINED, YesFlag, confirm_write, require_confirmable
 from stewart_cli.cli.context import JsonFlag, UnitsCommand, emit, state, table
 from stewart_cli.cli.dataset_args import DATASETS, read_session_datasets
@@ -175,6 +180,7 @@ def evaluate(
     from stewart_cli.experiments.protocols import ClosedLoopSpec
     from stewart_cli.experiments.visits import VisitTiming
 
+    refuse_without_closed_loop(ctx, closed_loop)
     cli = state(ctx)
     session = cli.session
     kinematics, path = _model_under_test(cli, model)

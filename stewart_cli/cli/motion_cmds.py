@@ -7,7 +7,13 @@ from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
-from stewart_cli.cli.closed_loop_options import ITERATIONS, SETTLE, TOLERANCE_DEG, TOLERANCE_MM
+from stewart_cli.cli.closed_loop_options import (
+    ITERATIONS,
+    SETTLE,
+    TOLERANCE_DEG,
+    TOLERANCE_MM,
+    refuse_without_closed_loop,
+)
 from stewart_cli.cli.context import (
     INVOCATION,
     CliState,
@@ -116,6 +122,7 @@ def move(ctx: typer.Context, x: X = 0.0, y: Y = 0.0, z: Z = None, roll: ROLL = 0
          iterations: ITERATIONS = 8, settle: SETTLE = 1.0, json: JsonFlag = False) -> None:
     """Move the plate to a pose through the IK model (--ik); report commanded, reached and
     error."""
+    refuse_without_closed_loop(ctx, closed_loop)
     target = pose_from_flags(state(ctx).session.config.home.z_mm, x, y, z, roll, pitch, yaw)
     if closed_loop:
         _run_closed_loop(ctx, target, tolerance_mm, tolerance_deg, iterations, settle, json)
