@@ -229,9 +229,10 @@ def test_the_twin_follows_a_slow_roll_and_lags_a_fast_one(quick_sweep):
 def write_sweep_recording(path: Path, frequencies: list[float], gain: float, delay_s: float,
                           seconds: float = 3.0, camera_hz: float = 45.0, jitter_s: float = 0.002,
                           seed: int = 0, publish_every: int = 0,
-                          planned: list[float] | None = None) -> None:
+                          planned: list[float] | None = None, seen: bool = True) -> None:
     """A sweep recording of a known plant: measured roll = gain x commanded roll, delayed.
     ``planned``: the plan's frequencies in meta/run when the run stopped before them all.
+    ``seen`` False: the camera never saw the plate (every observation without its pose).
     ``publish_every`` > 0: the camera's frames come at ``camera_hz`` and every
     ``publish_every``-th is published carrying the plate poses of the frames before it, as the
     pipeline publishes (0: observations at ``camera_hz`` without them, as recorded before)."""
@@ -256,7 +257,9 @@ def write_sweep_recording(path: Path, frequencies: list[float], gain: float, del
             roll = 0.3 + gain * amplitude * math.sin(2 * math.pi * frequency
                                                       * (stamp - t0 - delay_s))
             frames.append(PlateFrame(float(stamp), Pose.from_mm_deg(0, 0, 290, roll)))
-            if not publish_every:
+            if not seen:
+                recorder.observation(Observation(frames.pop().stamp, None))
+            elif not publish_every:
                 recorder.observation(Observation(frames[-1].stamp, frames.pop().pose))
             elif len(frames) == publish_every:
                 recorder.observation(Observation(frames[-1].stamp, frames[-1].pose,
@@ -439,6 +442,18 @@ def test_a_sweep_with_a_constant_response_names_the_entity_and_the_time(tmp_path
         read_sweeps(path)
     assert "plate/measured_mm_deg at t = " in str(caught.value)
     assert "constant" in str(caught.value)
+
+
+def test_a_sweep_the_camera_never_saw_is_a_one_line_error_naming_the_block(tmp_path):
+    """A camera that never saw the plate (pointed away, the tags covered) left the recording
+    without a single plate pose, and reading it was an internal error (IndexError)."""
+    path = tmp_path / "blind_sweep.rrd"
+    write_sweep_recording(path, [0.5, 1.0], gain=1.0, delay_s=0.0, seen=False)
+    argv = ["bode", str(path), "--json"]
+    result = stewart(argv)
+    assert_contract(result, argv)
+    assert result.code == 2 and "the camera did not see the plate during the 0.5 Hz block" \
+        in result.stderr
 
 
 # ------------------------------------------------------------------ bad input

@@ -44,7 +44,7 @@ from stewart_cli.analysis.sweep import (
 from stewart_cli.errors import ConfigError
 from stewart_cli.experiments.sweep import BLOCK_EVENT, RECORDING_KIND
 from stewart_cli.recording import TruncatedRecordingWarning, read_recording, schema
-from stewart_cli.recording.reader import Event, Recording
+from stewart_cli.recording.reader import Event, Recording, Series
 
 if TYPE_CHECKING:
     from stewart_cli.experiments.sweep import SweepSamples
@@ -79,10 +79,17 @@ def load_sweep_recording(path: Path) -> list[Sweep]:
     for axis in axes:
         column = _column(path, axis)
         sweeps.append(_sweep(path, axis, [e for e in starts if e.data.get("axis") == axis],
-                             (commanded.t, commanded.values[:, column]),
-                             (measured.t, measured.values[:, column]), response, list(notes),
-                             _planned(recording, axis), _demand(recording, axis)))
+                             _axis_samples(commanded, column), _axis_samples(measured, column),
+                             response, list(notes), _planned(recording, axis),
+                             _demand(recording, axis)))
     return sweeps
+
+
+def _axis_samples(series: Series, column: int) -> Samples:
+    """One pose column of a series; an entity the run never logged (a camera that never saw
+    the plate) has no columns at all, and reads as no samples, which each block then names."""
+    values = series.values[:, column] if series.values.shape[1] else np.zeros(0)
+    return series.t, values
 
 
 def sweep_from_samples(samples: SweepSamples, source: str,
