@@ -137,6 +137,24 @@ def test_collection_is_recorded_with_a_sample_event_per_pose(tmp_path):
     assert config.joint_min <= recording.joint_commands().values.min()
 
 
+@pytest.mark.parametrize("command", [["scan", "--limit", "1"], ["collect", "--random", "1"]])
+def test_a_collection_names_its_recording_as_a_move_does(tmp_path, command):
+    """Scan and collect recorded every run and never said where: `stewart replay` of one
+    meant finding it in `stewart runs` first."""
+    args = ["--runs", str(tmp_path), *command, "--hold", "1", "--out",
+            str(tmp_path / "d.parquet")]
+    as_json = stewart([*args, "--json"])
+    assert as_json.code == 0, as_json.stderr
+    first = json.loads(as_json.stdout)["recording"]
+    (tmp_path / "d.parquet").unlink()
+    text = stewart(args)
+    assert text.code == 0, text.stderr
+    recordings = sorted(str(p) for p in tmp_path.glob("*.rrd"))
+    assert recordings[0] == first
+    assert f"recording:{recordings[1]}" in "".join(text.stdout.split())  # rich wraps the path
+    assert "1 sample (1 new, 1 with a pose)" in text.stdout
+
+
 def test_the_datasets_wear_is_the_global_wear_hours(tmp_path):
     out = tmp_path / "worn.parquet"
     result = stewart(["--no-record", "--wear-hours", "120", "collect", "--random", "2",

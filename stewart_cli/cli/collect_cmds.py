@@ -15,6 +15,7 @@ from stewart_cli.cli.motion_cmds import recorder_for
 from stewart_cli.cli.progress import progress_bar
 from stewart_cli.cli.units import SEED_MAX, number_option
 from stewart_cli.errors import ConfigError, StewartError, refuse_unwritable
+from stewart_cli.wording import plural
 
 if TYPE_CHECKING:
     from stewart_cli.cli.context import CliState
@@ -83,9 +84,10 @@ def scan(
     from stewart_cli.experiments.collect import raster_plan
 
     cli = state(ctx)
-    result = _collect(cli, "raster", lambda o: raster_plan(cli.session.config, o.seed or 0,
-                                                           o.size),
-                      _given(cli, seed, limit, hold, payload_kg), resume, out, force, json)
+    result, recording = _collect(cli, "raster", lambda o: raster_plan(cli.session.config,
+                                                                      o.seed or 0, o.size),
+                                 _given(cli, seed, limit, hold, payload_kg), resume, out, force,
+                                 json)
     dataset = result.dataset
     poses = dataset.pose[dataset.seen]
     bounds = workspace_bounds(poses) if len(poses) else None
@@ -98,11 +100,12 @@ def scan(
                                         indent=1) + "\n", encoding="utf-8")
     if len(poses) > 4:
         plot_point_clouds(poses, figure, title="Workspace scan")
-    data = {**_summary(result), "workspace_bounds": bounds, "correlation": correlation,
+    data = {**_summary(result, recording), "workspace_bounds": bounds,
+            "correlation": correlation,
             "tables": str(tables), "figure": str(figure) if len(poses) > 4 else None}
 
     def render(out: Any) -> None:
-        _render_summary(out, result)
+        _render_summary(out, result, None)
         if bounds is not None:
             out.print(table("workspace limits (mm, deg; the paper's: all 4096 combinations)",
                             BOUNDS_COLUMNS, bounds_beside_paper(bounds)))
@@ -111,6 +114,8 @@ def scan(
             out.print(table("workspace correlation", ["", *axes],
                             [[row, *(correlation[row][col] for col in axes)] for row in axes]))
         out.print(f"tables: {tables}" + (f"; point clouds: {figure}" if data["figure"] else ""))
+        if recording is not None:
+            out.print(f"recording: {recording}")
 
     emit(json, data, render)
 
@@ -146,9 +151,11 @@ def collect(
         assert options.size is not None  # given, or the resumed file's planned
         return random_plan(cli.session.config, options.size, options.seed or 0)
 
-    result = _collect(cli, "random", plan, _given(cli, seed, random, hold, payload_kg), resume,
-                      out, force, json)
-    emit(json, _summary(result), lambda out: _render_summary(out, result))
+    result, recording = _collect(cli, "random", plan, _given(cli, seed, random, hold,
+                                                             payload_kg), resume, out, force,
+                                 json)
+    emit(json, _summary(result, recording),
+         lambda out: _render_summary(out, result, recording))
 
 
 def _given(cli: CliState, seed: int | None, size: int | None, hold: float | None,
@@ -162,9 +169,10 @@ def _given(cli: CliState, seed: int | None, size: int | None, hold: float | None
 
 def _collect(cli: CliState, kind: str, make_plan: Callable[[CollectionOptions], CollectionPlan],
              given: CollectionOptions, resume: Path | None, out: Path | None, force: bool,
-             as_json: bool) -> CollectionResult:
+             as_json: bool) -> tuple[CollectionResult, Path | None]:
     """Check everything (a resume against its file, a new --out against what is there), then
-    run the collection with a progress bar."""
+    run the collection with a progress bar; returns its result and its recording (None with
+    --no-record)."""
     from stewart_cli.experiments.collect import (
         COMMANDS,
         carrying,
@@ -208,8 +216,9 @@ def _collect(cli: CliState, kind: str, make_plan: Callable[[CollectionOptions], 
             update(completed=0 if earlier is None else len(earlier))
             before = _modified(path)  # a --force run has not replaced the file until it saves
             try:
-                return collect(platform, plan, path, meta, timing, earlier, payload, wear,
-                               recorder, lambda count, total: update(completed=count))
+                return (collect(platform, plan, path, meta, timing, earlier, payload, wear,
+                                recorder, lambda count, total: update(completed=count)),
+                        None if recorder is None else recorder.path)
             except (KeyboardInterrupt, StewartError):  # Ctrl-C, SIGTERM, e-stop, fault
                 ours = earlier is not None or _modified(path) not in (None, before)
                 typer.echo(f"dataset: {saved_so_far(path, len(plan.samples))}; continue it "
@@ -299,22 +308,28 @@ def _resume_hint(plan: CollectionPlan, path: Path) -> str:
     return " ".join(["stewart", *leading_global_options(list(invocation.argv)), *words])
 
 
-def _summary(result: CollectionResult) -> dict[str, Any]:
-    """The JSON summary: the whole file's counts (resumed samples included), and what this
-    run added."""
+def _summary(result: CollectionResult, recording: Path | None) -> dict[str, Any]:
+    """The JSON summary: the whole file's counts (resumed samples included), what this run
+    added, and where this run is recorded (to `stewart replay` it)."""
     dataset = result.dataset
     return {"status": "ok", "dataset": str(result.path), "samples": len(dataset),
             "seen": int(dataset.seen.sum()), "new_samples": result.new_samples,
             "goal_misses": result.goal_misses, "worst_miss_deg": round(result.worst_miss_deg, 3),
             "new_goal_misses": result.visits.goal_misses,
-            "calibration_hash": dataset.meta.calibration_hash}
+            "calibration_hash": dataset.meta.calibration_hash,
+            "recording": None if recording is None else str(recording)}
 
 
-def _render_summary(out: Any, result: CollectionResult) -> None:
+def _render_summary(out: Any, result: CollectionResult, recording: Path | None) -> None:
+    """The counts, the goal misses and, given ``recording``, where the run is recorded (the
+    scan names it after its tables instead)."""
     dataset = result.dataset
-    out.print(f"{len(dataset)} samples ({result.new_samples} new, {int(dataset.seen.sum())} with "
-              f"a pose) in {result.path}")
+    out.print(f"{plural(len(dataset), 'sample')} ({result.new_samples} new, "
+              f"{int(dataset.seen.sum())} with a pose) in {result.path}")
     if result.goal_misses:
-        out.print(f"[yellow]{result.goal_misses} samples of the file ({result.visits.goal_misses}"
-                  f" of this run's) held a joint beyond the goal tolerance (worst "
-                  f"{result.worst_miss_deg:.1f} deg): the dataset keeps the measured joints[/]")
+        out.print(f"[yellow]{plural(result.goal_misses, 'sample')} of the file "
+                  f"({result.visits.goal_misses} of this run's) held a joint beyond the goal "
+                  f"tolerance (worst {result.worst_miss_deg:.1f} deg): the dataset keeps the "
+                  "measured joints[/]")
+    if recording is not None:
+        out.print(f"recording: {recording}")
