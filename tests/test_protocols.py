@@ -145,3 +145,16 @@ def test_closed_loop_stops_when_the_camera_misses_the_plate(twin, config, kinema
     assert result.stopped == "not_seen" and not result.converged
     assert result.final_error is None and len(result.iterations) == 1
     assert math.isclose(result.target.z, kinematics.home.z)
+
+
+def test_closed_loop_names_the_joints_it_ran_into_the_limits(twin, config, kinematics):
+    """55 mm out the rigid model's joints are within their limits, the plate's reach is not:
+    the corrections pin joints 3 and 6 at 270 deg and the loop runs out saying only
+    "iterations", as though more of them would get there."""
+    target = Pose.from_mm_deg(x_mm=55.0, z_mm=kinematics.home.z * 1e3)
+    result = drive(closed_loop(kinematics, TwinSensitivity(twin), target, 0.5, 0.1, 4,
+                               config.joint_min, config.joint_max), twin.measure)
+    assert result.stopped == "iterations" and result.at_limits
+    pinned = result.joints[np.array(result.at_limits) - 1]
+    assert np.all((pinned <= config.joint_min) | (pinned >= config.joint_max))
+    assert result.summary()["joints_at_limits"] == list(result.at_limits)

@@ -173,6 +173,13 @@ def _run_closed_loop(ctx: typer.Context, target, tolerance_mm: float,  # noqa: A
         verdict = ("within" if result.converged else "not within")
         out.print(f"{verdict} {tolerance_mm:g} mm / {tolerance_deg:g} deg after "
                   f"{plural(len(result.iterations) - 1, 'correction')} ({result.stopped})")
+        if result.at_limits:
+            config = session.config
+            joints = ", ".join(map(str, result.at_limits))
+            out.print(f"[yellow]joint{'s' if len(result.at_limits) > 1 else ''} {joints} "
+                      "held at the calibrated limits "
+                      f"({math.degrees(config.joint_min):g}..{math.degrees(config.joint_max):g}"
+                      " deg): the target is at or past the edge of the workspace[/]")
         if recorder:
             out.print(f"recording: {recorder.path}")
 

@@ -89,6 +89,9 @@ class ClosedLoopResult:
     iterations: tuple[Iteration, ...]
     converged: bool  # the last error is within the tolerance
     stopped: str  # why it stopped: "converged", "iterations" or "not_seen"
+    # joints (1-based) the corrections held at a calibrated limit when they ran out: the
+    # target is at or past the edge of the workspace, which more iterations will not fix
+    at_limits: tuple[int, ...] = ()
 
     @property
     def final_index(self) -> int | None:
@@ -113,7 +116,7 @@ class ClosedLoopResult:
             "iterations": [{"joints_deg": [round(math.degrees(q), 4) for q in i.joints],
                             "reached": i.reached.to_mm_deg() if i.reached else None,
                             "error": i.error} for i in self.iterations],
-            "error": self.final_error,
+            "error": self.final_error, "joints_at_limits": list(self.at_limits),
         }
 
 
@@ -173,7 +176,9 @@ def closed_loop(kinematics: Kinematics, forward: Sensitivity, target: Pose,
         if step < iterations:
             joints = np.clip(joints + _correction(forward.jacobian(joints), error),
                              joint_min, joint_max)
-    return ClosedLoopResult(target, tuple(history), False, "iterations")
+    at_limits = np.flatnonzero((joints <= joint_min) | (joints >= joint_max)) + 1
+    return ClosedLoopResult(target, tuple(history), False, "iterations",
+                            tuple(int(j) for j in at_limits))
 
 
 def _correction(jacobian: np.ndarray, error: np.ndarray) -> np.ndarray:
