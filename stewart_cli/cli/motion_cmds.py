@@ -7,7 +7,13 @@ from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
-from stewart_cli.cli.closed_loop_options import ITERATIONS, SETTLE, TOLERANCE_DEG, TOLERANCE_MM
+from stewart_cli.cli.closed_loop_options import (
+    ITERATIONS,
+    SETTLE,
+    TOLERANCE_DEG,
+    TOLERANCE_MM,
+    refuse_without_closed_loop,
+)
 from stewart_cli.cli.context import (
     INVOCATION,
     CliState,
@@ -116,6 +122,7 @@ def move(ctx: typer.Context, x: X = 0.0, y: Y = 0.0, z: Z = None, roll: ROLL = 0
          iterations: ITERATIONS = 8, settle: SETTLE = 1.0, json: JsonFlag = False) -> None:
     """Move the plate to a pose through the IK model (--ik); report commanded, reached and
     error."""
+    refuse_without_closed_loop(ctx, closed_loop)
     target = pose_from_flags(state(ctx).session.config.home.z_mm, x, y, z, roll, pitch, yaw)
     if closed_loop:
         _run_closed_loop(ctx, target, tolerance_mm, tolerance_deg, iterations, settle, json)
@@ -134,6 +141,7 @@ def _run_closed_loop(ctx: typer.Context, target, tolerance_mm: float,  # noqa: A
     from stewart_cli.identity import calibration_hash
 
     cli = state(ctx)
+    cli.require_camera("move --closed-loop")
     session = cli.session
     reachable_joints(session.kinematics, target)  # refuse before the backend is opened
     folder = cli.options.calibration_dir
@@ -165,6 +173,13 @@ def _run_closed_loop(ctx: typer.Context, target, tolerance_mm: float,  # noqa: A
         verdict = ("within" if result.converged else "not within")
         out.print(f"{verdict} {tolerance_mm:g} mm / {tolerance_deg:g} deg after "
                   f"{plural(len(result.iterations) - 1, 'correction')} ({result.stopped})")
+        if result.at_limits:
+            config = session.config
+            joints = ", ".join(map(str, result.at_limits))
+            out.print(f"[yellow]joint{'s' if len(result.at_limits) > 1 else ''} {joints} "
+                      "held at the calibrated limits "
+                      f"({math.degrees(config.joint_min):g}..{math.degrees(config.joint_max):g}"
+                      " deg): the target is at or past the edge of the workspace[/]")
         if recorder:
             out.print(f"recording: {recorder.path}")
 
