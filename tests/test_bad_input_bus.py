@@ -13,7 +13,7 @@ from stewart_cli.config import load_platform_config
 from stewart_cli.dynamixel.emulator import EmulatedBus
 
 from clirun import assert_contract, stewart
-from conftest import CALIBRATION, sdk_latency_calibration
+from conftest import CALIBRATION, REPO, sdk_latency_calibration
 
 
 @pytest.fixture
@@ -91,18 +91,22 @@ def test_calibrate_zero_without_a_terminal_asks_for_yes(calibration: Path,
     ["collect", "--random", "2"],
     ["speed-test", "--payload", "0", "--yes"],
     ["load-test", "--payloads", "0", "--poses", "1", "--hold", "0.5", "--yes"],
+    ["trace", str(REPO / "trajectories" / "square.toml"), "--yes"],
+    ["balance", "--yes"],
+    ["disturb", "--yes"],
 ])
 def test_a_measuring_command_without_a_camera_is_refused_before_it_moves(
         calibration: Path, bus: EmulatedBus, tmp_path: Path, command: list[str]) -> None:
     """On hardware started without --camera every observation is "not seen": these ran the
     robot through their whole motion and measured nothing (the sweep then ended in an internal
     error); now a usage error naming --camera, and the servos untouched."""
-    shutil.copy(CALIBRATION / "learned_ik.npz", calibration)  # what the closed loop steers by
+    for name in ("learned_ik.npz", "control.toml"):  # the closed loop's model, the gains
+        shutil.copy(CALIBRATION / name, calibration)
     runs = tmp_path / "runs"
     result = on_bus(calibration, bus, "--backend", "hardware", "--runs", str(runs), *command,
                     "--json")
     assert result.code == 2, result.stderr
-    assert "measures the plate with the camera" in result.stderr
+    assert "needs the camera" in result.stderr
     assert "--camera SOURCE" in result.stderr and "nothing moved" in result.stderr
     assert not any(servo.memory.torque_on for servo in bus.servos)
     assert not list(runs.glob("*.rrd"))

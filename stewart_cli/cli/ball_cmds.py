@@ -116,8 +116,11 @@ def _control(cli: CliState) -> ControlConfig:
     return cli.session.control
 
 
-def _operator_places(cli: CliState, kind: str, yes: bool, what: str) -> None:
-    """On hardware: the operator puts the object on the plate (asked on a terminal)."""
+def _operator_places(cli: CliState, command: str, kind: str, yes: bool, what: str) -> None:
+    """On hardware: the operator puts the object on the plate (asked on a terminal). Every
+    run that asks steers by the camera's view of the object, so one without a camera is
+    refused first."""
+    cli.require_camera(command)
     if cli.session.backend_name == "sim" or yes:
         return
     if not sys.stdin.isatty():
@@ -182,7 +185,7 @@ def trace(
         typer.echo(f"warning: {warning}", err=True)
     control = config.for_object(kind)  # type: ignore[arg-type]
     _check_tilt(cli, control)
-    _operator_places(cli, kind, yes, "")
+    _operator_places(cli, "trace", kind, yes, "")
     from stewart_cli.experiments.trace import run_trace
 
     meta = {"trajectory": {"name": trajectory.name, "file": str(file),
@@ -364,7 +367,7 @@ def balance(
             f"{config.usable_radius * 1e3:.0f}; nothing moved")
     control = config.for_object(kind)  # type: ignore[arg-type]
     _check_tilt(cli, control)
-    _operator_places(cli, kind, yes, "")
+    _operator_places(cli, "balance", kind, yes, "")
     reference = Reference(centre, circle / 1000.0, period)
     session = cli.session
     _recorded_run(
@@ -445,7 +448,7 @@ def disturb(
     config = _control(cli)
     control = config.ball
     _check_tilt(cli, control)
-    _operator_places(cli, "ball", yes, " and push it when asked")
+    _operator_places(cli, "disturb", "ball", yes, " and push it when asked")
     from stewart_cli.experiments.disturb import run_disturb
 
     session = cli.session

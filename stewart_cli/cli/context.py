@@ -71,19 +71,20 @@ class CliState:
         return self._session
 
     def require_camera(self, what: str) -> None:
-        """Refuse ``what``, a command whose result is the plate pose the camera measures, on a
-        hardware session without a camera, before anything moves: it would drive the robot
+        """Refuse ``what``, a command that measures the plate or steers the ball by the camera,
+        on a hardware session without one, before anything moves: it would drive the robot
         through the whole run and measure nothing (a sweep then failed on its empty
-        response, a closed loop reported the plate never seen)."""
+        response, a closed loop reported the plate never seen, a trace levelled the plate and
+        stopped on a ball never seen)."""
         if self.session.has_camera:
             return
         from typer._click.exceptions import UsageError
 
         how = ("start the shell with --camera SOURCE" if INVOCATION.get(Invocation()).in_shell
                else "give --camera SOURCE before the command")
-        raise UsageError(f"{what} measures the plate with the camera, and this hardware "
-                         f"session has none: {how} (a camera index, device or recorded "
-                         "footage); nothing moved")
+        raise UsageError(f"{what} needs the camera (it measures the plate or steers the ball "
+                         f"by it), and this hardware session has none: {how} (a camera index, "
+                         "device or recorded footage); nothing moved")
 
     def close(self) -> None:
         if self._session is not None:
