@@ -389,3 +389,14 @@ def test_a_dataset_that_cannot_be_written_is_one_line_naming_it(tmp_path):
     path = tmp_path / "notes.txt" / "x.parquet"
     with pytest.raises(ConfigError, match=r"x\.parquet: cannot write the pose dataset"):
         write_dataset(path, static_samples(5, seed=1))
+
+
+@pytest.mark.parametrize("name", ["x.csv", "x"])
+def test_a_dataset_named_other_than_parquet_is_refused_before_it_moves(tmp_path, name):
+    """`scan --out x.csv` wrote Parquet under a spreadsheet's name."""
+    out = tmp_path / name
+    result = stewart(["--runs", str(tmp_path / "runs"), "scan", "--limit", "2", "--out",
+                      str(out)])
+    assert result.code == 2
+    assert f"name it {out.stem}.parquet" in result.stderr and "--out" in result.stderr
+    assert not out.exists() and not (tmp_path / "runs").exists()

@@ -27,6 +27,8 @@ if TYPE_CHECKING:
     )
     from stewart_cli.identity import PlatformIdentity
 
+DATASET_SUFFIX = ".parquet"  # --out's: the file is Parquet whatever it is named
+
 HOLD = Annotated[Optional[float], number_option(  # noqa: UP045 - typer needs Optional on 3.11
     "--hold", low=0.5, high=600.0, unit="s",
     help="How long each command is held before its sample is taken (the camera is averaged "
@@ -277,8 +279,11 @@ def _new_dataset_path(cli: CliState, kind: str, out: Path | None, force: bool) -
     from stewart_cli.experiments.collect import refuse_existing
     from stewart_cli.recording import new_run_path
 
+    if out is not None and out.suffix.lower() != DATASET_SUFFIX:  # x.csv would hold Parquet
+        raise typer.BadParameter(f"{out}: a pose dataset is written as Parquet: name it "
+                                 f"{out.stem}{DATASET_SUFFIX}", param_hint="--out")
     path = out or new_run_path("random" if kind == "random" else "scan",
-                               cli.runs_dir).with_suffix(".parquet")
+                               cli.runs_dir).with_suffix(DATASET_SUFFIX)
     try:
         if not force:
             refuse_existing(path)
