@@ -353,7 +353,7 @@ def test_an_interrupted_collection_says_what_its_file_holds_and_how_to_continue(
             "--json"]
     result = stewart(args)
     assert result.code == 130 and "Traceback" not in result.stderr
-    assert json.loads(result.stdout)["status"] == "error"
+    assert json.loads(result.stdout)["status"] == "interrupted"
     assert result.stderr.splitlines()[-1] == "error: interrupted; the platform was halted"
     held = len(read_dataset(out))
     line = f"dataset: {out} holds {held} of 20 planned samples; continue it with: "

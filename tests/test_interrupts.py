@@ -305,5 +305,6 @@ def test_ctrl_c_in_a_command_that_moves_nothing_does_not_say_the_platform_halted
                               str(tmp_path / "m.npz"))
     idle = "interrupted (nothing was moving)"
     assert code == 130 and stderr == f"error: {idle}\n"
-    assert data == {"status": "error", "error": idle}
+    # "interrupted", as a sweep or a trace stopped by Ctrl-C says in its result
+    assert data == {"status": "interrupted", "error": idle}
     assert not (tmp_path / "m.npz").exists()

@@ -111,7 +111,7 @@ def _signal_a_running_demo(runs, signals: list[int], gap_s: float = 0.0, *extra:
             process.kill()
     assert process.returncode == 130, err
     if "--json" in extra:
-        assert json.loads(out) == {"status": "error", "recording": str(path),
+        assert json.loads(out) == {"status": "interrupted", "recording": str(path),
                                    "error": "interrupted; the platform was halted"}
     return path, err
 

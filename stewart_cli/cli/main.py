@@ -158,8 +158,9 @@ def _fail(args: list[str], message: str, code: int) -> int:
     recording = _untold_recording()
     typer.echo(f"error: {message}" + (f"; its recording: {recording}" if recording else ""),
                err=True)
-    if "--json" in args and not json_printed.get():
-        typer.echo(json_line({"status": "error", "error": message,
+    if "--json" in args and not json_printed.get():  # Ctrl-C's as a run's own result says it
+        status = "interrupted" if code == EXIT_INTERRUPTED else "error"
+        typer.echo(json_line({"status": status, "error": message,
                               **({"recording": str(recording)} if recording else {})}))
     return code
 
