@@ -350,11 +350,14 @@ def test_wear_hours_lengthen_the_struts_of_the_twin_a_session_opens(calibration_
     assert heights[120.0] > heights[0.0] + 1e-3  # worn struts are longer (sim.toml: 2 mm)
 
 
-def test_wear_hours_are_refused_on_the_hardware_backend():
+@pytest.mark.parametrize("option", [["--wear-hours", "120"], ["--realtime"],
+                                    ["--sim-camera", "render"], ["--sim-camera", "fast"]])
+def test_the_twins_options_are_refused_on_the_hardware_backend(option):
+    """--wear-hours was refused, --realtime and --sim-camera silently ignored."""
     from clirun import stewart
 
-    result = stewart(["--backend", "hardware", "--wear-hours", "120", "status"])
-    assert result.code == 2 and "--wear-hours" in result.stderr
+    result = stewart(["--backend", "hardware", *option, "status"])
+    assert result.code == 2 and option[0] in result.stderr and "is the twin's" in result.stderr
     assert result.stderr.count("\n") == 1
 
 

@@ -144,6 +144,10 @@ def main_options(
                        wear_hours),
         runs_dir=runs, record=record,
         camera_from_env=ctx.get_parameter_source("camera") == ParameterSource.ENVIRONMENT,
+        twin_flags=tuple(flag for flag, given in (
+            ("--wear-hours", wear_hours is not None), ("--realtime", realtime),
+            ("--sim-camera", ctx.get_parameter_source("sim_camera") != ParameterSource.DEFAULT))
+            if given),
     )
     ctx.call_on_close(ctx.obj.close)
 

@@ -40,6 +40,15 @@ class Invocation:
 INVOCATION: ContextVar[Invocation] = ContextVar("stewart_invocation")  # set by main.run
 
 
+# Global options that set up the twin, and why the hardware has no use for them: given with
+# --backend hardware they are refused rather than silently ignored.
+TWIN_ONLY = {
+    "--wear-hours": "real struts wear as they are used",
+    "--realtime": "the real platform always runs at wall-clock speed",
+    "--sim-camera": "the real platform's camera is --camera SOURCE",
+}
+
+
 @dataclass
 class CliState:
     """The root context object: options from the global flags and the lazily opened Session."""
@@ -49,6 +58,7 @@ class CliState:
     record: bool = True
     camera_from_env: bool = False  # --camera came from STEWART_CAMERA, not the command line
     in_script: bool = False  # `stewart shell` runs lines from stdin: no Ctrl-C ends a line
+    twin_flags: tuple[str, ...] = ()  # the TWIN_ONLY options given, refused on hardware
     _session: Session | None = field(default=None, repr=False)
 
     @property
@@ -63,10 +73,10 @@ class CliState:
                 raise typer.BadParameter(
                     f"is for the hardware backend; the twin's camera is --sim-camera fast|render "
                     f"({drop}, or add --backend hardware)", param_hint=given)
-            if self.options.wear_hours is not None and session.backend_name == "hardware":
-                raise typer.BadParameter(
-                    "is the twin's: real struts wear as they are used (drop --wear-hours, or "
-                    "use --backend sim)", param_hint="--wear-hours")
+            if self.twin_flags and session.backend_name == "hardware":
+                flag = self.twin_flags[0]
+                raise typer.BadParameter(f"is the twin's: {TWIN_ONLY[flag]} (drop {flag}, or "
+                                         "use --backend sim)", param_hint=flag)
             self._session = session
         return self._session
 
