@@ -184,6 +184,32 @@ def test_interactive_shell_on_a_terminal(tmp_path):
     assert (tmp_path / ".stewart_history").read_text().count("ik --x 4 --json") == 1
 
 
+def test_a_history_file_that_cannot_be_read_leaves_the_shell_working(tmp_path):
+    """~/.stewart_history taken by a folder: prompt-toolkit's traceback and "Press ENTER to
+    continue..." at start-up, before the first line."""
+    (tmp_path / ".stewart_history").mkdir()
+    env = {**os.environ, "PROMPT_TOOLKIT_NO_CPR": "1", "HOME": str(tmp_path), "TERM": "xterm"}
+    with stewart_on_terminal(["--no-record", "shell"], env) as (proc, term):
+        term.expect(b"stewart>", timeout=90.0)
+        term.send(b"ik --x 4 --json\r")
+        said = term.expect(b'"status":"ok"')
+        assert b"cannot be read (Is a directory)" in said and b"Traceback" not in said
+        term.expect(b"stewart>")
+        term.send(b"\x04")
+        assert proc.wait(timeout=20) == 0
+
+
+def test_a_history_file_that_cannot_be_written_keeps_the_lines_in_memory(tmp_path):
+    from stewart_cli.cli.shell_history import ShellHistory
+
+    history = ShellHistory(str(tmp_path / "gone" / ".stewart_history"))
+    history.append_string("move --x 3")  # prompt-toolkit's call on Enter: it raised
+    history.append_string("home")
+    assert history.get_strings() == ["move --x 3", "home"]
+    assert "cannot be written (No such file or directory)" in (history.take_problem() or "")
+    assert history.take_problem() is None  # said once
+
+
 def test_sigterm_ends_a_shell_as_an_interruption_at_the_prompt_and_between_lines(tmp_path):
     """SIGTERM killed a command that moved nothing mid-line (exit -15, no JSON line, no
     clean-up), and a shell that caught it as Ctrl-C would have kept running."""

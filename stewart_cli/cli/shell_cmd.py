@@ -131,14 +131,14 @@ def run_script(cli: CliState, lines) -> int:  # noqa: ANN001 - any iterable of s
 
 def interactive(cli: CliState) -> int:
     from prompt_toolkit import PromptSession
-    from prompt_toolkit.history import FileHistory
 
     from stewart_cli.cli.shell_completion import tab_completes
+    from stewart_cli.cli.shell_history import ShellHistory
 
     completer = command_completer()
+    history = ShellHistory(str(HISTORY_FILE))
     session: PromptSession[str] = PromptSession(
-        history=FileHistory(str(HISTORY_FILE)), completer=completer,
-        key_bindings=tab_completes(completer))
+        history=history, completer=completer, key_bindings=tab_completes(completer))
     typer.echo("stewart shell: 'help' lists commands, Ctrl-C cancels, Ctrl-D exits.")
     while True:
         try:
@@ -149,6 +149,8 @@ def interactive(cli: CliState) -> int:
             continue
         except EOFError:
             return 0
+        if problem := history.take_problem():
+            typer.echo(f"warning: {problem}", err=True)
         code = run_line(cli, line)
         if code is None:
             return 0
