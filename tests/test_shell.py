@@ -210,6 +210,29 @@ def test_a_history_file_that_cannot_be_written_keeps_the_lines_in_memory(tmp_pat
     assert history.take_problem() is None  # said once
 
 
+def test_ctrl_c_just_after_enter_cancels_the_line_and_keeps_the_shell(monkeypatch, tmp_path):
+    """A Ctrl-C while the shell read the line, before the command's scope began (the first
+    line builds the command tree, a tenth of a second), ended the shell with exit 130."""
+    from prompt_toolkit.application import create_app_session
+    from prompt_toolkit.input import create_pipe_input
+    from prompt_toolkit.output import DummyOutput
+
+    from stewart_cli.cli import shell_cmd
+
+    def interrupted(args: list[str]) -> list[str]:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(shell_cmd, "leading_global_options", interrupted)
+    monkeypatch.setattr(shell_cmd, "HISTORY_FILE", tmp_path / ".stewart_history")
+    cli = CliState(SessionOptions())
+    with create_pipe_input() as keys, create_app_session(input=keys, output=DummyOutput()), \
+            CliRunner().isolation() as (_, err, *_):
+        keys.send_text("move --x 3\r\x04")  # the line, then Ctrl-D at the next prompt
+        assert shell_cmd.interactive(cli) == 0
+        assert err.getvalue().decode() == "error: interrupted (nothing was moving)\n"
+    cli.close()
+
+
 def test_sigterm_ends_a_shell_as_an_interruption_at_the_prompt_and_between_lines(tmp_path):
     """SIGTERM killed a command that moved nothing mid-line (exit -15, no JSON line, no
     clean-up), and a shell that caught it as Ctrl-C would have kept running."""

@@ -132,6 +132,7 @@ def run_script(cli: CliState, lines) -> int:  # noqa: ANN001 - any iterable of s
 def interactive(cli: CliState) -> int:
     from prompt_toolkit import PromptSession
 
+    from stewart_cli.cli.main import INTERRUPTED_IDLE
     from stewart_cli.cli.shell_completion import tab_completes
     from stewart_cli.cli.shell_history import ShellHistory
 
@@ -151,7 +152,16 @@ def interactive(cli: CliState) -> int:
             return 0
         if problem := history.take_problem():
             typer.echo(f"warning: {problem}", err=True)
-        code = run_line(cli, line)
+        try:
+            code = run_line(cli, line)
+        except KeyboardInterrupt:
+            # the shell's own work around the command (reading the line, the tree's first
+            # build): the command's scope takes a Ctrl-C from the moment it starts, and halts
+            # what moves; this one, just after Enter, ended the shell
+            if interrupts.terminated():
+                raise
+            typer.echo(f"error: {INTERRUPTED_IDLE}", err=True)
+            continue
         if code is None:
             return 0
         if interrupts.terminated():  # a line stopped by SIGTERM: it said so; the shell ends
