@@ -319,6 +319,18 @@ def test_completion_of_prefixes_and_unused_options():
     assert completions("motors --") == []  # a group that only holds sub-commands
 
 
+def test_completion_never_offers_what_a_line_refuses():
+    """`help ` and `stewart ` offered the global options, which a line refuses, before the
+    commands; `stewart mo` (a line drops the word) offered nothing."""
+    assert completions("help ")[:3] == ["balance", "bode", "calibrate"]
+    assert not [word for word in completions("help ") if word.startswith("-")]
+    assert completions("stewart mo") == ["motors", "move"]
+    assert "--seed" not in completions("stewart ") and "move" in completions("stewart ")
+    assert completions("stewart help mo") == ["motors", "move"]
+    assert completions("exit ") == [] and completions("move --x ") == []
+    assert completions("move --x 3 --j") == ["--json"]
+
+
 class FakeWall:
     """A wall clock that moves only when told to, and counts the waits asked of it."""
 

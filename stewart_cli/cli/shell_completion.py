@@ -16,7 +16,9 @@ from prompt_toolkit.document import Document
 from prompt_toolkit.key_binding import KeyBindings, KeyPressEvent
 from typer._click import Command
 
-SHELL_WORDS = ("help", "exit", "quit")  # the shell's own words beside the commands
+from stewart_cli.cli.shell_cmd import EXIT_WORDS, PROGRAM
+
+SHELL_WORDS = ("help", *sorted(EXIT_WORDS))  # the shell's own words beside the commands
 NOT_IN_SHELL = ("shell",)
 
 
@@ -37,7 +39,12 @@ class CommandCompleter(Completer):
                 yield Completion(candidate, start_position=-len(current))
 
     def candidates(self, words: list[str]) -> Iterable[str]:
-        """What may come next after the complete ``words`` of a line."""
+        """What may come next after the complete ``words`` of a line: never a global option
+        (a line refuses them), nothing after ``exit`` or where an option's value goes."""
+        if words[:1] == [PROGRAM]:
+            words = words[1:]  # the line drops it too: 'stewart mo' completes as 'mo'
+        if words[:1] and words[0] in EXIT_WORDS:
+            return []
         first_word = not words
         command, rest = self.root, words[1:] if words[:1] == ["help"] else list(words)
         while rest and rest[0] in getattr(command, "commands", {}):
@@ -49,8 +56,11 @@ class CommandCompleter(Completer):
                 names = [n for n, c in children.items()
                          if not c.hidden and n not in NOT_IN_SHELL]
                 offered = [*names, *SHELL_WORDS] if first_word else names
-            if first_word or not any(p.param_type_name == "option" for p in command.params):
+            if command is self.root or not any(p.param_type_name == "option"
+                                               for p in command.params):
                 return offered  # and its options, when it runs as a command too (`ik --x 5`)
+        if rest and takes_value(command, rest[-1]):
+            return []  # `move --x `: a number goes here, not another option
         used = {word.split("=", 1)[0] for word in rest if word.startswith("-")}
         offered += ["--help"] if "--help" not in used else []
         for param in command.params:
@@ -60,6 +70,13 @@ class CommandCompleter(Completer):
             if param.multiple or not used & names:
                 offered += [name for name in names if name.startswith("--")]
         return offered
+
+
+def takes_value(command: Command, word: str) -> bool:
+    """Whether ``word`` is an option of ``command`` whose value is the next word."""
+    return any(param.param_type_name == "option" and word in param.opts
+               and not getattr(param, "is_flag", False) and not getattr(param, "count", False)
+               for param in command.params)
 
 
 def tab_completes(completer: Completer) -> KeyBindings:
