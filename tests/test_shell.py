@@ -275,6 +275,18 @@ def test_global_options_on_a_line_are_refused_with_how_to_set_them(tmp_path):
     assert "servo bus" not in result.stderr and not result.stdout  # nothing ran on the sim
 
 
+def test_a_global_option_the_shell_already_has_runs_as_pasted():
+    """A bus fault's advice, 'stewart --port /dev/ttyUSB0 estop --reset', typed in the shell
+    on that port was refused: exit and start the very same shell again."""
+    script = ("status --json\nstewart --no-record --port /dev/ttyUSB0 estop --reset --json\n"
+              "stewart --no-record --seed 3 ik --json\n")
+    result = stewart_process(["--no-record", "shell"], cwd=REPO, stdin=script)
+    assert result.code == 2
+    assert [json.loads(line)["status"] for line in result.stdout.splitlines()] == ["ok", "ok"]
+    assert "script stopped at line 3" in result.stderr  # a seed it does not run with
+    assert "exit and run 'stewart --no-record --seed 3 shell'" in result.stderr
+
+
 def test_no_record_given_at_the_start_holds_for_every_line(tmp_path):
     script = "move --x 5 --json\nhome --json\n"
     result = stewart_process(["--no-record", "--runs", str(tmp_path), "shell"], cwd=REPO,

@@ -310,7 +310,9 @@ def _resume_hint(plan: CollectionPlan, path: Path) -> str:
     invocation = INVOCATION.get(Invocation())
     if invocation.in_shell:  # the shell's global options hold for every line
         return " ".join(words)
-    return " ".join(["stewart", *leading_global_options(list(invocation.argv)), *words])
+    given = [shlex.quote(word) for option in leading_global_options(list(invocation.argv))
+             for word in option]
+    return " ".join(["stewart", *given, *words])
 
 
 def _summary(result: CollectionResult, recording: Path | None) -> dict[str, Any]:

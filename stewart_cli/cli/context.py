@@ -70,6 +70,12 @@ class CliState:
             self._session = session
         return self._session
 
+    @property
+    def opened_session(self) -> Session | None:
+        """The Session if a command has opened it (its port and backend resolved), else None:
+        asking must not open one."""
+        return self._session
+
     def require_camera(self, what: str) -> None:
         """Refuse ``what``, a command that measures the plate or steers the ball by the camera,
         on a hardware session without one, before anything moves: it would drive the robot

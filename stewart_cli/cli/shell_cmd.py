@@ -8,7 +8,9 @@ the first failing command stops the script with its exit code. A line may start 
 
 Global options (``--backend``, ``--seed``, ``--no-record``, ...) belong to the shell's start,
 ``stewart --backend hardware shell``: they hold for every line. Typed on a line they are
-refused, with the command that sets them, rather than silently ignored.
+refused, with the command that sets them, rather than silently ignored; one that says what the
+shell already runs with (a command pasted from an error's advice, ``stewart --port PORT estop
+--reset``) is dropped and the line runs.
 """
 
 from __future__ import annotations
@@ -18,6 +20,8 @@ import sys
 from pathlib import Path
 
 import typer
+from typer._click.core import ParameterSource
+from typer._click.exceptions import UsageError
 
 from stewart_cli import interrupts
 from stewart_cli.cli.context import CliState, state
@@ -65,11 +69,13 @@ def run_line(cli: CliState, line: str) -> int | None:
     if args[0] == "shell":
         typer.echo("error: already in the shell", err=True)
         return EXIT_USAGE
-    if given := leading_global_options(args):
+    given = leading_global_options(args)
+    if not all(holds(cli, words) for words in given):
+        shown = " ".join(shlex.quote(word) for words in given for word in words)
         typer.echo(f"error: global options are set when the shell starts, for every line: "
-                   f"exit and run 'stewart {' '.join(given)} shell'", err=True)
+                   f"exit and run 'stewart {shown} shell'", err=True)
         return EXIT_USAGE
-    return run(args, cli)
+    return run(args[sum(map(len, given)):], cli)
 
 
 def shell_help() -> str:
@@ -92,8 +98,8 @@ def shell_help() -> str:
                       "shell. 'exit', 'quit' or Ctrl-D leave the shell."])
 
 
-def leading_global_options(args: list[str]) -> list[str]:
-    """The global options (with their values) a shell line starts with; ``--help`` and
+def leading_global_options(args: list[str]) -> list[list[str]]:
+    """The global options a shell line starts with, each with its value; ``--help`` and
     ``--version`` are not settings and run as they do outside the shell."""
     from typer.main import get_command
 
@@ -102,15 +108,48 @@ def leading_global_options(args: list[str]) -> list[str]:
     options = {name: param for param in get_command(app).params
                if param.param_type_name == "option"
                for name in (*param.opts, *getattr(param, "secondary_opts", ()))}
-    given: list[str] = []
+    given: list[list[str]] = []
     rest = list(args)
     while rest and (param := options.get(rest[0].split("=", 1)[0])) is not None:
         if param.name == "version":
             break
         word = rest.pop(0)
         takes_value = not getattr(param, "is_flag", False) and "=" not in word
-        given += [word, *([shlex.quote(rest.pop(0))] if takes_value and rest else [])]
+        given.append([word, *([rest.pop(0)] if takes_value and rest else [])])
     return given
+
+
+def holds(cli: CliState, words: list[str]) -> bool:
+    """Whether a line's global option (``words``: the option and its value) says what the
+    shell already runs with: a command pasted from an error's advice or another terminal
+    (``stewart --port /dev/ttyUSB1 estop --reset``, which a fault on that port prints) then
+    runs as it reads, where exiting to start the same shell again would change nothing."""
+    from typer.main import get_command
+
+    from stewart_cli.cli.app import app
+
+    try:
+        ctx = get_command(app).make_context(PROGRAM, list(words), resilient_parsing=True)
+    except UsageError:
+        return False
+    name = next((name for name in ctx.params
+                 if ctx.get_parameter_source(name) == ParameterSource.COMMANDLINE), None)
+    return name is not None and ctx.params[name] in shell_values(cli).get(name, ())
+
+
+def shell_values(cli: CliState) -> dict[str, tuple[object, ...]]:
+    """What the shell runs with, by global option: as given when it started and, for the
+    backend and the port left to the calibration, as its open session resolved them."""
+    options = cli.options
+    opened = cli.opened_session
+    return {
+        "backend": (options.backend, *([opened.backend_name] if opened else [])),
+        "port": (options.port, *([opened.port] if opened else [])),
+        "calibration": (options.calibration_dir,), "seed": (options.seed,),
+        "realtime": (options.realtime,), "camera": (options.camera,),
+        "sim_camera": (options.sim_camera,), "ik": (options.ik,),
+        "wear_hours": (options.wear_hours,), "runs": (cli.runs_dir,), "record": (cli.record,),
+    }
 
 
 def run_script(cli: CliState, lines) -> int:  # noqa: ANN001 - any iterable of str
