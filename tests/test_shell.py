@@ -184,6 +184,55 @@ def test_interactive_shell_on_a_terminal(tmp_path):
     assert (tmp_path / ".stewart_history").read_text().count("ik --x 4 --json") == 1
 
 
+def test_a_history_file_that_cannot_be_read_leaves_the_shell_working(tmp_path):
+    """~/.stewart_history taken by a folder: prompt-toolkit's traceback and "Press ENTER to
+    continue..." at start-up, before the first line."""
+    (tmp_path / ".stewart_history").mkdir()
+    env = {**os.environ, "PROMPT_TOOLKIT_NO_CPR": "1", "HOME": str(tmp_path), "TERM": "xterm"}
+    with stewart_on_terminal(["--no-record", "shell"], env) as (proc, term):
+        term.expect(b"stewart>", timeout=90.0)
+        term.send(b"ik --x 4 --json\r")
+        said = term.expect(b'"status":"ok"')
+        assert b"cannot be read (Is a directory)" in said and b"Traceback" not in said
+        term.expect(b"stewart>")
+        term.send(b"\x04")
+        assert proc.wait(timeout=20) == 0
+
+
+def test_a_history_file_that_cannot_be_written_keeps_the_lines_in_memory(tmp_path):
+    from stewart_cli.cli.shell_history import ShellHistory
+
+    history = ShellHistory(str(tmp_path / "gone" / ".stewart_history"))
+    history.append_string("move --x 3")  # prompt-toolkit's call on Enter: it raised
+    history.append_string("home")
+    assert history.get_strings() == ["move --x 3", "home"]
+    assert "cannot be written (No such file or directory)" in (history.take_problem() or "")
+    assert history.take_problem() is None  # said once
+
+
+def test_ctrl_c_just_after_enter_cancels_the_line_and_keeps_the_shell(monkeypatch, tmp_path):
+    """A Ctrl-C while the shell read the line, before the command's scope began (the first
+    line builds the command tree, a tenth of a second), ended the shell with exit 130."""
+    from prompt_toolkit.application import create_app_session
+    from prompt_toolkit.input import create_pipe_input
+    from prompt_toolkit.output import DummyOutput
+
+    from stewart_cli.cli import shell_cmd
+
+    def interrupted(args: list[str]) -> list[str]:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(shell_cmd, "leading_global_options", interrupted)
+    monkeypatch.setattr(shell_cmd, "HISTORY_FILE", tmp_path / ".stewart_history")
+    cli = CliState(SessionOptions())
+    with create_pipe_input() as keys, create_app_session(input=keys, output=DummyOutput()), \
+            CliRunner().isolation() as (_, err, *_):
+        keys.send_text("move --x 3\r\x04")  # the line, then Ctrl-D at the next prompt
+        assert shell_cmd.interactive(cli) == 0
+        assert err.getvalue().decode() == "error: interrupted (nothing was moving)\n"
+    cli.close()
+
+
 def test_sigterm_ends_a_shell_as_an_interruption_at_the_prompt_and_between_lines(tmp_path):
     """SIGTERM killed a command that moved nothing mid-line (exit -15, no JSON line, no
     clean-up), and a shell that caught it as Ctrl-C would have kept running."""
@@ -224,6 +273,18 @@ def test_global_options_on_a_line_are_refused_with_how_to_set_them(tmp_path):
     assert result.code == 2
     assert "run 'stewart --backend hardware shell'" in result.stderr
     assert "servo bus" not in result.stderr and not result.stdout  # nothing ran on the sim
+
+
+def test_a_global_option_the_shell_already_has_runs_as_pasted():
+    """A bus fault's advice, 'stewart --port /dev/ttyUSB0 estop --reset', typed in the shell
+    on that port was refused: exit and start the very same shell again."""
+    script = ("status --json\nstewart --no-record --port /dev/ttyUSB0 estop --reset --json\n"
+              "stewart --no-record --seed 3 ik --json\n")
+    result = stewart_process(["--no-record", "shell"], cwd=REPO, stdin=script)
+    assert result.code == 2
+    assert [json.loads(line)["status"] for line in result.stdout.splitlines()] == ["ok", "ok"]
+    assert "script stopped at line 3" in result.stderr  # a seed it does not run with
+    assert "exit and run 'stewart --no-record --seed 3 shell'" in result.stderr
 
 
 def test_no_record_given_at_the_start_holds_for_every_line(tmp_path):
@@ -268,6 +329,18 @@ def test_completion_of_prefixes_and_unused_options():
     assert completions("ik --ro") == ["--roll"] and completions("ik e") == ["eval"]
     assert "--roll" in completions("ik ") and "train" in completions("ik ")
     assert completions("motors --") == []  # a group that only holds sub-commands
+
+
+def test_completion_never_offers_what_a_line_refuses():
+    """`help ` and `stewart ` offered the global options, which a line refuses, before the
+    commands; `stewart mo` (a line drops the word) offered nothing."""
+    assert completions("help ")[:3] == ["balance", "bode", "calibrate"]
+    assert not [word for word in completions("help ") if word.startswith("-")]
+    assert completions("stewart mo") == ["motors", "move"]
+    assert "--seed" not in completions("stewart ") and "move" in completions("stewart ")
+    assert completions("stewart help mo") == ["motors", "move"]
+    assert completions("exit ") == [] and completions("move --x ") == []
+    assert completions("move --x 3 --j") == ["--json"]
 
 
 class FakeWall:
