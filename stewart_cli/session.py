@@ -168,14 +168,27 @@ class Session:
         commands obey whatever the backend, because they always talk to that bus."""
         from stewart_cli.platform.shared_state import FileLatch, port_key
 
-        return FileLatch(port_key(self.port))
+        return FileLatch(port_key(self.port), reset_command=self.reset_command)
 
     @cached_property
     def twin_latch(self) -> FileLatch:
         """The twin's e-stop latch: the twin is known by its calibration folder."""
         from stewart_cli.platform.shared_state import FileLatch, sim_key
 
-        return FileLatch(sim_key(self.options.calibration_dir))
+        return FileLatch(sim_key(self.options.calibration_dir), reset_command=self.reset_command)
+
+    @property
+    def reset_command(self) -> str:
+        """The `estop --reset` that clears this session's latches from any terminal: with the
+        calibration folder and the port when they are not the ones it would take by itself."""
+        import shlex
+
+        words = ["stewart"]
+        if self.options.calibration_dir != DEFAULT_CALIBRATION_DIR:
+            words += ["--calibration", shlex.quote(str(self.options.calibration_dir))]
+        if self.port != self.config.servos.port:
+            words += ["--port", shlex.quote(self.port)]
+        return " ".join([*words, "estop", "--reset"])
 
     @property
     def latch(self) -> FileLatch:

@@ -245,7 +245,7 @@ def test_doctor_says_the_estop_is_latched_though_the_rest_is_ready(
     assert code == 4 and data["status"] == "error"
     (estop,) = [c for c in data["checks"] if c["name"] == "e-stop"]
     assert estop["status"] == "fail" and estop["detail"].startswith("latched: operator e-stop")
-    assert "stewart estop --reset" in estop["detail"]
+    assert f"--port {bus.port} estop --reset" in estop["detail"]  # the reset that clears it
     assert all(c["status"] != "fail" for c in data["checks"] if c["name"] != "e-stop")
     assert run([*base, "estop", "--reset"]) == 0
     capsys.readouterr()

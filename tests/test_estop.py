@@ -80,6 +80,25 @@ def test_an_estop_whose_port_cannot_be_opened_says_it_latched_but_sent_nothing(
     assert stewart([*base, "estop", "--reset"]).code == 0
 
 
+def test_the_refusal_names_the_reset_that_clears_its_own_latch(tmp_path: Path) -> None:
+    """A stop on another port than the calibration's said "run 'stewart estop --reset'",
+    which cleared the calibration's port and left this one latched."""
+    calibration = REPO / "calibration"
+    port = str(tmp_path / "ttyUSB9")
+    base = ["--calibration", str(calibration), "--port", port]
+    stewart([*base, "--backend", "hardware", "estop"])
+    try:
+        refused = stewart([*base, "--no-record", "move", "--x", "5"])
+        told = f"run 'stewart --calibration {calibration} --port {port} estop --reset'"
+        assert refused.code == 4 and told in refused.stderr
+        doctor = stewart([*base, "--backend", "hardware", "doctor", "--json"])
+        assert told in doctor.stderr
+        assert stewart(told.removeprefix("run '").removesuffix("'").split()[1:]).code == 0
+        assert FileLatch(port_key(port)).reason() is None
+    finally:
+        stewart([*base, "estop", "--reset"])
+
+
 def test_a_port_has_one_owner_and_the_refusal_names_it(tmp_path: Path) -> None:
     port = str(tmp_path / "ttyUSB9")
     first = PortLock(port)

@@ -113,7 +113,7 @@ def _estop_check(latch: EStopLatch, port: str) -> Check:
     well the rest is set up, so "all ok" would mislead."""
     if (reason := latch.reason()) is None:
         return Check("e-stop", "ok", f"clear for the servo bus on {port}")
-    return Check("e-stop", "fail", f"latched: {reason}; run 'stewart estop --reset' once the "
+    return Check("e-stop", "fail", f"latched: {reason}; run '{latch.reset_command}' once the "
                  "platform is safe", 4)
 
 

@@ -56,8 +56,14 @@ def command_line() -> str:
     return " ".join(["stewart", *sys.argv[1:]]) if sys.argv else "stewart"
 
 
+RESET_COMMAND = "stewart estop --reset"
+
+
 class EStopLatch(Protocol):
-    """Where a platform keeps its e-stop: set means every motion is refused until cleared."""
+    """Where a platform keeps its e-stop: set means every motion is refused until cleared;
+    ``reset_command`` is the command line that clears it, for the refusal to name."""
+
+    reset_command: str
 
     def reason(self) -> str | None: ...
 
@@ -70,12 +76,14 @@ def require_clear(latch: EStopLatch) -> None:
     """Raise EStopError, naming who latched it and how to clear it, if ``latch`` is set: the one
     refusal every motion (the Platform, the runner, `motors torque on`) gives."""
     if (reason := latch.reason()) is not None:
-        raise EStopError(f"emergency stop latched: {reason}; run 'stewart estop --reset' once "
+        raise EStopError(f"emergency stop latched: {reason}; run '{latch.reset_command}' once "
                          "the platform is safe")
 
 
 class MemoryLatch:
     """A latch for one process only: a platform built outside a Session (tests, scripts)."""
+
+    reset_command = RESET_COMMAND
 
     def __init__(self) -> None:
         self._reason: str | None = None
@@ -97,7 +105,11 @@ class MemoryLatch:
 class FileLatch:
     """The e-stop latch of one platform, shared by every process on this machine."""
 
-    def __init__(self, key: str, folder: Path | None = None):
+    def __init__(self, key: str, folder: Path | None = None, reset_command: str = RESET_COMMAND):
+        """``reset_command`` names the platform as the user must to clear this latch: a bus
+        on another port than the calibration's, a twin of another calibration folder (a bare
+        `estop --reset` clears the default ones and leaves this one latched)."""
+        self.reset_command = reset_command
         self.path = (folder or state_dir()) / f"estop-{key}.json"
         self._where = str(self.path)
         self._lock = threading.Lock()
