@@ -89,6 +89,20 @@ def test_status_on_hardware_reports_the_camera_pose(calibration: Path, footage: 
     assert captured.err == ""
 
 
+def test_one_image_as_the_camera_is_seen(calibration: Path, footage: Path,
+                                         capsys: pytest.CaptureFixture[str]) -> None:
+    """One image is one frame of footage: published when the footage ends, not left waiting
+    for the second frame of a 45 Hz publication (status said the plate was not seen)."""
+    image = sorted(footage.iterdir())[0]
+    with EmulatedBus(load_platform_config(calibration)) as bus:
+        code = run(["--calibration", str(calibration), "--backend", "hardware", "--port",
+                    bus.port, "--camera", str(image), "status", "--json"])
+    captured = capsys.readouterr()
+    assert code == 0, captured.err
+    pose = json.loads(captured.out)["plate_pose"]
+    assert pose is not None and math.isclose(pose["x_mm"], 12.0, abs_tol=1.0)
+
+
 def test_a_camera_without_a_first_frame_in_time_is_not_seen(calibration: Path,
                                                             footage: Path) -> None:
     """A camera slower than the wait: start returns, and the plate is reported not seen."""

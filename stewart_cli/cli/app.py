@@ -81,8 +81,8 @@ def main_options(
         Optional[str],  # noqa: UP045
         typer.Option(metavar="SOURCE", envvar="STEWART_CAMERA",
                      help="Hardware backend only (refused on sim: see --sim-camera): camera "
-                     "device index or path, or recorded footage (a video file or a folder of "
-                     "frames). Default: no camera."),
+                     "device index or path, or recorded footage (a video file, a folder of "
+                     "frames or one image). Default: no camera."),
     ] = None,
     sim_camera: Annotated[
         str, typer.Option(metavar="fast|render",

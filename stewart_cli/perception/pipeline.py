@@ -77,6 +77,7 @@ class Perception:
         self._frames = 0
         self._plate_frames: list[PlateFrame] = []  # since the last publication
         self._published: Observation | None = None
+        self._last: tuple[FrameResult, np.ndarray] | None = None  # the last frame, for flush()
 
     def process(self, image: np.ndarray, stamp: float) -> FrameResult:
         """One frame (grey or BGR, 8 or 16 bits, at the calibrated size; anything else is an
@@ -101,14 +102,28 @@ class Perception:
         self._filter.add(stamp, None if ball is None else ball.position)
         self._plate_frames.append(PlateFrame(stamp, pose))
         self._frames += 1
+        self._last = result, image
         if self._frames % self._publish_every == 0:
-            used = tuple(sorted((base.tag_ids if base else ()) + (top.tag_ids if top else ())))
-            self._published = Observation(
-                stamp, pose, self._filter.position(), self._filter.velocity(),
-                base_pose=Pose.from_matrix(base.camera_from_plate) if base else None,
-                tags=used, frame=image, plate_frames=tuple(self._plate_frames))
-            self._plate_frames.clear()
+            self._publish()
         return result
+
+    def flush(self) -> None:
+        """Publish the frames processed since the last publication, if any: at the end of
+        recorded footage, so that one image, or the odd last frame of a video, is seen rather
+        than left waiting for a frame that never comes."""
+        if self._plate_frames:
+            self._publish()
+
+    def _publish(self) -> None:
+        """The last frame's observation, with the plate pose of every frame since the last."""
+        result, image = self._last
+        base, top = result.base, result.top
+        used = tuple(sorted((base.tag_ids if base else ()) + (top.tag_ids if top else ())))
+        self._published = Observation(
+            result.stamp, result.plate_pose, self._filter.position(), self._filter.velocity(),
+            base_pose=Pose.from_matrix(base.camera_from_plate) if base else None,
+            tags=used, frame=image, plate_frames=tuple(self._plate_frames))
+        self._plate_frames.clear()
 
     def _detect(self, gray: np.ndarray, box: tuple[int, int, int, int]) -> list[TagSighting]:
         x0, y0, x1, y1 = box

@@ -4,7 +4,8 @@ The control loop is synchronous, but a 90 Hz camera cannot wait for it: a backgr
 reads every frame, runs the perception pipeline (about 5 ms a frame) and keeps the latest
 *published* observation (45 Hz), stamped on the platform's clock at the moment the frame was
 read. ``latest()`` never blocks and never returns a value the pipeline did not publish. Recorded
-footage (a video or a folder of frames) is paced at its frame rate, so it stands in for a camera.
+footage (a video, a folder of frames or one image) is paced at its frame rate, so it stands in
+for a camera; at its end the frames not yet published are, and the last observation stays.
 
 ``start()`` returns once the first observation is published (or the camera failed), waiting at
 most ``FIRST_OBSERVATION_S``: a command that reads once right after connecting (`stewart
@@ -80,7 +81,9 @@ class CameraStream:
         try:
             while not self._stop.is_set():
                 frame = self._source.read()
-                if frame is None:  # end of recorded footage
+                if frame is None:  # end of recorded footage: its last frames are seen too
+                    perception.flush()
+                    self._take_published(perception)
                     return
                 if not self._source.live:  # pace footage like a camera
                     next_frame += period
@@ -94,10 +97,14 @@ class CameraStream:
                     log.info("camera: %d frame(s) dropped before frame %d",
                              self._source.dropped - dropped, frame.index)
                     dropped = self._source.dropped
-                if perception.published is not None:
-                    self._latest = perception.published
-                    self._first.set()
+                self._take_published(perception)
         except Exception as exc:  # noqa: BLE001 - reported through `error`, never silently
             self.error = exc
         finally:
+            self._first.set()
+
+    def _take_published(self, perception: Perception) -> None:
+        """Make the pipeline's latest publication the stream's, and end start()'s wait."""
+        if perception.published is not None:
+            self._latest = perception.published
             self._first.set()
