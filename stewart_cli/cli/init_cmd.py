@@ -24,8 +24,8 @@ def init(
     json: JsonFlag = False,
 ) -> None:
     """Write the default calibration (platform.toml, camera.toml, sim.toml, control.toml, with
-    comments) into DIR; without --force it keeps the files already there and writes only the
-    missing ones."""
+    comments, and the learned and residual IK models, learned_ik.npz and residual_ik.npz) into
+    DIR; without --force it keeps the files already there and writes only the missing ones."""
     from stewart_cli.config import DEFAULT_CALIBRATION_DIR
     from stewart_cli.data import CALIBRATION_FILES, write_default_calibration
 
