@@ -198,9 +198,9 @@ def test_help_shows_units_and_choices_not_python_types():
 
 
 # ------------------------------------------------------- 7. calibration writes are confirmed
-def fake_fit(fx: float, rms: float):  # noqa: ANN201
+def fake_fit(fx: float, rms: float, cx: float = 639.5):  # noqa: ANN201
     def fit(images, inner_corners, square, image_size=None) -> Intrinsics:  # noqa: ANN001
-        return Intrinsics(np.array([[fx, 0.0, 639.5], [0.0, fx, 359.5], [0.0, 0.0, 1.0]]),
+        return Intrinsics(np.array([[fx, 0.0, cx], [0.0, fx, 359.5], [0.0, 0.0, 1.0]]),
                           np.zeros(5), rms, ("a.png", "b.png", "c.png"))
     return fit
 
@@ -220,6 +220,22 @@ def test_an_implausible_camera_fit_is_refused_unless_forced(calibration_copy, mo
     data = json.loads(forced.stdout)
     assert forced.code == 0 and data["written"] and len(data["problems"]) >= 2
     assert "fx_px = 65283.0" in path.read_text()
+
+
+def test_a_fit_camera_toml_cannot_hold_is_refused_even_when_forced(calibration_copy,
+                                                                    monkeypatch):
+    """--force wrote a principal point off the image, which camera.toml refuses to load:
+    every later command then stopped on the file."""
+    path = calibration_copy / "camera.toml"
+    before = path.read_text()
+    monkeypatch.setattr("stewart_cli.perception.calibration.calibrate_intrinsics",
+                        fake_fit(1000.0, 0.3, cx=2000.0))
+    forced = run_checked(["--calibration", str(calibration_copy), "calibrate", "camera",
+                          "a.png", "--yes", "--force"])
+    assert forced.code == 2 and "even with --force" in forced.stderr
+    assert "principal point (2000.0, 359.5) px is outside" in forced.stderr
+    assert path.read_text() == before
+    assert run_checked(["--calibration", str(calibration_copy), "config", "check"]).code == 0
 
 
 def test_a_plausible_fit_shows_before_and_after_and_needs_a_terminal_or_yes(calibration_copy,

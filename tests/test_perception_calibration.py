@@ -306,4 +306,4 @@ def test_calibrate_camera_help_names_every_check_it_refuses_a_fit_by(capsys) -> 
     assert any("principal point" in p for p in fit_problems(900, 900, 5000, 360, 0.1, 1280, 720))
     assert run(["calibrate", "camera", "--help"]) == 0
     text = " ".join(capsys.readouterr().out.split())
-    assert "non-square pixels, the principal point off the image" in text
+    assert "non-square pixels) unless --force, and a principal point off the image" in text

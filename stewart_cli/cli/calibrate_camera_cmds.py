@@ -49,8 +49,8 @@ def camera(
 ) -> None:
     """Intrinsics and distortion from checkerboard views (OpenCV calibrateCamera). Shows the
     old and new values and asks before writing (--yes: don't ask); refuses an implausible fit
-    (RMS above 1 px, a field of view outside 20..150 deg, non-square pixels, the principal point
-    off the image) unless --force."""
+    (RMS above 1 px, a field of view outside 20..150 deg, non-square pixels) unless --force,
+    and a principal point off the image even with it (camera.toml could not be loaded)."""
     from stewart_cli.perception.calibration import calibrate_intrinsics
     from stewart_cli.perception.camera_config import load_camera_config
 
@@ -66,13 +66,21 @@ def _write_intrinsics(ctx: typer.Context, result: Intrinsics, images: list[Path]
     """The decision after a fit: sanity checks, before and after, confirmation, the write."""
     from stewart_cli.config import update_toml
     from stewart_cli.errors import ConfigError
-    from stewart_cli.perception.camera_config import fit_problems, load_camera_config
+    from stewart_cli.perception.camera_config import (
+        fit_problems,
+        load_camera_config,
+        principal_point_off,
+    )
 
     k = result.camera_matrix
     values = {"fx_px": float(k[0, 0]), "fy_px": float(k[1, 1]), "cx_px": float(k[0, 2]),
               "cy_px": float(k[1, 2])}
     config = load_camera_config(state(ctx).options.calibration_dir)
     problems = fit_problems(*values.values(), result.rms_px, *config.image_size)
+    if (off := principal_point_off(values["cx_px"], values["cy_px"], *config.image_size)):
+        raise ConfigError(f"implausible fit ({off}); nothing was written, even with --force: "
+                          "camera.toml cannot hold a principal point off the image; check "
+                          "--board, --square-mm and the images")
     if problems and not force:
         raise ConfigError(f"implausible fit ({'; '.join(problems)}); nothing was written: check "
                           "--board, --square-mm and the images, or write it anyway with --force")

@@ -239,10 +239,18 @@ def fit_problems(fx: float, fy: float, cx: float, cy: float, rms: float, width: 
                             f"{size} px, outside {low:g}..{high:g} deg")
     if not (fx > 0 and fy > 0 and 1 / MAX_ASPECT <= fx / fy <= MAX_ASPECT):
         problems.append(f"fx / fy = {fx:.1f} / {fy:.1f} px is not square pixels")
-    if not (0 <= cx < width and 0 <= cy < height):
-        problems.append(f"the principal point ({cx:.1f}, {cy:.1f}) px is outside the "
-                        f"{width}x{height} image")
+    if (off := principal_point_off(cx, cy, width, height)) is not None:
+        problems.append(off)
     return problems
+
+
+def principal_point_off(cx: float, cy: float, width: int, height: int) -> str | None:
+    """Why a principal point is off the image (None: it is on it). camera.toml refuses to load
+    one, so unlike the rest of :func:`fit_problems` no --force may write it: every later
+    command would stop on the file."""
+    if 0 <= cx < width and 0 <= cy < height:
+        return None
+    return f"the principal point ({cx:.1f}, {cy:.1f}) px is outside the {width}x{height} image"
 
 
 def camera_problems(camera: CameraConfig) -> list[str]:
