@@ -55,6 +55,15 @@ def test_script_stops_at_the_first_failing_command(tmp_path):
     assert not list(tmp_path.glob("*.rrd"))  # the move after the failure never ran
 
 
+def test_a_usage_error_in_the_shell_points_at_the_shells_own_help():
+    """It said "(try 'stewart --help')", which lists the global options a line refuses."""
+    result = stewart_process(["--no-record", "shell"], cwd=REPO, stdin="mvoe\n", timeout=60)
+    assert result.code == 2 and "(try 'help')" in result.stderr
+    result = stewart_process(["--no-record", "shell"], cwd=REPO, stdin="move --q 3\n",
+                             timeout=60)
+    assert result.code == 2 and "(try 'move --help')" in result.stderr
+
+
 def test_a_script_refuses_a_watch_it_could_not_stop():
     """`motors status --watch` refreshes until Ctrl-C: in a script it held every later line
     until the shell was killed."""

@@ -104,7 +104,7 @@ def _run(args: list[str], cli: CliState | None) -> int:
     except UsageError as exc:
         if message := _global_option_misplaced(exc, in_shell=cli is not None):
             return _fail(args, message, EXIT_USAGE)
-        hint = f" (try '{exc.ctx.command_path} --help')" if exc.ctx else ""
+        hint = f" (try '{_help_for(exc.ctx.command_path, cli is not None)}')" if exc.ctx else ""
         return _fail(args, f"{exc.format_message()}{hint}", EXIT_USAGE)
     except ClickException as exc:
         return _fail(args, exc.format_message(), exc.exit_code)
@@ -120,6 +120,16 @@ def _run(args: list[str], cli: CliState | None) -> int:
         return _internal_error(args, exc)
     except Exception as exc:  # the last line of defence against a traceback
         return _internal_error(args, exc)
+
+
+def _help_for(command_path: str, in_shell: bool) -> str:
+    """The help to try after a usage error: in the shell a line drops ``stewart``, and the
+    shell's own list of commands is ``help`` (``stewart --help`` shows the global options,
+    which a line refuses, and ``shell``)."""
+    if not in_shell:
+        return f"{command_path} --help"
+    command = command_path.removeprefix("stewart").strip()
+    return f"{command} --help" if command else "help"
 
 
 def _internal_error(args: list[str], exc: Exception) -> int:
