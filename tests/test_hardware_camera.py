@@ -75,11 +75,16 @@ def test_move_on_hardware_reports_the_camera_pose(calibration: Path, footage: Pa
     assert reached is not None and math.isclose(reached["x_mm"], 12.0, abs_tol=1.0)
 
 
+@pytest.mark.parametrize("source", ["footage", "one image"])
 def test_status_on_hardware_reports_the_camera_pose(calibration: Path, footage: Path,
-                                                   capsys: pytest.CaptureFixture[str]) -> None:
+                                                   capsys: pytest.CaptureFixture[str],
+                                                   source: str) -> None:
+    """One image is one frame of footage: published when the footage ends, not left waiting
+    for the second frame of a 45 Hz publication (status said the plate was not seen)."""
+    camera = footage if source == "footage" else sorted(footage.iterdir())[0]
     with EmulatedBus(load_platform_config(calibration)) as bus:
         code = run(["--calibration", str(calibration), "--backend", "hardware", "--port",
-                    bus.port, "--camera", str(footage), "status", "--json"])
+                    bus.port, "--camera", str(camera), "status", "--json"])
     captured = capsys.readouterr()
     assert code == 0, captured.err
     pose = json.loads(captured.out)["plate_pose"]
@@ -87,20 +92,6 @@ def test_status_on_hardware_reports_the_camera_pose(calibration: Path, footage: 
     assert math.isclose(pose["x_mm"], 12.0, abs_tol=1.0)
     assert math.isclose(pose["z_mm"], 280.0, abs_tol=1.0)
     assert captured.err == ""
-
-
-def test_one_image_as_the_camera_is_seen(calibration: Path, footage: Path,
-                                         capsys: pytest.CaptureFixture[str]) -> None:
-    """One image is one frame of footage: published when the footage ends, not left waiting
-    for the second frame of a 45 Hz publication (status said the plate was not seen)."""
-    image = sorted(footage.iterdir())[0]
-    with EmulatedBus(load_platform_config(calibration)) as bus:
-        code = run(["--calibration", str(calibration), "--backend", "hardware", "--port",
-                    bus.port, "--camera", str(image), "status", "--json"])
-    captured = capsys.readouterr()
-    assert code == 0, captured.err
-    pose = json.loads(captured.out)["plate_pose"]
-    assert pose is not None and math.isclose(pose["x_mm"], 12.0, abs_tol=1.0)
 
 
 def test_a_camera_without_a_first_frame_in_time_is_not_seen(calibration: Path,
