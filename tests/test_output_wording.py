@@ -157,3 +157,27 @@ def test_the_report_figure_scores_a_trial_cut_short_as_its_table_does():
     a trial without part_done was drawn unscored."""
     (letter,) = tracking.letters_in(_CutShortTrace())  # type: ignore[arg-type]
     assert letter.mse_cm2 == pytest.approx(0.0125) and len(letter.trials[0]) == 3
+
+
+def test_the_trace_figure_says_a_letter_was_cut_short_as_its_table_does(tmp_path, monkeypatch):
+    """A ball lost after the first of six waypoints: the table said '1/6, cut short', the
+    figure's panel only '0.001 cm²', a good score for a letter that was never traced. Both the
+    command's figure (from its result) and the report's (from the recording) now say so."""
+    from stewart_cli.control.trajectory import Segment, Trajectory
+    from stewart_cli.experiments.ball_control import Path as ObjectPath
+    from stewart_cli.experiments.trace import SegmentResult, TraceResult, TrialResult
+
+    figures = _capture_figures(monkeypatch)
+    waypoints = np.array([[-0.125, 0.0], [0.125, 0.0], [0.0, 0.125], [0.0, -0.125],
+                          [0.05, 0.0], [-0.05, 0.0]])
+    segment = Segment("X", waypoints, 4.0, 0)
+    path = ObjectPath(np.linspace(0.0, 1.0, 5), np.zeros((5, 2)), None)
+    trial = TrialResult("X", 1, 6, 1, (0.001,), (), 5.0, True, 7.0, path)
+    result = TraceResult(Trajectory("jump", "ball", (segment,), None, "mm"), "ball", "time", 1,
+                         (SegmentResult(segment, (trial,)),), 12.0)
+    (letter,) = tracking.letters_of(result)
+    (recorded,) = tracking.letters_in(_CutShortTrace())  # type: ignore[arg-type]
+    assert letter.cut_short == (1, 6) and recorded.cut_short == (2, 41)
+    tracking.plot_trace([letter, recorded], tmp_path / "letters.png")
+    titles = [ax.get_title() for ax in figures[0].axes]
+    assert titles == ["X\n0.001 cm², 1/6, cut short", "H\n0.013 cm², 2/41, cut short"]

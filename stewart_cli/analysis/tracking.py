@@ -41,6 +41,10 @@ class Letter:
     waypoints: np.ndarray  # (N, 2) m
     trials: tuple[np.ndarray, ...]  # (M, 2) m each, the object while tracing
     mse_cm2: float | None
+    # (visited, waypoints) of a trial the run's stop cut short (None: every trial finished):
+    # its score is over the waypoints it reached, and a lost ball's panel otherwise showed a
+    # good score with nothing to say the letter was not traced
+    cut_short: tuple[int, int] | None = None
 
 
 @dataclass(frozen=True)
@@ -56,7 +60,8 @@ class PushTrace:
 
 def letters_of(result: TraceResult) -> list[Letter]:
     return [Letter(s.segment.name, s.segment.waypoints,
-                   tuple(t.path.measured for t in s.trials), s.mse_cm2)
+                   tuple(t.path.measured for t in s.trials), s.mse_cm2,
+                   next(((t.visited, t.waypoints) for t in s.trials if not t.complete), None))
             for s in result.segments]
 
 
@@ -104,20 +109,23 @@ def letters_in(recording: Recording) -> list[Letter]:
     # (over the waypoints it reached), as the report's table shows it.
     summary = (recording.result or {}).get("result")
     parts = summary.get("parts", []) if isinstance(summary, dict) else []
-    scored = {(p.get("segment"), p.get("trial")): p.get("mse_cm2") for p in parts
-              if isinstance(p, dict)}
+    scored = {(p.get("segment"), p.get("trial")): p for p in parts if isinstance(p, dict)}
     trials: dict[str, list[tuple[np.ndarray, float | None]]] = {}
+    cut_short: dict[str, tuple[int, int]] = {}
     for start, t0, t1, result in _windows(recording, "trace_started"):
         inside = (t >= t0) & (t <= t1) & np.all(np.isfinite(ball), axis=1)
-        mse = result.get("mse_cm2", scored.get((start["segment"], start.get("trial"))))
-        trials.setdefault(start["segment"], []).append((ball[inside], mse))
+        part = result or scored.get((start["segment"], start.get("trial")), {})
+        trials.setdefault(start["segment"], []).append((ball[inside], part.get("mse_cm2")))
+        visited, count = part.get("visited"), part.get("waypoints")
+        if isinstance(visited, int) and isinstance(count, int) and visited < count:
+            cut_short[start["segment"]] = (visited, count)
     letters = []
     for name, points in waypoints.items():
         runs = trials.get(name, [])
         scores = [m for _, m in runs if m is not None]
         letters.append(Letter(name, np.array([points[k] for k in sorted(points)]),
                               tuple(p for p, _ in runs),
-                              float(np.mean(scores)) if scores else None))
+                              float(np.mean(scores)) if scores else None, cut_short.get(name)))
     return letters
 
 
@@ -173,8 +181,7 @@ def plot_trace(letters: list[Letter], path: Path, title: str = "") -> Path:
             handles.setdefault(f"trial {n + 1}", line)
         (dots,) = ax.plot(mm[:, 0], mm[:, 1], "k.", ms=3)
         handles.setdefault("waypoints", dots)
-        score = "" if letter.mse_cm2 is None else f"\n{letter.mse_cm2:.3f} cm²"
-        ax.set_title(f"{letter.name}{score}", fontsize=9)
+        ax.set_title(f"{letter.name}{_panel_score(letter)}", fontsize=9)
         ax.set_aspect("equal")
         ax.tick_params(labelsize=7)
         ax.set_xlabel("x (mm)", fontsize=LABEL_SIZE)
@@ -189,6 +196,16 @@ def plot_trace(letters: list[Letter], path: Path, title: str = "") -> Path:
         figure.suptitle(title, fontsize=10)
     figure.savefig(path, dpi=120)
     return path
+
+
+def _panel_score(letter: Letter) -> str:
+    """A panel's second title line: the letter's MSE, and where a trial was cut short how far
+    it got, as the table marks it ('1/6, cut short')."""
+    score = "" if letter.mse_cm2 is None else f"{letter.mse_cm2:.3f} cm²"
+    if letter.cut_short is not None:
+        visited, count = letter.cut_short
+        score = f"{score}{', ' if score else ''}{visited}/{count}, cut short"
+    return f"\n{score}" if score else ""
 
 
 def _letter_limits(ax: Any, letters: list[Letter]) -> None:
