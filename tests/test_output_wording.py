@@ -181,3 +181,47 @@ def test_the_trace_figure_says_a_letter_was_cut_short_as_its_table_does(tmp_path
     tracking.plot_trace([letter, recorded], tmp_path / "letters.png")
     titles = [ax.get_title() for ax in figures[0].axes]
     assert titles == ["X\n0.001 cm², 1/6, cut short", "H\n0.013 cm², 2/41, cut short"]
+
+
+class _RepeatedNamesTrace:
+    """A trace recording of two segments both named C (names may repeat: HELLO WORLD's three
+    L), one trial each, then a segment L traced twice."""
+
+    result = {"stopped_by": "done", "result": {"parts": []}}
+
+    def events(self) -> list[Any]:
+        from stewart_cli.recording.reader import Event
+
+        def trial(t: float, segment: str, number: int, points: list[tuple[float, float]],
+                  mse: float) -> list[Event]:
+            started = Event(t, 0, {"event": "trace_started", "segment": segment,
+                                   "trial": number})
+            visits = [Event(t + i, 0, {"event": "waypoint", "segment": segment, "index": i,
+                                       "x_mm": x, "y_mm": y})
+                      for i, (x, y) in enumerate(points)]
+            done = Event(t + 5.0, 0, {"event": "part_done", "result": {
+                "segment": segment, "trial": number, "waypoints": len(points),
+                "visited": len(points), "mse_cm2": mse}})
+            return [started, *visits, done]
+
+        return [*trial(0.0, "C", 1, [(0.0, 0.0), (40.0, 0.0), (40.0, 40.0)], 0.05),
+                *trial(10.0, "C", 1, [(0.0, 0.0), (-40.0, 0.0)], 0.07),
+                *trial(20.0, "L", 1, [(0.0, 0.0), (0.0, -40.0)], 0.01),
+                *trial(30.0, "L", 2, [(0.0, 0.0), (0.0, -40.0)], 0.03)]
+
+    def series(self, entity: str) -> Any:
+        from stewart_cli.recording.reader import Series
+
+        t = np.linspace(0.0, 40.0, 41)
+        return Series(t, np.zeros((41, 2)))
+
+
+def test_the_report_figure_draws_each_segment_of_a_repeated_name_as_the_trace_does():
+    """Keyed by name, the report drew both segments named C as one panel with 'trial 1' and
+    'trial 2' on the second one's waypoints (the first's (40, 40) mm gone), where `stewart
+    trace` drew two panels of one trial each; HELLO WORLD's three L became one."""
+    letters = tracking.letters_in(_RepeatedNamesTrace())  # type: ignore[arg-type]
+    assert [(letter.name, len(letter.trials)) for letter in letters] == [
+        ("C", 1), ("C", 1), ("L", 2)]
+    assert letters[0].waypoints[-1] * 1e3 == pytest.approx([40.0, 40.0])
+    assert [letter.mse_cm2 for letter in letters] == pytest.approx([0.05, 0.07, 0.02])

@@ -96,36 +96,50 @@ def _ball(recording: Recording) -> tuple[np.ndarray, np.ndarray]:
 
 
 def letters_in(recording: Recording) -> list[Letter]:
-    """A trace recording's letters: the waypoints from its ``waypoint`` events, each trial's
-    ball positions between its ``trace_started`` and its end."""
+    """A trace recording's letters, one per segment traced, as `stewart trace` draws them: the
+    waypoints from its ``waypoint`` events, each trial's ball positions between its
+    ``trace_started`` and its end. A segment's trials follow one another (trial 1, 2, ...), so
+    a trial numbered no higher than the one before begins the next segment: names repeat
+    (HELLO WORLD's three L), and keyed by name the report drew one L with 'trial 1..3' and two
+    segments of one name on the first one's waypoints."""
     t, ball = _ball(recording)
-    waypoints: dict[str, dict[int, tuple[float, float]]] = {}
+    names: list[str] = []
+    waypoints: list[dict[int, tuple[float, float]]] = []
+    owner: list[int] = []  # per trace_started, in order: the letter it belongs to
+    last_trial = None
     for event in recording.events():
         data = event.data
-        if data.get("event") == "waypoint":
-            waypoints.setdefault(data["segment"], {})[int(data["index"])] = (
-                data["x_mm"] / 1000.0, data["y_mm"] / 1000.0)
+        if data.get("event") == "trace_started":
+            trial = data.get("trial")
+            if (not names or names[-1] != data["segment"] or not isinstance(trial, int)
+                    or not isinstance(last_trial, int) or trial <= last_trial):
+                names.append(data["segment"])
+                waypoints.append({})
+            owner.append(len(names) - 1)
+            last_trial = trial
+        elif data.get("event") == "waypoint" and waypoints:
+            waypoints[-1][int(data["index"])] = (data["x_mm"] / 1000.0, data["y_mm"] / 1000.0)
     # A trial the run's stop cut short has no part_done: its score is in meta/result's parts
     # (over the waypoints it reached), as the report's table shows it.
     summary = (recording.result or {}).get("result")
     parts = summary.get("parts", []) if isinstance(summary, dict) else []
     scored = {(p.get("segment"), p.get("trial")): p for p in parts if isinstance(p, dict)}
-    trials: dict[str, list[tuple[np.ndarray, float | None]]] = {}
-    cut_short: dict[str, tuple[int, int]] = {}
-    for start, t0, t1, result in _windows(recording, "trace_started"):
+    trials: list[list[tuple[np.ndarray, float | None]]] = [[] for _ in names]
+    cut_short: list[tuple[int, int] | None] = [None for _ in names]
+    for letter, (start, t0, t1, result) in zip(owner, _windows(recording, "trace_started"),
+                                               strict=True):
         inside = (t >= t0) & (t <= t1) & np.all(np.isfinite(ball), axis=1)
         part = result or scored.get((start["segment"], start.get("trial")), {})
-        trials.setdefault(start["segment"], []).append((ball[inside], part.get("mse_cm2")))
+        trials[letter].append((ball[inside], part.get("mse_cm2")))
         visited, count = part.get("visited"), part.get("waypoints")
         if isinstance(visited, int) and isinstance(count, int) and visited < count:
-            cut_short[start["segment"]] = (visited, count)
+            cut_short[letter] = (visited, count)
     letters = []
-    for name, points in waypoints.items():
-        runs = trials.get(name, [])
+    for name, points, runs, short in zip(names, waypoints, trials, cut_short, strict=True):
         scores = [m for _, m in runs if m is not None]
-        letters.append(Letter(name, np.array([points[k] for k in sorted(points)]),
+        letters.append(Letter(name, np.array([points[k] for k in sorted(points)]).reshape(-1, 2),
                               tuple(p for p, _ in runs),
-                              float(np.mean(scores)) if scores else None, cut_short.get(name)))
+                              float(np.mean(scores)) if scores else None, short))
     return letters
 
 
