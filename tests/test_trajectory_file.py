@@ -370,3 +370,17 @@ def test_the_shipped_trajectories_are_the_issues():
     rows = summarize(square)
     assert rows[0].duration_s == 8 * side.dwell_s
     assert json.dumps(rows[0].max_radius)  # a plain float
+
+
+def test_names_with_brackets_are_printed_as_written_not_read_as_markup(tmp_path):
+    """A segment named 'C[/]' stopped config check, trace (after its run) and replay with an
+    internal error (rich's MarkupError), and one named '[red]C' printed as 'C'."""
+    path = write(tmp_path, variant('name = "A"', 'name = "C[/]"').replace(
+        'name = "B"', 'name = "[red]C"').replace("dwell_s = 2.0", "dwell_s = 0.1"))
+    runs = ["--calibration", str(CALIBRATION), "--runs", str(tmp_path / "runs")]
+    for args in (["config", "check", "--trajectory", str(path)], ["trace", str(path)],
+                 ["replay", "last"]):
+        result = stewart([*runs, *args])
+        assert_contract(result, args)
+        assert result.code == 0, (args, result.stdout)
+        assert "C[/]" in result.stdout and "[red]C" in result.stdout, (args, result.stdout)

@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING, Annotated, Any, Optional
 
 import typer
 
-from stewart_cli.cli.context import JsonFlag, emit, state
+from stewart_cli.cli.context import JsonFlag, emit, plain, state
 from stewart_cli.wording import plural
 
 if TYPE_CHECKING:
@@ -112,13 +112,12 @@ def _check_trajectory(path: Path, names: list[str], control: ControlConfig) -> d
 
 
 def _trajectory_lines(summary: dict[str, Any]) -> str:
-    from rich.markup import escape
-
     letters = ", ".join(f"{s['name']} {s['waypoints']}" for s in summary["segments"])
     seconds = summary["duration_s"]
     trial = f"{seconds:.0f} s" if seconds < 120.0 else f"{seconds / 60.0:.1f} min"
-    return (f"[green]ok[/]: {summary['file']}: {summary['name']!r} for the {summary['object']}, "
-            f"{plural(len(summary['segments']), 'segment')} ({letters} waypoints), farthest "
+    return (f"[green]ok[/]: {plain(summary['file'])}: {plain(repr(summary['name']))} for the "
+            f"{summary['object']}, {plural(len(summary['segments']), 'segment')} "
+            f"({plain(letters)} waypoints), farthest "
             f"waypoint {summary['max_radius_mm']:.1f} mm of {summary['usable_radius_mm']:.0f} mm "
             f"usable, one trial {trial} at its dwell"
-            + "".join(f"\n[yellow]warning[/]: {escape(w)}" for w in summary["warnings"]))
+            + "".join(f"\n[yellow]warning[/]: {plain(w)}" for w in summary["warnings"]))

@@ -128,9 +128,11 @@ def doctor(ctx: typer.Context, json: JsonFlag = False) -> None:
             "checks": [c.summary() for c in checks]}
 
     def render(out: Any) -> None:
+        from rich.text import Text
+
         colour = {"ok": "green", "fail": "red", "skip": "yellow"}
         out.print(table("stewart doctor", ["check", "status", "detail"],
-                        [[c.name, f"[{colour[c.status]}]{c.status}[/]", c.detail]
+                        [[c.name, Text(c.status, style=colour[c.status]), c.detail]
                          for c in checks]))
 
     emit(json, data, render)

@@ -134,9 +134,11 @@ def _status_data(bus: DynamixelBus) -> dict[str, Any]:
 
 
 def _status_table(data: dict[str, Any]) -> Any:
+    from rich.text import Text
+
     def cells(j: int) -> list[Any]:
         if data["ids"][j] in data["missing"]:
-            return ["[red]missing[/]", *[None] * 6]
+            return [Text("missing", style="red"), *[None] * 6]
         return [data["ticks"][j], data["joints_deg"][j], data["velocities_deg_s"][j],
                 data["currents_a"][j], data["temperatures_c"][j],
                 "on" if data["torque"][j] else "off", ", ".join(data["hardware_errors"][j]) or "-"]

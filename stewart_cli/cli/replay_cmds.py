@@ -24,6 +24,7 @@ from stewart_cli.cli.context import (
     fmt,
     given,
     one_line,
+    plain,
     state,
     table,
 )
@@ -111,8 +112,9 @@ def runs(
             return
         out.print(title)  # narrow: a run in three lines, so nothing is cut
         for run_id, started, line, backend, duration, status, headline in rows:
-            out.print(f"[bold]{run_id}[/]  {started}  {backend}  {fmt(duration)} s  {status}")
-            out.print(f"    {line}" + (f"\n    {headline}" if headline else ""))
+            out.print(f"[bold]{run_id}[/]  {started}  {backend}  {fmt(duration)} s  "
+                      f"{plain(status)}")
+            out.print(plain(f"    {line}" + (f"\n    {headline}" if headline else "")))
 
     emit(json, data, render)
 
@@ -334,7 +336,7 @@ def _render(out: Any, data: dict[str, Any]) -> None:
     out.print(f"[bold]{data['id']}[/]: {run['kind']} on the {ran_with(run)}, started "
               f"{run['started_utc']}" + (" [yellow](truncated)[/]" if data["truncated"] else ""))
     shell = " (a line of stewart shell)" if run.get("in_shell") else ""
-    out.print(f"command: {run['command_line']}{shell}", soft_wrap=True)
+    out.print(f"command: {plain(run['command_line'])}{shell}", soft_wrap=True)
     calibration = data["calibration"]
     if not calibration["differs"]:
         out.print(f"calibration: the same as {calibration['compared_with']}/ now")
@@ -354,11 +356,11 @@ def _render(out: Any, data: dict[str, Any]) -> None:
         reason = f": {result['stop_reason']}" if result["stop_reason"] else ""
         # no duration: the run stopped (an error) before its loop wrote its start
         after = "" if result["duration_s"] is None else f" after {result['duration_s']:.2f} s"
-        out.print(f"stopped by {result['stopped_by']}{reason}{after}")
+        out.print(f"stopped by {result['stopped_by']}{plain(reason)}{after}")
     metrics = data["metrics"]
     report = report_for(run["kind"])
     if metrics and metrics.get("headline") and report:
-        out.print(f"headline: {report.describe(metrics['headline'])}")
+        out.print(f"headline: {plain(report.describe(metrics['headline']))}")
         shown = report.table(metrics) if report.table else None
         if shown:
             out.print(table(*shown))
