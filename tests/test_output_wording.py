@@ -225,3 +225,18 @@ def test_the_report_figure_draws_each_segment_of_a_repeated_name_as_the_trace_do
         ("C", 1), ("C", 1), ("L", 2)]
     assert letters[0].waypoints[-1] * 1e3 == pytest.approx([40.0, 40.0])
     assert [letter.mse_cm2 for letter in letters] == pytest.approx([0.05, 0.07, 0.02])
+
+
+def test_the_disturbance_figure_breaks_the_path_where_the_ball_was_unseen(tmp_path,
+                                                                          monkeypatch):
+    """A push at 2 m/s took the ball out of the camera's view for 0.3 s: the figure joined the
+    last sighting to the next with a straight line, a path the ball never took."""
+    figures = _capture_figures(monkeypatch)
+    t = np.concatenate([np.arange(0.0, 0.5, 0.022), np.arange(0.8, 2.0, 0.022)])
+    position = np.column_stack([0.1 * np.sin(t), np.zeros_like(t)])
+    push = tracking.PushTrace(0.0, 1, t, position, t, np.zeros((len(t), 2)), None)
+    tracking.plot_disturb([push], tmp_path / "pushes.png")
+    plane, against_time, _ = figures[0].axes
+    for line in (plane.lines[0], against_time.lines[0]):
+        drawn = np.asarray(line.get_xydata())
+        assert np.isnan(drawn).any(axis=1).sum() == 1 and len(drawn) == len(t) + 1

@@ -31,6 +31,9 @@ ARROW_MM = 40.0  # the push arrow's length in the path panel
 PATH_MARGIN = 0.1  # of the path panel's half-width, beyond the farthest point it shows
 LETTER_MIN_ASPECT = 0.5  # a letter panel's narrower side, at least this share of the wider
 LETTER_MIN_HALF_MM = 10.0  # and at least this half-width: a single waypoint still has axes
+# s between two sightings of the ball (4.5 frames at 45 Hz, the controller's stale age) beyond
+# which the path is broken there: a straight line across drew where the camera never saw it
+UNSEEN_GAP_S = 0.1
 ROLL, PITCH = schema.controller_entity("roll_deg"), schema.controller_entity("pitch_deg")
 DISTURB_ENTITIES = (schema.EVENTS, schema.BALL_POSITION_MM, ROLL, PITCH)
 
@@ -251,6 +254,16 @@ def _path_limits(ax: Any, mm: np.ndarray) -> None:
     ax.set_aspect("equal", adjustable="box")
 
 
+def _broken_at_gaps(t: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``t`` and ``points`` with a NaN row (a break in the drawn line) wherever more than
+    :data:`UNSEEN_GAP_S` passed between two sightings: a push out of the camera's view."""
+    gaps = np.flatnonzero(np.diff(t) > UNSEEN_GAP_S) + 1
+    if not len(gaps):
+        return t, points
+    return (np.insert(t.astype(float), gaps, np.nan),
+            np.insert(points.astype(float), gaps, np.nan, axis=0))
+
+
 def plot_disturb(pushes: list[PushTrace], path: Path, title: str = "") -> Path:
     """One row per push: the path in the plane with the push direction (red arrow), x and y
     against time, the commanded roll and pitch against time."""
@@ -258,7 +271,7 @@ def plot_disturb(pushes: list[PushTrace], path: Path, title: str = "") -> Path:
     figure = new_figure(11.0, 2.4 * rows)
     grid = np.atleast_2d(figure.subplots(rows, 3, squeeze=False))
     for (plane, position, control), push in zip(grid, pushes, strict=False):
-        mm = push.position * 1e3
+        t, mm = _broken_at_gaps(push.t, push.position * 1e3)
         plane.plot(mm[:, 0], mm[:, 1], lw=0.8)
         plane.plot([0.0], [0.0], "k+")
         angle = np.radians(push.direction_deg)
@@ -269,8 +282,8 @@ def plot_disturb(pushes: list[PushTrace], path: Path, title: str = "") -> Path:
         plane.set_xlabel("x (mm)")
         plane.set_ylabel("y (mm)")
         plane.set_title(f"push {push.direction_deg:g} deg, trial {push.trial}", fontsize=9)
-        position.plot(push.t, mm[:, 0], label="x")
-        position.plot(push.t, mm[:, 1], label="y")
+        position.plot(t, mm[:, 0], label="x")
+        position.plot(t, mm[:, 1], label="y")
         if push.t95_s is not None:
             position.axvline(push.t95_s, color="grey", ls="--", lw=0.8, label="t95")
         position.set_xlabel("time since the push (s)")
