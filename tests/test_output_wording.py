@@ -157,3 +157,86 @@ def test_the_report_figure_scores_a_trial_cut_short_as_its_table_does():
     a trial without part_done was drawn unscored."""
     (letter,) = tracking.letters_in(_CutShortTrace())  # type: ignore[arg-type]
     assert letter.mse_cm2 == pytest.approx(0.0125) and len(letter.trials[0]) == 3
+
+
+def test_the_trace_figure_says_a_letter_was_cut_short_as_its_table_does(tmp_path, monkeypatch):
+    """A ball lost after the first of six waypoints: the table said '1/6, cut short', the
+    figure's panel only '0.001 cm²', a good score for a letter that was never traced. Both the
+    command's figure (from its result) and the report's (from the recording) now say so."""
+    from stewart_cli.control.trajectory import Segment, Trajectory
+    from stewart_cli.experiments.ball_control import Path as ObjectPath
+    from stewart_cli.experiments.trace import SegmentResult, TraceResult, TrialResult
+
+    figures = _capture_figures(monkeypatch)
+    waypoints = np.array([[-0.125, 0.0], [0.125, 0.0], [0.0, 0.125], [0.0, -0.125],
+                          [0.05, 0.0], [-0.05, 0.0]])
+    segment = Segment("X", waypoints, 4.0, 0)
+    path = ObjectPath(np.linspace(0.0, 1.0, 5), np.zeros((5, 2)), None)
+    trial = TrialResult("X", 1, 6, 1, (0.001,), (), 5.0, True, 7.0, path)
+    result = TraceResult(Trajectory("jump", "ball", (segment,), None, "mm"), "ball", "time", 1,
+                         (SegmentResult(segment, (trial,)),), 12.0)
+    (letter,) = tracking.letters_of(result)
+    (recorded,) = tracking.letters_in(_CutShortTrace())  # type: ignore[arg-type]
+    assert letter.cut_short == (1, 6) and recorded.cut_short == (2, 41)
+    tracking.plot_trace([letter, recorded], tmp_path / "letters.png")
+    titles = [ax.get_title() for ax in figures[0].axes]
+    assert titles == ["X\n0.001 cm², 1/6, cut short", "H\n0.013 cm², 2/41, cut short"]
+
+
+class _RepeatedNamesTrace:
+    """A trace recording of two segments both named C (names may repeat: HELLO WORLD's three
+    L), one trial each, then a segment L traced twice."""
+
+    result = {"stopped_by": "done", "result": {"parts": []}}
+
+    def events(self) -> list[Any]:
+        from stewart_cli.recording.reader import Event
+
+        def trial(t: float, segment: str, number: int, points: list[tuple[float, float]],
+                  mse: float) -> list[Event]:
+            started = Event(t, 0, {"event": "trace_started", "segment": segment,
+                                   "trial": number})
+            visits = [Event(t + i, 0, {"event": "waypoint", "segment": segment, "index": i,
+                                       "x_mm": x, "y_mm": y})
+                      for i, (x, y) in enumerate(points)]
+            done = Event(t + 5.0, 0, {"event": "part_done", "result": {
+                "segment": segment, "trial": number, "waypoints": len(points),
+                "visited": len(points), "mse_cm2": mse}})
+            return [started, *visits, done]
+
+        return [*trial(0.0, "C", 1, [(0.0, 0.0), (40.0, 0.0), (40.0, 40.0)], 0.05),
+                *trial(10.0, "C", 1, [(0.0, 0.0), (-40.0, 0.0)], 0.07),
+                *trial(20.0, "L", 1, [(0.0, 0.0), (0.0, -40.0)], 0.01),
+                *trial(30.0, "L", 2, [(0.0, 0.0), (0.0, -40.0)], 0.03)]
+
+    def series(self, entity: str) -> Any:
+        from stewart_cli.recording.reader import Series
+
+        t = np.linspace(0.0, 40.0, 41)
+        return Series(t, np.zeros((41, 2)))
+
+
+def test_the_report_figure_draws_each_segment_of_a_repeated_name_as_the_trace_does():
+    """Keyed by name, the report drew both segments named C as one panel with 'trial 1' and
+    'trial 2' on the second one's waypoints (the first's (40, 40) mm gone), where `stewart
+    trace` drew two panels of one trial each; HELLO WORLD's three L became one."""
+    letters = tracking.letters_in(_RepeatedNamesTrace())  # type: ignore[arg-type]
+    assert [(letter.name, len(letter.trials)) for letter in letters] == [
+        ("C", 1), ("C", 1), ("L", 2)]
+    assert letters[0].waypoints[-1] * 1e3 == pytest.approx([40.0, 40.0])
+    assert [letter.mse_cm2 for letter in letters] == pytest.approx([0.05, 0.07, 0.02])
+
+
+def test_the_disturbance_figure_breaks_the_path_where_the_ball_was_unseen(tmp_path,
+                                                                          monkeypatch):
+    """A push at 2 m/s took the ball out of the camera's view for 0.3 s: the figure joined the
+    last sighting to the next with a straight line, a path the ball never took."""
+    figures = _capture_figures(monkeypatch)
+    t = np.concatenate([np.arange(0.0, 0.5, 0.022), np.arange(0.8, 2.0, 0.022)])
+    position = np.column_stack([0.1 * np.sin(t), np.zeros_like(t)])
+    push = tracking.PushTrace(0.0, 1, t, position, t, np.zeros((len(t), 2)), None)
+    tracking.plot_disturb([push], tmp_path / "pushes.png")
+    plane, against_time, _ = figures[0].axes
+    for line in (plane.lines[0], against_time.lines[0]):
+        drawn = np.asarray(line.get_xydata())
+        assert np.isnan(drawn).any(axis=1).sum() == 1 and len(drawn) == len(t) + 1

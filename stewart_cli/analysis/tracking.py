@@ -31,6 +31,9 @@ ARROW_MM = 40.0  # the push arrow's length in the path panel
 PATH_MARGIN = 0.1  # of the path panel's half-width, beyond the farthest point it shows
 LETTER_MIN_ASPECT = 0.5  # a letter panel's narrower side, at least this share of the wider
 LETTER_MIN_HALF_MM = 10.0  # and at least this half-width: a single waypoint still has axes
+# s between two sightings of the ball (4.5 frames at 45 Hz, the controller's stale age) beyond
+# which the path is broken there: a straight line across drew where the camera never saw it
+UNSEEN_GAP_S = 0.1
 ROLL, PITCH = schema.controller_entity("roll_deg"), schema.controller_entity("pitch_deg")
 DISTURB_ENTITIES = (schema.EVENTS, schema.BALL_POSITION_MM, ROLL, PITCH)
 
@@ -41,6 +44,10 @@ class Letter:
     waypoints: np.ndarray  # (N, 2) m
     trials: tuple[np.ndarray, ...]  # (M, 2) m each, the object while tracing
     mse_cm2: float | None
+    # (visited, waypoints) of a trial the run's stop cut short (None: every trial finished):
+    # its score is over the waypoints it reached, and a lost ball's panel otherwise showed a
+    # good score with nothing to say the letter was not traced
+    cut_short: tuple[int, int] | None = None
 
 
 @dataclass(frozen=True)
@@ -56,7 +63,8 @@ class PushTrace:
 
 def letters_of(result: TraceResult) -> list[Letter]:
     return [Letter(s.segment.name, s.segment.waypoints,
-                   tuple(t.path.measured for t in s.trials), s.mse_cm2)
+                   tuple(t.path.measured for t in s.trials), s.mse_cm2,
+                   next(((t.visited, t.waypoints) for t in s.trials if not t.complete), None))
             for s in result.segments]
 
 
@@ -91,33 +99,50 @@ def _ball(recording: Recording) -> tuple[np.ndarray, np.ndarray]:
 
 
 def letters_in(recording: Recording) -> list[Letter]:
-    """A trace recording's letters: the waypoints from its ``waypoint`` events, each trial's
-    ball positions between its ``trace_started`` and its end."""
+    """A trace recording's letters, one per segment traced, as `stewart trace` draws them: the
+    waypoints from its ``waypoint`` events, each trial's ball positions between its
+    ``trace_started`` and its end. A segment's trials follow one another (trial 1, 2, ...), so
+    a trial numbered no higher than the one before begins the next segment: names repeat
+    (HELLO WORLD's three L), and keyed by name the report drew one L with 'trial 1..3' and two
+    segments of one name on the first one's waypoints."""
     t, ball = _ball(recording)
-    waypoints: dict[str, dict[int, tuple[float, float]]] = {}
+    names: list[str] = []
+    waypoints: list[dict[int, tuple[float, float]]] = []
+    owner: list[int] = []  # per trace_started, in order: the letter it belongs to
+    last_trial = None
     for event in recording.events():
         data = event.data
-        if data.get("event") == "waypoint":
-            waypoints.setdefault(data["segment"], {})[int(data["index"])] = (
-                data["x_mm"] / 1000.0, data["y_mm"] / 1000.0)
+        if data.get("event") == "trace_started":
+            trial = data.get("trial")
+            if (not names or names[-1] != data["segment"] or not isinstance(trial, int)
+                    or not isinstance(last_trial, int) or trial <= last_trial):
+                names.append(data["segment"])
+                waypoints.append({})
+            owner.append(len(names) - 1)
+            last_trial = trial
+        elif data.get("event") == "waypoint" and waypoints:
+            waypoints[-1][int(data["index"])] = (data["x_mm"] / 1000.0, data["y_mm"] / 1000.0)
     # A trial the run's stop cut short has no part_done: its score is in meta/result's parts
     # (over the waypoints it reached), as the report's table shows it.
     summary = (recording.result or {}).get("result")
     parts = summary.get("parts", []) if isinstance(summary, dict) else []
-    scored = {(p.get("segment"), p.get("trial")): p.get("mse_cm2") for p in parts
-              if isinstance(p, dict)}
-    trials: dict[str, list[tuple[np.ndarray, float | None]]] = {}
-    for start, t0, t1, result in _windows(recording, "trace_started"):
+    scored = {(p.get("segment"), p.get("trial")): p for p in parts if isinstance(p, dict)}
+    trials: list[list[tuple[np.ndarray, float | None]]] = [[] for _ in names]
+    cut_short: list[tuple[int, int] | None] = [None for _ in names]
+    for letter, (start, t0, t1, result) in zip(owner, _windows(recording, "trace_started"),
+                                               strict=True):
         inside = (t >= t0) & (t <= t1) & np.all(np.isfinite(ball), axis=1)
-        mse = result.get("mse_cm2", scored.get((start["segment"], start.get("trial"))))
-        trials.setdefault(start["segment"], []).append((ball[inside], mse))
+        part = result or scored.get((start["segment"], start.get("trial")), {})
+        trials[letter].append((ball[inside], part.get("mse_cm2")))
+        visited, count = part.get("visited"), part.get("waypoints")
+        if isinstance(visited, int) and isinstance(count, int) and visited < count:
+            cut_short[letter] = (visited, count)
     letters = []
-    for name, points in waypoints.items():
-        runs = trials.get(name, [])
+    for name, points, runs, short in zip(names, waypoints, trials, cut_short, strict=True):
         scores = [m for _, m in runs if m is not None]
-        letters.append(Letter(name, np.array([points[k] for k in sorted(points)]),
+        letters.append(Letter(name, np.array([points[k] for k in sorted(points)]).reshape(-1, 2),
                               tuple(p for p, _ in runs),
-                              float(np.mean(scores)) if scores else None))
+                              float(np.mean(scores)) if scores else None, short))
     return letters
 
 
@@ -173,8 +198,7 @@ def plot_trace(letters: list[Letter], path: Path, title: str = "") -> Path:
             handles.setdefault(f"trial {n + 1}", line)
         (dots,) = ax.plot(mm[:, 0], mm[:, 1], "k.", ms=3)
         handles.setdefault("waypoints", dots)
-        score = "" if letter.mse_cm2 is None else f"\n{letter.mse_cm2:.3f} cm²"
-        ax.set_title(f"{letter.name}{score}", fontsize=9)
+        ax.set_title(f"{letter.name}{_panel_score(letter)}", fontsize=9)
         ax.set_aspect("equal")
         ax.tick_params(labelsize=7)
         ax.set_xlabel("x (mm)", fontsize=LABEL_SIZE)
@@ -189,6 +213,16 @@ def plot_trace(letters: list[Letter], path: Path, title: str = "") -> Path:
         figure.suptitle(title, fontsize=10)
     figure.savefig(path, dpi=120)
     return path
+
+
+def _panel_score(letter: Letter) -> str:
+    """A panel's second title line: the letter's MSE, and where a trial was cut short how far
+    it got, as the table marks it ('1/6, cut short')."""
+    score = "" if letter.mse_cm2 is None else f"{letter.mse_cm2:.3f} cm²"
+    if letter.cut_short is not None:
+        visited, count = letter.cut_short
+        score = f"{score}{', ' if score else ''}{visited}/{count}, cut short"
+    return f"\n{score}" if score else ""
 
 
 def _letter_limits(ax: Any, letters: list[Letter]) -> None:
@@ -220,6 +254,16 @@ def _path_limits(ax: Any, mm: np.ndarray) -> None:
     ax.set_aspect("equal", adjustable="box")
 
 
+def _broken_at_gaps(t: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``t`` and ``points`` with a NaN row (a break in the drawn line) wherever more than
+    :data:`UNSEEN_GAP_S` passed between two sightings: a push out of the camera's view."""
+    gaps = np.flatnonzero(np.diff(t) > UNSEEN_GAP_S) + 1
+    if not len(gaps):
+        return t, points
+    return (np.insert(t.astype(float), gaps, np.nan),
+            np.insert(points.astype(float), gaps, np.nan, axis=0))
+
+
 def plot_disturb(pushes: list[PushTrace], path: Path, title: str = "") -> Path:
     """One row per push: the path in the plane with the push direction (red arrow), x and y
     against time, the commanded roll and pitch against time."""
@@ -227,7 +271,7 @@ def plot_disturb(pushes: list[PushTrace], path: Path, title: str = "") -> Path:
     figure = new_figure(11.0, 2.4 * rows)
     grid = np.atleast_2d(figure.subplots(rows, 3, squeeze=False))
     for (plane, position, control), push in zip(grid, pushes, strict=False):
-        mm = push.position * 1e3
+        t, mm = _broken_at_gaps(push.t, push.position * 1e3)
         plane.plot(mm[:, 0], mm[:, 1], lw=0.8)
         plane.plot([0.0], [0.0], "k+")
         angle = np.radians(push.direction_deg)
@@ -238,8 +282,8 @@ def plot_disturb(pushes: list[PushTrace], path: Path, title: str = "") -> Path:
         plane.set_xlabel("x (mm)")
         plane.set_ylabel("y (mm)")
         plane.set_title(f"push {push.direction_deg:g} deg, trial {push.trial}", fontsize=9)
-        position.plot(push.t, mm[:, 0], label="x")
-        position.plot(push.t, mm[:, 1], label="y")
+        position.plot(t, mm[:, 0], label="x")
+        position.plot(t, mm[:, 1], label="y")
         if push.t95_s is not None:
             position.axvline(push.t95_s, color="grey", ls="--", lw=0.8, label="t95")
         position.set_xlabel("time since the push (s)")
