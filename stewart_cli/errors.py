@@ -7,6 +7,7 @@ traceback and exits non-zero. Anything else escaping is a bug.
 
 import tempfile
 from pathlib import Path
+from typing import Literal
 
 
 class StewartError(Exception):
@@ -76,6 +77,35 @@ def refuse_directory(path: Path, wanted: str) -> None:
     of file ``wanted`` (e.g. "a .parquet file"), rather than as a missing or unreadable file."""
     if path.is_dir():
         raise ConfigError(f"{path}: is a directory; give {wanted}")
+
+
+FileKind = Literal["dataset", "model", "recording"]
+# The project's own kinds of file, by their first bytes: what each is called and what to pass
+# where it is wanted. A model given where a dataset goes (or the reverse) is then named as what
+# it is, not as a corrupt file of the wanted kind with its reader's own jargon.
+_FILE_KINDS: dict[FileKind, tuple[bytes, str, str]] = {
+    "dataset": (b"PAR1", "a pose dataset (.parquet, from stewart scan or stewart collect)",
+                "pass the .parquet datasets that stewart scan and stewart collect write"),
+    "model": (b"PK\x03\x04", "a learned IK model (.npz, from stewart ik train)",
+              "pass the .npz that stewart ik train wrote (it trains one from datasets)"),
+    "recording": (b"RRF2", "a run's recording (.rrd)",
+                  "pass a run: its id, 'last' or its .rrd file (stewart runs lists them)"),
+}
+
+
+def refuse_other_kind(path: Path, wanted: FileKind) -> None:
+    """ConfigError when ``path`` is another of the project's kinds of file than ``wanted``
+    (told by its first bytes): what it is and what to pass instead. A file it cannot read, or
+    of no kind it knows, is left to the reader of ``wanted`` to refuse."""
+    try:
+        with path.open("rb") as f:
+            head = f.read(4)
+    except OSError:
+        return
+    for kind, (magic, what, _) in _FILE_KINDS.items():
+        if kind != wanted and head == magic:
+            _, wanted_what, advice = _FILE_KINDS[wanted]
+            raise ConfigError(f"{path}: is {what}, not {wanted_what}; {advice}")
 
 
 def refuse_unwritable(path: Path, wanted: str) -> None:

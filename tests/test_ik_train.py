@@ -112,6 +112,26 @@ def test_too_few_samples_or_another_calibration_is_refused_and_writes_nothing(
     assert bad_kind.code == 2 and "choose one of learned, residual" in bad_kind.stderr
 
 
+def test_a_model_where_a_dataset_goes_and_the_reverse_is_named_as_what_it_is(
+        trained, dataset_path):
+    """A model passed to ik train or scan --resume, a dataset to ik eval --model or replay:
+    one line saying what the file is and what to pass, not the reader's 'magic bytes'."""
+    folder, _ = trained
+    model = folder / "learned_ik.npz"
+    as_dataset = "is a learned IK model (.npz, from stewart ik train), not a pose dataset"
+    as_model = "is a pose dataset (.parquet, from stewart scan or stewart collect), not a learned"
+    for args, phrase in (
+            (["ik", "train", str(model), "--out", str(folder / "x.npz")], as_dataset),
+            (["scan", "--resume", str(model)], as_dataset),
+            (["ik", "eval", "--model", str(dataset_path)], as_model),
+            (["replay", str(dataset_path)], "not a run's recording (.rrd); pass a run")):
+        result = stewart(["--calibration", str(folder), *args, "--json"])
+        assert result.code == 2, result.stderr
+        assert phrase in one_json(result)["error"], result.stderr
+        assert "magic bytes" not in result.stderr and len(result.stderr.splitlines()) == 1
+    assert not (folder / "x.npz").exists()
+
+
 def test_an_out_that_cannot_be_written_is_refused_before_training(tmp_path, monkeypatch):
     """It was an internal error (exit 1) once the training had run, which was thrown away."""
     from stewart_cli.kinematics import train as training

@@ -26,7 +26,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict
 
 from stewart_cli.config import validate_json_meta
-from stewart_cli.errors import ConfigError, refuse_directory, write_failed
+from stewart_cli.errors import ConfigError, refuse_directory, refuse_other_kind, write_failed
 from stewart_cli.geometry import POSE_FIELDS_MM_DEG
 from stewart_cli.identity import PlatformIdentity, calibration_change, file_hash
 
@@ -155,6 +155,7 @@ def read_dataset(path: Path, calibration_hash: str | None = None) -> PoseDataset
     refuse_directory(path, "a pose dataset (a .parquet file)")
     if not path.is_file():
         raise ConfigError(f"{path}: dataset not found")
+    refuse_other_kind(path, "dataset")
     try:
         # a page without a CRC (a file written before they were) is read unchecked
         table = pq.read_table(path, page_checksum_verification=True)

@@ -26,7 +26,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict
 
 from stewart_cli.config import validate_json_meta
-from stewart_cli.errors import ConfigError, refuse_directory, write_failed
+from stewart_cli.errors import ConfigError, refuse_directory, refuse_other_kind, write_failed
 from stewart_cli.identity import calibration_change
 from stewart_cli.kinematics.domain import PoseDomain
 from stewart_cli.kinematics.network import MlpWeights
@@ -175,6 +175,7 @@ def _read_arrays(path: Path, kind: str | None) -> dict[str, np.ndarray]:
     if not path.is_file():
         raise ConfigError(f"{path}: learned IK model not found (train one with '{train}', or "
                           "use --ik rigid)")
+    refuse_other_kind(path, "model")
     try:
         archive = np.load(path, allow_pickle=False)
         if not isinstance(archive, np.lib.npyio.NpzFile):

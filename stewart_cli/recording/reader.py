@@ -26,7 +26,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from stewart_cli.errors import ConfigError
+from stewart_cli.errors import ConfigError, refuse_other_kind
 from stewart_cli.recording import schema
 
 # The rrd framing (rerun 0.41, checked against files it writes): a 12-byte stream header
@@ -225,6 +225,7 @@ def read_recording(path: Path | str, entities: Iterable[str] | None = None) -> R
         raise ConfigError(f"{path}: is a folder, not a recording (.rrd file)")
     if not path.exists():
         raise ConfigError(f"{path}: no such recording")
+    refuse_other_kind(path, "recording")
     complete, length = _complete_length(path)
     truncated = length < path.stat().st_size or not complete
     if length < path.stat().st_size:
