@@ -240,3 +240,30 @@ def test_a_scan_too_small_for_point_clouds_says_why_it_has_none(tmp_path: Path) 
     text = (tmp_path / "out" / "report.md").read_text()
     assert not any(f.endswith("_workspace.png") for f in data["figures"])
     assert "No point clouds for" in text and "4 poses, fewer than the 5" in text
+
+
+def test_a_model_retrained_in_place_since_a_run_is_told_by_replay_and_report(
+        calibration_copy: Path, tmp_path: Path) -> None:
+    """`ik train` rewrites the calibration folder's learned_ik.npz in place: replay said
+    "calibration: the same" for a run made through the old model, and the report named only
+    its path, which now holds another model. The run records the model's SHA-256."""
+    import hashlib
+
+    model = calibration_copy / "learned_ik.npz"
+    sha = hashlib.sha256(model.read_bytes()).hexdigest()
+    options = ["--calibration", str(calibration_copy), "--runs", str(tmp_path / "runs")]
+    evaluation = Path(ok([*options, "ik", "eval", "--poses", "1", "--hold", "0.5",
+                          "--json"])["recording"])
+    move = Path(ok([*options, "--ik", "learned", "move", "--x", "3", "--json"])["recording"])
+    for run in (evaluation, move):
+        files = ok([*options, "replay", str(run), "--json"])["calibration"]["files"]
+        assert files["learned_ik.npz"] == "same"
+    model.write_bytes((calibration_copy / "residual_ik.npz").read_bytes())  # retrained
+    for run in (evaluation, move):
+        calibration = ok([*options, "replay", str(run), "--json"])["calibration"]
+        assert calibration["differs"] and calibration["files"]["learned_ik.npz"] == "changed"
+        text = " ".join(stewart([*options, "replay", str(run)]).stdout.split())
+        assert "learned_ik.npz changed" in text
+    ok(["report", str(evaluation), "--out", str(tmp_path / "report"), "--json"])
+    report = (tmp_path / "report" / "report.md").read_text()
+    assert f"model {model} with SHA-256 {sha[:16]}" in report

@@ -179,6 +179,7 @@ def evaluate(
     from stewart_cli.experiments.learned_ik import evaluate as run_evaluation
     from stewart_cli.experiments.protocols import ClosedLoopSpec
     from stewart_cli.experiments.visits import VisitTiming
+    from stewart_cli.recording.metadata import model_record
 
     refuse_without_closed_loop(ctx, closed_loop)
     cli = state(ctx)
@@ -188,7 +189,7 @@ def evaluate(
     closed = None
     if closed_loop:
         closed = ClosedLoopSpec(kinematics.model.forward, tolerance_mm, tolerance_deg, iterations)
-    with recorder_for(cli, "ik_eval", model=str(path)) as recorder, \
+    with recorder_for(cli, "ik_eval", ik_model=model_record(path)) as recorder, \
             progress_bar(f"{kinematics.name} vs rigid", poses, json, "poses") as update:
         result = run_evaluation(session.platform, kinematics, session.rigid, poses, seed,
                                 VisitTiming(hold_s=hold), closed, recorder,

@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from stewart_cli.session import Session
+    from stewart_cli.session import Session, SessionOptions
 
 
 def calibration_files(folder: Path) -> dict[str, dict[str, str]]:
@@ -26,6 +26,13 @@ def calibration_files(folder: Path) -> dict[str, dict[str, str]]:
         files[path.name] = {"sha256": hashlib.sha256(data).hexdigest(),
                             "text": data.decode("utf-8", errors="replace")}
     return files
+
+
+def model_record(path: Path) -> dict[str, str]:
+    """The learned IK model a run commands through: its file and the SHA-256 of its bytes, so
+    a replay or a report can tell it from another model written to the same path since (ik
+    train replaces the calibration folder's model in place)."""
+    return {"file": str(path), "sha256": hashlib.sha256(path.read_bytes()).hexdigest()}
 
 
 def package_version() -> str:
@@ -55,6 +62,7 @@ def session_metadata(session: Session) -> dict[str, Any]:
         "wear_hours": options.wear_hours if session.backend_name == "sim" else None,
         "camera": options.camera,
         "port": options.port,
+        "ik_model": (model_record(model) if (model := _ik_model_path(options)) else None),
         "calibration": {"folder": str(options.calibration_dir),
                         "files": calibration_files(options.calibration_dir)},
         # gains set in the shell and not saved: the run used these, not the recorded
@@ -62,6 +70,16 @@ def session_metadata(session: Session) -> dict[str, Any]:
         "gains_set": {path: {"file": old, "used": new}
                       for path, (old, new) in session.unsaved_gains().items()},
     }
+
+
+def _ik_model_path(options: SessionOptions) -> Path | None:
+    """The model file behind ``--ik`` (None for the rigid model, or a file not there)."""
+    from stewart_cli.kinematics.registry import model_path
+
+    if options.ik == "rigid":
+        return None
+    path = model_path(options.ik, options.calibration_dir)
+    return path if path.is_file() else None
 
 
 def ran_with(run: dict[str, Any]) -> str:

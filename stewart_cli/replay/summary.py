@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from stewart_cli.recording import Recording, read_recording, schema
-from stewart_cli.recording.metadata import calibration_files
+from stewart_cli.recording.metadata import calibration_files, model_record
 from stewart_cli.reports.registry import report_for
 
 RUN_FIELDS = ("kind", "command_line", "in_shell", "started_utc", "package_version", "backend",
@@ -81,10 +81,29 @@ def compare_calibration(meta: dict[str, Any], folder: Path) -> dict[str, Any]:
         else:
             files[name] = ("same" if recorded[name].get("sha256") == present[name]["sha256"]
                            else "changed")
+    files.update(_compare_model(meta, folder))
     return {"recorded_folder": (meta.get("calibration") or {}).get("folder"),
             "compared_with": str(folder), "found": folder.is_dir(),
             "differs": not folder.is_dir() or any(s != "same" for s in files.values()),
             "files": files, "gains_set": meta.get("gains_set") or {}}
+
+
+def _compare_model(meta: dict[str, Any], folder: Path) -> dict[str, str]:
+    """The learned IK model the run commanded through (``ik_model``), against the file of its
+    name in ``folder`` when it was the recorded calibration folder's, else at its recorded
+    path: {name: same, changed or missing now}; {} for a run without one (rigid, or recorded
+    before models were)."""
+    model = meta.get("ik_model")
+    if not isinstance(model, dict) or not model.get("file"):
+        return {}
+    recorded = Path(model["file"])
+    in_folder = recorded.parent == Path((meta.get("calibration") or {}).get("folder") or "")
+    name = recorded.name if in_folder else str(recorded)
+    present = folder / recorded.name if in_folder else recorded
+    if not present.is_file():
+        return {name: "missing now"}
+    return {name: "same" if model_record(present)["sha256"] == model.get("sha256")
+            else "changed"}
 
 
 def loop_figures(recording: Recording) -> dict[str, Any] | None:

@@ -99,10 +99,8 @@ def section(recordings: Sequence[Recording], out: Path) -> Section:
         if evaluation is None:
             blocks.append(f"**{name}**: no result (the evaluation was cut short).")
             continue
-        model_file = recording.meta.get("model")
         blocks.append(f"**{name}**: {evaluation['poses']} targets on the "
-                      f"{recording.meta.get('backend')} backend"
-                      + (f", model {model_file}" if model_file else "")
+                      f"{recording.meta.get('backend')} backend{_model_named(recording.meta)}"
                       + f" ({evaluation.get('refused', 0)} targets refused by the model and "
                       f"drawn again, {evaluation.get('unseen', 0)} not seen).")
         columns, rows = _rows(evaluation)
@@ -113,6 +111,16 @@ def section(recordings: Sequence[Recording], out: Path) -> Section:
         blocks.append(markdown.figure(figure, f"{name}: mean |error| per axis, "
                                       f"{evaluation.get('model')} model against rigid"))
     return Section(REPORT.title, "\n\n".join(blocks), tuple(figures))
+
+
+def _model_named(meta: Mapping[str, Any]) -> str:
+    """", model FILE (sha256 ...)": the model evaluated, by its bytes' hash as well as its
+    path, which ik train may since have filled with another model; a recording made before
+    the hash was kept names the file alone (its ``model``)."""
+    model = meta.get("ik_model")
+    if isinstance(model, dict) and model.get("file"):
+        return f", model {model['file']} with SHA-256 {str(model.get('sha256'))[:16]}"
+    return f", model {meta['model']}" if meta.get("model") else ""
 
 
 def _error_figure(evaluation: Mapping[str, Any], path: Path, title: str) -> None:
