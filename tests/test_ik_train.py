@@ -286,3 +286,27 @@ def test_eval_seed_help_says_what_the_seed_does_in_eval():
     evaluate = " ".join(stewart(["ik", "eval", "--help"]).stdout.split())
     assert "the initial weights" in train and "the initial weights" not in evaluate
     assert "Seed of the random joint commands whose reached poses are the targets" in evaluate
+
+
+def test_an_existing_out_model_is_not_replaced_without_asking(tmp_path, monkeypatch):
+    """A second `ik train --out m.npz` overwrote the model trained before without a word,
+    where an existing dataset --out is refused and the calibration folder's model asks."""
+    from stewart_cli.kinematics import train as training
+
+    enough = write(tmp_path / "enough.parquet", static_samples(210, 14))
+    out = tmp_path / "m.npz"
+    args = ["ik", "train", str(enough), "--epochs", "2", "--out", str(out), "--json"]
+    assert stewart(args).code == 0
+    first = out.read_bytes()
+    real_training = training.train
+
+    def no_training(*args, **kwargs):  # noqa: ANN002, ANN003, ANN202
+        raise AssertionError("trained before asking")
+
+    monkeypatch.setattr(training, "train", no_training)
+    refused = stewart([*args, "--seed", "1"])  # no terminal, no --yes
+    assert refused.code == 2 and f"this rewrites {out}" in one_json(refused)["error"]
+    assert out.read_bytes() == first
+    monkeypatch.setattr(training, "train", real_training)
+    assert one_json(stewart([*args, "--seed", "1", "--yes"]))["status"] == "ok"
+    assert out.read_bytes() != first

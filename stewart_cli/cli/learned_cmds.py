@@ -58,15 +58,15 @@ def train(
         "improving).")] = 300,
     out: Annotated[Optional[Path], typer.Option(  # noqa: UP045 - typer needs Optional on 3.11
         metavar="NPZ", help="Model file. Default: the calibration folder's learned_ik.npz or "
-        "residual_ik.npz (what --ik learned / residual loads; replacing it asks first, as a "
-        "calibration write does).")] = None,
+        "residual_ik.npz (what --ik learned / residual loads). Replacing a model file, there or "
+        "at --out, asks first, as a calibration write does.")] = None,
     yes: YesFlag = False,
     json: JsonFlag = False,
 ) -> None:
     """Train the learned IK (three 128-unit ReLU layers, pose as Euler angles to six joint
     angles) on pose datasets of the current calibration; saves a numpy-loadable model file.
-    Replacing the calibration folder's model shows the old and new validation and asks first
-    (--yes: don't); an --out file is written as given."""
+    Replacing a model file (the calibration folder's, or an existing --out) shows the old and
+    new validation and asks first (--yes: don't)."""
     from stewart_cli.errors import ConfigError, refuse_unwritable
     from stewart_cli.kinematics.model_file import KINDS, MIN_TRAIN_SAMPLES, save_model
     from stewart_cli.kinematics.registry import model_path
@@ -87,7 +87,7 @@ def train(
             raise
         raise typer.BadParameter(str(exc), param_hint="--out") from None
     collection, digest = read_session_datasets(cli, datasets, MIN_TRAIN_SAMPLES)
-    replacing = out is None and path.exists()  # the model every --ik run loads
+    replacing = path.exists()  # a model written before: the one every --ik run loads, or not
     if replacing:
         require_confirmable(path, yes)  # before the training, not after it
     options = TrainingOptions(kind=kind, seed=seed, max_epochs=epochs)
