@@ -112,6 +112,26 @@ def test_too_few_samples_or_another_calibration_is_refused_and_writes_nothing(
     assert bad_kind.code == 2 and "choose one of learned, residual" in bad_kind.stderr
 
 
+def test_a_model_where_a_dataset_goes_and_the_reverse_is_named_as_what_it_is(
+        trained, dataset_path):
+    """A model passed to ik train or scan --resume, a dataset to ik eval --model or replay:
+    one line saying what the file is and what to pass, not the reader's 'magic bytes'."""
+    folder, _ = trained
+    model = folder / "learned_ik.npz"
+    as_dataset = "is a learned IK model (.npz, from stewart ik train), not a pose dataset"
+    as_model = "is a pose dataset (.parquet, from stewart scan or stewart collect), not a learned"
+    for args, phrase in (
+            (["ik", "train", str(model), "--out", str(folder / "x.npz")], as_dataset),
+            (["scan", "--resume", str(model)], as_dataset),
+            (["ik", "eval", "--model", str(dataset_path)], as_model),
+            (["replay", str(dataset_path)], "not a run's recording (.rrd); pass a run")):
+        result = stewart(["--calibration", str(folder), *args, "--json"])
+        assert result.code == 2, result.stderr
+        assert phrase in one_json(result)["error"], result.stderr
+        assert "magic bytes" not in result.stderr and len(result.stderr.splitlines()) == 1
+    assert not (folder / "x.npz").exists()
+
+
 def test_an_out_that_cannot_be_written_is_refused_before_training(tmp_path, monkeypatch):
     """It was an internal error (exit 1) once the training had run, which was thrown away."""
     from stewart_cli.kinematics import train as training
@@ -266,3 +286,27 @@ def test_eval_seed_help_says_what_the_seed_does_in_eval():
     evaluate = " ".join(stewart(["ik", "eval", "--help"]).stdout.split())
     assert "the initial weights" in train and "the initial weights" not in evaluate
     assert "Seed of the random joint commands whose reached poses are the targets" in evaluate
+
+
+def test_an_existing_out_model_is_not_replaced_without_asking(tmp_path, monkeypatch):
+    """A second `ik train --out m.npz` overwrote the model trained before without a word,
+    where an existing dataset --out is refused and the calibration folder's model asks."""
+    from stewart_cli.kinematics import train as training
+
+    enough = write(tmp_path / "enough.parquet", static_samples(210, 14))
+    out = tmp_path / "m.npz"
+    args = ["ik", "train", str(enough), "--epochs", "2", "--out", str(out), "--json"]
+    assert stewart(args).code == 0
+    first = out.read_bytes()
+    real_training = training.train
+
+    def no_training(*args, **kwargs):  # noqa: ANN002, ANN003, ANN202
+        raise AssertionError("trained before asking")
+
+    monkeypatch.setattr(training, "train", no_training)
+    refused = stewart([*args, "--seed", "1"])  # no terminal, no --yes
+    assert refused.code == 2 and f"this rewrites {out}" in one_json(refused)["error"]
+    assert out.read_bytes() == first
+    monkeypatch.setattr(training, "train", real_training)
+    assert one_json(stewart([*args, "--seed", "1", "--yes"]))["status"] == "ok"
+    assert out.read_bytes() != first
