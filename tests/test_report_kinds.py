@@ -4,6 +4,7 @@ the figures it links."""
 
 from __future__ import annotations
 
+import re
 import shutil
 import signal
 from pathlib import Path
@@ -110,6 +111,8 @@ def test_the_report_has_the_workspace_and_ik_tables_and_figures(runs: dict,
     assert pitch_row.startswith(f"| pitch | {correlation['pitch']['x']:.2f} |")
     learned = text.split("## Learned IK against rigid", 1)[1]
     assert f"]({runs['ik_run'].stem}_ik_error.png)" in learned
+    refused = re.search(r"\((\d+) (targets?) refused", learned)  # "1 targets refused", once
+    assert refused and (refused.group(2) == "target") == (refused.group(1) == "1")
     printed = runs["ik_eval"]
     x_row = next(line for line in learned.splitlines() if line.startswith("| x |"))
     assert x_row == (f"| x | {printed['learned']['x_mm']:.2f} | {printed['rigid']['x_mm']:.2f} "

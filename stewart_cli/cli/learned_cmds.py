@@ -19,6 +19,7 @@ from stewart_cli.cli.dataset_args import DATASETS, read_session_datasets
 from stewart_cli.cli.motion_cmds import recorder_for
 from stewart_cli.cli.progress import progress_bar
 from stewart_cli.cli.units import SEED_MAX, number_option
+from stewart_cli.wording import plural
 
 if TYPE_CHECKING:
     from stewart_cli.cli.context import CliState
@@ -211,7 +212,7 @@ def evaluate(
                         f"poses ({session.backend_name})", columns, rows))
         out.print(f"mean {comparison.mean_mm:.2f} mm / {comparison.mean_deg:.2f} deg ({path})")
         if result.refused:
-            out.print(f"{result.refused} targets outside the model's data were replaced "
+            out.print(f"replaced, outside the model's data: {plural(result.refused, 'target')} "
                       f"(e.g. {result.refusals[0]})")
         if loop is not None:
             out.print(f"closed loop: {data['closed_loop_converged']} of {comparison.poses} "

@@ -20,6 +20,7 @@ from stewart_cli.recording import Recording
 from stewart_cli.reports import markdown
 from stewart_cli.reports.plots import new_figure
 from stewart_cli.reports.registry import Headline, KindReport, Section
+from stewart_cli.wording import plural
 
 AXES = tuple(field.rsplit("_", 1)[0] for field in POSE_FIELDS_MM_DEG)
 # The paper's Table "Inverse Kinematics Model Comparison" (100 targets), mm and degrees:
@@ -101,8 +102,8 @@ def section(recordings: Sequence[Recording], out: Path) -> Section:
             continue
         blocks.append(f"**{name}**: {evaluation['poses']} targets on the "
                       f"{recording.meta.get('backend')} backend{_model_named(recording.meta)}"
-                      + f" ({evaluation.get('refused', 0)} targets refused by the model and "
-                      f"drawn again, {evaluation.get('unseen', 0)} not seen).")
+                      + f" ({plural(evaluation.get('refused', 0), 'target')} refused by the "
+                      f"model and drawn again, {evaluation.get('unseen', 0)} not seen).")
         columns, rows = _rows(evaluation)
         blocks.append(markdown.table(columns, rows, 2))
         figure = f"{recording.path.stem}_ik_error.png"
