@@ -48,7 +48,8 @@ def test_a_closed_loop_move_has_its_own_headline(runs: dict) -> None:
     assert head["closed_loop"] and head["corrections"] == 1 and head["converged"] is False
     assert head["target"]["x_mm"] == 20.0 and head["max_pos_error_mm"] > 0.5
     assert row["headline_text"].startswith(
-        "closed loop to (20, 0, 276.5) mm, (0, 5, 0) deg: final pos err ")
+        "closed loop to (20, 0, 276.5) mm, (0, 5, 0) deg: final error ")
+    assert " deg (largest axis), 1 correction" in row["headline_text"]  # not a distance
     assert row["headline_text"].endswith(", 1 correction, not converged (stopped: iterations)")
 
 

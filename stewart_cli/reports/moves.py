@@ -133,12 +133,18 @@ def _describe_loop(figures: Headline) -> str:
     if figures["max_pos_error_mm"] is None:
         error = "final error not measured"
     else:
-        error = (f"final pos err {figures['max_pos_error_mm']:.2f} mm, rot err "
-                 f"{figures['max_rot_error_deg']:.2f} deg")
+        error = f"final error {_largest_axis(figures)}"
     verdict = ("converged" if figures["converged"]
                else f"not converged (stopped: {figures['stopped']})")
     return (f"closed loop to {pose_text(figures['target'])}: {error}, "
             f"{plural(figures['corrections'], 'correction')}, {verdict}")
+
+
+def _largest_axis(figures: Headline) -> str:
+    """The error figures as what they are: the largest of the three position axes and of the
+    three rotation axes ("pos err 4.78 mm" read as the distance, which was 6.4)."""
+    return (f"{figures['max_pos_error_mm']:.2f} mm / {figures['max_rot_error_deg']:.2f} deg "
+            "(largest axis)")
 
 
 def describe(figures: Headline) -> str:
@@ -148,8 +154,7 @@ def describe(figures: Headline) -> str:
         text = "error not measured"
     else:
         worst = "" if figures["moves"] == 1 else "worst "
-        text = (f"{worst}pos err {figures['max_pos_error_mm']:.2f} mm, rot err "
-                f"{figures['max_rot_error_deg']:.2f} deg")
+        text = f"{worst}error {_largest_axis(figures)}"
     if figures["total"] is None:
         text += f" ({figures['moves']} moves done; the run was cut short)"
     elif figures["total"] != 1:
