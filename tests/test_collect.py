@@ -353,11 +353,15 @@ def test_an_interrupted_collection_says_what_its_file_holds_and_how_to_continue(
             "--json"]
     result = stewart(args)
     assert result.code == 130 and "Traceback" not in result.stderr
-    assert json.loads(result.stdout)["status"] == "interrupted"
+    stopped = json.loads(result.stdout)
+    assert stopped["status"] == "interrupted"
     assert result.stderr.splitlines()[-1] == "error: interrupted; the platform was halted"
     held = len(read_dataset(out))
     line = f"dataset: {out} holds {held} of 20 planned samples; continue it with: "
-    assert line + f"stewart --no-record collect --resume {out} --random 20" in result.stderr
+    resume = f"stewart --no-record collect --resume {out} --random 20"
+    assert line + resume in result.stderr
+    # a script reads the same off the JSON (the default --out is a new name it cannot guess)
+    assert stopped["dataset"] == str(out) and stopped["resume"] == resume
     calls["n"] = 2  # a --force run stopped at its first sample: the old file is as it was
     forced = stewart([*args[:-1], "--force", "--json"])
     assert forced.code == 130 and len(read_dataset(out)) == held

@@ -10,7 +10,15 @@ from typing import TYPE_CHECKING, Annotated, Any, Optional
 
 import typer
 
-from stewart_cli.cli.context import INVOCATION, Invocation, JsonFlag, emit, state, table
+from stewart_cli.cli.context import (
+    INVOCATION,
+    Invocation,
+    JsonFlag,
+    emit,
+    state,
+    stop_details,
+    table,
+)
 from stewart_cli.cli.motion_cmds import recorder_for
 from stewart_cli.cli.progress import progress_bar
 from stewart_cli.cli.units import SEED_MAX, number_option
@@ -223,9 +231,12 @@ def _collect(cli: CliState, kind: str, make_plan: Callable[[CollectionOptions], 
                         None if recorder is None else recorder.path)
             except (KeyboardInterrupt, StewartError):  # Ctrl-C, SIGTERM, e-stop, fault
                 ours = earlier is not None or _modified(path) not in (None, before)
+                hint = _resume_hint(plan, path) if ours else None
                 typer.echo(f"dataset: {saved_so_far(path, len(plan.samples))}; continue it "
-                           f"with: {_resume_hint(plan, path)}" if ours else
+                           f"with: {hint}" if ours else
                            f"dataset: {path} was not written (no sample was taken)", err=True)
+                if (details := stop_details.get()) is not None:  # None outside a command
+                    details.update({"dataset": str(path) if ours else None, "resume": hint})
                 raise
 
 

@@ -210,6 +210,10 @@ result_printed: ContextVar[bool] = ContextVar("result_printed", default=False)
 # The recordings the running command opened (motion_cmds.recorder_for): a run stopped before
 # it printed anything (Ctrl-C, the e-stop, a fault) names its recording in its error line.
 run_recorders: ContextVar[list[Any] | None] = ContextVar("run_recorders", default=None)
+# What a command stopped before its result leaves behind beside its recording (a collection's
+# dataset and the command that continues it): its error's JSON object carries them, for a
+# script that cannot read them off stderr.
+stop_details: ContextVar[dict[str, Any] | None] = ContextVar("stop_details", default=None)
 
 
 def emit(as_json: bool, data: dict[str, Any], render: Callable[[Console], None]) -> None:

@@ -34,6 +34,7 @@ from stewart_cli.cli.context import (
     one_line,
     result_printed,
     run_recorders,
+    stop_details,
 )
 from stewart_cli.errors import StewartError
 
@@ -63,6 +64,7 @@ def run(args: list[str], cli: CliState | None = None, *, last: bool = False) -> 
     result and the figure are complete); the command then exits 130 all the same."""
     token = json_printed.set(False)
     printed, recorders = result_printed.set(False), run_recorders.set([])
+    details = stop_details.set({})
     invocation = INVOCATION.set(Invocation(tuple(args), in_shell=cli is not None))
     try:
         with warnings.catch_warnings(), interrupts.command(last=last) as interrupted:
@@ -76,6 +78,7 @@ def run(args: list[str], cli: CliState | None = None, *, last: bool = False) -> 
         json_printed.reset(token)
         result_printed.reset(printed)
         run_recorders.reset(recorders)
+        stop_details.reset(details)
 
 
 def _run(args: list[str], cli: CliState | None) -> int:
@@ -170,7 +173,7 @@ def _fail(args: list[str], message: str, code: int) -> int:
                err=True)
     if "--json" in args and not json_printed.get():  # Ctrl-C's as a run's own result says it
         status = "interrupted" if code == EXIT_INTERRUPTED else "error"
-        typer.echo(json_line({"status": status, "error": message,
+        typer.echo(json_line({"status": status, "error": message, **(stop_details.get() or {}),
                               **({"recording": str(recording)} if recording else {})}))
     return code
 
