@@ -202,6 +202,13 @@ def test_config_check_validates_every_calibration_file(calibration_copy):
         path.write_text(original)
 
 
+def test_config_check_names_a_folder_with_brackets_as_it_is(calibration_copy):
+    """A folder named 'lab[bold]' was printed as 'lab': its name read as markup."""
+    folder = calibration_copy.rename(calibration_copy.with_name("lab[bold]"))
+    result = stewart(["--calibration", str(folder), "config", "check"])
+    assert result.code == 0 and f"ok:{folder}:" in "".join(result.stdout.split())  # wrapped
+
+
 def test_config_check_warns_of_a_lens_no_camera_has(calibration_copy):
     """A focal length typed in mm (3.6, a 179 deg lens) reads as a valid file; the check says
     what `calibrate camera` would have refused, and still exits 0 (a file written with --force

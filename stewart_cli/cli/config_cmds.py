@@ -79,9 +79,9 @@ def check(
     data = {"ok": True, "calibration": str(folder), "files": checked,
             "created": config.meta.created, "produced_by": config.meta.produced_by,
             "warnings": warnings}
-    lines = [f"[green]ok[/]: {folder}: {', '.join(checked)} (platform.toml written "
-             f"{config.meta.created} by {config.meta.produced_by})",
-             *(f"[yellow]warning: {warning}[/]" for warning in warnings)]
+    lines = [f"[green]ok[/]: {plain(folder)}: {', '.join(checked)} (platform.toml written "
+             f"{plain(config.meta.created)} by {plain(config.meta.produced_by)})",
+             *(f"[yellow]warning: {plain(warning)}[/]" for warning in warnings)]
     if trajectory is not None:
         data["trajectory"] = _check_trajectory(trajectory, segments or [], control)
         lines.append(_trajectory_lines(data["trajectory"]))
