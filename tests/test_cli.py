@@ -181,3 +181,16 @@ def test_a_terminal_gone_mid_command_exits_130_not_as_a_bug(monkeypatch):
     assert (result.code, result.stderr) == (130, "")
     monkeypatch.setattr(RigidKinematics, "ik", lambda *a: open("/nonexistent/x"))  # noqa: SIM115
     assert "internal error" in stewart(["ik", "--x", "3"]).stderr  # other OSErrors: a bug
+
+
+def test_paths_with_brackets_print_as_written(tmp_path):
+    """Output read data as rich markup: a runs folder 'r[/]x' ended `home` in a MarkupError
+    (exit 1) and one named 'r[bold]' printed as 'r'."""
+    for name in ("r[/]x", "r[bold]"):
+        runs = tmp_path / name
+        moved = stewart(["--runs", str(runs), "home"])
+        assert moved.code == 0, moved.stderr
+        (recording,) = runs.glob("*.rrd")
+        assert f"recording:{recording}" in "".join(moved.stdout.split())  # wrapped or not
+        listed = stewart(["--runs", str(runs), "runs"])
+        assert listed.code == 0 and str(runs) in "".join(listed.stdout.split())

@@ -114,7 +114,7 @@ def render_bode(out: Any, name: str, summary: dict[str, Any]) -> None:
     out.print(f"{name}: phase -180 deg: {_hz(summary['phase180_hz'])}")
     out.print(f"{name}: resonant peaks: {describe_resonances(summary['resonances_hz'])}")
     for note in summary.get("notes", ()):
-        out.print(f"[yellow]{name}: {note}[/]")
+        out.print(f"{name}: {note}", style="yellow")
 
 
 def draw(results: dict[str, BodeResult], path: Path, given: bool = False,

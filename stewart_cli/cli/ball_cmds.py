@@ -394,9 +394,9 @@ def _print_balance(kind: str, duration: float, result: BalanceResult | None,
         if result is not None:
             out.print(_balance_line(kind, result, duration, stop))
             if not result.settled:
-                out.print(f"[yellow]not settled: the {kind} had not come to rest at the start "
+                out.print(f"not settled: the {kind} had not come to rest at the start "
                           f"within {SETTLE_TIMEOUT_S:g} s; the run started anyway, so the RMS "
-                          "includes the approach[/]")
+                          "includes the approach", style="yellow")
         if recording:
             out.print(f"recording: {recording}")
 
@@ -478,6 +478,8 @@ def _print_disturb(result: DisturbResult, recording: Path | None, figure: Path |
             "recording": str(recording) if recording else None}
 
     def render(out: Any) -> None:
+        from rich.text import Text
+
         rows = [[f"{t['direction_deg']:g}", t["trial"], _peak_cell(t), _t95_cell(t),
                  t["final_offset_mm"]] for t in data["trials"]]
         out.print(table("disturbance rejection (ball)" + stop.note,
@@ -487,19 +489,20 @@ def _print_disturb(result: DisturbResult, recording: Path | None, figure: Path |
         if unseen:
             which = "; ".join(f"{t['direction_deg']:g} deg trial {t['trial']}: "
                               f"{t['unseen_s']:.2f} s unseen" for t in unseen)
-            out.print(f"[yellow]{LOWER_BOUND} peak: a lower bound, the ball was out of the "
-                      f"camera's view after the push ({which})[/]")
+            out.print(f"{LOWER_BOUND} peak: a lower bound, the ball was out of the "
+                      f"camera's view after the push ({which})", style="yellow")
         mean, worst = data["t95_mean_s"], data["t95_max_s"]
         if mean is not None:
             out.print(f"t95 mean {mean:.2f} s, max {worst:.2f} s ({PAPER_DISTURB})")
         else:
             short = sum(not t["complete"] for t in data["trials"])
             if any(t["t95_s"] is None and t["complete"] for t in data["trials"]):
-                out.print(f"[yellow]some pushes were not rejected within the trial[/] "
-                          f"({PAPER_DISTURB})")
+                out.print(Text.assemble(("some pushes were not rejected within the trial",
+                                         "yellow"), f" ({PAPER_DISTURB})"))
             if short:
-                out.print(f"[yellow]{plural(short, 'push', 'pushes')} cut short by the run's "
-                          f"stop: not judged[/] ({PAPER_DISTURB})")
+                out.print(Text.assemble((f"{plural(short, 'push', 'pushes')} cut short by the "
+                                         "run's stop: not judged", "yellow"),
+                                        f" ({PAPER_DISTURB})"))
         if figure:
             out.print(f"figure: {figure}")
         if recording:

@@ -104,7 +104,7 @@ def _write_intrinsics(ctx: typer.Context, result: Intrinsics, images: list[Path]
             names = ", ".join(image for image, reason in result.skipped if reason == why)
             console().print(f"skipped ({why}): {names}")
         for problem in problems:
-            console().print(f"[yellow]written with --force although {problem}[/]")
+            console().print(f"written with --force although {problem}", style="yellow")
     if not confirm_write(path, yes):
         emit(as_json, {**data, "status": DECLINED, "written": False},
              lambda out: out.print("nothing written"))

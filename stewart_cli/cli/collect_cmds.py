@@ -345,9 +345,9 @@ def _render_summary(out: Any, result: CollectionResult, recording: Path | None) 
     out.print(f"{plural(len(dataset), 'sample')} ({result.new_samples} new, "
               f"{int(dataset.seen.sum())} with a pose) in {result.path}")
     if result.goal_misses:
-        out.print(f"[yellow]{plural(result.goal_misses, 'sample')} of the file "
+        out.print(f"{plural(result.goal_misses, 'sample')} of the file "
                   f"({result.visits.goal_misses} of this run's) held a joint beyond the goal "
                   f"tolerance (worst {result.worst_miss_deg:.1f} deg): the dataset keeps the "
-                  "measured joints[/]")
+                  "measured joints", style="yellow")
     if recording is not None:
         out.print(f"recording: {recording}")

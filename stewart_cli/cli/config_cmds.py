@@ -8,10 +8,12 @@ from typing import TYPE_CHECKING, Annotated, Any, Optional
 
 import typer
 
-from stewart_cli.cli.context import JsonFlag, emit, plain, state
+from stewart_cli.cli.context import JsonFlag, emit, state
 from stewart_cli.wording import plural
 
 if TYPE_CHECKING:
+    from rich.text import Text
+
     from stewart_cli.control.gains import ControlConfig
 
 
@@ -29,11 +31,9 @@ def show(ctx: typer.Context, json: JsonFlag = False) -> None:
 
     config = state(ctx).session.config
     path = state(ctx).options.calibration_dir / PLATFORM_FILE
-    # markup off: rich would take the TOML's [tables] for style tags; soft wrap: a line
-    # broken at the terminal's width would not be TOML
+    # soft wrap: a line broken at the terminal's width would not be TOML
     emit(json, config.model_dump(),
-         lambda out: out.print(f"# {path}\n{config_toml(config)}", markup=False, end="",
-                               soft_wrap=True))
+         lambda out: out.print(f"# {path}\n{config_toml(config)}", end="", soft_wrap=True))
 
 
 def check(
@@ -79,13 +79,15 @@ def check(
     data = {"ok": True, "calibration": str(folder), "files": checked,
             "created": config.meta.created, "produced_by": config.meta.produced_by,
             "warnings": warnings}
-    lines = [f"[green]ok[/]: {plain(folder)}: {', '.join(checked)} (platform.toml written "
-             f"{plain(config.meta.created)} by {plain(config.meta.produced_by)})",
-             *(f"[yellow]warning: {plain(warning)}[/]" for warning in warnings)]
+    from rich.text import Text
+
+    lines = [Text.assemble(("ok", "green"), f": {folder}: {', '.join(checked)} (platform.toml "
+                           f"written {config.meta.created} by {config.meta.produced_by})"),
+             *(Text(f"warning: {warning}", style="yellow") for warning in warnings)]
     if trajectory is not None:
         data["trajectory"] = _check_trajectory(trajectory, segments or [], control)
         lines.append(_trajectory_lines(data["trajectory"]))
-    emit(json, data, lambda out: out.print("\n".join(lines)))
+    emit(json, data, lambda out: out.print(Text("\n").join(lines)))
 
 
 def _check_trajectory(path: Path, names: list[str], control: ControlConfig) -> dict[str, Any]:
@@ -111,13 +113,18 @@ def _check_trajectory(path: Path, names: list[str], control: ControlConfig) -> d
             "duration_s": sum(r.duration_s for r in rows), "warnings": scale_warnings(loaded)}
 
 
-def _trajectory_lines(summary: dict[str, Any]) -> str:
+def _trajectory_lines(summary: dict[str, Any]) -> Text:
     letters = ", ".join(f"{s['name']} {s['waypoints']}" for s in summary["segments"])
     seconds = summary["duration_s"]
     trial = f"{seconds:.0f} s" if seconds < 120.0 else f"{seconds / 60.0:.1f} min"
-    return (f"[green]ok[/]: {plain(summary['file'])}: {plain(repr(summary['name']))} for the "
-            f"{summary['object']}, {plural(len(summary['segments']), 'segment')} "
-            f"({plain(letters)} waypoints), farthest "
-            f"waypoint {summary['max_radius_mm']:.1f} mm of {summary['usable_radius_mm']:.0f} mm "
-            f"usable, one trial {trial} at its dwell"
-            + "".join(f"\n[yellow]warning[/]: {plain(w)}" for w in summary["warnings"]))
+    from rich.text import Text
+
+    text = Text.assemble(("ok", "green"), f": {summary['file']}: {summary['name']!r} for the "
+                         f"{summary['object']}, {plural(len(summary['segments']), 'segment')} "
+                         f"({letters} waypoints), farthest waypoint "
+                         f"{summary['max_radius_mm']:.1f} mm of "
+                         f"{summary['usable_radius_mm']:.0f} mm usable, one trial {trial} at "
+                         "its dwell")
+    for warning in summary["warnings"]:
+        text.append_text(Text.assemble("\n", ("warning", "yellow"), f": {warning}"))
+    return text

@@ -198,7 +198,7 @@ def console() -> Console:
             except SystemExit:
                 raise OutputClosed() from None
 
-    return _Console(highlight=False)
+    return _Console(highlight=False, markup=False)  # data as written; styles as Text
 
 
 # Set when the running command has printed its JSON object: an error raised after that (an
@@ -235,26 +235,18 @@ def json_line(data: dict[str, Any]) -> str:
     return dumps(data, CLI_SIGNIFICANT_DIGITS)
 
 
-def plain(text: object) -> str:
-    """``text`` (a name from a trajectory file, a path, a command line) for a rich line: its
-    brackets printed as they are. Read as markup, a segment named ``[red]C`` printed as
-    ``C`` and one named ``C[/]`` stopped the command with an internal error (MarkupError)."""
-    from rich.markup import escape
-
-    return escape(str(text))
-
-
 def table(title: str, columns: list[str], rows: list[list[Any]]) -> Any:
-    """A rich table whose title and cells are data, printed as they are (:func:`plain`); a
-    cell that is styled on purpose is a rich ``Text``."""
+    """A rich table whose title and cells are data, printed as they are (the console reads
+    no markup: a segment named ``C[/]`` stopped a command with MarkupError); a cell that is
+    styled on purpose is a rich ``Text``."""
     from rich.table import Table
     from rich.text import Text
 
-    t = Table(title=plain(title), title_justify="left")
+    t = Table(title=title, title_justify="left")
     for name in columns:
         t.add_column(name, justify="right" if "(" in name else "left")
     for row in rows:
-        t.add_row(*(v if isinstance(v, Text) else plain(fmt(v)) for v in row))
+        t.add_row(*(v if isinstance(v, Text) else fmt(v) for v in row))
     return t
 
 

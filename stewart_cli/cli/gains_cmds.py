@@ -132,10 +132,9 @@ def _save(cli: CliState, yes: bool, as_json: bool, extra: dict[str, Any]) -> Non
         return
     save_control_config(path, cli.session.control, f"{PRODUCER}: {', '.join(changes)}")
     cli.session.reload_control()
-    # markup off: rich would take "[meta]" (and brackets in a path) for a style tag and drop it
     emit(as_json, {**result, "saved": True}, lambda out: out.print(
         f"wrote {', '.join(changes)} to {path} (comments kept, [meta] stamped, the earlier "
-        "stamp kept in [meta] history)", markup=False))
+        "stamp kept in [meta] history)"))
 
 
 def _path(cli: CliState) -> Path:

@@ -112,9 +112,9 @@ def fk(
         rows = [[k, v] for k, v in solution.pose.to_mm_deg().items()]
         out.print(table("rigid FK", ["axis", "value (mm | deg)"], rows))
         if outside:
-            out.print(f"[yellow]joints {', '.join(map(str, outside))} are outside the joint "
+            out.print(f"joints {', '.join(map(str, outside))} are outside the joint "
                       f"limits {config.limits.joint_min_deg:g}..{config.limits.joint_max_deg:g} "
-                      "deg: the platform cannot be commanded there[/]")
+                      "deg: the platform cannot be commanded there", style="yellow")
 
     emit(json, data, render)
     if not solution.converged:

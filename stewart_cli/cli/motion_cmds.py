@@ -103,9 +103,9 @@ def _print_move(result: MoveResult, recorder: Recorder | None, as_json: bool,
         worst = max(abs(a - b) for a, b in zip(reached_joints, data["joints_deg"], strict=True))
         out.print(f"joints reached within {worst:.2f} deg of their goals")
         if result.turned_torque_on:
-            out.print(f"[yellow]{TORQUE_REENABLED}[/]")
+            out.print(TORQUE_REENABLED, style="yellow")
         if result.reached is None:
-            out.print("[yellow]the camera did not see the plate: reached pose unknown[/]")
+            out.print("the camera did not see the plate: reached pose unknown", style="yellow")
         if recorder:
             out.print(f"recording: {recorder.path}")
 
@@ -176,10 +176,10 @@ def _run_closed_loop(ctx: typer.Context, target, tolerance_mm: float,  # noqa: A
         if result.at_limits:
             config = session.config
             joints = ", ".join(map(str, result.at_limits))
-            out.print(f"[yellow]joint{'s' if len(result.at_limits) > 1 else ''} {joints} "
+            out.print(f"joint{'s' if len(result.at_limits) > 1 else ''} {joints} "
                       "held at the calibrated limits "
                       f"({math.degrees(config.joint_min):g}..{math.degrees(config.joint_max):g}"
-                      " deg): the target is at or past the edge of the workspace[/]")
+                      " deg): the target is at or past the edge of the workspace", style="yellow")
         if recorder:
             out.print(f"recording: {recorder.path}")
 
@@ -289,9 +289,9 @@ def demo(ctx: typer.Context, json: JsonFlag = False) -> None:
                         ["move", "x, y, z (mm)", "roll, pitch, yaw (deg)", "max pos err (mm)",
                          "max rot err (deg)"], rows))
         if turned_torque_on:
-            out.print(f"[yellow]{TORQUE_REENABLED}[/]")
+            out.print(TORQUE_REENABLED, style="yellow")
         if worst is None:
-            out.print("[yellow]the camera did not see the plate: errors not measured[/]")
+            out.print("the camera did not see the plate: errors not measured", style="yellow")
         if recorder:
             out.print(f"recording: {recorder.path}")
 

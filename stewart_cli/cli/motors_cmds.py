@@ -68,7 +68,7 @@ def scan(ctx: typer.Context, json: JsonFlag = False) -> None:
         out.print(table(f"servos on {data['port']} at {data['port_baud_rate']} bps",
                         ["id", "joint", "model", "firmware", "answered at (bps)"], rows))
         if missing:
-            out.print(f"[red]configured but not answering: ids {missing}[/]")
+            out.print(f"configured but not answering: ids {missing}", style="red")
 
     emit(json, data, render)
     if missing:

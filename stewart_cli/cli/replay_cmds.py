@@ -24,7 +24,6 @@ from stewart_cli.cli.context import (
     fmt,
     given,
     one_line,
-    plain,
     state,
     table,
 )
@@ -93,12 +92,14 @@ def runs(
             "runs": [e.summary() for e in entries]}
 
     def render(out: Any) -> None:
+        from rich.text import Text
+
         if not entries:
             absent = "" if cli.runs_dir.is_dir() else (
                 " (the folder does not exist: nothing was recorded there; --runs DIR before the "
                 "command names another)")
             out.print(f"no runs in {cli.runs_dir}/" + (" match" if since or command else "")
-                      + absent + _kinds_held(cli.runs_dir, command), markup=False)
+                      + absent + _kinds_held(cli.runs_dir, command))
             return
         rows = [[e.id.removesuffix(RECORDING_SUFFIX),
                  e.started_utc.strftime("%Y-%m-%d %H:%M:%S") if e.started_utc else "-",
@@ -112,9 +113,9 @@ def runs(
             return
         out.print(title)  # narrow: a run in three lines, so nothing is cut
         for run_id, started, line, backend, duration, status, headline in rows:
-            out.print(f"[bold]{run_id}[/]  {started}  {backend}  {fmt(duration)} s  "
-                      f"{plain(status)}")
-            out.print(plain(f"    {line}" + (f"\n    {headline}" if headline else "")))
+            out.print(Text.assemble((run_id, "bold"),
+                                    f"  {started}  {backend}  {fmt(duration)} s  {status}"))
+            out.print(f"    {line}" + (f"\n    {headline}" if headline else ""))
 
     emit(json, data, render)
 
@@ -329,14 +330,17 @@ def _replay_session(ctx: typer.Context, cli: CliState, recording: Recording,
 
 
 def _render(out: Any, data: dict[str, Any]) -> None:
+    from rich.text import Text
+
     from stewart_cli.recording.metadata import ran_with
     from stewart_cli.reports.registry import report_for
 
     run, result, loop = data["run"], data["result"], data["loop"]
-    out.print(f"[bold]{data['id']}[/]: {run['kind']} on the {ran_with(run)}, started "
-              f"{run['started_utc']}" + (" [yellow](truncated)[/]" if data["truncated"] else ""))
+    out.print(Text.assemble((data["id"], "bold"), f": {run['kind']} on the {ran_with(run)}, "
+                            f"started {run['started_utc']}",
+                            (" (truncated)" if data["truncated"] else "", "yellow")))
     shell = " (a line of stewart shell)" if run.get("in_shell") else ""
-    out.print(f"command: {plain(run['command_line'])}{shell}", soft_wrap=True)
+    out.print(f"command: {run['command_line']}{shell}", soft_wrap=True)
     calibration = data["calibration"]
     if not calibration["differs"]:
         out.print(f"calibration: the same as {calibration['compared_with']}/ now")
@@ -344,28 +348,28 @@ def _render(out: Any, data: dict[str, Any]) -> None:
         changed = [f"{name} {how}" for name, how in calibration["files"].items() if how != "same"]
         where = (", ".join(changed) if calibration["found"]
                  else f"{calibration['compared_with']}/ not found")
-        out.print(f"[yellow]calibration differs from {calibration['compared_with']}/: "
-                  f"{where}[/]")
+        out.print(f"calibration differs from {calibration['compared_with']}/: "
+                  f"{where}", style="yellow")
     if calibration["gains_set"]:
-        out.print("[yellow]gains set in the session, not in the recorded control.toml: "
+        out.print("gains set in the session, not in the recorded control.toml: "
                   + ", ".join(f"{path} {v['used']:g} (file {v['file']:g})"
-                              for path, v in calibration["gains_set"].items()) + "[/]")
+                              for path, v in calibration["gains_set"].items()), style="yellow")
     if result["stopped_by"] is None:
         out.print("result: none (the run was cut short)")
     else:
         reason = f": {result['stop_reason']}" if result["stop_reason"] else ""
         # no duration: the run stopped (an error) before its loop wrote its start
         after = "" if result["duration_s"] is None else f" after {result['duration_s']:.2f} s"
-        out.print(f"stopped by {result['stopped_by']}{plain(reason)}{after}")
+        out.print(f"stopped by {result['stopped_by']}{reason}{after}")
     metrics = data["metrics"]
     report = report_for(run["kind"])
     if metrics and metrics.get("headline") and report:
-        out.print(f"headline: {plain(report.describe(metrics['headline']))}")
+        out.print(f"headline: {report.describe(metrics['headline'])}")
         shown = report.table(metrics) if report.table else None
         if shown:
             out.print(table(*shown))
     if metrics and metrics.get("bode_error"):  # a sweep too short to analyse: say why
-        out.print(f"[yellow]Bode: not analysed: {metrics['bode_error']}[/]")
+        out.print(f"Bode: not analysed: {metrics['bode_error']}", style="yellow")
     if loop:
         counts = (f"{loop['missed']} missed, {loop['slept']} slept" if not loop["from_rows"]
                   else f"{loop['missed_or_slept']} missed or slept (from its rows)")
@@ -376,7 +380,7 @@ def _render(out: Any, data: dict[str, Any]) -> None:
               f"{rows['observations']} observations")
     out.print("faults: " + ("none" if not data["faults"] else ""))
     for fault in data["faults"]:
-        out.print(f"  [red]{fault}[/]")
+        out.print(f"  {fault}", style="red")
     if "view" in data:
         view = data["view"]
         out.print("opened in the rerun viewer" if view["opened"] else
@@ -399,7 +403,7 @@ def _render_execute(out: Any, execute: dict[str, Any]) -> None:
                                          if execute["approach"] else "")
               + (f"; stopped early ({execute['stopped']})" if execute.get("stopped") else ""))
     if execute.get("note"):
-        out.print(f"[yellow]{execute['note']}[/]")
+        out.print(execute["note"], style="yellow")
     if execute["payload_kg"] is not None:
         out.print(f"the run had {execute['payload_kg']:g} kg on the plate: "
                   + ("so had the twin" if execute["backend"] == "sim"
@@ -447,6 +451,6 @@ def report(
                       f"{plural(len(result.sections), 'section')}, "
                       f"{plural(len(result.figures), 'figure')})")
         for kind, ids in result.unreported.items():
-            console.print(f"[yellow]kind {kind}: no report section yet ({', '.join(ids)})[/]")
+            console.print(f"kind {kind}: no report section yet ({', '.join(ids)})", style="yellow")
 
     emit(json, data, render)

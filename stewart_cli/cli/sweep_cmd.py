@@ -182,9 +182,9 @@ def _render(out: Any, plan: SweepPlan, data: dict[str, Any]) -> None:
               f"{plan.seconds:g} s each; {data['wall_s']:.1f} s of wall time")
     limited = data["speed_limited_from_hz"]
     if limited is not None:
-        out.print(f"[yellow]from {limited:.3g} Hz the sine asks a joint for more than "
+        out.print(f"from {limited:.3g} Hz the sine asks a joint for more than "
                   f"{data['max_joint_speed_deg_s']:.0f} deg/s (the calibrated speed): the "
-                  "response there is the servos' speed limit[/]")
+                  "response there is the servos' speed limit", style="yellow")
     if "error" in data["bode"]:  # stopped before its second block: nothing to analyse
         out.print(f"no Bode: {data['bode']['error']}")
         if data["recording"]:
