@@ -87,7 +87,7 @@ def table(figures: dict[str, Any]) -> tuple[str, list[str], list[list[Any]]] | N
 
 
 def section(recordings: Sequence[Recording], out: Path) -> Section:
-    from stewart_cli.analysis.bode import notes
+    from stewart_cli.analysis.bode import notes, speed_limited
     from stewart_cli.analysis.crossings import describe_bandwidth
     from stewart_cli.analysis.figures import plot_bode
     from stewart_cli.analysis.peaks import describe_resonances
@@ -101,14 +101,12 @@ def section(recordings: Sequence[Recording], out: Path) -> Section:
         except ConfigError as exc:
             problems.append(f"- {recording.path.name}: {_why(exc, recording.path)}")
     # one axis swept in two runs: each named by its run, as `stewart bode` names them
-    names = [s.name for s in named_apart([(r.path, s) for r, s, _ in analysed])]
+    named = named_apart([(r.path, s) for r, s, _ in analysed])
     results: dict[str, BodeResult] = {}
-    marks: dict[str, tuple[float, ...]] = {}
     rows, curves = [], []
-    for name, (recording, sweep, result) in zip(names, analysed, strict=True):
+    for sweep, (recording, _, result) in zip(named, analysed, strict=True):
+        name = sweep.name
         results[name] = result
-        if sweep.demand is not None:  # renamed apart: the figure's name, not the axis
-            marks[name] = sweep.demand.limited_hz
         rows.append([name, recording.path.name,
                      describe_bandwidth(result.bandwidth_hz, result.freq_hz,
                                         result.magnitude_db),
@@ -126,7 +124,7 @@ def section(recordings: Sequence[Recording], out: Path) -> Section:
     if results:
         blocks.append(markdown.table(["axis", "run", "bandwidth (-3 dB)", "phase -180 deg",
                                       "resonant peaks", "frequencies", "notes"], rows))
-        plot_bode(results, out / FIGURE, marks)
+        plot_bode(results, out / FIGURE, speed_limited(named))
         figures = (out / FIGURE,)
         blocks.append(markdown.figure(FIGURE, "Bode plot: magnitude and phase of every swept "
                                       "axis, crossings marked"))
