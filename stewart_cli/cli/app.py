@@ -30,7 +30,7 @@ from stewart_cli.cli import (
     sim_cmds,
     sweep_cmd,
 )
-from stewart_cli.cli.context import CliState
+from stewart_cli.cli.context import CliState, given
 from stewart_cli.cli.units import SEED_MAX, number_option
 
 app = typer.Typer(
@@ -144,10 +144,10 @@ def main_options(
                        wear_hours),
         runs_dir=runs, record=record,
         camera_from_env=ctx.get_parameter_source("camera") == ParameterSource.ENVIRONMENT,
-        twin_flags=tuple(flag for flag, given in (
+        twin_flags=tuple(flag for flag, typed in (
             ("--wear-hours", wear_hours is not None), ("--realtime", realtime),
-            ("--sim-camera", ctx.get_parameter_source("sim_camera") != ParameterSource.DEFAULT))
-            if given),
+            ("--sim-camera", given(ctx, "sim_camera")))
+            if typed),
     )
     ctx.call_on_close(ctx.obj.close)
 
