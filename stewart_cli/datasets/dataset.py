@@ -14,7 +14,6 @@ calibration's hash, too few samples are each one-line :class:`ConfigError` namin
 
 from __future__ import annotations
 
-import contextlib
 import datetime as dt
 import math
 from collections.abc import Sequence
@@ -25,6 +24,7 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict
 
+from stewart_cli.atomic import replacing
 from stewart_cli.config import validate_json_meta
 from stewart_cli.errors import ConfigError, refuse_directory, refuse_other_kind, write_failed
 from stewart_cli.geometry import POSE_FIELDS_MM_DEG
@@ -129,14 +129,11 @@ def write_dataset(path: Path, dataset: PoseDataset) -> None:
         [dataset.meta.calibration_hash] * len(dataset), pa.string()).dictionary_encode()
     table = pa.table(columns)
     table = table.replace_schema_metadata({METADATA_KEY: dataset.meta.model_dump_json()})
-    tmp = path.with_name(path.name + ".tmp")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        pq.write_table(table, tmp, write_page_checksum=True)
-        tmp.replace(path)
+        with replacing(path) as tmp:
+            pq.write_table(table, tmp, write_page_checksum=True)
     except OSError as exc:
-        with contextlib.suppress(OSError):
-            tmp.unlink(missing_ok=True)
         raise write_failed(path, "the pose dataset", exc) from None
 
 

@@ -16,7 +16,6 @@ without a time), so one seed trains one file.
 
 from __future__ import annotations
 
-import contextlib
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,6 +24,7 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict
 
+from stewart_cli.atomic import replacing
 from stewart_cli.config import validate_json_meta
 from stewart_cli.errors import ConfigError, refuse_directory, refuse_other_kind, write_failed
 from stewart_cli.identity import calibration_change
@@ -125,20 +125,17 @@ def save_model(path: Path, model: LearnedModel) -> None:
                    f"{prefix}output_scale": mlp.output_scale}
         for i, (w, b) in enumerate(zip(mlp.weights, mlp.biases, strict=True)):
             arrays[f"{prefix}weight_{i}"], arrays[f"{prefix}bias_{i}"] = w, b
-    tmp = path.with_name(path.name + ".tmp")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as archive:
+        with replacing(path) as tmp, \
+                zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as archive:
             for name, array in arrays.items():
                 info = zipfile.ZipInfo(f"{name}.npy", date_time=ZIP_DATE)
                 info.compress_type = zipfile.ZIP_DEFLATED
                 with archive.open(info, "w") as handle:
                     np.lib.format.write_array(handle, np.ascontiguousarray(array),
                                               allow_pickle=False)
-        tmp.replace(path)
     except OSError as exc:
-        with contextlib.suppress(OSError):
-            tmp.unlink(missing_ok=True)
         raise write_failed(path, "the model file", exc) from None
 
 
