@@ -14,7 +14,8 @@ from test_twin_support import platform_config
 
 from stewart_cli.datasets.sampling import raster_joints
 from stewart_cli.sim import plant
-from stewart_cli.sim.linear import rate_scale, zero_order_hold
+from stewart_cli.sim import platform as platform_module
+from stewart_cli.sim.linear import MAX_CHUNK, REST_CHUNK, rate_scale, zero_order_hold
 from stewart_cli.sim.params import SimConfig
 from stewart_cli.sim.plant import Plant
 from stewart_cli.sim.platform import SimPlatform
@@ -101,3 +102,52 @@ def test_slewing_servos_re_linearise_the_plate_ahead_of_them(monkeypatch):
             sim.command_joints(joints)
             sim.clock.sleep_until(sim.clock.now() + 3.0)
     assert count < 120
+
+
+def test_a_platform_at_rest_runs_long_chunks_and_a_goal_on_its_way_ends_them(monkeypatch):
+    """Once the servos stand at their goals and the plate has stopped ringing, chunks are
+    REST_CHUNK steps (a raster hold's last second costs a fifth of the chunks); a goal sent
+    ends that at once, so a slew is never integrated in a long chunk. (Servos stalled against
+    conflicting struts, as in combination 16, creep and keep short chunks.)"""
+    config = platform_config()
+    lengths: list[int] = []
+    chunk = SimPlatform._chunk
+
+    def counted(self, n, switch):  # noqa: ANN001, ANN202 - the wrapped method
+        lengths.append(n)
+        chunk(self, n, switch)
+
+    monkeypatch.setattr(SimPlatform, "_chunk", counted)
+    with SimPlatform(config, seed=0) as sim:
+        sim.enable_torque()
+        sim.command_joints(raster_joints(config)[2000])
+        sim.clock.sleep_until(3.0)
+        assert lengths[0] == MAX_CHUNK and lengths[-5:-1] == [REST_CHUNK] * 4  # the last ends at 3 s
+        del lengths[:]
+        sim.command_joints(raster_joints(config)[1000])
+        sim.clock.sleep_until(3.5)
+    assert lengths[:20] == [MAX_CHUNK] * 20
+
+
+@pytest.mark.parametrize("combination", [2000, 3000])
+def test_long_chunks_at_rest_leave_a_raster_hold_where_short_ones_do(monkeypatch, combination):
+    """The hysteresis, load torque and trust region are updated once per chunk; at rest they
+    do not move, so 100 ms chunks there rest the plate where 20 ms chunks do."""
+    config = platform_config()
+    joints = raster_joints(config)[combination]
+
+    def rest_pose() -> np.ndarray:
+        with SimPlatform(config, seed=0) as sim:
+            sim.enable_torque()
+            sim.command_joints(raster_joints(config)[0])
+            sim.clock.sleep_until(3.0)
+            sim.command_joints(joints)
+            sim.clock.sleep_until(6.0)
+            return sim.true_pose.as_array()
+
+    long = rest_pose()
+    monkeypatch.setattr(platform_module, "REST_CHUNK", MAX_CHUNK)
+    short = rest_pose()
+    assert not np.array_equal(long, short)  # the long chunks did run
+    assert np.abs(long[:3] - short[:3]).max() < 0.03e-3  # 7 um when written
+    assert np.degrees(np.abs(long[3:] - short[3:])).max() < 0.006

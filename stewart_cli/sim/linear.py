@@ -2,7 +2,7 @@
 
 Between events the servos and the plate are linear, so each 1 ms physics step is the exact
 zero-order-hold map of its continuous system; the compiled chunk loops (``servo._run_chunk``,
-``plant._run_plate``) step those maps over a chunk of up to MAX_CHUNK steps.
+``plant._run_plate``) step those maps over a chunk of up to MAX_CHUNK steps (REST_CHUNK at rest).
 
 The matrix exponential is a scaled-and-squared Taylor series in plain matrix products: SciPy's
 ``expm`` goes through threaded LAPACK calls that cost milliseconds on a busy two-core machine,
@@ -15,6 +15,12 @@ import numpy as np
 
 TAYLOR_ORDER = 12
 MAX_CHUNK = 20  # physics steps per chunk at most (a chunk ends at every control tick)
+# Steps per chunk once the servos have finished their profiles and stand still and the plate
+# has stopped ringing (a raster hold's last second or two): the hysteresis, the servos' load
+# torque and the trust-region test are updated once per chunk, and at rest they do not move.
+# 100 ms left a raster hold's rest pose as close to a 5 ms-chunk twin as 20 ms chunks do
+# (docs/NOTES.md, "Longer chunks at rest"); 200 ms did not.
+REST_CHUNK = 100
 
 
 def zero_order_hold(a: np.ndarray, b: np.ndarray, dt: float, scale: np.ndarray | None = None

@@ -383,7 +383,7 @@ class PlateDynamics:
 
     # ------------------------------------------------------------------ simulation
     def advance(self, joints: np.ndarray, goal: np.ndarray | None = None) -> Trajectory:
-        """Integrate over (n, 6) joint angles (one row per step, n <= MAX_CHUNK): the
+        """Integrate over (n, 6) joint angles (one row per step, n <= REST_CHUNK): the
         trajectory, then the strain and load torque at its end and the trust-region and
         buckling tests. ``goal``: where the joints are heading (see ``settle``)."""
         if not self.is_current():

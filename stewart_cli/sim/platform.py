@@ -33,7 +33,7 @@ from stewart_cli.platform.types import JointState, Observation
 from stewart_cli.sim.ball import ObjectKind, ObjectState, PlateObject
 from stewart_cli.sim.clock import SimClock
 from stewart_cli.sim.fast_observation import FastObservation
-from stewart_cli.sim.linear import MAX_CHUNK
+from stewart_cli.sim.linear import MAX_CHUNK, REST_CHUNK
 from stewart_cli.sim.observation import ObservationModel, Truth
 from stewart_cli.sim.params import SimConfig
 from stewart_cli.sim.plant import Plant, PlateDynamics, Trajectory, equilibrium
@@ -44,6 +44,8 @@ CURRENT_UNIT = 0.00269  # A per Present Current unit
 OVERHEAT_C = 80.0  # XM430 default Temperature Limit
 OVERHEAT_BIT = 1 << 2
 CAMERA_PREROLL_FRAMES = 8  # frames before t = 0 (latency, averaging and publication rate)
+REST_SPEED_RAD_S = 0.01  # servos slower than this stand still (0.6 deg/s)
+REST_PLATE_RATE = 0.01  # m/s and rad/s: a plate slower than this has stopped ringing
 
 
 @dataclass(frozen=True, slots=True)
@@ -269,7 +271,7 @@ class SimPlatform(Platform):
                 return False
             while self._pending and self._pending[0][0] <= self._step:
                 self._servos.set_goal(self._pending.popleft()[1])
-            n = min(MAX_CHUNK, target - self._step)
+            n = min(REST_CHUNK if self._at_rest() else MAX_CHUNK, target - self._step)
             switch = None
             if self._pending and self._pending[0][0] < self._step + n:
                 # One goal change may fall inside a chunk; a second one ends the chunk.
@@ -279,6 +281,14 @@ class SimPlatform(Platform):
                 switch = (switch_step - self._step, goal)
             self._chunk(n, switch)
             return True
+
+    def _at_rest(self) -> bool:
+        """Whether no goal is on its way, the servos have finished their profiles and stand
+        still, and the plate has stopped moving: then a chunk may be REST_CHUNK long."""
+        servos = self._servos
+        return (not self._pending and not servos.clipped and np.array_equal(servos.reference, servos.goal)
+                and float(np.abs(servos.velocities).max()) < REST_SPEED_RAD_S
+                and float(np.abs(self._dynamics.rate).max()) < REST_PLATE_RATE)
 
     def _chunk(self, n: int, switch: tuple[int, np.ndarray] | None) -> None:
         start = self._step

@@ -78,7 +78,7 @@ class ServoBank:
     def advance(
         self, steps: int, load_torque: np.ndarray, switch: tuple[int, np.ndarray] | None = None
     ) -> np.ndarray:
-        """Run ``steps`` (<= MAX_CHUNK) steps; (steps, 6) angles after each step.
+        """Run ``steps`` (<= REST_CHUNK) steps; (steps, 6) angles after each step.
 
         ``switch`` = (k, goal): the goal register takes ``goal`` (quantised) at the start of
         step k.
