@@ -122,7 +122,8 @@ def test_a_platform_at_rest_runs_long_chunks_and_a_goal_on_its_way_ends_them(mon
         sim.enable_torque()
         sim.command_joints(raster_joints(config)[2000])
         sim.clock.sleep_until(3.0)
-        assert lengths[0] == MAX_CHUNK and lengths[-5:-1] == [REST_CHUNK] * 4  # the last ends at 3 s
+        # the last chunk ends at 3 s
+        assert lengths[0] == MAX_CHUNK and lengths[-5:-1] == [REST_CHUNK] * 4
         del lengths[:]
         sim.command_joints(raster_joints(config)[1000])
         sim.clock.sleep_until(3.5)

@@ -286,7 +286,8 @@ class SimPlatform(Platform):
         """Whether no goal is on its way, the servos have finished their profiles and stand
         still, and the plate has stopped moving: then a chunk may be REST_CHUNK long."""
         servos = self._servos
-        return (not self._pending and not servos.clipped and np.array_equal(servos.reference, servos.goal)
+        return (not self._pending and not servos.clipped
+                and np.array_equal(servos.reference, servos.goal)
                 and float(np.abs(servos.velocities).max()) < REST_SPEED_RAD_S
                 and float(np.abs(self._dynamics.rate).max()) < REST_PLATE_RATE)
 
