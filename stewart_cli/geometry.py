@@ -126,27 +126,6 @@ def rotation_matrix(roll: float, pitch: float, yaw: float) -> np.ndarray:
     )
 
 
-def rotation_matrices(euler: np.ndarray) -> np.ndarray:
-    """(N, 3, 3) Rz Ry Rx from (N, 3) angles; same convention as rotation_matrix.
-
-    Written out because scipy's batched from_euler costs about 1 us per pose here.
-    """
-    cr, sr = np.cos(euler[:, 0]), np.sin(euler[:, 0])
-    cp, sp = np.cos(euler[:, 1]), np.sin(euler[:, 1])
-    cy, sy = np.cos(euler[:, 2]), np.sin(euler[:, 2])
-    rot = np.empty((len(euler), 3, 3))
-    rot[:, 0, 0] = cy * cp
-    rot[:, 0, 1] = cy * sp * sr - sy * cr
-    rot[:, 0, 2] = cy * sp * cr + sy * sr
-    rot[:, 1, 0] = sy * cp
-    rot[:, 1, 1] = sy * sp * sr + cy * cr
-    rot[:, 1, 2] = sy * sp * cr - cy * sr
-    rot[:, 2, 0] = -sp
-    rot[:, 2, 1] = cp * sr
-    rot[:, 2, 2] = cp * cr
-    return rot
-
-
 def skew(v: np.ndarray) -> np.ndarray:
     """Cross-product matrix: ``skew(a) @ b == cross(a, b)``."""
     return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])

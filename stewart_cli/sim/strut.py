@@ -29,12 +29,9 @@ import numpy as np
 from numba import njit
 
 from stewart_cli.config import PlatformConfig
-from stewart_cli.geometry import rotation_matrices
 from stewart_cli.sim.params import StrutParams
 
 HYSTERESIS_STEP = 5e-4  # strain per explicit Bouc-Wen sub-step
-SMALL_CROSS = 2000  # elements up to which _cross gathers (faster below, slower above)
-_NEXT, _AFTER = np.array([1, 2, 0]), np.array([2, 0, 1])  # component i -> i + 1, i + 2
 
 
 @dataclass(frozen=True, slots=True)
@@ -135,106 +132,47 @@ class StrutSet:
         strut is as stiff as for small motions (z follows the strain), and the offset carries the
         history. None means the state reached by loading monotonically from rest (the statics'
         definition of equilibrium).
+
+        Compiled, pose by pose and strut by strut (``_evaluate``): a linearisation's 19 probes
+        spent about 200 numpy calls on arrays of a hundred numbers, which is what a
+        re-linearisation cost (docs/NOTES.md, "The struts compiled").
         """
         p, props = self.params, self.properties
-        poses = np.asarray(poses, dtype=float)
-        rot = rotation_matrices(poses[:, 3:])
-        arms = np.einsum("nij,kj->nki", rot, self.plate_anchors)
-        chord = arms + poses[:, None, :3] - self.base_anchors
-        length = np.sqrt(np.einsum("nki,nki->nk", chord, chord))
-        u = chord / length[..., None]
-        top_axes = np.einsum("nij,kj->nki", rot, self.axes)
-
-        # Twist of the top clamp about its axis (swing-twist split of the plate rotation).
-        quat = _quaternions(poses[:, 3:])
-        along = np.einsum("ni,ki->nk", quat[:, 1:], self.axes)
-        top_twist = 2.0 * np.arctan2(along, quat[:, :1])
-        coupling = self.handedness * p.yaw_twist_coupling
-        twist = joints + coupling * top_twist
-
+        poses = _rows(poses, np.shape(poses))
+        joints = _rows(joints, poses.shape)
+        n = len(poses)
         wear = self.wear_fraction(wear_hours)
-        rest, drest = self.rest_length(twist, wear_hours)
         softness = (1.0 - p.wear_softening_fraction * wear) * props.stiffness_scale
-        k_axial = p.axial_stiffness_n_per_m * (1.0 + p.axial_stiffness_gain_per_rad
-                                               * np.maximum(twist, 0.0)) * softness
-        strain = (length - rest) / rest
-        if hysteresis_offset is None:
-            z = self.monotonic_hysteresis(strain)
-        else:
-            z = strain + hysteresis_offset
-        alpha = p.hysteresis_alpha
-        elastic = k_axial * rest * (alpha * strain + (1.0 - alpha) * z)
-
-        # Buckling: the compressive load saturates at the critical load (smooth plateau).
-        critical = p.buckling_load_n * np.clip(1.0 - p.buckling_load_drop_per_rad * twist,
-                                               0.2, 1.0)
-        compression = -elastic
-        w = p.buckling_smoothing_n
-        excess = _softplus((compression - critical) / w) * w
-        tension = -(compression - (1.0 - p.post_buckling_stiffness_fraction) * excess)
-        buckled = compression > critical
-
-        # Bending: clamped-clamped beam between the end tangents (angles relative to the chord).
-        bend = p.bending_stiffness_nm2 * softness * (
-            p.bending_residual_fraction + (1.0 - p.bending_residual_fraction)
-            * np.exp(-np.maximum(twist, 0.0) / p.bending_decay_rad))
-        th_b = _cross(u, self.axes)
-        th_t = _cross(u, top_axes)
-        scale = (bend / length)[..., None]
-        m_b = scale * (self._bend_diag * th_b + self._bend_off * th_t)
-        m_t = scale * (self._bend_diag * th_t + self._bend_off * th_b)
-        energy = 0.5 * np.einsum("nki,nki->nk", m_b, th_b) + 0.5 * np.einsum(
-            "nki,nki->nk", m_t, th_t)
-        g = _cross(self.axes, m_b) + _cross(top_axes, m_t)
-        g_perp = g - u * np.einsum("nki,nki->nk", u, g)[..., None]
-        grad_t = g_perp / length[..., None] + ((tension - energy / length)[..., None]) * u
-
-        torsion_torque = p.twist_torque_nm_per_rad * twist
-        servo_torque = torsion_torque - tension * drest
-        grad_psi = p.torsion_stiffness_nm_per_rad * top_twist + coupling * servo_torque
-        grad_w = (_cross(arms, grad_t) + _cross(top_axes, _cross(m_t, u))
-                  + grad_psi[..., None] * top_axes)
-        wrench = -np.concatenate([grad_t.sum(axis=1), grad_w.sum(axis=1)], axis=1)
-        return StrutState(wrench, tension, length, rest, strain, buckled, critical, servo_torque,
-                          u, arms)
+        offset = (np.zeros((n, 6)) if hysteresis_offset is None else
+                  _rows(hysteresis_offset, poses.shape))
+        per_strut = np.stack([
+            props.rest_length_at_zero + p.wear_lengthening_m * wear, props.extension_per_rad,
+            softness, self.handedness * p.yaw_twist_coupling])
+        law = np.array([
+            p.extension_convexity_m_per_rad2, p.extension_saturation_m,
+            p.axial_stiffness_n_per_m, p.axial_stiffness_gain_per_rad,
+            -1.0 if hysteresis_offset is None else 1.0, self._bw_total, p.hysteresis_alpha,
+            p.buckling_load_n, p.buckling_load_drop_per_rad, p.buckling_smoothing_n,
+            p.post_buckling_stiffness_fraction, p.bending_stiffness_nm2,
+            p.bending_residual_fraction, p.bending_decay_rad, self._bend_diag, self._bend_off,
+            p.twist_torque_nm_per_rad, p.torsion_stiffness_nm_per_rad])
+        out = StrutState(np.empty((n, 6)), *(np.empty((n, 6)) for _ in range(4)),
+                         np.empty((n, 6), dtype=np.bool_), np.empty((n, 6)), np.empty((n, 6)),
+                         np.empty((n, 6, 3)), np.empty((n, 6, 3)))
+        _evaluate(poses, joints, offset, self.plate_anchors, self.base_anchors, self.axes,
+                  per_strut, law, out.wrench, out.tension, out.length, out.rest_length,
+                  out.strain, out.buckled, out.critical_load, out.servo_torque, out.units,
+                  out.arms)
+        return out
 
 
-def _quaternions(euler: np.ndarray) -> np.ndarray:
-    """(N, 4) unit quaternions (w, x, y, z) of Rz(yaw) Ry(pitch) Rx(roll). The half-angle
-    cosines and sines in one call each and the roll-pitch products shared: 20 numpy calls
-    instead of 28, the same products."""
-    half = 0.5 * euler
-    cos, sin = np.cos(half), np.sin(half)
-    cr, cp, cy = cos[:, 0], cos[:, 1], cos[:, 2]
-    sr, sp, sy = sin[:, 0], sin[:, 1], sin[:, 2]
-    crcp, srsp, srcp, crsp = cr * cp, sr * sp, sr * cp, cr * sp
-    quat = np.empty((len(euler), 4))
-    np.add(crcp * cy, srsp * sy, out=quat[:, 0])
-    np.subtract(srcp * cy, crsp * sy, out=quat[:, 1])
-    np.add(crsp * cy, srcp * sy, out=quat[:, 2])
-    np.subtract(crcp * sy, srsp * cy, out=quat[:, 3])
-    return quat
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Cross product over the last axis (np.cross is several times slower on small arrays).
-
-    A small batch (a linearisation's 19 probes) gathers the rotated components with ``take``:
-    7 numpy calls instead of about 25, which is what the cost is at that size (6 us against
-    16, bit for bit the same products); a large one (the raster's statics) writes the
-    components through views, which copies less (gathering is 5x slower on 4096 poses)."""
-    out = np.empty(np.broadcast(a, b).shape)  # np.broadcast_shapes is Python, 3 us a call
-    if out.size <= SMALL_CROSS:
-        return np.subtract(a.take(_NEXT, -1) * b.take(_AFTER, -1),
-                           a.take(_AFTER, -1) * b.take(_NEXT, -1), out=out)
-    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
-    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
-    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
-    return out
-
-
-def _softplus(x: np.ndarray) -> np.ndarray:
-    return np.logaddexp(0.0, x)
+def _rows(values: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
+    """``values`` as a writable C-ordered float array of ``shape`` (the compiled kernel's
+    types), copied only when it is not one already (a broadcast row, a read-only view)."""
+    values = np.asarray(values, dtype=float)
+    if values.shape != shape:
+        values = np.broadcast_to(values, shape)
+    return np.require(values, requirements=["C", "W"])
 
 
 @njit("f8[:](f8[:], f8[:], f8, f8)", cache=True)
@@ -251,3 +189,128 @@ def _bouc_wen(z: np.ndarray, total: np.ndarray, beta: float, gamma: float) -> np
             state = decay * state + increment - spread * abs(state)
         out[i] = state
     return out
+
+
+@njit("void(f8, f8, f8, f8, f8, f8, f8[:])", cache=True, inline="always")
+def _cross3(a0: float, a1: float, a2: float, b0: float, b1: float, b2: float, out: np.ndarray
+            ) -> None:
+    out[0] = a1 * b2 - a2 * b1
+    out[1] = a2 * b0 - a0 * b2
+    out[2] = a0 * b1 - a1 * b0
+
+
+@njit("void(f8[:, :], f8[:, :], f8[:, :], f8[:, :], f8[:, :], f8[:, :], f8[:, :], f8[:], "
+      "f8[:, :], f8[:, :], f8[:, :], f8[:, :], f8[:, :], b1[:, :], f8[:, :], f8[:, :], "
+      "f8[:, :, :], f8[:, :, :])", cache=True)
+def _evaluate(poses: np.ndarray, joints: np.ndarray, offset: np.ndarray,
+              plate_anchors: np.ndarray, base_anchors: np.ndarray, axes: np.ndarray,
+              per_strut: np.ndarray, law: np.ndarray, wrench: np.ndarray, tension: np.ndarray,
+              length: np.ndarray, rest_length: np.ndarray, strain: np.ndarray,
+              buckled: np.ndarray, critical_load: np.ndarray, servo_torque: np.ndarray,
+              units: np.ndarray, arms: np.ndarray) -> None:
+    """StrutSet.evaluate's physics for each pose and strut (see the module's docstring).
+
+    ``per_strut`` rows: rest length at zero twist with wear, extension per rad, stiffness
+    softness, yaw-twist coupling with handedness. ``law``: StrutSet.evaluate's list, in order
+    (a negative fifth entry: the monotonic hysteresis, not ``offset``)."""
+    (convexity, saturation, axial, axial_gain, use_offset, bw_total, alpha, buckling,
+     buckling_drop, smoothing, post_buckling, bending, residual, decay, bend_diag, bend_off,
+     twist_torque, torsion) = law
+    rot = np.empty((3, 3))
+    work = np.empty((9, 3))
+    arm, top, u, th_b, th_t, m_b, m_t, g, grad_t = (work[0], work[1], work[2], work[3],
+                                                     work[4], work[5], work[6], work[7], work[8])
+    for n in range(len(poses)):
+        roll, pitch, yaw = poses[n, 3], poses[n, 4], poses[n, 5]
+        cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
+        cy, sy = math.cos(yaw), math.sin(yaw)
+        rot[0, 0], rot[0, 1], rot[0, 2] = cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr
+        rot[1, 0], rot[1, 1], rot[1, 2] = sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr
+        rot[2, 0], rot[2, 1], rot[2, 2] = -sp, cp * sr, cp * cr
+        # The plate rotation's quaternion (w, x, y, z): its part along a clamp axis is the
+        # top clamp's twist (swing-twist split).
+        hcr, hsr = math.cos(0.5 * roll), math.sin(0.5 * roll)
+        hcp, hsp = math.cos(0.5 * pitch), math.sin(0.5 * pitch)
+        hcy, hsy = math.cos(0.5 * yaw), math.sin(0.5 * yaw)
+        qw = hcr * hcp * hcy + hsr * hsp * hsy
+        qx = hsr * hcp * hcy - hcr * hsp * hsy
+        qy = hcr * hsp * hcy + hsr * hcp * hsy
+        qz = hcr * hcp * hsy - hsr * hsp * hcy
+        force_x = force_y = force_z = moment_x = moment_y = moment_z = 0.0
+        for k in range(6):
+            ax, ay, az = axes[k, 0], axes[k, 1], axes[k, 2]
+            for i in range(3):
+                arm[i] = (rot[i, 0] * plate_anchors[k, 0] + rot[i, 1] * plate_anchors[k, 1]
+                          + rot[i, 2] * plate_anchors[k, 2])
+                top[i] = rot[i, 0] * ax + rot[i, 1] * ay + rot[i, 2] * az
+                u[i] = arm[i] + poses[n, i] - base_anchors[k, i]
+            chord = math.sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2])
+            for i in range(3):
+                u[i] /= chord
+            top_twist = 2.0 * math.atan2(qx * ax + qy * ay + qz * az, qw)
+            coupling = per_strut[3, k]
+            twist = joints[n, k] + coupling * top_twist
+            loaded_twist = max(twist, 0.0)
+
+            # Axial: the extension law, hysteresis and the buckling plateau.
+            raw = per_strut[1, k] * twist + convexity * twist * twist
+            th = math.tanh(raw / saturation)
+            rest = per_strut[0, k] + saturation * th
+            drest = (1.0 - th * th) * (per_strut[1, k] + 2.0 * convexity * twist)
+            softness = per_strut[2, k]
+            stretch = (chord - rest) / rest
+            if use_offset > 0.0:
+                z = stretch + offset[n, k]
+            elif bw_total == 0.0:
+                z = stretch
+            else:
+                z = math.copysign(-math.expm1(-bw_total * abs(stretch)) / bw_total, stretch)
+            k_axial = axial * (1.0 + axial_gain * loaded_twist) * softness
+            elastic = k_axial * rest * (alpha * stretch + (1.0 - alpha) * z)
+            critical = buckling * min(max(1.0 - buckling_drop * twist, 0.2), 1.0)
+            compression = -elastic
+            x = (compression - critical) / smoothing
+            softplus = x + math.log1p(math.exp(-x)) if x > 0.0 else math.log1p(math.exp(x))
+            pull = -(compression - (1.0 - post_buckling) * softplus * smoothing)
+
+            # Bending: clamped-clamped beam between the end tangents.
+            bend = bending * softness * (residual + (1.0 - residual)
+                                         * math.exp(-loaded_twist / decay))
+            _cross3(u[0], u[1], u[2], ax, ay, az, th_b)
+            _cross3(u[0], u[1], u[2], top[0], top[1], top[2], th_t)
+            scale = bend / chord
+            energy = 0.0
+            for i in range(3):
+                m_b[i] = scale * (bend_diag * th_b[i] + bend_off * th_t[i])
+                m_t[i] = scale * (bend_diag * th_t[i] + bend_off * th_b[i])
+                energy += 0.5 * m_b[i] * th_b[i] + 0.5 * m_t[i] * th_t[i]
+            _cross3(ax, ay, az, m_b[0], m_b[1], m_b[2], g)
+            _cross3(top[0], top[1], top[2], m_t[0], m_t[1], m_t[2], grad_t)
+            along = 0.0
+            for i in range(3):
+                g[i] += grad_t[i]
+                along += u[i] * g[i]
+            axial_part = pull - energy / chord
+            for i in range(3):
+                grad_t[i] = (g[i] - u[i] * along) / chord + axial_part * u[i]
+
+            torque = twist_torque * twist - pull * drest
+            grad_psi = torsion * top_twist + coupling * torque
+            _cross3(m_t[0], m_t[1], m_t[2], u[0], u[1], u[2], g)
+            _cross3(top[0], top[1], top[2], g[0], g[1], g[2], m_b)  # top x (m_t x u)
+            _cross3(arm[0], arm[1], arm[2], grad_t[0], grad_t[1], grad_t[2], g)
+            force_x += grad_t[0]
+            force_y += grad_t[1]
+            force_z += grad_t[2]
+            moment_x += g[0] + m_b[0] + grad_psi * top[0]
+            moment_y += g[1] + m_b[1] + grad_psi * top[1]
+            moment_z += g[2] + m_b[2] + grad_psi * top[2]
+
+            tension[n, k], length[n, k], rest_length[n, k] = pull, chord, rest
+            strain[n, k], buckled[n, k], critical_load[n, k] = stretch, compression > critical, (
+                critical)
+            servo_torque[n, k] = torque
+            for i in range(3):
+                units[n, k, i], arms[n, k, i] = u[i], arm[i]
+        wrench[n, 0], wrench[n, 1], wrench[n, 2] = -force_x, -force_y, -force_z
+        wrench[n, 3], wrench[n, 4], wrench[n, 5] = -moment_x, -moment_y, -moment_z
