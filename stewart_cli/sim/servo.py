@@ -38,7 +38,8 @@ class ServoBank:
         self.motor_torque = np.zeros(6)
         self._temperature = np.full(6, params.ambient_c)
         self._heat_time = 0.0  # s of effort accumulated since the temperature was updated
-        self._efforts: list[np.ndarray] = []  # (steps, 6) loop effort of each chunk since then
+        self._heat_steps = 0  # steps since then
+        self._effort_sq = np.zeros(6)  # sum of the loop effort squared over those steps
         omega = 2.0 * math.pi * params.position_bandwidth_hz
         self.kp = params.output_inertia_kg_m2 * omega**2
         self.kd = 2.0 * params.position_damping_ratio * omega * params.output_inertia_kg_m2
@@ -94,33 +95,28 @@ class ServoBank:
                                   p.output_inertia_kg_m2, self.dt, self.max_speed * self.dt,
                                   self.angles, self.velocities, load_torque, self.reference,
                                   goal, self.goal, switch_step, self.torque_on, angles, effort,
-                                  velocity, reference)
+                                  velocity, reference, self._effort_sq)
         self.reference = reference
         self.angles, self.velocities = angles[-1], velocity  # views of this chunk's outputs
         self.motor_torque = effort[-1]
-        self._heat(steps * self.dt, effort)
+        self._heat_time += steps * self.dt  # the kernel summed the effort squared
+        self._heat_steps += steps
         return angles
-
-    def _heat(self, duration: float, effort: np.ndarray) -> None:
-        """Keep the chunk's effort: the copper losses are summed, and the thermal state
-        updated, when the temperature is read (30 Hz), not every chunk."""
-        self._heat_time += duration
-        self._efforts.append(effort)
 
     @property
     def temperature(self) -> np.ndarray:
-        """Winding temperature (C): first order, heated by the mean I^2 R since the last read."""
+        """Winding temperature (C): first order, heated by the mean I^2 R since the last read
+        (updated when read, at 30 Hz, not every chunk)."""
         p = self.params
         if self._heat_time > 0.0:
-            effort = np.concatenate(self._efforts)
-            current_sq = (effort * effort).sum(axis=0) / (len(effort) * p.torque_per_amp_nm**2) + (
+            current_sq = self._effort_sq / (self._heat_steps * p.torque_per_amp_nm**2) + (
                 p.idle_current_a**2)
             rise = p.thermal_resistance_k_per_w * current_sq * p.winding_resistance_ohm
             decay = math.exp(-self._heat_time / p.thermal_time_constant_s)
             self._temperature = p.ambient_c + rise + (self._temperature - p.ambient_c - rise) * (
                 decay)
-            self._heat_time = 0.0
-            self._efforts = []
+            self._heat_time, self._heat_steps = 0.0, 0
+            self._effort_sq = np.zeros(6)
         return self._temperature
 
     def currents(self, motor_torque: np.ndarray | None = None) -> np.ndarray:
@@ -132,16 +128,17 @@ class ServoBank:
 
 
 @njit("b1(f8[:, :], f8[:, :], f8, f8, f8, f8, f8, f8, f8, f8[:], f8[:], f8[:], f8[:], f8[:], "
-       "f8[:], i8, b1[:], f8[:, :], f8[:, :], f8[:], f8[:])", cache=True)
+       "f8[:], i8, b1[:], f8[:, :], f8[:, :], f8[:], f8[:], f8[:])", cache=True)
 def _run_chunk(phi: np.ndarray, gamma: np.ndarray, kp: float, kd: float, stall: float,
                no_load: float, inertia: float, dt: float, reach: float, angles0: np.ndarray,
                velocities0: np.ndarray, load: np.ndarray, reference0: np.ndarray,
                goal: np.ndarray, switched_goal: np.ndarray, switch_step: int,
                torque_on: np.ndarray, angles: np.ndarray, effort: np.ndarray,
-               velocity: np.ndarray, reference: np.ndarray) -> bool:
+               velocity: np.ndarray, reference: np.ndarray, effort_sq: np.ndarray) -> bool:
     """One chunk of the six servos, compiled: fills ``angles`` and ``effort`` (steps, 6), the
-    final ``velocity`` and the profile ``reference`` after the chunk; True if any servo bound
-    the motor curve.
+    final ``velocity`` and the profile ``reference`` after the chunk, and adds each servo's
+    effort squared over the chunk to ``effort_sq`` (the copper losses); True if any servo
+    bound the motor curve.
 
     The profile moves the reference toward ``goal`` by at most ``reach`` per step, from step
     ``switch_step`` on toward ``switched_goal``. Each servo runs its exact (zero-order-hold)
@@ -197,4 +194,6 @@ def _run_chunk(phi: np.ndarray, gamma: np.ndarray, kp: float, kd: float, stall: 
                 angles[k, i] = angle
                 effort[k, i] = push
         velocity[i] = speed
+        for k in range(steps):
+            effort_sq[i] += effort[k, i] * effort[k, i]
     return clipped
