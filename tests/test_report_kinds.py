@@ -270,3 +270,55 @@ def test_a_model_retrained_in_place_since_a_run_is_told_by_replay_and_report(
     ok(["report", str(evaluation), "--out", str(tmp_path / "report"), "--json"])
     report = (tmp_path / "report" / "report.md").read_text()
     assert f"model {model} with SHA-256 {sha[:16]}" in report
+
+
+KILL_AFTER_SAMPLES = """
+import os, signal, sys
+from stewart_cli.cli.main import run
+from stewart_cli.recording.writer import Recorder
+
+event, samples = Recorder.event, []
+
+
+def event_then_kill_9(self, t, tick, data):
+    # SIGKILL once the recording holds its {count}th sample: no close, no meta/result, and the
+    # dataset not saved (it saves every 50 samples)
+    event(self, t, tick, data)
+    samples.append(data.get("event") == "sample")
+    if sum(samples) == {count}:
+        self.flush()
+        self._rec.flush(timeout_sec=5.0)
+        os.kill(os.getpid(), signal.SIGKILL)
+
+
+Recorder.event = event_then_kill_9
+sys.exit(run(sys.argv[1:]))
+"""
+
+
+@pytest.mark.parametrize("kind", ["collect", "scan"])
+def test_a_run_killed_outright_reports_the_samples_its_recording_holds(
+        kind: str, tmp_path: Path) -> None:
+    """A SIGKILLed scan reported its recorded samples but a SIGKILLed collect none ("No result
+    (cut short)" under an empty table): collect's row now counts its sample events too."""
+    import subprocess
+    import sys
+
+    script = tmp_path / "kill.py"
+    script.write_text(KILL_AFTER_SAMPLES.replace("{count}", "4"))
+    folder = tmp_path / "runs"
+    size = ["--random", "20"] if kind == "collect" else ["--limit", "20"]
+    killed = subprocess.run([sys.executable, str(script), "--runs", str(folder), kind, *size,
+                             "--hold", "0.5", "--out", str(tmp_path / "d.parquet")],
+                            capture_output=True, text=True, timeout=300)
+    assert killed.returncode == -signal.SIGKILL, killed.stderr
+    assert not (tmp_path / "d.parquet").exists()
+    run = next(folder.glob(f"*_{kind}.rrd"))
+    stewart(["report", str(run), "--out", str(tmp_path / "report")])
+    section = (tmp_path / "report" / "report.md").read_text().split("\n## ", 1)[1]
+    if kind == "collect":
+        assert f"| {run.name} | 4 | 1-4 of 20 planned | 4 | " in section
+        assert (f"No result (cut short): {run.name}; counted from what each recording holds."
+                in section)
+    else:
+        assert f"**{run.name}**: 4 poses, from the recording's sample events" in section

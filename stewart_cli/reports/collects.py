@@ -8,19 +8,22 @@ more for a ``--resume``) and the run a resume continued (``resumes``, when that 
 in the same runs folder); the run's own samples follow in the file. So an interrupted run and
 the run that resumed it read as two parts of one dataset (1-99 and 100-400 of 400), not as the
 same 400 samples twice. Recordings made before say none of it: they are described by their own
-visits alone.
+visits alone. A run killed outright (no result) is counted from the ``sample`` events its
+recording holds (:func:`recorded_samples`), which the scan's report also falls back on.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from stewart_cli.errors import ConfigError
-from stewart_cli.recording import Recording
+from stewart_cli.recording import Recording, schema
 from stewart_cli.reports.parts import headline_blocks
 from stewart_cli.reports.registry import Headline, KindReport, Section
 
@@ -28,6 +31,42 @@ if TYPE_CHECKING:
     from stewart_cli.datasets.dataset import PoseDataset
 
 JOINTS_ATOL_DEG = 1e-3  # a sample event's joints are rounded to 0.1 mdeg
+FROM_DISPLAY = np.array([1e-3] * 3 + [math.pi / 180.0] * 3)  # a sample event's mm, deg -> SI
+
+
+@dataclass(frozen=True)
+class RecordedSamples:
+    """A collection run's own samples as its recording's ``sample`` events hold them (one per
+    visit, in order, rounded to 0.1 um and 0.1 mdeg): all that is left of them when the run was
+    killed before its result, and before its dataset file was saved."""
+
+    joints_deg: np.ndarray  # (N, 6) the commanded joints
+    poses: np.ndarray  # (N, 6) SI; NaN rows where the camera did not see the plate
+    goal_misses: int  # samples that held a joint off its goal
+
+    @property
+    def seen(self) -> np.ndarray:
+        """(N,) bool: the samples the camera saw."""
+        return ~np.isnan(self.poses).any(axis=1)
+
+
+def recorded_samples(recording: Recording) -> RecordedSamples:
+    """The run's ``sample`` events as :class:`RecordedSamples`."""
+    events = [event.data for event in recording.events()
+              if event.data.get("event") == "sample" and event.data.get("joints_deg")]
+    nan = [math.nan] * 6
+    poses = np.array([event.get("pose_mm_deg") or nan for event in events],
+                     dtype=float).reshape(-1, 6) * FROM_DISPLAY
+    return RecordedSamples(
+        joints_deg=np.array([event["joints_deg"] for event in events],
+                            dtype=float).reshape(-1, 6),
+        poses=poses, goal_misses=sum(bool(event.get("goal_miss")) for event in events))
+
+
+def _figures(meta: Mapping[str, Any], visits: Any, seen: Any, goal_misses: Any) -> Headline:
+    return {"visits": visits, "planned": meta.get("planned"),
+            "samples_before": meta.get("samples_before"), "resumes": meta.get("resumes"),
+            "seen": seen, "goal_misses": goal_misses, "dataset": meta.get("dataset")}
 
 
 def headline(meta: Mapping[str, Any], result: Mapping[str, Any] | None) -> Headline | None:
@@ -36,10 +75,15 @@ def headline(meta: Mapping[str, Any], result: Mapping[str, Any] | None) -> Headl
     visits = (result or {}).get("result")
     if not isinstance(visits, dict) or "visits" not in visits:
         return None
-    return {"visits": visits["visits"], "planned": meta.get("planned"),
-            "samples_before": meta.get("samples_before"), "resumes": meta.get("resumes"),
-            "seen": visits.get("seen"), "goal_misses": visits.get("goal_misses"),
-            "dataset": meta.get("dataset")}
+    return _figures(meta, visits["visits"], visits.get("seen"), visits.get("goal_misses"))
+
+
+def recorded_headline(recording: Recording) -> Headline:
+    """The same figures for a run cut short before its result (killed outright), counted from
+    the samples its recording holds (:func:`recorded_samples`)."""
+    samples = recorded_samples(recording)
+    return _figures(recording.meta, len(samples.joints_deg), int(samples.seen.sum()),
+                    samples.goal_misses)
 
 
 def span(figures: Mapping[str, Any]) -> str:
@@ -91,9 +135,7 @@ def samples_when_ended(recording: Recording) -> PoseDataset | None:
         data = read_dataset(Path(dataset))
     except ConfigError:
         return None
-    own = np.array([event.data["joints_deg"] for event in recording.events()
-                    if event.data.get("event") == "sample" and event.data.get("joints_deg")],
-                   dtype=float).reshape(-1, 6)
+    own = recorded_samples(recording).joints_deg
     # The result's count: a Ctrl-C can land after a sample went into the file and before
     # its event was recorded, so the events may lack the last one.
     figures = headline(recording.meta, recording.result)
@@ -119,7 +161,8 @@ def section(recordings: Sequence[Recording], out: Path) -> Section:
         "sampled by the camera), per run: the samples it measured, which of its dataset's they "
         "are (of those planned; a resume continues a dataset), how many the camera saw, and how "
         "many held a joint off its goal.",
-        ["run", "samples", "of the dataset", "seen", "off their goals", "dataset"])
+        ["run", "samples", "of the dataset", "seen", "off their goals", "dataset"],
+        recorded=recorded_headline)
     return Section(REPORT.title, "\n\n".join(blocks))
 
 
@@ -130,4 +173,5 @@ REPORT = KindReport(
     describe=describe,
     metrics=metrics,
     section=section,
+    entities=(schema.EVENTS,),
 )

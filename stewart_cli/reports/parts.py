@@ -49,22 +49,29 @@ def run_blocks(recordings: Sequence[Recording], out: Path, rows: Callable[[Recor
     return blocks, figures
 
 
-def cut_short(names: Sequence[str]) -> list[str]:
-    """The block naming the runs of a section that ended without a result (none if all did)."""
-    return [f"No result (cut short): {', '.join(names)}."] if names else []
+def cut_short(names: Sequence[str], note: str = "") -> list[str]:
+    """The block naming the runs of a section that ended without a result (none if all did),
+    ``note`` after the names."""
+    return [f"No result (cut short): {', '.join(names)}{note}."] if names else []
 
 
 def headline_blocks(recordings: Sequence[Recording],
                     headline: Callable[[Mapping[str, Any], Mapping[str, Any] | None], Any],
                     row: Callable[[Recording, Any], list[Any]], intro: str,
-                    columns: Sequence[str], decimals: int = 2) -> list[str]:
+                    columns: Sequence[str], decimals: int = 2,
+                    recorded: Callable[[Recording], Any] | None = None) -> list[str]:
     """A section of one table row per run, each from the run's headline (``row``), after
-    ``intro``; the runs without a headline (cut short) are named below the table."""
+    ``intro``; the runs without a headline (cut short) are named below the table. With
+    ``recorded``, such a run still has its row, from the figures ``recorded`` counts in what
+    its recording holds, and is named below as counted so."""
     rows, cut = [], []
     for recording in recordings:
         figures = headline(recording.meta, recording.result)
         if figures is None:
             cut.append(recording.path.name)
-        else:
-            rows.append(row(recording, figures))
-    return [intro, markdown.table(columns, rows, decimals), *cut_short(cut)]
+            if recorded is None:
+                continue
+            figures = recorded(recording)
+        rows.append(row(recording, figures))
+    note = "" if recorded is None else "; counted from what each recording holds"
+    return [intro, markdown.table(columns, rows, decimals), *cut_short(cut, note)]

@@ -14,7 +14,6 @@ samples, to 0.1 um and 0.1 mdeg). The headline, from the documents alone, is a c
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -23,10 +22,15 @@ import numpy as np
 
 from stewart_cli.recording import Recording, schema
 from stewart_cli.reports import markdown
-from stewart_cli.reports.collects import describe_collection, headline, samples_when_ended, span
+from stewart_cli.reports.collects import (
+    describe_collection,
+    headline,
+    recorded_samples,
+    samples_when_ended,
+    span,
+)
 from stewart_cli.reports.registry import Headline, KindReport, Section
 
-FROM_DISPLAY = np.array([1e-3] * 3 + [math.pi / 180.0] * 3)
 MIN_CLOUD = 5  # poses for a point cloud (its hull needs four that are not coplanar)
 MIN_CORRELATION = 3
 
@@ -45,10 +49,8 @@ def scan_poses(recording: Recording) -> tuple[np.ndarray, str]:
         if figures is not None and figures["samples_before"]:
             source += f" ({span(figures)})"
         return data.pose[data.seen], source
-    rows = [event.data["pose_mm_deg"] for event in recording.events()
-            if event.data.get("event") == "sample" and event.data.get("pose_mm_deg")]
-    poses = np.array(rows, dtype=float).reshape(-1, 6) * FROM_DISPLAY
-    return poses, "from the recording's sample events (this run's)"
+    samples = recorded_samples(recording)
+    return samples.poses[samples.seen], "from the recording's sample events (this run's)"
 
 
 def metrics(recording: Recording) -> dict[str, Any]:
