@@ -146,6 +146,14 @@ class Session:
         if not self._control_overridden:
             self._control = None
 
+    def calibration_written(self) -> None:
+        """After a calibration command rewrote a file: close the platform, opened with the old
+        offsets, strut map or camera pose (the camera stream and the twin's camera read
+        camera.toml when it opens), so it neither drives nor measures with them again, and
+        forget the loaded calibration: the next command opens both from the files."""
+        self.close()
+        self.reload_calibration()
+
     @property
     def backend_name(self) -> str:
         return self.options.backend or self.config.backend

@@ -213,6 +213,31 @@ def test_calibrate_zero_saves_present_positions(
     assert "# raw Present Position at joint 0 deg" in text  # comments kept
 
 
+def test_calibrate_zero_in_the_shell_shows_the_offsets_the_file_holds_when_it_writes(
+        calibration: Path, bus: EmulatedBus) -> None:
+    """"previous" was the session's offsets, loaded when the shell first used platform.toml:
+    offsets another process wrote since were replaced without being shown."""
+    from typer.testing import CliRunner
+
+    from stewart_cli.cli.context import CliState
+    from stewart_cli.cli.shell_cmd import run_line
+    from stewart_cli.config import update_toml
+    from stewart_cli.session import SessionOptions
+
+    _park_at(bus, calibration, [530, 3570, 520, 3560, 540, 3575])
+    cli = CliState(SessionOptions(calibration_dir=calibration, port=bus.port))
+    edited = [520, 3580, 515, 3575, 530, 3580]
+    with CliRunner().isolation() as (out, err, *_):
+        assert run_line(cli, "config show --json") == 0  # the session loads platform.toml
+        update_toml(calibration / "platform.toml", {("servos", "zero_offset_ticks"): edited},
+                    "another process")
+        assert run_line(cli, "calibrate zero --yes --json") == 0, err.getvalue().decode()
+        data = json.loads(out.getvalue().decode().splitlines()[-1])
+    assert data["written"] and data["previous"] == edited
+    assert cli.session.config.servos.zero_offset_ticks == data["zero_offset_ticks"]
+    cli.close()
+
+
 def test_calibrate_zero_refuses_a_zero_that_wraps_the_encoder(
         capsys: pytest.CaptureFixture[str], calibration: Path, bus: EmulatedBus) -> None:
     before = (calibration / "platform.toml").read_text()

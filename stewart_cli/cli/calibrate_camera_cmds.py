@@ -114,6 +114,7 @@ def _write_intrinsics(ctx: typer.Context, result: Intrinsics, images: list[Path]
     updates[("intrinsics", "distortion")] = [float(f"{v:.6g}") for v in result.dist_coeffs]
     updates[("intrinsics", "reprojection_error_px")] = round(result.rms_px, 4)
     update_toml(path, updates, f"{PRODUCER} camera ({len(result.views)} views)")
+    state(ctx).session.calibration_written()
     emit(as_json, {**data, "written": True}, lambda out: out.print(f"written to {path}"))
 
 
@@ -152,6 +153,7 @@ def extrinsics(
         return
     update_toml(path, {("extrinsics", k): v for k, v in fields.items()},
                 f"{PRODUCER} extrinsics ({image.name})")
+    state(ctx).session.calibration_written()
     scaled = "" if frame.scale is None else (f" ({frame.size[0]}x{frame.size[1]} px frame: "
                                              f"intrinsics scaled by {frame.scale:g})")
     emit(json, {**data, "intrinsics_scale": frame.scale, "written": True},

@@ -31,17 +31,22 @@ def zero(ctx: typer.Context, yes: YesFlag = False, json: JsonFlag = False) -> No
     from pydantic import ValidationError
 
     from stewart_cli.cli.motors_cmds import servo_bus
-    from stewart_cli.config import PLATFORM_FILE, PlatformConfig, update_toml
+    from stewart_cli.config import (
+        PLATFORM_FILE,
+        PlatformConfig,
+        load_platform_config,
+        update_toml,
+    )
     from stewart_cli.dynamixel.control_table import POSITION_MODE
     from stewart_cli.dynamixel.driver import position_limits
     from stewart_cli.errors import ConfigError
 
     cli = state(ctx)
-    config = cli.session.config
     path = cli.options.calibration_dir / PLATFORM_FILE
     require_confirmable(path, yes)  # before the bus is opened
     with servo_bus(ctx) as bus:
         ticks = bus.read_present().ticks.tolist()
+    config = load_platform_config(cli.options.calibration_dir)  # the file it replaces (see confirm)
     try:  # the file's own validation: offsets within the encoder's range
         updated = PlatformConfig.model_validate(
             {**config.model_dump(), "servos": {**config.servos.model_dump(),
@@ -67,10 +72,7 @@ def zero(ctx: typer.Context, yes: YesFlag = False, json: JsonFlag = False) -> No
              lambda out: out.print("nothing written"))
         return
     update_toml(path, {("servos", "zero_offset_ticks"): ticks}, PRODUCER)
-    # In the REPL, a platform opened with the old offsets must not drive again: close it and
-    # forget the loaded calibration, so the next command opens both afresh.
-    cli.session.close()
-    cli.session.reload_calibration()
+    cli.session.calibration_written()
     emit(json, {**data, "written": True}, lambda out: out.print(
         f"written to {path}; the servos' position limits follow at the next connect (with "
         "torque off)"))

@@ -136,10 +136,12 @@ def _home_errors(result: RigidCalibration) -> str:
 
 def _write(cli: CliState, fit: RigidFit, result: dict[str, Any], producer: str, yes: bool,
            as_json: bool, extra: Any) -> bool:
-    """Show the map before and after, ask, write platform.toml, reload the session; whether
-    it was written (False: the operator declined)."""
-    config = cli.session.config
+    """Show the map before (the file's, see confirm) and after, ask, write platform.toml,
+    reload the session; whether it was written (False: the operator declined)."""
+    from stewart_cli.config import load_platform_config
+
     path = _platform_file(cli)
+    config = load_platform_config(cli.options.calibration_dir)
     result = {"file": str(path), "samples": fit.samples,
               "length_at_zero_mm": list(fit.length_at_zero_mm), "mm_per_deg": list(fit.mm_per_deg),
               "previous": {"length_at_zero_mm": config.struts.length_at_zero_mm,
@@ -158,8 +160,7 @@ def _write(cli: CliState, fit: RigidFit, result: dict[str, Any], producer: str, 
              lambda out: out.print("nothing written"))
         return False
     fit.write(path, producer)
-    cli.session.close()
-    cli.session.reload_calibration()
+    cli.session.calibration_written()
     emit(as_json, {"status": "ok", **result, "written": True},
          lambda out: out.print(f"written to {path}; a residual model trained on the old map is "
                                "refused until trained again"))

@@ -6,6 +6,13 @@ script never rewrites a calibration by accident; and they refuse before they mea
 (:func:`require_confirmable`), so a script that forgot ``--yes`` does not move the platform,
 read the servos or fit images for a result it can only throw away. Declining writes nothing and
 is not an error (exit 0, JSON status ``"declined"``).
+
+The "before" (previous) values a command shows are the file's as it reads it when it writes,
+with the file's own loader (``load_platform_config``, ``load_camera_config``), never the
+Session's: in `stewart shell` the session loaded them when first used, and an editor or another
+process may have rewritten the file since; the table must show what the write replaces. After
+writing, :meth:`~stewart_cli.session.Session.calibration_written` closes the session's platform
+and forgets its calibration, so the next command opens them from the new file.
 """
 
 from __future__ import annotations
