@@ -95,9 +95,8 @@ class Session:
         with numerical_failure_is_config_error(path, "the rigid model",
                                                "[geometry], [home] and [struts]"):
             rigid = RigidKinematics(config)
-        home = rigid.ik(rigid.home)
-        if not home.ok:
-            raise ConfigError(f"{path}: [home] is not reachable: {home.reason}")
+        if (why := rigid.home_unreachable()) is not None:
+            raise ConfigError(f"{path}: [home] is not reachable: {why}")
         return rigid
 
     @property

@@ -289,6 +289,50 @@ def test_calibrate_rigid_without_a_terminal_or_yes_refuses_before_it_moves(calib
     assert not list(runs.glob("*.rrd"))
 
 
+def _rigid_dataset(kind: str):  # noqa: ANN202 - PoseDataset
+    """A bad dataset for `calibrate rigid`, from the shipped twin's statics."""
+    import dataclasses
+
+    from learned_data import static_samples
+
+    if kind == "fewer than 30":
+        return static_samples(20, 21)
+    data = static_samples(60, 21)
+    if kind == "one joint combination":
+        return dataclasses.replace(data, commanded=np.repeat(data.commanded[:1], 60, axis=0),
+                                   pose=np.repeat(data.pose[:1], 60, axis=0))
+    if kind == "another calibration":
+        return dataclasses.replace(data, meta=data.meta.model_copy(
+            update={"calibration_hash": "0" * 16}))
+    # the plate barely moves about the first pose: each strut's line is near flat, and flat
+    # enough (3e-5) that its slope rounds to 0 where platform.toml keeps 5 decimals
+    scale = {"a plate that barely moved": 1e-3, "slopes that round to zero": 3e-5}[kind]
+    return dataclasses.replace(data, pose=data.pose[:1] + scale * (data.pose - data.pose[:1]))
+
+
+@pytest.mark.parametrize(("kind", "says"), [
+    ("fewer than 30", "20 samples with a measured pose; at least 30 are needed"),
+    ("one joint combination", "joint 1 spans 0.0 deg"),
+    ("another calibration", "collected with calibration 0000000000000000"),
+    ("a plate that barely moved", "the fitted map cannot command [home]"),
+    ("slopes that round to zero", "does not lengthen as its joint turns"),
+])
+def test_calibrate_rigid_refuses_a_dataset_it_cannot_fit_and_writes_nothing(
+        calibration_copy, tmp_path, kind, says):
+    """The last two wrote a strut map the session then refused ("[home] is not reachable" for
+    every command after, `config check` included), or ended in an internal error (the rounded
+    slope failed platform.toml's validation)."""
+    from learned_data import write
+
+    data = write(tmp_path / "bad.parquet", _rigid_dataset(kind))
+    before = (calibration_copy / "platform.toml").read_text()
+    result = run_checked(["--calibration", str(calibration_copy), "calibrate", "rigid",
+                          str(data), "--yes"])
+    assert result.code == 2 and result.stderr.startswith(f"error: {data}: ")
+    assert says in result.stderr
+    assert (calibration_copy / "platform.toml").read_text() == before
+
+
 def test_the_shipped_calibration_is_a_plausible_fit():
     from stewart_cli.perception.camera_config import fit_problems, load_camera_config
 

@@ -26,6 +26,7 @@ import numpy as np
 
 from stewart_cli.config import PlatformConfig, StrutConfig, update_toml
 from stewart_cli.geometry import Pose
+from stewart_cli.kinematics.rigid import RigidKinematics
 
 DEFAULT_SCALE_MM = 1.0  # residuals beyond this count linearly (a camera sees ~0.1 mm)
 MIN_JOINT_SPREAD_DEG = 10.0  # a strut's angles must span this much for its slope to be fitted
@@ -87,7 +88,10 @@ def fit_strut_map(config: PlatformConfig, joints: np.ndarray, poses: np.ndarray,
 
     ``joints``: (N, 6) commanded joint angles (rad); ``poses``: (N, 6) measured plate poses
     (x, y, z m; roll, pitch, yaw rad), row for row. Raises ValueError when the arrays disagree,
-    hold non-finite values, or a strut's angles do not span enough to fix its slope.
+    hold non-finite values, or a strut's angles do not span enough to fix its slope; and when
+    the map, as it would be written, is not a calibration the session could load (a slope not
+    above zero at the written digits, a home the model cannot command): poses that do not
+    follow the joints (a plate that barely moved, poses of another platform) fit such maps.
     """
     from scipy.optimize import least_squares
 
@@ -114,6 +118,19 @@ def fit_strut_map(config: PlatformConfig, joints: np.ndarray, poses: np.ndarray,
         slopes.append(float(result.x[1]))
         rms.append(math.sqrt(float(np.mean(residual**2))))
         median.append(float(np.median(residual)))
-    if min(slopes) <= 0.0:
-        raise ValueError("a fitted strut shortens as its joint turns: check the joint directions")
-    return RigidFit(tuple(offsets), tuple(slopes), tuple(rms), tuple(median), len(joints))
+    fit = RigidFit(tuple(offsets), tuple(slopes), tuple(rms), tuple(median), len(joints))
+    written = fit.toml_updates()
+    if min(written[("struts", "mm_per_deg")]) <= 0.0:
+        strut = int(np.argmin(slopes))
+        raise ValueError(f"fitted strut {strut + 1} does not lengthen as its joint turns "
+                         f"({slopes[strut]:.2g} mm/deg): check the joint directions, and that "
+                         "the poses are this platform's plate")
+    if min(written[("struts", "length_at_zero_mm")]) <= 0.0:
+        raise ValueError("a fitted strut has no length at joint 0: the poses do not follow the "
+                         "joints (are they this platform's plate?)")
+    if (why := RigidKinematics(fit.apply(config)).home_unreachable()) is not None:
+        raise ValueError(f"the fitted map cannot command [home] ({why}), so the session would "
+                         "refuse the calibration: the poses do not follow the joints as free "
+                         "struts do (struts bent against each other by random or raster "
+                         "commands fit too flat a map)")
+    return fit

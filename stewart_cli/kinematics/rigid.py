@@ -115,6 +115,13 @@ class RigidKinematics:
         self._inv_k_full = full(1.0 / self.length_per_rad)
         self._l0_over_k_full = full(self.length_at_zero / self.length_per_rad)
 
+    def home_unreachable(self) -> str | None:
+        """Why the model cannot command its calibration's own home pose, or None if it can. A
+        calibration whose home it cannot command is refused: the twin would rest, and `home`
+        would drive, outside the joint limits."""
+        home = self.ik(self.home)
+        return None if home.ok else home.reason
+
     # ---------------------------------------------------------------- single pose, pure Python
     def ik(self, pose: Pose) -> IKSolution:
         """Joint angles for one pose, with its reachability (the control path's call)."""
