@@ -95,9 +95,8 @@ class Session:
         with numerical_failure_is_config_error(path, "the rigid model",
                                                "[geometry], [home] and [struts]"):
             rigid = RigidKinematics(config)
-        home = rigid.ik(rigid.home)
-        if not home.ok:
-            raise ConfigError(f"{path}: [home] is not reachable: {home.reason}")
+        if (why := rigid.home_unreachable()) is not None:
+            raise ConfigError(f"{path}: [home] is not reachable: {why}")
         return rigid
 
     @property
@@ -145,6 +144,14 @@ class Session:
             self.__dict__.pop(name, None)
         if not self._control_overridden:
             self._control = None
+
+    def calibration_written(self) -> None:
+        """After a calibration command rewrote a file: close the platform, opened with the old
+        offsets, strut map or camera pose (the camera stream and the twin's camera read
+        camera.toml when it opens), so it neither drives nor measures with them again, and
+        forget the loaded calibration: the next command opens both from the files."""
+        self.close()
+        self.reload_calibration()
 
     @property
     def backend_name(self) -> str:
