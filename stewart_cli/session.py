@@ -66,7 +66,7 @@ class Session:
         self.options = options or SessionOptions()
         self._platform: Platform | None = None
         self._control: ControlConfig | None = None
-        self._control_overridden = False
+        self._gains_set: set[str] = set()  # dotted paths `gains set` changed, not yet saved
 
     @property
     def config(self) -> PlatformConfig:
@@ -109,21 +109,27 @@ class Session:
             self._control = load_control_config(self.options.calibration_dir)
         return self._control
 
-    @control.setter
-    def control(self, config: ControlConfig) -> None:
+    def set_gains(self, config: ControlConfig, path: str) -> None:
+        """The session's gains from now on: ``config``, which ``gains set`` made by changing
+        ``path`` (kept: ``gains save`` writes only what the session set)."""
         self._control = config
-        self._control_overridden = True
+        self._gains_set.add(path)
 
     @property
     def control_overridden(self) -> bool:
         """True once the session set its own gains (they may still equal the file's)."""
-        return self._control_overridden
+        return bool(self._gains_set)
+
+    @property
+    def gains_set(self) -> frozenset[str]:
+        """The dotted paths the session's ``gains set`` changed since control.toml was read."""
+        return frozenset(self._gains_set)
 
     def unsaved_gains(self) -> dict[str, tuple[float, float]]:
         """Dotted path -> (control.toml's value, the session's) where the session's gains
         (``gains set`` in the shell) differ from the file as it is on disk now: what a run
         uses that its recorded control.toml does not say."""
-        if not self._control_overridden:
+        if not self._gains_set:
             return {}
         from stewart_cli.control.control_file import changed, load_control_config
 
@@ -133,7 +139,7 @@ class Session:
         """Drop the session's gains, overrides included: the next use reads control.toml
         (after ``gains save`` wrote it, or to discard what ``gains set`` changed)."""
         self._control = None
-        self._control_overridden = False
+        self._gains_set.clear()
 
     def reload_calibration(self) -> None:
         """Forget the loaded calibration and its models: the next use reads the files again
@@ -142,7 +148,7 @@ class Session:
         not overridden are read from control.toml again."""
         for name in ("rigid", "kinematics"):
             self.__dict__.pop(name, None)
-        if not self._control_overridden:
+        if not self._gains_set:
             self._control = None
 
     def calibration_written(self) -> None:

@@ -160,7 +160,8 @@ def test_save_writes_only_the_changes_keeping_comments_and_stamps_meta(tmp_path)
     path.write_text(before)
     config = set_value(set_value(load_control_config(tmp_path), "ball.inner.kp", 0.8),
                        "puck.max_tilt_deg", 6.5)
-    written = save_control_config(path, config, "a test")
+    written = save_control_config(path, config, "a test",
+                                  {"ball.inner.kp", "puck.max_tilt_deg"})
     assert written == ["ball.inner.kp", "puck.max_tilt_deg"]
     assert file_values(load_control_config(tmp_path)) == file_values(config)
     old_lines, new_lines = before.splitlines(), path.read_text().splitlines()
@@ -193,7 +194,7 @@ def test_session_gains_overrides_survive_a_calibration_reload(calibration_copy):
     path.write_text(path.read_text().replace("rate_hz = 50.0", "rate_hz = 60.0"))
     session.reload_calibration()
     assert session.control.rate_hz == 60.0  # not overridden: read again
-    session.control = set_value(session.control, "ball.inner.kp", 0.8)
+    session.set_gains(set_value(session.control, "ball.inner.kp", 0.8), "ball.inner.kp")
     session.reload_calibration()  # e.g. after `calibrate camera` rewrote camera.toml
     assert file_values(session.control)["ball.inner.kp"] == 0.8 and session.control_overridden
     session.reload_control()

@@ -8,7 +8,7 @@ from typer.testing import CliRunner
 
 from stewart_cli.cli.context import CliState
 from stewart_cli.cli.shell_cmd import run_line
-from stewart_cli.control.control_file import CONTROL_FILE, UNITS
+from stewart_cli.control.control_file import CONTROL_FILE, UNITS, file_values
 from stewart_cli.session import SessionOptions
 
 from clirun import assert_contract, stewart, stewart_process
@@ -61,6 +61,27 @@ def test_gains_set_applies_to_the_sessions_next_run_only(calibration_copy):
         assert "changes to" not in out.getvalue().decode()  # refused before the table
     cli.close()
     assert "max_tilt_deg = 15.0" in (calibration_copy / CONTROL_FILE).read_text()
+
+
+def test_gains_save_writes_what_the_session_set_and_keeps_what_another_process_wrote(
+        calibration_copy):
+    """A shell read control.toml; another process then wrote ball.inner.kp: the shell's save
+    of ball.outer.kp must not put its stale ball.inner.kp back (it did, with --yes)."""
+    path = calibration_copy / CONTROL_FILE
+    cli = CliState(SessionOptions(calibration_dir=calibration_copy))
+    with CliRunner().isolation() as (out, _err, *_):
+        assert run_line(cli, "gains show --json") == 0
+        text = path.read_text()
+        path.write_text(text.replace("kp = 0.0286", "kp = 0.777", 1))
+        assert run_line(cli, "gains set ball.outer.kp 0.5") == 0
+        assert run_line(cli, "gains save --yes --json") == 0
+        saved = json.loads(out.getvalue().decode().splitlines()[-1])
+        assert file_values(cli.session.control)["ball.inner.kp"] == 0.777  # the file's now
+    cli.close()
+    written = tomllib.loads(path.read_text())
+    assert written["ball"]["inner"]["kp"] == 0.777 and written["ball"]["outer"]["kp"] == 0.5
+    assert saved["changes"] == {"ball.outer.kp": {"old": 1.5, "new": 0.5}}
+    assert saved["kept_from_file"] == {"ball.inner.kp": {"file": 0.777, "session": 0.0286}}
 
 
 def test_outside_the_shell_set_needs_save(calibration_copy):

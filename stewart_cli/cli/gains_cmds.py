@@ -91,7 +91,7 @@ def set_gain(
         raise UsageError(f"gains set changes the session's gains, and this command's session "
                          f"ends with it: run it in 'stewart shell', or add --save to write "
                          f"{_path(cli)}", ctx)
-    cli.session.control = updated
+    cli.session.set_gains(updated, path)
     result = {"path": path, "value": file_values(updated)[path],
               "previous": file_values(before)[path], "unit": UNITS[path]}
     if save_now:
@@ -112,9 +112,15 @@ def _save(cli: CliState, yes: bool, as_json: bool, extra: dict[str, Any]) -> Non
     from stewart_cli.control.control_file import UNITS, save_control_config
 
     path = _path(cli)
-    changes = cli.session.unsaved_gains()
+    differing = cli.session.unsaved_gains()
+    changes = {p: v for p, v in differing.items() if p in cli.session.gains_set}
+    # Values the session did not set but reads differently from the file: another process or
+    # an editor wrote them since the session read control.toml; the file's are kept.
+    theirs = {p: v for p, v in differing.items() if p not in changes}
     result = {**extra, "file": str(path),
-              "changes": {p: {"old": old, "new": new} for p, (old, new) in changes.items()}}
+              "changes": {p: {"old": old, "new": new} for p, (old, new) in changes.items()},
+              "kept_from_file": {p: {"file": old, "session": new}
+                                 for p, (old, new) in theirs.items()}}
     if not changes:
         emit(as_json, {**result, "saved": False}, lambda out: out.print(
             f"nothing to save: the session's gains are {path}'s"))
@@ -130,11 +136,13 @@ def _save(cli: CliState, yes: bool, as_json: bool, extra: dict[str, Any]) -> Non
         emit(as_json, {**result, "status": DECLINED, "saved": False},
              lambda out: out.print("nothing written"))
         return
-    save_control_config(path, cli.session.control, f"{PRODUCER}: {', '.join(changes)}")
+    save_control_config(path, cli.session.control, f"{PRODUCER}: {', '.join(changes)}", changes)
     cli.session.reload_control()
+    kept = (f"; kept the file's {', '.join(theirs)} (changed in {path.name} since the session "
+            "read it, not by this session), which the session now uses" if theirs else "")
     emit(as_json, {**result, "saved": True}, lambda out: out.print(
         f"wrote {', '.join(changes)} to {path} (comments kept, [meta] stamped, the earlier "
-        "stamp kept in [meta] history)"))
+        f"stamp kept in [meta] history){kept}"))
 
 
 def _path(cli: CliState) -> Path:

@@ -10,6 +10,7 @@ another.
 from __future__ import annotations
 
 import math
+from collections.abc import Collection
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -222,12 +223,15 @@ def changed(config: ControlConfig, reference: ControlConfig) -> dict[str, tuple[
     return {path: (old[path], new[path]) for path in new if new[path] != old[path]}
 
 
-def save_control_config(path: Path, config: ControlConfig, produced_by: str) -> list[str]:
-    """Write the values of ``config`` that differ from the file into it, keeping its comments
-    and layout, and stamp ``[meta]``; returns the paths written. Values the file already holds
-    are left as they are written (``0`` stays ``0``, not ``0.0``)."""
+def save_control_config(path: Path, config: ControlConfig, produced_by: str,
+                        paths: Collection[str]) -> list[str]:
+    """Write the values of ``config`` at ``paths`` that differ from the file into it, keeping
+    its comments and layout, and stamp ``[meta]``; returns the paths written. Values the file
+    already holds are left as they are written (``0`` stays ``0``, not ``0.0``); values not in
+    ``paths`` are the file's, whatever ``config`` says (another process may have written
+    them since ``config`` was read)."""
     on_disk = _to_si(load_toml_model(path, ControlFile, "control calibration"))
-    updates = changed(config, on_disk)
+    updates = {p: v for p, v in changed(config, on_disk).items() if p in paths}
     update_toml(path, {tuple(p.split(".")): new for p, (_, new) in updates.items()}, produced_by)
     return list(updates)
 
