@@ -9,6 +9,9 @@ On the twin with its fast camera model (the measured noise), the gains in calibr
   (trajectories/more_letters.toml, one trial each): robustness, not a fit to HELLO WORLD;
 - ``disturb_t95_max_s`` / ``disturb_t95_mean_s``: 3 directions x 3 trials, ball, 0.4 m/s push
   (target max <= 5 s; the paper's mean is 20 s);
+- ``circle_rms_mm``: `stewart balance --circle 30 --period 20` with the ball, 30 s: the median
+  RMS distance from the moving set point over CIRCLE_SEEDS twins (the puck's trace and the
+  ball's pushes hold fixed set points; this is the one moving reference);
 - ``reached_speedup``: HELLO WORLD's tracing time with ``--advance time`` over ``--advance
   reached`` (one trial per letter; target >= 3), with both MSEs (the accuracy it keeps);
 - ``trace_realtime_factor``: simulated over wall seconds of the HELLO WORLD tracing (>= 100);
@@ -46,12 +49,14 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import tomlkit
 
 from stewart_cli.control.control_file import load_control_config
 from stewart_cli.control.trajectory import Trajectory
 from stewart_cli.control.trajectory_file import load_trajectory, select_segments
 from stewart_cli.errors import StewartError
+from stewart_cli.experiments.balance import Reference, run_balance
 from stewart_cli.experiments.disturb import run_disturb
 from stewart_cli.experiments.trace import TraceResult, run_trace
 from stewart_cli.session import Session, SessionOptions
@@ -65,6 +70,9 @@ CALIBRATION = ROOT / "calibration"
 CAMERA_LATENCY_FRAMES = load_sim_config(CALIBRATION / "sim.toml").camera.latency_frames
 LATENCIES = (CAMERA_LATENCY_FRAMES - 1, CAMERA_LATENCY_FRAMES, CAMERA_LATENCY_FRAMES + 1)
 LATENCY_SEEDS = 10  # twins per latency
+CIRCLE = Reference(centre=np.zeros(2), radius=0.030, period_s=20.0)  # m, s
+CIRCLE_S = 30.0  # s followed
+CIRCLE_SEEDS = 3  # twins: the ball is chaotic at rounding level, one run says little
 TARGETS = {"hello_world_mse_cm2": ("<=", 0.04), "worst_letter_mse_cm2": ("<=", 0.08),
            "disturb_t95_max_s": ("<=", 5.0), "reached_speedup": (">=", 3.0),
            "trace_realtime_factor": (">=", 100.0), "latency_worst_ratio": ("<=", 2.0)}
@@ -124,6 +132,20 @@ def latency_check(letter: Trajectory) -> tuple[dict[str, float | None], dict[str
     return medians, lost
 
 
+def circle_rms_mm() -> float:
+    """The median over CIRCLE_SEEDS twins of the ball's RMS distance from :data:`CIRCLE`."""
+    control = load_control_config(CALIBRATION)
+    rms = []
+    for seed in range(CIRCLE_SEEDS):
+        with session(seed=seed) as s:
+            result = run_balance(s.platform, s.kinematics, control.ball, "ball", CIRCLE,
+                                 CIRCLE_S, rate_hz=control.rate_hz)
+        if result is None or result.rms_mm is None:
+            raise StewartError(f"circle: seed {seed} never settled at the circle's start")
+        rms.append(result.rms_mm)
+    return statistics.median(rms)
+
+
 def tracing_s(result: TraceResult) -> float:
     return sum(t.duration_s for t in result.trials)
 
@@ -170,6 +192,9 @@ def main() -> None:
     figures["disturb_t95_max_s"] = disturb.t95_max_s
     figures["disturb_t95_mean_s"] = disturb.t95_mean_s
     note(f"disturb: t95 max {disturb.t95_max_s} s")
+
+    figures["circle_rms_mm"] = circle_rms_mm()
+    note(f"circle: median RMS {figures['circle_rms_mm']:.2f} mm")
 
     letter = select_segments(hello, [args.render_letter]).segments[0]
     short = replace(hello, segments=(replace(letter, waypoints=letter.waypoints[:LATENCY_WAYPOINTS],

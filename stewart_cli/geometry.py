@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+GRAVITY = 9.81  # m/s^2, along the base frame's -z: the twin's physics and the controllers' one
 EULER_SEQUENCE = "xyz"  # scipy lowercase = extrinsic: R = Rz(yaw) Ry(pitch) Rx(roll)
 POSE_FIELDS_MM_DEG = ("x_mm", "y_mm", "z_mm", "roll_deg", "pitch_deg", "yaw_deg")
 

@@ -125,6 +125,14 @@ def test_balance_holds_the_ball_and_reports_rms(tmp_path):
     assert data["at_mm"] == [30.0, -20.0]
 
 
+def test_balance_follows_a_circle_with_its_motion_fed_forward(tmp_path):
+    """Feedback alone followed this circle 7.8 mm RMS behind (its 9.4 mm/s over the outer
+    kp); with the circle's velocity and acceleration fed forward, 2.5 mm."""
+    code, data, _ = cli(tmp_path, "balance", "--circle", "30", "--period", "20", "--duration",
+                        "10", "--json")
+    assert code == 0 and data["rms_mm"] < 4.0 and data["true_rms_mm"] < 4.0
+
+
 @pytest.mark.parametrize(("args", "named", "not_named"), [
     (["--at", "200", "0"], "--at 200 0:", "--circle"),
     (["--circle", "150"], "--circle 150:", "--at"),

@@ -40,6 +40,14 @@ def test_the_shipped_file_in_si():
     assert config.for_object("puck") is config.puck
 
 
+def test_each_object_accelerates_as_it_does_per_slope():
+    """Not a value of the file but the object's: a rolling ball takes 5/7 of gravity's pull,
+    a sliding puck all of it; a moving set point's acceleration is fed forward through it."""
+    config = load_control_config(CALIBRATION)
+    assert config.ball.acceleration_per_slope == pytest.approx(5.0 / 7.0 * 9.81)
+    assert config.puck.acceleration_per_slope == pytest.approx(9.81)
+
+
 def test_every_value_is_commented_with_its_unit():
     text = (CALIBRATION / CONTROL_FILE).read_text()
     lines = text.splitlines()

@@ -10,9 +10,10 @@ import numpy as np
 import pytest
 from test_twin_objects import held_plate
 
-from stewart_cli.control.cascade import Cascade, friction_slopes, tilt_for_slopes
+from stewart_cli.control.cascade import Cascade, SetpointMotion, friction_slopes, tilt_for_slopes
 from stewart_cli.control.gains import ObjectControl, PidGains
 from stewart_cli.control.pid import Pid, apply_deadband
+from stewart_cli.experiments.balance import Reference
 from stewart_cli.sim.ball import PlateObject
 from stewart_cli.sim.params import ObjectParams
 from stewart_cli.sim.plant import GRAVITY
@@ -158,6 +159,57 @@ def test_cascade_terms_are_labelled_in_mm_and_degrees():
     assert terms["x_velocity_setpoint_mm_s"] == pytest.approx(10.0)  # kp 1 /s
     assert terms["pitch_deg"] == pytest.approx(math.degrees(0.005), rel=1e-3)
     assert terms["roll_deg"] == 0.0
+
+
+def test_a_moving_setpoints_velocity_and_acceleration_are_fed_forward():
+    """The set point's velocity joins the outer loop's output (within its limit), and its
+    acceleration becomes the slope that gives a rolling ball that acceleration (5/7 g per
+    rad), so the loops' errors need not make them."""
+    motion = SetpointMotion(velocity=(0.02, -0.01), acceleration=(0.3, 0.0))
+    out = Cascade(BALL).update(np.zeros(2), np.zeros(2), np.zeros(2), 0.0, motion)
+    terms = out.terms()
+    slope = 0.3 / (5.0 / 7.0 * GRAVITY)
+    assert terms["x_velocity_setpoint_mm_s"] == pytest.approx(20.0)
+    assert terms["y_velocity_ff_mm_s"] == pytest.approx(-10.0)
+    assert terms["x_acceleration_ff_deg"] == pytest.approx(math.degrees(slope))
+    assert out.pitch == pytest.approx(0.5 * 0.02 + slope)  # inner kp 0.5 on 20 mm/s
+    fast = SetpointMotion(velocity=(0.1, 0.0), acceleration=(0.0, 0.0))
+    limited = Cascade(PUCK_P).update(np.zeros(2), np.zeros(2), np.zeros(2), 0.0, fast)
+    assert limited.axes[0].velocity_setpoint == pytest.approx(0.06)  # the outer loop's limit
+
+
+def circle_rms(motion: bool, reference: Reference, seconds: float = 20.0) -> float:
+    """The twin's ball (on a plate that takes the tilt at once) led round ``reference`` by the
+    cascade, with or without the reference's motion: RMS distance (m) over the second half."""
+    ball = PlateObject("ball", reference.at(0.0), ObjectParams())
+    cascade, dt, errors = Cascade(BALL), 0.02, []
+    for k in range(round(seconds / dt)):
+        t = k * dt
+        out = cascade.update(reference.at(t), ball.state.position, ball.state.velocity, t,
+                             reference.motion(t) if motion else None)
+        ball.advance(held_plate(out.roll, out.pitch, 20), 0, 1, dt / 20)
+        if t >= seconds / 2:
+            errors.append(float(np.linalg.norm(ball.state.position - reference.at(t + dt))))
+    return float(np.sqrt(np.mean(np.square(errors))))
+
+
+def test_a_circle_is_followed_closer_with_its_motion_fed_forward():
+    """Feedback alone follows a 30 mm circle in 10 s about its speed over the outer kp behind
+    (19 mm/s at 1 /s); with its velocity and acceleration fed forward it is a fraction of that."""
+    circle = Reference(np.zeros(2), 0.03, 10.0)
+    behind, fed = circle_rms(False, circle), circle_rms(True, circle)
+    assert behind > 0.01 and fed < 0.2 * behind
+    assert Reference(np.zeros(2)).motion(1.0) is None  # a point does not move
+
+
+def test_a_references_motion_is_the_derivative_of_its_path():
+    circle = Reference(np.array([0.01, -0.02]), 0.03, 7.0)
+    t, h = 1.3, 1e-5
+    motion = circle.motion(t)
+    velocity = (circle.at(t + h) - circle.at(t - h)) / (2 * h)
+    acceleration = (circle.at(t + h) - 2 * circle.at(t) + circle.at(t - h)) / h**2
+    assert motion.velocity == pytest.approx(tuple(velocity), rel=1e-6)
+    assert motion.acceleration == pytest.approx(tuple(acceleration), rel=1e-3)
 
 
 def test_tilt_filter_is_a_first_order_low_pass_over_the_measurement_stamps():

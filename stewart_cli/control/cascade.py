@@ -18,6 +18,14 @@ between 4 and 20 Hz, and a tilt that changes fast moves the object by itself (th
 under it: a velocity of about the object's height times the tilt rate), a path that closes the
 velocity loop above a few hertz, where the delay leaves no phase.
 
+A set point that moves (a balance's circle) brings its motion along (:class:`SetpointMotion`):
+its velocity is added to the outer loop's output, and its acceleration becomes a slope (``a``
+over the object's acceleration per slope of tilt) added with the friction's. Without them the
+loops make the velocity and the tilt the reference needs out of their errors: a 30 mm circle
+in 20 s was followed 7 mm behind (the velocity over the outer kp), and the inner integral,
+turning with the reference, put part of its error across the path. Fixed set points (a trace's
+waypoints, reached in turn) have no motion: their jumps are not a velocity.
+
 An object with static friction (a puck) breaks away with the inner integrals wound up against
 the static friction the feed-forward leaves uncompensated; once it slides, the kinetic
 feed-forward takes over and that integral only throws it past the set point (15-17 mm on the
@@ -65,12 +73,21 @@ def friction_slopes(control: ObjectControl, desired: tuple[float, float],
 
 
 @dataclass(frozen=True, slots=True)
+class SetpointMotion:
+    """How a moving set point moves (plate frame), fed forward (see the module)."""
+
+    velocity: tuple[float, float]  # m/s
+    acceleration: tuple[float, float]  # m/s^2
+
+
+@dataclass(frozen=True, slots=True)
 class AxisTerms:
     setpoint: float  # m
     position: float  # m, measured
-    velocity_setpoint: float  # m/s, the outer loop's output
+    velocity_setpoint: float  # m/s, the outer loop's output plus the set point's velocity
     outer: PidTerms  # m -> m/s
     inner: PidTerms  # m/s -> rad
+    velocity_feedforward: float = 0.0  # m/s, the set point's own velocity
 
 
 @dataclass(frozen=True, slots=True)
@@ -79,13 +96,17 @@ class CascadeOutput:
     pitch: float  # rad
     axes: tuple[AxisTerms, AxisTerms]  # x, y
     friction: tuple[float, float] = (0.0, 0.0)  # rad, the slopes fed forward along x and y
+    acceleration: tuple[float, float] = (0.0, 0.0)  # rad, the set point's acceleration's slopes
 
     def terms(self) -> dict[str, float]:
         """What the recording holds per tick (``controller/<name>``), in mm, mm/s and deg."""
         out = {"roll_deg": math.degrees(self.roll), "pitch_deg": math.degrees(self.pitch)}
-        for name, axis, friction in zip(AXES, self.axes, self.friction, strict=True):
+        for name, axis, friction, acceleration in zip(AXES, self.axes, self.friction,
+                                                      self.acceleration, strict=True):
             out.update({
                 f"{name}_friction_deg": math.degrees(friction),
+                f"{name}_acceleration_ff_deg": math.degrees(acceleration),
+                f"{name}_velocity_ff_mm_s": axis.velocity_feedforward * 1e3,
                 f"{name}_setpoint_mm": axis.setpoint * 1e3,
                 f"{name}_error_mm": (axis.setpoint - axis.position) * 1e3,
                 f"{name}_velocity_setpoint_mm_s": axis.velocity_setpoint * 1e3,
@@ -109,14 +130,20 @@ class AxisCascade:
         self.outer.reset()
         self.inner.reset()
 
-    def update(self, setpoint: float, position: float, velocity: float, t: float) -> AxisTerms:
+    def update(self, setpoint: float, position: float, velocity: float, t: float,
+               feedforward: float = 0.0) -> AxisTerms:
+        """``feedforward``: the set point's velocity (m/s), added to the outer loop's output
+        within the same limit."""
         outer = self.outer.update(setpoint, position, t)
-        inner = self.inner.update(outer.output, velocity, t)
-        return AxisTerms(setpoint, position, outer.output, outer, inner)
+        limit = self.outer.gains.output_limit
+        desired = min(max(outer.output + feedforward, -limit), limit)
+        inner = self.inner.update(desired, velocity, t)
+        return AxisTerms(setpoint, position, desired, outer, inner, feedforward)
 
 
 class Cascade:
-    """Both axes: ``update`` with a measurement (plate frame, m and m/s) taken at ``t``."""
+    """Both axes: ``update`` with a measurement (plate frame, m and m/s) taken at ``t``, and
+    the set point's motion if it moves."""
 
     def __init__(self, control: ObjectControl):
         self.control = control
@@ -131,21 +158,25 @@ class Cascade:
         self._moving = True  # the object's last measured speed was above friction_speed
 
     def update(self, setpoint: np.ndarray, position: np.ndarray, velocity: np.ndarray,
-               t: float) -> CascadeOutput:
+               t: float, motion: SetpointMotion | None = None) -> CascadeOutput:
         vx, vy = float(velocity[0]), float(velocity[1])
         moving = math.hypot(vx, vy) > self.control.friction_speed
         if moving and not self._moving and self.control.friction_static > 0.0:
             for axis in self.axes:  # breakaway: see the module's docstring
                 axis.inner.integral = 0.0
         self._moving = moving
-        x = self.axes[0].update(float(setpoint[0]), float(position[0]), vx, t)
-        y = self.axes[1].update(float(setpoint[1]), float(position[1]), vy, t)
+        feed_v, feed_a = ((0.0, 0.0), (0.0, 0.0)) if motion is None else (
+            motion.velocity, motion.acceleration)
+        x = self.axes[0].update(float(setpoint[0]), float(position[0]), vx, t, feed_v[0])
+        y = self.axes[1].update(float(setpoint[1]), float(position[1]), vy, t, feed_v[1])
         friction = friction_slopes(self.control, (x.velocity_setpoint, y.velocity_setpoint),
                                    (vx, vy))
-        slope_x, slope_y = self._filtered(x.inner.output + friction[0],
-                                          y.inner.output + friction[1], t)
+        per_slope = self.control.acceleration_per_slope
+        acceleration = (feed_a[0] / per_slope, feed_a[1] / per_slope)
+        slope_x, slope_y = self._filtered(x.inner.output + friction[0] + acceleration[0],
+                                          y.inner.output + friction[1] + acceleration[1], t)
         roll, pitch = tilt_for_slopes(slope_x, slope_y, self.control.max_tilt)
-        return CascadeOutput(roll, pitch, (x, y), friction)
+        return CascadeOutput(roll, pitch, (x, y), friction, acceleration)
 
     def _filtered(self, slope_x: float, slope_y: float, t: float) -> tuple[float, float]:
         """The first-order low-pass of the slopes over the time since the last update (the

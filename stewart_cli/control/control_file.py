@@ -17,7 +17,14 @@ from typing import Any
 from pydantic import Field, ValidationError, model_validator
 
 from stewart_cli.config import Meta, _Model, load_toml_model, update_toml, validation_problem
-from stewart_cli.control.gains import OBJECTS, ControlConfig, ObjectControl, PidGains
+from stewart_cli.control.gains import (
+    ACCELERATION_PER_SLOPE,
+    OBJECTS,
+    ControlConfig,
+    ObjectControl,
+    ObjectKind,
+    PidGains,
+)
 from stewart_cli.errors import ConfigError
 
 CONTROL_FILE = "control.toml"
@@ -141,13 +148,14 @@ def _to_si(values: ControlValues) -> ControlConfig:
     def convert(model: _Model, specs: tuple[FieldSpec, ...]) -> dict[str, float]:
         return {s.attribute: getattr(model, s.key) * s.to_si for s in specs}
 
-    def object_control(obj: ObjectFile) -> ObjectControl:
+    def object_control(obj: ObjectFile, kind: ObjectKind) -> ObjectControl:
         loops = {loop: PidGains(**convert(getattr(obj, loop), specs))
                  for loop, specs in LOOP_FIELDS.items()}
-        return ObjectControl(**loops, **convert(obj, OBJECT_FIELDS))
+        return ObjectControl(**loops, **convert(obj, OBJECT_FIELDS),
+                             acceleration_per_slope=ACCELERATION_PER_SLOPE[kind])
 
-    return ControlConfig(ball=object_control(values.ball), puck=object_control(values.puck),
-                         **convert(values, TOP_FIELDS))
+    return ControlConfig(ball=object_control(values.ball, "ball"),
+                         puck=object_control(values.puck, "puck"), **convert(values, TOP_FIELDS))
 
 
 def file_values(config: ControlConfig) -> dict[str, float]:

@@ -11,8 +11,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
+from stewart_cli.geometry import GRAVITY
+
 ObjectKind = Literal["ball", "puck"]
 OBJECTS: tuple[ObjectKind, ...] = ("ball", "puck")
+# m/s^2 per rad of small slope: a rolling ball takes 5/7 of gravity's pull along the plate (its
+# spin takes the rest); a sliding puck all of it (its friction is fed forward on its own)
+ACCELERATION_PER_SLOPE: dict[ObjectKind, float] = {"ball": 5.0 / 7.0 * GRAVITY,
+                                                   "puck": GRAVITY}
 
 
 @dataclass(frozen=True, slots=True)
@@ -67,6 +73,9 @@ class ObjectControl:
     tilt_fit_window_s: float = 3.0  # s
     # s: each frame is paired with the command this long before its capture (the plate's lag)
     tilt_fit_lag_s: float = 0.065
+    # m/s^2 per rad: the object's acceleration per slope, which turns a moving set point's
+    # acceleration into the slope fed forward (the object's, not a gain: not in control.toml)
+    acceleration_per_slope: float = ACCELERATION_PER_SLOPE["ball"]
 
 
 @dataclass(frozen=True, slots=True)

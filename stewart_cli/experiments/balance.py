@@ -4,7 +4,8 @@ distance from the set point.
 The run settles the object at its start (the point, or the circle's start at angle 0), its set
 point moving there from where the object was first seen at control.toml's
 ``approach_speed_mm_s`` (a ball stepped 125 mm out at once overshot past the tracker), then
-follows the reference for ``duration_s``; the RMS is over that time, from the measured position
+follows the reference for ``duration_s``, a circle's velocity and acceleration fed forward
+(control/cascade.py); the RMS is over that time, from the measured position
 (and on the twin from the true one as well).
 """
 
@@ -12,11 +13,12 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from stewart_cli.control.cascade import SetpointMotion
 from stewart_cli.control.gains import ObjectControl, ObjectKind
 from stewart_cli.experiments.ball_control import (
     Approach,
@@ -48,6 +50,16 @@ class Reference:
     def at(self, t: float) -> np.ndarray:
         angle = 2.0 * math.pi * t / self.period_s
         return self.centre + self.radius * np.array([math.cos(angle), math.sin(angle)])
+
+    def motion(self, t: float) -> SetpointMotion | None:
+        """The circle's velocity and acceleration at ``t`` for the cascade to feed forward;
+        None for a point, which does not move."""
+        if self.radius == 0.0:
+            return None
+        rate = 2.0 * math.pi / self.period_s
+        cos, sin = math.cos(rate * t), math.sin(rate * t)
+        speed, centripetal = self.radius * rate, self.radius * rate * rate
+        return SetpointMotion((-speed * sin, speed * cos), (-centripetal * cos, -centripetal * sin))
 
     def summary(self) -> dict[str, Any]:
         return {"at_mm": [float(c) * 1e3 for c in self.centre], "radius_mm": self.radius * 1e3,
@@ -118,10 +130,11 @@ class Balance:
         if new and measurement is not None:
             assert self._truth is not None
             self._log.add(t, measurement.position, self._truth.position())
+        step = TaskStep(self.reference.at(elapsed), motion=self.reference.motion(elapsed))
         if elapsed >= self.duration_s:
             self._result = self._partial()
-            return TaskStep(self.reference.at(elapsed), done=True)
-        return TaskStep(self.reference.at(elapsed))
+            return replace(step, done=True)
+        return step
 
     def _partial(self) -> BalanceResult | None:
         if self._t0 is None:

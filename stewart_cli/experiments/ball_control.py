@@ -29,7 +29,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
-from stewart_cli.control.cascade import Cascade, CascadeOutput, level_output
+from stewart_cli.control.cascade import Cascade, CascadeOutput, SetpointMotion, level_output
 from stewart_cli.control.gains import ObjectControl, ObjectKind
 from stewart_cli.control.runner import (
     DEFAULT_RATE_HZ,
@@ -73,6 +73,7 @@ class TaskStep:
     done: bool = False
     events: tuple[Mapping[str, Any], ...] = ()
     terms: Mapping[str, float] = field(default_factory=dict)  # recorded with the cascade's
+    motion: SetpointMotion | None = None  # the set point's, fed forward; None: a fixed point
 
 
 class Task(Protocol):
@@ -245,7 +246,7 @@ class BallControl:
             if not new:
                 return None
             output = self.cascade.update(step.setpoint, measurement.position,
-                                         measurement.velocity, measurement.stamp)
+                                         measurement.velocity, measurement.stamp, step.motion)
             self._tilt = self._command_for(output.roll, output.pitch)
             return output
         lost_for = t - self._since

@@ -25,12 +25,11 @@ import numpy as np
 from numba import njit
 
 from stewart_cli.config import PlatformConfig
-from stewart_cli.geometry import rotation_matrix, skew
+from stewart_cli.geometry import GRAVITY, rotation_matrix, skew
 from stewart_cli.sim.linear import rate_scale, zero_order_hold
 from stewart_cli.sim.params import PlateParams, SimConfig
 from stewart_cli.sim.strut import StrutProperties, StrutSet, StrutState
 
-GRAVITY = 9.81  # m/s^2
 FD_STEP = 1e-6  # m and rad: forward-difference step of the Newton and linearisation Jacobians
 # Residual weights: a moment of 1 N m counts like a force of 10 N (lever arms of ~0.1 m).
 RESIDUAL_WEIGHTS = np.array([1.0, 1.0, 1.0, 10.0, 10.0, 10.0])
