@@ -19,7 +19,7 @@ from stewart_cli.control.trajectory import Segment, Trajectory
 from stewart_cli.errors import EStopError, ObjectLostError
 from stewart_cli.experiments.balance import Balance, BalanceResult, Reference
 from stewart_cli.experiments.ball_control import BallControl, Measurement, run_levelled
-from stewart_cli.experiments.disturb import DisturbTrial
+from stewart_cli.experiments.disturb import DisturbResult, DisturbTrial
 from stewart_cli.experiments.trace import TraceResult, run_trace
 from stewart_cli.platform.shared_state import STATE_DIR_ENV
 from stewart_cli.recording import Recorder, read_recording
@@ -727,6 +727,57 @@ def test_a_trial_counts_the_time_the_ball_was_unseen_after_the_push():
     result = trial.result
     assert result is not None and result.unseen_s == pytest.approx(0.1, abs=0.011)
     assert result.summary()["peak_is_lower_bound"] is True
+
+
+def pushed_trial(peak: float, wander: float = 0.0005) -> DisturbTrial:
+    """A trial (no twin) whose ball wanders +-``wander`` (m) about the centre throughout: at
+    rest for 2 s, then pushed out to ``peak`` (m) along x and back in 1.5 s."""
+    trial = DisturbTrial(0.0, 1, replace(CONTROL.ball, settle_hold_s=2.0), 0.0, 5.0,
+                         push=lambda direction: None)
+    trial.begin(NotATwin(), 0.0)  # type: ignore[arg-type]
+    push_t = None
+    for k in range(800):  # 10 ms ticks
+        t = 0.01 * k
+        since = 0.0 if push_t is None else t - push_t
+        x = (peak * math.sin(math.pi * since / 1.5) if since < 1.5 else 0.0) + wander * (-1) ** k
+        trial.update(t, Measurement(t, np.array([x, 0.0]), np.zeros(2)), True, (0.0, 0.0))
+        push_t = trial.result.push_t if trial.result is not None else None
+    return trial
+
+
+def test_a_push_below_the_resting_noise_is_not_judged():
+    """A push whose 5 % lies within the ball's wander at rest was called not rejected (or
+    rejected whenever the wander last left the band); it is now not judged, and a push well
+    above the noise is judged as before."""
+    small, large = pushed_trial(0.005).result, pushed_trial(0.05).result
+    assert small is not None and large is not None
+    assert small.noise_mm == pytest.approx(0.5) and large.noise_mm == pytest.approx(0.5)
+    assert small.below_noise and not small.judged and small.t95_s is None
+    assert small.summary()["below_noise"] is True and small.summary()["noise_mm"] == 0.5
+    assert not large.below_noise and large.judged and large.t95_s is not None
+    result = DisturbResult("ball", 0.4, (small, large))
+    assert result.t95_mean_s == large.t95_s == result.t95_max_s  # the small one says nothing
+    assert DisturbResult("ball", 0.01, (small,)).t95_mean_s is None
+
+
+def test_disturb_says_a_push_below_the_noise_was_not_judged(tmp_path):
+    """A 0.01 m/s push moves the ball 1.5-2.5 mm: 5 % of that is under the ball's wander at
+    rest, so the text, the JSON, `runs` and the report say 'below noise', not 'not rejected'."""
+    argv = ("disturb", "--directions", "0", "--trials", "1", "--push-speed", "0.01",
+            "--settle", "2", "--duration", "5")
+    code, data, _ = cli(tmp_path, *argv, "--json")
+    (trial,) = data["trials"]
+    assert code == 0 and trial["below_noise"] is True and trial["t95_s"] is None
+    assert 0.05 * trial["peak_mm"] <= 2.0 * trial["noise_mm"]
+    out = stewart(["--backend", "sim", "--calibration", str(CALIBRATION), "--no-record", *argv])
+    assert "below the measurement noise: not judged" in out.stdout
+    assert "not rejected" not in out.stdout and "below noise" in out.stdout
+    code, listing, _ = cli(tmp_path, "runs", "--json")
+    assert listing["runs"][0]["headline_text"] == "1 push, 1 below noise"
+    code, _, _ = cli(tmp_path, "report", data["recording"], "--out", str(tmp_path / "report"),
+                     "--json")
+    text = (tmp_path / "report" / "report.md").read_text()
+    assert code == 0 and "| below noise |" in text
 
 
 def test_a_run_refused_before_it_did_anything_prints_only_its_error(tmp_path, short_file):

@@ -45,7 +45,7 @@ from stewart_cli.wording import plural
 if TYPE_CHECKING:
     from stewart_cli.control.gains import ControlConfig, ObjectControl
     from stewart_cli.experiments.balance import BalanceResult
-    from stewart_cli.experiments.disturb import DisturbResult
+    from stewart_cli.experiments.disturb import DisturbResult, DisturbTrialResult
     from stewart_cli.experiments.trace import TraceResult
 
 YesFlag = Annotated[bool, typer.Option(
@@ -494,15 +494,20 @@ def _print_disturb(result: DisturbResult, recording: Path | None, figure: Path |
         mean, worst = data["t95_mean_s"], data["t95_max_s"]
         if mean is not None:
             out.print(f"t95 mean {mean:.2f} s, max {worst:.2f} s ({PAPER_DISTURB})")
-        else:
-            short = sum(not t["complete"] for t in data["trials"])
-            if any(t["t95_s"] is None and t["complete"] for t in data["trials"]):
-                out.print(Text.assemble(("some pushes were not rejected within the trial",
-                                         "yellow"), f" ({PAPER_DISTURB})"))
-            if short:
-                out.print(Text.assemble((f"{plural(short, 'push', 'pushes')} cut short by the "
-                                         "run's stop: not judged", "yellow"),
-                                        f" ({PAPER_DISTURB})"))
+        judged = [t for t in result.trials if t.judged]
+        if any(t.t95_s is None for t in judged):
+            out.print(Text.assemble(("some pushes were not rejected within the trial",
+                                     "yellow"), f" ({PAPER_DISTURB})"))
+        short = sum(t.pushed and not t.complete for t in result.trials)
+        if short:
+            out.print(Text.assemble((f"{plural(short, 'push', 'pushes')} cut short by the "
+                                     "run's stop: not judged", "yellow"),
+                                    f" ({PAPER_DISTURB})"))
+        small = [t for t in result.trials if t.complete and t.below_noise]
+        if small:
+            out.print(f"{plural(len(small), 'push', 'pushes')} below the measurement noise: "
+                      f"not judged ({_noise_text(small)}); push harder (--push-speed)",
+                      style="yellow")
         if figure:
             out.print(f"figure: {figure}")
         if recording:
@@ -511,9 +516,21 @@ def _print_disturb(result: DisturbResult, recording: Path | None, figure: Path |
     emit(as_json, data, render)
 
 
+def _noise_text(small: list[DisturbTrialResult]) -> str:
+    """Why the pushes below the noise were not judged, in numbers."""
+    from stewart_cli.experiments.disturb import NOISE_MARGIN, REJECTED_FRACTION
+
+    return (f"{REJECTED_FRACTION:.0%} of the peak within {NOISE_MARGIN:g}x the resting RMS: "
+            + "; ".join(f"{t.direction_deg:g} deg trial {t.trial}: {t.peak_mm:.2f} mm peak, "
+                        f"{t.noise_mm:.2f} mm RMS" for t in small))
+
+
 def _t95_cell(trial: dict[str, Any]) -> Any:
-    """A push's t95; 'cut short' where the run's stop came before its trial's end."""
-    return trial["t95_s"] if trial.get("complete", True) else "cut short"
+    """A push's t95; 'cut short' where the run's stop came before its trial's end, 'below
+    noise' where the push was too small to judge."""
+    if not trial.get("complete", True):
+        return "cut short"
+    return "below noise" if trial.get("below_noise") else trial["t95_s"]
 
 
 def _peak_cell(trial: dict[str, Any]) -> str | None:

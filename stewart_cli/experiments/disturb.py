@@ -12,6 +12,15 @@ the peak and stays there (None if it never does within the trial), ``final_offse
 over the trial's last :data:`FINAL_S`. Those are of the measured positions: ``unseen_s`` is the
 time after the push with the object out of the camera's view (beyond the tracked area, against
 the fence), when its peak is only a lower bound (``peak_is_lower_bound``).
+
+A push too small for its 5 % to stand out of the resting ball's wander is not judged
+(``below_noise``, t95 None): ``noise_mm`` is the RMS distance from the set point over the
+rest's last :data:`NOISE_S` before the push (the rest: since the ball last came within the
+settle tolerance), and the distance of a ball at rest goes past
+twice that now and then (the twin's ball rests 0.4 mm RMS off the centre, its 95th percentile
+0.8 mm, against the camera's own 0.03 mm), so a 5 % band within :data:`NOISE_MARGIN` times
+it is crossed by the wander, not by the push: a 0.02 m/s push (4 mm peak, a 0.2 mm band)
+was called not rejected, or rejected at whatever time the wander last left the band.
 """
 
 from __future__ import annotations
@@ -46,6 +55,8 @@ DETECT_SPEED = 0.1  # m/s: faster than a resting ball's noise, slower than any r
 PUSH_WAIT_S = 60.0  # s: the operator's time to push before the trial gives up
 FINAL_S = 1.0  # s: the final offset is the mean distance over the trial's end
 REJECTED_FRACTION = 0.05  # t95: the distance falls below 5 % of the peak
+NOISE_S = 5.0  # s: the resting noise is the RMS distance over the rest's last this long
+NOISE_MARGIN = 2.0  # a push is judged if 5 % of its peak exceeds this many resting RMS
 CENTRE = np.zeros(2)
 
 Push = Callable[[np.ndarray], None]  # hit the object along this unit vector (plate frame)
@@ -65,17 +76,35 @@ class DisturbTrialResult:
     push_t: float | None  # s, platform clock
     unseen_s: float = 0.0  # s after the push without a sighting
     complete: bool = True  # False: the run's stop came before the trial's end (not judged)
+    noise_mm: float | None = None  # the resting RMS distance before the push (see the module)
 
     @property
     def peak_is_lower_bound(self) -> bool:
         """The object went unseen after the push: it may have gone farther than measured."""
         return self.unseen_s > 0.0
 
+    @property
+    def below_noise(self) -> bool:
+        """The push was too small to judge: see the module."""
+        return below_noise(self.peak_mm, self.noise_mm)
+
+    @property
+    def judged(self) -> bool:
+        """Pushed, followed to the trial's end and above the noise: its t95 says something."""
+        return self.pushed and self.complete and not self.below_noise
+
     def summary(self) -> dict[str, Any]:
         return {"direction_deg": self.direction_deg, "trial": self.trial, "pushed": self.pushed,
                 "peak_mm": self.peak_mm, "peak_is_lower_bound": self.peak_is_lower_bound,
                 "unseen_s": self.unseen_s, "t95_s": self.t95_s,
-                "final_offset_mm": self.final_offset_mm, "complete": self.complete}
+                "final_offset_mm": self.final_offset_mm, "complete": self.complete,
+                "noise_mm": self.noise_mm, "below_noise": self.below_noise}
+
+
+def below_noise(peak_mm: float | None, noise_mm: float | None) -> bool:
+    """Is 5 % of ``peak_mm`` within :data:`NOISE_MARGIN` resting RMS ``noise_mm``?"""
+    return (peak_mm is not None and noise_mm is not None
+            and REJECTED_FRACTION * peak_mm <= NOISE_MARGIN * noise_mm)
 
 
 def rejection_metrics(t: np.ndarray, distance: np.ndarray, push_t: float
@@ -111,6 +140,7 @@ class DisturbTrial:
         self._ready_t: float | None = None  # settled: pushing (twin) or waiting for the push
         self._push_t: float | None = None
         self._unseen_s = 0.0
+        self._rest: list[tuple[float, float]] = []  # (stamp s, distance m) before the push
         self._log = PathLog()
         self._tilts: list[tuple[float, float, float]] = []
         self._done = False
@@ -139,14 +169,30 @@ class DisturbTrial:
         if self._ready_t is None:
             return None
         path = self._log.path()
-        metrics = (None, None, None)
+        peak = t95 = final = noise = None
         if self._push_t is not None:
             distance = np.linalg.norm(path.measured - CENTRE, axis=1)
-            metrics = rejection_metrics(path.t, distance * 1e3, self._push_t)
+            peak, t95, final = rejection_metrics(path.t, distance * 1e3, self._push_t)
+            noise = self._noise_mm(self._push_t)
+            t95 = None if below_noise(peak, noise) else t95
         tilts = np.array(self._tilts).reshape(-1, 3)
         return DisturbTrialResult(self.direction_deg, self.trial, self._push_t is not None,
-                                  *metrics, path, tilts[:, 0], tilts[:, 1:], self._push_t,
-                                  self._unseen_s, self._done)
+                                  peak, t95, final, path, tilts[:, 0], tilts[:, 1:],
+                                  self._push_t, self._unseen_s, self._done, noise)
+
+    def _rested(self, measurement: Measurement) -> None:
+        """Log a distance before the push; the rest starts anew whenever the ball is farther
+        than the settle tolerance (the plate levelling at the start, the last push)."""
+        distance = float(np.linalg.norm(measurement.position - CENTRE))
+        if distance > self.settle.tolerance:
+            self._rest.clear()
+        else:
+            self._rest.append((measurement.stamp, distance))
+
+    def _noise_mm(self, push_t: float) -> float | None:
+        """The RMS distance over the rest's last NOISE_S before ``push_t`` (None: unseen)."""
+        rest = [d for stamp, d in self._rest if push_t - NOISE_S <= stamp < push_t]
+        return float(np.sqrt(np.mean(np.square(rest)))) * 1e3 if rest else None
 
     def begin(self, platform: Platform, t: float) -> None:
         self._truth = TwinTruth(platform)
@@ -156,6 +202,8 @@ class DisturbTrial:
                tilt: tuple[float, float]) -> TaskStep:
         since_last_tick = t - self._t_now
         self._t_now = t
+        if self._push_t is None and new and measurement is not None:
+            self._rested(measurement)
         if self._ready_t is None:
             settled = self.settle.update(t, CENTRE, measurement)
             if not (settled and t - self._t0 >= self.settle_s):
@@ -211,19 +259,23 @@ class DisturbResult:
     trials: tuple[DisturbTrialResult, ...]
 
     @property
-    def t95(self) -> list[float | None]:
-        return [t.t95_s for t in self.trials]
+    def t95(self) -> list[float] | None:
+        """The judged pushes' t95; None if none was judged or one was not rejected (a push
+        cut short or below the noise says nothing either way)."""
+        values = [t.t95_s for t in self.trials if t.judged]
+        if not values or any(v is None for v in values):
+            return None
+        return values  # type: ignore[return-value]
 
     @property
     def t95_mean_s(self) -> float | None:
-        values = [v for v in self.t95 if v is not None]
-        return float(np.mean(values)) if values and len(values) == len(self.trials) else None
+        values = self.t95
+        return float(np.mean(values)) if values else None
 
     @property
     def t95_max_s(self) -> float | None:
         values = self.t95
-        return (float(max(values)) if values and all(v is not None for v in values)  # type: ignore[type-var]
-                else None)
+        return float(max(values)) if values else None
 
     def summary(self) -> dict[str, Any]:
         return {"object": self.object, "push_speed_m_s": self.push_speed,

@@ -22,23 +22,35 @@ from stewart_cli.reports.registry import Headline, KindReport, Section
 from stewart_cli.wording import plural
 
 PAPER = "the paper: 95 % of each push rejected within 20 s on average"
-KEYS = ("direction_deg", "trial", "pushed", "peak_mm", "t95_s", "final_offset_mm", "complete")
+KEYS = ("direction_deg", "trial", "pushed", "peak_mm", "t95_s", "final_offset_mm", "complete",
+        "noise_mm", "below_noise")
 
 
 def _is_push(part: Mapping[str, Any]) -> bool:
     return "direction_deg" in part and "t95_s" in part
 
 
+def _cut_short(push: Mapping[str, Any]) -> bool:
+    """The run's stop came before the push's trial's end (recordings before ``complete``:
+    never)."""
+    return push.get("complete", True) is False
+
+
+def _below_noise(push: Mapping[str, Any]) -> bool:
+    """Too small to judge (experiments/disturb.py; recordings before ``below_noise``: never)."""
+    return not _cut_short(push) and push.get("below_noise", False) is True
+
+
 def _judged(push: Mapping[str, Any]) -> bool:
-    """False for the push the run's stop cut short (recordings before ``complete``: True)."""
-    return push.get("complete", True) is not False
+    return not (_cut_short(push) or _below_noise(push))
 
 
 def _figures(pushes: Sequence[Mapping[str, Any]]) -> Headline:
     t95 = [p["t95_s"] for p in pushes if _judged(p)]
     done = [v for v in t95 if v is not None]
     return {"pushes": len(pushes), "rejected": len(done),
-            "cut_short": sum(not _judged(p) for p in pushes),
+            "cut_short": sum(map(_cut_short, pushes)),
+            "below_noise": sum(map(_below_noise, pushes)),
             "t95_mean_s": float(np.mean(done)) if done else None,
             "t95_max_s": float(max(done)) if done and len(done) == len(t95) else None}
 
@@ -50,8 +62,9 @@ def headline(meta: Mapping[str, Any], result: Mapping[str, Any] | None) -> Headl
 
 def describe(figures: Headline) -> str:
     cut = figures.get("cut_short") or 0
-    short = f", {cut} cut short" if cut else ""
-    unrejected = figures["pushes"] - figures["rejected"] - cut
+    small = figures.get("below_noise") or 0
+    short = (f", {cut} cut short" if cut else "") + (f", {small} below noise" if small else "")
+    unrejected = figures["pushes"] - figures["rejected"] - cut - small
     pushes = plural(figures["pushes"], "push", "pushes")
     if figures["t95_mean_s"] is None:
         return f"{pushes}{short}" + (", none rejected" if unrejected else "")
@@ -68,8 +81,8 @@ def metrics(recording: Recording) -> dict[str, Any]:
 
 def table(figures: dict[str, Any]) -> tuple[str, list[str], list[list[Any]]] | None:
     rows = [[p["direction_deg"], p["trial"], p["peak_mm"],
-             p["t95_s"] if _judged(p) else "cut short", p["final_offset_mm"]]
-            for p in figures["pushes"]]
+             "cut short" if _cut_short(p) else "below noise" if _below_noise(p) else p["t95_s"],
+             p["final_offset_mm"]] for p in figures["pushes"]]
     if not rows:
         return None
     return ("pushes", ["direction (deg)", "trial", "peak (mm)", "t95 (s)", "final offset (mm)"],
@@ -78,7 +91,8 @@ def table(figures: dict[str, Any]) -> tuple[str, list[str], list[list[Any]]] | N
 
 def _intro(recording: Recording) -> str:
     return (f"{recording.path.name} ({PAPER}): t95 is the time from the push until the "
-            "distance from the set point stays below 5 % of its peak.")
+            "distance from the set point stays below 5 % of its peak; a push whose 5 % is "
+            "within the ball's wander at rest (its noise_mm) is below the noise, not judged.")
 
 
 def _draw(recording: Recording, path: Path) -> bool:
