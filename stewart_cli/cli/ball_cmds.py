@@ -498,7 +498,7 @@ def _print_disturb(result: DisturbResult, recording: Path | None, figure: Path |
         if any(t.t95_s is None for t in judged):
             out.print(Text.assemble(("some pushes were not rejected within the trial",
                                      "yellow"), f" ({PAPER_DISTURB})"))
-        short = sum(t.pushed and not t.complete for t in result.trials)
+        short = sum(not t.complete for t in result.trials)
         if short:
             out.print(Text.assemble((f"{plural(short, 'push', 'pushes')} cut short by the "
                                      "run's stop: not judged", "yellow"),
