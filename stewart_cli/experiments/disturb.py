@@ -13,19 +13,21 @@ over the trial's last :data:`FINAL_S`. Those are of the measured positions: ``un
 time after the push with the object out of the camera's view (beyond the tracked area, against
 the fence), when its peak is only a lower bound (``peak_is_lower_bound``).
 
-A push too small for its 5 % to stand out of the resting ball's wander is not judged
-(``below_noise``, t95 None): ``noise_mm`` is the RMS distance from the set point over the
+A push too small for its 5 % to stand out of the ball's wander at rest is not judged
+(``below_noise``, t95 None). ``noise_mm`` is the RMS distance from the set point over the
 rest's last :data:`NOISE_S` before the push (the rest: since the ball last came within the
-settle tolerance), and the distance of a ball at rest goes past
-twice that now and then (the twin's ball rests 0.4 mm RMS off the centre, its 95th percentile
-0.8 mm, against the camera's own 0.03 mm), so a 5 % band within :data:`NOISE_MARGIN` times
-it is crossed by the wander, not by the push: a 0.02 m/s push (4 mm peak, a 0.2 mm band)
-was called not rejected, or rejected at whatever time the wander last left the band.
+settle tolerance); a resting ball's distance goes past twice its RMS now and then, so a 5 %
+band within :data:`NOISE_MARGIN` times it is crossed by the wander, not by the push. On the
+twin the ball rests 0.1-0.2 mm RMS off the centre (0.5-0.9 mm in a run's first trial, its plate
+still levelling), far above the camera's own 0.03 mm: a 0.01 m/s push (a 2 mm peak, a 0.1 mm
+band) was called not rejected, and 0.02-0.05 m/s ones rejected at whatever time the wander
+last left the band (8-9.9 s of 10).
 """
 
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -140,7 +142,7 @@ class DisturbTrial:
         self._ready_t: float | None = None  # settled: pushing (twin) or waiting for the push
         self._push_t: float | None = None
         self._unseen_s = 0.0
-        self._rest: list[tuple[float, float]] = []  # (stamp s, distance m) before the push
+        self._rest: deque[tuple[float, float]] = deque()  # (stamp s, distance m), last NOISE_S
         self._log = PathLog()
         self._tilts: list[tuple[float, float, float]] = []
         self._done = False
@@ -186,8 +188,10 @@ class DisturbTrial:
         distance = float(np.linalg.norm(measurement.position - CENTRE))
         if distance > self.settle.tolerance:
             self._rest.clear()
-        else:
-            self._rest.append((measurement.stamp, distance))
+            return
+        self._rest.append((measurement.stamp, distance))
+        while self._rest[0][0] < measurement.stamp - NOISE_S:
+            self._rest.popleft()
 
     def _noise_mm(self, push_t: float) -> float | None:
         """The RMS distance over the rest's last NOISE_S before ``push_t`` (None: unseen)."""
