@@ -37,6 +37,7 @@ from stewart_cli.dynamixel.control_table import BAUD_RATES, POSITION_MODE, TICKS
 from stewart_cli.errors import ConfigError, refuse_directory
 from stewart_cli.geometry import Pose
 from stewart_cli.plausible import ANGLE_LIMIT_DEG, JOINT_LIMIT_DEG, POSITION_LIMIT_MM
+from stewart_cli.wording import plural
 
 PLATFORM_FILE = "platform.toml"
 DEFAULT_CALIBRATION_DIR = Path("calibration")
@@ -458,13 +459,34 @@ def validation_problem(err: Any) -> str:
     message = err["msg"].removeprefix("Value error, ")
     if err["type"] == "missing":
         message = "required field is missing"
+    elif err["type"] in _LENGTH:
+        message = _length_problem(err["type"], err.get("ctx", {}))
     elif err["type"] == "extra_forbidden":
         hint = (f"did you mean {err['did_you_mean']!r}?" if err.get("did_you_mean")
                 else "check the spelling")
         message = f"unknown field ({hint})"
     got = err.get("input")
-    shown = err["type"] not in ("missing", "model_type") and _short(got)
+    empty = isinstance(got, str | list) and not got  # "is empty" says it already
+    shown = err["type"] not in ("missing", "model_type") and _short(got) and not empty
     return message + (f" (got {got!r})" if shown else "")
+
+
+_LENGTH = ("too_short", "too_long", "string_too_short")
+
+
+def _length_problem(kind: str, ctx: dict[str, Any]) -> str:
+    """A list or string of the wrong length in the operator's words; pydantic's ("List should
+    have at least 1 item after validation, not 0") speaks of its own validation."""
+    least = ctx.get("min_length", 1)
+    if kind == "string_too_short":
+        return "is empty" if least == 1 else f"must be at least {least} characters"
+    count = ctx.get("actual_length")
+    if kind == "too_short":
+        needs = f"needs at least {plural(least, 'item')}"
+        if count == 0:
+            return "is empty" if least == 1 else f"is empty: {needs}"
+        return f"has {plural(count, 'item')}: {needs}"
+    return f"has {plural(count, 'item')}: at most {plural(ctx.get('max_length'), 'item')}"
 
 
 def _short(value: Any) -> bool:

@@ -65,7 +65,10 @@ def edit(path, old, new):
          r":\d+: limits\.joint_min_deg: Input should be greater than or equal to -92160"),
         ("max_speed_deg_s = 240.0", "max_speed_deg_s = 1e-300",
          r":\d+: limits\.max_speed_deg_s: Input should be greater than or equal to 1"),
-        ('port = "/dev/ttyUSB0"', 'port = ""', r":\d+: servos\.port: String should have"),
+        ('port = "/dev/ttyUSB0"', 'port = ""', r":\d+: servos\.port: is empty$"),
+        # a list of the wrong length in words, not pydantic's "after validation, not 5"
+        ("ids = [1, 2, 3, 4, 5, 6]", "ids = [1, 2, 3, 4, 5]",
+         r":\d+: servos\.ids: has 5 items: needs at least 6 items \(got \[1, 2, 3, 4, 5\]\)$"),
         ("# Soft Stewart", "# \udcff Soft Stewart",
          r"platform\.toml: not a text file: byte \d+ is not UTF-8"),
         # a newer file says so, as a trajectory file does, not only which number is allowed

@@ -106,10 +106,18 @@ CASES = [  # (old, new, exit code, expected message after "error: FILE")
      "[x, y]: two numbers (got [10.0, 0.0, 1.0])"),
     ("[[0.0, 0.0], [10.0", "[[true, 0.0], [10.0", 2, ":10: segment 1 ('A') waypoint 1: must be "
      "[x, y]: two numbers (got [True, 0.0])"),
-    ("[[0.0, 0.0], [10.0, 0.0]]", "[]", 2, ":10: segment 1 ('A') waypoints: List should have "
-     "at least 1 item after validation, not 0 (got [])"),
+    # an empty list or name: what to write, not pydantic's "List should have at least 1 item
+    # after validation, not 0"
+    ("[[0.0, 0.0], [10.0, 0.0]]", "[]", 2, ":10: segment 1 ('A') waypoints: is empty; give it "
+     "at least one [x, y] in the file's units, or delete the segment (its [[segments]] header, "
+     "name and waypoints)"),
     (BASE[BASE.index("[[segments]]"):], "segments = []\n", 2,
-     ":8: segments: List should have at least 1 item after validation, not 0 (got [])"),
+     ":8: segments: is empty; write a [[segments]] table with its name and waypoints "
+     "(trajectories/README.md) in its place"),
+    ('name = "B"', 'name = ""', 2,
+     ":13: segment 2 name: is empty; give it a name (what --segment NAME selects)"),
+    ('name = "T"', 'name = ""', 2,
+     ":2: name: is empty; give it a name (what the recording calls the trajectory)"),
     (BASE[BASE.index("[[segments]]"):], "", 2, ": segments: required field is missing; add a "
      "[[segments]] table with its name and waypoints (trajectories/README.md)"),
     ('name = "T"\n', 'name = "T"\ncolour = "red"\n', 2,

@@ -220,15 +220,26 @@ def _describe(exc: ValidationError, path: Path, text: str) -> str:
         line = line_of(text, loc)
         field = ".".join(str(p) for p in loc)
     where = f"{path}:{line}" if line else str(path)
-    return f"{where}: {field + ': ' if field else ''}{validation_problem(err)}{_add(err, loc)}"
+    return f"{where}: {field + ': ' if field else ''}{validation_problem(err)}{_fix(err, loc)}"
 
 
-def _add(err: Any, loc: tuple[Any, ...]) -> str:
-    """Where a missing field goes: what was missing is a line to write, not only a name."""
+_SEGMENT_TABLE = "[[segments]] table with its name and waypoints (trajectories/README.md)"
+
+
+def _fix(err: Any, loc: tuple[Any, ...]) -> str:
+    """What to write: a missing field or an empty value is a line to add, not only a name."""
+    if err["type"] == "too_short" and loc == ("segments",):
+        return f"; write a {_SEGMENT_TABLE} in its place"
+    if err["type"] == "too_short" and loc[2:] == ("waypoints",):
+        return ("; give it at least one [x, y] in the file's units, or delete the segment "
+                "(its [[segments]] header, name and waypoints)")
+    if err["type"] == "string_too_short" and loc[-1] == "name":
+        return "; give it a name (what --segment NAME selects)" if len(loc) > 1 else \
+            "; give it a name (what the recording calls the trajectory)"
     if err["type"] != "missing":
         return ""
     if loc == ("segments",):
-        return "; add a [[segments]] table with its name and waypoints (trajectories/README.md)"
+        return f"; add a {_SEGMENT_TABLE}"
     if len(loc) == 1:
         return "; add it above the first [[segments]] (the fields: trajectories/README.md)"
     return "; add it below this segment's [[segments]] header"
@@ -239,7 +250,7 @@ def _segment_name(text: str, index: int) -> str:
     segments = tomllib.loads(text).get("segments")
     segment = segments[index] if isinstance(segments, list) else None
     name = segment.get("name") if isinstance(segment, dict) else None
-    return f" ({name!r})" if isinstance(name, str) else ""
+    return f" ({name!r})" if isinstance(name, str) and name else ""
 
 
 _SEGMENT_HEADER = re.compile(r"^\s*\[\[\s*segments\s*\]\]")
