@@ -70,7 +70,8 @@ def edit(path, old, new):
         ("ids = [1, 2, 3, 4, 5, 6]", "ids = [1, 2, 3, 4, 5]",
          r":\d+: servos\.ids: has 5 items: needs at least 6 items \(got \[1, 2, 3, 4, 5\]\)$"),
         ("# Soft Stewart", "# \udcff Soft Stewart",
-         r"platform\.toml: not a text file: byte \d+ is not UTF-8"),
+         r"platform\.toml:1: not UTF-8 text: byte 0xff at column 3; save the file as UTF-8 "
+         r"\(TOML files are UTF-8\) or retype that character$"),
         # a newer file says so, as a trajectory file does, not only which number is allowed
         ("schema_version = 1", "schema_version = 9",
          r"platform\.toml:4: schema_version: this file was written for a newer stewart-cli "

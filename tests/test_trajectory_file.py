@@ -172,7 +172,8 @@ def test_not_toml_not_text_and_missing_files(tmp_path):
         load_trajectory(broken)
     binary = tmp_path / "b.toml"
     binary.write_bytes(b"schema_version = 1\n\xff\xfe\x00")
-    with pytest.raises(ConfigError, match=rf"^{binary}: not a text file: byte 19 is not UTF-8"):
+    with pytest.raises(ConfigError, match=rf"^{binary}: not a text file: binary data \(a NUL "
+                       r"byte\); give a trajectory file \(a \.toml file\)$"):
         load_trajectory(binary)
     with pytest.raises(ConfigError, match=rf"^{tmp_path / 'none.toml'}: trajectory file not "
                        r"found \(check the path; trajectories/ holds the shipped ones\)$"):
@@ -180,6 +181,18 @@ def test_not_toml_not_text_and_missing_files(tmp_path):
     with pytest.raises(ConfigError, match=rf"^{tmp_path}: is a directory; give a trajectory "
                        r"file \(a \.toml file\)$"):
         load_trajectory(tmp_path)
+
+
+@pytest.mark.parametrize("mark", [b"", b"\xef\xbb\xbf"], ids=["plain", "byte-order mark"])
+def test_text_not_in_utf8_is_named_by_line_and_column_not_byte_offset(tmp_path, mark):
+    """A Latin-1 e-acute (an editor's "Western" encoding) in a segment's name: the line and
+    column an editor goes to, as a syntax error gives, not the byte offset (was "byte 97")."""
+    latin = tmp_path / "latin.toml"
+    latin.write_bytes(mark + variant('name = "B"', 'name = "caf\u00e9"').encode("latin-1"))
+    with pytest.raises(ConfigError) as info:
+        load_trajectory(latin)
+    assert str(info.value) == (f"{latin}:13: not UTF-8 text: byte 0xe9 at column 12; save the "
+                               "file as UTF-8 (TOML files are UTF-8) or retype that character")
 
 
 def test_a_byte_order_mark_is_read_past_and_an_empty_file_says_so(tmp_path):
