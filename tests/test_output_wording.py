@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from stewart_cli.analysis import tracking
-from stewart_cli.cli.context import fmt
+from stewart_cli.cli.context import console, fmt, table
 from stewart_cli.wording import plural
 
 from clirun import stewart
@@ -37,6 +37,41 @@ def test_a_report_headline_of_one_trial_says_trial():
                                               (-0.0004, "0.000"), (-0.0006, "-0.001")])
 def test_a_table_never_shows_negative_zero(value, shown):
     assert fmt(value) == shown
+
+
+LONG_PATH = "/tmp/runs/a_folder_named_at_length/20261225T143954_move_with_a_long_suffix.rrd"
+
+
+def test_a_narrow_terminal_folds_a_long_value_and_cuts_none():
+    """At 40 columns rich's default cut the path to "/tmp/runs/a_fold…": nothing to copy."""
+    from rich.console import Console
+
+    out = Console(width=40, force_terminal=True, record=True, markup=False)
+    out.print(table(f"recordings under {LONG_PATH}", ["run", "file"], [["1", LONG_PATH]]))
+    text = out.export_text()
+    assert "…" not in text
+    body = [line.split("│") for line in text.splitlines() if line.startswith("│")]
+    assert "".join(cells[2].strip() for cells in body) == LONG_PATH
+    assert "".join(text.split("┏")[0].split()) == f"recordingsunder{LONG_PATH}"
+
+
+def test_output_that_is_not_a_terminal_wraps_no_value(capsys, monkeypatch):
+    """Piped, even with COLUMNS=40 (or from a terminal that narrow), each row and the title are
+    one line each: the path is one token to grep, not folded into the table's width."""
+    monkeypatch.setenv("COLUMNS", "40")
+    console().print(table(f"recordings under {LONG_PATH}", ["run", "file (path)"],
+                          [["1", LONG_PATH]]))
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0] == f"recordings under {LONG_PATH}"
+    assert [line for line in lines if LONG_PATH in line and line.startswith("│ 1 ")]
+
+
+def test_doctor_piped_keeps_a_long_port_on_its_row(monkeypatch):
+    port = "/tmp/no/such/serial/by-id/usb-FTDI_USB__-__Serial_Converter_FT1234-if00-port0"
+    monkeypatch.setenv("COLUMNS", "40")
+    result = stewart(["--calibration", str(CALIBRATION), "--port", port, "doctor"])
+    row = next(line for line in result.stdout.splitlines() if line.startswith("│ port"))
+    assert f"{port} does not exist: plug in the U2D2" in row and row.endswith("│")
 
 
 def _cli(tmp_path: Path, *args: str) -> Any:

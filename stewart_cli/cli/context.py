@@ -198,7 +198,16 @@ def console() -> Console:
             except SystemExit:
                 raise OutputClosed() from None
 
-    return _Console(highlight=False, markup=False)  # data as written; styles as Text
+    out = _Console(highlight=False, markup=False)  # data as written; styles as Text
+    if not out.is_terminal:
+        out.width = UNWRAPPED_WIDTH
+    return out
+
+
+# The width of output that is not a terminal (a pipe, a file, a script): its lines and tables
+# as long as what they hold, never wrapped to a terminal's width (rich takes 80, or the width of
+# the terminal the pipe starts in), so a path, run id or number is one token to grep or copy.
+UNWRAPPED_WIDTH = 100_000
 
 
 # Set when the running command has printed its JSON object: an error raised after that (an
@@ -238,16 +247,21 @@ def json_line(data: dict[str, Any]) -> str:
 def table(title: str, columns: list[str], rows: list[list[Any]]) -> Any:
     """A rich table whose title and cells are data, printed as they are (the console reads
     no markup: a segment named ``C[/]`` stopped a command with MarkupError); a cell that is
-    styled on purpose is a rich ``Text``."""
+    styled on purpose is a rich ``Text``. Nothing is cut with an ellipsis: a narrow terminal
+    folds a long path or run id onto more lines, output that is not a terminal is as wide as
+    it needs (:func:`console`). The title is a line of its own above the table, not rich's
+    table title, which is folded to the table's width (``changes to /a/long/pa`` over
+    ``th/control.toml`` above a two-column table)."""
+    from rich.console import Group
     from rich.table import Table
     from rich.text import Text
 
-    t = Table(title=title, title_justify="left")
+    t = Table()
     for name in columns:
-        t.add_column(name, justify="right" if "(" in name else "left")
+        t.add_column(name, justify="right" if "(" in name else "left", overflow="fold")
     for row in rows:
         t.add_row(*(v if isinstance(v, Text) else fmt(v) for v in row))
-    return t
+    return Group(Text(title, style="table.title"), t) if title else t
 
 
 def fmt(value: Any) -> str:
