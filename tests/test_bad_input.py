@@ -122,6 +122,24 @@ def test_fk_takes_negative_angles_and_names_joints_outside_the_limits():
     assert inside["joints_outside_limits"] == []
 
 
+@pytest.mark.parametrize(("args", "message"), [
+    (["sweep", "roll", "--amplitude-pct", "abc"],
+     "Invalid value for '--amplitude-pct': must be a number (got 'abc')"),
+    (["sweep", "roll", "--seconds", ""], "Invalid value for '--seconds': must be a number "
+     "(got '')"),
+    (["trace", "trajectories/hello_world.toml", "--trials", "2.5"],
+     "Invalid value for '--trials': must be a whole number (got '2.5')"),
+    (["fk", "1", "2", "3", "a", "5", "6"], "Invalid value for 'J1..J6': must be a number "
+     "(got 'a')"),
+])
+def test_a_word_for_a_number_names_the_word_not_pydantics_parse(tmp_path, args, message):
+    """Was "Input should be a valid number, unable to parse string as a number": pydantic's
+    words (typer converts with it), and not the word that was typed."""
+    result = run_checked(["--runs", str(tmp_path), *args])
+    assert result.code == 2 and result.stderr.startswith(f"error: {message} (try 'stewart ")
+    assert not list(tmp_path.glob("*.rrd"))
+
+
 def test_a_mistyped_option_beside_negative_numbers_is_named_as_elsewhere(calibration_copy):
     """fk and gains set take negative numbers, so they let unknown options through; a typo was
     "unexpected extra argument(s)" or "J1..J6: ... unable to parse". Numbers still pass."""

@@ -106,8 +106,8 @@ def test_saving_says_what_it_kept_and_stamped(calibration_copy):
     # a ball off the plate stops the run: never, with a lost_s of 1e9
     (["gains", "set", "ball.lost_s", "1e9", "--save"],
      "error: ball.lost_s = 1000000000.0: Input should be less than or equal to 60"),
-    (["gains", "set", "ball.inner.kp", "fast"], "error: Invalid value for 'VALUE': Input should "
-     "be a valid number"),
+    (["gains", "set", "ball.inner.kp", "fast"], "error: Invalid value for 'VALUE': must be a "
+     "number (got 'fast')"),
     (["gains", "show", "--object", "cube"], "error: Invalid value for '--object': choose one of "
      "ball, puck (got 'cube')"),
 ])

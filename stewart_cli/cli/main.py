@@ -36,6 +36,7 @@ from stewart_cli.cli.context import (
     run_recorders,
     stop_details,
 )
+from stewart_cli.cli.units import not_a_number
 from stewart_cli.errors import StewartError
 
 EXIT_INTERNAL = 1
@@ -107,6 +108,7 @@ def _run(args: list[str], cli: CliState | None) -> int:
     except UsageError as exc:
         if message := _global_option_misplaced(exc, in_shell=cli is not None):
             return _fail(args, message, EXIT_USAGE)
+        exc.message = not_a_number(exc) or exc.message
         hint = f" (try '{_help_for(exc.ctx.command_path, cli is not None)}')" if exc.ctx else ""
         return _fail(args, f"{exc.format_message()}{hint}", EXIT_USAGE)
     except ClickException as exc:

@@ -34,6 +34,27 @@ def in_range(low: float, high: float, unit: str = "") -> Callable[..., Any]:
     return check
 
 
+_NOT_A = {"float_parsing": "a number", "int_parsing": "a whole number"}
+
+
+def not_a_number(exc: Exception) -> str | None:
+    """A word where a number belongs, said as the ranges are (``not a number (got 'abc')``):
+    typer converts numbers with pydantic, whose message ("Input should be a valid number,
+    unable to parse string as a number") names neither the word nor what a number is. None
+    for every other usage error."""
+    from pydantic import ValidationError
+
+    cause = exc.__cause__
+    if not isinstance(cause, ValidationError):
+        return None
+    err = cause.errors()[0]
+    if (what := _NOT_A.get(err["type"])) is None:
+        return None
+    index = next((p for p in reversed(err["loc"]) if isinstance(p, int)), None)
+    which = f"value {index + 1} " if index is not None else ""
+    return f"{which}must be {what} (got {err['input']!r})"
+
+
 def _within(value: float, low: float, high: float) -> bool:
     if isinstance(value, float) and not math.isfinite(value):
         return False
