@@ -38,7 +38,7 @@ _NOT_A = {"float_parsing": "a number", "int_parsing": "a whole number"}
 
 
 def not_a_number(exc: Exception) -> str | None:
-    """A word where a number belongs, said as the ranges are (``not a number (got 'abc')``):
+    """A word where a number belongs, said as the ranges are (``must be a number (got 'abc')``):
     typer converts numbers with pydantic, whose message ("Input should be a valid number,
     unable to parse string as a number") names neither the word nor what a number is. None
     for every other usage error."""

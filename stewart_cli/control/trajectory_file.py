@@ -234,8 +234,9 @@ def _fix(err: Any, loc: tuple[Any, ...]) -> str:
         return ("; give it at least one [x, y] in the file's units, or delete the segment "
                 "(its [[segments]] header, name and waypoints)")
     if err["type"] == "string_too_short" and loc[-1] == "name":
-        return "; give it a name (what --segment NAME selects)" if len(loc) > 1 else \
-            "; give it a name (what the recording calls the trajectory)"
+        called = ("what --segment NAME selects" if len(loc) > 1
+                  else "what the recording calls the trajectory")
+        return f"; give it a name ({called})"
     if err["type"] != "missing":
         return ""
     if loc == ("segments",):
