@@ -37,6 +37,7 @@ from stewart_cli.dynamixel.control_table import BAUD_RATES, POSITION_MODE, TICKS
 from stewart_cli.errors import ConfigError, refuse_directory
 from stewart_cli.geometry import Pose
 from stewart_cli.plausible import ANGLE_LIMIT_DEG, JOINT_LIMIT_DEG, POSITION_LIMIT_MM
+from stewart_cli.wording import plural
 
 PLATFORM_FILE = "platform.toml"
 DEFAULT_CALIBRATION_DIR = Path("calibration")
@@ -314,8 +315,7 @@ def read_toml_file(path: Path, what: str = "file", missing: str = "create it or 
     try:
         text = read_toml_text(path)
     except UnicodeDecodeError as exc:
-        raise ConfigError(f"{path}: not a text file: byte {exc.start} is not UTF-8 (a TOML file "
-                          "is UTF-8 text)") from None
+        raise ConfigError(_not_utf8(path, exc, what)) from None
     except FileNotFoundError:
         folder = path.parent
         if what.endswith("calibration") and not folder.is_dir():
@@ -331,6 +331,20 @@ def read_toml_file(path: Path, what: str = "file", missing: str = "create it or 
         return text, tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(toml_syntax_error(path, text, exc)) from None
+
+
+def _not_utf8(path: Path, exc: UnicodeDecodeError, what: str) -> str:
+    """Where a file stops being UTF-8, as a line and column like a syntax error's: a byte
+    offset ("byte 412") is nothing an editor can go to. A NUL byte means binary data (an image,
+    an archive), not text in another encoding."""
+    data, offset = exc.object, exc.start  # both without a byte-order mark, as the text is
+    if b"\0" in data:
+        return f"{path}: not a text file: binary data (a NUL byte); give a {what} (a .toml file)"
+    start = data.rfind(b"\n", 0, offset) + 1
+    line = data.count(b"\n", 0, offset) + 1
+    column = len(data[start:offset].decode("utf-8", errors="replace")) + 1
+    return (f"{path}:{line}: not UTF-8 text: byte 0x{data[offset]:02x} at column {column}; "
+            "save the file as UTF-8 (TOML files are UTF-8) or retype that character")
 
 
 _TOML_AT = re.compile(r"\s*\((?:at line (\d+), column (\d+)|at end of document)\)$")
@@ -458,13 +472,34 @@ def validation_problem(err: Any) -> str:
     message = err["msg"].removeprefix("Value error, ")
     if err["type"] == "missing":
         message = "required field is missing"
+    elif err["type"] in _LENGTH:
+        message = _length_problem(err["type"], err.get("ctx", {}))
     elif err["type"] == "extra_forbidden":
         hint = (f"did you mean {err['did_you_mean']!r}?" if err.get("did_you_mean")
                 else "check the spelling")
         message = f"unknown field ({hint})"
     got = err.get("input")
-    shown = err["type"] not in ("missing", "model_type") and _short(got)
+    empty = isinstance(got, str | list) and not got  # "is empty" says it already
+    shown = err["type"] not in ("missing", "model_type") and _short(got) and not empty
     return message + (f" (got {got!r})" if shown else "")
+
+
+_LENGTH = ("too_short", "too_long", "string_too_short")
+
+
+def _length_problem(kind: str, ctx: dict[str, Any]) -> str:
+    """A list or string of the wrong length in the operator's words; pydantic's ("List should
+    have at least 1 item after validation, not 0") speaks of its own validation."""
+    least = ctx.get("min_length", 1)
+    if kind == "string_too_short":
+        return "is empty" if least == 1 else f"must be at least {least} characters"
+    count = ctx.get("actual_length")
+    if kind == "too_short":
+        needs = f"needs at least {plural(least, 'item')}"
+        if count == 0:
+            return "is empty" if least == 1 else f"is empty: {needs}"
+        return f"has {plural(count, 'item')}: {needs}"
+    return f"has {plural(count, 'item')}: at most {plural(ctx.get('max_length'), 'item')}"
 
 
 def _short(value: Any) -> bool:

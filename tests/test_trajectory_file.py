@@ -106,10 +106,18 @@ CASES = [  # (old, new, exit code, expected message after "error: FILE")
      "[x, y]: two numbers (got [10.0, 0.0, 1.0])"),
     ("[[0.0, 0.0], [10.0", "[[true, 0.0], [10.0", 2, ":10: segment 1 ('A') waypoint 1: must be "
      "[x, y]: two numbers (got [True, 0.0])"),
-    ("[[0.0, 0.0], [10.0, 0.0]]", "[]", 2, ":10: segment 1 ('A') waypoints: List should have "
-     "at least 1 item after validation, not 0 (got [])"),
+    # an empty list or name: what to write, not pydantic's "List should have at least 1 item
+    # after validation, not 0"
+    ("[[0.0, 0.0], [10.0, 0.0]]", "[]", 2, ":10: segment 1 ('A') waypoints: is empty; give it "
+     "at least one [x, y] in the file's units, or delete the segment (its [[segments]] header, "
+     "name and waypoints)"),
     (BASE[BASE.index("[[segments]]"):], "segments = []\n", 2,
-     ":8: segments: List should have at least 1 item after validation, not 0 (got [])"),
+     ":8: segments: is empty; write a [[segments]] table with its name and waypoints "
+     "(trajectories/README.md) in its place"),
+    ('name = "B"', 'name = ""', 2,
+     ":13: segment 2 name: is empty; give it a name (what --segment NAME selects)"),
+    ('name = "T"', 'name = ""', 2,
+     ":2: name: is empty; give it a name (what the recording calls the trajectory)"),
     (BASE[BASE.index("[[segments]]"):], "", 2, ": segments: required field is missing; add a "
      "[[segments]] table with its name and waypoints (trajectories/README.md)"),
     ('name = "T"\n', 'name = "T"\ncolour = "red"\n', 2,
@@ -164,7 +172,8 @@ def test_not_toml_not_text_and_missing_files(tmp_path):
         load_trajectory(broken)
     binary = tmp_path / "b.toml"
     binary.write_bytes(b"schema_version = 1\n\xff\xfe\x00")
-    with pytest.raises(ConfigError, match=rf"^{binary}: not a text file: byte 19 is not UTF-8"):
+    with pytest.raises(ConfigError, match=rf"^{binary}: not a text file: binary data \(a NUL "
+                       r"byte\); give a trajectory file \(a \.toml file\)$"):
         load_trajectory(binary)
     with pytest.raises(ConfigError, match=rf"^{tmp_path / 'none.toml'}: trajectory file not "
                        r"found \(check the path; trajectories/ holds the shipped ones\)$"):
@@ -172,6 +181,18 @@ def test_not_toml_not_text_and_missing_files(tmp_path):
     with pytest.raises(ConfigError, match=rf"^{tmp_path}: is a directory; give a trajectory "
                        r"file \(a \.toml file\)$"):
         load_trajectory(tmp_path)
+
+
+@pytest.mark.parametrize("mark", [b"", b"\xef\xbb\xbf"], ids=["plain", "byte-order mark"])
+def test_text_not_in_utf8_is_named_by_line_and_column_not_byte_offset(tmp_path, mark):
+    """A Latin-1 e-acute (an editor's "Western" encoding) in a segment's name: the line and
+    column an editor goes to, as a syntax error gives, not the byte offset (was "byte 97")."""
+    latin = tmp_path / "latin.toml"
+    latin.write_bytes(mark + variant('name = "B"', 'name = "caf\u00e9"').encode("latin-1"))
+    with pytest.raises(ConfigError) as info:
+        load_trajectory(latin)
+    assert str(info.value) == (f"{latin}:13: not UTF-8 text: byte 0xe9 at column 12; save the "
+                               "file as UTF-8 (TOML files are UTF-8) or retype that character")
 
 
 def test_a_byte_order_mark_is_read_past_and_an_empty_file_says_so(tmp_path):
