@@ -25,7 +25,7 @@ from stewart_cli.recording.schema import SCHEMA_VERSION
 from clirun import assert_contract, stewart, stewart_process
 from conftest import CALIBRATION, module_state_dir
 
-SERVO_TICK_DEG = 360.0 / 4096
+SERVO_TICK_DEG = 360.0 / 4096 + 1e-6  # one tick, as the recording rounds it (to 1e-7 deg)
 
 
 def ok(args: list[str]) -> dict:
