@@ -37,6 +37,7 @@ from stewart_cli.dynamixel.control_table import BAUD_RATES, POSITION_MODE, TICKS
 from stewart_cli.errors import ConfigError, refuse_directory
 from stewart_cli.geometry import Pose
 from stewart_cli.plausible import ANGLE_LIMIT_DEG, JOINT_LIMIT_DEG, POSITION_LIMIT_MM
+from stewart_cli.wording import pass_global
 
 PLATFORM_FILE = "platform.toml"
 DEFAULT_CALIBRATION_DIR = Path("calibration")
@@ -288,14 +289,15 @@ Describe = Callable[[ValidationError, Path, str], str]
 
 
 def load_toml_model(path: Path, model: type[M], what: str = "file",
-                    missing: str = "create it or pass --calibration DIR",
-                    describe: Describe | None = None) -> M:
+                    missing: str | None = None, describe: Describe | None = None) -> M:
     """Read and validate one TOML file; every failure is a one-line :class:`ConfigError`.
 
-    ``missing`` is the hint when the file does not exist; ``describe`` turns a validation
+    ``missing`` is the hint when the file does not exist (default: create it, or another
+    calibration folder); ``describe`` turns a validation
     error into the one line (default :func:`describe_validation_error`), for files whose
     layout needs its own locator (arrays of tables)."""
     text, data = read_toml_file(path, what, missing)
+    missing = missing or _missing_hint()
     if not data:
         try:
             return model.model_validate(data)  # a file whose every field has a default
@@ -306,8 +308,14 @@ def load_toml_model(path: Path, model: type[M], what: str = "file",
     return validate_model(data, model, path, text, describe)
 
 
-def read_toml_file(path: Path, what: str = "file", missing: str = "create it or pass "
-                   "--calibration DIR") -> tuple[str, dict[str, Any]]:
+def _missing_hint() -> str:
+    """What to do about a calibration file that is not there (worded when it is found
+    missing: in the shell the calibration folder is the one it was started with)."""
+    return f"create it or {pass_global('--calibration', 'DIR')}"
+
+
+def read_toml_file(path: Path, what: str = "file",
+                   missing: str | None = None) -> tuple[str, dict[str, Any]]:
     """A TOML file's text and what it parses to; every failure to read or parse it (a folder,
     not UTF-8, missing, unreadable, bad syntax) is a one-line :class:`ConfigError` naming it."""
     refuse_directory(path, f"a {what} (a .toml file)")
@@ -321,10 +329,8 @@ def read_toml_file(path: Path, what: str = "file", missing: str = "create it or 
         if what.endswith("calibration") and not folder.is_dir():
             init = "stewart init" + ("" if folder == DEFAULT_CALIBRATION_DIR else f" {folder}")
             raise ConfigError(f"{folder}: no calibration folder; run '{init}' to write the "
-                              "defaults, or pass --calibration DIR") from None
-        raise ConfigError(
-            f"{path}: {what} not found ({missing})"
-        ) from None
+                              f"defaults, or {pass_global('--calibration', 'DIR')}") from None
+        raise ConfigError(f"{path}: {what} not found ({missing or _missing_hint()})") from None
     except OSError as exc:
         raise ConfigError(f"{path}: cannot read {what}: {exc.strerror}") from None
     try:

@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from stewart_cli.config import PlatformConfig
+from stewart_cli.wording import pass_global
 
 HASH_DIGITS = 16
 
@@ -115,7 +116,7 @@ class PlatformIdentity:
         """What makes ``session`` this platform when only the twin's seed differs ("" else)."""
         if (self.backend == session.backend == "sim" and self.twin_hash == session.twin_hash
                 and self.seed is not None and self.seed != session.seed):
-            return f"; pass the global --seed {self.seed}"
+            return f"; {pass_global('--seed', self.seed)}"
         return ""
 
 

@@ -24,6 +24,7 @@ from stewart_cli.errors import BackendError, ConfigError
 from stewart_cli.kinematics.base import Kinematics
 from stewart_cli.platform.base import Platform
 from stewart_cli.platform.shared_state import EStopLatch
+from stewart_cli.wording import pass_global
 
 if TYPE_CHECKING:
     from stewart_cli.control.gains import ControlConfig
@@ -34,9 +35,14 @@ if TYPE_CHECKING:
 
 BACKENDS = ("sim", "hardware")
 SIM_CAMERAS = ("fast", "render")
-# Said when a command that talks to the real servos finds no bus while the backend is the twin.
-TWIN_BUS_HINT = ("(this command talks to the real servos; to try it on the twin, run `stewart "
-                 "sim bus` in another terminal and pass the port it prints)")
+
+
+def twin_bus_hint() -> str:
+    """Said when a command that talks to the real servos finds no bus while the backend is the
+    twin."""
+    return ("(this command talks to the real servos; to try it on the twin, run `stewart sim "
+            "bus` in another terminal, then for the port it prints, "
+            f"{pass_global('--port', 'PORT')})")
 
 
 @dataclass(frozen=True)
@@ -232,7 +238,7 @@ class Session:
         except BackendError as exc:
             if self.backend_name == "hardware":
                 raise
-            raise BackendError(f"{exc} {TWIN_BUS_HINT}") from None
+            raise BackendError(f"{exc} {twin_bus_hint()}") from None
         try:
             yield bus
         finally:

@@ -281,8 +281,9 @@ def test_doctor_without_a_port(capsys: pytest.CaptureFixture[str], calibration: 
     data = json.loads(capsys.readouterr().out)
     assert code == 6
     assert data["checks"][-1] == {"name": "port", "status": "fail", "detail":
-                                  "/dev/nope does not exist: plug in the U2D2 or pass --port "
-                                  "(ls /dev/serial/by-id/)"}
+                                  "/dev/nope does not exist: plug in the U2D2, or for its "
+                                  "device (ls /dev/serial/by-id/), pass --port PORT before the "
+                                  "command"}
     assert run([*base, "--backend", "sim", "doctor", "--json"]) == 6  # on the twin: where to go
     assert "run `stewart sim bus`" in json.loads(capsys.readouterr().out)["checks"][-1]["detail"]
 
@@ -294,7 +295,8 @@ def test_motors_on_the_twin_backend_without_a_bus_say_where_to_find_one(
     err = capsys.readouterr().err
     assert code == 6 and err.count("\n") == 1
     assert err.startswith("error: cannot open servo bus port /dev/nope (No such file or "
-                          "directory); check the U2D2 cable or pass --port (this command talks "
+                          "directory); check the U2D2 cable or pass --port PORT before the "
+                          "command (this command talks "
                           "to the real servos; to try it on the twin, run `stewart sim bus`")
 
 

@@ -161,7 +161,8 @@ def test_a_global_option_after_the_command_says_where_it_goes(tmp_path):
                                                "...'\n")
     result = stewart(["--runs", str(tmp_path), "shell"], stdin="gains show --seed 3\n")
     assert result.code == 2 and ("error: --seed is a global option, set when the shell starts "
-                                 "for every line: exit and run 'stewart --seed N shell'"
+                                 f"for every line: exit and run 'stewart --runs {tmp_path} "
+                                 "--seed N shell'"
                                  in result.stderr)
     assert "No such option: --bogus" in stewart(["move", "--bogus"]).stderr
 

@@ -80,8 +80,8 @@ def test_a_port_that_is_a_file_is_named_as_not_a_serial_port(tmp_path: Path) -> 
         with pytest.raises(BackendError) as caught:
             HardwarePlatform(CONFIG, port=port).connect()
         assert str(caught.value) == (f"cannot open servo bus port {port}: it is not a serial "
-                                     "port; pass the U2D2's device with --port (ls "
-                                     "/dev/serial/by-id/)")
+                                     "port; for the U2D2's device (ls /dev/serial/"
+                                     "by-id/), pass --port PORT before the command")
 
 
 def test_connect_names_a_servo_shut_down_by_a_hardware_error(

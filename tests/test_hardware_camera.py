@@ -217,7 +217,8 @@ def test_a_camera_from_the_environment_on_the_twin_names_the_variable(
     assert run(["--calibration", str(calibration), "status"]) == 2
     err = capfd.readouterr().err
     assert err.startswith("error: Invalid value for STEWART_CAMERA: is for the hardware backend")
-    assert "unset STEWART_CAMERA, or add --backend hardware" in err and err.count("\n") == 1
+    assert "unset STEWART_CAMERA, or pass --backend hardware before the command" in err
+    assert err.count("\n") == 1
     monkeypatch.delenv("STEWART_CAMERA")
     assert run(["--calibration", str(calibration), "--camera", "0", "status"]) == 2
     assert "drop --camera" in capfd.readouterr().err

@@ -234,7 +234,7 @@ def test_ik_eval_refuses_a_model_of_another_twin(trained):
                       "--poses", "2"])
     assert result.code == 2 and "trained on the twin (seed 0, parameters " in result.stderr
     assert "this session drives the twin (seed 3" in result.stderr
-    assert result.stderr.rstrip().endswith("; pass the global --seed 0")
+    assert result.stderr.rstrip().endswith("; pass --seed 0 before the command")
     assert "{" not in result.stderr  # words, not a Python dict
 
 

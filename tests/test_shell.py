@@ -20,6 +20,7 @@ from stewart_cli.cli.context import CliState
 from stewart_cli.cli.shell_cmd import command_completer, run_line
 from stewart_cli.session import SessionOptions
 from stewart_cli.sim.clock import SimClock
+from stewart_cli.wording import shell_restart
 
 from clirun import stewart, stewart_process
 from conftest import REPO
@@ -94,7 +95,7 @@ def test_a_leading_stewart_word_is_dropped_as_pasted_from_the_readme(tmp_path):
     assert result.code == 2, result.stderr  # the global option is refused as without 'stewart'
     assert json.loads(result.stdout.splitlines()[0])["status"] == "ok"
     assert "No such command 'stewart'" not in result.stderr
-    assert "exit and run 'stewart --seed 3 shell'" in result.stderr
+    assert f"exit and run 'stewart --runs {tmp_path} --seed 3 shell'" in result.stderr
 
 
 def test_script_unknown_command_stops_with_usage_error():
@@ -280,7 +281,7 @@ def test_global_options_on_a_line_are_refused_with_how_to_set_them(tmp_path):
     script = "--backend hardware status\n"
     result = stewart_process(["--runs", str(tmp_path), "shell"], cwd=REPO, stdin=script)
     assert result.code == 2
-    assert "run 'stewart --backend hardware shell'" in result.stderr
+    assert f"run 'stewart --runs {tmp_path} --backend hardware shell'" in result.stderr
     assert "servo bus" not in result.stderr and not result.stdout  # nothing ran on the sim
 
 
@@ -458,3 +459,31 @@ def test_a_long_run_shows_its_progress_with_its_unit_on_a_terminal(tmp_path):
         term.expect(b"ETA")
         term.expect(b"bandwidth (-3 dB)", timeout=60.0)
         assert proc.wait(timeout=30.0) == 0
+
+
+def test_advice_to_give_a_global_option_names_the_shell_to_start(tmp_path):
+    """In the shell, "check the U2D2 cable or pass --port", "pass a folder for recordings, or
+    --no-record" and "or pass --calibration DIR" named options a line refuses; the advice is the
+    shell to start, with the options this one was started with (less the one replaced)."""
+    result = stewart(["--backend", "hardware", "--port", "/dev/nope", "shell"], stdin="status\n")
+    assert result.code == 6
+    assert ("check the U2D2 cable or exit and run 'stewart --backend hardware --port PORT "
+            "shell'") in result.stderr
+    runs = tmp_path / "a-file"
+    runs.write_text("")
+    result = stewart(["--runs", str(runs), "shell"], stdin="move --x 3\n")
+    assert result.code == 2
+    assert (f"not a folder for recordings; exit and run 'stewart --runs DIR shell', or exit and "
+            f"run 'stewart --runs {runs} --no-record shell'") in result.stderr
+    result = stewart(["--calibration", str(tmp_path / "none"), "shell"], stdin="status\n")
+    assert result.code == 2
+    assert "or exit and run 'stewart --calibration DIR shell'" in result.stderr
+    outside = stewart(["--backend", "hardware", "--port", "/dev/nope", "status"])
+    assert outside.stderr.endswith("check the U2D2 cable or pass --port PORT before the "
+                                   "command\n")
+
+
+def test_a_shell_to_start_keeps_the_other_options_and_replaces_the_named_one():
+    started = [("--seed=2",), ("--record",), ("-v",), ("--camera", "0")]
+    assert shell_restart(started, add=[("--seed", "3"), ("--no-record",)], drop=["--camera"]) \
+        == "exit and run 'stewart -v --seed 3 --no-record shell'"

@@ -23,7 +23,7 @@ from stewart_cli.cli.motion_cmds import recorder_for
 from stewart_cli.cli.progress import progress_bar
 from stewart_cli.cli.units import SEED_MAX, number_option
 from stewart_cli.errors import ConfigError, StewartError, refuse_unwritable
-from stewart_cli.wording import plural
+from stewart_cli.wording import pass_global, plural
 
 if TYPE_CHECKING:
     from stewart_cli.cli.context import CliState
@@ -277,7 +277,7 @@ def _resumed(kind: str, make_plan: Callable[[CollectionOptions], CollectionPlan]
         raise typer.BadParameter(str(exc), param_hint="--resume") from None
     theirs = earlier.meta.platform
     if theirs != identity:
-        seed = (f"; resume with the global --seed {theirs.seed}"
+        seed = (f"; to resume it, {pass_global('--seed', theirs.seed)}"
                 if theirs.seed is not None and theirs.seed != identity.seed else "")
         raise typer.BadParameter(f"{path}: collected on {theirs.describe()}, this session drives "
                                  f"{identity.describe()}{seed}", param_hint="--resume")

@@ -20,6 +20,7 @@ import typer
 from typer.core import TyperCommand
 
 from stewart_cli.jsonable import CLI_SIGNIFICANT_DIGITS, dumps
+from stewart_cli.wording import drop_global, pass_global
 
 if TYPE_CHECKING:
     from rich.console import Console
@@ -58,6 +59,9 @@ class CliState:
     record: bool = True
     camera_from_env: bool = False  # --camera came from STEWART_CAMERA, not the command line
     in_script: bool = False  # `stewart shell` runs lines from stdin: no Ctrl-C ends a line
+    # the global options `stewart shell` was started with, as typed (advice that names one
+    # says which shell to start instead: wording.SHELL_STARTED_WITH)
+    shell_started_with: tuple[tuple[str, ...], ...] = ()
     twin_flags: tuple[str, ...] = ()  # the TWIN_ONLY options given, refused on hardware
     _session: Session | None = field(default=None, repr=False)
 
@@ -69,14 +73,14 @@ class CliState:
             session = Session(self.options)
             if self.options.camera is not None and session.backend_name == "sim":
                 given, drop = (("STEWART_CAMERA", "unset STEWART_CAMERA") if self.camera_from_env
-                               else ("--camera", "drop --camera"))
+                               else ("--camera", drop_global("--camera")))
                 raise typer.BadParameter(
                     f"is for the hardware backend; the twin's camera is --sim-camera fast|render "
-                    f"({drop}, or add --backend hardware)", param_hint=given)
+                    f"({drop}, or {pass_global('--backend', 'hardware')})", param_hint=given)
             if self.twin_flags and session.backend_name == "hardware":
                 flag = self.twin_flags[0]
-                raise typer.BadParameter(f"is the twin's: {TWIN_ONLY[flag]} (drop {flag}, or "
-                                         "use --backend sim)", param_hint=flag)
+                raise typer.BadParameter(f"is the twin's: {TWIN_ONLY[flag]} ({drop_global(flag)}, "
+                                         f"or {pass_global('--backend', 'sim')})", param_hint=flag)
             self._session = session
         return self._session
 
@@ -96,11 +100,10 @@ class CliState:
             return
         from typer._click.exceptions import UsageError
 
-        how = ("start the shell with --camera SOURCE" if INVOCATION.get(Invocation()).in_shell
-               else "give --camera SOURCE before the command")
         raise UsageError(f"{what} needs the camera (it measures the plate or steers the ball "
-                         f"by it), and this hardware session has none: {how} (a camera index, "
-                         "device or recorded footage); nothing moved")
+                         f"by it), and this hardware session has none: "
+                         f"{pass_global('--camera', 'SOURCE')} (a camera index, device or "
+                         "recorded footage); nothing moved")
 
     def close(self) -> None:
         if self._session is not None:

@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING, Any
 import typer
 
 from stewart_cli.cli.context import JsonFlag, emit, state, table
+from stewart_cli.wording import pass_global
 
 if TYPE_CHECKING:
     from stewart_cli.platform.shared_state import EStopLatch
@@ -75,15 +76,17 @@ def _checks(ctx: typer.Context) -> list[Check]:
               _estop_check(cli.session.bus_latch, cli.session.port)]
     port = cli.options.port or servos.port
     if not os.path.exists(port):
-        from stewart_cli.session import TWIN_BUS_HINT
+        from stewart_cli.session import twin_bus_hint
 
-        hint = f" {TWIN_BUS_HINT}" if cli.session.backend_name == "sim" else ""
-        return [*checks, Check("port", "fail", f"{port} does not exist: plug in the U2D2 or "
-                               f"pass --port (ls /dev/serial/by-id/){hint}")]
+        hint = f" {twin_bus_hint()}" if cli.session.backend_name == "sim" else ""
+        return [*checks, Check("port", "fail", f"{port} does not exist: plug in the U2D2, or "
+                               "for its device (ls /dev/serial/by-id/), "
+                               f"{pass_global('--port', 'PORT')}{hint}")]
     if not stat.S_ISCHR(os.stat(port).st_mode):
         kind = "a directory" if os.path.isdir(port) else "not a character device"
-        return [*checks, Check("port", "fail", f"{port} is {kind}, not a serial port: pass the "
-                               "U2D2's device with --port (ls /dev/serial/by-id/)")]
+        return [*checks, Check("port", "fail", f"{port} is {kind}, not a serial port: for the "
+                               "U2D2's device (ls /dev/serial/by-id/), "
+                               f"{pass_global('--port', 'PORT')}")]
     if not os.access(port, os.R_OK | os.W_OK):
         return [*checks, Check("port", "fail", f"{port} is not readable and writable by you: "
                                "sudo usermod -aG dialout $USER, then log in again")]

@@ -37,6 +37,7 @@ from stewart_cli.cli.context import (
     stop_details,
 )
 from stewart_cli.errors import StewartError
+from stewart_cli.wording import SHELL_STARTED_WITH, shell_restart
 
 EXIT_INTERNAL = 1
 EXIT_USAGE = 2
@@ -66,6 +67,7 @@ def run(args: list[str], cli: CliState | None = None, *, last: bool = False) -> 
     printed, recorders = result_printed.set(False), run_recorders.set([])
     details = stop_details.set({})
     invocation = INVOCATION.set(Invocation(tuple(args), in_shell=cli is not None))
+    started = SHELL_STARTED_WITH.set(cli.shell_started_with if cli is not None else None)
     try:
         with warnings.catch_warnings(), interrupts.command(last=last) as interrupted:
             warnings.simplefilter("ignore", RuntimeWarning)
@@ -75,6 +77,7 @@ def run(args: list[str], cli: CliState | None = None, *, last: bool = False) -> 
             return code
     finally:
         INVOCATION.reset(invocation)
+        SHELL_STARTED_WITH.reset(started)
         json_printed.reset(token)
         result_printed.reset(printed)
         run_recorders.reset(recorders)
@@ -105,7 +108,7 @@ def _run(args: list[str], cli: CliState | None) -> int:
         typer.echo(exc.ctx.get_help() if exc.ctx else str(exc))
         return 0
     except UsageError as exc:
-        if message := _global_option_misplaced(exc, in_shell=cli is not None):
+        if message := _global_option_misplaced(exc):
             return _fail(args, message, EXIT_USAGE)
         hint = f" (try '{_help_for(exc.ctx.command_path, cli is not None)}')" if exc.ctx else ""
         return _fail(args, f"{exc.format_message()}{hint}", EXIT_USAGE)
@@ -147,7 +150,7 @@ def _interrupted() -> str:
     return INTERRUPTED if interrupts.moved() else INTERRUPTED_IDLE
 
 
-def _global_option_misplaced(exc: UsageError, in_shell: bool) -> str | None:
+def _global_option_misplaced(exc: UsageError) -> str | None:
     """For a global option given after the command (`trace FILE --no-record`, as --help's
     "none with --no-record" reads): where it goes instead of "No such option"."""
     if not (isinstance(exc, NoSuchOption) and exc.ctx and exc.ctx.parent):
@@ -157,13 +160,13 @@ def _global_option_misplaced(exc: UsageError, in_shell: bool) -> str | None:
                   if option in (*p.opts, *getattr(p, "secondary_opts", ()))), None)
     if param is None or option in ("--help", "-h", "--version"):
         return None
-    value = "" if getattr(param, "is_flag", False) else f" {param.metavar or 'VALUE'}"
-    if in_shell:
-        return (f"{option} is a global option, set when the shell starts for every line: exit "
-                f"and run 'stewart {option}{value} shell'")
+    value = [] if getattr(param, "is_flag", False) else [param.metavar or "VALUE"]
+    if (started := SHELL_STARTED_WITH.get()) is not None:
+        return (f"{option} is a global option, set when the shell starts for every line: "
+                f"{shell_restart(started, add=[[option, *value]])}")
     command = exc.ctx.command_path.removeprefix("stewart ")
     return (f"{option} is a global option: give it before the command: "
-            f"'stewart {option}{value} {command} ...'")
+            f"'stewart {' '.join([option, *value])} {command} ...'")
 
 
 def _fail(args: list[str], message: str, code: int) -> int:

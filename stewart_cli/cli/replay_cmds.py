@@ -29,6 +29,7 @@ from stewart_cli.cli.context import (
 )
 from stewart_cli.cli.units import number_option
 from stewart_cli.errors import StewartError
+from stewart_cli.wording import drop_global, pass_global
 
 if TYPE_CHECKING:
     from stewart_cli.cli.context import CliState
@@ -96,8 +97,8 @@ def runs(
 
         if not entries:
             absent = "" if cli.runs_dir.is_dir() else (
-                " (the folder does not exist: nothing was recorded there; --runs DIR before the "
-                "command names another)")
+                " (the folder does not exist: nothing was recorded there; for another, "
+                f"{pass_global('--runs', 'DIR')})")
             out.print(f"no runs in {cli.runs_dir}/" + (" match" if since or command else "")
                       + absent + _kinds_held(cli.runs_dir, command))
             return
@@ -202,7 +203,8 @@ def replay(
         raise typer.BadParameter(
             "the global --backend hardware does not choose where a replay runs (the twin, "
             "unless told): add `--backend hardware --yes` after `replay` to move the real "
-            "platform, or drop the global flag to replay on the twin", param_hint="--backend")
+            f"platform, or to replay on the twin, {drop_global('--backend')}",
+            param_hint="--backend")
     if execute and backend == "hardware" and not yes:
         from stewart_cli.cli.confirm import yes_needed
 

@@ -24,7 +24,8 @@ from typer._click.core import ParameterSource
 from typer._click.exceptions import UsageError
 
 from stewart_cli import interrupts
-from stewart_cli.cli.context import CliState, state
+from stewart_cli.cli.context import INVOCATION, CliState, Invocation, state
+from stewart_cli.wording import shell_restart
 
 HISTORY_FILE = Path.home() / ".stewart_history"
 PROMPT = "stewart> "
@@ -41,6 +42,8 @@ def shell(ctx: typer.Context) -> None:
     from stewart_cli.cli.main import Reported
 
     cli = state(ctx)
+    cli.shell_started_with = tuple(
+        tuple(words) for words in leading_global_options(list(INVOCATION.get(Invocation()).argv)))
     code = interactive(cli) if sys.stdin.isatty() else run_script(cli, sys.stdin)
     if code:
         raise Reported(code)  # the line that stopped the script said why
@@ -71,9 +74,8 @@ def run_line(cli: CliState, line: str) -> int | None:
         return EXIT_USAGE
     given = leading_global_options(args)
     if not all(holds(cli, words) for words in given):
-        shown = " ".join(shlex.quote(word) for words in given for word in words)
         typer.echo(f"error: global options are set when the shell starts, for every line: "
-                   f"exit and run 'stewart {shown} shell'", err=True)
+                   f"{shell_restart(cli.shell_started_with, add=given)}", err=True)
         return EXIT_USAGE
     return run(args[sum(map(len, given)):], cli)
 

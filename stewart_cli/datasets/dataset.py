@@ -29,6 +29,7 @@ from stewart_cli.config import validate_json_meta
 from stewart_cli.errors import ConfigError, refuse_directory, refuse_other_kind, write_failed
 from stewart_cli.geometry import POSE_FIELDS_MM_DEG
 from stewart_cli.identity import PlatformIdentity, calibration_change, file_hash
+from stewart_cli.wording import pass_global
 
 FORMAT = "stewart-pose-dataset"
 SCHEMA_VERSION = 1
@@ -165,7 +166,8 @@ def read_dataset(path: Path, calibration_hash: str | None = None) -> PoseDataset
         raise ConfigError(
             f"{path}: collected with calibration {meta.calibration_hash}, but the current "
             f"calibration is {calibration_hash} ({calibration_change(calibration_hash)}); "
-            "collect it again, or pass --calibration with the folder it was collected with")
+            "collect it again, or for the folder it was collected with, "
+            f"{pass_global('--calibration', 'DIR')}")
     missing = [n for n in (*COMMANDED, *MEASURED, *POSE, *POSE_STD, "sample", "source",
                            "pose_count", "payload_kg", "wear_hours", "time_s", "unix_time_s",
                            "calibration_hash") if n not in table.column_names]

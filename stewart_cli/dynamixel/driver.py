@@ -43,6 +43,7 @@ from stewart_cli.dynamixel.control_table import (
 from stewart_cli.dynamixel.protocol import ALERT, STUFF_PATTERN, status_error_name
 from stewart_cli.errors import BackendError, ConfigError, PlatformFault
 from stewart_cli.platform.shared_state import PortLock
+from stewart_cli.wording import pass_global
 
 log = logging.getLogger(__name__)
 
@@ -166,10 +167,11 @@ class DynamixelBus:
             if number == errno.ENOTTY:
                 raise BackendError(
                     f"cannot open servo bus port {self.port_name}: it is not a serial port; "
-                    "pass the U2D2's device with --port (ls /dev/serial/by-id/)") from None
+                    "for the U2D2's device (ls /dev/serial/by-id/), "
+                    f"{pass_global('--port', 'PORT')}") from None
             why = os.strerror(number) if isinstance(number, int) else str(exc)
             raise BackendError(f"cannot open servo bus port {self.port_name} ({why}); check the "
-                               "U2D2 cable or pass --port") from None
+                               f"U2D2 cable or {pass_global('--port', 'PORT')}") from None
         if not port.setBaudRate(self.config.baud_rate):
             port.closePort()
             self._release()

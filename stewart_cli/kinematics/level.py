@@ -18,6 +18,7 @@ import numpy as np
 from stewart_cli.errors import UnreachablePoseError
 from stewart_cli.geometry import Pose
 from stewart_cli.kinematics.base import Kinematics
+from stewart_cli.wording import pass_global
 
 NEWTON_STEPS = 20
 # Largest joint residual of a converged pose: 0.0006 deg, above the learned models' float32
@@ -50,7 +51,8 @@ def resting_pose(kinematics: Kinematics, joints: np.ndarray, start: Pose) -> Pos
     raise UnreachablePoseError(
         f"the {kinematics.name} IK model maps no pose near home to the home joints "
         f"({np.degrees(worst):.2f} deg off where its data ends); retrain it on data that "
-        "covers home (stewart collect, stewart ik train), or use --ik rigid; nothing moved")
+        f"covers home (stewart collect, stewart ik train), or {pass_global('--ik', 'rigid')}; "
+        "nothing moved")
 
 
 _LEVEL: weakref.WeakKeyDictionary[Kinematics, Pose] = weakref.WeakKeyDictionary()

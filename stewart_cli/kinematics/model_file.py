@@ -30,6 +30,7 @@ from stewart_cli.errors import ConfigError, refuse_directory, refuse_other_kind,
 from stewart_cli.identity import calibration_change
 from stewart_cli.kinematics.domain import PoseDomain
 from stewart_cli.kinematics.network import MlpWeights
+from stewart_cli.wording import pass_global
 
 FORMAT = "stewart-learned-ik"
 SCHEMA_VERSION = 1
@@ -171,7 +172,7 @@ def _read_arrays(path: Path, kind: str | None) -> dict[str, np.ndarray]:
     refuse_directory(path, "a learned IK model file (.npz)")
     if not path.is_file():
         raise ConfigError(f"{path}: learned IK model not found (train one with '{train}', or "
-                          "use --ik rigid)")
+                          f"{pass_global('--ik', 'rigid')})")
     refuse_other_kind(path, "model")
     try:
         archive = np.load(path, allow_pickle=False)
@@ -183,8 +184,8 @@ def _read_arrays(path: Path, kind: str | None) -> dict[str, np.ndarray]:
         # numpy's own reason is no help here: for a file that is not an archive it suggests
         # loading it with allow_pickle, which would run whatever code the file holds
         raise ConfigError(f"{path}: not a valid learned IK model (corrupt, truncated or not a "
-                          f"model file); rebuild it with '{train}' from pose datasets, or use "
-                          "--ik rigid") from None
+                          f"model file); rebuild it with '{train}' from pose datasets, or "
+                          f"{pass_global('--ik', 'rigid')}") from None
 
 
 def _meta(path: Path, raw: np.ndarray | None) -> ModelMeta:

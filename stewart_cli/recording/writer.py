@@ -40,6 +40,7 @@ from stewart_cli.geometry import EULER_SEQUENCE, Pose
 from stewart_cli.jsonable import dumps
 from stewart_cli.platform.types import JointState, Observation
 from stewart_cli.recording import schema
+from stewart_cli.wording import pass_global
 
 DEFAULT_RUNS_DIR = Path("runs")
 # wall-clock s between column sends: what a killed run may lose (the twin runs tens of times
@@ -64,8 +65,8 @@ def new_run_path(kind: str, runs_dir: Path = DEFAULT_RUNS_DIR) -> Path:
 def check_runs_dir(runs_dir: Path) -> None:
     """Create ``runs_dir`` if needed and prove it writable, before anything moves."""
     if runs_dir.exists() and not runs_dir.is_dir():
-        raise ConfigError(f"--runs {runs_dir}: is a file, not a folder; pass a folder for "
-                          "recordings, or --no-record")
+        raise ConfigError(f"--runs {runs_dir}: is a file, not a folder for recordings; "
+                          f"{pass_global('--runs', 'DIR')}, or {pass_global('--no-record')}")
     try:
         runs_dir.mkdir(parents=True, exist_ok=True)
         with tempfile.TemporaryFile(dir=runs_dir):
@@ -75,8 +76,9 @@ def check_runs_dir(runs_dir: Path) -> None:
         # system (/proc, /sys), where the bare strerror would contradict what the user sees
         why = ("the file system there takes no new files" if exc.errno == errno.ENOENT
                else (exc.strerror or str(exc)).lower())
-        raise ConfigError(f"--runs {runs_dir}: cannot write recordings there ({why}); pass a "
-                          "writable folder, or --no-record") from None
+        raise ConfigError(f"--runs {runs_dir}: cannot write recordings there ({why}); for a "
+                          f"writable folder, {pass_global('--runs', 'DIR')}, or "
+                          f"{pass_global('--no-record')}") from None
 
 
 @dataclass

@@ -18,6 +18,7 @@ from typing import Any
 
 from stewart_cli.errors import ConfigError
 from stewart_cli.recording import TruncatedRecordingWarning, read_recording
+from stewart_cli.wording import pass_global
 
 RECORDING_SUFFIX = ".rrd"
 VIEW_SUFFIX = ".view.rrd"  # written by `replay --view`, beside the recording
@@ -171,7 +172,7 @@ def resolve_run(runs_dir: Path, ref: str) -> Path:
         entries = [e for e in list_runs(runs_dir) if e.error is None]
         if not entries:
             raise ConfigError(f"no runs in {runs_dir}/ yet: 'last' names none (run a command "
-                              "that moves the platform, or pass --runs DIR)")
+                              f"that moves the platform, or {pass_global('--runs', 'DIR')})")
         return entries[-1].path
     files = run_files(runs_dir)
     names = {path.name: path for path in files}
