@@ -487,3 +487,35 @@ def test_a_shell_to_start_keeps_the_other_options_and_replaces_the_named_one():
     started = [("--seed=2",), ("--record",), ("-v",), ("--camera", "0")]
     assert shell_restart(started, add=[("--seed", "3"), ("--no-record",)], drop=["--camera"]) \
         == "exit and run 'stewart -v --seed 3 --no-record shell'"
+
+
+def test_a_mistyped_command_in_the_shell_is_offered_only_what_a_line_runs():
+    """`shel` and `stats` were offered 'shell', which a line refuses, `hepl` not the shell's
+    `help`, and `help --bogus` the global options --runs and --verbose."""
+    for line, offered in (("shel", "'help'"), ("hepl", "'help', 'replay'"),
+                          ("stats", "'status'"), ("exti", "'exit'"),
+                          ("motors stauts", "'status'")):
+        result = stewart(["--no-record", "shell"], stdin=f"{line}\n")
+        assert result.code == 2
+        assert f"'{line.split()[-1]}'. Did you mean {offered}? (try '" in result.stderr
+    result = stewart(["--no-record", "shell"], stdin="help --bogus\n")
+    assert "error: No such option: --bogus (try 'help')" in result.stderr
+    result = stewart(["--no-record", "shell"], stdin="shell --json\n")
+    assert result.code == 2 and "already in the shell" in result.stderr
+    assert json.loads(result.stdout)["status"] == "error"  # a script reads why, as for any line
+    assert "Did you mean 'shell'?" in stewart(["shel"]).stderr  # outside, a command like any
+
+
+def test_help_json_in_the_shell_lists_the_commands_a_line_may_give():
+    """`help --json` was "No such option: --json (Possible options: --version)": a script gets
+    what `help` lists, as one JSON object."""
+    result = stewart(["--no-record", "shell"], stdin="help --json\nhelp\n")
+    assert result.code == 0, result.stderr
+    first, *text = result.stdout.splitlines()
+    data = json.loads(first)
+    names = [command["name"] for command in data["commands"]]
+    assert data["status"] == "ok" and names == sorted(names)
+    assert names == [line.split()[0] for line in text[1:-1]]  # what `help` lists, in order
+    assert "shell" not in names
+    move = next(command for command in data["commands"] if command["name"] == "move")
+    assert move["help"].startswith("Move the plate to a pose") and "..." not in move["help"]

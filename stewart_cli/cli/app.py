@@ -6,10 +6,13 @@ line to this same tree, so the two can never drift apart.
 
 from __future__ import annotations
 
+from difflib import get_close_matches
 from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
+from typer._click.exceptions import NoSuchOption, UsageError
+from typer.core import TyperGroup
 
 from stewart_cli.cli import (
     analysis_cmds,
@@ -30,11 +33,44 @@ from stewart_cli.cli import (
     sim_cmds,
     sweep_cmd,
 )
-from stewart_cli.cli.context import CliState, given
+from stewart_cli.cli.context import INVOCATION, CliState, Invocation, given
 from stewart_cli.cli.units import SEED_MAX, number_option
+
+LINE_OPTIONS = ("--help", "--version")  # the root's options a shell line may give
+
+
+class RootGroup(TyperGroup):
+    """The command tree's root, where a mistyped command's "Did you mean" names only what the
+    line may run. typer's own suggests from every command: in the shell ``stats`` and ``shel``
+    were offered ``shell``, which a shell line refuses, and ``hepl`` not the shell's ``help``;
+    ``help --bogus`` was offered ``--runs`` and ``--verbose``, global options a line refuses."""
+
+    def parse_args(self, ctx: typer.Context, args: list[str]) -> list[str]:
+        try:
+            return super().parse_args(ctx, args)
+        except NoSuchOption as exc:
+            if INVOCATION.get(Invocation()).in_shell:
+                exc.possibilities = get_close_matches(exc.option_name, LINE_OPTIONS)
+            raise
+
+    def resolve_command(self, ctx: typer.Context, args: list[str]):  # noqa: ANN201 - click's
+        in_shell = INVOCATION.get(Invocation()).in_shell
+        if in_shell and args[:1] and args[0] in shell_cmd.NOT_IN_SHELL:
+            raise UsageError("already in the shell", ctx=ctx)
+        try:  # click's resolution, without typer's suggestions from every command
+            return self._click_resolve_command(ctx, args)
+        except UsageError as exc:
+            names = ([*shell_cmd.line_commands(self), *shell_cmd.SHELL_WORDS] if in_shell
+                     else [name for name, command in self.commands.items() if not command.hidden])
+            if args and (matches := get_close_matches(args[0], names)):
+                exc.message = (f"{exc.message.rstrip('.')}. Did you mean "
+                               f"{', '.join(map(repr, matches))}?")
+            raise
+
 
 app = typer.Typer(
     name="stewart",
+    cls=RootGroup,
     help="Operate a soft Stewart platform (HSA struts, XM430 servos, AprilTag camera), "
     "real or simulated.",
     no_args_is_help=True,

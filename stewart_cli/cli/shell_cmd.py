@@ -22,14 +22,17 @@ from pathlib import Path
 import typer
 from typer._click.core import ParameterSource
 from typer._click.exceptions import UsageError
+from typer.core import TyperGroup
 
 from stewart_cli import interrupts
-from stewart_cli.cli.context import INVOCATION, CliState, Invocation, state
+from stewart_cli.cli.context import INVOCATION, CliState, Invocation, json_line, state
 from stewart_cli.wording import shell_restart
 
 HISTORY_FILE = Path.home() / ".stewart_history"
 PROMPT = "stewart> "
 EXIT_WORDS = {"exit", "quit"}
+SHELL_WORDS = ("help", *sorted(EXIT_WORDS))  # the shell's own words beside the commands
+NOT_IN_SHELL = ("shell",)  # commands a line refuses
 PROGRAM = "stewart"  # a line's leading program name is dropped: the shell already is stewart
 
 
@@ -64,14 +67,13 @@ def run_line(cli: CliState, line: str) -> int | None:
         return 0
     if args[0] in EXIT_WORDS:
         return None
-    if args == ["help"]:
-        typer.echo(shell_help())
+    if args in (["help"], ["help", "--json"]):
+        typer.echo(shell_help() if len(args) == 1 else json_line(
+            {"status": "ok", "commands": [{"name": name, "help": help}
+                                          for name, help in line_help().items()]}))
         return 0
     if args[0] == "help":
         args = [*args[1:], "--help"]
-    if args[0] == "shell":
-        typer.echo("error: already in the shell", err=True)
-        return EXIT_USAGE
     given = leading_global_options(args)
     if not all(holds(cli, words) for words in given):
         typer.echo(f"error: global options are set when the shell starts, for every line: "
@@ -80,24 +82,36 @@ def run_line(cli: CliState, line: str) -> int | None:
     return run(args[sum(map(len, given)):], cli)
 
 
-def shell_help() -> str:
-    """What ``help`` alone says in the shell: the commands a line may give, one line each,
-    and where the global options go. Not ``stewart --help``, whose global options and
-    ``shell`` are refused on a line."""
+def line_help(limit: int = 1000) -> dict[str, str]:
+    """The commands a shell line may give, sorted, each with its one-line help (cut to
+    ``limit`` characters): what ``help`` lists, and ``help --json`` as a script reads it."""
     from typer.main import get_command
 
     from stewart_cli.cli.app import app
 
-    commands = getattr(get_command(app), "commands", {})
-    shown = {name: command for name, command in sorted(commands.items())
-             if not command.hidden and name != "shell"}
-    width = max(map(len, shown))
-    lines = [f"  {name.ljust(width)}  {command.get_short_help_str(limit=74 - width)}"
-             for name, command in shown.items()]
+    root = get_command(app)
+    return {name: root.commands[name].get_short_help_str(limit=limit)
+            for name in sorted(line_commands(root))}
+
+
+def shell_help() -> str:
+    """What ``help`` alone says in the shell: the commands a line may give, one line each,
+    and where the global options go. Not ``stewart --help``, whose global options and
+    ``shell`` are refused on a line."""
+    width = max(map(len, line_help()))
+    lines = [f"  {name.ljust(width)}  {help}"
+             for name, help in line_help(limit=74 - width).items()]
     return "\n".join(["Commands ('help COMMAND' for its options):", *lines,
                       "Global options (--backend, --calibration, --seed, --no-record, ...) are "
                       "set when the shell starts, for every line: stewart --backend hardware "
                       "shell. 'exit', 'quit' or Ctrl-D leave the shell."])
+
+
+def line_commands(group: TyperGroup) -> list[str]:
+    """The commands of ``group`` a shell line may give: the visible ones, less those a line
+    refuses (`shell`). Its help, its completion and its "Did you mean" all offer these."""
+    return [name for name, command in group.commands.items()
+            if not command.hidden and name not in NOT_IN_SHELL]
 
 
 def leading_global_options(args: list[str]) -> list[list[str]]:

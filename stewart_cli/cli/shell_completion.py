@@ -16,10 +16,7 @@ from prompt_toolkit.document import Document
 from prompt_toolkit.key_binding import KeyBindings, KeyPressEvent
 from typer._click import Command
 
-from stewart_cli.cli.shell_cmd import EXIT_WORDS, PROGRAM
-
-SHELL_WORDS = ("help", *sorted(EXIT_WORDS))  # the shell's own words beside the commands
-NOT_IN_SHELL = ("shell",)
+from stewart_cli.cli.shell_cmd import EXIT_WORDS, PROGRAM, SHELL_WORDS, line_commands
 
 
 class CommandCompleter(Completer):
@@ -53,8 +50,7 @@ class CommandCompleter(Completer):
         offered: list[str] = []
         if children is not None:  # a group: its sub-commands, if nothing else was typed
             if not rest:
-                names = [n for n, c in children.items()
-                         if not c.hidden and n not in NOT_IN_SHELL]
+                names = line_commands(command)
                 offered = [*names, *SHELL_WORDS] if first_word else names
             if command is self.root or not any(p.param_type_name == "option"
                                                for p in command.params):
