@@ -519,3 +519,17 @@ def test_help_json_in_the_shell_lists_the_commands_a_line_may_give():
     assert "shell" not in names
     move = next(command for command in data["commands"] if command["name"] == "move")
     assert move["help"].startswith("Move the plate to a pose") and "..." not in move["help"]
+
+
+def test_a_script_file_runs_as_stdin_does_and_names_its_failing_line(tmp_path):
+    """`stewart shell session.txt` was "Got unexpected extra argument(s)": only stdin ran."""
+    script = tmp_path / "session.txt"
+    script.write_text("# a comment\nik --json\nik --x 900 --json\nik --json\n")
+    result = stewart(["--no-record", "shell", str(script)])
+    assert result.code == 3
+    assert [json.loads(line)["status"] for line in result.stdout.splitlines()] == [
+        "ok", "unreachable"]  # the line after the failure never ran
+    assert result.stderr.endswith(f"error: script stopped at {script}:3 (exit 3)\n")
+    missing = stewart(["shell", str(tmp_path / "none.txt")])
+    assert (missing.code, missing.stderr) == (2, f"error: {tmp_path / 'none.txt'}: script not "
+                                                 "found\n")

@@ -1,10 +1,10 @@
 """`stewart shell`: a REPL over the same command tree, with one Session kept open.
 
 Interactive on a terminal (prompt-toolkit: history, completion of commands and options, Ctrl-C
-cancels the running command and keeps the shell, Ctrl-D exits). With stdin not a terminal it runs
-the lines as a script: each command is echoed to stderr (stdout stays JSON Lines with --json) and
-the first failing command stops the script with its exit code. A line may start with
-``stewart``, as the commands in the README and the help do: the word is dropped.
+cancels the running command and keeps the shell, Ctrl-D exits). Given a FILE, or with stdin not a
+terminal, it runs the lines as a script: each command is echoed to stderr (stdout stays JSON
+Lines with --json) and the first failing command stops the script with its exit code. A line may
+start with ``stewart``, as the commands in the README and the help do: the word is dropped.
 
 Global options (``--backend``, ``--seed``, ``--no-record``, ...) belong to the shell's start,
 ``stewart --backend hardware shell``: they hold for every line. Typed on a line they are
@@ -18,6 +18,7 @@ from __future__ import annotations
 import shlex
 import sys
 from pathlib import Path
+from typing import Annotated, Optional
 
 import typer
 from typer._click.core import ParameterSource
@@ -25,7 +26,15 @@ from typer._click.exceptions import UsageError
 from typer.core import TyperGroup
 
 from stewart_cli import interrupts
-from stewart_cli.cli.context import INVOCATION, CliState, Invocation, json_line, state
+from stewart_cli.cli.context import (
+    INVOCATION,
+    CliState,
+    Invocation,
+    UnitsCommand,
+    json_line,
+    state,
+)
+from stewart_cli.errors import ConfigError, refuse_directory
 from stewart_cli.wording import shell_restart
 
 HISTORY_FILE = Path.home() / ".stewart_history"
@@ -37,17 +46,27 @@ PROGRAM = "stewart"  # a line's leading program name is dropped: the shell alrea
 
 
 def register(app: typer.Typer) -> None:
-    app.command("shell")(shell)
+    app.command("shell", cls=UnitsCommand)(shell)
 
 
-def shell(ctx: typer.Context) -> None:
-    """Interactive shell (or run a script from stdin) over the same commands."""
+def shell(
+    ctx: typer.Context,
+    script: Annotated[
+        Optional[Path],  # noqa: UP045 - typer needs Optional at runtime on 3.11
+        typer.Argument(metavar="FILE", show_default=False,
+                       help="A script to run: one command a line, '#' comments; it stops at the "
+                       "first failing line. Default: stdin when it is not a terminal.")] = None,
+) -> None:
+    """Interactive shell (or run a script, FILE or stdin) over the same commands."""
     from stewart_cli.cli.main import Reported
 
     cli = state(ctx)
     cli.shell_started_with = tuple(
         tuple(words) for words in leading_global_options(list(INVOCATION.get(Invocation()).argv)))
-    code = interactive(cli) if sys.stdin.isatty() else run_script(cli, sys.stdin)
+    if script is not None:
+        code = run_script(cli, read_script(script).splitlines(), script)
+    else:
+        code = interactive(cli) if sys.stdin.isatty() else run_script(cli, sys.stdin)
     if code:
         raise Reported(code)  # the line that stopped the script said why
 
@@ -168,7 +187,23 @@ def shell_values(cli: CliState) -> dict[str, tuple[object, ...]]:
     }
 
 
-def run_script(cli: CliState, lines) -> int:  # noqa: ANN001 - any iterable of str
+def read_script(path: Path) -> str:
+    """A script file's text, or the one-line error that says why it cannot be run."""
+    refuse_directory(path, "a script (a text file, one command a line)")
+    try:
+        return path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: script not found") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{path}: not a text file: byte {exc.start} is not UTF-8 (a script is "
+                          "text, one command a line)") from None
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read the script: {exc.strerror or exc}") from None
+
+
+def run_script(cli: CliState, lines, name: Path | None = None) -> int:  # noqa: ANN001
+    """Run ``lines`` (any iterable of str) as a script, named ``name`` in the line that stops
+    it (a file; stdin has none)."""
     cli.in_script = True
     for number, raw in enumerate(lines, start=1):
         line = raw.strip()
@@ -179,7 +214,8 @@ def run_script(cli: CliState, lines) -> int:  # noqa: ANN001 - any iterable of s
         if code is None:
             return 0
         if code:
-            typer.echo(f"error: script stopped at line {number} (exit {code})", err=True)
+            where = f"{name}:{number}" if name else f"line {number}"
+            typer.echo(f"error: script stopped at {where} (exit {code})", err=True)
             return code
     return 0
 
