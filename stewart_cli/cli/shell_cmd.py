@@ -88,8 +88,8 @@ def run_line(cli: CliState, line: str) -> int | None:
         return None
     if args in (["help"], ["help", "--json"]):
         typer.echo(shell_help() if len(args) == 1 else json_line(
-            {"status": "ok", "commands": [{"name": name, "help": help}
-                                          for name, help in line_help().items()]}))
+            {"status": "ok", "commands": [{"name": name, "help": text}
+                                          for name, text in line_help().items()]}))
         return 0
     if args[0] == "help":
         args = [*args[1:], "--help"]
@@ -118,8 +118,8 @@ def shell_help() -> str:
     and where the global options go. Not ``stewart --help``, whose global options and
     ``shell`` are refused on a line."""
     width = max(map(len, line_help()))
-    lines = [f"  {name.ljust(width)}  {help}"
-             for name, help in line_help(limit=74 - width).items()]
+    lines = [f"  {name.ljust(width)}  {text}"
+             for name, text in line_help(limit=74 - width).items()]
     return "\n".join(["Commands ('help COMMAND' for its options):", *lines,
                       "Global options (--backend, --calibration, --seed, --no-record, ...) are "
                       "set when the shell starts, for every line: stewart --backend hardware "
