@@ -292,7 +292,8 @@ def test_a_global_option_the_shell_already_has_runs_as_pasted():
               "stewart --no-record --seed 3 ik --json\n")
     result = stewart_process(["--no-record", "shell"], cwd=REPO, stdin=script)
     assert result.code == 2
-    assert [json.loads(line)["status"] for line in result.stdout.splitlines()] == ["ok", "ok"]
+    assert [json.loads(line)["status"] for line in result.stdout.splitlines()] == [
+        "ok", "ok", "error"]
     assert "script stopped at line 3" in result.stderr  # a seed it does not run with
     assert "exit and run 'stewart --no-record --seed 3 shell'" in result.stderr
 
@@ -533,3 +534,16 @@ def test_a_script_file_runs_as_stdin_does_and_names_its_failing_line(tmp_path):
     missing = stewart(["shell", str(tmp_path / "none.txt")])
     assert (missing.code, missing.stderr) == (2, f"error: {tmp_path / 'none.txt'}: script not "
                                                  "found\n")
+
+
+def test_a_line_refused_before_it_runs_prints_its_json_object_as_any_failure():
+    """A line's global option and an open quote printed only the error line: a script reading
+    JSON Lines got nothing for that line, where every other failure prints its object."""
+    for line, error in (("--seed 3 status --json", "global options are set when the shell "
+                                                   "starts"),
+                        ('move --x "3 --json', "cannot parse the line: No closing quotation")):
+        result = stewart(["--no-record", "shell"], stdin=f"{line}\n")
+        assert result.code == 2
+        data = json.loads(result.stdout)
+        assert data["status"] == "error" and data["error"].startswith(error)
+        assert f"error: {data['error']}\n" in result.stderr

@@ -73,7 +73,7 @@ def run(args: list[str], cli: CliState | None = None, *, last: bool = False) -> 
             warnings.simplefilter("ignore", RuntimeWarning)
             code = _run(args, cli)
             if code == 0 and interrupted():
-                code = _fail(args, INTERRUPTED_FINISHED, EXIT_INTERRUPTED)
+                code = fail(args, INTERRUPTED_FINISHED, EXIT_INTERRUPTED)
             return code
     finally:
         INVOCATION.reset(invocation)
@@ -93,7 +93,7 @@ def _run(args: list[str], cli: CliState | None) -> int:
         command = get_command(app)
         code = command.main(args, prog_name="stewart", standalone_mode=False, obj=cli)
         if code == EXIT_INTERRUPTED:  # typer turns KeyboardInterrupt into a silent Exit(130)
-            return _fail(args, _interrupted(), EXIT_INTERRUPTED)
+            return fail(args, _interrupted(), EXIT_INTERRUPTED)
         return code if isinstance(code, int) else 0
     except SystemExit as exc:
         from typer._click.utils import PacifyFlushWrapper
@@ -109,17 +109,17 @@ def _run(args: list[str], cli: CliState | None) -> int:
         return 0
     except UsageError as exc:
         if message := _global_option_misplaced(exc):
-            return _fail(args, message, EXIT_USAGE)
+            return fail(args, message, EXIT_USAGE)
         hint = f" (try '{_help_for(exc.ctx.command_path, cli is not None)}')" if exc.ctx else ""
-        return _fail(args, f"{exc.format_message()}{hint}", EXIT_USAGE)
+        return fail(args, f"{exc.format_message()}{hint}", EXIT_USAGE)
     except ClickException as exc:
-        return _fail(args, exc.format_message(), exc.exit_code)
+        return fail(args, exc.format_message(), exc.exit_code)
     except StewartError as exc:
-        return _fail(args, str(exc), exc.exit_code)
+        return fail(args, str(exc), exc.exit_code)
     except typer.Abort:
-        return _fail(args, "aborted", EXIT_INTERRUPTED)
+        return fail(args, "aborted", EXIT_INTERRUPTED)
     except KeyboardInterrupt:
-        return _fail(args, _interrupted(), EXIT_INTERRUPTED)
+        return fail(args, _interrupted(), EXIT_INTERRUPTED)
     except OSError as exc:
         if exc.errno == errno.EIO:  # the terminal went away (SIGHUP): nothing can be printed
             return EXIT_INTERRUPTED
@@ -141,7 +141,7 @@ def _help_for(command_path: str, in_shell: bool) -> str:
 def _internal_error(args: list[str], exc: Exception) -> int:
     if os.environ.get("STEWART_DEBUG"):
         traceback.print_exception(exc)
-    return _fail(args, f"internal error (a bug; please report it with the command line): "
+    return fail(args, f"internal error (a bug; please report it with the command line): "
                  f"{type(exc).__name__}: {exc}", EXIT_INTERNAL)
 
 
@@ -169,7 +169,10 @@ def _global_option_misplaced(exc: UsageError) -> str | None:
             f"'stewart {' '.join([option, *value])} {command} ...'")
 
 
-def _fail(args: list[str], message: str, code: int) -> int:
+def fail(args: list[str], message: str, code: int) -> int:
+    """Say why ``args`` failed: one ``error:`` line, and with ``--json`` its JSON object unless
+    the command printed its own; returns ``code``. A shell line refused before it runs says so
+    here too, so a script reads every failure the same way."""
     message = one_line(message)  # whatever the source
     recording = _untold_recording()
     typer.echo(f"error: {message}" + (f"; its recording: {recording}" if recording else ""),

@@ -73,13 +73,12 @@ def shell(
 
 def run_line(cli: CliState, line: str) -> int | None:
     """Run one REPL line; None means the line asked to leave the shell."""
-    from stewart_cli.cli.main import EXIT_USAGE, run
+    from stewart_cli.cli.main import EXIT_USAGE, fail, run
 
     try:
         args = shlex.split(line, comments=True)
-    except ValueError as exc:
-        typer.echo(f"error: cannot parse the line: {exc}", err=True)
-        return EXIT_USAGE
+    except ValueError as exc:  # its words as split on blanks: whether it asked for --json
+        return fail(line.split(), f"cannot parse the line: {exc}", EXIT_USAGE)
     if args[:1] == [PROGRAM]:
         args = args[1:]  # a command pasted from the README or a terminal: 'stewart move ...'
     if not args:
@@ -95,9 +94,8 @@ def run_line(cli: CliState, line: str) -> int | None:
         args = [*args[1:], "--help"]
     given = leading_global_options(args)
     if not all(holds(cli, words) for words in given):
-        typer.echo(f"error: global options are set when the shell starts, for every line: "
-                   f"{shell_restart(cli.shell_started_with, add=given)}", err=True)
-        return EXIT_USAGE
+        return fail(args, "global options are set when the shell starts, for every line: "
+                    f"{shell_restart(cli.shell_started_with, add=given)}", EXIT_USAGE)
     return run(args[sum(map(len, given)):], cli)
 
 
