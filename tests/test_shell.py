@@ -20,6 +20,7 @@ from stewart_cli.cli.context import CliState
 from stewart_cli.cli.shell_cmd import command_completer, run_line
 from stewart_cli.session import SessionOptions
 from stewart_cli.sim.clock import SimClock
+from stewart_cli.wording import shell_restart
 
 from clirun import stewart, stewart_process
 from conftest import REPO
@@ -94,7 +95,7 @@ def test_a_leading_stewart_word_is_dropped_as_pasted_from_the_readme(tmp_path):
     assert result.code == 2, result.stderr  # the global option is refused as without 'stewart'
     assert json.loads(result.stdout.splitlines()[0])["status"] == "ok"
     assert "No such command 'stewart'" not in result.stderr
-    assert "exit and run 'stewart --seed 3 shell'" in result.stderr
+    assert f"exit and run 'stewart --runs {tmp_path} --seed 3 shell'" in result.stderr
 
 
 def test_script_unknown_command_stops_with_usage_error():
@@ -280,7 +281,7 @@ def test_global_options_on_a_line_are_refused_with_how_to_set_them(tmp_path):
     script = "--backend hardware status\n"
     result = stewart_process(["--runs", str(tmp_path), "shell"], cwd=REPO, stdin=script)
     assert result.code == 2
-    assert "run 'stewart --backend hardware shell'" in result.stderr
+    assert f"run 'stewart --runs {tmp_path} --backend hardware shell'" in result.stderr
     assert "servo bus" not in result.stderr and not result.stdout  # nothing ran on the sim
 
 
@@ -291,7 +292,8 @@ def test_a_global_option_the_shell_already_has_runs_as_pasted():
               "stewart --no-record --seed 3 ik --json\n")
     result = stewart_process(["--no-record", "shell"], cwd=REPO, stdin=script)
     assert result.code == 2
-    assert [json.loads(line)["status"] for line in result.stdout.splitlines()] == ["ok", "ok"]
+    assert [json.loads(line)["status"] for line in result.stdout.splitlines()] == [
+        "ok", "ok", "error"]
     assert "script stopped at line 3" in result.stderr  # a seed it does not run with
     assert "exit and run 'stewart --no-record --seed 3 shell'" in result.stderr
 
@@ -458,3 +460,90 @@ def test_a_long_run_shows_its_progress_with_its_unit_on_a_terminal(tmp_path):
         term.expect(b"ETA")
         term.expect(b"bandwidth (-3 dB)", timeout=60.0)
         assert proc.wait(timeout=30.0) == 0
+
+
+def test_advice_to_give_a_global_option_names_the_shell_to_start(tmp_path):
+    """In the shell, "check the U2D2 cable or pass --port", "pass a folder for recordings, or
+    --no-record" and "or pass --calibration DIR" named options a line refuses; the advice is the
+    shell to start, with the options this one was started with (less the one replaced)."""
+    result = stewart(["--backend", "hardware", "--port", "/dev/nope", "shell"], stdin="status\n")
+    assert result.code == 6
+    assert ("check the U2D2 cable or exit and run 'stewart --backend hardware --port PORT "
+            "shell'") in result.stderr
+    runs = tmp_path / "a-file"
+    runs.write_text("")
+    result = stewart(["--runs", str(runs), "shell"], stdin="move --x 3\n")
+    assert result.code == 2
+    assert (f"not a folder for recordings; exit and run 'stewart --runs DIR shell', or exit and "
+            f"run 'stewart --runs {runs} --no-record shell'") in result.stderr
+    result = stewart(["--calibration", str(tmp_path / "none"), "shell"], stdin="status\n")
+    assert result.code == 2
+    assert "or exit and run 'stewart --calibration DIR shell'" in result.stderr
+    outside = stewart(["--backend", "hardware", "--port", "/dev/nope", "status"])
+    assert outside.stderr.endswith("check the U2D2 cable or pass --port PORT before the "
+                                   "command\n")
+
+
+def test_a_shell_to_start_keeps_the_other_options_and_replaces_the_named_one():
+    started = [("--seed=2",), ("--record",), ("-v",), ("--camera", "0")]
+    assert shell_restart(started, add=[("--seed", "3"), ("--no-record",)], drop=["--camera"]) \
+        == "exit and run 'stewart -v --seed 3 --no-record shell'"
+
+
+def test_a_mistyped_command_in_the_shell_is_offered_only_what_a_line_runs():
+    """`shel` and `stats` were offered 'shell', which a line refuses, `hepl` not the shell's
+    `help`, and `help --bogus` the global options --runs and --verbose."""
+    for line, offered in (("shel", "'help'"), ("hepl", "'help', 'replay'"),
+                          ("stats", "'status'"), ("exti", "'exit'"),
+                          ("motors stauts", "'status'")):
+        result = stewart(["--no-record", "shell"], stdin=f"{line}\n")
+        assert result.code == 2
+        assert f"'{line.split()[-1]}'. Did you mean {offered}? (try '" in result.stderr
+    result = stewart(["--no-record", "shell"], stdin="help --bogus\n")
+    assert "error: No such option: --bogus (try 'help')" in result.stderr
+    result = stewart(["--no-record", "shell"], stdin="shell --json\n")
+    assert result.code == 2 and "already in the shell" in result.stderr
+    assert json.loads(result.stdout)["status"] == "error"  # a script reads why, as for any line
+    assert "Did you mean 'shell'?" in stewart(["shel"]).stderr  # outside, a command like any
+
+
+def test_help_json_in_the_shell_lists_the_commands_a_line_may_give():
+    """`help --json` was "No such option: --json (Possible options: --version)": a script gets
+    what `help` lists, as one JSON object."""
+    result = stewart(["--no-record", "shell"], stdin="help --json\nhelp\n")
+    assert result.code == 0, result.stderr
+    first, *text = result.stdout.splitlines()
+    data = json.loads(first)
+    names = [command["name"] for command in data["commands"]]
+    assert data["status"] == "ok" and names == sorted(names)
+    assert names == [line.split()[0] for line in text[1:-1]]  # what `help` lists, in order
+    assert "shell" not in names
+    move = next(command for command in data["commands"] if command["name"] == "move")
+    assert move["help"].startswith("Move the plate to a pose") and "..." not in move["help"]
+
+
+def test_a_script_file_runs_as_stdin_does_and_names_its_failing_line(tmp_path):
+    """`stewart shell session.txt` was "Got unexpected extra argument(s)": only stdin ran."""
+    script = tmp_path / "session.txt"
+    script.write_text("# a comment\nik --json\nik --x 900 --json\nik --json\n")
+    result = stewart(["--no-record", "shell", str(script)])
+    assert result.code == 3
+    assert [json.loads(line)["status"] for line in result.stdout.splitlines()] == [
+        "ok", "unreachable"]  # the line after the failure never ran
+    assert result.stderr.endswith(f"error: script stopped at {script}:3 (exit 3)\n")
+    missing = stewart(["shell", str(tmp_path / "none.txt")])
+    assert (missing.code, missing.stderr) == (2, f"error: {tmp_path / 'none.txt'}: script not "
+                                                 "found\n")
+
+
+def test_a_line_refused_before_it_runs_prints_its_json_object_as_any_failure():
+    """A line's global option and an open quote printed only the error line: a script reading
+    JSON Lines got nothing for that line, where every other failure prints its object."""
+    for line, error in (("--seed 3 status --json", "global options are set when the shell "
+                                                   "starts"),
+                        ('move --x "3 --json', "cannot parse the line: No closing quotation")):
+        result = stewart(["--no-record", "shell"], stdin=f"{line}\n")
+        assert result.code == 2
+        data = json.loads(result.stdout)
+        assert data["status"] == "error" and data["error"].startswith(error)
+        assert f"error: {data['error']}\n" in result.stderr

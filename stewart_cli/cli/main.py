@@ -38,6 +38,7 @@ from stewart_cli.cli.context import (
 )
 from stewart_cli.cli.units import not_a_number
 from stewart_cli.errors import StewartError
+from stewart_cli.wording import SHELL_STARTED_WITH, shell_restart
 
 EXIT_INTERNAL = 1
 EXIT_USAGE = 2
@@ -67,15 +68,17 @@ def run(args: list[str], cli: CliState | None = None, *, last: bool = False) -> 
     printed, recorders = result_printed.set(False), run_recorders.set([])
     details = stop_details.set({})
     invocation = INVOCATION.set(Invocation(tuple(args), in_shell=cli is not None))
+    started = SHELL_STARTED_WITH.set(cli.shell_started_with if cli is not None else None)
     try:
         with warnings.catch_warnings(), interrupts.command(last=last) as interrupted:
             warnings.simplefilter("ignore", RuntimeWarning)
             code = _run(args, cli)
             if code == 0 and interrupted():
-                code = _fail(args, INTERRUPTED_FINISHED, EXIT_INTERRUPTED)
+                code = fail(args, INTERRUPTED_FINISHED, EXIT_INTERRUPTED)
             return code
     finally:
         INVOCATION.reset(invocation)
+        SHELL_STARTED_WITH.reset(started)
         json_printed.reset(token)
         result_printed.reset(printed)
         run_recorders.reset(recorders)
@@ -91,7 +94,7 @@ def _run(args: list[str], cli: CliState | None) -> int:
         command = get_command(app)
         code = command.main(args, prog_name="stewart", standalone_mode=False, obj=cli)
         if code == EXIT_INTERRUPTED:  # typer turns KeyboardInterrupt into a silent Exit(130)
-            return _fail(args, _interrupted(), EXIT_INTERRUPTED)
+            return fail(args, _interrupted(), EXIT_INTERRUPTED)
         return code if isinstance(code, int) else 0
     except SystemExit as exc:
         from typer._click.utils import PacifyFlushWrapper
@@ -106,19 +109,19 @@ def _run(args: list[str], cli: CliState | None) -> int:
         typer.echo(exc.ctx.get_help() if exc.ctx else str(exc))
         return 0
     except UsageError as exc:
-        if message := _global_option_misplaced(exc, in_shell=cli is not None):
-            return _fail(args, message, EXIT_USAGE)
+        if message := _global_option_misplaced(exc):
+            return fail(args, message, EXIT_USAGE)
         exc.message = not_a_number(exc) or exc.message
         hint = f" (try '{_help_for(exc.ctx.command_path, cli is not None)}')" if exc.ctx else ""
-        return _fail(args, f"{exc.format_message()}{hint}", EXIT_USAGE)
+        return fail(args, f"{exc.format_message()}{hint}", EXIT_USAGE)
     except ClickException as exc:
-        return _fail(args, exc.format_message(), exc.exit_code)
+        return fail(args, exc.format_message(), exc.exit_code)
     except StewartError as exc:
-        return _fail(args, str(exc), exc.exit_code)
+        return fail(args, str(exc), exc.exit_code)
     except typer.Abort:
-        return _fail(args, "aborted", EXIT_INTERRUPTED)
+        return fail(args, "aborted", EXIT_INTERRUPTED)
     except KeyboardInterrupt:
-        return _fail(args, _interrupted(), EXIT_INTERRUPTED)
+        return fail(args, _interrupted(), EXIT_INTERRUPTED)
     except OSError as exc:
         if exc.errno == errno.EIO:  # the terminal went away (SIGHUP): nothing can be printed
             return EXIT_INTERRUPTED
@@ -140,7 +143,7 @@ def _help_for(command_path: str, in_shell: bool) -> str:
 def _internal_error(args: list[str], exc: Exception) -> int:
     if os.environ.get("STEWART_DEBUG"):
         traceback.print_exception(exc)
-    return _fail(args, f"internal error (a bug; please report it with the command line): "
+    return fail(args, f"internal error (a bug; please report it with the command line): "
                  f"{type(exc).__name__}: {exc}", EXIT_INTERNAL)
 
 
@@ -149,7 +152,7 @@ def _interrupted() -> str:
     return INTERRUPTED if interrupts.moved() else INTERRUPTED_IDLE
 
 
-def _global_option_misplaced(exc: UsageError, in_shell: bool) -> str | None:
+def _global_option_misplaced(exc: UsageError) -> str | None:
     """For a global option given after the command (`trace FILE --no-record`, as --help's
     "none with --no-record" reads): where it goes instead of "No such option"."""
     if not (isinstance(exc, NoSuchOption) and exc.ctx and exc.ctx.parent):
@@ -159,16 +162,19 @@ def _global_option_misplaced(exc: UsageError, in_shell: bool) -> str | None:
                   if option in (*p.opts, *getattr(p, "secondary_opts", ()))), None)
     if param is None or option in ("--help", "-h", "--version"):
         return None
-    value = "" if getattr(param, "is_flag", False) else f" {param.metavar or 'VALUE'}"
-    if in_shell:
-        return (f"{option} is a global option, set when the shell starts for every line: exit "
-                f"and run 'stewart {option}{value} shell'")
+    value = [] if getattr(param, "is_flag", False) else [param.metavar or "VALUE"]
+    if (started := SHELL_STARTED_WITH.get()) is not None:
+        return (f"{option} is a global option, set when the shell starts for every line: "
+                f"{shell_restart(started, add=[[option, *value]])}")
     command = exc.ctx.command_path.removeprefix("stewart ")
     return (f"{option} is a global option: give it before the command: "
-            f"'stewart {option}{value} {command} ...'")
+            f"'stewart {' '.join([option, *value])} {command} ...'")
 
 
-def _fail(args: list[str], message: str, code: int) -> int:
+def fail(args: list[str], message: str, code: int) -> int:
+    """Say why ``args`` failed: one ``error:`` line, and with ``--json`` its JSON object unless
+    the command printed its own; returns ``code``. A shell line refused before it runs says so
+    here too, so a script reads every failure the same way."""
     message = one_line(message)  # whatever the source
     recording = _untold_recording()
     typer.echo(f"error: {message}" + (f"; its recording: {recording}" if recording else ""),

@@ -1,10 +1,10 @@
 """`stewart shell`: a REPL over the same command tree, with one Session kept open.
 
 Interactive on a terminal (prompt-toolkit: history, completion of commands and options, Ctrl-C
-cancels the running command and keeps the shell, Ctrl-D exits). With stdin not a terminal it runs
-the lines as a script: each command is echoed to stderr (stdout stays JSON Lines with --json) and
-the first failing command stops the script with its exit code. A line may start with
-``stewart``, as the commands in the README and the help do: the word is dropped.
+cancels the running command and keeps the shell, Ctrl-D exits). Given a FILE, or with stdin not a
+terminal, it runs the lines as a script: each command is echoed to stderr (stdout stays JSON
+Lines with --json) and the first failing command stops the script with its exit code. A line may
+start with ``stewart``, as the commands in the README and the help do: the word is dropped.
 
 Global options (``--backend``, ``--seed``, ``--no-record``, ...) belong to the shell's start,
 ``stewart --backend hardware shell``: they hold for every line. Typed on a line they are
@@ -18,84 +18,117 @@ from __future__ import annotations
 import shlex
 import sys
 from pathlib import Path
+from typing import Annotated, Optional
 
 import typer
 from typer._click.core import ParameterSource
 from typer._click.exceptions import UsageError
+from typer.core import TyperGroup
 
 from stewart_cli import interrupts
-from stewart_cli.cli.context import CliState, state
+from stewart_cli.cli.context import (
+    INVOCATION,
+    CliState,
+    Invocation,
+    UnitsCommand,
+    json_line,
+    state,
+)
+from stewart_cli.errors import ConfigError, refuse_directory
+from stewart_cli.wording import shell_restart
 
 HISTORY_FILE = Path.home() / ".stewart_history"
 PROMPT = "stewart> "
 EXIT_WORDS = {"exit", "quit"}
+SHELL_WORDS = ("help", *sorted(EXIT_WORDS))  # the shell's own words beside the commands
+NOT_IN_SHELL = ("shell",)  # commands a line refuses
 PROGRAM = "stewart"  # a line's leading program name is dropped: the shell already is stewart
 
 
 def register(app: typer.Typer) -> None:
-    app.command("shell")(shell)
+    app.command("shell", cls=UnitsCommand)(shell)
 
 
-def shell(ctx: typer.Context) -> None:
-    """Interactive shell (or run a script from stdin) over the same commands."""
+def shell(
+    ctx: typer.Context,
+    script: Annotated[
+        Optional[Path],  # noqa: UP045 - typer needs Optional at runtime on 3.11
+        typer.Argument(metavar="FILE", show_default=False,
+                       help="A script to run: one command a line, '#' comments; it stops at the "
+                       "first failing line. Default: stdin when it is not a terminal.")] = None,
+) -> None:
+    """Interactive shell (or run a script, FILE or stdin) over the same commands."""
     from stewart_cli.cli.main import Reported
 
     cli = state(ctx)
-    code = interactive(cli) if sys.stdin.isatty() else run_script(cli, sys.stdin)
+    cli.shell_started_with = tuple(
+        tuple(words) for words in leading_global_options(list(INVOCATION.get(Invocation()).argv)))
+    if script is not None:
+        code = run_script(cli, read_script(script).splitlines(), script)
+    else:
+        code = interactive(cli) if sys.stdin.isatty() else run_script(cli, sys.stdin)
     if code:
         raise Reported(code)  # the line that stopped the script said why
 
 
 def run_line(cli: CliState, line: str) -> int | None:
     """Run one REPL line; None means the line asked to leave the shell."""
-    from stewart_cli.cli.main import EXIT_USAGE, run
+    from stewart_cli.cli.main import EXIT_USAGE, fail, run
 
     try:
         args = shlex.split(line, comments=True)
-    except ValueError as exc:
-        typer.echo(f"error: cannot parse the line: {exc}", err=True)
-        return EXIT_USAGE
+    except ValueError as exc:  # its words as split on blanks: whether it asked for --json
+        return fail(line.split(), f"cannot parse the line: {exc}", EXIT_USAGE)
     if args[:1] == [PROGRAM]:
         args = args[1:]  # a command pasted from the README or a terminal: 'stewart move ...'
     if not args:
         return 0
     if args[0] in EXIT_WORDS:
         return None
-    if args == ["help"]:
-        typer.echo(shell_help())
+    if args in (["help"], ["help", "--json"]):
+        typer.echo(shell_help() if len(args) == 1 else json_line(
+            {"status": "ok", "commands": [{"name": name, "help": text}
+                                          for name, text in line_help().items()]}))
         return 0
     if args[0] == "help":
         args = [*args[1:], "--help"]
-    if args[0] == "shell":
-        typer.echo("error: already in the shell", err=True)
-        return EXIT_USAGE
     given = leading_global_options(args)
     if not all(holds(cli, words) for words in given):
-        shown = " ".join(shlex.quote(word) for words in given for word in words)
-        typer.echo(f"error: global options are set when the shell starts, for every line: "
-                   f"exit and run 'stewart {shown} shell'", err=True)
-        return EXIT_USAGE
+        return fail(args, "global options are set when the shell starts, for every line: "
+                    f"{shell_restart(cli.shell_started_with, add=given)}", EXIT_USAGE)
     return run(args[sum(map(len, given)):], cli)
+
+
+def line_help(limit: int = 1000) -> dict[str, str]:
+    """The commands a shell line may give, sorted, each with its one-line help (cut to
+    ``limit`` characters): what ``help`` lists, and ``help --json`` as a script reads it."""
+    from typer.main import get_command
+
+    from stewart_cli.cli.app import app
+
+    root = get_command(app)
+    return {name: root.commands[name].get_short_help_str(limit=limit)
+            for name in sorted(line_commands(root))}
 
 
 def shell_help() -> str:
     """What ``help`` alone says in the shell: the commands a line may give, one line each,
     and where the global options go. Not ``stewart --help``, whose global options and
     ``shell`` are refused on a line."""
-    from typer.main import get_command
-
-    from stewart_cli.cli.app import app
-
-    commands = getattr(get_command(app), "commands", {})
-    shown = {name: command for name, command in sorted(commands.items())
-             if not command.hidden and name != "shell"}
-    width = max(map(len, shown))
-    lines = [f"  {name.ljust(width)}  {command.get_short_help_str(limit=74 - width)}"
-             for name, command in shown.items()]
+    width = max(map(len, line_help()))
+    lines = [f"  {name.ljust(width)}  {text}"
+             for name, text in line_help(limit=74 - width).items()]
     return "\n".join(["Commands ('help COMMAND' for its options):", *lines,
                       "Global options (--backend, --calibration, --seed, --no-record, ...) are "
                       "set when the shell starts, for every line: stewart --backend hardware "
                       "shell. 'exit', 'quit' or Ctrl-D leave the shell."])
+
+
+def line_commands(group: TyperGroup) -> list[str]:
+    """The commands of ``group`` a shell line may give: the visible ones, less those a line
+    refuses (`shell`). Its help, its completion and its "Did you mean" all offer these."""
+    return [name for name, command in group.commands.items()
+            if not command.hidden and name not in NOT_IN_SHELL]
 
 
 def leading_global_options(args: list[str]) -> list[list[str]]:
@@ -152,7 +185,23 @@ def shell_values(cli: CliState) -> dict[str, tuple[object, ...]]:
     }
 
 
-def run_script(cli: CliState, lines) -> int:  # noqa: ANN001 - any iterable of str
+def read_script(path: Path) -> str:
+    """A script file's text, or the one-line error that says why it cannot be run."""
+    refuse_directory(path, "a script (a text file, one command a line)")
+    try:
+        return path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: script not found") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{path}: not a text file: byte {exc.start} is not UTF-8 (a script is "
+                          "text, one command a line)") from None
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read the script: {exc.strerror or exc}") from None
+
+
+def run_script(cli: CliState, lines, name: Path | None = None) -> int:  # noqa: ANN001
+    """Run ``lines`` (any iterable of str) as a script, named ``name`` in the line that stops
+    it (a file; stdin has none)."""
     cli.in_script = True
     for number, raw in enumerate(lines, start=1):
         line = raw.strip()
@@ -163,7 +212,8 @@ def run_script(cli: CliState, lines) -> int:  # noqa: ANN001 - any iterable of s
         if code is None:
             return 0
         if code:
-            typer.echo(f"error: script stopped at line {number} (exit {code})", err=True)
+            where = f"{name}:{number}" if name else f"line {number}"
+            typer.echo(f"error: script stopped at {where} (exit {code})", err=True)
             return code
     return 0
 
