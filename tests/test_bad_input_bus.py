@@ -108,5 +108,6 @@ def test_a_measuring_command_without_a_camera_is_refused_before_it_moves(
     assert result.code == 2, result.stderr
     assert "needs the camera" in result.stderr
     assert "--camera SOURCE" in result.stderr and "nothing moved" in result.stderr
+    assert "--help" not in result.stderr  # the fix is a global option, not the command's
     assert not any(servo.memory.torque_on for servo in bus.servos)
     assert not list(runs.glob("*.rrd"))

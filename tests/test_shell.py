@@ -547,3 +547,24 @@ def test_a_line_refused_before_it_runs_prints_its_json_object_as_any_failure():
         data = json.loads(result.stdout)
         assert data["status"] == "error" and data["error"].startswith(error)
         assert f"error: {data['error']}\n" in result.stderr
+
+
+@pytest.mark.parametrize(("start", "advice", "shell"), [
+    (["--camera", "0"], "drop --camera, or pass --backend hardware before the command",
+     "exit and run 'stewart shell', or exit and run 'stewart --camera 0 --backend hardware "
+     "shell'"),
+    (["--backend", "hardware", "--realtime"],
+     "drop --realtime, or pass --backend sim before the command",
+     "exit and run 'stewart --backend hardware shell', or exit and run 'stewart --realtime "
+     "--backend sim shell'"),
+])
+def test_an_error_a_global_option_causes_ends_with_that_option_not_the_commands_help(
+        start, advice, shell):
+    """`stewart --camera 0 status` on the twin ended "(try 'stewart status --help')", and so
+    did a twin flag on the hardware, inside the shell as outside: status's options hold no
+    fix. The line ends with the global option to drop or give (the shell to start)."""
+    outside = stewart([*start, "status"])
+    assert outside.code == 2 and outside.stderr.endswith(f" {advice}\n"), outside.stderr
+    inside = stewart([*start, "shell"], stdin="status\n")
+    assert inside.code == 2
+    assert inside.stderr.splitlines()[1].endswith(f" {shell}"), inside.stderr

@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
+from typer._click.exceptions import UsageError
 from typer.core import TyperCommand
 
 from stewart_cli.jsonable import CLI_SIGNIFICANT_DIGITS, dumps
@@ -50,6 +51,14 @@ TWIN_ONLY = {
 }
 
 
+class GlobalOptionError(UsageError):
+    """A usage error whose fix is in the global options, not the command's: ``--camera`` on
+    the twin, a twin-only flag on the hardware, a hardware session without a camera. Its
+    message ends with what to change (:func:`pass_global`, :func:`drop_global`: in the shell,
+    the shell to start), so the dispatcher adds no "(try 'COMMAND --help')": that help lists
+    the command's options, none of which is the fix."""
+
+
 @dataclass
 class CliState:
     """The root context object: options from the global flags and the lazily opened Session."""
@@ -74,13 +83,15 @@ class CliState:
             if self.options.camera is not None and session.backend_name == "sim":
                 given, drop = (("STEWART_CAMERA", "unset STEWART_CAMERA") if self.camera_from_env
                                else ("--camera", drop_global("--camera")))
-                raise typer.BadParameter(
-                    f"is for the hardware backend; the twin's camera is --sim-camera fast|render "
-                    f"({drop}, or {pass_global('--backend', 'hardware')})", param_hint=given)
+                raise GlobalOptionError(
+                    f"Invalid value for {given}: is for the hardware backend; the twin's camera "
+                    f"is --sim-camera fast|render: {drop}, or "
+                    f"{pass_global('--backend', 'hardware')}")
             if self.twin_flags and session.backend_name == "hardware":
                 flag = self.twin_flags[0]
-                raise typer.BadParameter(f"is the twin's: {TWIN_ONLY[flag]} ({drop_global(flag)}, "
-                                         f"or {pass_global('--backend', 'sim')})", param_hint=flag)
+                raise GlobalOptionError(f"Invalid value for {flag}: is the twin's: "
+                                        f"{TWIN_ONLY[flag]}; {drop_global(flag)}, or "
+                                        f"{pass_global('--backend', 'sim')}")
             self._session = session
         return self._session
 
@@ -98,12 +109,10 @@ class CliState:
         stopped on a ball never seen)."""
         if self.session.has_camera:
             return
-        from typer._click.exceptions import UsageError
-
-        raise UsageError(f"{what} needs the camera (it measures the plate or steers the ball "
-                         f"by it), and this hardware session has none: "
-                         f"{pass_global('--camera', 'SOURCE')} (a camera index, device or "
-                         "recorded footage); nothing moved")
+        raise GlobalOptionError(f"{what} needs the camera (it measures the plate or steers "
+                                f"the ball by it), and this hardware session has none: "
+                                f"{pass_global('--camera', 'SOURCE')} (a camera index, device "
+                                "or recorded footage); nothing moved")
 
     def close(self) -> None:
         if self._session is not None:

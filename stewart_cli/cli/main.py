@@ -27,6 +27,7 @@ from stewart_cli.cli.context import (
     EXIT_PIPE,
     INVOCATION,
     CliState,
+    GlobalOptionError,
     Invocation,
     OutputClosed,
     json_line,
@@ -112,7 +113,8 @@ def _run(args: list[str], cli: CliState | None) -> int:
         if message := _global_option_misplaced(exc):
             return fail(args, message, EXIT_USAGE)
         exc.message = not_a_number(exc) or exc.message
-        hint = f" (try '{_help_for(exc.ctx.command_path, cli is not None)}')" if exc.ctx else ""
+        hint = (f" (try '{_help_for(exc.ctx.command_path, cli is not None)}')"
+                if exc.ctx and not isinstance(exc, GlobalOptionError) else "")
         return fail(args, f"{exc.format_message()}{hint}", EXIT_USAGE)
     except ClickException as exc:
         return fail(args, exc.format_message(), exc.exit_code)
