@@ -568,3 +568,77 @@ def test_an_error_a_global_option_causes_ends_with_that_option_not_the_commands_
     inside = stewart([*start, "shell"], stdin="status\n")
     assert inside.code == 2
     assert inside.stderr.splitlines()[1].endswith(f" {shell}"), inside.stderr
+
+
+def test_a_script_that_ends_with_gains_not_saved_says_so_and_exits_as_before(calibration_copy):
+    """`gains set` then `exit` (or the script's end, or a failing line) dropped the gains
+    without a word."""
+    start = ["--calibration", str(calibration_copy), "--no-record", "shell"]
+    path = calibration_copy / "control.toml"
+    warning = (f"warning: leaving the shell drops 2 gains set and not saved: ball.inner.kp "
+               f"0.03, puck.outer.kp 0.5; 'gains save' writes them to {path}\n")
+    result = stewart(start, stdin="gains set ball.inner.kp 0.03\ngains set puck.outer.kp 0.5\n"
+                                  "exit\nik --json\n")
+    assert result.code == 0 and result.stderr.endswith(warning)
+    assert "ik --json" not in result.stderr  # the exit still left at once
+    failed = stewart(start, stdin="gains set ball.inner.kp 0.03\nik --x 900\n")
+    assert failed.code == 3  # the failing line's code, as without the gains
+    assert failed.stderr.endswith("error: script stopped at line 2 (exit 3)\nwarning: leaving "
+                                  "the shell drops 1 gain set and not saved: ball.inner.kp "
+                                  f"0.03; 'gains save' writes it to {path}\n")
+    for lines in ("gains set ball.inner.kp 0.03\ngains set ball.inner.kp 0.0286\n",  # the file's
+                  "gains set ball.inner.kp 0.03\ngains save --yes\n"):  # saved
+        assert "warning" not in stewart(start, stdin=lines).stderr
+
+
+def interactive_shell(cli: CliState, keys_typed: str, tmp_path) -> tuple[int, str, str]:  # noqa: ANN001
+    """``stewart shell`` on a terminal given ``keys_typed``: its exit code, stdout, stderr."""
+    from prompt_toolkit.application import create_app_session
+    from prompt_toolkit.input import create_pipe_input
+    from prompt_toolkit.output import DummyOutput
+
+    from stewart_cli.cli import shell_cmd
+
+    with pytest.MonkeyPatch.context() as patch, create_pipe_input() as keys, \
+            create_app_session(input=keys, output=DummyOutput()), \
+            CliRunner().isolation() as (out, err, *_):
+        patch.setattr(shell_cmd, "HISTORY_FILE", tmp_path / ".stewart_history")
+        keys.send_text(keys_typed)
+        code = shell_cmd.interactive(cli)
+        return code, out.getvalue().decode(), err.getvalue().decode()
+
+
+def test_leaving_the_interactive_shell_with_gains_not_saved_asks_once(calibration_copy,
+                                                                      tmp_path):
+    """Exit, quit or Ctrl-D after `gains set` dropped the gains silently: the first attempt
+    warns and the shell stays (a line still runs), the next one leaves."""
+    cli = CliState(SessionOptions(calibration_dir=calibration_copy), record=False)
+    code, out, err = interactive_shell(cli, "gains set ball.inner.kp 0.03\rexit\r"
+                                            "ik --json\r\x04", tmp_path)
+    assert code == 0
+    assert err.count("warning: leaving the shell drops 1 gain set and not saved: "
+                     "ball.inner.kp 0.03; 'gains save' writes it to") == 1
+    assert err.rstrip().endswith("; 'exit' or Ctrl-D again leaves without saving")
+    assert '"status":"ok"' in out  # the line after the first exit ran: the shell stayed
+    cli.close()
+    for keys_typed in ("gains set ball.inner.kp 0.03\r\x04\x04",  # Ctrl-D twice
+                       "gains set ball.inner.kp 0.03\rgains save --yes\rquit\r\x04"):
+        cli = CliState(SessionOptions(calibration_dir=calibration_copy), record=False)
+        code, out, err = interactive_shell(cli, keys_typed, tmp_path)
+        assert code == 0 and err.count("warning") == (0 if "save" in keys_typed else 1)
+        cli.close()
+
+
+def test_gains_not_saved_are_named_on_leaving_even_with_control_toml_unreadable(
+        calibration_copy):
+    """An editor mid-change of control.toml must not turn the warning into an error, nor
+    silence it: every gain the session set is named."""
+    from stewart_cli.cli.gains_cmds import unsaved_warning
+
+    cli = CliState(SessionOptions(calibration_dir=calibration_copy))
+    with CliRunner().isolation():
+        assert run_line(cli, "gains set ball.inner.kp 0.03") == 0
+    path = calibration_copy / "control.toml"
+    path.write_text(path.read_text().replace("kp = 0.0286", "kp = oops"))
+    assert "drops 1 gain set and not saved: ball.inner.kp 0.03;" in (unsaved_warning(cli) or "")
+    cli.close()

@@ -16,6 +16,7 @@ from typer._click.exceptions import UsageError
 
 from stewart_cli.cli.confirm import DECLINED, YesFlag, confirm_write, require_confirmable
 from stewart_cli.cli.context import INVOCATION, JsonFlag, NumbersCommand, console, emit, state
+from stewart_cli.wording import plural
 
 if TYPE_CHECKING:
     from rich.console import Console
@@ -113,7 +114,7 @@ def _save(cli: CliState, yes: bool, as_json: bool, extra: dict[str, Any]) -> Non
 
     path = _path(cli)
     differing = cli.session.unsaved_gains()
-    changes = {p: v for p, v in differing.items() if p in cli.session.gains_set}
+    changes = cli.session.gains_to_save()
     # Values the session did not set but reads differently from the file: another process or
     # an editor wrote them since the session read control.toml; the file's are kept.
     theirs = {p: v for p, v in differing.items() if p not in changes}
@@ -143,6 +144,29 @@ def _save(cli: CliState, yes: bool, as_json: bool, extra: dict[str, Any]) -> Non
     emit(as_json, {**result, "saved": True}, lambda out: out.print(
         f"wrote {', '.join(changes)} to {path} (comments kept, [meta] stamped, the earlier "
         f"stamp kept in [meta] history){kept}"))
+
+
+def unsaved_warning(cli: CliState) -> str | None:
+    """What leaving the shell says while gains it set are not saved (they end with its
+    session): each with the session's value, and the command that keeps them; None when
+    nothing would be lost. A control.toml unreadable since (an editor mid-change) is no reason
+    to stay quiet: every gain the session set is named."""
+    from stewart_cli.control.control_file import file_values
+    from stewart_cli.errors import StewartError
+
+    session = cli.opened_session
+    if session is None or not session.gains_set:
+        return None
+    try:
+        paths = sorted(session.gains_to_save())
+    except StewartError:
+        paths = sorted(session.gains_set)
+    if not paths:
+        return None
+    values = file_values(session.control)
+    return (f"leaving the shell drops {plural(len(paths), 'gain')} set and not saved: "
+            f"{', '.join(f'{path} {values[path]:g}' for path in paths)}; 'gains save' writes "
+            f"{'it' if len(paths) == 1 else 'them'} to {_path(cli)}")
 
 
 def _path(cli: CliState) -> Path:

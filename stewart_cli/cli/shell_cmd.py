@@ -6,6 +6,10 @@ terminal, it runs the lines as a script: each command is echoed to stderr (stdou
 Lines with --json) and the first failing command stops the script with its exit code. A line may
 start with ``stewart``, as the commands in the README and the help do: the word is dropped.
 
+Leaving (``exit``, ``quit``, Ctrl-D, a script's end) while gains set with ``gains set`` are not
+saved says which, and that ``gains save`` keeps them; on a terminal the first attempt only
+warns and the next one leaves, a script (no one to ask) leaves as before.
+
 Global options (``--backend``, ``--seed``, ``--no-record``, ...) belong to the shell's start,
 ``stewart --backend hardware shell``: they hold for every line. Typed on a line they are
 refused, with the command that sets them, rather than silently ignored; one that says what the
@@ -34,13 +38,14 @@ from stewart_cli.cli.context import (
     json_line,
     state,
 )
+from stewart_cli.cli.gains_cmds import unsaved_warning
 from stewart_cli.errors import ConfigError, refuse_directory
 from stewart_cli.wording import shell_restart
 
 HISTORY_FILE = Path.home() / ".stewart_history"
 PROMPT = "stewart> "
-EXIT_WORDS = {"exit", "quit"}
-SHELL_WORDS = ("help", *sorted(EXIT_WORDS))  # the shell's own words beside the commands
+EXIT_WORDS = ("exit", "quit")
+SHELL_WORDS = ("help", *EXIT_WORDS)  # the shell's own words beside the commands
 NOT_IN_SHELL = ("shell",)  # commands a line refuses
 PROGRAM = "stewart"  # a line's leading program name is dropped: the shell already is stewart
 
@@ -63,10 +68,13 @@ def shell(
     cli = state(ctx)
     cli.shell_started_with = tuple(
         tuple(words) for words in leading_global_options(list(INVOCATION.get(Invocation()).argv)))
-    if script is not None:
-        code = run_script(cli, read_script(script).splitlines(), script)
+    if script is None and sys.stdin.isatty():
+        code = interactive(cli)
     else:
-        code = interactive(cli) if sys.stdin.isatty() else run_script(cli, sys.stdin)
+        lines = sys.stdin if script is None else read_script(script).splitlines()
+        code = run_script(cli, lines, script)
+        if warning := unsaved_warning(cli):  # no one to ask: said, and the script ends
+            typer.echo(f"warning: {warning}", err=True)
     if code:
         raise Reported(code)  # the line that stopped the script said why
 
@@ -230,6 +238,7 @@ def interactive(cli: CliState) -> int:
     session: PromptSession[str] = PromptSession(
         history=history, completer=completer, key_bindings=tab_completes(completer))
     typer.echo("stewart shell: 'help' lists commands, Ctrl-C cancels, Ctrl-D exits.")
+    warned: str | None = None  # the unsaved gains the last attempt to leave was warned of
     while True:
         try:
             line = session.prompt(PROMPT)
@@ -238,7 +247,7 @@ def interactive(cli: CliState) -> int:
                 raise
             continue
         except EOFError:
-            return 0
+            line = EXIT_WORDS[0]  # Ctrl-D leaves as 'exit' does
         if problem := history.take_problem():
             typer.echo(f"warning: {problem}", err=True)
         try:
@@ -252,9 +261,22 @@ def interactive(cli: CliState) -> int:
             typer.echo(f"error: {INTERRUPTED_IDLE}", err=True)
             continue
         if code is None:
-            return 0
+            if (warned := kept_open_by(cli, warned)) is None:
+                return 0
+            continue
         if interrupts.terminated():  # a line stopped by SIGTERM: it said so; the shell ends
             return code
+
+
+def kept_open_by(cli: CliState, warned: str | None) -> str | None:
+    """Asked to leave: the warning of gains set and not saved that keeps the shell open once,
+    printed with how to leave anyway; None to leave now (nothing to lose, or the operator was
+    just warned of these very gains and asked to leave again)."""
+    warning = unsaved_warning(cli)
+    if warning is None or warning == warned:
+        return None
+    typer.echo(f"warning: {warning}; 'exit' or Ctrl-D again leaves without saving", err=True)
+    return warning
 
 
 def command_completer():  # noqa: ANN201 - prompt_toolkit imported lazily
