@@ -12,6 +12,7 @@ import sys
 import termios
 import time
 from collections.abc import Iterator
+from pathlib import Path
 
 import pytest
 from typer.testing import CliRunner
@@ -318,11 +319,14 @@ def test_config_check_in_the_shell_reads_the_files_as_they_are_now(calibration_c
     cli.close()
 
 
-def completions(text: str) -> list[str]:
+def completions(text: str, runs_dir: Path = Path("runs")) -> list[str]:
+    """What Tab offers after ``text`` in a shell whose runs folder is ``runs_dir``, through
+    prompt_toolkit's completer API, as the shell's Tab asks."""
     from prompt_toolkit.completion import CompleteEvent
     from prompt_toolkit.document import Document
 
-    return [c.text for c in command_completer().get_completions(Document(text), CompleteEvent())]
+    completer = command_completer(CliState(SessionOptions(), runs_dir=runs_dir))
+    return [c.text for c in completer.get_completions(Document(text), CompleteEvent())]
 
 
 def test_completion_of_prefixes_and_unused_options():
@@ -352,6 +356,54 @@ def test_completion_never_offers_what_a_line_refuses():
     assert completions("stewart help mo") == ["motors", "move"]
     assert completions("exit ") == [] and completions("move --x ") == []
     assert completions("move --x 3 --j") == ["--json"]
+
+
+def test_completion_of_a_choice_offers_what_the_command_accepts():
+    """`sweep r`, `motors torque ` and `--object ` offered nothing: the choices were checked
+    in the command only. Tab offers the tuple the command checks against."""
+    from stewart_cli.cli.ball_cmds import ADVANCES, OBJECTS
+    from stewart_cli.cli.motors_cmds import TORQUE
+    from stewart_cli.cli.sweep_cmd import AXES
+
+    assert completions("sweep r") == ["roll"] and completions("sweep ") == sorted(AXES)
+    assert completions("sweep --freqs 1:2:3 p") == ["pitch"]  # after an option and its value
+    assert completions("motors torque ") == sorted(TORQUE)
+    for line in ("trace --object ", "balance --object ", "gains show --object "):
+        assert completions(line) == sorted(OBJECTS), line
+    assert completions("trace --advance r") == ["reached"] and sorted(ADVANCES) == [
+        "reached", "time"]
+    assert "--json" in completions("sweep roll ")  # the value given: the options again
+    assert completions("sweep --") == completions("sweep roll --")
+    assert completions("bogus r") == [] and completions("help sweep r") == []
+
+
+def test_completion_of_a_file_offers_the_files_its_reader_takes_and_folders(tmp_path,
+                                                                          monkeypatch):
+    """`trace `, `bode `, `calibrate camera ` and `replay ` offered their commands' options
+    where a file or a run goes."""
+    for name in ("letters.toml", "notes.txt", "frame.png", "sweep.csv", "old.rrd",
+                 ".hidden.toml", "my letters.toml", "shots/a.JPG", "shots/b.toml"):
+        (tmp_path / name).parent.mkdir(exist_ok=True)
+        (tmp_path / name).write_text("")
+    monkeypatch.chdir(tmp_path)
+    assert completions("trace ") == ["letters.toml", "'my letters.toml'", "shots/"]
+    assert completions("trace shots/") == ["shots/b.toml"]
+    assert completions("trace .") == [".hidden.toml"]
+    assert completions("bode ") == ["old.rrd", "shots/", "sweep.csv"]
+    assert completions("calibrate camera frame.png s") == ["shots/"]  # images, repeated
+    assert completions("calibrate camera shots/") == ["shots/a.JPG"]
+    assert completions("perceive f") == completions("calibrate extrinsics f") == ["frame.png"]
+    runs = tmp_path / "runs"
+    runs.mkdir()
+    for name in ("20261225T000000_move.rrd", "20261225T000100_sweep.rrd",
+                 "20261225T000100_sweep.view.rrd"):
+        (runs / name).write_text("")
+    assert completions("replay ", runs) == ["20261225T000000_move.rrd",
+                                            "20261225T000100_sweep.rrd", "last"]
+    assert completions("replay 20261225T0001", runs) == ["20261225T000100_sweep.rrd"]
+    assert completions("report last ", runs)[-1] == "last"
+    assert completions("replay ./o", runs) == ["./old.rrd"]  # a path: recordings anywhere
+    assert completions("replay ", tmp_path / "letters.toml") == []  # --runs not a folder
 
 
 class FakeWall:

@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING, Annotated, Any, Optional
 
 import typer
 
+from stewart_cli.cli.completion_hints import sweep_files
 from stewart_cli.cli.context import JsonFlag, UnitsCommand, emit, table
 from stewart_cli.cli.figure_option import plot_option, write_figure
 from stewart_cli.cli.units import number_option
@@ -36,7 +37,7 @@ def bode(
              "Several files are several axes on one figure, named by the recording's axis or "
              "the CSV's file stem, and by the run where one axis comes twice; of several, a "
              "file with nothing to analyse (an interrupted sweep) is skipped with a note.",
-        metavar="SOURCE",
+        metavar="SOURCE", autocompletion=sweep_files,
         show_default=False)],
     latency_ms: Annotated[float, number_option(
         "--latency-ms", low=0.0, high=1000.0, unit="ms",

@@ -23,6 +23,7 @@ from typing import TYPE_CHECKING, Annotated, Any, Optional
 
 import typer
 
+from stewart_cli.cli.completion_hints import choices, trajectory_files
 from stewart_cli.cli.confirm import yes_needed
 from stewart_cli.cli.context import (
     CliState,
@@ -65,7 +66,7 @@ LOWER_BOUND = "≥"  # marks a peak the camera may have missed (the ball out of 
 def _object_flag(default: str) -> Any:
     """``--object``, with the command's own default said in its help."""
     return typer.Option(
-        "--object", metavar="ball|puck",
+        "--object", **choices(OBJECTS),
         help="The object on the plate: a ball, or a puck (a ring over the ball: static "
              f"friction). Default: {default}.")
 
@@ -141,6 +142,7 @@ def _figure_path(plot: Path | None, recording: Path | None, suffix: str) -> Path
 def trace(
     ctx: typer.Context,
     file: Annotated[Path, typer.Argument(metavar="FILE", show_default=False,
+                                         autocompletion=trajectory_files,
                                          help="Trajectory file (trajectories/*.toml).")],
     segment: Annotated[Optional[list[str]], typer.Option(  # noqa: UP045
         "--segment", metavar="NAME", help="Trace only this segment (repeat for more; in the "
@@ -153,7 +155,7 @@ def trace(
         help="Time at each waypoint (with --advance reached: at most). Default: the file's "
              "(paper: 8 s).")] = None,
     advance: Annotated[str, typer.Option(
-        "--advance", metavar="time|reached",
+        "--advance", **choices(ADVANCES),
         help="Next waypoint after the dwell (time, the paper's), or once the RMS distance over "
              "the last quarter of the stay (at least the hold time) is within control.toml's "
              "reached tolerance (reached).")] = "time",

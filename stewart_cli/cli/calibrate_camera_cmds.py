@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
+from stewart_cli.cli.completion_hints import image_files
 from stewart_cli.cli.confirm import (
     DECLINED,
     ForceFlag,
@@ -37,7 +38,8 @@ def register_into(group: typer.Typer) -> None:
 def camera(
     ctx: typer.Context,
     images: Annotated[list[Path], typer.Argument(metavar="IMAGE...", help="Checkerboard images "
-                                                 "(at least 3 views).")],
+                                                 "(at least 3 views).",
+                                                 autocompletion=image_files)],
     board: Annotated[str, typer.Option(metavar="COLSxROWS", help="Inner corners (where four "
                                        f"squares meet), {MIN_BOARD_CORNERS}.."
                                        f"{MAX_BOARD_CORNERS} each way.")] = "9x6",
@@ -121,7 +123,7 @@ def _write_intrinsics(ctx: typer.Context, result: Intrinsics, images: list[Path]
 def extrinsics(
     ctx: typer.Context,
     image: Annotated[Path, typer.Argument(metavar="IMAGE", help="A frame showing the base "
-                                          "plate's tags.")],
+                                          "plate's tags.", autocompletion=image_files)],
     yes: YesFlag = False,
     json: JsonFlag = False,
 ) -> None:

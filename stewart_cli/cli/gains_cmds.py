@@ -14,6 +14,8 @@ from typing import TYPE_CHECKING, Annotated, Any, Optional
 import typer
 from typer._click.exceptions import UsageError
 
+from stewart_cli.cli.ball_cmds import OBJECTS
+from stewart_cli.cli.completion_hints import choices
 from stewart_cli.cli.confirm import DECLINED, YesFlag, confirm_write, require_confirmable
 from stewart_cli.cli.context import INVOCATION, JsonFlag, NumbersCommand, console, emit, state
 from stewart_cli.wording import plural
@@ -38,8 +40,6 @@ def register(app: typer.Typer) -> None:
 
 
 def _object(value: str | None) -> str | None:
-    from stewart_cli.control.gains import OBJECTS
-
     if value is not None and value not in OBJECTS:
         raise typer.BadParameter(f"choose one of {', '.join(OBJECTS)} (got {value!r})")
     return value
@@ -47,7 +47,7 @@ def _object(value: str | None) -> str | None:
 
 ObjectOption = Annotated[
     Optional[str],  # noqa: UP045 - typer needs Optional at runtime on 3.11
-    typer.Option("--object", metavar="ball|puck", callback=_object,
+    typer.Option("--object", **choices(OBJECTS), callback=_object,
                  help="Show this object's gains only. Default: both.")]
 
 

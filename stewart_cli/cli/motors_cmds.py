@@ -14,12 +14,14 @@ from typing import TYPE_CHECKING, Annotated, Any, Optional
 
 import typer
 
+from stewart_cli.cli.completion_hints import choices
 from stewart_cli.cli.context import JsonFlag, UnitsCommand, emit, state, table
 
 if TYPE_CHECKING:
     from stewart_cli.dynamixel.driver import DynamixelBus, PresentState
 
 WATCH_PERIOD_S = 0.1
+TORQUE = ("on", "off")  # `motors torque on|off`
 ServoIds = Annotated[Optional[list[int]], typer.Option(  # noqa: UP045
     "--id", metavar="ID", help="Only this servo (repeatable). Default: every configured servo.")]
 
@@ -192,13 +194,13 @@ def status(
 
 def torque(
     ctx: typer.Context,
-    enabled: Annotated[str, typer.Argument(metavar="on|off", help="on or off.")],
+    enabled: Annotated[str, typer.Argument(**choices(TORQUE), help="on or off.")],
     ids: ServoIds = None,
     json: JsonFlag = False,
 ) -> None:
     """Torque on or off on every servo, or on those given with --id (off: the platform goes
     limp; support it first). On is refused while the e-stop is latched."""
-    if enabled not in ("on", "off"):
+    if enabled not in TORQUE:
         raise typer.BadParameter(f"expected on or off (got {enabled!r})", param_hint="on|off")
     chosen = configured_ids(ctx, ids, "--id") if ids else None
     data = {"torque": enabled, "ids": state(ctx).session.servo_torque(enabled == "on", chosen)}

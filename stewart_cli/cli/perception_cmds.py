@@ -7,6 +7,7 @@ from typing import TYPE_CHECKING, Annotated, Any, Optional
 
 import typer
 
+from stewart_cli.cli.completion_hints import image_files
 from stewart_cli.cli.context import JsonFlag, UnitsCommand, emit, state, table
 
 if TYPE_CHECKING:
@@ -27,6 +28,7 @@ def register(app: typer.Typer) -> None:
 def perceive(
     ctx: typer.Context,
     image: Annotated[Path, typer.Argument(metavar="IMAGE", show_default=False,
+                                          autocompletion=image_files,
                                           help="A camera frame (PNG, JPEG, ...).")],
     json: JsonFlag = False,
 ) -> None:

@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING, Annotated, Any, Optional
 
 import typer
 
+from stewart_cli.cli.completion_hints import runs as runs_hint
 from stewart_cli.cli.context import (
     JsonFlag,
     UnitsCommand,
@@ -147,7 +148,8 @@ def _command(ctx: typer.Context, argv: list[str] | None, in_shell: bool) -> str:
 
 def replay(
     ctx: typer.Context,
-    run: Annotated[str, typer.Argument(help=RUN_HELP, metavar="RUN", show_default=False)],
+    run: Annotated[str, typer.Argument(help=RUN_HELP, metavar="RUN", show_default=False,
+                                       autocompletion=runs_hint)],
     view: Annotated[bool, typer.Option(
         "--view", help="Open it in the rerun viewer with the saved layout (writes RUN.rbl and "
         "RUN.view.rrd beside it); without a display, say how to open it.")] = False,
@@ -430,7 +432,8 @@ def _render_execute(out: Any, execute: dict[str, Any]) -> None:
 def report(
     ctx: typer.Context,
     run: Annotated[list[str], typer.Argument(help="Runs to report, each " + RUN_HELP[7:],
-                                             metavar="RUN", show_default=False)],
+                                             metavar="RUN", show_default=False,
+                                             autocompletion=runs_hint)],
     out: Annotated[Optional[Path], typer.Option(  # noqa: UP045
         metavar="DIR", help="Folder for report.md and its figures. Default: "
         "reports/<UTC time>/.")] = None,

@@ -233,7 +233,7 @@ def interactive(cli: CliState) -> int:
     from stewart_cli.cli.shell_completion import tab_completes
     from stewart_cli.cli.shell_history import ShellHistory
 
-    completer = command_completer()
+    completer = command_completer(cli)
     history = ShellHistory(str(HISTORY_FILE))
     session: PromptSession[str] = PromptSession(
         history=history, completer=completer, key_bindings=tab_completes(completer))
@@ -279,11 +279,13 @@ def kept_open_by(cli: CliState, warned: str | None) -> str | None:
     return warning
 
 
-def command_completer():  # noqa: ANN201 - prompt_toolkit imported lazily
-    """Completion of command names, sub-commands and options, from the command tree itself."""
+def command_completer(cli: CliState):  # noqa: ANN201 - prompt_toolkit imported lazily
+    """Completion of command names, sub-commands, options and the values their parameters'
+    hints offer (``cli``: the shell's state, such as its runs folder), from the command tree
+    itself."""
     from typer.main import get_command
 
     from stewart_cli.cli.app import app
     from stewart_cli.cli.shell_completion import CommandCompleter
 
-    return CommandCompleter(get_command(app))
+    return CommandCompleter(get_command(app), cli)

@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
+from stewart_cli.cli.completion_hints import choices
 from stewart_cli.cli.context import JsonFlag, UnitsCommand, emit, one_line, state
 from stewart_cli.cli.motion_cmds import recorder_for
 from stewart_cli.cli.progress import progress_bar
@@ -63,8 +64,8 @@ def _frequencies(value: str) -> tuple[float, float, int]:
 
 def sweep(
     ctx: typer.Context,
-    axis: Annotated[str, typer.Argument(metavar="roll|pitch|yaw",
-                                        help="The rotation axis to sweep.", show_default=False)],
+    axis: Annotated[str, typer.Argument(**choices(AXES), help="The rotation axis to sweep.",
+                                        show_default=False)],
     freqs: Annotated[str, typer.Option(
         "--freqs", metavar="LO:HI:N",
         help="N frequencies log-spaced from LO to HI Hz (paper: 0.1:30:30).")] = "0.1:30:30",
