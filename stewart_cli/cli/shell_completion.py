@@ -86,7 +86,7 @@ class CommandCompleter(Completer):
         value nothing lists, such as a number)."""
         if current.startswith("-"):
             return None
-        try:
+        try:  # click's own resolution, private but vendored by typer: fixed by its version
             ctx = _resolve_context(self.root, {"obj": self.cli}, PROGRAM, list(words))
             param, typed = _resolve_incomplete(ctx, list(words), current)
             if not isinstance(param, Parameter):
