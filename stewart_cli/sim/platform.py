@@ -285,11 +285,11 @@ class SimPlatform(Platform):
     def _at_rest(self) -> bool:
         """Whether no goal is on its way, the servos have finished their profiles and stand
         still, and the plate has stopped moving: then a chunk may be REST_CHUNK long."""
-        servos = self._servos
+        servos = self._servos  # on Python floats: six numbers, a tenth of numpy's call cost
         return (not self._pending and not servos.clipped
-                and np.array_equal(servos.reference, servos.goal)
-                and float(np.abs(servos.velocities).max()) < REST_SPEED_RAD_S
-                and float(np.abs(self._dynamics.rate).max()) < REST_PLATE_RATE)
+                and servos.reference.tolist() == servos.goal.tolist()
+                and max(map(abs, servos.velocities.tolist())) < REST_SPEED_RAD_S
+                and max(map(abs, self._dynamics.rate.tolist())) < REST_PLATE_RATE)
 
     def _chunk(self, n: int, switch: tuple[int, np.ndarray] | None) -> None:
         start = self._step
