@@ -86,6 +86,14 @@ class StrutSet:
         self._bend_diag = (4.0 + phi) / (1.0 + phi)
         self._bend_off = (2.0 - phi) / (1.0 + phi)
         self._bw_total = p.hysteresis_beta + p.hysteresis_gamma
+        self._law = np.array([  # the kernel's material constants, in its order (_evaluate)
+            p.extension_convexity_m_per_rad2, p.extension_saturation_m,
+            p.axial_stiffness_n_per_m, p.axial_stiffness_gain_per_rad, self._bw_total,
+            p.hysteresis_alpha, p.buckling_load_n, p.buckling_load_drop_per_rad,
+            p.buckling_smoothing_n, p.post_buckling_stiffness_fraction, p.bending_stiffness_nm2,
+            p.bending_residual_fraction, p.bending_decay_rad, self._bend_diag, self._bend_off,
+            p.twist_torque_nm_per_rad, p.torsion_stiffness_nm_per_rad])
+        self._strut_rows: tuple[float, np.ndarray] = (math.nan, np.empty((4, 6)))
 
     # ------------------------------------------------------------------ material laws
     def wear_fraction(self, wear_hours: float) -> float:
@@ -137,33 +145,31 @@ class StrutSet:
         spent about 200 numpy calls on arrays of a hundred numbers, which is what a
         re-linearisation cost (docs/NOTES.md, "The struts compiled").
         """
-        p, props = self.params, self.properties
         poses = _rows(poses, np.shape(poses))
         joints = _rows(joints, poses.shape)
         n = len(poses)
-        wear = self.wear_fraction(wear_hours)
-        softness = (1.0 - p.wear_softening_fraction * wear) * props.stiffness_scale
         offset = (np.zeros((n, 6)) if hysteresis_offset is None else
                   _rows(hysteresis_offset, poses.shape))
-        per_strut = np.stack([
-            props.rest_length_at_zero + p.wear_lengthening_m * wear, props.extension_per_rad,
-            softness, self.handedness * p.yaw_twist_coupling])
-        law = np.array([
-            p.extension_convexity_m_per_rad2, p.extension_saturation_m,
-            p.axial_stiffness_n_per_m, p.axial_stiffness_gain_per_rad,
-            -1.0 if hysteresis_offset is None else 1.0, self._bw_total, p.hysteresis_alpha,
-            p.buckling_load_n, p.buckling_load_drop_per_rad, p.buckling_smoothing_n,
-            p.post_buckling_stiffness_fraction, p.bending_stiffness_nm2,
-            p.bending_residual_fraction, p.bending_decay_rad, self._bend_diag, self._bend_off,
-            p.twist_torque_nm_per_rad, p.torsion_stiffness_nm_per_rad])
         out = StrutState(np.empty((n, 6)), *(np.empty((n, 6)) for _ in range(4)),
                          np.empty((n, 6), dtype=np.bool_), np.empty((n, 6)), np.empty((n, 6)),
                          np.empty((n, 6, 3)), np.empty((n, 6, 3)))
-        _evaluate(poses, joints, offset, self.plate_anchors, self.base_anchors, self.axes,
-                  per_strut, law, out.wrench, out.tension, out.length, out.rest_length,
-                  out.strain, out.buckled, out.critical_load, out.servo_torque, out.units,
-                  out.arms)
+        _evaluate(poses, joints, offset, hysteresis_offset is not None, self.plate_anchors,
+                  self.base_anchors, self.axes, self._per_strut(wear_hours), self._law,
+                  out.wrench, out.tension, out.length, out.rest_length, out.strain, out.buckled,
+                  out.critical_load, out.servo_torque, out.units, out.arms)
         return out
+
+    def _per_strut(self, wear_hours: float) -> np.ndarray:
+        """The kernel's per-strut rows (see ``_evaluate``) at ``wear_hours``, kept for the
+        last wear asked (a twin's wear is fixed for its life)."""
+        if self._strut_rows[0] != wear_hours:
+            p, props = self.params, self.properties
+            wear = self.wear_fraction(wear_hours)
+            softness = (1.0 - p.wear_softening_fraction * wear) * props.stiffness_scale
+            self._strut_rows = (wear_hours, np.stack([
+                props.rest_length_at_zero + p.wear_lengthening_m * wear, props.extension_per_rad,
+                softness, self.handedness * p.yaw_twist_coupling]))
+        return self._strut_rows[1]
 
 
 def _rows(values: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
@@ -199,10 +205,10 @@ def _cross3(a0: float, a1: float, a2: float, b0: float, b1: float, b2: float, ou
     out[2] = a0 * b1 - a1 * b0
 
 
-@njit("void(f8[:, :], f8[:, :], f8[:, :], f8[:, :], f8[:, :], f8[:, :], f8[:, :], f8[:], "
+@njit("void(f8[:, :], f8[:, :], f8[:, :], b1, f8[:, :], f8[:, :], f8[:, :], f8[:, :], f8[:], "
       "f8[:, :], f8[:, :], f8[:, :], f8[:, :], f8[:, :], b1[:, :], f8[:, :], f8[:, :], "
       "f8[:, :, :], f8[:, :, :])", cache=True)
-def _evaluate(poses: np.ndarray, joints: np.ndarray, offset: np.ndarray,
+def _evaluate(poses: np.ndarray, joints: np.ndarray, offset: np.ndarray, use_offset: bool,
               plate_anchors: np.ndarray, base_anchors: np.ndarray, axes: np.ndarray,
               per_strut: np.ndarray, law: np.ndarray, wrench: np.ndarray, tension: np.ndarray,
               length: np.ndarray, rest_length: np.ndarray, strain: np.ndarray,
@@ -210,10 +216,10 @@ def _evaluate(poses: np.ndarray, joints: np.ndarray, offset: np.ndarray,
               units: np.ndarray, arms: np.ndarray) -> None:
     """StrutSet.evaluate's physics for each pose and strut (see the module's docstring).
 
-    ``per_strut`` rows: rest length at zero twist with wear, extension per rad, stiffness
-    softness, yaw-twist coupling with handedness. ``law``: StrutSet.evaluate's list, in order
-    (a negative fifth entry: the monotonic hysteresis, not ``offset``)."""
-    (convexity, saturation, axial, axial_gain, use_offset, bw_total, alpha, buckling,
+    ``use_offset`` False: the monotonic hysteresis, not ``offset``. ``per_strut`` rows: rest
+    length at zero twist with wear, extension per rad, stiffness softness, yaw-twist coupling
+    with handedness (StrutSet._per_strut). ``law``: StrutSet._law's constants, in order."""
+    (convexity, saturation, axial, axial_gain, bw_total, alpha, buckling,
      buckling_drop, smoothing, post_buckling, bending, residual, decay, bend_diag, bend_off,
      twist_torque, torsion) = law
     rot = np.empty((3, 3))
@@ -259,7 +265,7 @@ def _evaluate(poses: np.ndarray, joints: np.ndarray, offset: np.ndarray,
             drest = (1.0 - th * th) * (per_strut[1, k] + 2.0 * convexity * twist)
             softness = per_strut[2, k]
             stretch = (chord - rest) / rest
-            if use_offset > 0.0:
+            if use_offset:
                 z = stretch + offset[n, k]
             elif bw_total == 0.0:
                 z = stretch
