@@ -17,6 +17,7 @@ from stewart_cli.control.trajectory_file import (
     scale_warnings,
     segment_line,
     select_segments,
+    step_warnings,
     summarize,
 )
 from stewart_cli.errors import ConfigError, UnreachablePoseError
@@ -267,6 +268,28 @@ def test_a_segment_smaller_than_the_object_can_trace_is_warned_with_the_likely_u
     assert checked.code == 0 and json.loads(checked.stdout)["trajectory"]["warnings"] == warnings
     assert scale_warnings(load_trajectory(write(tmp_path, BASE))) == []
     assert scale_warnings(load_trajectory(TRAJECTORIES / "hello_world.toml")) == []
+
+
+def test_a_step_too_long_for_the_dwell_is_warned_with_the_dwell_it_needs(tmp_path):
+    """A 200 mm step in an 8 s dwell traced the puck at 4.8 cm2 (0.011 with a 10 s dwell)
+    without a word: the puck had not settled when the scored last quarter began."""
+    long = BASE.replace('object = "ball"', 'object = "puck"').replace("dwell_s = 2.0",
+                                                                     "dwell_s = 8.0")
+    long = long.replace("[20.0, 0.0], [30.0, 5.0]", "[-100.0, 0.0], [100.0, 0.0]")
+    path = write(tmp_path, long)
+    loaded = load_trajectory(path)
+    warning = (f"{path}:16: segment 2 ('B') waypoint 4 is 200 mm from the one before: at the "
+               "puck's top speed of 60 mm/s (control.toml puck.outer.output_limit) "
+               "it has not settled when the scored last 25% of the 8 s dwell begins, and the MSE "
+               "counts its approach; put waypoints between, or give the segment dwell_s = 10 or "
+               "more")
+    assert step_warnings(loaded, "puck", 0.06) == [warning]
+    assert step_warnings(loaded, "puck", 0.09) == []  # a faster loop arrives in time
+    checked = stewart(["--calibration", str(CALIBRATION), "config", "check", "--trajectory",
+                       str(path), "--json"])
+    assert checked.code == 0 and json.loads(checked.stdout)["trajectory"]["warnings"] == [warning]
+    hello = load_trajectory(TRAJECTORIES / "hello_world.toml")
+    assert step_warnings(hello, "puck", 0.06) == []
 
 
 def test_reachability_of_a_built_trajectory_has_no_file():

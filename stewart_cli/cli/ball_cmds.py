@@ -173,6 +173,7 @@ def trace(
         load_trajectory,
         scale_warnings,
         select_segments,
+        step_warnings,
     )
 
     if advance not in ADVANCES:
@@ -183,9 +184,10 @@ def trace(
     kind = _object(object_, trajectory.object)
     config = _control(cli)
     check_reachable(trajectory, config.usable_radius)  # nothing opened or moved yet
-    for warning in scale_warnings(trajectory):
-        typer.echo(f"warning: {warning}", err=True)
     control = config.for_object(kind)  # type: ignore[arg-type]
+    for warning in [*scale_warnings(trajectory),
+                    *step_warnings(trajectory, kind, control.outer.output_limit)]:
+        typer.echo(f"warning: {warning}", err=True)
     _check_tilt(cli, control)
     _operator_places(cli, "trace", kind, yes, "")
     from stewart_cli.experiments.trace import run_trace

@@ -97,6 +97,7 @@ def _check_trajectory(path: Path, names: list[str], control: ControlConfig) -> d
         load_trajectory,
         scale_warnings,
         select_segments,
+        step_warnings,
         summarize,
     )
 
@@ -110,7 +111,9 @@ def _check_trajectory(path: Path, names: list[str], control: ControlConfig) -> d
             "waypoints": sum(r.waypoints for r in rows),
             "max_radius_mm": max(r.max_radius for r in rows) * 1000.0,
             "usable_radius_mm": control.usable_radius * 1000.0,
-            "duration_s": sum(r.duration_s for r in rows), "warnings": scale_warnings(loaded)}
+            "duration_s": sum(r.duration_s for r in rows),
+            "warnings": [*scale_warnings(loaded), *step_warnings(
+                loaded, loaded.object, control.for_object(loaded.object).outer.output_limit)]}
 
 
 def _trajectory_lines(summary: dict[str, Any]) -> Text:

@@ -13,6 +13,8 @@ import numpy as np
 
 from stewart_cli.control.gains import ObjectKind
 
+SCORED_FRACTION = 0.25  # the last quarter of each waypoint's dwell is scored (the paper's MSE)
+
 
 @dataclass(frozen=True)
 class Segment:

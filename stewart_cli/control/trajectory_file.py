@@ -29,7 +29,7 @@ from stewart_cli.config import (
     reported_error,
     validation_problem,
 )
-from stewart_cli.control.trajectory import Segment, Trajectory
+from stewart_cli.control.trajectory import SCORED_FRACTION, Segment, Trajectory
 from stewart_cli.errors import ConfigError, UnreachablePoseError
 from stewart_cli.plausible import DWELL_MAX_S, DWELL_MIN_S
 
@@ -155,6 +155,41 @@ def scale_warnings(trajectory: Trajectory) -> list[str]:
                 f"{_where(trajectory, line)}: segment "
                 f"{segment.name!r}: its {len(points)} waypoints lie within {span * 1e3:.2f} mm, "
                 f"less than the object can be placed (units = {trajectory.units!r}){hint}")
+    return warnings
+
+
+# Of the time before a waypoint's scored last quarter, the share a step's travel at the object's
+# top speed may take: the object needs about as long again to slow, stop and settle (the puck's
+# stick-slip, the loop's approach). On the twin the puck's steps at 60 mm/s scored well up to a
+# travel of a third of the dwell and badly from 0.375 of it (docs/NOTES.md, "Long steps in a
+# trajectory"): the share is between (0.44-0.5).
+TRAVEL_SHARE = 0.46
+
+
+def step_warnings(trajectory: Trajectory, object_name: str, top_speed_m_s: float) -> list[str]:
+    """Per segment, its first step between waypoints too long for the dwell: at the object's
+    top speed (the outer loop's output limit) the object arrives too late to have settled when
+    the scored last quarter begins, and the MSE counts the approach. Warned, not refused: a
+    trajectory may mean it, and `--advance reached` or a longer ``dwell_s`` makes room."""
+    warnings = []
+    for position, segment in enumerate(trajectory.segments):
+        steps = np.linalg.norm(np.diff(segment.waypoints, axis=0), axis=1)
+        allowed = TRAVEL_SHARE * (1.0 - SCORED_FRACTION) * segment.dwell_s * top_speed_m_s
+        long = np.flatnonzero(steps > allowed)
+        if not len(long):
+            continue
+        k = int(long[0]) + 1  # the waypoint the first long step goes to
+        s_index = _in_file(segment, position)
+        line = _waypoint_line(trajectory.source, s_index, k)
+        dwell = math.ceil(steps.max() / (TRAVEL_SHARE * (1.0 - SCORED_FRACTION) * top_speed_m_s))
+        more = f" (and {len(long) - 1} more)" if len(long) > 1 else ""
+        warnings.append(
+            f"{_where(trajectory, line)}: segment {s_index + 1} ({segment.name!r}) waypoint "
+            f"{k + 1} is {steps[k - 1] * 1e3:.0f} mm from the one before{more}: at the "
+            f"{object_name}'s top speed of {top_speed_m_s * 1e3:.0f} mm/s (control.toml "
+            f"{object_name}.outer.output_limit) it has not settled when the scored last "
+            f"{SCORED_FRACTION:.0%} of the {segment.dwell_s:g} s dwell begins, and the MSE counts "
+            f"its approach; put waypoints between, or give the segment dwell_s = {dwell} or more")
     return warnings
 
 

@@ -28,7 +28,7 @@ import numpy as np
 
 from stewart_cli.control.gains import ObjectControl, ObjectKind
 from stewart_cli.control.sequence import Sequence
-from stewart_cli.control.trajectory import Segment, Trajectory
+from stewart_cli.control.trajectory import SCORED_FRACTION, Segment, Trajectory
 from stewart_cli.experiments.ball_control import (
     Approach,
     Measurement,
@@ -49,7 +49,6 @@ if TYPE_CHECKING:
 
 Advance = Literal["time", "reached"]
 ADVANCES: tuple[Advance, ...] = ("time", "reached")
-SCORED_FRACTION = 0.25  # the last quarter of each waypoint's dwell is scored
 M2_TO_CM2 = 1e4
 ESTIMATED_SETTLE_S = 5.0  # s per trial, for progress before the settle has happened
 
