@@ -23,7 +23,7 @@ from stewart_cli.recording import Recorder, read_recording, schema, writer
 from stewart_cli.recording.schema import SCHEMA_VERSION
 
 from clirun import assert_contract, stewart, stewart_process
-from conftest import CALIBRATION, module_state_dir
+from conftest import CALIBRATION, REPO, module_state_dir
 
 SERVO_TICK_DEG = 360.0 / 4096 + 1e-6  # one tick, as the recording rounds it (to 1e-7 deg)
 
@@ -751,3 +751,21 @@ def test_two_reports_in_one_second_get_a_folder_each(runs: dict, tmp_path: Path,
     assert first != second and Path(second).parent.name == "same-2"
     assert runs["move"].name in Path(first).read_text()
     assert runs["home"].name in Path(second).read_text()
+
+
+@pytest.mark.skipif(shutil.which("git") is None or not (REPO / ".git").exists(),
+                    reason="not a git checkout")
+def test_what_runs_and_reports_write_by_default_in_a_checkout_is_ignored_by_git() -> None:
+    """The README's `stewart report $(stewart runs ...)`, run in the checkout, left its
+    reports/<UTC time>/ untracked beside the sources: runs/ was ignored, reports/ was not.
+    The package's own stewart_cli/reports/ stays tracked."""
+    from stewart_cli.recording.writer import DEFAULT_RUNS_DIR
+    from stewart_cli.reports.build import DEFAULT_REPORTS_DIR
+
+    written = [DEFAULT_RUNS_DIR / "20261225T090000_demo.rrd",
+               DEFAULT_REPORTS_DIR / "20261225T090000" / "report.md",
+               DEFAULT_REPORTS_DIR / "20261225T090000" / "moves_error.png"]
+    source = Path("stewart_cli") / "reports" / "a_new_kind.py"
+    check = subprocess.run(["git", "check-ignore", "--no-index", *map(str, [*written, source])],
+                           cwd=REPO, capture_output=True, text=True)
+    assert check.stdout.split() == [str(path) for path in written], check.stderr
