@@ -3,6 +3,7 @@ what the data did not cover, limits are checked, and the model file refuses ever
 
 import json
 import math
+import re
 import zipfile
 
 import numpy as np
@@ -28,7 +29,7 @@ from stewart_cli.kinematics.network import FusedNetwork, MlpWeights
 from stewart_cli.kinematics.registry import load
 
 from clirun import stewart
-from conftest import CALIBRATION
+from conftest import CALIBRATION, REPO
 from learned_data import shipped_hash
 
 HIDDEN = (128, 128, 128)
@@ -318,6 +319,15 @@ def test_ik_learned_loads_the_calibration_folders_model(calibration_copy, config
     refused = stewart([*base, "ik", "--z", "330", "--json"])
     assert refused.code == 3 and "z 330.0 mm > 300.0 mm" in refused.stdout
 
+
+def test_the_refusal_learned_ik_md_shows_is_the_shipped_models():
+    """docs/LEARNED_IK.md shows the shipped model refusing z 330 mm; after the model was
+    retrained its bound read 315.6 mm where the command says 315.7."""
+    doc = (REPO / "docs" / "LEARNED_IK.md").read_text()
+    shown = re.search(r"^\$ stewart --ik learned ik --z 330\n(error: .*)$", doc, re.M)
+    assert shown is not None, "the example is gone from docs/LEARNED_IK.md"
+    result = stewart(["--calibration", str(CALIBRATION), "--ik", "learned", "ik", "--z", "330"])
+    assert result.code == 3 and result.stderr.strip() == shown.group(1)
 
 def test_move_outside_the_learned_workspace_moves_nothing(calibration_copy, tmp_path):
     save_model(calibration_copy / "learned_ik.npz", constant_model(120))
