@@ -16,6 +16,7 @@ from stewart_cli.errors import ConfigError
 from stewart_cli.recording import Recorder, TruncatedRecordingWarning, read_recording
 from stewart_cli.recording.schema import SCHEMA_VERSION
 
+from clirun import stewart
 from conftest import REPO
 from runner_fakes import FakePlatform, Script
 
@@ -172,3 +173,16 @@ def test_a_runs_folder_that_cannot_take_recordings_is_one_line(tmp_path, kind, r
         check_runs_dir(runs)
     assert str(caught.value).startswith(f"--runs {runs}: {reason}")
     assert "--no-record" in str(caught.value)
+
+
+def test_every_key_a_run_writes_to_meta_run_is_in_recording_md(tmp_path):
+    """docs/RECORDING.md's `meta/run` is how a reader learns what a recording holds: every
+    run recorded `gains_set` (the gains set in the shell and not saved) and the section never
+    named it."""
+    result = stewart(["--calibration", str(REPO / "calibration"), "--runs", str(tmp_path),
+                      "move", "--x", "5", "--json"])
+    assert result.code == 0, result.stderr
+    meta = read_recording(json.loads(result.stdout)["recording"], entities=()).meta
+    doc = (REPO / "docs" / "RECORDING.md").read_text()
+    section = doc.split("\n## `meta/run`\n", 1)[1].split("\n## ", 1)[0]
+    assert [key for key in meta if f'"{key}"' not in section and f"`{key}`" not in section] == []
