@@ -72,6 +72,11 @@ class BackendError(StewartError):
     exit_code = 6
 
 
+class PortInUseError(BackendError):
+    """Another `stewart` process owns the servo bus port: the bus is there, only busy, so the
+    advice for a port with no bus behind it (start `stewart sim bus`) does not apply."""
+
+
 def refuse_directory(path: Path, wanted: str) -> None:
     """ConfigError when ``path``, given as a file, is a directory: said as such, with the kind
     of file ``wanted`` (e.g. "a .parquet file"), rather than as a missing or unreadable file."""

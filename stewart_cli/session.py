@@ -20,7 +20,7 @@ from stewart_cli.config import (
     PlatformConfig,
     load_platform_config,
 )
-from stewart_cli.errors import BackendError, ConfigError
+from stewart_cli.errors import BackendError, ConfigError, PortInUseError
 from stewart_cli.kinematics.base import Kinematics
 from stewart_cli.platform.base import Platform
 from stewart_cli.platform.shared_state import EStopLatch
@@ -256,7 +256,7 @@ class Session:
         try:
             bus.open()
         except BackendError as exc:
-            if self.backend_name == "hardware":
+            if self.backend_name == "hardware" or isinstance(exc, PortInUseError):
                 raise
             raise BackendError(f"{exc} {twin_bus_hint()}") from None
         try:

@@ -113,6 +113,24 @@ def test_a_port_has_one_owner_and_the_refusal_names_it(tmp_path: Path) -> None:
     second.release()
 
 
+@pytest.mark.parametrize("command", [["motors", "status"], ["doctor"]])
+def test_a_port_another_stewart_drives_is_not_said_to_lack_a_bus(command: list[str]) -> None:
+    """On the twin backend, `motors status` or `doctor` on a port another `stewart` owns
+    (the README's "in use by pid ..." refusal) went on to advise starting `stewart sim bus` and
+    passing --port, the advice for a port with no bus behind it: this one has a busy bus."""
+    master, slave = os.openpty()  # a serial device doctor's checks pass, up to the lock
+    port = os.ttyname(slave)
+    owner = PortLock(port)
+    owner.acquire()
+    try:
+        result = stewart(["--port", port, *command])
+    finally:
+        owner.release()
+        os.close(master)
+        os.close(slave)
+    assert result.code == 6 and f"is in use by pid {os.getpid()}" in result.stderr
+    assert "stewart sim bus" not in result.stderr, result.stderr
+
 def test_a_dead_owner_leaves_the_port_free(tmp_path: Path) -> None:
     port = str(tmp_path / "ttyUSB9")
     holder = subprocess.run(

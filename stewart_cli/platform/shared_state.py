@@ -28,7 +28,7 @@ import threading
 from pathlib import Path
 from typing import Protocol
 
-from stewart_cli.errors import BackendError, EStopError
+from stewart_cli.errors import BackendError, EStopError, PortInUseError
 
 STATE_DIR_ENV = "STEWART_STATE_DIR"
 
@@ -191,7 +191,7 @@ class PortLock:
         except BlockingIOError:
             holder = _read_holder(fd)
             os.close(fd)
-            raise BackendError(
+            raise PortInUseError(
                 f"servo bus {self.port} is in use by {holder}; stop that command first "
                 "(`stewart estop` works from any terminal)") from None
         os.ftruncate(fd, 0)
