@@ -204,6 +204,17 @@ def test_snapshot_writes_raw_and_annotated_frames(frame_file: Path, tmp_path: Pa
     assert cv2.imread(str(out)).shape == (720, 1280, 3)
 
 
+
+def test_a_snapshot_says_where_its_raw_frame_went(frame_file: Path, tmp_path: Path,
+                                                 capfd: pytest.CaptureFixture[str]) -> None:
+    """Without --json the README's `camera snapshot -o annotated.png --raw raw.png` named only
+    the annotated file; the raw one was written unannounced."""
+    out, raw = tmp_path / "annotated.png", tmp_path / "raw.png"
+    assert run(["--calibration", str(CALIBRATION), "camera", "snapshot", "--image",
+                str(frame_file), "-o", str(out), "--raw", str(raw)]) == 0
+    assert capfd.readouterr().out.splitlines() == [
+        f"{out}: annotated frame from {frame_file}", f"{raw}: the same frame, unannotated"]
+
 @pytest.mark.parametrize("kind", ["rgba", "u16", "palette"])
 def test_other_pixel_formats_are_read(frame_file: Path, tmp_path: Path, kind: str,
                                       capfd: pytest.CaptureFixture[str]) -> None:

@@ -106,6 +106,8 @@ def snapshot(
     def render(out: Any) -> None:
         note = f" ({_scaled_note(frame)})" if frame.scale is not None else ""
         out.print(f"{output}: annotated frame from {source}{note}")
+        if raw is not None:
+            out.print(f"{raw}: the same frame, unannotated")
 
     emit(json, data, render)
 
