@@ -299,6 +299,17 @@ def test_a_global_option_the_shell_already_has_runs_as_pasted():
     assert "exit and run 'stewart --no-record --seed 3 shell'" in result.stderr
 
 
+
+def test_the_calibrations_port_and_backend_hold_from_the_first_line():
+    """The README's `stewart --port /dev/ttyUSB0 estop --reset`, pasted as a new shell's first
+    line (advice printed in another terminal), was refused as a new global option: the port and
+    backend the shell runs with, the calibration's, counted only once a line had used them."""
+    script = ("stewart --no-record --port /dev/ttyUSB0 estop --reset --json\n"
+              "stewart --no-record --backend sim ik --json\n")
+    result = stewart(["--no-record", "shell"], stdin=script)
+    assert result.code == 0, result.stderr
+    assert [json.loads(line)["status"] for line in result.stdout.splitlines()] == ["ok", "ok"]
+
 def test_no_record_given_at_the_start_holds_for_every_line(tmp_path):
     script = "move --x 5 --json\nhome --json\n"
     result = stewart_process(["--no-record", "--runs", str(tmp_path), "shell"], cwd=REPO,

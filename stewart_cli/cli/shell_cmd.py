@@ -22,7 +22,7 @@ from __future__ import annotations
 import shlex
 import sys
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import TYPE_CHECKING, Annotated, Optional
 
 import typer
 from typer._click.core import ParameterSource
@@ -39,8 +39,11 @@ from stewart_cli.cli.context import (
     state,
 )
 from stewart_cli.cli.gains_cmds import unsaved_warning
-from stewart_cli.errors import ConfigError, refuse_directory
+from stewart_cli.errors import ConfigError, StewartError, refuse_directory
 from stewart_cli.wording import shell_restart
+
+if TYPE_CHECKING:
+    from stewart_cli.session import Session
 
 HISTORY_FILE = Path.home() / ".stewart_history"
 PROMPT = "stewart> "
@@ -180,17 +183,30 @@ def holds(cli: CliState, words: list[str]) -> bool:
 
 def shell_values(cli: CliState) -> dict[str, tuple[object, ...]]:
     """What the shell runs with, by global option: as given when it started and, for the
-    backend and the port left to the calibration, as its open session resolved them."""
+    backend and the port left to the calibration, as its session resolves them, before any
+    line has used it too (advice pasted from another terminal is often the first line)."""
     options = cli.options
-    opened = cli.opened_session
+    session = resolved_session(cli)
     return {
-        "backend": (options.backend, *([opened.backend_name] if opened else [])),
-        "port": (options.port, *([opened.port] if opened else [])),
+        "backend": (options.backend, *([session.backend_name] if session else [])),
+        "port": (options.port, *([session.port] if session else [])),
         "calibration": (options.calibration_dir,), "seed": (options.seed,),
         "realtime": (options.realtime,), "camera": (options.camera,),
         "sim_camera": (options.sim_camera,), "ik": (options.ik,),
         "wear_hours": (options.wear_hours,), "runs": (cli.runs_dir,), "record": (cli.record,),
     }
+
+
+def resolved_session(cli: CliState) -> Session | None:
+    """The shell's Session with its backend and port read from the calibration (nothing is
+    connected), or None when they cannot be (a calibration that does not load, --camera on the
+    twin): the line then runs, or is refused, as before, and its command says what is wrong."""
+    try:
+        session = cli.session
+        session.backend_name, session.port  # noqa: B018 - read the calibration, or raise here
+    except (StewartError, UsageError):
+        return None
+    return session
 
 
 def read_script(path: Path) -> str:
