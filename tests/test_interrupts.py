@@ -287,7 +287,9 @@ def test_ctrl_c_before_the_trace_saw_a_frame_is_an_interruption_not_an_internal_
 
     interrupt_at(monkeypatch, TraceTrial, "begin")
     code, data, stderr = _cli(tmp_path, "trace", str(tiny_trace), "--object", "puck")
-    assert code == 130 and stderr == f"error: {INTERRUPTED}\n"
+    # (the puck is slower than the ball the file is for: its 15 mm step is warned first)
+    assert code == 130 and stderr.splitlines()[-1] == f"error: {INTERRUPTED}"
+    assert "Traceback" not in stderr
     assert data["status"] == "interrupted" and data["tilt_fit"] is None
 
 
