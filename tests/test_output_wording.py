@@ -265,13 +265,14 @@ def test_the_report_figure_draws_each_segment_of_a_repeated_name_as_the_trace_do
 def test_the_disturbance_figure_breaks_the_path_where_the_ball_was_unseen(tmp_path,
                                                                           monkeypatch):
     """A push at 2 m/s took the ball out of the camera's view for 0.3 s: the figure joined the
-    last sighting to the next with a straight line, a path the ball never took."""
+    last sighting to the next with a straight line, a path the ball never took, and ramped the
+    commanded tilt across the gap, where the controller commanded none."""
     figures = _capture_figures(monkeypatch)
     t = np.concatenate([np.arange(0.0, 0.5, 0.022), np.arange(0.8, 2.0, 0.022)])
     position = np.column_stack([0.1 * np.sin(t), np.zeros_like(t)])
     push = tracking.PushTrace(0.0, 1, t, position, t, np.zeros((len(t), 2)), None)
     tracking.plot_disturb([push], tmp_path / "pushes.png")
-    plane, against_time, _ = figures[0].axes
-    for line in (plane.lines[0], against_time.lines[0]):
+    plane, against_time, tilt = figures[0].axes
+    for line in (plane.lines[0], against_time.lines[0], tilt.lines[0], tilt.lines[1]):
         drawn = np.asarray(line.get_xydata())
         assert np.isnan(drawn).any(axis=1).sum() == 1 and len(drawn) == len(t) + 1

@@ -289,9 +289,11 @@ def plot_disturb(pushes: list[PushTrace], path: Path, title: str = "") -> Path:
         position.set_xlabel("time since the push (s)")
         position.set_ylabel("position (mm)")
         position.legend(fontsize=7)
-        degrees = np.degrees(push.tilt)
-        control.plot(push.tilt_t, degrees[:, 0], lw=0.7, label="roll")
-        control.plot(push.tilt_t, degrees[:, 1], lw=0.7, label="pitch")
+        # The controller commands a tilt only while it sees the ball: broken there too, not
+        # ramped across the gap.
+        tilt_t, degrees = _broken_at_gaps(push.tilt_t, np.degrees(push.tilt))
+        control.plot(tilt_t, degrees[:, 0], lw=0.7, label="roll")
+        control.plot(tilt_t, degrees[:, 1], lw=0.7, label="pitch")
         control.set_xlabel("time since the push (s)")
         control.set_ylabel("commanded tilt (deg)")
         control.legend(fontsize=7)
