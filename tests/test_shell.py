@@ -585,6 +585,18 @@ def test_help_json_in_the_shell_lists_the_commands_a_line_may_give():
     assert move["help"].startswith("Move the plate to a pose") and "..." not in move["help"]
 
 
+def test_stewart_help_outside_the_shell_is_the_help_a_new_user_asks_for():
+    """`stewart help` was "No such command 'help'. Did you mean 'shell'?", and `stewart help
+    move` the same: the shell's word, typed at a terminal as git and pip take it."""
+    assert stewart(["help"]).stdout == stewart(["--help"]).stdout
+    move = stewart(["help", "motors", "status"])
+    assert move.code == 0 and move.stdout == stewart(["motors", "status", "--help"]).stdout
+    listed = stewart(["help", "--json"])
+    names = [command["name"] for command in json.loads(listed.stdout)["commands"]]
+    assert listed.code == 0 and "shell" in names and "move" in names  # every command here
+    assert stewart(["help", "nosuch"]).code == 2
+
+
 def test_a_script_file_runs_as_stdin_does_and_names_its_failing_line(tmp_path):
     """`stewart shell session.txt` was "Got unexpected extra argument(s)": only stdin ran."""
     script = tmp_path / "session.txt"

@@ -92,6 +92,11 @@ def _run(args: list[str], cli: CliState | None) -> int:
 
         from stewart_cli.cli.app import app
 
+        if cli is None and args[:1] == ["help"]:  # `stewart help [COMMAND]`, the shell's word
+            from stewart_cli.cli.shell_cmd import help_request
+
+            if (args := help_request(args, in_shell=False)) is None:
+                return 0
         command = get_command(app)
         code = command.main(args, prog_name="stewart", standalone_mode=False, obj=cli)
         if code == EXIT_INTERRUPTED:  # typer turns KeyboardInterrupt into a silent Exit(130)

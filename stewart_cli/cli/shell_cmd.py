@@ -96,13 +96,8 @@ def run_line(cli: CliState, line: str) -> int | None:
         return 0
     if args[0] in EXIT_WORDS:
         return None
-    if args in (["help"], ["help", "--json"]):
-        typer.echo(shell_help() if len(args) == 1 else json_line(
-            {"status": "ok", "commands": [{"name": name, "help": text}
-                                          for name, text in line_help().items()]}))
+    if args[0] == "help" and (args := help_request(args, in_shell=True)) is None:
         return 0
-    if args[0] == "help":
-        args = [*args[1:], "--help"]
     given = leading_global_options(args)
     if not all(holds(cli, words) for words in given):
         return fail(args, "global options are set when the shell starts, for every line: "
@@ -110,16 +105,33 @@ def run_line(cli: CliState, line: str) -> int | None:
     return run(args[sum(map(len, given)):], cli)
 
 
-def line_help(limit: int = 1000) -> dict[str, str]:
-    """The commands a shell line may give, sorted, each with its one-line help (cut to
-    ``limit`` characters): what ``help`` lists, and ``help --json`` as a script reads it."""
+def help_request(args: list[str], in_shell: bool) -> list[str] | None:
+    """A line that starts with ``help`` (the shell's word; ``stewart help`` outside it, as a
+    new user types it): ``help --json`` prints the commands, ``help`` alone in the shell its
+    own listing (None: done); otherwise the command line that prints the help asked for,
+    ``COMMAND... --help`` (``stewart --help`` for ``stewart help``)."""
+    if args == ["help", "--json"]:
+        typer.echo(json_line({"status": "ok", "commands": [
+            {"name": name, "help": text} for name, text in line_help(in_shell=in_shell).items()]}))
+        return None
+    if args == ["help"] and in_shell:
+        typer.echo(shell_help())
+        return None
+    return [*args[1:], "--help"]
+
+
+def line_help(limit: int = 1000, in_shell: bool = True) -> dict[str, str]:
+    """The commands a shell line may give (every command, outside the shell), sorted, each
+    with its one-line help (cut to ``limit`` characters): what ``help`` lists, and ``help
+    --json`` as a script reads it."""
     from typer.main import get_command
 
     from stewart_cli.cli.app import app
 
     root = get_command(app)
-    return {name: root.commands[name].get_short_help_str(limit=limit)
-            for name in sorted(line_commands(root))}
+    names = line_commands(root) if in_shell else [
+        name for name, command in root.commands.items() if not command.hidden]
+    return {name: root.commands[name].get_short_help_str(limit=limit) for name in sorted(names)}
 
 
 def shell_help() -> str:
