@@ -84,6 +84,22 @@ def test_gains_save_writes_what_the_session_set_and_keeps_what_another_process_w
     assert saved["kept_from_file"] == {"ball.inner.kp": {"file": 0.777, "session": 0.0286}}
 
 
+def test_gains_save_with_nothing_set_takes_up_what_another_process_wrote(calibration_copy):
+    """With nothing set in the session, `gains save` said "the session's gains are the file's"
+    while the session still held the value another process had since replaced."""
+    path = calibration_copy / CONTROL_FILE
+    cli = CliState(SessionOptions(calibration_dir=calibration_copy))
+    with CliRunner().isolation() as (out, _err, *_):
+        assert run_line(cli, "gains set ball.outer.kp 0.5") == 0
+        assert run_line(cli, "gains set ball.outer.kp 1.5") == 0  # back to the file's
+        path.write_text(path.read_text().replace("kp = 0.0286", "kp = 0.777", 1))
+        assert run_line(cli, "gains save --yes") == 0
+        said = " ".join(out.getvalue().decode().split())
+        assert "nothing to save" in said and "kept the file's ball.inner.kp" in said
+        assert file_values(cli.session.control)["ball.inner.kp"] == 0.777
+    cli.close()
+
+
 def test_outside_the_shell_set_needs_save(calibration_copy):
     path = calibration_copy / CONTROL_FILE
     before = path.read_text()

@@ -122,9 +122,13 @@ def _save(cli: CliState, yes: bool, as_json: bool, extra: dict[str, Any]) -> Non
               "changes": {p: {"old": old, "new": new} for p, (old, new) in changes.items()},
               "kept_from_file": {p: {"file": old, "session": new}
                                  for p, (old, new) in theirs.items()}}
+    kept = (f"; kept the file's {', '.join(theirs)} (changed in {path.name} since the session "
+            "read it, not by this session), which the session now uses" if theirs else "")
     if not changes:
+        if theirs:
+            cli.session.reload_control()
         emit(as_json, {**result, "saved": False}, lambda out: out.print(
-            f"nothing to save: the session's gains are {path}'s"))
+            f"nothing to save: the session set no gain {path} does not hold{kept}"))
         return
     require_confirmable(path, yes)  # refused before the table, as the calibrate commands do
     if not as_json:
@@ -139,8 +143,6 @@ def _save(cli: CliState, yes: bool, as_json: bool, extra: dict[str, Any]) -> Non
         return
     save_control_config(path, cli.session.control, f"{PRODUCER}: {', '.join(changes)}", changes)
     cli.session.reload_control()
-    kept = (f"; kept the file's {', '.join(theirs)} (changed in {path.name} since the session "
-            "read it, not by this session), which the session now uses" if theirs else "")
     emit(as_json, {**result, "saved": True}, lambda out: out.print(
         f"wrote {', '.join(changes)} to {path} (comments kept, [meta] stamped, the earlier "
         f"stamp kept in [meta] history){kept}"))
