@@ -51,6 +51,7 @@ from typing import Any
 
 import numpy as np
 import tomlkit
+from targets import machine_loop_s
 
 from stewart_cli.control.control_file import load_control_config
 from stewart_cli.control.trajectory import Trajectory
@@ -160,7 +161,8 @@ def main() -> None:
     trials = 1 if args.quick else 5
     hello = load_trajectory(args.trajectories / "hello_world.toml")
     more = load_trajectory(args.trajectories / "more_letters.toml")
-    figures: dict[str, Any] = {"trials_per_letter": trials, "load_1min": os.getloadavg()[0]}
+    figures: dict[str, Any] = {"trials_per_letter": trials, "load_1min": os.getloadavg()[0],
+                               "machine_loop_s": machine_loop_s()}  # see targets.py
 
     result, wall = trace(hello, trials)
     figures["hello_world_mse_cm2"] = result.mse_cm2

@@ -1,12 +1,26 @@
-"""What the benchmarks share: a call's wall time, and the end of every run: the figures against
-their targets (a target is ("<=" or ">=", bound)), notes, and last the figures as one JSON line
-for scripts. Imported by the benchmark scripts beside it."""
+"""What the benchmarks share: a call's wall time, the machine's phase, and the end of every
+run: the figures against their targets (a target is ("<=" or ">=", bound)), notes, and last the
+figures as one JSON line for scripts. Imported by the benchmark scripts beside it."""
 
 from __future__ import annotations
 
 import json
 import time
 from collections.abc import Callable, Mapping
+
+LOOP_ADDITIONS = 20_000_000
+
+
+def machine_loop_s() -> float:
+    """Wall seconds of a pure-Python loop of 2e7 additions: the shared machine's phase, which
+    moves wall-time figures several times over from minute to minute (0.76 to 3.8 s seen on
+    2026-12-25 on this 2-core machine). Printed beside such figures, so a reader can tell the
+    code's speed from the machine's."""
+    start = time.perf_counter()
+    total = 0
+    for i in range(LOOP_ADDITIONS):
+        total += i
+    return time.perf_counter() - start
 
 
 def timed(call: Callable[[], object]) -> float:

@@ -34,6 +34,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from targets import machine_loop_s
 
 from stewart_cli.analysis.bode import BodeResult, bode
 from stewart_cli.analysis.crossings import bandwidth
@@ -373,6 +374,7 @@ def main() -> None:
     top_speed, loss = speed_loss(config, sim, kinematics)
     print(f"top speed along z: {top_speed:.3f} m/s unloaded, {loss:.1f} % slower with 2 kg "
           "(paper: 0.1 m/s, 10 % slower; issue 12: 5-15 %)")
+    phase_before = machine_loop_s()
     # Best of three: the figure is the twin's speed, not other load on a shared machine.
     runs = [ball_loop(config, sim, kinematics) for _ in range(3)]
     realtime, whole, final = max(r[0] for r in runs), max(r[1] for r in runs), runs[0][2]
@@ -387,6 +389,9 @@ def main() -> None:
     raster_wall = raster_api(config, sim)
     print(f"raster through the API, 4096 combinations held {HOLD_S:g} s: {raster_wall:.0f} s wall "
           "(issue 12: <= 60 s)")
+    phase = (round(phase_before, 2), round(machine_loop_s(), 2))
+    print(f"the machine's phase before and after the speed figures: a loop of 2e7 additions "
+          f"took {phase[0]:.2f} / {phase[1]:.2f} s (benchmarks/targets.py)")
 
     print(json.dumps({
         "workspace_bounds": bounds,
@@ -406,6 +411,7 @@ def main() -> None:
         "usable_fraction": {f"{p:g}kg": round(f, 4) for p, f in usable.items() if p > 0.0},
         "realtime_factor_large": round(large, 1),
         "raster_api_s": round(raster_wall, 1),
+        "machine_loop_s": phase,
     }))
 
 
