@@ -8,18 +8,18 @@ import json
 import time
 from collections.abc import Callable, Mapping
 
-LOOP_ADDITIONS = 20_000_000
+# The loop the notes quote (`python3 -c "s=0<newline>for i in range(20000000): s+=i"`), run as
+# that command runs it, on module globals (in a function, on locals, it takes a third less).
+PHASE_LOOP = "s = 0\nfor i in range(20_000_000):\n    s += i\n"
 
 
 def machine_loop_s() -> float:
-    """Wall seconds of a pure-Python loop of 2e7 additions: the shared machine's phase, which
-    moves wall-time figures several times over from minute to minute (0.76 to 3.8 s seen on
-    2026-12-25 on this 2-core machine). Printed beside such figures, so a reader can tell the
-    code's speed from the machine's."""
+    """Wall seconds of the notes' pure-Python loop of 2e7 additions: the shared machine's
+    phase, which moves wall-time figures by up to 3x from minute to minute (1.16 to 3.8 s seen
+    on 2026-12-25 on this 2-core machine). Printed beside such figures, so a reader can tell
+    the code's speed from the machine's."""
     start = time.perf_counter()
-    total = 0
-    for i in range(LOOP_ADDITIONS):
-        total += i
+    exec(PHASE_LOOP, {})  # a constant, timed as the quoted command runs
     return time.perf_counter() - start
 
 
