@@ -111,6 +111,32 @@ def test_torque_on_first_writes_the_settings_so_the_next_move_runs(
     assert (code, moved["status"]) == (0, "ok"), moved
 
 
+def test_new_zero_offsets_with_torque_on_refuse_the_move_without_latching(
+        capsys: pytest.CaptureFixture[str], calibration: Path, bus: EmulatedBus,
+        tmp_path: Path) -> None:
+    """`calibrate zero` with torque on, then `home`: the new position limits cannot be written
+    with torque on, and that refusal latched the e-stop (the first goal counted as commanded
+    before the settings were checked), so the remedy it named, torque off, was not enough. It
+    now latches nothing and sends no goal."""
+    from stewart_cli.config import update_toml
+
+    assert stewart(capsys, calibration, bus, "motors", "torque", "on")[0] == 0
+    goals = [servo.memory.get("goal_position") for servo in bus.servos]
+    update_toml(calibration / "platform.toml", {("servos", "zero_offset_ticks"): [
+        530, 3566, 530, 3566, 530, 3566]}, "tests")  # as `calibrate zero` writes them
+    hardware = ["--backend", "hardware", "--runs", str(tmp_path / "runs")]
+    code, refused = stewart(capsys, calibration, bus, *hardware, "move", "--x", "3")
+    assert code == 5 and "run 'stewart motors torque off'" in refused["error"]
+    assert "estop --reset" not in refused["error"]
+    held = [servo.memory.get("goal_position") for servo in bus.servos]  # halted where it was
+    assert max(abs(a - b) for a, b in zip(held, goals, strict=True)) <= 3
+    code, status = stewart(capsys, calibration, bus, *hardware, "status")
+    assert (code, status["estop"]) == (0, None)
+    assert stewart(capsys, calibration, bus, "motors", "torque", "off")[0] == 0
+    code, moved = stewart(capsys, calibration, bus, *hardware, "move", "--x", "3")
+    assert (code, moved["status"]) == (0, "ok"), moved
+
+
 def test_torque_with_a_silent_servo_enables_none_and_disables_the_rest(
         capsys: pytest.CaptureFixture[str], calibration: Path, bus: EmulatedBus) -> None:
     """A servo that does not answer: `torque on` enables none (not the ones before it), and

@@ -70,6 +70,10 @@ class HardwarePlatform(Platform):
         self._configured = False
 
     def _configure(self) -> None:
+        """The settings, before the first torque-on or goal and so before this connection has
+        commanded anything: their refusal (EEPROM to change with torque on, as after
+        `calibrate zero`) latches nothing, since nothing moved and the remedy is `motors torque
+        off`, not an e-stop reset."""
         if not self._configured:
             self._guarded(lambda: self.bus.configure(self.config.joint_min,
                                                      self.config.joint_max))
@@ -81,9 +85,9 @@ class HardwarePlatform(Platform):
         self.bus.close()
 
     def _set_torque(self, enabled: bool) -> None:
-        self._commanded = True
         if enabled:
             self._configure()
+        self._commanded = True
         self._guarded(lambda: self.bus.set_torque(enabled))
 
     def _torque_state(self) -> tuple[bool, ...]:
@@ -91,8 +95,8 @@ class HardwarePlatform(Platform):
                      for i in self.bus.ids)
 
     def _write_goal(self, angles: np.ndarray) -> None:
-        self._commanded = True
         self._configure()
+        self._commanded = True
         self._guarded(lambda: self.bus.write_goals(angles))
 
     def _read_joints(self) -> JointState:
