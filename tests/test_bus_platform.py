@@ -168,7 +168,7 @@ def test_the_bus_going_away_mid_move_is_a_fault_that_latches(
     assert fault.fault == "port lost" and "\n" not in str(fault)
     assert f"lost port {bus.port}" in str(fault)
     assert "no stop could be sent" in str(fault)
-    assert f"the e-stop is latched: 'stewart --port {bus.port} estop --reset'" in str(fault)
+    assert f"the e-stop is latched: '{platform.latch.reset_command}'" in str(fault)
     assert platform.estop_reason is not None and "lost port" in platform.estop_reason
     assert read_recording(tmp_path / "run.rrd").result["stopped_by"] == "fault"
 
@@ -184,7 +184,10 @@ def test_the_cli_reports_a_fault_in_one_line_and_keeps_the_recording(
     assert code == 5
     assert err.startswith("error: servo id 4 (joint 4): hardware error: overload")
     assert err.count("\n") == 1 and "Traceback" not in err
-    assert f"the e-stop is latched: 'stewart --port {bus.port} estop --reset'" in err
+    # the reset that clears it from any folder: it said only '--port', and run where there is
+    # no calibration/ it was refused ("no calibration folder"), leaving the latch set
+    told = f"the e-stop is latched: 'stewart --calibration {calibration} --port {bus.port} estop"
+    assert f"{told} --reset'" in err
     (recording,) = (tmp_path / "runs").glob("*.rrd")
     assert len(read_recording(recording).joint_states().t)
 

@@ -172,13 +172,16 @@ def test_a_dropped_reply_is_retried(emulated: EmulatedBus, configured: Dynamixel
 
 @pytest.mark.parametrize(("fault", "kind"), [("drop", "no reply"), ("corrupt", "corrupt reply"),
                                              ("late", "no reply")])
-def test_persistent_reply_faults_name_the_servo(
+def test_persistent_reply_faults_name_the_servo_and_what_to_check(
         emulated: EmulatedBus, configured: DynamixelBus, fault: str, kind: str) -> None:
+    """The fault ended with the SDK's "(there is no status packet)": named the servo but not
+    what to do about it, as a servo missing at connect does."""
     emulated.faults.late_s, emulated.faults.target = 0.05, 1  # past the 34 ms timeout
     setattr(emulated.faults, fault, 3)  # every try: retries + 1
     with pytest.raises(PlatformFault, match=rf"servo id 1 \(joint 1\): {kind} to sync read") as c:
         configured.read_present()
     assert (c.value.servo_id, c.value.fault) == (1, kind)
+    assert str(c.value).endswith("; check power, cabling and ids (stewart motors scan)")
 
 
 def test_a_servo_missing_from_the_sync_read_is_named(

@@ -53,6 +53,8 @@ DRAIN_MARGIN_MS = 5  # after a lost reply, how much longer than the latency a la
 # `sim bus` ended): SerialException (an OSError) from read and write, termios.error from a flush.
 PORT_GONE = (OSError, termios.error)
 PORT_LOST = "port lost"  # the fault's name then
+# a servo that does not answer or whose replies arrive corrupt: the remedy every such fault names
+CHECK_WIRING = "check power, cabling and ids (stewart motors scan)"
 
 
 class PortLost(PlatformFault):
@@ -300,7 +302,7 @@ class DynamixelBus:
         where = self._who(servo_id) if servo_id is not None else "the bus"
         return PlatformFault(
             f"{where}: {fault} to {what} on {self.port_name} after {self.config.retries + 1} "
-            f"tries ({reason.rstrip('!').lower()})", servo_id, fault)
+            f"tries ({reason.rstrip('!').lower()}); {CHECK_WIRING}", servo_id, fault)
 
     def _check_status(self, servo_id: int, what: str, error: int) -> None:
         if error & ~ALERT:
@@ -380,7 +382,7 @@ class DynamixelBus:
             names = ", ".join(self._who(i) for i in missing)
             raise PlatformFault(
                 f"{names} did not answer on {self.port_name} at {self.config.baud_rate} bps; "
-                "check power, cabling and ids (stewart motors scan)", missing[0], "no reply")
+                f"{CHECK_WIRING}", missing[0], "no reply")
         for info in infos:
             if info.model_number != self.config.model_number:
                 raise PlatformFault(
@@ -431,8 +433,8 @@ class DynamixelBus:
             if silent:
                 raise PlatformFault(
                     f"{', '.join(self._who(i) for i in silent)} did not answer on "
-                    f"{self.port_name}; torque left as it was on every servo. Check power, cabling "
-                    "and ids (stewart motors scan)", silent[0], "no reply")
+                    f"{self.port_name}; torque left as it was on every servo; {CHECK_WIRING}",
+                    silent[0], "no reply")
         failures: list[PlatformFault] = []
         for servo_id in chosen:
             try:

@@ -145,8 +145,8 @@ class HardwarePlatform(Platform):
         elif failed is not None:
             notes.append(f"stopping also failed: {failed}")
         if self.latch.reason() is not None:  # the next command is refused: say how to clear it
-            notes.append(f"the e-stop is latched: 'stewart --port {self.bus.port_name} estop "
-                         "--reset' once the platform is safe")
+            notes.append(f"the e-stop is latched: '{self.latch.reset_command}' once the "
+                         "platform is safe")
         fault.args = ("; ".join(notes),)
 
 
