@@ -154,6 +154,22 @@ def test_a_fault_with_on_fault_torque_off_drops_torque(calibration: Path, tmp_pa
         assert not any(servo.memory.torque_on for servo in bus.servos)
 
 
+def test_a_fault_on_the_first_read_after_torque_on_is_said_once(calibration: Path) -> None:
+    """A servo silent from the run's first read: the hold, which needs the present positions,
+    failed on the same read, and the message said the fault twice ('X; stopping also
+    failed: X')."""
+    config = _config(calibration)
+    with EmulatedBus(config) as bus, HardwarePlatform(config, port=bus.port) as platform:
+        platform.ensure_torque()
+        bus.faults.missing.add(3)
+        with pytest.raises(PlatformFault) as caught:
+            platform.read_joints()
+    message = str(caught.value)
+    assert message.count("no reply to sync read") == 1, message
+    assert "stopping also failed (the same fault): the servos keep their last goal" in message
+    assert platform.estop_reason is not None  # torque was switched: the fault latches
+
+
 @pytest.mark.parametrize("on_fault", ["hold", "torque_off"])
 def test_the_bus_going_away_mid_move_is_a_fault_that_latches(
         calibration: Path, tmp_path: Path, on_fault: str) -> None:

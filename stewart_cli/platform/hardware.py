@@ -142,6 +142,9 @@ class HardwarePlatform(Platform):
         notes = [str(fault)]
         if isinstance(failed, PortLost) and isinstance(fault, PortLost):
             notes.append("no stop could be sent: the servos keep their last goal while powered")
+        elif failed is not None and str(failed) == str(fault):  # a hold that could not read
+            notes.append("stopping also failed (the same fault): the servos keep their last "
+                         "goal while powered")
         elif failed is not None:
             notes.append(f"stopping also failed: {failed}")
         if self.latch.reason() is not None:  # the next command is refused: say how to clear it
