@@ -435,3 +435,16 @@ def test_connecting_only_reads_so_status_works_with_torque_on_and_a_latch_writes
     assert code == 0, moved
     with DynamixelBus(load_platform_config(calibration).servos, bus.port) as driver:
         assert driver.read(3, "return_delay_time") == 0  # configured before the first goal
+
+
+def test_a_move_without_a_camera_says_so_not_that_the_camera_missed_the_plate(
+        capsys: pytest.CaptureFixture[str], calibration: Path, bus: EmulatedBus,
+        tmp_path: Path) -> None:
+    """A hardware move with no --camera ended 'the camera did not see the plate: reached pose
+    unknown', sending a new operator to look at a camera there is none of."""
+    code = run(["--calibration", str(calibration), "--backend", "hardware", "--port", bus.port,
+                "--no-record", "move", "--x", "3"])
+    out = capsys.readouterr().out
+    assert code == 0
+    assert "no camera (--camera SOURCE): reached pose unknown" in out
+    assert "did not see the plate" not in out

@@ -74,7 +74,7 @@ def _run_move(ctx: typer.Context, kind: str, pose_target, as_json: bool) -> None
     reachable_joints(session.kinematics, pose_target)  # refuse before the backend is opened
     with recorder_for(cli, kind, target=pose_target.to_mm_deg()) as recorder:
         result = move_to_pose(session.platform, session.kinematics, pose_target, recorder)
-    _print_move(result, recorder, as_json, kind)
+    _print_move(result, recorder, as_json, unseen_why(session), kind)
 
 
 def pose_table(title: str, target: Pose | None, reached: Pose | None,
@@ -90,7 +90,15 @@ def pose_table(title: str, target: Pose | None, reached: Pose | None,
                  rows)
 
 
-def _print_move(result: MoveResult, recorder: Recorder | None, as_json: bool,
+def unseen_why(session: Session) -> str:
+    """Why a run's reached pose is unknown: a hardware session without ``--camera`` has
+    nothing to measure with, and "the camera did not see the plate" sent the operator to look
+    at a camera there is none of."""
+    return ("the camera did not see the plate" if session.has_camera
+            else "no camera (--camera SOURCE)")
+
+
+def _print_move(result: MoveResult, recorder: Recorder | None, as_json: bool, unseen: str,
                 kind: str = "move") -> None:
     """A move's (or `home`'s, titled as such: its target is the home pose) result."""
     data = {"status": "ok", **result.summary(),
@@ -105,7 +113,7 @@ def _print_move(result: MoveResult, recorder: Recorder | None, as_json: bool,
         if result.turned_torque_on:
             out.print(TORQUE_REENABLED, style="yellow")
         if result.reached is None:
-            out.print("the camera did not see the plate: reached pose unknown", style="yellow")
+            out.print(f"{unseen}: reached pose unknown", style="yellow")
         if recorder:
             out.print(f"recording: {recorder.path}")
 
@@ -291,7 +299,7 @@ def demo(ctx: typer.Context, json: JsonFlag = False) -> None:
         if turned_torque_on:
             out.print(TORQUE_REENABLED, style="yellow")
         if worst is None:
-            out.print("the camera did not see the plate: errors not measured", style="yellow")
+            out.print(f"{unseen_why(session)}: errors not measured", style="yellow")
         if recorder:
             out.print(f"recording: {recorder.path}")
 
