@@ -230,6 +230,7 @@ def test_calibrate_zero_saves_present_positions(
     _park_at(bus, calibration, zero)
     code, data = stewart(capsys, calibration, bus, "calibrate", "zero", "--yes")
     assert code == 0 and data["written"]
+    assert data["torque_on"]  # parked by its servos: the next move needs torque off first
     text = (calibration / "platform.toml").read_text()
     saved = tomllib.loads(text)
     assert saved["servos"]["zero_offset_ticks"] == data["zero_offset_ticks"]
@@ -237,6 +238,23 @@ def test_calibrate_zero_saves_present_positions(
     assert saved["meta"] == {**saved["meta"], "created": today(),
                              "produced_by": "stewart calibrate zero"}
     assert "# raw Present Position at joint 0 deg" in text  # comments kept
+
+
+def test_calibrate_zero_with_torque_on_says_to_turn_it_off_before_the_next_move(
+        capsys: pytest.CaptureFixture[str], calibration: Path, bus: EmulatedBus) -> None:
+    """It said the position limits 'follow at the next connect (with torque off)' whatever the
+    torque, and the next move was refused for torque being on; now it says so when it is."""
+    _park_at(bus, calibration, [530, 3566, 530, 3566, 530, 3566])
+    base = ["--calibration", str(calibration), "--port", bus.port, "calibrate", "zero", "--yes"]
+    assert run(base) == 0
+    assert capsys.readouterr().out.splitlines()[-1].endswith(
+        "; torque is on, so the servos' position limits cannot follow yet: run 'stewart motors "
+        "torque off' with the platform supported before the next move")
+    assert run(["--calibration", str(calibration), "--port", bus.port, "motors", "torque",
+                "off"]) == 0
+    assert run(base) == 0
+    assert capsys.readouterr().out.splitlines()[-1].endswith(
+        "; the servos' position limits follow at the next torque-on or move")
 
 
 def test_calibrate_zero_in_the_shell_shows_the_offsets_the_file_holds_when_it_writes(

@@ -46,6 +46,7 @@ def zero(ctx: typer.Context, yes: YesFlag = False, json: JsonFlag = False) -> No
     require_confirmable(path, yes)  # before the bus is opened
     with servo_bus(ctx) as bus:
         ticks = bus.read_present().ticks.tolist()
+        torque_on = any(bus.read(servo_id, "torque_enable") for servo_id in bus.ids)
     config = load_platform_config(cli.options.calibration_dir)  # the file it replaces (see confirm)
     try:  # the file's own validation: offsets within the encoder's range
         updated = PlatformConfig.model_validate(
@@ -73,6 +74,20 @@ def zero(ctx: typer.Context, yes: YesFlag = False, json: JsonFlag = False) -> No
         return
     update_toml(path, {("servos", "zero_offset_ticks"): ticks}, PRODUCER)
     cli.session.calibration_written()
-    emit(json, {**data, "written": True}, lambda out: out.print(
-        f"written to {path}; the servos' position limits follow at the next connect (with "
-        "torque off)"))
+    emit(json, {**data, "written": True, "torque_on": torque_on}, lambda out: out.print(
+        f"written to {path}{_limits_note(updated.servos.operating_mode, torque_on)}"))
+
+
+def _limits_note(operating_mode: int, torque_on: bool) -> str:
+    """What the new offsets need before the next move: in position mode the servos' position
+    limits (EEPROM) follow them, written at the next torque-on or goal, which a servo refuses
+    while its torque is on; said here, not only as the next move's refusal."""
+    from stewart_cli.dynamixel.control_table import POSITION_MODE
+
+    if operating_mode != POSITION_MODE:
+        return ""
+    if torque_on:
+        return ("; torque is on, so the servos' position limits cannot follow yet: run "
+                "'stewart motors torque off' with the platform supported before the next move")
+    return "; the servos' position limits follow at the next torque-on or move"
+
