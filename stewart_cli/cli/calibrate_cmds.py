@@ -90,4 +90,3 @@ def _limits_note(operating_mode: int, torque_on: bool) -> str:
         return ("; torque is on, so the servos' position limits cannot follow yet: run "
                 "'stewart motors torque off' with the platform supported before the next move")
     return "; the servos' position limits follow at the next torque-on or move"
-

@@ -382,7 +382,7 @@ class DynamixelBus:
             names = ", ".join(self._who(i) for i in missing)
             raise PlatformFault(
                 f"{names} did not answer on {self.port_name} at {self.config.baud_rate} bps; "
-                f"{CHECK_WIRING}", missing[0], "no reply")
+                + CHECK_WIRING, missing[0], "no reply")
         for info in infos:
             if info.model_number != self.config.model_number:
                 raise PlatformFault(
