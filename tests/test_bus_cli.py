@@ -111,6 +111,32 @@ def test_torque_on_first_writes_the_settings_so_the_next_move_runs(
     assert (code, moved["status"]) == (0, "ok"), moved
 
 
+def test_new_zero_offsets_with_torque_on_refuse_the_move_without_latching(
+        capsys: pytest.CaptureFixture[str], calibration: Path, bus: EmulatedBus,
+        tmp_path: Path) -> None:
+    """`calibrate zero` with torque on, then `home`: the new position limits cannot be written
+    with torque on, and that refusal latched the e-stop (the first goal counted as commanded
+    before the settings were checked), so the remedy it named, torque off, was not enough. It
+    now latches nothing and sends no goal."""
+    from stewart_cli.config import update_toml
+
+    assert stewart(capsys, calibration, bus, "motors", "torque", "on")[0] == 0
+    goals = [servo.memory.get("goal_position") for servo in bus.servos]
+    update_toml(calibration / "platform.toml", {("servos", "zero_offset_ticks"): [
+        530, 3566, 530, 3566, 530, 3566]}, "tests")  # as `calibrate zero` writes them
+    hardware = ["--backend", "hardware", "--runs", str(tmp_path / "runs")]
+    code, refused = stewart(capsys, calibration, bus, *hardware, "move", "--x", "3")
+    assert code == 5 and "run 'stewart motors torque off'" in refused["error"]
+    assert "estop --reset" not in refused["error"]
+    held = [servo.memory.get("goal_position") for servo in bus.servos]  # halted where it was
+    assert max(abs(a - b) for a, b in zip(held, goals, strict=True)) <= 3
+    code, status = stewart(capsys, calibration, bus, *hardware, "status")
+    assert (code, status["estop"]) == (0, None)
+    assert stewart(capsys, calibration, bus, "motors", "torque", "off")[0] == 0
+    code, moved = stewart(capsys, calibration, bus, *hardware, "move", "--x", "3")
+    assert (code, moved["status"]) == (0, "ok"), moved
+
+
 def test_torque_with_a_silent_servo_enables_none_and_disables_the_rest(
         capsys: pytest.CaptureFixture[str], calibration: Path, bus: EmulatedBus) -> None:
     """A servo that does not answer: `torque on` enables none (not the ones before it), and
@@ -204,6 +230,7 @@ def test_calibrate_zero_saves_present_positions(
     _park_at(bus, calibration, zero)
     code, data = stewart(capsys, calibration, bus, "calibrate", "zero", "--yes")
     assert code == 0 and data["written"]
+    assert data["torque_on"]  # parked by its servos: the next move needs torque off first
     text = (calibration / "platform.toml").read_text()
     saved = tomllib.loads(text)
     assert saved["servos"]["zero_offset_ticks"] == data["zero_offset_ticks"]
@@ -211,6 +238,23 @@ def test_calibrate_zero_saves_present_positions(
     assert saved["meta"] == {**saved["meta"], "created": today(),
                              "produced_by": "stewart calibrate zero"}
     assert "# raw Present Position at joint 0 deg" in text  # comments kept
+
+
+def test_calibrate_zero_with_torque_on_says_to_turn_it_off_before_the_next_move(
+        capsys: pytest.CaptureFixture[str], calibration: Path, bus: EmulatedBus) -> None:
+    """It said the position limits 'follow at the next connect (with torque off)' whatever the
+    torque, and the next move was refused for torque being on; now it says so when it is."""
+    _park_at(bus, calibration, [530, 3566, 530, 3566, 530, 3566])
+    base = ["--calibration", str(calibration), "--port", bus.port, "calibrate", "zero", "--yes"]
+    assert run(base) == 0
+    assert capsys.readouterr().out.splitlines()[-1].endswith(
+        "; torque is on, so the servos' position limits cannot follow yet: run 'stewart motors "
+        "torque off' with the platform supported before the next move")
+    assert run(["--calibration", str(calibration), "--port", bus.port, "motors", "torque",
+                "off"]) == 0
+    assert run(base) == 0
+    assert capsys.readouterr().out.splitlines()[-1].endswith(
+        "; the servos' position limits follow at the next torque-on or move")
 
 
 def test_calibrate_zero_in_the_shell_shows_the_offsets_the_file_holds_when_it_writes(
@@ -409,3 +453,16 @@ def test_connecting_only_reads_so_status_works_with_torque_on_and_a_latch_writes
     assert code == 0, moved
     with DynamixelBus(load_platform_config(calibration).servos, bus.port) as driver:
         assert driver.read(3, "return_delay_time") == 0  # configured before the first goal
+
+
+def test_a_move_without_a_camera_says_so_not_that_the_camera_missed_the_plate(
+        capsys: pytest.CaptureFixture[str], calibration: Path, bus: EmulatedBus,
+        tmp_path: Path) -> None:
+    """A hardware move with no --camera ended 'the camera did not see the plate: reached pose
+    unknown', sending a new operator to look at a camera there is none of."""
+    code = run(["--calibration", str(calibration), "--backend", "hardware", "--port", bus.port,
+                "--no-record", "move", "--x", "3"])
+    out = capsys.readouterr().out
+    assert code == 0
+    assert "no camera (--camera SOURCE): reached pose unknown" in out
+    assert "did not see the plate" not in out

@@ -70,6 +70,10 @@ class HardwarePlatform(Platform):
         self._configured = False
 
     def _configure(self) -> None:
+        """The settings, before the first torque-on or goal and so before this connection has
+        commanded anything: their refusal (EEPROM to change with torque on, as after
+        `calibrate zero`) latches nothing, since nothing moved and the remedy is `motors torque
+        off`, not an e-stop reset."""
         if not self._configured:
             self._guarded(lambda: self.bus.configure(self.config.joint_min,
                                                      self.config.joint_max))
@@ -81,9 +85,9 @@ class HardwarePlatform(Platform):
         self.bus.close()
 
     def _set_torque(self, enabled: bool) -> None:
-        self._commanded = True
         if enabled:
             self._configure()
+        self._commanded = True
         self._guarded(lambda: self.bus.set_torque(enabled))
 
     def _torque_state(self) -> tuple[bool, ...]:
@@ -91,8 +95,8 @@ class HardwarePlatform(Platform):
                      for i in self.bus.ids)
 
     def _write_goal(self, angles: np.ndarray) -> None:
-        self._commanded = True
         self._configure()
+        self._commanded = True
         self._guarded(lambda: self.bus.write_goals(angles))
 
     def _read_joints(self) -> JointState:
@@ -138,11 +142,14 @@ class HardwarePlatform(Platform):
         notes = [str(fault)]
         if isinstance(failed, PortLost) and isinstance(fault, PortLost):
             notes.append("no stop could be sent: the servos keep their last goal while powered")
+        elif failed is not None and str(failed) == str(fault):  # a hold that could not read
+            notes.append("stopping also failed (the same fault): the servos keep their last "
+                         "goal while powered")
         elif failed is not None:
             notes.append(f"stopping also failed: {failed}")
         if self.latch.reason() is not None:  # the next command is refused: say how to clear it
-            notes.append(f"the e-stop is latched: 'stewart --port {self.bus.port_name} estop "
-                         "--reset' once the platform is safe")
+            notes.append(f"the e-stop is latched: '{self.latch.reset_command}' once the "
+                         "platform is safe")
         fault.args = ("; ".join(notes),)
 
 
