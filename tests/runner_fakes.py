@@ -21,6 +21,8 @@ CAMERA_RATE_HZ = 45.0
 
 
 class FakeClock:
+    realtime = False  # simulated time: sleeping costs no wall time
+
     def __init__(self) -> None:
         self.t = 0.0
         self.sleeps: list[float] = []  # every sleep_until target

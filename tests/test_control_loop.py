@@ -7,9 +7,10 @@ controller sleeps through with ``wake_at`` are slept, neither run nor missed.
 
 import pytest
 
-from stewart_cli.control.runner import OVERRUN_FRACTION, Command, run
+from stewart_cli.control.runner import ESTOP_POLL_S, OVERRUN_FRACTION, Command, run
+from stewart_cli.errors import EStopError
 
-from runner_fakes import FakePlatform, Script
+from runner_fakes import FakeClock, FakePlatform, Script
 
 PERIOD = 0.01
 
@@ -76,3 +77,29 @@ def test_the_rate_sets_the_period(platform):
     script = Script(3)
     run(platform, script, rate_hz=50.0)
     assert [t.t for t in script.seen] == [pytest.approx(i * 0.02) for i in range(3)]
+
+
+class LatchedBy(FakeClock):
+    """A clock that takes wall time to sleep, and another process's e-stop latched at ``at``."""
+
+    realtime = True
+
+    def __init__(self, latch, at: float):
+        super().__init__()
+        self.latch, self.at = latch, at
+
+    def sleep_until(self, t: float) -> None:
+        super().sleep_until(t)
+        if self.t >= self.at:
+            self.latch.set("operator e-stop")
+
+
+def test_a_long_hold_in_wall_time_ends_within_a_slice_of_an_estop(platform):
+    """A 600 s hold (scan --hold 600) on hardware or a realtime twin, e-stopped from another
+    terminal 1 s into it: the run ends then, not when the hold was to end (it did, 599 s later)."""
+    platform.clock = LatchedBy(platform.latch, at=1.0)
+    script = Script(3, {1: lambda tick: Command(wake_at=tick.t + 600.0)})
+    with pytest.raises(EStopError):
+        run(platform, script)
+    assert 1.0 <= platform.clock.t <= 1.0 + ESTOP_POLL_S + 1e-9
+    assert len(script.seen) == 2  # the controller was not woken for the end of the hold

@@ -259,6 +259,8 @@ def test_buckles_during_raster_visits_are_counted_and_the_scan_goes_on(config, k
 class FaultyClock:
     """The fake clock, raising a platform fault once when it passes ``at``."""
 
+    realtime = False
+
     def __init__(self, clock, at: float, fault: PlatformFault):
         self.clock, self.at, self.fault = clock, at, fault
 

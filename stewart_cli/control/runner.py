@@ -17,8 +17,11 @@ are *slept*, neither run nor missed (a 3 s hold costs one call, not 300 ticks).
 
 E-stop. ``platform.estop_reason`` is checked every tick after ``step`` and before commanding,
 so a stop latched by the controller, another thread or (through the platform) another process
-ends the run within one tick with :class:`EStopError`. During a ``wake_at`` sleep it is seen at
-wake-up; the platform itself has already halted (the e-stop acts on the platform, not here).
+ends the run within one tick with :class:`EStopError`. A ``wake_at`` sleep on a clock that takes
+wall time (hardware, a realtime twin) is slept in slices of :data:`ESTOP_POLL_S`, the e-stop
+checked between them, so a stop ends a long hold within a slice, not at its end; a free-running
+twin sleeps it in one call (a 3 s hold costs it milliseconds, and slices would cut its physics
+chunks). The platform itself has already halted (the e-stop acts on the platform, not here).
 
 Expected faults. A run that provokes faults on purpose (a load test finds where the platform
 buckles) passes ``tolerate``: a :class:`PlatformFault` it accepts is written to the recording
@@ -61,6 +64,9 @@ log = logging.getLogger(__name__)
 DEFAULT_RATE_HZ = 100.0  # the XM430 bus accepts commands at up to 100 Hz (paper)
 OVERRUN_FRACTION = 0.2  # a tick starting later than this fraction of its period overran
 _GRID_EPS = 1e-6  # in periods: float noise in clock arithmetic is not a missed tick
+# On a clock that sleeps in wall time, the longest sleep between two e-stop checks: a hold
+# (up to scan's 600 s) ends this soon after a stop latched by another process.
+ESTOP_POLL_S = 0.1
 
 
 @dataclass
@@ -268,7 +274,7 @@ class _Loop:
         (later than ``k`` after a stall), its deadline and how late it starts."""
         stats, clock, period = self.stats, self.platform.clock, self.period
         deadline = self.start_s + k * period
-        clock.sleep_until(deadline)
+        self._sleep_until(deadline)
         now = clock.now()
         lateness = now - deadline
         if lateness > stats.worst_lateness_s:
@@ -287,6 +293,16 @@ class _Loop:
             log.info("overrun: tick %d started %.2f ms late (period %.1f ms)", k,
                      lateness * 1e3, period * 1e3)
         return k, deadline, lateness
+
+    def _sleep_until(self, deadline: float) -> None:
+        """Sleep to ``deadline``; in wall time, in slices with the e-stop checked after each
+        (the module's "E-stop"): a hold of hundreds of seconds is no longer deaf to it."""
+        clock = self.platform.clock
+        if clock.realtime:
+            while clock.now() < deadline - ESTOP_POLL_S:
+                clock.sleep_until(clock.now() + ESTOP_POLL_S)
+                require_clear(self.platform.latch)
+        clock.sleep_until(deadline)
 
     def _tick(self, k: int, deadline: float, lateness: float, joints: JointState,
               observation: Observation) -> Command:

@@ -18,6 +18,10 @@ from stewart_cli.geometry import Pose
 class Clock(Protocol):
     """Time as the platform sees it: wall time on hardware, simulated time on the twin."""
 
+    # Whether sleeping takes wall time (hardware, a twin run with --realtime): the runner then
+    # sleeps a long hold in slices and checks the e-stop between them.
+    realtime: bool
+
     def now(self) -> float:
         """Seconds since the platform connected."""
         ...
@@ -28,6 +32,8 @@ class Clock(Protocol):
 
 
 class WallClock:
+    realtime = True
+
     def __init__(self) -> None:
         self._start = time.perf_counter()
 
