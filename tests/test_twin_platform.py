@@ -317,6 +317,29 @@ def test_simulated_time_runs_free_unless_tied_to_the_wall_clock():
     assert waits == [pytest.approx(0.3)] and tied.now() == 0.3
 
 
+def test_an_advance_cut_short_leaves_the_clock_where_the_physics_got(sim: SimPlatform):
+    """Ctrl-C inside a 600 s raster hold on the free-running twin, 50 chunks in: the clock
+    (the run's recorded end, the next command's start) says where the physics got, not the
+    hold's end (a scan stopped so recorded 601.67 s); the next sleep carries on from there."""
+    sim.command_joints(sim.config.home_joints())
+    advance_chunk, chunks = sim._advance_chunk, []
+
+    def interrupted(target: int) -> bool:
+        chunks.append(target)
+        if len(chunks) == 50:
+            raise KeyboardInterrupt
+        return advance_chunk(target)
+
+    sim._advance_chunk = interrupted
+    with pytest.raises(KeyboardInterrupt):
+        sim.clock.sleep_until(600.0)
+    got = sim.clock.now()
+    assert 49 * 0.02 <= got <= 49 * 0.1
+    assert sim.read_joints().stamp <= got
+    sim.clock.sleep_until(got + 1.0)
+    assert sim.clock.now() == got + 1.0 and sim.read_joints().stamp > got
+
+
 def test_payload_sags_the_plate_in_the_dynamics_too(sim: SimPlatform):
     sim.clock.sleep_until(0.5)
     unloaded = sim.true_pose.z

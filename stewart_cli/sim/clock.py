@@ -10,6 +10,10 @@ the shell's prompt) the wall clock runs ahead, and catching up would simulate th
 one burst. So when the clock finds itself more than :data:`MAX_LAG_S` behind, it re-anchors at
 the present instead: idle wall time is never simulated, and a loaded machine that cannot keep
 up runs the twin slower than real time rather than in bursts.
+
+An advance cut short (Ctrl-C or SIGTERM inside a 600 s raster hold, a few hundred chunks in)
+leaves the clock where the physics got to (``reached``), not at the time it was asked for: the
+run's recorded end, the next command's start and the samples' delivery all go by this clock.
 """
 
 from __future__ import annotations
@@ -23,8 +27,12 @@ MAX_LAG_S = 0.1  # behind the wall clock by more than this: re-anchor instead of
 class SimClock:
     def __init__(self, advance: Callable[[float], None], realtime: bool = False,
                  wall: Callable[[], float] = time.perf_counter,
-                 wait: Callable[[float], None] = time.sleep):
+                 wait: Callable[[float], None] = time.sleep,
+                 reached: Callable[[float], float] = lambda t: t):
+        """``reached(t)``: the simulated time the physics got to on its way to ``t`` (``t``
+        once it got there)."""
         self._advance = advance
+        self._reached = reached
         self._t = 0.0
         self.realtime = realtime
         self._wall = wall
@@ -48,4 +56,6 @@ class SimClock:
         try:
             self._advance(t)
         finally:
-            self._t = t  # a fault raised after the physics reached t leaves the clock there
+            # A fault raised after the physics reached t leaves the clock at t; an interruption
+            # before, where the physics got to.
+            self._t = max(self._t, self._reached(t))

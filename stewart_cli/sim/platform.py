@@ -74,7 +74,8 @@ class SimPlatform(Platform):
         observation: ObservationModel | None = None,
         latch: EStopLatch | None = None,
     ):
-        super().__init__(config, SimClock(self._advance_to, realtime=realtime), latch)
+        super().__init__(config, SimClock(self._advance_to, realtime=realtime,
+                                          reached=self._reached), latch)
         self._lock = threading.RLock()  # the physics state: advance, goals, halt
         self._halt_requested = threading.Event()
         self.sim_config = sim = sim_config or SimConfig()
@@ -258,10 +259,20 @@ class SimPlatform(Platform):
         """Integrate up to time ``t``, one chunk at a time under the lock: a halt from another
         thread lands between two chunks, never inside one (a halt that waited for the lock
         while the last chunk ran takes itself up once it has the lock)."""
-        target = math.floor(t / self._dt + 1e-9)
+        target = self._last_step(t)
         while self._step < target and self._advance_chunk(target):
             pass
         self._raise_unreported()
+
+    def _reached(self, t: float) -> float:
+        """Time ``t`` if the physics got there, else the time of the step it got to (an
+        advance interrupted between two chunks)."""
+        step = self._step
+        return t if step >= self._last_step(t) else step * self._dt
+
+    def _last_step(self, t: float) -> int:
+        """The step an advance to time ``t`` integrates up to."""
+        return math.floor(t / self._dt + 1e-9)
 
     def _advance_chunk(self, target: int) -> bool:
         """One chunk toward step ``target``; False once there."""
