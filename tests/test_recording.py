@@ -186,3 +186,15 @@ def test_every_key_a_run_writes_to_meta_run_is_in_recording_md(tmp_path):
     doc = (REPO / "docs" / "RECORDING.md").read_text()
     section = doc.split("\n## `meta/run`\n", 1)[1].split("\n## ", 1)[0]
     assert [key for key in meta if f'"{key}"' not in section and f"`{key}`" not in section] == []
+
+
+def test_two_runs_given_one_name_each_keep_their_recording(config, tmp_path):
+    """Two terminals starting runs in the same second were both given <time>_scan.rrd (the
+    name was free when each looked) and the later run's file replaced the other's: the name
+    is claimed when the file is created, the second run takes <time>_scan_2.rrd."""
+    path = tmp_path / "20261225T155814_scan.rrd"
+    first, second = Recorder(path, "test"), Recorder(path, "test")
+    run(FakePlatform(config), Script(3, joints=config.home_joints()), recorder=first)
+    run(FakePlatform(config), Script(5, joints=config.home_joints()), recorder=second)
+    assert (first.path, second.path) == (path, tmp_path / "20261225T155814_scan_2.rrd")
+    assert [len(read_recording(r.path).joint_commands()) for r in (first, second)] == [3, 5]

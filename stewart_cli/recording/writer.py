@@ -58,8 +58,29 @@ def new_run_path(kind: str, runs_dir: Path = DEFAULT_RUNS_DIR) -> Path:
     counter = 1
     while path.exists():
         counter += 1
-        path = runs_dir / f"{stamp}_{kind}_{counter}.rrd"
+        path = numbered(runs_dir / f"{stamp}_{kind}.rrd", counter)
     return path
+
+
+def numbered(path: Path, counter: int) -> Path:
+    """``path`` with ``_<counter>`` after its stem (the first, 1, is ``path`` itself)."""
+    return path if counter == 1 else path.with_name(f"{path.stem}_{counter}{path.suffix}")
+
+
+def claim(path: Path) -> Path:
+    """Create ``path`` empty, or the first free ``numbered`` name beside it, and return it:
+    from here the name is this run's. A name picked free by :func:`new_run_path` may be taken
+    before the run creates its file: two terminals starting runs in the same second (a scan
+    and a speed test) were given one name, and the later run's file replaced the other's."""
+    counter = 1
+    while True:
+        candidate = numbered(path, counter)
+        try:
+            candidate.open("xb").close()
+        except FileExistsError:
+            counter += 1
+            continue
+        return candidate
 
 
 def check_runs_dir(runs_dir: Path) -> None:
@@ -148,7 +169,12 @@ class Recorder:
         self._meta_text = dumps(
             {"schema_version": schema.SCHEMA_VERSION, "kind": self.kind, **self._meta})
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        rec = rr.RecordingStream("stewart_cli", recording_id=self.path.stem)
+        self.path = claim(self.path)
+        try:
+            rec = rr.RecordingStream("stewart_cli", recording_id=self.path.stem)
+        except BaseException:  # Ctrl-C before the stream exists: no empty file left behind
+            self.path.unlink(missing_ok=True)
+            raise
         # Kept before the file exists: a signal handled the moment save() returns (the file is
         # on disk) must find it, so close() completes the file whatever interrupts us.
         self._rec = rec
