@@ -54,11 +54,11 @@ def new_run_path(kind: str, runs_dir: Path = DEFAULT_RUNS_DIR) -> Path:
     ``runs_dir`` is a folder this process can write, with a one-line ConfigError if not."""
     check_runs_dir(runs_dir)
     stamp = dt.datetime.now(dt.UTC).strftime("%Y%m%dT%H%M%S")
-    path = runs_dir / f"{stamp}_{kind}.rrd"
+    base = path = runs_dir / f"{stamp}_{kind}.rrd"
     counter = 1
     while path.exists():
         counter += 1
-        path = numbered(runs_dir / f"{stamp}_{kind}.rrd", counter)
+        path = numbered(base, counter)
     return path
 
 
