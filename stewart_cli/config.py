@@ -322,7 +322,7 @@ def read_toml_file(path: Path, what: str = "file",
     try:
         text = read_toml_text(path)
     except UnicodeDecodeError as exc:
-        raise ConfigError(_not_utf8(path, exc, what)) from None
+        raise ConfigError(not_utf8(path, exc, what)) from None
     except FileNotFoundError:
         folder = path.parent
         if what.endswith("calibration") and not folder.is_dir():
@@ -338,18 +338,19 @@ def read_toml_file(path: Path, what: str = "file",
         raise ConfigError(toml_syntax_error(path, text, exc)) from None
 
 
-def _not_utf8(path: Path, exc: UnicodeDecodeError, what: str) -> str:
-    """Where a file stops being UTF-8, as a line and column like a syntax error's: a byte
-    offset ("byte 412") is nothing an editor can go to. A NUL byte means binary data (an image,
-    an archive), not text in another encoding."""
+def not_utf8(path: Path, exc: UnicodeDecodeError, what: str, form: str = "a .toml file",
+             why: str = " (TOML files are UTF-8)") -> str:
+    """Where a text file (``what``, written as ``form``) stops being UTF-8, as a line and
+    column like a syntax error's: a byte offset ("byte 412") is nothing an editor can go to.
+    A NUL byte means binary data (an image, an archive), not text in another encoding."""
     data, offset = exc.object, exc.start  # both without a byte-order mark, as the text is
     if b"\0" in data:
-        return f"{path}: not a text file: binary data (a NUL byte); give a {what} (a .toml file)"
+        return f"{path}: not a text file: binary data (a NUL byte); give a {what} ({form})"
     start = data.rfind(b"\n", 0, offset) + 1
     line = data.count(b"\n", 0, offset) + 1
     column = len(data[start:offset].decode("utf-8", errors="replace")) + 1
     return (f"{path}:{line}: not UTF-8 text: byte 0x{data[offset]:02x} at column {column}; "
-            "save the file as UTF-8 (TOML files are UTF-8) or retype that character")
+            f"save the file as UTF-8{why} or retype that character")
 
 
 _TOML_AT = re.compile(r"\s*\((?:at line (\d+), column (\d+)|at end of document)\)$")

@@ -606,6 +606,12 @@ def test_a_script_file_runs_as_stdin_does_and_names_its_failing_line(tmp_path):
     assert [json.loads(line)["status"] for line in result.stdout.splitlines()] == [
         "ok", "unreachable"]  # the line after the failure never ran
     assert result.stderr.endswith(f"error: script stopped at {script}:3 (exit 3)\n")
+    latin = tmp_path / "latin.txt"
+    latin.write_bytes("ik --json\n# caf\u00e9\n".encode("latin-1"))
+    refused = stewart(["shell", str(latin)])  # where, as a TOML file's is named
+    assert (refused.code, refused.stderr) == (2, f"error: {latin}:2: not UTF-8 text: byte 0xe9 "
+                                                 "at column 6; save the file as UTF-8 or retype "
+                                                 "that character\n")
     missing = stewart(["shell", str(tmp_path / "none.txt")])
     assert (missing.code, missing.stderr) == (2, f"error: {tmp_path / 'none.txt'}: script not "
                                                  "found\n")

@@ -223,14 +223,16 @@ def resolved_session(cli: CliState) -> Session | None:
 
 def read_script(path: Path) -> str:
     """A script file's text, or the one-line error that says why it cannot be run."""
+    from stewart_cli.config import not_utf8
+
     refuse_directory(path, "a script (a text file, one command a line)")
     try:
         return path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise ConfigError(f"{path}: script not found") from None
     except UnicodeDecodeError as exc:
-        raise ConfigError(f"{path}: not a text file: byte {exc.start} is not UTF-8 (a script is "
-                          "text, one command a line)") from None
+        raise ConfigError(not_utf8(path, exc, "script", "a text file, one command a line",
+                                   why="")) from None
     except OSError as exc:
         raise ConfigError(f"{path}: cannot read the script: {exc.strerror or exc}") from None
 
