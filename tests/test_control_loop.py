@@ -7,7 +7,7 @@ controller sleeps through with ``wake_at`` are slept, neither run nor missed.
 
 import pytest
 
-from stewart_cli.control.runner import ESTOP_POLL_S, OVERRUN_FRACTION, Command, run
+from stewart_cli.control.runner import ESTOP_POLL_S, OVERRUN_FRACTION, Command, _Loop, run
 from stewart_cli.errors import EStopError
 
 from runner_fakes import FakeClock, FakePlatform, Script
@@ -103,3 +103,14 @@ def test_a_long_hold_in_wall_time_ends_within_a_slice_of_an_estop(platform):
         run(platform, script)
     assert 1.0 <= platform.clock.t <= 1.0 + ESTOP_POLL_S + 1e-9
     assert len(script.seen) == 2  # the controller was not woken for the end of the hold
+
+
+def test_a_hold_cut_short_counts_the_ticks_it_slept_not_those_it_planned(platform):
+    """An e-stop 1 s into a 600 s hold: the loop's statistics said 60000 ticks slept (the
+    whole hold, counted when it was planned), about 100 having passed."""
+    platform.clock = LatchedBy(platform.latch, at=1.0)
+    loop = _Loop(platform, Script(3, {1: lambda tick: Command(wake_at=tick.t + 600.0)}),
+                 100.0, None, OVERRUN_FRACTION)
+    with pytest.raises(EStopError):
+        loop.run()
+    assert 98 <= loop.stats.slept <= 100 + ESTOP_POLL_S * 100

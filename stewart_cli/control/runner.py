@@ -216,6 +216,7 @@ class _Loop:
         self.tolerate = tolerate
         self.finished = finished  # called the moment the controller is done: signals wait
         self.stats = LoopStats()
+        self._sleeping_from: int | None = None  # the tick a sleep began at, until slept
         self.start_s = math.nan
         self.index = 0
         self.ended_s = math.nan
@@ -252,7 +253,7 @@ class _Loop:
             if command.wake_at is not None:
                 wake = math.ceil((command.wake_at - self.start_s) * self.rate_hz - _GRID_EPS)
                 if wake > k:
-                    self.stats.slept += wake - k
+                    self._sleeping_from = k  # counted as slept once slept (_wait_for)
                     k = wake
 
     def _tolerated(self, fault: PlatformFault, k: int) -> bool:
@@ -274,7 +275,14 @@ class _Loop:
         (later than ``k`` after a stall), its deadline and how late it starts."""
         stats, clock, period = self.stats, self.platform.clock, self.period
         deadline = self.start_s + k * period
-        self._sleep_until(deadline)
+        try:
+            self._sleep_until(deadline)
+        finally:  # a sleep cut short (an e-stop, Ctrl-C) counts the ticks it did sleep
+            if self._sleeping_from is not None:
+                reached = min(k, math.floor((clock.now() - self.start_s) * self.rate_hz
+                                            + _GRID_EPS))
+                stats.slept += max(0, reached - self._sleeping_from)
+                self._sleeping_from = None
         now = clock.now()
         lateness = now - deadline
         if lateness > stats.worst_lateness_s:
