@@ -141,12 +141,14 @@ class Session:
 
         return changed(self.control, load_control_config(self.options.calibration_dir))
 
-    def gains_to_save(self) -> dict[str, tuple[float, float]]:
-        """Of :meth:`unsaved_gains`, those this session's ``gains set`` changed: what ``gains
-        save`` writes, and what leaving the shell drops. The others are values another process
-        or an editor wrote to control.toml since the session read it."""
-        return {path: values for path, values in self.unsaved_gains().items()
-                if path in self._gains_set}
+    def gains_to_save(self, unsaved: dict[str, tuple[float, float]] | None = None
+                      ) -> dict[str, tuple[float, float]]:
+        """Of :meth:`unsaved_gains` (``unsaved``, when the caller has them: control.toml read
+        once), those this session's ``gains set`` changed: what ``gains save`` writes, and what
+        leaving the shell drops. The others are values another process or an editor wrote to
+        control.toml since the session read it."""
+        differing = self.unsaved_gains() if unsaved is None else unsaved
+        return {path: values for path, values in differing.items() if path in self._gains_set}
 
     def reload_control(self) -> None:
         """Drop the session's gains, overrides included: the next use reads control.toml

@@ -114,7 +114,7 @@ def _save(cli: CliState, yes: bool, as_json: bool, extra: dict[str, Any]) -> Non
 
     path = _path(cli)
     differing = cli.session.unsaved_gains()
-    changes = cli.session.gains_to_save()
+    changes = cli.session.gains_to_save(differing)
     # Values the session did not set but reads differently from the file: another process or
     # an editor wrote them since the session read control.toml; the file's are kept.
     theirs = {p: v for p, v in differing.items() if p not in changes}
