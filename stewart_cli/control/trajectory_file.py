@@ -172,16 +172,17 @@ def step_warnings(trajectory: Trajectory, object_name: str, top_speed_m_s: float
     the scored last quarter begins, and the MSE counts the approach. Warned, not refused: a
     trajectory may mean it, and `--advance reached` or a longer ``dwell_s`` makes room."""
     warnings = []
+    reach_per_s = TRAVEL_SHARE * (1.0 - SCORED_FRACTION) * top_speed_m_s  # m a step may be per s
     for position, segment in enumerate(trajectory.segments):
         steps = np.linalg.norm(np.diff(segment.waypoints, axis=0), axis=1)
-        allowed = TRAVEL_SHARE * (1.0 - SCORED_FRACTION) * segment.dwell_s * top_speed_m_s
+        allowed = reach_per_s * segment.dwell_s
         long = np.flatnonzero(steps > allowed)
         if not len(long):
             continue
         k = int(long[0]) + 1  # the waypoint the first long step goes to
         s_index = _in_file(segment, position)
         line = _waypoint_line(trajectory.source, s_index, k)
-        dwell = math.ceil(steps.max() / (TRAVEL_SHARE * (1.0 - SCORED_FRACTION) * top_speed_m_s))
+        dwell = math.ceil(steps.max() / reach_per_s)
         more = f" (and {len(long) - 1} more)" if len(long) > 1 else ""
         warnings.append(
             f"{_where(trajectory, line)}: segment {s_index + 1} ({segment.name!r}) waypoint "
